@@ -510,8 +510,13 @@ def _status_mb(field):
     return float("nan")
 
 
-def memory_child(count, duration):
-    """Run in a fresh process: peak memory of a keep="metrics" batch of `count` members."""
+def memory_child(count, duration, trace):
+    """Run in a fresh process: peak memory of a keep="metrics" batch of `count` members.
+
+    trace=False: peak RSS, with nothing else in the process. trace=True: the Python heap's
+    peak by tracemalloc, whose own bookkeeping (a trace per live block) inflates the RSS,
+    so the two are measured in separate processes.
+    """
     import tracemalloc
 
     from sensorless.batch import simulate_batch
@@ -519,28 +524,41 @@ def memory_child(count, duration):
     simulate_batch(list(variants(2, duration)), keep="metrics")  # imports and compiled code
     gc.collect()
     before = _status_mb("VmRSS")
-    tracemalloc.start()
+    if trace:
+        tracemalloc.start()
     start = time.perf_counter()
     rows = simulate_batch(variants(count, duration), keep="metrics")
     elapsed = time.perf_counter() - start
-    traced = tracemalloc.get_traced_memory()[1] / 2**20
-    # VmHWM, the peak RSS of this address space: getrusage's maxrss would include the
-    # parent's resident set at fork time, which Linux carries across exec
-    peak = _status_mb("VmHWM")
-    if not math.isfinite(peak):
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    json.dump({"scenarios": count, "duration_s": duration, "run_s": elapsed,
-               "complete": int(np.sum(rows.complete)), "rss_before_mb": before,
-               "peak_rss_mb": peak, "peak_rss_growth_mb": peak - before,
-               "tracemalloc_peak_mb": traced}, sys.stdout)
+    out = {"scenarios": count, "duration_s": duration, "run_s": elapsed,
+           "complete": int(np.sum(rows.complete))}
+    if trace:
+        out["tracemalloc_peak_mb"] = tracemalloc.get_traced_memory()[1] / 2**20
+    else:
+        # VmHWM, the peak RSS of this address space: getrusage's maxrss would include the
+        # parent's resident set at fork time, which Linux carries across exec
+        peak = _status_mb("VmHWM")
+        if not math.isfinite(peak):
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        out.update(rss_before_mb=before, peak_rss_mb=peak, peak_rss_growth_mb=peak - before)
+    json.dump(out, sys.stdout)
 
 
-def bench_batch_memory(count, duration) -> dict:
+def _memory_child(count, duration, trace):
     done = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--memory-child",
-                           str(count), str(duration)], capture_output=True, text=True, cwd=ROOT)
+                           str(count), str(duration), str(int(trace))],
+                          capture_output=True, text=True, cwd=ROOT)
     if done.returncode:
         raise RuntimeError(f"memory child failed:\n{done.stderr[-3000:]}")
     return json.loads(done.stdout)
+
+
+def bench_batch_memory(count, duration, trace=True) -> dict:
+    """Peak RSS of `count` members (untraced process) and, if `trace`, the heap's peak."""
+    out = _memory_child(count, duration, trace=False)
+    if trace:
+        out["tracemalloc_peak_mb"] = _memory_child(count, duration, trace=True)[
+            "tracemalloc_peak_mb"]
+    return out
 
 
 # --- report ----------------------------------------------------------------------------------
@@ -596,8 +614,10 @@ def table(results) -> str:
         m = results[key]
         rows.append((f"    {m['scenarios']} x {m['duration_s']:g} s runs, keep='metrics': peak memory",
                      f"{m['peak_rss_mb']:.0f} MB RSS", f"+{m['peak_rss_growth_mb']:.0f} MB over the "
-                     f"{m['rss_before_mb']:.0f} MB process before it; Python heap peak "
-                     f"{m['tracemalloc_peak_mb']:.0f} MB; {m['run_s']:.0f} s", ""))
+                     f"{m['rss_before_mb']:.0f} MB process before it; "
+                     + (f"Python heap peak {m['tracemalloc_peak_mb']:.0f} MB (traced in a separate "
+                        "run); " if "tracemalloc_peak_mb" in m else "")
+                     + f"{m['run_s']:.0f} s", ""))
     if "lower_bound" in results:
         g = results["lower_bound"]
         c = g["grouped_per_step"]
@@ -618,11 +638,12 @@ def main(argv=None):
     parser.add_argument("--out", default=str(HERE / "results.json"), help="JSON output path")
     parser.add_argument("--skip", default="", help="comma-separated: pinocchio,solve_ivp,"
                                                    "startup,latency,batch,memory")
-    parser.add_argument("--memory-child", nargs=2, metavar=("COUNT", "DURATION"),
+    parser.add_argument("--memory-child", nargs=3, metavar=("COUNT", "DURATION", "TRACE"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.memory_child:
-        memory_child(int(args.memory_child[0]), float(args.memory_child[1]))
+        memory_child(int(args.memory_child[0]), float(args.memory_child[1]),
+                     bool(int(args.memory_child[2])))
         return 0
     skip = set(filter(None, args.skip.split(",")))
     quick = args.quick
@@ -651,7 +672,8 @@ def main(argv=None):
         # the same 10,000 members at two run lengths: keep="metrics" memory must not grow
         section("batch_memory_short", lambda: bench_batch_memory(2_000 if quick else 10_000, 1.0))
         if not quick:
-            section("batch_memory", lambda: bench_batch_memory(10_000, 10.0))
+            # the heap is the same at both lengths; traced once, at 1 s
+            section("batch_memory", lambda: bench_batch_memory(10_000, 10.0, trace=False))
     results["machine"]["load_average_at_end"] = os.getloadavg()
     text = table(results)
     print(text)

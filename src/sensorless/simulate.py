@@ -46,9 +46,13 @@ def perturbed_parameters(p, model_error) -> np.ndarray:
     return np.asarray(p, float) * (1.0 + model_error.relative * rng.uniform(-1.0, 1.0, len(p)))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Prepared:
-    """A scenario resolved into what the loop needs (state arrays are made per run)."""
+    """A scenario resolved into what the loop needs (state arrays are made per run).
+
+    Batch runs hold one per member until it has run, so it stays small: with `shared`,
+    the robot, surface, references and parameter schedule are shared between members.
+    """
 
     scenario: Scenario
     robot: object
@@ -203,7 +207,7 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     trajectory, force profile, timing) share their references and the plant checks along
     it, as batch runs do; its arrays are read by the loop, never written. None: no reuse.
     """
-    robot = get_robot(scenario.robot)
+    robot = _reuse(shared, ("robot", scenario.robot), lambda: get_robot(scenario.robot))
     _check_periods(scenario)
     _check_plant(scenario, robot)
     if scenario.surface.kind != "inclined-line":
@@ -241,7 +245,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
         raise ConfigError("model_error.seed", seed, "allowed: an integer >= 0")
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
-    surface = InclinedLine(scenario.surface.angle_deg, scenario.surface.offset)
+    surface = _reuse(shared, ("surface", scenario.surface), lambda: InclinedLine(
+        scenario.surface.angle_deg, scenario.surface.offset))
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
                 scenario.force)
     references = _reuse(shared, ("references", path_key), lambda: build_references(
@@ -250,8 +255,9 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     t = references.t
 
     change = scenario.plant.parameter_change
-    p_before = robot.p_nominal.copy()
-    p_after = changed_parameters(p_before, change) if change.time >= 0 else p_before.copy()
+    p_schedule = _reuse(shared, ("parameter schedule", scenario.robot, change),
+                        lambda: _parameter_schedule(robot, change))
+    p_before, p_after = p_schedule
     change_step = (int(math.ceil(change.time / scenario.control_period - 1e-9))
                    if change.time >= 0 else n_steps)
     p_believed = perturbed_parameters(robot.p_nominal, scenario.model_error)
@@ -263,10 +269,17 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     lam_max = float(np.max(np.abs(references.lam_des)))
     _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
         scenario, robot, surface, path, p_before, lam_max) or True)
-    prep = Prepared(scenario, robot, surface, t, references, np.stack([p_before, p_after]),
-                    change_step, p_believed)
+    prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
+                    p_believed)
     loop_arguments(prep, keep=False)  # builds (and so validates) the observer and controller
     return prep
+
+
+def _parameter_schedule(robot, change) -> np.ndarray:
+    """The plant's p before and after the scenario's parameter change, shape (2, n_p)."""
+    p_before = robot.p_nominal.copy()
+    p_after = changed_parameters(p_before, change) if change.time >= 0 else p_before.copy()
+    return np.stack([p_before, p_after])
 
 
 def _reuse(shared, key, compute):

@@ -21,6 +21,7 @@ from sensorless.configio import dumps_scenario, scenario_from_dict
 from sensorless.controllers import adaptive_hybrid, gpi_rejection, pd_pi, sliding_mode
 from sensorless.observers import high_gain, momentum
 from sensorless.plant import ConstrainedPlant
+from sensorless.robots.crs_a465 import link_trig
 from sensorless.simulate import simulate
 
 T = 1.0e-3  # control period of the paper, s
@@ -63,12 +64,12 @@ def drive_momentum(robot, surface, config, *, tau_ext=None, lam_ext=None, contro
         ext = np.asarray(tau_ext, float) if tau_ext is not None else surface.J_phi(robot, q) * lam_ext
         tau = robot.H(q, p) @ qdd + robot.N(q, qd, p) - ext
         y = q.copy()
-        lam_hat = momentum.momentum_estimate(params, state, y, p, ks, work, qd_hat, z_hat)
+        lam_hat = momentum.momentum_estimate(params, state, y, link_trig(y), p, ks, work, qd_hat, z_hat)
         if t >= SETTLE - 1e-12:
             err_r.append(robot.H(q, p) @ z_hat - ext)
             err_lam.append(lam_hat - (lam_ext or 0.0))
             err_qd.append(qd_hat - qd)
-        momentum.momentum_advance(params, state, y, tau, p, control_period, work)
+        momentum.momentum_advance(params, state, y, link_trig(y), tau, p, control_period, work)
         np.testing.assert_array_equal(y, q)  # the kernels never write their inputs
     return np.array(err_r), np.array(err_lam), np.array(err_qd)
 
@@ -136,8 +137,8 @@ def test_high_gain_observer_is_biased_in_contact_as_documented(robot, surface):
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
     ks = surface.kernel_params()
     for _ in range(3000):  # 3 s: the slowest mode (friction on x2_hat) is ~ -10 1/s
-        lam_hat = high_gain.high_gain_estimate(params, state, q, p, ks, work, qd_hat, z_hat)
-        high_gain.high_gain_advance(params, state, q, tau, p, T, work)
+        lam_hat = high_gain.high_gain_estimate(params, state, q, link_trig(q), p, ks, work, qd_hat, z_hat)
+        high_gain.high_gain_advance(params, state, q, link_trig(q), tau, p, T, work)
     a1, a2 = config.high_gain_coefficients
     z1 = np.linalg.solve(robot.H(q, p), J_phi * lam)
     # fixed-point identities: rounding and the e^-30 remainder of the transient
@@ -200,7 +201,7 @@ def control_case(robot, surface, rng):
 
 def run_kernel(kernel, params, state, case, surface, z_hat=None):
     tau = np.zeros(3)
-    args = [case["q"], case["qd_hat"], case["lam_hat"]]
+    args = [case["q"], link_trig(case["q"]), case["qd_hat"], case["lam_hat"]]
     if z_hat is not None:
         args.append(z_hat)
     kernel(params, state, *args, case["q_des"], case["qd_des"], case["qdd_des"],
@@ -266,8 +267,8 @@ def test_pd_pi_at_rest_presses_with_exactly_lam_des(robot, surface):
     params, state = pd_pi.build(config, robot, robot.p_nominal)
     lam_des = 40.0
     tau = np.zeros(3)
-    pd_pi.pd_pi_control(params, state, q, np.zeros(3), lam_des, q, np.zeros(3), lam_des,
-                        surface.kernel_params(), T, np.zeros(CTRL_WORK), tau)
+    pd_pi.pd_pi_control(params, state, q, link_trig(q), np.zeros(3), lam_des, q, np.zeros(3),
+                        lam_des, surface.kernel_params(), T, np.zeros(CTRL_WORK), tau)
     plant = ConstrainedPlant(robot, surface, baumgarte=50.0)
     qdd, lam = plant.dynamics(q, np.zeros(3), tau)
     # the IK puts the tool on the surface up to rounding (phi ~ 1e-16 m), so Baumgarte's

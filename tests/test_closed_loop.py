@@ -30,6 +30,7 @@ from sensorless.controllers.adaptive_hybrid import initial_state as controller_i
 from sensorless.loop import closed_loop
 from sensorless.observers.gpi import GPIDesign, gpi_advance, gpi_estimate
 from sensorless.results import ARRAYS
+from sensorless.robots.crs_a465 import link_trig
 from sensorless.simulate import loop_arguments, prepare, simulate
 
 T = 1.0e-3
@@ -201,15 +202,15 @@ PLANT_TRUTH = {"q", "qd", "qdd", "lam", "p", "p_true", "p_schedule", "phi", "x"}
 
 
 @pytest.mark.parametrize("kernel, expected", [
-    (gpi_estimate, ["params", "state", "y", "p_model", "surface", "work", "qd_hat", "z_hat"]),
-    (gpi_advance, ["params", "state", "y", "tau", "p_model", "control_period", "work"]),
-    (adaptive_hybrid_control, ["params", "state", "y", "qd_hat", "lam_hat", "q_des", "qd_des",
+    (gpi_estimate, ["params", "state", "y", "y_trig", "p_model", "surface", "work", "qd_hat", "z_hat"]),
+    (gpi_advance, ["params", "state", "y", "y_trig", "tau", "p_model", "control_period", "work"]),
+    (adaptive_hybrid_control, ["params", "state", "y", "y_trig", "qd_hat", "lam_hat", "q_des", "qd_des",
                                "qdd_des", "lam_des", "surface", "control_period", "work", "tau"]),
-    (observers.estimate, ["kind", "params", "state", "y", "p_model", "surface", "work",
+    (observers.estimate, ["kind", "params", "state", "y", "y_trig", "p_model", "surface", "work",
                           "qd_hat", "z_hat"]),
-    (observers.advance, ["kind", "params", "state", "y", "tau", "p_model", "control_period",
+    (observers.advance, ["kind", "params", "state", "y", "y_trig", "tau", "p_model", "control_period",
                          "work"]),
-    (controllers.control, ["kind", "params", "state", "y", "qd_hat", "lam_hat", "z_hat",
+    (controllers.control, ["kind", "params", "state", "y", "y_trig", "qd_hat", "lam_hat", "z_hat",
                            "q_des", "qd_des", "qdd_des", "lam_des", "surface",
                            "control_period", "work", "tau"]),
 ])
@@ -254,12 +255,14 @@ def replay(logged_q, prep, p_model, *, order=2, omega0=50.0):
                tau=np.zeros((n_steps, 3)), p_hat=np.zeros((n_steps, 15)))
     for k in range(n_steps):
         y = logged_q[k].copy()
-        lam_hat = gpi_estimate(obs_params, obs_state, y, p_model(k), surface, obs_work, qd_hat, z_hat)
+        y_trig = link_trig(y)
+        lam_hat = gpi_estimate(obs_params, obs_state, y, y_trig, p_model(k), surface, obs_work,
+                               qd_hat, z_hat)
         out["p_hat"][k] = ctrl_state[:15]
-        adaptive_hybrid_control(ctrl_params, ctrl_state, y, qd_hat, lam_hat, refs.q_des[k],
+        adaptive_hybrid_control(ctrl_params, ctrl_state, y, y_trig, qd_hat, lam_hat, refs.q_des[k],
                                 refs.qd_des[k], refs.qdd_des[k], refs.lam_des[k], surface, T,
                                 ctrl_work, tau)
-        gpi_advance(obs_params, obs_state, y, tau, p_model(k), T, obs_work)
+        gpi_advance(obs_params, obs_state, y, y_trig, tau, p_model(k), T, obs_work)
         out["qd_hat"][k], out["lam_hat"][k], out["tau"][k] = qd_hat, lam_hat, tau
     return out
 

@@ -97,7 +97,8 @@ def kernel_control(gains, p_hat, dF, surface, q, qd_hat, lam_hat, q_des, qd_des,
     tau = np.zeros(3)
     inputs = [np.array(a, float) for a in (q, qd_hat, q_des, qd_des, qdd_des)]
     copies = [a.copy() for a in inputs]
-    adaptive_hybrid_control(gains.params(), state, inputs[0], inputs[1], float(lam_hat),
+    adaptive_hybrid_control(gains.params(), state, inputs[0], crs.link_trig(inputs[0]), inputs[1],
+                            float(lam_hat),
                             inputs[2], inputs[3], inputs[4], float(lam_des),
                             surface.kernel_params(), T, np.zeros(WORK_SIZE), tau)
     for a, b in zip(inputs, copies):

@@ -23,6 +23,7 @@ from sensorless.observers.gpi import (
     gpi_advance,
     gpi_estimate,
 )
+from sensorless.robots.crs_a465 import link_trig
 from sensorless.simulate import prepare
 
 N_JOINTS = 3
@@ -183,8 +184,10 @@ def advance_jacobian(params, state0, y, tau, p_model, h=1e-2):
         e = np.zeros(m)
         e[i] = h
         plus, minus = state0 + e, state0 - e
-        gpi_advance(params, plus, y.copy(), tau.copy(), p_model, T, np.zeros(WORK_SIZE))
-        gpi_advance(params, minus, y.copy(), tau.copy(), p_model, T, np.zeros(WORK_SIZE))
+        gpi_advance(params, plus, y.copy(), link_trig(y), tau.copy(), p_model, T,
+                    np.zeros(WORK_SIZE))
+        gpi_advance(params, minus, y.copy(), link_trig(y), tau.copy(), p_model, T,
+                    np.zeros(WORK_SIZE))
         jac[:, i] = (plus - minus) / (2.0 * h)
     return jac
 
@@ -267,8 +270,8 @@ def test_estimate_returns_x2_hat_and_eq25_force(robot, surface, rng):
     state[9:] = rng.normal(size=3)
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
     before = state.copy()
-    lam_hat = gpi_estimate(design.params(), state, q.copy(), p, surface.kernel_params(),
-                           np.zeros(WORK_SIZE), qd_hat, z_hat)
+    lam_hat = gpi_estimate(design.params(), state, q.copy(), link_trig(q), p,
+                           surface.kernel_params(), np.zeros(WORK_SIZE), qd_hat, z_hat)
     np.testing.assert_array_equal(qd_hat, state[3:6])
     np.testing.assert_array_equal(z_hat, state[6:9])
     assert lam_hat == pytest.approx(lam, rel=1e-10)  # 3x3 solves, rounding only
@@ -323,13 +326,14 @@ def reconstruct(robot, surface, k, *, lam_ext=None, z1=None, control_period=T):
             z1_true = z1(t)
             tau = H @ qdd + robot.N(q, qd, p) - H @ z1_true
         y = q.copy()
-        lam_hat = gpi_estimate(params, state, y, p, kernel_surface, work, qd_hat, z_hat)
+        lam_hat = gpi_estimate(params, state, y, link_trig(y), p, kernel_surface, work, qd_hat,
+                               z_hat)
         if t >= SETTLE - 1e-12:
             out_t.append(t)
             err_qd.append(qd_hat - qd)
             err_lam.append(lam_hat - force)
             err_z1.append(z_hat - z1_true)
-        gpi_advance(params, state, y, tau, p, control_period, work)
+        gpi_advance(params, state, y, link_trig(y), tau, p, control_period, work)
         np.testing.assert_array_equal(y, q)  # the kernels never write their inputs
     return np.array(out_t), np.array(err_qd), np.array(err_lam), np.array(err_z1)
 

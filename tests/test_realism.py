@@ -37,6 +37,7 @@ from sensorless.loop import STAT_SATURATED
 from sensorless.metrics import contact_intervals, lift_off_report
 from sensorless.observers import REGISTRY as OBSERVERS
 from sensorless.observers.gpi import gpi_advance, gpi_estimate
+from sensorless.robots.crs_a465 import link_trig
 from sensorless.sensing import SensingConfig, measure
 from sensorless.simulate import (_observer_model_schedule, initial_configuration, loop_arguments,
                                  prepare, simulate)
@@ -74,8 +75,10 @@ def replay_observer(result, prep, y):
     qd_hat, z_hat, lam_hat = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS)), np.zeros(n)
     for k in range(n):
         yk = np.ascontiguousarray(y[k])
-        lam_hat[k] = gpi_estimate(params, state, yk, p_model, surface, work, qd_hat[k], z_hat[k])
-        gpi_advance(params, state, yk, np.ascontiguousarray(result.tau[k]), p_model,
+        yk_trig = link_trig(yk)
+        lam_hat[k] = gpi_estimate(params, state, yk, yk_trig, p_model, surface, work, qd_hat[k],
+                                  z_hat[k])
+        gpi_advance(params, state, yk, yk_trig, np.ascontiguousarray(result.tau[k]), p_model,
                     sc.control_period, work)
     return qd_hat, z_hat, lam_hat
 

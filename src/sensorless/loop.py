@@ -15,8 +15,8 @@ from numba import njit
 from . import controllers, observers
 from .actuation import actuate
 from .borrow import borrowed
-from .plant import contact_dynamics, lumped_disturbance, rk4_step
-from .robots.crs_a465 import forward_kinematics
+from .plant import contact_dynamics, lumped_disturbance, rk4_step_at
+from .robots.crs_a465 import link_trig, pose_from_trig
 from .sensing import measure
 from .surfaces import constraint_value
 
@@ -132,15 +132,16 @@ def control_step(observer, controller, p_model, y, reference, surface, T, work, 
     q_des, qd_des, qdd_des, lam_des = reference
     obs_work, ctrl_work = work
     qd_hat, z_hat, tau = out
+    y_trig = link_trig(y)  # once per instant, shared by the observer and the controller
     if obs_kind == observers.ORACLE:
         lam_hat = lam_oracle
     else:
-        lam_hat = _estimate(obs_kind, obs_params, obs_state, y, p_model, surface, obs_work,
-                            qd_hat, z_hat)
-    _control(ctrl_kind, ctrl_params, ctrl_state, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
-             qdd_des, lam_des, surface, T, ctrl_work, tau)
+        lam_hat = _estimate(obs_kind, obs_params, obs_state, y, y_trig, p_model, surface,
+                            obs_work, qd_hat, z_hat)
+    _control(ctrl_kind, ctrl_params, ctrl_state, y, y_trig, qd_hat, lam_hat, z_hat, q_des,
+             qd_des, qdd_des, lam_des, surface, T, ctrl_work, tau)
     if obs_kind != observers.ORACLE:  # the observer moves on with tau_k
-        _advance(obs_kind, obs_params, obs_state, y, tau, p_model, T, obs_work)
+        _advance(obs_kind, obs_params, obs_state, y, y_trig, tau, p_model, T, obs_work)
     return lam_hat
 
 
@@ -224,7 +225,8 @@ def _closed_loop(plant, sensing, observer, controller, references, logs, stats, 
                                (obs_work, ctrl_work), (qd_hat, z_hat, tau),
                                lam_oracle)  # 2.-4. observe, control, observer update
         saturated = actuate(actuation_params, tau, tau_applied)  # 5. hold tau_k
-        forward_kinematics(q, x)
+        q_trig = link_trig(q)  # the true pose at t_k, for the statistics and RK4's first stage
+        x[0], x[1], x[2] = pose_from_trig(q_trig, q)
         phi = constraint_value(surface, x)
         vel_err_sq = 0.0
         for j in range(n):
@@ -248,7 +250,8 @@ def _closed_loop(plant, sensing, observer, controller, references, logs, stats, 
         p = p_schedule[after]
         lam = 0.0
         for sub in range(substeps):
-            lam_sub = rk4_step(q, qd, tau_applied, p, surface, plant_params, h, q_next, qd_next)
+            lam_sub = rk4_step_at(q_trig if sub == 0 else link_trig(q), q, qd, tau_applied, p,
+                                  surface, plant_params, h, q_next, qd_next)
             if sub == 0:
                 lam = lam_sub
             for j in range(n):

@@ -78,7 +78,12 @@ def constrained_acceleration(q, qd, tau, p, surface, params):
     q are computed once and shared by H, N, the tool point and the Jacobians, and every
     intermediate stays a float. All NaN if H(q) is not positive definite.
     """
-    t = link_trig(q)
+    return acceleration_from_trig(link_trig(q), qd, tau, p, surface, params)
+
+
+@njit(cache=True, error_model="numpy")
+def acceleration_from_trig(t, qd, tau, p, surface, params):
+    """`constrained_acceleration` at the q whose trigonometry is t = link_trig(q)."""
     # A non-positive-definite H gives NaNs that run through to qdd; no early return, which
     # would keep numba from pruning the reference counting of the array arguments.
     H_inv, positive = spd_inverse3(inertia_from_trig(t, p))
@@ -166,7 +171,13 @@ def rk4_step(q, qd, tau, p, surface, params, h, q_next, qd_next):
 
     q_next / qd_next may alias q / qd (they are written last).
     """
-    a1 = constrained_acceleration(q, qd, tau, p, surface, params)
+    return rk4_step_at(link_trig(q), q, qd, tau, p, surface, params, h, q_next, qd_next)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_step_at(q_trig, q, qd, tau, p, surface, params, h, q_next, qd_next):
+    """`rk4_step` given q_trig = link_trig(q), which the loop also uses for the tool pose."""
+    a1 = acceleration_from_trig(q_trig, qd, tau, p, surface, params)
     q2 = _euler3(q, 0.5 * h, qd)
     v2 = _euler3(qd, 0.5 * h, a1)
     a2 = constrained_acceleration(q2, v2, tau, p, surface, params)

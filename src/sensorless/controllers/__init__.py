@@ -6,12 +6,13 @@ scenario name with the integer code the compiled loop dispatches on. Kinds that 
 same kernel with different parameters share a code (style §7: variants are composition).
 
 Interface of every controller (no plant truth):
-    control(params, state, y, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des, lam_des,
-            surface, control_period, work, tau)
+    control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des,
+            lam_des, surface, control_period, work, tau)
         write the commanded torque tau at t_k and advance the controller's own state over
         [t_k, t_k+1). Adaptive controllers keep p_hat in state[0:n_params] (the `adaptive`
         observer model reads it there) and set `adapts`; the others keep their fixed
         p_hat there too, so that the log's p_hat is meaningful for every kind.
+        y_trig = robots.crs_a465.link_trig(y), shared with the observer (see `observers`).
 """
 
 from dataclasses import dataclass
@@ -54,24 +55,24 @@ REGISTRY = {
 
 
 @njit(cache=True)
-def control(kind, params, state, y, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des, lam_des,
+def control(kind, params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des, lam_des,
             surface, control_period, work, tau):
     """Write the commanded torque of controller `kind` into tau and advance its state."""
     if kind == ADAPTIVE_HYBRID:
-        adaptive_hybrid.adaptive_hybrid_control(params, state, y, qd_hat, lam_hat, q_des,
+        adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
                                                 qd_des, qdd_des, lam_des, surface,
                                                 control_period, work, tau)
         return
     if kind == PD_PI:
-        pd_pi.pd_pi_control(params, state, y, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
+        pd_pi.pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
                             control_period, work, tau)
         return
     if kind == SLIDING_MODE:
-        sliding_mode.sliding_mode_control(params, state, y, qd_hat, lam_hat, q_des, qd_des,
+        sliding_mode.sliding_mode_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
                                           qdd_des, lam_des, surface, control_period, work, tau)
         return
     if kind == GPI_REJECTION:
-        gpi_rejection.gpi_rejection_control(params, state, y, qd_hat, lam_hat, z_hat, q_des,
+        gpi_rejection.gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des,
                                             qd_des, qdd_des, lam_des, surface, control_period,
                                             work, tau)
         return

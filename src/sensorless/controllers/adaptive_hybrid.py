@@ -27,7 +27,6 @@ from ..errors import ConfigError
 from ..robots.crs_a465 import (
     jacobian_dot_from_trig,
     jacobian_from_trig,
-    link_trig,
     regressor_from_trig,
 )
 
@@ -97,9 +96,11 @@ def normal_projection_rate(J_phi, J_phi_dot, norm2, x):
 
 
 @njit(cache=True, error_model="numpy")
-def adaptive_hybrid_control(params, state, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
-                            lam_des, surface, control_period, work, tau):
+def adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
+                            qdd_des, lam_des, surface, control_period, work, tau):
     """tau of eq. (31) into `tau`, then advance p_hat (eq. 32) and dF by one period.
+
+    y_trig = link_trig(y), evaluated once per instant by the loop.
 
     `work` holds the regressor Y (3 x n_p, row-major); everything else stays in registers.
     """
@@ -109,7 +110,7 @@ def adaptive_hybrid_control(params, state, y, qd_hat, lam_hat, q_des, qd_des, qd
     mu = params[2 * n + 1]
     G = 2 * n + 2  # params[G + c] = Gamma^-1 of parameter c
     dF = state[n_p]
-    t = link_trig(y)
+    t = y_trig
     J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
     D11, D12, D13, D21, D22, D23 = jacobian_dot_from_trig(t, qd_hat)
     n_x, n_y = surface[0], surface[1]

@@ -47,7 +47,7 @@ def build(config, robot, p_hat0):
 
 
 @njit(cache=True)
-def gpi_rejection_control(params, state, y, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des,
+def gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des,
                           lam_des, surface, control_period, work, tau):
     """The fixed-parameter paper torque minus H(q; p_hat) z_hat - J_phi^T lam_hat."""
     n = y.shape[0]
@@ -65,7 +65,7 @@ def gpi_rejection_control(params, state, y, qd_hat, lam_hat, z_hat, q_des, qd_de
         for j in range(n):
             acc += H[i, j] * z_hat[j]
         d[i] = acc
-    adaptive_hybrid.adaptive_hybrid_control(params, state, y, qd_hat, lam_hat, q_des, qd_des,
+    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
                                             qdd_des, lam_des, surface, control_period,
                                             work[OWN_WORK:], tau)
     for i in range(n):

@@ -42,7 +42,7 @@ def build(config, robot, p_hat0):
 
 
 @njit(cache=True)
-def pd_pi_control(params, state, y, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
+def pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
                   control_period, work, tau):
     """tau of the PD/PI law into `tau`, then advance dF by one period (forward Euler)."""
     n = y.shape[0]

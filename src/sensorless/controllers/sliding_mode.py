@@ -76,8 +76,8 @@ def sliding_variable(params, state, y, qd_hat, q_des, qd_des, surface, work, s):
 
 
 @njit(cache=True)
-def sliding_mode_control(params, state, y, qd_hat, lam_hat, q_des, qd_des, qdd_des, lam_des,
-                         surface, control_period, work, tau):
+def sliding_mode_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, qdd_des,
+                         lam_des, surface, control_period, work, tau):
     """The paper's tau plus -K_s sat(s / Phi); p_hat and dF advance as in the paper's law."""
     n = y.shape[0]
     n_p = state.shape[0] - 1
@@ -86,7 +86,7 @@ def sliding_mode_control(params, state, y, qd_hat, lam_hat, q_des, qd_des, qdd_d
     layer = params[base + n]
     s = work[OWN_WORK - n:OWN_WORK]
     sliding_variable(params, state, y, qd_hat, q_des, qd_des, surface, work[0:OWN_WORK - n], s)
-    adaptive_hybrid.adaptive_hybrid_control(params, state, y, qd_hat, lam_hat, q_des, qd_des,
+    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
                                             qdd_des, lam_des, surface, control_period,
                                             work[OWN_WORK:], tau)
     for i in range(n):

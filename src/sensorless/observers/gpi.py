@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -39,7 +40,6 @@ from ..linalg import cramer3, spd_inverse3, symmetric_matvec3
 from ..robots.crs_a465 import (
     inertia_from_trig,
     jacobian_from_trig,
-    link_trig,
     nonlinear_forces_from_trig,
 )
 
@@ -122,24 +122,42 @@ class GPIDesign:
         return np.concatenate([[float(self.order)], self.gains.ravel()])
 
     def initial_state(self, q0) -> np.ndarray:
-        """x1_hat = q(0), everything else zero (spec §5)."""
-        n = len(q0)
-        state = np.zeros((self.order + 2) * n)
-        state[:n] = q0
-        return state
+        return initial_state(self.order, q0)
+
+
+def initial_state(order, q0) -> np.ndarray:
+    """x1_hat = q(0), everything else zero (spec §5)."""
+    n = len(q0)
+    state = np.zeros((order + 2) * n)
+    state[:n] = q0
+    return state
+
+
+def _design_params(n, order, omega0, poles, gains, control_period) -> np.ndarray:
+    return GPIDesign.from_config(n, order=order, omega0=omega0, poles=poles, gains=gains,
+                                 control_period=control_period).params()
+
+
+# Batch members usually share their observer design: validate and build it once (about
+# half of a member's preparation otherwise). Read-only; `build` hands out copies.
+_cached_design_params = lru_cache(maxsize=256)(_design_params)
 
 
 def build(config, robot, control_period, q0):
     """(params, state) of the loop from an ObserverConfig (spec §7)."""
-    design = GPIDesign.from_config(robot.n, order=config.order, omega0=config.omega0,
-                                   poles=config.poles, gains=config.gains,
-                                   control_period=control_period)
-    return design.params(), design.initial_state(q0)
+    key = (robot.n, config.order, config.omega0, config.poles, config.gains, control_period)
+    try:
+        params = _cached_design_params(*key).copy()
+    except TypeError:  # unhashable poles or gains (lists from hand-made config): no reuse
+        params = _design_params(*key)
+    return params, initial_state(config.order, q0)
 
 
 @njit(cache=True, error_model="numpy")
-def gpi_estimate(params, state, y, p_model, surface, work, qd_hat, z_hat):
+def gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
     """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25).
+
+    y_trig = link_trig(y), evaluated once per instant by the loop.
 
     `work` is not needed (intermediates stay in registers); it stays in the interface.
     """
@@ -147,13 +165,13 @@ def gpi_estimate(params, state, y, p_model, surface, work, qd_hat, z_hat):
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = state[2 * n + j]
-    return force_from_disturbance(y, p_model, surface, z_hat)
+    return force_from_disturbance(y_trig, p_model, surface, z_hat)
 
 
 @njit(cache=True, error_model="numpy")
-def force_from_disturbance(y, p_model, surface, z):
-    """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), for a lumped disturbance estimate z."""
-    t = link_trig(y)
+def force_from_disturbance(t, p_model, surface, z):
+    """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), for a lumped disturbance estimate z;
+    t = link_trig(q)."""
     J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
     w = symmetric_matvec3(inertia_from_trig(t, p_model), (z[0], z[1], z[2]))
     # solve J^T u = H z, then project on the surface normal
@@ -179,10 +197,11 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
 
 
 @njit(cache=True, error_model="numpy")
-def gpi_advance(params, state, y, tau, p_model, control_period, work):
-    """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y."""
+def gpi_advance(params, state, y, y_trig, tau, p_model, control_period, work):
+    """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y
+    (y_trig = link_trig(y))."""
     n = y.shape[0]
-    t = link_trig(y)
+    t = y_trig
     x2 = (state[n], state[n + 1], state[n + 2])
     H_inv, _ = spd_inverse3(inertia_from_trig(t, p_model))
     N = nonlinear_forces_from_trig(t, x2, p_model)

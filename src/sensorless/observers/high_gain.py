@@ -79,17 +79,17 @@ def build(config, robot, control_period, q0):
 
 
 @njit(cache=True)
-def high_gain_estimate(params, state, y, p_model, surface, work, qd_hat, z_hat):
+def high_gain_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
     """qd_hat = x2_hat, z_hat = (a2/eps^2)(q - x1_hat), lam_hat from z_hat by eq. (25)."""
     n = y.shape[0]
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = params[1] * (y[j] - state[j])
-    return force_from_disturbance(y, p_model, surface, z_hat)
+    return force_from_disturbance(y_trig, p_model, surface, z_hat)
 
 
 @njit(cache=True)
-def high_gain_advance(params, state, y, tau, p_model, control_period, work):
+def high_gain_advance(params, state, y, y_trig, tau, p_model, control_period, work):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]
     H = work[0:n * n].reshape((n, n))

@@ -92,7 +92,7 @@ def _residual(params, state, y, qd_f, p_model, H, r):
 
 
 @njit(cache=True)
-def momentum_estimate(params, state, y, p_model, surface, work, qd_hat, z_hat):
+def momentum_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
     """qd_hat = qd_f, z_hat = H^-1 r, and lam_hat = J_phi r / |J_phi|^2 at the sample y."""
     n = y.shape[0]
     H = work[0:n * n].reshape((n, n))
@@ -115,7 +115,7 @@ def momentum_estimate(params, state, y, p_model, surface, work, qd_hat, z_hat):
 
 
 @njit(cache=True)
-def momentum_advance(params, state, y, tau, p_model, control_period, work):
+def momentum_advance(params, state, y, y_trig, tau, p_model, control_period, work):
     """Advance the filter and the momentum integral over [t_k, t_k+1) with tau_k held."""
     n = y.shape[0]
     H = work[0:n * n].reshape((n, n))

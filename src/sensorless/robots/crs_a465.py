@@ -314,8 +314,14 @@ def regressor(q, qd, v, a, out):
 @njit(cache=True, error_model="numpy")
 def forward_kinematics(q, out):
     """Tool point and orientation (x, y, phi) on the base-plate frame (spec §3)."""
-    out[0], out[1] = tool_point_from_trig(link_trig(q))
-    out[2] = q[0] + q[1] + q[2]
+    out[0], out[1], out[2] = pose_from_trig(link_trig(q), q)
+
+
+@njit(cache=True, error_model="numpy")
+def pose_from_trig(t, q):
+    """(x, y, phi) of the tool from t = link_trig(q): the tool point and q1 + q2 + q3."""
+    x, y = tool_point_from_trig(t)
+    return x, y, q[0] + q[1] + q[2]
 
 
 @njit(cache=True, error_model="numpy")

@@ -21,7 +21,7 @@ from numba import njit
 from .errors import ConfigError
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def actuate(params, tau_cmd, tau):
     """Write the applied torque into `tau`; return the number of saturated joints."""
     n = tau_cmd.shape[0]

@@ -52,7 +52,7 @@ def empty_stats(windows) -> np.ndarray:
     return stats
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def accumulate(stats, windows, t, lam, lam_des, lam_hat, tip_error, orientation_error,
                velocity_error_sq, tau, phi, saturated):
     """Add one sample at time t to every window start <= t < end of `windows`."""
@@ -87,6 +87,10 @@ def accumulate(stats, windows, t, lam, lam_des, lam_hat, tip_error, orientation_
 # `control_step`: numba then sees that the arrays it passes are borrowed (see `borrow`) and
 # drops the reference counting it would otherwise do at each dispatch, about 40 calls and
 # a tenth of a control step. (With NUMBA_DISABLE_JIT=1 these are the functions themselves.)
+# The kernels of the paper's path they call (GPI observer, adaptive hybrid controller) and
+# sensing, actuation and the statistics are inline="always" as well: each numba call costs
+# its arguments passed as scalars plus a status check, and once inlined LLVM also shares
+# what observer and controller both compute at y (H, J). Together: 5.5 -> 4.3 ms per run.
 _estimate = njit(cache=True, inline="always")(getattr(observers.estimate, "py_func",
                                                        observers.estimate))
 _advance = njit(cache=True, inline="always")(getattr(observers.advance, "py_func",
@@ -95,7 +99,7 @@ _control = njit(cache=True, inline="always")(getattr(controllers.control, "py_fu
                                                       controllers.control))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def observer_model(obs_model, p_model_schedule, after, ctrl_state, p_adaptive):
     """The parameter vector the observer's model uses over [t_k, t_k+1).
 

@@ -81,7 +81,7 @@ def constrained_acceleration(q, qd, tau, p, surface, params):
     return acceleration_from_trig(link_trig(q), qd, tau, p, surface, params)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def acceleration_from_trig(t, qd, tau, p, surface, params):
     """`constrained_acceleration` at the q whose trigonometry is t = link_trig(q)."""
     # A non-positive-definite H gives NaNs that run through to qdd; no early return, which
@@ -174,9 +174,13 @@ def rk4_step(q, qd, tau, p, surface, params, h, q_next, qd_next):
     return rk4_step_at(link_trig(q), q, qd, tau, p, surface, params, h, q_next, qd_next)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def rk4_step_at(q_trig, q, qd, tau, p, surface, params, h, q_next, qd_next):
-    """`rk4_step` given q_trig = link_trig(q), which the loop also uses for the tool pose."""
+    """`rk4_step` given q_trig = link_trig(q), which the loop also uses for the tool pose.
+
+    Inlined (as `acceleration_from_trig`), so that the extra layer costs no call: numba
+    counts references to the array arguments at every call that is not inlined.
+    """
     a1 = acceleration_from_trig(q_trig, qd, tau, p, surface, params)
     q2 = _euler3(q, 0.5 * h, qd)
     v2 = _euler3(qd, 0.5 * h, a1)

@@ -44,7 +44,7 @@ def standard_normal(seed, k, j):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure(params, buffer, k, q, y):
     """Push q(t_k) (with noise) into the delay buffer and write the sample y_k."""
     n = q.shape[0]

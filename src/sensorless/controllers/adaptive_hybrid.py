@@ -95,7 +95,7 @@ def normal_projection_rate(J_phi, J_phi_dot, norm2, x):
             J_phi_dot[2] * along + J_phi[2] * (rate - 2.0 * cross * along))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
                             qdd_des, lam_des, surface, control_period, work, tau):
     """tau of eq. (31) into `tau`, then advance p_hat (eq. 32) and dF by one period.

@@ -153,7 +153,7 @@ def build(config, robot, control_period, q0):
     return params, initial_state(config.order, q0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
     """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25).
 
@@ -168,7 +168,7 @@ def gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat
     return force_from_disturbance(y_trig, p_model, surface, z_hat)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def force_from_disturbance(t, p_model, surface, z):
     """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), for a lumped disturbance estimate z;
     t = link_trig(q)."""
@@ -179,7 +179,7 @@ def force_from_disturbance(t, p_model, surface, z):
     return surface[0] * u1 + surface[1] * u2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
     """Eqs. (15)-(17) for joint j: one forward-Euler step of its k + 2 states.
 
@@ -196,7 +196,7 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
     state[(k + 1) * n + j] += T * params[g] * innovation
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def gpi_advance(params, state, y, y_trig, tau, p_model, control_period, work):
     """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y
     (y_trig = link_trig(y))."""

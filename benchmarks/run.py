@@ -586,7 +586,14 @@ def table(results) -> str:
         if "skipped" in b:
             rows.append((label, "skipped", b["skipped"], ""))
         else:
-            rows.append((label, _s(b["run_s"]), "", f"{b['run_s']['median'] / base:.0f}x slower"))
+            sanity = b["sanity"] if key == "pinocchio" else b["public_api"]["sanity"]
+            detail = (f"H within {sanity['max_abs_H_difference_kg_m2']:.0e}, qdd and lam within "
+                      f"{max(sanity['max_relative_qdd_difference'], sanity['max_relative_lam_difference']):.0e} "
+                      "relative; " if key == "pinocchio" else
+                      f"{b['public_api']['rhs_evaluations_per_step']:.0f} RHS evaluations per period; ")
+            detail += (f"closed loop within {sanity['closed_loop_max_abs_q_difference_rad']:.0e} rad "
+                       "of simulate")
+            rows.append((label, _s(b["run_s"]), detail, f"{b['run_s']['median'] / base:.0f}x slower"))
             if key == "solve_ivp":
                 best = b["compiled_rhs"]["run_s"]
                 rows.append(("    same, compiled right-hand side (solve_ivp's best case)", _s(best),

@@ -64,7 +64,8 @@ def drive_momentum(robot, surface, config, *, tau_ext=None, lam_ext=None, contro
         ext = np.asarray(tau_ext, float) if tau_ext is not None else surface.J_phi(robot, q) * lam_ext
         tau = robot.H(q, p) @ qdd + robot.N(q, qd, p) - ext
         y = q.copy()
-        lam_hat = momentum.momentum_estimate(params, state, y, link_trig(y), p, ks, work, qd_hat, z_hat)
+        lam_hat = momentum.momentum_estimate(params, state, y, link_trig(y), p, ks, work, qd_hat,
+                                             z_hat)
         if t >= SETTLE - 1e-12:
             err_r.append(robot.H(q, p) @ z_hat - ext)
             err_lam.append(lam_hat - (lam_ext or 0.0))
@@ -137,7 +138,8 @@ def test_high_gain_observer_is_biased_in_contact_as_documented(robot, surface):
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
     ks = surface.kernel_params()
     for _ in range(3000):  # 3 s: the slowest mode (friction on x2_hat) is ~ -10 1/s
-        lam_hat = high_gain.high_gain_estimate(params, state, q, link_trig(q), p, ks, work, qd_hat, z_hat)
+        lam_hat = high_gain.high_gain_estimate(params, state, q, link_trig(q), p, ks, work,
+                                               qd_hat, z_hat)
         high_gain.high_gain_advance(params, state, q, link_trig(q), tau, p, T, work)
     a1, a2 = config.high_gain_coefficients
     z1 = np.linalg.solve(robot.H(q, p), J_phi * lam)

@@ -202,16 +202,19 @@ PLANT_TRUTH = {"q", "qd", "qdd", "lam", "p", "p_true", "p_schedule", "phi", "x"}
 
 
 @pytest.mark.parametrize("kernel, expected", [
-    (gpi_estimate, ["params", "state", "y", "y_trig", "p_model", "surface", "work", "qd_hat", "z_hat"]),
-    (gpi_advance, ["params", "state", "y", "y_trig", "tau", "p_model", "control_period", "work"]),
-    (adaptive_hybrid_control, ["params", "state", "y", "y_trig", "qd_hat", "lam_hat", "q_des", "qd_des",
-                               "qdd_des", "lam_des", "surface", "control_period", "work", "tau"]),
-    (observers.estimate, ["kind", "params", "state", "y", "y_trig", "p_model", "surface", "work",
-                          "qd_hat", "z_hat"]),
-    (observers.advance, ["kind", "params", "state", "y", "y_trig", "tau", "p_model", "control_period",
-                         "work"]),
-    (controllers.control, ["kind", "params", "state", "y", "y_trig", "qd_hat", "lam_hat", "z_hat",
-                           "q_des", "qd_des", "qdd_des", "lam_des", "surface",
+    (gpi_estimate, ["params", "state", "y", "y_trig", "p_model", "surface", "work", "qd_hat",
+                    "z_hat"]),
+    (gpi_advance, ["params", "state", "y", "y_trig", "tau", "p_model", "control_period",
+                   "work"]),
+    (adaptive_hybrid_control, ["params", "state", "y", "y_trig", "qd_hat", "lam_hat", "q_des",
+                               "qd_des", "qdd_des", "lam_des", "surface", "control_period",
+                               "work", "tau"]),
+    (observers.estimate, ["kind", "params", "state", "y", "y_trig", "p_model", "surface",
+                          "work", "qd_hat", "z_hat"]),
+    (observers.advance, ["kind", "params", "state", "y", "y_trig", "tau", "p_model",
+                         "control_period", "work"]),
+    (controllers.control, ["kind", "params", "state", "y", "y_trig", "qd_hat", "lam_hat",
+                           "z_hat", "q_des", "qd_des", "qdd_des", "lam_des", "surface",
                            "control_period", "work", "tau"]),
 ])
 def test_kernel_signatures_carry_no_plant_truth(kernel, expected):

@@ -55,26 +55,27 @@ REGISTRY = {
 
 
 @njit(cache=True)
-def control(kind, params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des, lam_des,
-            surface, control_period, work, tau):
+def control(kind, params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des,
+            lam_des, surface, control_period, work, tau):
     """Write the commanded torque of controller `kind` into tau and advance its state."""
     if kind == ADAPTIVE_HYBRID:
-        adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
-                                                qd_des, qdd_des, lam_des, surface,
+        adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat,
+                                                q_des, qd_des, qdd_des, lam_des, surface,
                                                 control_period, work, tau)
         return
     if kind == PD_PI:
-        pd_pi.pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
-                            control_period, work, tau)
+        pd_pi.pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_des,
+                            surface, control_period, work, tau)
         return
     if kind == SLIDING_MODE:
-        sliding_mode.sliding_mode_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
-                                          qdd_des, lam_des, surface, control_period, work, tau)
+        sliding_mode.sliding_mode_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
+                                          qd_des, qdd_des, lam_des, surface, control_period,
+                                          work, tau)
         return
     if kind == GPI_REJECTION:
-        gpi_rejection.gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des,
-                                            qd_des, qdd_des, lam_des, surface, control_period,
-                                            work, tau)
+        gpi_rejection.gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat,
+                                            q_des, qd_des, qdd_des, lam_des, surface,
+                                            control_period, work, tau)
         return
     raise ValueError("unknown controller kind")
 

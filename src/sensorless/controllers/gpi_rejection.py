@@ -47,8 +47,8 @@ def build(config, robot, p_hat0):
 
 
 @njit(cache=True)
-def gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des, qdd_des,
-                          lam_des, surface, control_period, work, tau):
+def gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des,
+                          qdd_des, lam_des, surface, control_period, work, tau):
     """The fixed-parameter paper torque minus H(q; p_hat) z_hat - J_phi^T lam_hat."""
     n = y.shape[0]
     n_p = state.shape[0] - 1
@@ -65,8 +65,8 @@ def gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_de
         for j in range(n):
             acc += H[i, j] * z_hat[j]
         d[i] = acc
-    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
-                                            qdd_des, lam_des, surface, control_period,
+    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
+                                            qd_des, qdd_des, lam_des, surface, control_period,
                                             work[OWN_WORK:], tau)
     for i in range(n):
         tau[i] -= d[i]

@@ -86,8 +86,8 @@ def sliding_mode_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_de
     layer = params[base + n]
     s = work[OWN_WORK - n:OWN_WORK]
     sliding_variable(params, state, y, qd_hat, q_des, qd_des, surface, work[0:OWN_WORK - n], s)
-    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
-                                            qdd_des, lam_des, surface, control_period,
+    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
+                                            qd_des, qdd_des, lam_des, surface, control_period,
                                             work[OWN_WORK:], tau)
     for i in range(n):
         tau[i] -= K_s[i] * min(1.0, max(-1.0, s[i] / layer))

@@ -56,7 +56,8 @@ REGISTRY = {
 def estimate(kind, params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
     """Write qd_hat and z_hat and return lam_hat for observer `kind`."""
     if kind == GPI:
-        return gpi.gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat)
+        return gpi.gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat,
+                                z_hat)
     if kind == MOMENTUM:
         return momentum.momentum_estimate(params, state, y, y_trig, p_model, surface, work,
                                           qd_hat, z_hat)
@@ -73,10 +74,12 @@ def advance(kind, params, state, y, y_trig, tau, p_model, control_period, work):
         gpi.gpi_advance(params, state, y, y_trig, tau, p_model, control_period, work)
         return
     if kind == MOMENTUM:
-        momentum.momentum_advance(params, state, y, y_trig, tau, p_model, control_period, work)
+        momentum.momentum_advance(params, state, y, y_trig, tau, p_model, control_period,
+                                  work)
         return
     if kind == HIGH_GAIN:
-        high_gain.high_gain_advance(params, state, y, y_trig, tau, p_model, control_period, work)
+        high_gain.high_gain_advance(params, state, y, y_trig, tau, p_model, control_period,
+                                    work)
         return
     raise ValueError("unknown observer kind")
 

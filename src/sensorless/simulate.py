@@ -133,16 +133,13 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
     Evaluated at the lightest effective masses along the reference path q_path.
     """
     plant, contact = scenario.plant, scenario.plant.contact
-    normal_mass = tangent_mass = np.inf
-    joint_inertia = np.full(robot.n, np.inf)
-    tangent3 = np.append(surface.tangent, 0.0)
-    for q in q_path:
-        H_inv = np.linalg.inv(robot.H(q, p))
-        J_phi = surface.J_phi(robot, q)
-        J_t = tangent3 @ robot.jacobian(q)
-        normal_mass = min(normal_mass, 1.0 / float(J_phi @ H_inv @ J_phi))
-        tangent_mass = min(tangent_mass, 1.0 / float(J_t @ H_inv @ J_t))
-        joint_inertia = np.minimum(joint_inertia, 1.0 / np.diag(H_inv))
+    H_inv = np.linalg.inv(np.array([robot.H(q, p) for q in q_path]))  # (poses, n, n)
+    J = np.array([robot.jacobian(q) for q in q_path])  # (poses, 3, n)
+    J_phi = surface.J_phi_x @ J
+    J_t = np.append(surface.tangent, 0.0) @ J
+    normal_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_phi, H_inv, J_phi)))
+    tangent_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_t, H_inv, J_t)))
+    joint_inertia = np.min(1.0 / np.diagonal(H_inv, axis1=1, axis2=2), axis=0)
     rates = []
     if contact.model == "compliant":
         # roots of m s^2 + b s + k: |s| = omega if underdamped, else the fast real root

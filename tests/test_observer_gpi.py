@@ -111,6 +111,37 @@ def test_parameter_and_state_layouts():
     np.testing.assert_array_equal(state[3:], 0.0)  # x2_hat(0) = 0, z_hat(0) = 0 (spec §5)
 
 
+@pytest.mark.parametrize("config", [
+    ObserverConfig(order=3, poles=tuple(DISTINCT_POLES[3])),  # hashable: the cached design
+    ObserverConfig(order=3, poles=list(DISTINCT_POLES[3])),  # a list: designed afresh
+])
+def test_build_gives_the_design_and_independent_arrays(robot, config):
+    """build() caches the design for batch members; each call must still get the design's
+    own numbers in arrays of its own (the loop writes the state; params must not alias)."""
+    from sensorless.observers.gpi import build
+
+    q0 = np.array([0.8, -1.8, 0.7])
+    design = GPIDesign.from_config(N_JOINTS, order=3, poles=DISTINCT_POLES[3], control_period=T)
+    first_params, first_state = build(config, robot, T, q0)
+    np.testing.assert_array_equal(first_params, design.params())
+    np.testing.assert_array_equal(first_state, design.initial_state(q0))
+    first_params[:] = np.nan
+    first_state[:] = np.nan
+    second_params, second_state = build(config, robot, T, q0)
+    np.testing.assert_array_equal(second_params, design.params())
+    np.testing.assert_array_equal(second_state, design.initial_state(q0))
+
+
+def test_a_bad_design_is_refused_on_every_build(robot):
+    """A refused design is not cached as if it were valid."""
+    from sensorless.observers.gpi import build
+
+    config = ObserverConfig(order=2, omega0=2500.0)  # |1 + T p| >= 1 at T = 1 ms
+    for _ in range(2):
+        with pytest.raises(ConfigError, match="observer.omega0"):
+            build(config, robot, T, np.zeros(3))
+
+
 def test_explicit_gains_are_used_as_given():
     gains = [240000.0, 50000.0, 3500.0, 100.0]  # (s + 10)(s + 20)(s + 30)(s + 40)
     design = GPIDesign.from_config(N_JOINTS, order=2, gains=gains, control_period=T)

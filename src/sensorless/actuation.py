@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import ConfigError
+from .errors import nonnegative_per_joint
 
 
 @njit(cache=True, inline="always")
@@ -57,10 +57,6 @@ class ActuationConfig:
     torque_step: tuple = (0.0, 0.0, 0.0)
 
     def build(self, n):
-        for name in ("torque_limit", "torque_step"):
-            values = np.asarray(getattr(self, name), float)
-            if values.shape != (n,) or not np.all(np.isfinite(values) & (values >= 0)):
-                raise ConfigError(f"actuation.{name}", list(getattr(self, name)),
-                                  f"allowed: {n} finite numbers >= 0 (0 = off)")
-        limit = np.asarray(self.torque_limit, float)
-        return np.concatenate([np.where(limit > 0, limit, np.inf), np.asarray(self.torque_step, float)])
+        limit, step = (nonnegative_per_joint(f"actuation.{name}", getattr(self, name), n, "0 = off")
+                       for name in ("torque_limit", "torque_step"))
+        return np.concatenate([np.where(limit > 0, limit, np.inf), step])

@@ -1,4 +1,7 @@
-"""The one exception type users see for their mistakes, and the one for diverging runs."""
+"""The one exception type users see for their mistakes, and the one for diverging runs;
+plus the per-joint check that several config builders share."""
+
+import numpy as np
 
 
 class SensorlessError(Exception):
@@ -17,3 +20,11 @@ class ConfigError(SensorlessError, ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(f"{field}: got {value!r}; {allowed}")
+
+
+def nonnegative_per_joint(field: str, values, n: int, unit: str) -> np.ndarray:
+    """`values` as n finite numbers >= 0 (a float array), or a ConfigError naming `field`."""
+    array = np.asarray(values, float)
+    if array.shape != (n,) or not np.all(np.isfinite(array) & (array >= 0)):
+        raise ConfigError(field, list(values), f"allowed: {n} finite numbers >= 0 ({unit})")
+    return array

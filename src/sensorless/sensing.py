@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import ConfigError
+from .errors import ConfigError, nonnegative_per_joint
 
 
 @njit(cache=True)
@@ -86,12 +86,9 @@ class SensingConfig:
     seed: int = 0
 
     def build(self, n, q0):
-        for name in ("counts_per_rev", "noise_std_deg"):
-            values = np.asarray(getattr(self, name), float)
-            if values.shape != (n,) or not np.all(np.isfinite(values) & (values >= 0)):
-                raise ConfigError(f"sensing.{name}", list(getattr(self, name)),
-                                  f"allowed: {n} finite numbers >= 0 (0 = off)")
-        counts = np.asarray(self.counts_per_rev, float)
+        counts, noise_std_deg = (nonnegative_per_joint(f"sensing.{name}", getattr(self, name), n,
+                                                       "0 = off")
+                                 for name in ("counts_per_rev", "noise_std_deg"))
         if np.any((counts > 0) & (counts < 1)):
             raise ConfigError("sensing.counts_per_rev", list(self.counts_per_rev),
                               "allowed: 0 (off) or at least 1 count per revolution")
@@ -103,6 +100,6 @@ class SensingConfig:
         step = np.where(counts > 0, 2.0 * math.pi / np.where(counts > 0, counts, 1.0), 0.0)
         params = np.concatenate([[float(self.delay_periods), float(self.seed >> 32),
                                   float(self.seed & 0xFFFFFFFF)],
-                                 np.radians(self.noise_std_deg), step])
+                                 np.radians(noise_std_deg), step])
         buffer = np.tile(np.asarray(q0, float), self.delay_periods + 1)
         return params, buffer

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import controllers, observers
 from .config import Scenario
-from .errors import ConfigError
+from .errors import ConfigError, nonnegative_per_joint
 from .loop import ADAPTIVE, CONTACT_FORCE, JOINT_SPEED, NON_FINITE, OK, closed_loop, empty_stats
 from .metrics import SPEC_WINDOWS
 from .plant import plant_params
@@ -102,10 +102,7 @@ def _check_plant(scenario, robot):
     _positive("plant.max_joint_speed", plant.max_joint_speed)
     _positive("plant.max_force", plant.max_force)
     _positive("plant.joint_friction_speed", plant.joint_friction_speed)
-    coulomb = np.asarray(plant.joint_coulomb, float)
-    if coulomb.shape != (robot.n,) or not np.all(coulomb >= 0):
-        raise ConfigError("plant.joint_coulomb", list(plant.joint_coulomb),
-                          f"allowed: {robot.n} numbers >= 0 (N m)")
+    nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
     contact = plant.contact
     if contact.model not in CONTACT_MODELS:
         raise ConfigError("plant.contact.model", contact.model, f"allowed: {', '.join(CONTACT_MODELS)}")

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..errors import ConfigError
+from ..errors import ConfigError, nonnegative_per_joint
 from ..robots.crs_a465 import jacobian
 from ..surfaces import constraint_jacobian, projectors
 from . import adaptive_hybrid
@@ -39,10 +39,8 @@ OWN_WORK = 40  # floats of scratch before the paper kernel's
 def build(config, robot, p_hat0):
     """(params, state) of the loop from a ControllerConfig (+ switching_gain, boundary_layer)."""
     params, state = adaptive_hybrid.build(config, robot, p_hat0)
-    gain = np.asarray(config.switching_gain, float)
-    if gain.shape != (robot.n,) or not np.all(np.isfinite(gain) & (gain >= 0)):
-        raise ConfigError("controller.switching_gain", list(config.switching_gain),
-                          f"allowed: {robot.n} finite numbers >= 0 (N m per joint)")
+    gain = nonnegative_per_joint("controller.switching_gain", config.switching_gain, robot.n,
+                                 "N m per joint")
     layer = config.boundary_layer
     if not (math.isfinite(layer) and layer > 0):
         raise ConfigError("controller.boundary_layer", layer,

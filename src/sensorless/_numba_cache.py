@@ -54,3 +54,11 @@ def configure() -> Path | None:
             config.CACHE_DIR = str(folder)
             return folder
     return None  # nowhere writable: numba falls back to its own choice (or no cache)
+
+
+def is_cold(folder, function="closed_loop") -> bool:
+    """True if `folder` (the configured cache) holds no index file of the compiled loop,
+    i.e. the next run compiles it (numba names index files <module>.<function>-<line>.pyXY.nbi)."""
+    if folder is None:
+        return True
+    return not any(Path(folder).rglob(f"loop.{function}-*.nbi"))

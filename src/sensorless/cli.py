@@ -7,10 +7,13 @@ diverged (what was computed is saved and marked partial).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import os
 import sys
 import time
+from importlib import metadata
 from pathlib import Path
 
 from . import scenarios
@@ -33,27 +36,35 @@ def _parser() -> argparse.ArgumentParser:
                     "sensors (GPI observer + adaptive hybrid controller).",
         epilog="Examples:\n  sensorless reproduce --out paper\n"
                "  sensorless run paper-fig4 --set observer.model=nominal --out run1\n"
+               "  sensorless run my_scenario.yaml   # scenario files: TOML or YAML\n"
                "  sensorless list",
         formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"sensorless {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list the registered scenarios")
     run = sub.add_parser("run", help="run one scenario and write its time series",
-                         description="Run one scenario (a registered name or a TOML file).")
-    run.add_argument("scenario", help="registered name (see 'sensorless list') or path to a .toml")
+                         description="Run one scenario (a registered name or a TOML/YAML "
+                                     "file) and write timeseries.csv, scenario.toml, "
+                                     "result.npz, run.json and metrics.json.",
+                         epilog=METRIC_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scenario", help=SCENARIO_HELP)
     run.add_argument("--out", default=None, help="output folder (default: ./out/SCENARIO)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
+    _output_flags(run)
     rep = sub.add_parser("reproduce", help="reproduce the paper's Figs. 2-4 with their data",
                          description="Run the paper's scenarios and write fig2-4.png, "
                                      "metrics.json and one folder of data per scenario.")
     rep.add_argument("--out", default="reproduce-out", help="output folder (default: ./reproduce-out)")
+    _output_flags(rep)
+    rep.epilog, rep.formatter_class = METRIC_HELP, argparse.RawDescriptionHelpFormatter
     cmp = sub.add_parser("compare", help="compare estimators and controllers on one scenario",
                          description="Run estimator x controller combinations on one scenario "
                                      "and write comparison.csv, comparison.md and overlay "
                                      "figures. Default: every estimator with the paper's "
                                      "controller, and every controller with GPI k=2. Given "
                                      "both lists, every pair runs.")
-    cmp.add_argument("scenario", help="registered name (see 'sensorless list') or path to a .toml")
+    cmp.add_argument("scenario", help=SCENARIO_HELP)
     cmp.add_argument("--estimators", nargs="+", default=None, metavar="NAME",
                      help="estimators, e.g. gpi-k2 momentum oracle (default: all; an "
                           "unknown name lists the known ones)")
@@ -63,7 +74,88 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", default=None, help="output folder (default: ./compare-out/SCENARIO)")
     cmp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting of the scenario for every combination (repeatable)")
+    _output_flags(cmp)
+    _list_compare_names(cmp)
+    for register in EXTRA_COMMANDS:
+        register(sub)
     return parser
+
+
+SCENARIO_HELP = ("registered name (see 'sensorless list') or path to a scenario file "
+                 "(.toml, or .yaml/.yml with PyYAML)")
+METRIC_HELP = ("Figures printed (SI units): max|lam-lam_des| and max|lam_hat-lam|: largest "
+               "absolute force error in the window, N; tip err: largest Euclidean distance "
+               "between the tool point (x, y) and (x_des, y_des), mm; phi err: largest "
+               "abs(phi_tool - phi_tool_des), degrees.")
+
+
+def _version() -> str:
+    try:
+        return metadata.version("sensorless")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _output_flags(parser):
+    parser.add_argument("--quiet", "-q", action="store_true",
+                        help="print nothing on stdout and no progress (errors still on stderr)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one machine-readable JSON summary on stdout instead of tables")
+
+
+def _list_compare_names(parser):
+    """`compare --help` lists the known names; built when asked for (it imports compare)."""
+    plain = parser.format_help
+
+    def format_help():
+        from . import compare, controllers
+
+        return (plain() + "\nestimators: " + ", ".join(compare.estimators())
+                + "\ncontrollers: " + ", ".join(controllers.REGISTRY) + "\n")
+
+    parser.format_help = format_help
+
+
+def jsonable(value):
+    """Plain JSON values: tuples to lists, non-finite floats to None (JSON has no inf)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:  # numpy scalars
+        return jsonable(value.item())
+    return value
+
+
+def say(args, *lines):
+    """Print human-readable output unless --quiet or --json."""
+    if not (getattr(args, "quiet", False) or getattr(args, "json", False)):
+        for line in lines:
+            print(line)
+
+
+def progress(args, text):
+    """One progress line on stderr unless --quiet."""
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr, flush=True)
+
+
+def announce_compilation(args):
+    """Say once, on stderr, that the first run compiles (numba's cache is cold)."""
+    from . import NUMBA_CACHE, _numba_cache
+
+    if _numba_cache.is_cold(NUMBA_CACHE):
+        progress(args, "compiling the closed loop (first run only, about 20 s)")
+
+
+def with_invocation(result, args):
+    """The Result with the command line, overrides and UTC time added to its provenance."""
+    from .provenance import invocation
+
+    extra = invocation(getattr(args, "argv", None), getattr(args, "overrides", ()))
+    return dataclasses.replace(result, provenance={**result.provenance, **extra})
 
 
 def _writable(directory: Path) -> Path:
@@ -92,24 +184,29 @@ def cmd_list(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .metrics import format_table, lift_off_report
+    from .metrics import format_table, lift_off_report, summary
     from .simulate import simulate
 
     scenario = scenarios.load(args.scenario, args.overrides)
     out = _writable(Path(args.out) if args.out else Path("out") / scenario.name)
+    announce_compilation(args)
     start = time.perf_counter()
-    result = simulate(scenario)
+    result = with_invocation(simulate(scenario), args)
     elapsed = time.perf_counter() - start
     result.save(out)
+    metrics = summary(result)
+    write_text(out / "metrics.json", json.dumps(jsonable(metrics), indent=2))
+    if args.json:
+        print(json.dumps(jsonable({"command": "run", "out": str(out), "complete": result.complete,
+                                   "status": result.status, "runtime_s": elapsed,
+                                   "metrics": metrics}), indent=2))
     if not result.complete:
         _report_partial(result, out)
         return EXIT_DIVERGED
-    print(f"{scenario.name}: {scenario.observer.design_label()}, model "
-          f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s")
-    print(format_table(result))
-    if lift_off_report(result):
-        print(lift_off_report(result))
-    print(f"wrote {out}/timeseries.csv, scenario.toml, result.npz, run.json")
+    say(args, f"{scenario.name}: {scenario.observer.design_label()}, model "
+              f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s",
+        format_table(result), *([lift_off_report(result)] if lift_off_report(result) else []),
+        f"wrote {out}/timeseries.csv, scenario.toml, result.npz, run.json, metrics.json")
     return 0
 
 
@@ -124,10 +221,12 @@ def cmd_reproduce(args) -> int:
         "paper-fig2-3": {w: v for w, v in SPEC_REFERENCE.items() if w[1] <= 2.5},
         "paper-fig4": SPEC_REFERENCE,
     }
-    for name in scenarios.PAPER:
+    announce_compilation(args)
+    for i, name in enumerate(scenarios.PAPER):
+        progress(args, f"[{i + 1}/{len(scenarios.PAPER)}] running {name}")
         scenario = scenarios.load(name)
         start = time.perf_counter()
-        result = simulate(scenario)
+        result = with_invocation(simulate(scenario), args)
         result.save(out / name)
         if not result.complete:
             _report_partial(result, out / name)
@@ -135,17 +234,21 @@ def cmd_reproduce(args) -> int:
         results[name] = result
         metrics[name] = summary(result)
         obs = scenario.observer
-        print(f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
-              f"model '{obs.model}'")
-        print(format_table(result, references.get(name)))
+        say(args, f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
+                  f"model '{obs.model}'", format_table(result, references.get(name)))
     paths = write_paper_figures(results, out)
     metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
         ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "max_tip_position_error_mm",
          "max_abs_orientation_error_deg"), v)) for (a, b), v in SPEC_REFERENCE.items()}
-    write_text(out / "metrics.json", json.dumps(metrics, indent=2))
-    print("\n(in parentheses: the independent prototype of spec §9)")
-    print(f"wrote {', '.join(p.name for p in paths)}, metrics.json and "
-          f"{', '.join(scenarios.PAPER)}/timeseries.csv in {out}")
+    write_text(out / "metrics.json", json.dumps(jsonable(metrics), indent=2))
+    say(args, "\n(in parentheses: the independent prototype of spec §9, whose tip error is "
+              "the larger of abs(x - x_des) and abs(y - y_des), about 8 % below the Euclidean "
+              "distance shown here)",
+        f"wrote {', '.join(p.name for p in paths)}, metrics.json and "
+        f"{', '.join(scenarios.PAPER)}/timeseries.csv in {out}")
+    if args.json:
+        print(json.dumps(jsonable({"command": "reproduce", "out": str(out), "metrics": metrics,
+                                   "figures": [str(p) for p in paths]}), indent=2))
     return 0
 
 
@@ -158,8 +261,21 @@ def cmd_compare(args) -> int:
 COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "compare": cmd_compare}
 
 
+def _register_extra(sub):
+    """Commands that live in their own modules: each has register(sub) -> handler."""
+    from . import export, report
+
+    for module in (export, report):
+        name, handler = module.register(sub, _Parser)
+        COMMANDS[name] = handler
+
+
+EXTRA_COMMANDS = [_register_extra]
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)
     try:
         return COMMANDS[args.command](args)
     except ConfigError as exc:

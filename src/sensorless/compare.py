@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import json
 import math
 import sys
 import time
@@ -194,7 +195,7 @@ MD_COLUMNS = (
     ("abs(q̇̂ − q̇) rad/s<br>RMS", ("rms_velocity_estimation_rad_s",), 4),
     ("tip error mm<br>RMS / max", ("rms_tip_position_error_mm", "max_tip_position_error_mm"), 3),
     ("abs(ϕ error) deg<br>max", ("max_abs_orientation_error_deg",), 4),
-    ("torque N m<br>RMS / peak", ("rms_torque_Nm", "peak_torque_Nm"), 2),
+    ("‖τ‖ N m (vector norm)<br>RMS / max", ("rms_torque_Nm", "peak_torque_Nm"), 2),
 )
 
 
@@ -358,13 +359,30 @@ def command(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("--out", str(out), f"cannot be written ({exc.strerror or exc})") from None
+    from .cli import announce_compilation, jsonable
+
+    quiet, as_json = getattr(args, "quiet", False), getattr(args, "json", False)
+    announce_compilation(args)
     start = time.perf_counter()
-    rows = run_comparison(base, combinations, progress=_Progress(sys.stderr))
+    rows = run_comparison(base, combinations, progress=None if quiet else _Progress(sys.stderr))
     total = time.perf_counter() - start
     paths = write_outputs(rows, base, out, total)
-    print(markdown_text(rows, base, total), end="")
+    if not (quiet or as_json):
+        print(markdown_text(rows, base, total), end="")
     failed = [r for r in rows if r.status != "complete"]
     for r in failed:
         print(f"sensorless: {r.combination.label}: {r.message}", file=sys.stderr)
-    print(f"wrote {', '.join(p.name for p in paths)} in {out}")
+    if as_json:
+        print(json.dumps(jsonable({"command": "compare", "scenario": base.name, "out": str(out),
+                                   "runtime_s": total, "rows": [row_summary(r) for r in rows]}),
+                         indent=2))
+    elif not quiet:
+        print(f"wrote {', '.join(p.name for p in paths)} in {out}")
     return 0
+
+
+def row_summary(row) -> dict:
+    """One combination's outcome as plain values (for --json)."""
+    return {"estimator": row.combination.estimator, "controller": row.combination.controller,
+            "status": row.status, "message": row.message, "diverged_at_s": row.diverged_at,
+            "in_contact": row.in_contact, "runtime_s": row.runtime, "metrics": row.metrics}

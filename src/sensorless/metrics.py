@@ -81,8 +81,9 @@ def from_streamed(stats, windows=SPEC_WINDOWS, *, end_time) -> list[dict]:
     them (Result.streamed, or a batch run's); its row i belongs to windows[i] (extra rows,
     like the whole-run row the loop appends, are ignored). end_time: the last sample's
     time, s. The same keys and values as window_table (sums taken in a different order,
-    so equal to round-off), plus the streamed-only figures max_abs_torque_Nm,
-    rms_torque_Nm, max_abs_constraint_m and saturated_samples.
+    so equal to round-off), plus the streamed-only figures max_abs_torque_Nm (the largest
+    abs(tau_j) of any single joint), rms_torque_Nm (RMS of the Euclidean norm of the torque
+    vector, which can exceed the former), max_abs_constraint_m and saturated_samples.
     """
     rows = []
     for i, (start, end) in enumerate(windows):
@@ -150,6 +151,8 @@ def format_table(result, reference=None) -> str:
             f"{cell('max_abs_force_estimation_N', 1, '.3f'):>19} | "
             f"{cell('max_tip_position_error_mm', 2, '.3f'):>15} | "
             f"{cell('max_abs_orientation_error_deg', 3, '.4f'):>17}")
+    lines.append("tip err: Euclidean distance of the tool point (x, y) from (x_des, y_des); "
+                 "phi err: phi_tool - phi_tool_des")
     return "\n".join(lines)
 
 
@@ -191,6 +194,29 @@ def lift_off_report(result, max_listed=5) -> str:
     return (f"lift-off: {what} {len(intervals)} time(s), {total:.3f} s in all: {listed}{more}")
 
 
+# One definition per metric key, as printed beside every table that shows it (report,
+# --help, docs). Tip error is the Euclidean distance everywhere in this package.
+DEFINITIONS = {
+    "max_abs_force_tracking_N": "largest abs(lam - lam_des) in the window, N",
+    "rms_force_tracking_N": "root mean square of lam - lam_des over the window, N",
+    "max_abs_force_estimation_N": "largest abs(lam_hat - lam) in the window, N",
+    "rms_force_estimation_N": "root mean square of lam_hat - lam over the window, N",
+    "mean_force_estimation_N": "mean of lam_hat - lam over the window (the estimate's bias), N",
+    "max_tip_position_error_mm": "largest Euclidean distance between the tool point (x, y) "
+                                 "and (x_des, y_des), mm",
+    "rms_tip_position_error_mm": "root mean square of that Euclidean distance, mm",
+    "max_abs_orientation_error_deg": "largest abs(phi_tool - phi_tool_des), degrees",
+    "rms_velocity_estimation_rad_s": "root mean square of the Euclidean norm of qd_hat - qd, rad/s",
+    "min_lam_N": "smallest true contact force lam (<= 0: contact lost or pulling), N",
+    "max_abs_torque_Nm": "largest abs(tau_j) of any single joint (commanded), N m",
+    "rms_torque_Nm": "root mean square of the Euclidean norm of the commanded torque vector "
+                     "(can exceed the per-joint maximum), N m",
+    "peak_torque_Nm": "largest Euclidean norm of the commanded torque vector, N m",
+    "max_abs_constraint_m": "largest abs(phi(q)), the tool's distance from the surface, m",
+    "saturated_samples": "number of samples in which a drive saturated",
+    "samples": "number of samples in the window",
+}
+
 # The figures `comparison_metrics` reports, in table order (key, heading, unit).
 COMPARISON_FIGURES = (
     ("rms_force_tracking_N", "RMS |lam - lam_des|", "N"),
@@ -201,8 +227,8 @@ COMPARISON_FIGURES = (
     ("rms_tip_position_error_mm", "RMS tip error", "mm"),
     ("max_tip_position_error_mm", "max tip error", "mm"),
     ("max_abs_orientation_error_deg", "max |phi_tool error|", "deg"),
-    ("rms_torque_Nm", "RMS |tau|", "N m"),
-    ("peak_torque_Nm", "peak |tau|", "N m"),
+    ("rms_torque_Nm", "RMS ||tau|| (Euclidean norm of the vector)", "N m"),
+    ("peak_torque_Nm", "max ||tau|| (Euclidean norm of the vector)", "N m"),
     ("min_lam_N", "min lam", "N"),
 )
 

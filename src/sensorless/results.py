@@ -10,11 +10,33 @@ import numpy as np
 
 from .atomic import atomic_write
 from .configio import dumps_scenario, load_scenario_file
+from .provenance import scenario_sha256
 
-# The exact columns of timeseries.csv (SI units, radians), in order.
-CSV_COLUMNS = ("t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qd_hat1", "qd_hat2", "qd_hat3",
-               "tau1", "tau2", "tau3", "lam", "lam_hat", "lam_des", "x", "y", "phi_tool",
-               "x_des", "y_des", "phi_tool_des", "phi_constraint")
+
+def _joints(name, n):
+    return tuple(f"{name}{j + 1}" for j in range(n))
+
+
+def csv_columns(n: int, n_params: int) -> tuple:
+    """The columns of timeseries.csv for n joints and n_params model parameters, in order
+    (SI units, radians): the original columns first (t, q, qd, qd_hat, tau, forces, tool
+    pose, phi_constraint), then p_hat1.., q_des1.., tau_applied1.. appended after them so
+    that readers of the original layout keep working."""
+    return ("t", *_joints("q", n), *_joints("qd", n), *_joints("qd_hat", n), *_joints("tau", n),
+            "lam", "lam_hat", "lam_des", "x", "y", "phi_tool", "x_des", "y_des", "phi_tool_des",
+            "phi_constraint", *_joints("p_hat", n_params), *_joints("q_des", n),
+            *_joints("tau_applied", n))
+
+
+# Units of every CSV column stem (and of the Result arrays of the same name).
+UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qd_hat": "rad/s", "tau": "N m", "lam": "N",
+         "lam_hat": "N", "lam_des": "N", "x": "m", "y": "m", "phi_tool": "rad", "x_des": "m",
+         "y_des": "m", "phi_tool_des": "rad", "phi_constraint": "m", "phi": "m",
+         "p_hat": "SI (per parameter: kg m^2, N m or N m s/rad)", "q_des": "rad",
+         "tau_applied": "N m", "saturated": "joints", "streamed": "see loop.STAT_*"}
+
+# The columns for the paper's 3-joint, 15-parameter arm.
+CSV_COLUMNS = csv_columns(3, 15)
 
 ARRAYS = ("t", "q", "qd", "qd_hat", "tau", "lam", "lam_hat", "lam_des", "p_hat", "phi",
           "x", "y", "phi_tool", "x_des", "y_des", "phi_tool_des", "q_des", "tau_applied",
@@ -60,13 +82,22 @@ class Result:
     complete: bool = True
     status: str = "complete"
 
+    def csv_columns(self) -> tuple:
+        """The header of timeseries.csv for this run's number of joints and parameters."""
+        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
+
     def csv_table(self) -> np.ndarray:
         return np.column_stack([self.t, self.q, self.qd, self.qd_hat, self.tau, self.lam,
                                 self.lam_hat, self.lam_des, self.x, self.y, self.phi_tool,
-                                self.x_des, self.y_des, self.phi_tool_des, self.phi])
+                                self.x_des, self.y_des, self.phi_tool_des, self.phi,
+                                self.p_hat, self.q_des, self.tau_applied])
 
     def save(self, directory) -> Path:
         """Write timeseries.csv, scenario.toml, result.npz and run.json into `directory`.
+
+        run.json: complete, status and provenance (`sensorless.provenance`: versions,
+        platform, git revision, UTC time, the command line if the CLI added it, and
+        scenario_sha256, the SHA-256 of the scenario.toml written here).
 
         Each file is written to a temporary name and renamed, so an interrupted run never
         leaves a file that looks complete; a partial run says so in its CSV header and
@@ -74,17 +105,19 @@ class Result:
         """
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        header = ",".join(CSV_COLUMNS)
+        header = ",".join(self.csv_columns())
         comments = "" if self.complete else f"# PARTIAL RUN: {self.status}\n"
         with atomic_write(directory / "timeseries.csv") as fh:
             fh.write(comments.encode())
             np.savetxt(fh, self.csv_table(), delimiter=",", header=header, comments="",
                        fmt="%.17g")
+        toml_text = dumps_scenario(self.scenario)
         with atomic_write(directory / "scenario.toml") as fh:
-            fh.write(dumps_scenario(self.scenario).encode())
+            fh.write(toml_text.encode())
         with atomic_write(directory / "result.npz") as fh:
             np.savez(fh, **{name: getattr(self, name) for name in ARRAYS})
-        meta = {"complete": self.complete, "status": self.status, "provenance": self.provenance}
+        provenance = {**self.provenance, "scenario_sha256": scenario_sha256(toml_text)}
+        meta = {"complete": self.complete, "status": self.status, "provenance": provenance}
         with atomic_write(directory / "run.json") as fh:
             fh.write(json.dumps(meta, indent=2).encode())
         return directory

@@ -8,11 +8,7 @@ validates what needs physics to validate, and packs the logs into a `Result`.
 from __future__ import annotations
 
 import math
-import subprocess
 from dataclasses import dataclass
-from functools import lru_cache
-from importlib import metadata
-from pathlib import Path
 
 import numpy as np
 
@@ -359,19 +355,12 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS):
     return plant, sensing, observer, controller, references, logs, stats
 
 
-@lru_cache(maxsize=1)
 def provenance() -> dict:
-    """Package version and git revision (when run from a checkout)."""
-    try:
-        version = metadata.version("sensorless")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    try:
-        revision = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                  text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        revision = ""
-    return {"package": "sensorless", "version": version, "git_revision": revision or "unknown"}
+    """Package version, git revision, library versions, platform and the run's UTC time
+    (`sensorless.provenance`); the command line adds its invocation when it saves."""
+    from . import provenance as _provenance
+
+    return {**_provenance.environment(), "utc_time": _provenance.utc_now()}
 
 
 DIVERGENCE = {

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from pathlib import Path
 
@@ -38,7 +39,13 @@ def load(name_or_path, overrides=()):
         close = difflib.get_close_matches(text, list(REGISTRY), n=1, cutoff=0.5)
         hint = f"did you mean '{close[0]}'?" if close else f"known: {', '.join(REGISTRY)}"
         raise ConfigError("scenario", text, f"unknown scenario name; {hint} (or give a .toml path)")
-    return apply_overrides(scenario, overrides) if overrides else scenario
+    if not overrides:
+        return scenario
+    scenario = apply_overrides(scenario, overrides)
+    # the saved description must not describe the defaults the overrides changed
+    note = f"(overrides: {', '.join(str(o).strip() for o in overrides)})"
+    description = f"{scenario.description} {note}" if scenario.description else note
+    return dataclasses.replace(scenario, description=description)
 
 
 __all__ = ["PAPER", "REGISTRY", "describe", "load", "names"]

@@ -1,0 +1,330 @@
+"""`sensorless report RUN_DIR`: one self-contained HTML page of saved results.
+
+Nothing is simulated and nothing is fetched: figures are drawn from the saved data with the
+project's plotting functions (`plots`) and embedded as PNG data URIs; styles are inline; the
+page's Content-Security-Policy forbids every network request. What a folder gets:
+
+- a run folder (`sensorless run`: result.npz, run.json, scenario.toml): its figures, the
+  window metrics with one definition per figure, contact, the resolved scenario and the
+  provenance;
+- a `reproduce` folder: Figs. 2-4 drawn from its runs, then every run as above;
+- a `compare` folder: comparison.csv as tables (one per metric window) and its figures;
+- a sweep folder (results/*.parquet): each table's columns summarised and its first rows
+  (needs pyarrow);
+- a folder of any of these: each of them, in name order.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+import json
+import math
+from pathlib import Path
+
+from .atomic import write_text
+from .errors import ConfigError
+from .metrics import DEFINITIONS, contact_intervals, summary
+from .results import Result
+
+RUN_FILES = ("result.npz", "run.json", "scenario.toml")
+FIGURE_DPI = 110  # readable on screen, keeps a reproduce report near 1 MB
+MAX_SWEEP_ROWS = 50
+
+CSS = """
+body { font: 14px/1.45 system-ui, sans-serif; max-width: 60em; margin: 2em auto; padding: 0 1em;
+       color: #222; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.3em; border-bottom: 1px solid #ccc; margin-top: 2em; }
+h3 { font-size: 1.1em; margin-top: 1.5em; }
+table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
+th, td { border: 1px solid #ccc; padding: 0.2em 0.5em; text-align: right; }
+th { background: #f3f3f3; } td.l, th.l { text-align: left; }
+pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+figure { display: inline-block; margin: 0.5em 1em 0.5em 0; vertical-align: top; }
+figcaption { font-size: 0.85em; color: #555; }
+img { max-width: 100%; }
+.partial { color: #b00; font-weight: bold; }
+dl { font-size: 0.85em; } dt { font-family: monospace; } dd { margin: 0 0 0.3em 1.5em; }
+"""
+
+# No network request of any kind: images only as data: URIs, styles only inline.
+CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'"
+
+# Window-table columns: (metric key, heading, decimals).
+WINDOW_COLUMNS = (
+    ("max_abs_force_tracking_N", "max abs(λ − λ_d) N", 3),
+    ("rms_force_tracking_N", "RMS λ − λ_d N", 3),
+    ("max_abs_force_estimation_N", "max abs(λ̂ − λ) N", 3),
+    ("mean_force_estimation_N", "mean λ̂ − λ N", 3),
+    ("max_tip_position_error_mm", "max tip error mm", 3),
+    ("max_abs_orientation_error_deg", "max abs(ϕ error) deg", 4),
+    ("rms_velocity_estimation_rad_s", "RMS ‖q̇̂ − q̇‖ rad/s", 4),
+    ("min_lam_N", "min λ N", 2),
+)
+
+
+def _e(text) -> str:
+    return html.escape(str(text))
+
+
+def _is_run(folder: Path) -> bool:
+    return all((folder / f).is_file() for f in RUN_FILES)
+
+
+def _is_compare(folder: Path) -> bool:
+    return (folder / "comparison.csv").is_file()
+
+
+def _is_sweep(folder: Path) -> bool:
+    return (folder / "results").is_dir() and any((folder / "results").glob("*.parquet"))
+
+
+def png_data_uri(fig) -> str:
+    """A matplotlib Figure as a PNG data: URI."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=FIGURE_DPI)
+    return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def _file_data_uri(path: Path) -> str:
+    mime = {".png": "image/png", ".svg": "image/svg+xml"}[path.suffix.lower()]
+    return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _figure(uri, caption) -> str:
+    return (f'<figure><img src="{uri}" alt="{_e(caption)}">'
+            f"<figcaption>{_e(caption)}</figcaption></figure>")
+
+
+def _table(head, rows, left=1) -> str:
+    """An HTML table; the first `left` columns are left-aligned (names), the rest numbers."""
+    cls = lambda i: ' class="l"' if i < left else ""  # noqa: E731
+    out = ["<table><tr>" + "".join(f"<th{cls(i)}>{_e(h)}</th>" for i, h in enumerate(head))
+           + "</tr>"]
+    for row in rows:
+        out.append("<tr>" + "".join(f"<td{cls(i)}>{_e(c)}</td>" for i, c in enumerate(row))
+                   + "</tr>")
+    return "\n".join(out) + "</table>"
+
+
+def _definitions(keys) -> str:
+    items = "".join(f"<dt>{_e(k)}</dt><dd>{_e(DEFINITIONS[k])}</dd>" for k in keys
+                    if k in DEFINITIONS)
+    return f"<dl>{items}</dl>" if items else ""
+
+
+def _number(value, decimals):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "—"
+    return f"{value:.{decimals}f}"
+
+
+# ---- one run ---------------------------------------------------------------------------
+
+def run_figures(result) -> list[tuple[str, object]]:
+    """(caption, Figure) for one run: pose (Fig. 2 style) and forces (Fig. 3, or Fig. 4's
+    layout when the plant's parameters change inside the run)."""
+    from . import plots
+
+    change = result.scenario.plant.parameter_change.time
+    force = (plots.figure4(result) if 0.0 <= change <= float(result.t[-1])
+             else plots.figure3(result))
+    return [("tool pose and its desired values", plots.figure2(result)),
+            ("contact force: true λ, estimate λ̂, desired λ_d and their errors", force)]
+
+
+def _window_table(metrics) -> str:
+    rows = []
+    for w in metrics["windows"]:
+        if not w.get("samples"):
+            continue
+        rows.append([f"{w['start']:g}–{w['end']:g}", w["samples"],
+                     *(_number(w.get(k), d) for k, _, d in WINDOW_COLUMNS)])
+    head = ["window s", "samples", *(h for _, h, _ in WINDOW_COLUMNS)]
+    return _table(head, rows) + _definitions(["samples", *(k for k, _, _ in WINDOW_COLUMNS)])
+
+
+def _provenance_table(provenance) -> str:
+    rows = [[k, json.dumps(v) if isinstance(v, (list, dict)) else v]
+            for k, v in provenance.items()]
+    return _table(["provenance", "value"], rows, left=2)
+
+
+def run_section(folder: Path, *, figures=True, title=None) -> str:
+    """The HTML of one saved run."""
+    result = Result.load(folder)
+    metrics = summary(result)
+    sc = result.scenario
+    provenance = json.loads((folder / "run.json").read_text())["provenance"]
+    parts = [f"<h2>{_e(title or sc.name)}</h2>"]
+    if sc.description:
+        parts.append(f"<p>{_e(sc.description)}</p>")
+    if not result.complete:
+        parts.append(f'<p class="partial">PARTIAL RUN: {_e(result.status)}</p>')
+    parts.append(f"<p>Estimator: {_e(sc.observer.design_label())}, parameter model "
+                 f"<code>{_e(sc.observer.model)}</code>; controller <code>{_e(sc.controller.kind)}"
+                 f"</code>; {len(result.t)} samples at T = {sc.control_period:g} s.</p>")
+    if figures:
+        parts += [_figure(png_data_uri(fig), caption) for caption, fig in run_figures(result)]
+    parts += ["<h3>Errors per time window</h3>", _window_table(metrics)]
+    lost = contact_intervals(result)
+    parts.append(f"<p>Largest constraint value abs(φ): {metrics['max_abs_constraint_m']:.3g} m. "
+                 + ("Contact kept throughout (λ > 0)." if not lost else
+                    f"Contact lost {len(lost)} time(s), from t = {lost[0]['start']:.3f} s.")
+                 + "</p>")
+    parts += ["<h3>Resolved scenario</h3>",
+              f"<pre>{_e((folder / 'scenario.toml').read_text())}</pre>",
+              "<h3>Provenance</h3>", _provenance_table(provenance)]
+    return "\n".join(parts)
+
+
+# ---- reproduce, compare, sweep ---------------------------------------------------------
+
+def reproduce_section(folder: Path, runs: list[Path]) -> str:
+    """Figs. 2-4 of a reproduce folder, drawn from its runs."""
+    from . import plots
+
+    by_name = {p.name: p for p in runs}
+    if not {"paper-fig2-3", "paper-fig4"} <= set(by_name):
+        return ""
+    fig23 = Result.load(by_name["paper-fig2-3"])
+    fig4 = Result.load(by_name["paper-fig4"])
+    nominal = (Result.load(by_name["paper-fig4-nominal-observer"])
+               if "paper-fig4-nominal-observer" in by_name else None)
+    figures = [("Fig. 2: tool pose (paper-fig2-3)", plots.figure2(fig23)),
+               ("Fig. 3: contact force (paper-fig2-3)", plots.figure3(fig23)),
+               ("Fig. 4: the parameter change at 2.5 s (paper-fig4"
+                + (", nominal observer overlaid)" if nominal else ")"),
+                plots.figure4(fig4, overlay=nominal))]
+    return "<h2>The paper's figures</h2>\n" + "\n".join(
+        _figure(png_data_uri(fig), caption) for caption, fig in figures)
+
+
+def compare_section(folder: Path) -> str:
+    """comparison.csv as one table per metric window, and the comparison's figures."""
+    from .metrics import COMPARISON_FIGURES
+
+    with open(folder / "comparison.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        return f"<h2>Comparison in {_e(folder.name)}</h2><p>comparison.csv has no rows.</p>"
+    windows = list(dict.fromkeys(k.split(".", 1)[0] for k in rows[0] if "." in k))
+    parts = [f"<h2>Comparison: {_e(rows[0]['scenario'])}</h2>",
+             f"<p>Observer parameter model: <code>{_e(rows[0]['observer_model'])}</code>.</p>"]
+    for window in windows:
+        head = ["estimator", "controller", "status", *(f"{h} {u}" for _, h, u in COMPARISON_FIGURES)]
+        body = []
+        for row in rows:
+            cells = [row["estimator"], row["controller"], row["status"]]
+            for key, _, _ in COMPARISON_FIGURES:
+                raw = row.get(f"{window}.{key}", "")
+                cells.append(_number(float(raw), 3) if raw else "—")
+            body.append(cells)
+        parts += [f"<h3>window: {_e(window.replace('_', ' '))}</h3>", _table(head, body, left=3)]
+    parts.append(_definitions([k for k, _, _ in COMPARISON_FIGURES]))
+    parts += [_figure(_file_data_uri(p), p.stem.replace("_", " "))
+              for p in sorted(folder.glob("*.png"))]
+    return "\n".join(parts)
+
+
+def sweep_section(folder: Path) -> str:
+    """Each results/*.parquet table: its columns (min, max) and its first rows."""
+    parts = [f"<h2>Sweep: {_e(folder.name)}</h2>"]
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        return parts[0] + "<p>Reading the sweep's Parquet tables needs pyarrow " \
+                          "(pip install pyarrow); they are not shown.</p>"
+    for path in sorted((folder / "results").glob("*.parquet")):
+        table = pq.read_table(path)
+        data = table.to_pydict()
+        parts.append(f"<h3>{_e(path.name)}: {table.num_rows} rows</h3>")
+        summary_rows = []
+        for name, values in data.items():
+            numbers = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
+            summary_rows.append([name, str(table.schema.field(name).type),
+                                 _number(min(numbers), 4) if numbers else "—",
+                                 _number(max(numbers), 4) if numbers else "—"])
+        parts.append(_table(["column", "type", "min", "max"], summary_rows, left=2))
+        shown = min(table.num_rows, MAX_SWEEP_ROWS)
+        body = [[_cell(data[name][i]) for name in data] for i in range(shown)]
+        parts.append(_table(list(data), body, left=0))
+        if table.num_rows > shown:
+            parts.append(f"<p>(first {shown} of {table.num_rows} rows)</p>")
+    return "\n".join(parts)
+
+
+def _cell(value):
+    return _number(value, 4) if isinstance(value, float) else value
+
+
+# ---- the page --------------------------------------------------------------------------
+
+def sections(folder: Path, depth=0) -> list[str]:
+    """The HTML sections for `folder` (see the module docstring)."""
+    if _is_run(folder):
+        return [run_section(folder)]
+    out = []
+    if _is_compare(folder):
+        out.append(compare_section(folder))
+    if _is_sweep(folder):
+        out.append(sweep_section(folder))
+    runs = sorted(p for p in folder.iterdir() if p.is_dir() and _is_run(p))
+    if runs:
+        out.append(reproduce_section(folder, runs))
+        out += [run_section(p, figures=False, title=f"{p.name}") for p in runs]
+    if depth == 0 and not out:
+        for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
+            out += sections(sub, depth + 1)
+    return [s for s in out if s]
+
+
+def page(folder) -> str:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ConfigError("RUN_DIR", str(folder), "no such folder")
+    body = sections(folder)
+    if not body:
+        raise ConfigError("RUN_DIR", str(folder), "holds no saved run, comparison or sweep "
+                                                  "(nothing to report)")
+    note = "<p>Generated by <code>sensorless report</code> from the saved results.</p>"
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<meta http-equiv=\"Content-Security-Policy\" content=\"{CSP}\">"
+            f"<title>sensorless report: {_e(folder.resolve().name)}</title>"
+            f"<style>{CSS}</style></head><body>"
+            f"<h1>sensorless report: {_e(folder.resolve().name)}</h1>{note}"
+            + "\n".join(body) + "</body></html>\n")
+
+
+def write_report(folder, out=None) -> Path:
+    folder = Path(folder)
+    target = Path(out) if out is not None else folder / "report.html"
+    if not target.parent.is_dir():
+        raise ConfigError("--out", str(target), f"cannot be written ('{target.parent}' is not a folder)")
+    return write_text(target, page(folder))
+
+
+def command(args) -> int:
+    path = write_report(args.run_dir, args.out)
+    if getattr(args, "json", False):
+        print(json.dumps({"command": "report", "file": str(path)}))
+    elif not getattr(args, "quiet", False):
+        print(f"wrote {path}")
+    return 0
+
+
+def register(sub, parser_class=None):
+    """Add `report` to the CLI's subparsers; returns (name, handler)."""
+    parser = sub.add_parser(
+        "report", help="one self-contained HTML page of a saved run, reproduce, compare or sweep folder",
+        description="Write one self-contained HTML file (figures embedded, metric tables with "
+                    "their definitions, the resolved scenario, provenance) from saved results; "
+                    "it simulates nothing and the page makes no network request.")
+    parser.add_argument("run_dir", metavar="RUN_DIR",
+                        help="folder written by run, reproduce, compare or sweep")
+    parser.add_argument("--out", default=None, help="output file (default: RUN_DIR/report.html)")
+    parser.add_argument("--quiet", "-q", action="store_true", help="print nothing on stdout")
+    parser.add_argument("--json", action="store_true", help="print the written file as JSON")
+    return "report", command

@@ -1,0 +1,108 @@
+"""What the command line records and prints: provenance in run.json, metrics.json from
+`run`, --version, --quiet, --json, the cold-cache notice, progress, and --help's content."""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import platform
+
+import numba
+import numpy as np
+import pytest
+
+import sensorless
+from sensorless import _numba_cache, cli
+from sensorless.cli import main
+from sensorless.metrics import summary
+from sensorless.results import Result
+
+SHORT = ["--set", "duration=0.3", "--set", "controller.eta=0.03"]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli") / "run"
+    assert main(["run", "paper-fig2-3", "--out", str(out), "--quiet", *SHORT]) == 0
+    return out
+
+
+def test_run_json_records_command_overrides_time_versions_and_scenario_hash(run_dir):
+    before = datetime.datetime.now(datetime.timezone.utc)
+    prov = json.loads((run_dir / "run.json").read_text())["provenance"]
+    assert prov["command_line"] == ("sensorless run paper-fig2-3 --out " + str(run_dir)
+                                    + " --quiet " + " ".join(SHORT))
+    assert prov["overrides"] == ["duration=0.3", "controller.eta=0.03"]
+    when = datetime.datetime.fromisoformat(prov["utc_time"])
+    assert when.utcoffset() == datetime.timedelta(0)
+    assert before - datetime.timedelta(minutes=30) < when <= before  # written by this module's run
+    assert prov["numpy"] == np.__version__ and prov["numba"] == numba.__version__
+    assert prov["python"] == platform.python_version() and prov["platform"] == platform.platform()
+    assert prov["version"] == sensorless.cli._version() and prov["git_revision"]
+    digest = hashlib.sha256((run_dir / "scenario.toml").read_bytes()).hexdigest()
+    assert prov["scenario_sha256"] == digest
+
+
+def test_saved_description_names_the_overrides(run_dir):
+    scenario = Result.load(run_dir).scenario
+    assert scenario.controller.eta == 0.03
+    assert scenario.description.endswith("(overrides: duration=0.3, controller.eta=0.03)")
+
+
+def test_run_writes_metrics_json_shaped_like_reproduce(run_dir):
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    expected = json.loads(json.dumps(summary(Result.load(run_dir))))  # same keys, same values
+    assert metrics == expected
+    assert [w["window"] for w in metrics["windows"]] == [[0.0, 0.5]]  # the run ends at 0.3 s
+    assert metrics["windows"][0]["samples"] == 301  # t = 0 .. 0.3 s at 1 kHz, end included
+
+
+def test_quiet_prints_nothing_and_json_prints_one_parsable_summary(tmp_path, capsys):
+    assert main(["run", "paper-fig2-3", "--out", str(tmp_path / "q"), "--quiet", *SHORT]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
+    assert main(["run", "paper-fig2-3", "--out", str(tmp_path / "j"), "--json", *SHORT]) == 0
+    summary_ = json.loads(capsys.readouterr().out)
+    saved = json.loads((tmp_path / "j" / "metrics.json").read_text())
+    assert summary_["complete"] is True and summary_["metrics"] == saved
+    assert summary_["out"] == str(tmp_path / "j")
+
+
+def test_compare_json_is_machine_readable(tmp_path, capsys):
+    assert main(["compare", "paper-fig2-3", "--estimators", "gpi-k2", "--json", "--set",
+                 "duration=0.6", "--out", str(tmp_path)]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    (row,) = data["rows"]
+    assert (row["estimator"], row["controller"], row["status"]) == ("gpi-k2", "adaptive-hybrid",
+                                                                    "complete")
+    assert row["metrics"]["after_startup"]["end"] is None  # inf has no JSON form
+    assert row["metrics"]["after_startup"]["samples"] == 101  # t = 0.5 .. 0.6 s inclusive
+
+
+def test_cold_cache_is_announced_once_on_stderr(tmp_path, monkeypatch, capsys):
+    assert _numba_cache.is_cold(tmp_path)
+    assert not _numba_cache.is_cold(sensorless.NUMBA_CACHE)  # the suite has compiled the loop
+    monkeypatch.setattr(sensorless, "NUMBA_CACHE", tmp_path)
+    cli.announce_compilation(type("Args", (), {"quiet": False})())
+    assert capsys.readouterr().err == "compiling the closed loop (first run only, about 20 s)\n"
+    cli.announce_compilation(type("Args", (), {"quiet": True})())
+    assert capsys.readouterr().err == ""
+
+
+def test_version_and_help(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out == f"sensorless {cli._version()}\n"
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = capsys.readouterr().out
+    assert "YAML" in text and "Euclidean distance" in text
+    with pytest.raises(SystemExit):
+        main(["compare", "--help"])
+    text = capsys.readouterr().out
+    from sensorless import compare, controllers
+
+    for name in [*compare.estimators(), *controllers.REGISTRY]:
+        assert name in text

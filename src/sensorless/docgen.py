@@ -1,0 +1,238 @@
+"""Generate docs/scenario-reference.md from the scenario's dataclasses.
+
+    python -m sensorless.docgen                  # rewrite docs/scenario-reference.md
+    python -m sensorless.docgen --check          # exit 1 if the committed file is stale
+    python -m sensorless.docgen --out FILE       # write elsewhere ('-' for stdout)
+
+Written generically: it walks `dataclasses.fields` of `config.Scenario` recursively (a
+section per nested dataclass, whatever the classes are called), takes each section's
+explanation from its class docstring, a field's unit, range and meaning from the field's
+`metadata` ("unit", "range", "doc") where the config classes give them and otherwise from
+the table `LEAF_FACTS` by the field's own name, and the allowed values of every `kind`
+(and of `robot`) from the package's plug-in registries (a module's REGISTRY).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import inspect
+import sys
+from pathlib import Path
+
+from .config import Scenario
+
+# Unit and allowed range by a field's own (leaf) name, or by its last dotted parts where the
+# leaf name alone is ambiguous ("contact.model"), used where the field has no metadata.
+# "per joint" / "per parameter": a list with one value per joint / model parameter.
+LEAF_FACTS = {
+    "name": ("—", "a folder name (no '/', not empty)"),
+    "description": ("—", "free text"),
+    "robot": ("—", "a registered robot"),
+    "duration": ("s", "> 0"),
+    "control_period": ("s", "> 0, at most duration"),
+    "angle_deg": ("deg", "0 < angle < 180"),
+    "offset": ("m", "any"),
+    "s_start": ("m", "the path must stay reachable"),
+    "length": ("m", "the path must stay reachable"),
+    "phi_tool_deg": ("deg", "any"),
+    "elbow": ("—", "'up' or 'down'"),
+    "base": ("N", "any"),
+    "rise": ("N", "any"),
+    "rise_time": ("s", "> 0"),
+    "amplitude": ("N", "any"),
+    "period": ("s", "> 0"),
+    "t_switch": ("s", ">= 0"),
+    "final": ("N", "any"),
+    "substeps": ("—", "integer >= 1"),
+    "baumgarte": ("1/s", ">= 0"),
+    "time": ("s", "< 0: never; else within the run"),
+    "odd_factor": ("—", "> 0"),
+    "even_factor": ("—", "> 0"),
+    "contact.model": ("—", "`rigid` or `compliant`"),
+    "observer.model": ("—", "`true` (follows the plant), `nominal` or `adaptive` (the controller's p_hat)"),
+    "stiffness": ("N/m", "> 0"),
+    "damping": ("N s/m", ">= 0"),
+    "friction_coefficient": ("—", ">= 0"),
+    "viscous_friction": ("N s/m", ">= 0"),
+    "friction_velocity": ("m/s", "> 0"),
+    "joint_coulomb": ("N m per joint", ">= 0"),
+    "joint_friction_speed": ("rad/s", "> 0"),
+    "max_joint_speed": ("rad/s", "> 0"),
+    "max_force": ("N", "> 0"),
+    "counts_per_rev": ("counts per joint", "0 (off) or >= 1"),
+    "noise_std_deg": ("deg per joint", ">= 0 (0 = off)"),
+    "delay_periods": ("control periods", "integer 0 to 1000"),
+    "seed": ("—", "integer >= 0"),
+    "torque_limit": ("N m per joint", ">= 0 (0 = unlimited)"),
+    "torque_step": ("N m per joint", ">= 0 (0 = off)"),
+    "relative": ("—", "0 <= relative < 1"),
+    "order": ("—", "integer 1 to 4 (GPI)"),
+    "omega0": ("rad/s", "> 0; forward Euler needs omega0 T below about 0.1"),
+    "poles": ("1/s", "order + 2 values with negative real part, discrete spectral radius < 1"),
+    "gains": ("—", "order + 2 values lam_0 .. lam_(k+1), Hurwitz"),
+    "cutoff": ("rad/s", "> 0"),
+    "momentum_gain": ("1/s", "> 0"),
+    "epsilon": ("s", "> T/2 for the default coefficients"),
+    "high_gain_coefficients": ("—", "2 positive values (a1, a2)"),
+    "K_d": ("N m s/rad per joint", "> 0"),
+    "L": ("1/s per joint", "> 0"),
+    "eta": ("rad/(N s^2)", ">= 0"),
+    "mu": ("1/s", ">= 0"),
+    "Gamma_inv": ("per parameter", ">= 0 (0 switches adaptation off)"),
+    "force_kp": ("—", ">= 0"),
+    "switching_gain": ("N m per joint", ">= 0"),
+    "boundary_layer": ("rad/s", "> 0"),
+}
+
+OUT = Path("docs") / "scenario-reference.md"  # relative to the repository root (run it there)
+
+
+def _nested(f):
+    """The dataclass a field holds (through its default factory), or None for a leaf."""
+    factory = f.default_factory
+    if factory is not dataclasses.MISSING and dataclasses.is_dataclass(factory):
+        return factory
+    return None
+
+
+def _default(f):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None
+
+
+def _format(value) -> str:
+    if value is None:
+        return "(none)"
+    if isinstance(value, str):
+        return f'`"{value}"`' if value else '`""`'
+    if isinstance(value, tuple):
+        if len(value) > 4 and len(set(value)) < len(value):  # e.g. Gamma_inv: runs of values
+            runs, last, count = [], object(), 0
+            for v in value + (object(),):
+                if v == last:
+                    count += 1
+                    continue
+                if count:
+                    runs.append(f"{last:g} ×{count}" if count > 1 else f"{last:g}")
+                last, count = v, 1
+            return "`[" + ", ".join(runs) + "]`"
+        return "`[" + ", ".join(f"{v:g}" for v in value) + "]`"
+    if isinstance(value, float):
+        return f"`{value:g}`"
+    return f"`{value}`"
+
+
+def registries() -> dict:
+    """Plug-in registries of the package: {'observer': [...], 'controller': [...], ...},
+    found as REGISTRY in sensorless.<name>s or sensorless.<name> for each section name."""
+    found = {}
+    names = {f.name for f in dataclasses.fields(Scenario)}
+    for name in names:
+        for module_name in (f"sensorless.{name}s", f"sensorless.{name}"):
+            try:
+                module = importlib.import_module(module_name)
+            except ImportError:
+                continue
+            registry = getattr(module, "REGISTRY", None)
+            if isinstance(registry, dict):
+                found[name] = list(registry)
+                break
+    return found
+
+
+def _facts(f, section):
+    """(unit, allowed) of a leaf field in `section`."""
+    unit, allowed = f.metadata.get("unit"), f.metadata.get("range")
+    dotted = f"{section}.{f.name}" if section else f.name
+    fallback = next((facts for key, facts in LEAF_FACTS.items()
+                     if dotted == key or dotted.endswith("." + key)), ("", ""))
+    unit = unit or fallback[0] or "?"
+    allowed = allowed or fallback[1] or "?"
+    kinds = registries()
+    key = section.split(".")[0] if section else f.name
+    if (f.name == "kind" or (not section and f.name in kinds)) and key in kinds:
+        extra = " (and `oracle`: ideal sensors)" if key == "observer" else ""
+        allowed = ", ".join(f"`{k}`" for k in kinds[key]) + extra
+        unit = "—"
+    elif f.name == "kind":
+        allowed = f"{_format(_default(f))} (the only kind so far)"
+        unit = "—"
+    return unit, allowed
+
+
+def _doc(cls) -> str:
+    doc = inspect.getdoc(cls) or ""
+    return " ".join(doc.split())
+
+
+def sections(cls=Scenario, prefix=""):
+    """(section path, class, [fields that are leaves]) for cls and every nested dataclass."""
+    leaves, nested = [], []
+    for f in dataclasses.fields(cls):
+        if f.name.startswith("_"):
+            continue
+        sub = _nested(f)
+        (nested if sub is not None else leaves).append((f, sub))
+    yield prefix.rstrip("."), cls, [f for f, _ in leaves]
+    for f, sub in nested:
+        yield from sections(sub, f"{prefix}{f.name}.")
+
+
+def markdown() -> str:
+    lines = ["# Scenario reference", "",
+             "<!-- generated by `python -m sensorless.docgen` from the config dataclasses; "
+             "do not edit by hand -->", "",
+             "Every setting of a scenario file (TOML, or YAML with PyYAML) and of "
+             "`sensorless run SCENARIO --set KEY=VALUE`. A file need only give what differs "
+             "from the defaults below; `scenario.toml` in every output folder is the fully "
+             "resolved scenario. Units are SI with angles in radians unless a name ends in "
+             "`_deg`. Lists marked *per joint* take one value per joint (3 for the A465). "
+             "Ranges are what the loader accepts; a value outside one is refused with a "
+             "one-line message naming the key.", ""]
+    for path, cls, fields in sections():
+        title = f"`[{path}]`" if path else "Top level"
+        lines += [f"## {title}", ""]
+        doc = _doc(cls)
+        if doc:
+            lines += [doc, ""]
+        if not fields:
+            continue
+        lines += ["| key | default | unit | allowed |", "|---|---|---|---|"]
+        for f in fields:
+            unit, allowed = _facts(f, path)
+            key = f"{path}.{f.name}" if path else f.name
+            lines.append(f"| `{key}` | {_format(_default(f))} | {unit} | {allowed} |")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sensorless.docgen",
+                                     description="Generate docs/scenario-reference.md.")
+    parser.add_argument("--out", default=str(OUT), help="output file ('-': stdout)")
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 if the file differs from what would be generated")
+    args = parser.parse_args(argv)
+    text = markdown()
+    if args.out == "-":
+        sys.stdout.write(text)
+        return 0
+    path = Path(args.out)
+    if args.check:
+        current = path.read_text(encoding="utf-8") if path.exists() else ""
+        if current != text:
+            print(f"{path} is stale: run 'python -m sensorless.docgen'", file=sys.stderr)
+            return 1
+        return 0
+    path.write_text(text, encoding="utf-8")
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""The documentation in the repository works: README's Python blocks run as written, the
+scenario reference is current and complete, and README links only inside the repository."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sensorless import docgen
+from sensorless.config import Scenario
+from sensorless.configio import to_dict
+
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+BLOCKS = re.findall(r"```python\n(.*?)```", README, flags=re.S)
+
+
+def test_readme_has_python_blocks():
+    assert len(BLOCKS) >= 3
+
+
+@pytest.mark.parametrize("index", range(len(BLOCKS)), ids=lambda i: f"block{i + 1}")
+def test_readme_python_block_runs_as_written(index, tmp_path):
+    # each block on its own, in a fresh interpreter and an empty folder: a block may not
+    # lean on names defined by another, and whatever it writes lands in tmp_path
+    done = subprocess.run([sys.executable, "-c", BLOCKS[index]], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, f"README python block {index + 1} failed:\n{done.stderr[-2000:]}"
+
+
+def _leaves(table, prefix=""):
+    for key, value in table.items():
+        if isinstance(value, dict):
+            yield from _leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}"
+
+
+def test_scenario_reference_is_current():
+    committed = (ROOT / "docs" / "scenario-reference.md").read_text(encoding="utf-8")
+    assert committed == docgen.markdown(), \
+        "docs/scenario-reference.md is stale: run 'python -m sensorless.docgen' in the repository root"
+
+
+def test_scenario_reference_gives_every_setting_a_unit_and_a_range():
+    text = docgen.markdown()
+    rows = {m.group(1): (m.group(3), m.group(4)) for m in
+            re.finditer(r"^\| `([^`]+)` \| (.*?) \| (.*?) \| (.*?) \|$", text, flags=re.M)}
+    # every key a scenario file can hold (from the resolved default scenario, walked here
+    # independently of docgen; optional settings that default to None added by name)
+    keys = set(_leaves(to_dict(Scenario()))) | {"observer.poles", "observer.gains"}
+    assert keys <= set(rows), f"undocumented: {sorted(keys - set(rows))}"
+    missing = [k for k, (unit, allowed) in rows.items() if "?" in (unit, allowed)]
+    assert missing == [], f"no unit or range for {missing}: add them to docgen.LEAF_FACTS " \
+                          "or to the field's metadata"
+
+
+def test_readme_links_stay_inside_the_repository():
+    links = re.findall(r"\]\(([^)]+)\)", README)
+    local = [link for link in links if not link.startswith(("http://", "https://", "#"))]
+    for link in local:
+        target = (ROOT / link.split("#", 1)[0]).resolve()
+        assert ROOT in target.parents or target == ROOT, f"{link} points outside the repository"
+        assert target.exists(), f"{link} does not exist"
+    assert "docs/model.md" in links and "docs/scenario-reference.md" in links

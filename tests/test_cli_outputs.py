@@ -106,3 +106,23 @@ def test_version_and_help(capsys):
 
     for name in [*compare.estimators(), *controllers.REGISTRY]:
         assert name in text
+
+
+def test_reproduce_reports_progress_and_prints_json(tmp_path, capsys):
+    from sensorless import scenarios
+
+    out = tmp_path / "paper"
+    assert main(["reproduce", "--out", str(out), "--json"]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)  # nothing but the JSON on stdout
+    assert list(data["metrics"]) == [*scenarios.PAPER, "spec_reference"]
+    assert data["metrics"] == json.loads((out / "metrics.json").read_text())
+    for i, name in enumerate(scenarios.PAPER):
+        assert f"[{i + 1}/{len(scenarios.PAPER)}] running {name}\n" in captured.err
+        prov = json.loads((out / name / "run.json").read_text())["provenance"]
+        assert prov["command_line"] == f"sensorless reproduce --out {out} --json"
+    # the paper's Fig. 4 window after the change, as spec §9 reports it (0.87 N; our run
+    # reproduces it to the printed precision, README)
+    window = data["metrics"]["paper-fig4"]["windows"][2]
+    assert window["window"] == [2.5, 3.5]
+    assert window["max_abs_force_estimation_N"] == pytest.approx(0.87, abs=0.01)

@@ -85,10 +85,24 @@ def test_cold_cache_is_announced_once_on_stderr(tmp_path, monkeypatch, capsys):
     assert _numba_cache.is_cold(tmp_path)
     assert not _numba_cache.is_cold(sensorless.NUMBA_CACHE)  # the suite has compiled the loop
     monkeypatch.setattr(sensorless, "NUMBA_CACHE", tmp_path)
-    cli.announce_compilation(type("Args", (), {"quiet": False})())
-    assert capsys.readouterr().err == "compiling the closed loop (first run only, about 20 s)\n"
-    cli.announce_compilation(type("Args", (), {"quiet": True})())
+    loud, quiet = type("Args", (), {"quiet": False})(), type("Args", (), {"quiet": True})()
+    cli.announce_compilation(loud)  # stderr captured, not a terminal: diagnostics stay first
     assert capsys.readouterr().err == ""
+    monkeypatch.setattr(cli, "stderr_is_terminal", lambda: True)
+    cli.announce_compilation(loud)
+    assert capsys.readouterr().err == "compiling the closed loop (first run only, about 20 s)\n"
+    cli.announce_compilation(quiet)
+    assert capsys.readouterr().err == ""
+
+
+def test_a_mistake_on_a_cold_cache_still_gets_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sensorless, "NUMBA_CACHE", tmp_path)  # looks cold
+    monkeypatch.setattr(cli, "stderr_is_terminal", lambda: True)
+    assert main(["run", "paper-fig2-3", "--set", "observer.order=7", "--out",
+                 str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("sensorless: error: observer.order: got 7") and err.count("\n") == 1
+    assert not (tmp_path / "x").exists()
 
 
 def test_version_and_help(capsys):
@@ -98,7 +112,7 @@ def test_version_and_help(capsys):
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     text = capsys.readouterr().out
-    assert "YAML" in text and "Euclidean distance" in text
+    assert "YAML" in text and "Euclidean distance" in " ".join(text.split())
     with pytest.raises(SystemExit):
         main(["compare", "--help"])
     text = capsys.readouterr().out

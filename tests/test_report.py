@@ -130,3 +130,20 @@ def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_im
     network = [u for u in urls if u.split(":", 1)[0] in ("http", "https", "ws", "wss", "ftp")]
     assert network == [] and html_path.as_uri() in urls
     assert (ARTIFACTS / "report.png").stat().st_size > 10_000  # a rendered page, not blank
+
+
+def test_sweep_folder_gets_a_summary_of_each_parquet_table(tmp_path):
+    pa = pytest.importorskip("pyarrow", reason="sweeps store Parquet; pyarrow is optional")
+    import pyarrow.parquet as pq
+
+    (tmp_path / "results").mkdir()
+    omega0 = [25.0, 50.0, 75.0]
+    rms = [1.5, 0.2, 0.1]
+    pq.write_table(pa.table({"observer.omega0": omega0, "rms_force_tracking_N": rms,
+                             "status": ["complete"] * 3}), tmp_path / "results" / "part-0.parquet")
+    text = page(tmp_path)
+    assert "part-0.parquet: 3 rows" in text
+    # the column summary gives each numeric column's range
+    assert ("<td class=\"l\">rms_force_tracking_N</td><td class=\"l\">double</td>"
+            "<td>0.1000</td><td>1.5000</td>") in text
+    assert "<td>50.0000</td>" in text and "<td>complete</td>" in text

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import sys
+import textwrap
 import time
 from importlib import metadata
 from pathlib import Path
@@ -83,10 +84,12 @@ def _parser() -> argparse.ArgumentParser:
 
 SCENARIO_HELP = ("registered name (see 'sensorless list') or path to a scenario file "
                  "(.toml, or .yaml/.yml with PyYAML)")
-METRIC_HELP = ("Figures printed (SI units): max|lam-lam_des| and max|lam_hat-lam|: largest "
-               "absolute force error in the window, N; tip err: largest Euclidean distance "
-               "between the tool point (x, y) and (x_des, y_des), mm; phi err: largest "
-               "abs(phi_tool - phi_tool_des), degrees.")
+METRIC_HELP = textwrap.fill(
+    "Figures printed per time window: max|lam-lam_des| and max|lam_hat-lam|: the largest "
+    "absolute force error, N; tip err: the largest Euclidean distance between the tool "
+    "point (x, y) and (x_des, y_des), mm; phi err: the largest abs(phi_tool - "
+    "phi_tool_des), degrees. metrics.json holds these and more (definitions: "
+    "sensorless.metrics.DEFINITIONS).", 79)
 
 
 def _version() -> str:
@@ -142,11 +145,19 @@ def progress(args, text):
         print(text, file=sys.stderr, flush=True)
 
 
+def stderr_is_terminal() -> bool:
+    return hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+
+
 def announce_compilation(args):
-    """Say once, on stderr, that the first run compiles (numba's cache is cold)."""
+    """Say once, on stderr, that the first run compiles (numba's cache is cold).
+
+    Only on a terminal: where stderr is captured (scripts, CI logs, tests), its first line
+    stays the diagnostic of a mistake or a divergence. Call it after the scenario has been
+    validated, so that a mistake still gets exactly one line."""
     from . import NUMBA_CACHE, _numba_cache
 
-    if _numba_cache.is_cold(NUMBA_CACHE):
+    if stderr_is_terminal() and _numba_cache.is_cold(NUMBA_CACHE):
         progress(args, "compiling the closed loop (first run only, about 20 s)")
 
 
@@ -185,10 +196,11 @@ def cmd_list(args) -> int:
 
 def cmd_run(args) -> int:
     from .metrics import format_table, lift_off_report, summary
-    from .simulate import simulate
+    from .simulate import prepare, simulate
 
     scenario = scenarios.load(args.scenario, args.overrides)
     out = _writable(Path(args.out) if args.out else Path("out") / scenario.name)
+    prepare(scenario)  # validate (a few ms) before anything is said or written
     announce_compilation(args)
     start = time.perf_counter()
     result = with_invocation(simulate(scenario), args)

@@ -204,7 +204,8 @@ DEFINITIONS = {
     "mean_force_estimation_N": "mean of lam_hat - lam over the window (the estimate's bias), N",
     "max_tip_position_error_mm": "largest Euclidean distance between the tool point (x, y) "
                                  "and (x_des, y_des), mm",
-    "rms_tip_position_error_mm": "root mean square of that Euclidean distance, mm",
+    "rms_tip_position_error_mm": ("root mean square of the Euclidean distance between (x, y) "
+                                  "and (x_des, y_des), mm"),
     "max_abs_orientation_error_deg": "largest abs(phi_tool - phi_tool_des), degrees",
     "rms_velocity_estimation_rad_s": "root mean square of the Euclidean norm of qd_hat - qd, rad/s",
     "min_lam_N": "smallest true contact force lam (<= 0: contact lost or pulling), N",
@@ -223,12 +224,12 @@ COMPARISON_FIGURES = (
     ("max_abs_force_tracking_N", "max |lam - lam_des|", "N"),
     ("rms_force_estimation_N", "RMS |lam_hat - lam|", "N"),
     ("max_abs_force_estimation_N", "max |lam_hat - lam|", "N"),
-    ("rms_velocity_estimation_rad_s", "RMS |qd_hat - qd|", "rad/s"),
+    ("rms_velocity_estimation_rad_s", "RMS ||qd_hat - qd||", "rad/s"),
     ("rms_tip_position_error_mm", "RMS tip error", "mm"),
     ("max_tip_position_error_mm", "max tip error", "mm"),
     ("max_abs_orientation_error_deg", "max |phi_tool error|", "deg"),
-    ("rms_torque_Nm", "RMS ||tau|| (Euclidean norm of the vector)", "N m"),
-    ("peak_torque_Nm", "max ||tau|| (Euclidean norm of the vector)", "N m"),
+    ("rms_torque_Nm", "RMS ||tau||", "N m"),  # ||.||: Euclidean norm (DEFINITIONS)
+    ("peak_torque_Nm", "max ||tau||", "N m"),
     ("min_lam_N", "min lam", "N"),
 )
 

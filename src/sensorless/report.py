@@ -34,19 +34,20 @@ FIGURE_DPI = 110  # readable on screen, keeps a reproduce report near 1 MB
 MAX_SWEEP_ROWS = 50
 
 CSS = """
-body { font: 14px/1.45 system-ui, sans-serif; max-width: 60em; margin: 2em auto; padding: 0 1em;
+body { font: 14px/1.45 system-ui, sans-serif; max-width: 75em; margin: 2em auto; padding: 0 1em;
        color: #222; }
 h1 { font-size: 1.6em; } h2 { font-size: 1.3em; border-bottom: 1px solid #ccc; margin-top: 2em; }
 h3 { font-size: 1.1em; margin-top: 1.5em; }
 table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.5em; text-align: right; }
-th { background: #f3f3f3; } td.l, th.l { text-align: left; }
+th { background: #f3f3f3; } td.l, th.l { text-align: left; white-space: nowrap; }
+.wide { overflow-x: auto; }
 pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
 figure { display: inline-block; margin: 0.5em 1em 0.5em 0; vertical-align: top; }
 figcaption { font-size: 0.85em; color: #555; }
 img { max-width: 100%; }
 .partial { color: #b00; font-weight: bold; }
-dl { font-size: 0.85em; } dt { font-family: monospace; } dd { margin: 0 0 0.3em 1.5em; }
+dl { font-size: 0.85em; } dt { font-weight: bold; } dd { margin: 0 0 0.3em 1.5em; }
 """
 
 # No network request of any kind: images only as data: URIs, styles only inline.
@@ -101,17 +102,18 @@ def _figure(uri, caption) -> str:
 def _table(head, rows, left=1) -> str:
     """An HTML table; the first `left` columns are left-aligned (names), the rest numbers."""
     cls = lambda i: ' class="l"' if i < left else ""  # noqa: E731
-    out = ["<table><tr>" + "".join(f"<th{cls(i)}>{_e(h)}</th>" for i, h in enumerate(head))
+    out = ['<div class="wide"><table><tr>' + "".join(f"<th{cls(i)}>{_e(h)}</th>" for i, h in enumerate(head))
            + "</tr>"]
     for row in rows:
         out.append("<tr>" + "".join(f"<td{cls(i)}>{_e(c)}</td>" for i, c in enumerate(row))
                    + "</tr>")
-    return "\n".join(out) + "</table>"
+    return "\n".join(out) + "</table></div>"
 
 
-def _definitions(keys) -> str:
-    items = "".join(f"<dt>{_e(k)}</dt><dd>{_e(DEFINITIONS[k])}</dd>" for k in keys
-                    if k in DEFINITIONS)
+def _definitions(pairs) -> str:
+    """Definition list of (heading, metric key): what each column means."""
+    items = "".join(f"<dt>{_e(h)} <code>({_e(k)})</code></dt><dd>{_e(DEFINITIONS[k])}</dd>"
+                    for h, k in pairs if k in DEFINITIONS)
     return f"<dl>{items}</dl>" if items else ""
 
 
@@ -143,7 +145,8 @@ def _window_table(metrics) -> str:
         rows.append([f"{w['start']:g}–{w['end']:g}", w["samples"],
                      *(_number(w.get(k), d) for k, _, d in WINDOW_COLUMNS)])
     head = ["window s", "samples", *(h for _, h, _ in WINDOW_COLUMNS)]
-    return _table(head, rows) + _definitions(["samples", *(k for k, _, _ in WINDOW_COLUMNS)])
+    return _table(head, rows) + _definitions([("samples", "samples"),
+                                              *((h, k) for k, h, _ in WINDOW_COLUMNS)])
 
 
 def _provenance_table(provenance) -> str:
@@ -223,7 +226,7 @@ def compare_section(folder: Path) -> str:
                 cells.append(_number(float(raw), 3) if raw else "—")
             body.append(cells)
         parts += [f"<h3>window: {_e(window.replace('_', ' '))}</h3>", _table(head, body, left=3)]
-    parts.append(_definitions([k for k, _, _ in COMPARISON_FIGURES]))
+    parts.append(_definitions([(h, k) for k, h, _ in COMPARISON_FIGURES]))
     parts += [_figure(_file_data_uri(p), p.stem.replace("_", " "))
               for p in sorted(folder.glob("*.png"))]
     return "\n".join(parts)

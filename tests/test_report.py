@@ -94,9 +94,12 @@ def test_report_of_an_empty_folder_is_a_usage_error(tmp_path, capsys):
 @pytest.mark.skipif(CHROMIUM is None or CHROMEDRIVER is None,
                     reason="headless Chromium is not installed (.ci/run installs Debian's "
                            "'chromium' and 'chromium-driver')")
-def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_image(folders):
+def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_image(folders,
+                                                                                   monkeypatch):
     webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is in the test extra")
     from selenium.webdriver.chrome.service import Service
+
+    monkeypatch.setenv("SE_AVOID_STATS", "true")  # selenium itself sends nothing either
 
     assert main(["report", str(folders["paper"]), "--quiet"]) == 0
     html_path = folders["paper"] / "report.html"

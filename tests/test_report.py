@@ -122,7 +122,9 @@ def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_im
         requests = [json.loads(e["message"])["message"] for e in driver.get_log("performance")]
         urls = [m["params"]["request"]["url"] for m in requests
                 if m["method"] == "Network.requestWillBeSent"]
-        ARTIFACTS.mkdir(exist_ok=True)
+        ARTIFACTS.mkdir(exist_ok=True)  # the whole page, for a person to look at
+        height = driver.execute_script("return document.documentElement.scrollHeight;")
+        driver.set_window_size(1280, min(int(height), 16000))
         driver.save_screenshot(str(ARTIFACTS / "report.png"))
     finally:
         driver.quit()

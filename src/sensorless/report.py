@@ -42,7 +42,8 @@ table { border-collapse: collapse; margin: 0.6em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.5em; text-align: right; }
 th { background: #f3f3f3; } td.l, th.l { text-align: left; white-space: nowrap; }
 .wide { overflow-x: auto; }
-pre { background: #f7f7f7; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
+pre { background: #f7f7f7; padding: 0.6em; white-space: pre-wrap; font-size: 0.85em; }
+summary { cursor: pointer; }
 figure { display: inline-block; margin: 0.5em 1em 0.5em 0; vertical-align: top; }
 figcaption { font-size: 0.85em; color: #555; }
 img { max-width: 100%; }
@@ -178,7 +179,9 @@ def run_section(folder: Path, *, figures=True, title=None) -> str:
                     f"Contact lost {len(lost)} time(s), from t = {lost[0]['start']:.3f} s.")
                  + "</p>")
     parts += ["<h3>Resolved scenario</h3>",
-              f"<pre>{_e((folder / 'scenario.toml').read_text())}</pre>",
+              "<details><summary>scenario.toml (every setting; rerun it with "
+              f"<code>sensorless run {_e(folder.name)}/scenario.toml</code>)</summary>"
+              f"<pre>{_e((folder / 'scenario.toml').read_text())}</pre></details>",
               "<h3>Provenance</h3>", _provenance_table(provenance)]
     return "\n".join(parts)
 

@@ -14,7 +14,10 @@ figures measured in this same run:
 (c) the same with the plant integrated by scipy.integrate.solve_ivp between control
     instants (zero-order hold), observer + controller through the per-step API;
 (d) start-up: a fresh process `sensorless run paper-fig2-3 --out TMP`, warm and cold cache;
-(e) per-step API latency over 100,000 calls;
+(e) per-step API latency over 100,000 calls, against the step of git d33dc3e (before the
+    sample/torque checks; frozen in benchmarks/_baseline_realtime.py) in the same run;
+(h) the closed loop with the plant in MuJoCo (`plant.engine = "mujoco"`, 4 MuJoCo steps per
+    control period) against (a)'s compiled plant, paper-fig2-3;
 (f) batch throughput on 1 and 2 threads, and peak memory of 10,000 scenarios, keep="metrics";
 (g) the arithmetic lower bound of one control step and our time as a multiple of it.
 
@@ -441,29 +444,54 @@ def bench_startup(warm_repeats, cold_repeats) -> dict:
 # --- (e) per-step latency ----------------------------------------------------------------------
 
 def bench_latency(calls) -> dict:
+    """Median latency of `RealtimeController.step` with its sample/torque checks, with the
+    per-call budget timer on, and of the step as of git d33dc3e (no checks, the frozen
+    `_baseline_realtime`) in this same run, interleaved to share the machine's state."""
     from sensorless import simulate
     from sensorless.realtime import RealtimeController
+
+    sys.path.insert(0, str(HERE))
+    from _baseline_realtime import RealtimeController as BaselineController
 
     scenario = dataclasses.replace(_paper(), duration=math.ceil(calls / 1000.0))
     result = simulate(scenario)
     samples = [np.ascontiguousarray(q) for q in result.q[:calls]]
     times = [float(t) for t in result.t[:calls]]
-    warm = RealtimeController(scenario)
-    for k in range(1000):
-        warm.step(times[k], samples[k])
-    ctrl = RealtimeController(scenario)
-    step, clock = ctrl.step, time.perf_counter_ns
-    latency = np.empty(len(samples))
-    for k in range(len(samples)):
-        start = clock()
-        step(times[k], samples[k])
-        latency[k] = clock() - start
+    clock = time.perf_counter_ns
+
+    def measure(make):
+        warm = make()  # a throwaway controller loads the compiled code
+        for k in range(1000):
+            warm.step(times[k], samples[k])
+        ctrl = make()
+        step = ctrl.step
+        latency = np.empty(len(samples))
+        for k in range(len(samples)):
+            start = clock()
+            step(times[k], samples[k])
+            latency[k] = clock() - start
+        return latency
+
+    variants_ = {"checked": lambda: RealtimeController(scenario),
+                 "checked_with_budget": lambda: RealtimeController(scenario, budget=1e-3),
+                 "baseline_d33dc3e": lambda: BaselineController(scenario)}
+    runs = {name: [] for name in variants_}
+    for _ in range(3):  # interleaved rounds
+        for name, make in variants_.items():
+            runs[name].append(measure(make))
     overhead = np.median([-(clock() - clock()) for _ in range(10000)])
-    return {"calls": len(samples), "median_us": float(np.median(latency)) / 1e3,
-            "p99_us": float(np.percentile(latency, 99)) / 1e3,
-            "p999_us": float(np.percentile(latency, 99.9)) / 1e3,
-            "max_us": float(latency.max()) / 1e3, "mean_us": float(latency.mean()) / 1e3,
-            "clock_overhead_us": float(overhead) / 1e3}
+    out = {"calls": len(samples), "rounds": 3, "clock_overhead_us": float(overhead) / 1e3}
+    for name, rounds in runs.items():
+        latency = np.concatenate(rounds)
+        out[name] = {"median_us": float(np.median(latency)) / 1e3,
+                     "p99_us": float(np.percentile(latency, 99)) / 1e3,
+                     "p999_us": float(np.percentile(latency, 99.9)) / 1e3,
+                     "max_us": float(latency.max()) / 1e3, "mean_us": float(latency.mean()) / 1e3}
+    base = out["baseline_d33dc3e"]["median_us"]
+    out.update(out["checked"])  # the headline figures: the step as shipped
+    out["ratio_to_baseline"] = out["checked"]["median_us"] / base
+    out["budget_ratio_to_baseline"] = out["checked_with_budget"]["median_us"] / base
+    return out
 
 
 # --- (f) batch -------------------------------------------------------------------------------------
@@ -606,7 +634,13 @@ def table(results) -> str:
         e = results["latency"]
         rows.append((f"(e) per-step API latency, {e['calls']} calls",
                      f"median {e['median_us']:.2f} us", f"p99 {e['p99_us']:.2f}, p99.9 "
-                     f"{e['p999_us']:.2f}, max {e['max_us']:.0f} us", ""))
+                     f"{e['p999_us']:.2f}, max {e['max_us']:.0f} us",
+                     f"{e['ratio_to_baseline']:.2f}x d33dc3e's unchecked step"))
+        rows.append(("    same, per-call budget timer on",
+                     f"median {e['checked_with_budget']['median_us']:.2f} us", "",
+                     f"{e['budget_ratio_to_baseline']:.2f}x"))
+        rows.append(("    d33dc3e's step (no checks), same run",
+                     f"median {e['baseline_d33dc3e']['median_us']:.2f} us", "", "1"))
     if "batch" in results:
         f = results["batch"]
         one = f["threads_1"]["scenarios_per_s"]

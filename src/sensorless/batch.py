@@ -160,6 +160,11 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
     # validate (and prepare) every member before running any; a Prepared is small, the
     # references it holds are shared
     preps = [prepare(scenario, shared=shared) for scenario in scenarios]
+    for prep in preps:
+        if prep.scenario.plant.engine != "builtin":
+            raise ConfigError("plant.engine", prep.scenario.plant.engine,
+                              "simulate_batch runs the compiled plant ('builtin') only; "
+                              "run other engines one by one with simulate()")
     chunk = max(1, len(preps)) if all_logs else CHUNK  # keep="all": memory grows with length anyway
     results = []
     n_windows = len(SPEC_WINDOWS) + 1

@@ -63,6 +63,22 @@ class ContactConfig:
 
 
 @dataclass(frozen=True)
+class MujocoConfig:
+    """The plant in MuJoCo (`plant.engine = "mujoco"`, module `mujoco_plant`): MuJoCo steps
+    per control period, its integrator, the soft contact of the tool (a sphere of
+    `tool_radius` m) with the surface (solref = (time constant s, damping ratio), solimp =
+    (d0, d_width, width m, midpoint, power), MuJoCo's meaning). The surface friction is
+    plant.contact.friction_coefficient. Defaults: a stiff contact (2 ms, critically
+    damped, impedance 0.99) that MuJoCo's 0.25 ms step resolves."""
+
+    substeps: int = 4
+    integrator: str = "RK4"
+    solref: tuple = (0.002, 1.0)
+    solimp: tuple = (0.9, 0.95, 0.001, 0.5, 2.0)
+    tool_radius: float = 0.005
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """The plant (spec §6): RK4 substeps per control period, Baumgarte rate (1/s), the
     contact model, joint Coulomb friction the controller does not model (N m per joint,
@@ -77,6 +93,10 @@ class PlantConfig:
     joint_friction_speed: float = 0.01
     max_joint_speed: float = 50.0  # rad/s; the A465's joints reach a few rad/s
     max_force: float = 1.0e5  # N
+    # "builtin": the compiled RK4 plant above; "mujoco": MuJoCo steps the arm and its
+    # contact (`mujoco` below; needs the optional package, pip install sensorless[mujoco])
+    engine: str = "builtin"
+    mujoco: MujocoConfig = field(default_factory=MujocoConfig)
 
 
 @dataclass(frozen=True)

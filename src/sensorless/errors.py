@@ -22,6 +22,21 @@ class ConfigError(SensorlessError, ValueError):
         super().__init__(f"{field}: got {value!r}; {allowed}")
 
 
+class DivergenceError(SensorlessError, ArithmeticError):
+    """A computed quantity left its bounds (non-finite, or beyond a configured limit).
+
+    The message is one line naming the quantity, its value and the bound; `quantity` and
+    `value` hold them. Raised by the per-step controller (`realtime`) instead of returning
+    a torque a real drive must not receive.
+    """
+
+    def __init__(self, quantity: str, value, bound: str):
+        self.quantity = quantity
+        self.value = value
+        self.bound = bound
+        super().__init__(f"{quantity}: computed {value!r}; {bound}")
+
+
 def nonnegative_per_joint(field: str, values, n: int, unit: str) -> np.ndarray:
     """`values` as n finite numbers >= 0 (a float array), or a ConfigError naming `field`."""
     array = np.asarray(values, float)

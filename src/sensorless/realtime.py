@@ -1,16 +1,44 @@
 """Per-step API: a scenario's observer + controller for a real control loop.
 
     ctrl = RealtimeController(scenarios.load("paper-fig2-3"))
+    ctrl.warm_up()                               # compile and exercise; the state is untouched
+    ctrl.start(read_encoders())                  # optional: observer from the first measurement
     for k in range(ctrl.n_steps):                # every T seconds, in your real-time loop
-        tau = ctrl.step(k * ctrl.control_period, read_encoders())
+        try:
+            tau = ctrl.step(k * ctrl.control_period, read_encoders())
+        except ImplausibleSample:                # a glitched sample: nothing changed,
+            tau = ctrl.miss(k * ctrl.control_period)   # hold the last torque over the period
         send_torque(tau)                         # copy it if you keep it: see `step`
 
 Each call runs steps 2-4 of the closed loop (`loop.control_step`: observe, control, advance
 the observer) on the angles you measured, with the same compiled kernel `simulate` uses,
-so that fed with the plant's samples it reproduces `simulate` bit for bit. The scenario's
-sensing and actuation models are not applied: `q_measured` is what your encoders give and
-the returned torque is the commanded one. The plant parameters the scenario declares are
-used only where the scenario says the observer follows them (observer model "true").
+and then step 5's drive model (`actuation.actuate`: the scenario's torque limits and
+quantisation), so that fed with the plant's samples it reproduces `simulate` bit for bit:
+`tau_commanded` is simulate's `tau`, the returned torque its `tau_applied`. The scenario's
+sensing model is not applied: `q_measured` is what your encoders give.
+
+Guarantees of `step` (all checked inside the one compiled call; a refused call changes
+nothing, so the same instant can be retried or declared missed):
+- the sample is plausible: finite, within the robot's joint limits widened by `q_margin`
+  (0.1 rad unless given), and no joint moved faster than `max_joint_speed` (the
+  scenario's plant.max_joint_speed unless given) since the last sample; else
+  `ImplausibleSample` (a ConfigError naming q_measured);
+- the torque it returns is finite and within the torque limits: `saturation="clip"` (the
+  default) applies the scenario's actuation.torque_limit as the drives would and counts
+  the saturated joints (`saturated`); `saturation="refuse"` raises DivergenceError for a
+  commanded torque beyond a limit instead. A non-finite torque or estimate always raises
+  DivergenceError naming the quantity and its value. No NaN ever comes out.
+
+Missed samples: `miss(t)` declares that the sample of instant t did not arrive (or was
+refused). The drives hold the last torque over [t, t + T) - what they do when a loop
+misses its deadline - and the observer is propagated across the period with that torque
+and the last good sample held; the controller's own integrators (p_hat, the force
+integral) hold too. Skipping an instant without declaring it is refused.
+
+Budget: with `budget` (s) given, each `step` is timed (two clock reads, ~0.1 us) and a call
+longer than the budget is counted (`overruns`, `worst_call_s`) and, by `on_overrun`,
+also warned about ("warn") or raised as an error after its torque is computed ("raise",
+BudgetOverrun carrying the torque).
 
 A call allocates no arrays: the state lives in one preallocated buffer, the torque and the
 estimates are read-only views into it, and the compiled step is called with five arguments
@@ -20,31 +48,63 @@ so that numba's dispatch stays short.
 from __future__ import annotations
 
 import math
+import time
+import warnings
 
 import numpy as np
 from numba import njit
 
 from . import controllers, observers
+from .actuation import actuate
 from .borrow import borrowed
-from .errors import ConfigError
+from .errors import ConfigError, DivergenceError, SensorlessError
 from .loop import control_step, observer_model
+from .robots.crs_a465 import link_trig
 from .simulate import loop_arguments, prepare
 
-# Status codes of `_realtime_step`, turned into ConfigError messages by `step`.
+# Status codes of the compiled kernels, turned into exceptions by `_reject`.
 _OK = 0
 _NON_FINITE = 1
 _OFF_GRID = 2
 _BACKWARDS = 3
 _SKIPPED = 4
 _PAST_END = 5
+_OUT_OF_LIMITS = 6
+_JUMP = 7
+_TAU_NON_FINITE = 8
+_TAU_LIMIT = 9
+_ESTIMATE_NON_FINITE = 10
+_NOTHING_TO_HOLD = 11
 
 # Header of the integer index array; the segment bounds of `buffer` follow it.
-_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P = range(6)
-_SEGMENTS = ("obs_params", "obs_state", "p_model_schedule", "ctrl_params", "ctrl_state",
-             "surface", "period", "y", "qd_hat", "z_hat", "tau", "obs_work", "ctrl_work",
-             "p_adaptive", "p_hat", "lam_hat")
-_SEG = {name: i for i, name in enumerate(_SEGMENTS)}
-_HEADER = 6
+(_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P, _LAST_SAMPLE_K, _REFUSE,
+ _BAD, _STATE_START, _STATE_END, _BACKUP_START, _SATURATED) = range(13)
+_HEADER = 13
+# Parameters, then the mutable state (contiguous, so that one copy backs it up), its
+# backup, and scratch.
+_PARAMS = ("obs_params", "p_model_schedule", "ctrl_params", "surface", "period", "q_low",
+           "q_high", "max_step", "actuation", "tau_bound")
+_STATE = ("obs_state", "ctrl_state", "y", "qd_hat", "z_hat", "tau_cmd", "tau", "p_hat",
+          "lam_hat")
+_SEGMENTS = _PARAMS + _STATE + ("backup", "obs_work", "ctrl_work", "p_adaptive")
+(S_OBS_PARAMS, S_SCHEDULE, S_CTRL_PARAMS, S_SURFACE, S_PERIOD, S_Q_LOW, S_Q_HIGH, S_MAX_STEP,
+ S_ACTUATION, S_TAU_BOUND, S_OBS_STATE, S_CTRL_STATE, S_Y, S_QD_HAT, S_Z_HAT, S_TAU_CMD, S_TAU,
+ S_P_HAT, S_LAM_HAT, S_BACKUP, S_OBS_WORK, S_CTRL_WORK, S_P_ADAPTIVE) = range(len(_SEGMENTS))
+
+Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5.7 deg)
+
+
+class ImplausibleSample(ConfigError):
+    """A measured sample the controller refuses (non-finite, outside the joint limits plus
+    the margin, or a jump faster than the speed limit); nothing changed."""
+
+
+class BudgetOverrun(SensorlessError):
+    """A `step` took longer than its budget (on_overrun="raise"); `tau` holds its torque."""
+
+    def __init__(self, elapsed, budget, tau):
+        self.elapsed, self.budget, self.tau = elapsed, budget, tau
+        super().__init__(f"step: took {elapsed * 1e6:.1f} us; the budget is {budget * 1e6:.1f} us")
 
 
 @njit(cache=True)
@@ -52,52 +112,135 @@ def _segment(buffer, index, i):
     return buffer[index[_HEADER + 2 * i]:index[_HEADER + 2 * i + 1]]
 
 
+@njit(cache=True, inline="always")
+def _check_time(t, buffer, index, n_steps):
+    """The status of t against the next control instant k T (k = last + 1), and k."""
+    T = _segment(buffer, index, S_PERIOD)[0]
+    k = index[_LAST_K] + 1
+    if not abs(t - k * T) <= 1e-6 * T:
+        if t < k * T:
+            return _BACKWARDS, k
+        if abs(t / T - math.floor(t / T + 0.5)) <= 1e-6:
+            return _SKIPPED, k
+        return _OFF_GRID, k
+    if k >= n_steps:
+        return _PAST_END, k
+    return _OK, k
+
+
+@njit(cache=True, inline="always")
+def _backup(buffer, index, restore):
+    a, b, c = index[_STATE_START], index[_STATE_END], index[_BACKUP_START]
+    if restore:
+        buffer[a:b] = buffer[c:c + b - a]
+    else:
+        buffer[c:c + b - a] = buffer[a:b]
+
+
 @njit(cache=True)
 def _realtime_step(t, q_measured, buffer, index, references):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
-    Checks t (the next control instant) and q_measured (finite) before anything changes.
+    Checks t (the next control instant) and q_measured (finite, within the widened joint
+    limits, no jump beyond max_step per elapsed period) before anything changes; checks
+    the commanded torque and the estimates after, and restores the state if they fail.
     references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des | lam_des] per instant.
     """
     q_measured, buffer, index, references = borrowed((q_measured, buffer, index, references))
     n = q_measured.shape[0]
-    T = _segment(buffer, index, 6)[0]
-    k = index[_LAST_K] + 1
-    if not abs(t - k * T) <= 1e-6 * T:
-        if t < k * T:
-            return _BACKWARDS
-        if abs(t / T - math.floor(t / T + 0.5)) <= 1e-6:
-            return _SKIPPED
-        return _OFF_GRID
-    if k >= references.shape[0]:
-        return _PAST_END
+    status, k = _check_time(t, buffer, index, references.shape[0])
+    if status != _OK:
+        return status
+    T = _segment(buffer, index, S_PERIOD)[0]
+    q_low = _segment(buffer, index, S_Q_LOW)
+    q_high = _segment(buffer, index, S_Q_HIGH)
+    y = _segment(buffer, index, S_Y)
+    last = index[_LAST_SAMPLE_K]
+    max_step = _segment(buffer, index, S_MAX_STEP)[0] * (k - last)
     for j in range(n):
-        if not math.isfinite(q_measured[j]):
+        value = q_measured[j]
+        index[_BAD] = j
+        if not math.isfinite(value):
             return _NON_FINITE
-    obs_state = _segment(buffer, index, 1)
-    ctrl_state = _segment(buffer, index, 4)
+        if not q_low[j] <= value <= q_high[j]:
+            return _OUT_OF_LIMITS
+        if last >= 0 and not abs(value - y[j]) <= max_step:
+            return _JUMP
+    _backup(buffer, index, False)
+    obs_state = _segment(buffer, index, S_OBS_STATE)
+    ctrl_state = _segment(buffer, index, S_CTRL_STATE)
     n_p = index[_N_P]
-    schedule = _segment(buffer, index, 2).reshape((2, n_p))
-    y = _segment(buffer, index, 7)
-    qd_hat = _segment(buffer, index, 8)
-    z_hat = _segment(buffer, index, 9)
-    tau = _segment(buffer, index, 10)
-    p_hat = _segment(buffer, index, 14)
+    schedule = _segment(buffer, index, S_SCHEDULE).reshape((2, n_p))
+    qd_hat = _segment(buffer, index, S_QD_HAT)
+    z_hat = _segment(buffer, index, S_Z_HAT)
+    tau_cmd = _segment(buffer, index, S_TAU_CMD)
+    p_hat = _segment(buffer, index, S_P_HAT)
     for j in range(n):
         y[j] = q_measured[j]  # ideal sensing in `simulate` copies q(t_k) the same way
     after = 1 if k >= index[_CHANGE_STEP] else 0
     p_model = observer_model(index[_OBS_MODEL], schedule, after, ctrl_state,
-                             _segment(buffer, index, 13))
+                             _segment(buffer, index, S_P_ADAPTIVE))
     for c in range(n_p):  # the p_hat tau_k is computed with, as simulate logs it
         p_hat[c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
     row = references[k]
-    lam_hat = control_step((index[_OBS_KIND], _segment(buffer, index, 0), obs_state),
-                           (index[_CTRL_KIND], _segment(buffer, index, 3), ctrl_state),
+    lam_hat = control_step((index[_OBS_KIND], _segment(buffer, index, S_OBS_PARAMS), obs_state),
+                           (index[_CTRL_KIND], _segment(buffer, index, S_CTRL_PARAMS), ctrl_state),
                            p_model, y, (row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n]),
-                           _segment(buffer, index, 5), T,
-                           (_segment(buffer, index, 11), _segment(buffer, index, 12)),
-                           (qd_hat, z_hat, tau), 0.0)
-    _segment(buffer, index, 15)[0] = lam_hat
+                           _segment(buffer, index, S_SURFACE), T,
+                           (_segment(buffer, index, S_OBS_WORK),
+                            _segment(buffer, index, S_CTRL_WORK)),
+                           (qd_hat, z_hat, tau_cmd), 0.0)
+    _segment(buffer, index, S_LAM_HAT)[0] = lam_hat
+    status = _OK
+    bound = _segment(buffer, index, S_TAU_BOUND)
+    for j in range(n):
+        index[_BAD] = j
+        if not math.isfinite(tau_cmd[j]):
+            status = _TAU_NON_FINITE
+            break
+        if not (math.isfinite(qd_hat[j]) and math.isfinite(lam_hat)):
+            status = _ESTIMATE_NON_FINITE
+            break
+        if index[_REFUSE] and abs(tau_cmd[j]) > bound[j]:
+            status = _TAU_LIMIT
+            break
+    if status != _OK:
+        _backup(buffer, index, True)
+        return status
+    index[_SATURATED] = actuate(_segment(buffer, index, S_ACTUATION), tau_cmd,
+                                _segment(buffer, index, S_TAU))
+    index[_LAST_K] = k
+    index[_LAST_SAMPLE_K] = k
+    return _OK
+
+
+@njit(cache=True)
+def _realtime_miss(t, buffer, index, n_steps):
+    """Declare instant t = k T missed: the observer advances over [t_k, t_k+1) with the last
+    good sample and the held commanded torque; the controller holds. Returns a status."""
+    status, k = _check_time(t, buffer, index, n_steps)
+    if status != _OK:
+        return status
+    if index[_LAST_SAMPLE_K] < 0:
+        return _NOTHING_TO_HOLD
+    _backup(buffer, index, False)
+    T = _segment(buffer, index, S_PERIOD)[0]
+    n_p = index[_N_P]
+    y = _segment(buffer, index, S_Y)
+    obs_state = _segment(buffer, index, S_OBS_STATE)
+    ctrl_state = _segment(buffer, index, S_CTRL_STATE)
+    after = 1 if k >= index[_CHANGE_STEP] else 0
+    p_model = observer_model(index[_OBS_MODEL],
+                             _segment(buffer, index, S_SCHEDULE).reshape((2, n_p)), after,
+                             ctrl_state, _segment(buffer, index, S_P_ADAPTIVE))
+    observers.advance(index[_OBS_KIND], _segment(buffer, index, S_OBS_PARAMS), obs_state, y,
+                      link_trig(y), _segment(buffer, index, S_TAU_CMD), p_model, T,
+                      _segment(buffer, index, S_OBS_WORK))
+    for i in range(obs_state.shape[0]):
+        if not math.isfinite(obs_state[i]):
+            index[_BAD] = i
+            _backup(buffer, index, True)
+            return _ESTIMATE_NON_FINITE
     index[_LAST_K] = k
     return _OK
 
@@ -108,62 +251,130 @@ def _read_only(array):
     return view
 
 
+def _per_joint(field, values, n, default, unit):
+    """`values` (a number or n numbers, > 0, inf allowed) as a float array; None: default."""
+    if values is None:
+        return np.asarray(default, float)
+    try:
+        array = np.broadcast_to(np.asarray(values, float), (n,)).copy()
+    except (TypeError, ValueError):
+        array = None
+    if array is None or not np.all(array > 0) or np.any(np.isnan(array)):
+        raise ConfigError(field, values, f"allowed: a positive number or {n} of them ({unit})")
+    return array
+
+
 class RealtimeController:
     """The observer and controller of `scenario`, one control instant per `step` call.
 
-    Built from the scenario's observer, controller, surface, trajectory and force profile
-    (validated as `simulate` validates them). Calls must come at consecutive control
-    instants t_k = k T, k = 0, 1, ..., n_steps - 1 (the observer advances one period per
-    call). Not thread-safe: one object per control loop.
+    Built from the scenario's observer, controller, surface, trajectory, force profile and
+    actuation (validated as `simulate` validates them). Calls come at consecutive control
+    instants t_k = k T, k = 0, 1, ..., n_steps - 1, each either `step` (a sample) or
+    `miss` (no sample). See the module docstring for the checks and the missed-sample
+    policy. Not thread-safe: one object per control loop.
+
+    q_margin: rad beyond the robot's joint limits that a sample may lie (default 0.1).
+    max_joint_speed: rad/s a joint may have moved at between two samples (default: the
+    scenario's plant.max_joint_speed). torque_limit: per-joint N m (default: the
+    scenario's actuation.torque_limit; none there = unlimited). saturation: "clip" the
+    returned torque to it, or "refuse" a commanded torque beyond it (DivergenceError).
+    budget: s per step call (None: not timed); on_overrun: "count", "warn" or "raise".
     """
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, *, q_margin=Q_MARGIN, max_joint_speed=None, torque_limit=None,
+                 saturation="clip", budget=None, on_overrun="count"):
         if scenario.observer.kind not in observers.REGISTRY:
             raise ConfigError("observer.kind", scenario.observer.kind,
                               "the per-step API needs an observer that works from joint "
                               f"angles: one of {', '.join(observers.REGISTRY)}")
+        if saturation not in ("clip", "refuse"):
+            raise ConfigError("saturation", saturation, "allowed: 'clip' or 'refuse'")
+        if on_overrun not in ("count", "warn", "raise"):
+            raise ConfigError("on_overrun", on_overrun, "allowed: 'count', 'warn' or 'raise'")
+        if budget is not None and not (isinstance(budget, (int, float)) and not isinstance(budget, bool)
+                                       and math.isfinite(budget) and budget > 0):
+            raise ConfigError("budget", budget, "allowed: a positive number of seconds, or None")
+        if not (isinstance(q_margin, (int, float)) and math.isfinite(q_margin) and q_margin >= 0):
+            raise ConfigError("q_margin", q_margin, "allowed: a finite number of rad >= 0")
         prep = prepare(scenario)
         plant, _, observer, controller, references, _, _ = loop_arguments(prep, keep=False)
         obs_kind, obs_params, obs_state, obs_model, schedule = observer
         ctrl_kind, ctrl_params, ctrl_state = controller
-        q_des, qd_des, qdd_des, lam_des, _ = references
+        q_des, qd_des, qdd_des, lam_des, x_des = references
         n, n_p = q_des.shape[1], schedule.shape[1]
+        robot = prep.robot
         self.scenario = scenario
-        self.control_period = float(plant[7])
+        self.robot = robot
+        self.control_period = T = float(plant[7])
         self.n_steps = len(q_des)
+        speed = _per_joint("max_joint_speed", max_joint_speed, 1,
+                           scenario.plant.max_joint_speed, "rad/s")
+        actuation = np.array(plant[6], float)
+        limit = _per_joint("torque_limit", torque_limit, n, actuation[:n], "N m")
+        actuation[:n] = limit
+        self.torque_limit = _read_only(limit)
+        self.saturation = saturation
         contents = {
-            "obs_params": obs_params, "obs_state": obs_state,
-            "p_model_schedule": schedule.ravel(), "ctrl_params": ctrl_params,
-            "ctrl_state": ctrl_state, "surface": plant[4], "period": [self.control_period],
-            "y": np.zeros(n), "qd_hat": np.zeros(n), "z_hat": np.zeros(n), "tau": np.zeros(n),
+            "obs_params": obs_params, "p_model_schedule": schedule.ravel(),
+            "ctrl_params": ctrl_params, "surface": plant[4], "period": [T],
+            "q_low": robot.q_min - q_margin, "q_high": robot.q_max + q_margin,
+            "max_step": [float(np.min(speed)) * T], "actuation": actuation, "tau_bound": limit,
+            "obs_state": obs_state, "ctrl_state": ctrl_state, "y": np.zeros(n),
+            "qd_hat": np.zeros(n), "z_hat": np.zeros(n), "tau_cmd": np.zeros(n),
+            "tau": np.zeros(n), "p_hat": np.zeros(n_p), "lam_hat": [0.0],
             "obs_work": np.zeros(observers.WORK_SIZE),
             "ctrl_work": np.zeros(controllers.WORK_SIZE), "p_adaptive": np.zeros(n_p),
-            "p_hat": np.zeros(n_p), "lam_hat": [0.0],
         }
+        contents["backup"] = np.zeros(sum(len(contents[name]) for name in _STATE))
         sizes = [len(contents[name]) for name in _SEGMENTS]
         bounds = np.concatenate([[0], np.cumsum(sizes)])
         self._buffer = np.concatenate([np.asarray(contents[name], float) for name in _SEGMENTS])
         self._index = np.zeros(_HEADER + 2 * len(_SEGMENTS), dtype=np.int64)
-        self._index[[_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P]] = (
-            obs_kind, obs_model, ctrl_kind, plant[3], -1, n_p)
+        self._index[[_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P,
+                     _LAST_SAMPLE_K, _REFUSE]] = (
+            obs_kind, obs_model, ctrl_kind, plant[3], -1, n_p, -1, saturation == "refuse")
+        self._index[[_STATE_START, _STATE_END, _BACKUP_START]] = (
+            bounds[S_OBS_STATE], bounds[S_LAM_HAT + 1], bounds[S_BACKUP])
         self._index[_HEADER::2] = bounds[:-1]
         self._index[_HEADER + 1::2] = bounds[1:]
+        self._initial = (self._buffer.copy(), self._index.copy())
         self._references = np.ascontiguousarray(np.column_stack([q_des, qd_des, qdd_des, lam_des]))
+        self._x_des = _read_only(x_des)
+        self._start_pose = _read_only(plant[0].copy())
         self._n = n
         view = {name: self._buffer[bounds[i]:bounds[i + 1]] for i, name in enumerate(_SEGMENTS)}
         self._tau = _read_only(view["tau"])
+        self._tau_cmd = _read_only(view["tau_cmd"])
         self._qd_hat = _read_only(view["qd_hat"])
         self._p_hat = _read_only(view["p_hat"])
         self._lam_hat = view["lam_hat"]
+        self._obs_state = view["obs_state"]
         self._sample = np.zeros(n)
+        self._obs_build = observers.REGISTRY[scenario.observer.kind].build
+        self._prep = prep
+        self.budget = None if budget is None else float(budget)
+        self._budget_ns = None if budget is None else budget * 1e9
+        self.on_overrun = on_overrun
+        self.overruns = 0
+        self.missed = 0
+        self.worst_call_s = 0.0
+
+    # --- the loop ---------------------------------------------------------------------------
 
     def step(self, t, q_measured):
-        """The commanded torque tau_k (N m) at t = t_k from the measured angles q (rad).
+        """The torque for the drives (N m) at t = t_k from the measured angles q (rad).
 
         Returns a read-only view of the controller's torque buffer: the same array on
-        every call, overwritten by the next one (copy it to keep it). Raises ConfigError
-        for a q that is not `n` finite numbers, or a t that is not the next control instant.
+        every call, overwritten by the next one (copy it to keep it). It is the commanded
+        torque after the drive model (saturation to `torque_limit`, quantisation):
+        `tau_commanded` holds the controller's own. Raises ImplausibleSample (a
+        ConfigError) for a q that is not n plausible angles, ConfigError for a t that is
+        not the next control instant, DivergenceError for a non-finite torque or
+        estimate or (saturation="refuse") a torque beyond the limit; in every case the
+        controller's state is as before the call.
         """
+        if self._budget_ns is not None:
+            return self._timed_step(t, q_measured)
         q = q_measured
         if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._tau.shape
                 and q.flags.c_contiguous):
@@ -174,6 +385,130 @@ class RealtimeController:
         if status != _OK:
             self._reject(status, t, q)
         return self._tau
+
+    def _timed_step(self, t, q_measured):
+        clock = time.perf_counter_ns
+        start = clock()
+        q = q_measured
+        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._tau.shape
+                and q.flags.c_contiguous):
+            q = self._as_sample(q_measured)
+        if type(t) is not float:
+            t = self._as_time(t)
+        status = _realtime_step(t, q, self._buffer, self._index, self._references)
+        if status != _OK:
+            self._reject(status, t, q)
+        elapsed = clock() - start
+        if elapsed > self._budget_ns:
+            self._overrun(elapsed * 1e-9)
+        return self._tau
+
+    def miss(self, t):
+        """Declare the sample of instant t missed (or refused): hold the last torque.
+
+        The observer is propagated over [t, t + T) with the last good sample and the held
+        commanded torque; the controller's integrators hold. Returns the held torque (the
+        same read-only buffer `step` returns). Refused (ConfigError) before the first
+        sample, since there is no torque to hold.
+        """
+        if type(t) is not float:
+            t = self._as_time(t)
+        status = _realtime_miss(t, self._buffer, self._index, self.n_steps)
+        if status != _OK:
+            self._reject(status, t, None)
+        self.missed += 1
+        return self._tau
+
+    def start(self, q_measured):
+        """Reset, and start the observer from the measured angles instead of the
+        scenario's start pose (x1_hat = q_measured, velocity and disturbance zero).
+
+        The next call is then `step(0.0, ...)`. The sample is checked as `step` checks it.
+        """
+        q = np.array(self._as_sample(q_measured))
+        self.reset()
+        low, high = self._segment_view(S_Q_LOW), self._segment_view(S_Q_HIGH)
+        for j in range(self._n):
+            if not math.isfinite(q[j]):
+                self._reject(_NON_FINITE, 0.0, q, joint=j)
+            if not low[j] <= q[j] <= high[j]:
+                self._reject(_OUT_OF_LIMITS, 0.0, q, joint=j)
+        sc = self.scenario
+        _, state = self._obs_build(sc.observer, self.robot, self.control_period, q)
+        self._obs_state[:] = state
+
+    def reset(self):
+        """Back to the state right after construction (time before t = 0, counters zero)."""
+        self._buffer[:] = self._initial[0]
+        self._index[:] = self._initial[1]
+        self.overruns = 0
+        self.missed = 0
+        self.worst_call_s = 0.0
+
+    def warm_up(self, calls=100):
+        """Compile (if needed) and run the compiled kernels `calls` times on a copy of the
+        state, including a missed sample and a refused one: the first real call is then
+        as fast as the others. The controller's state is not touched."""
+        buffer, index = self._buffer.copy(), self._index.copy()
+        index[:] = self._initial[1]
+        buffer[:] = self._initial[0]
+        T = self.control_period
+        start = np.ascontiguousarray(self._start_pose, dtype=float)
+        for k in range(min(calls, self.n_steps)):
+            q = np.ascontiguousarray(self._references[k, :self._n])
+            if k == 0:
+                q = start
+            if k == 2:
+                _realtime_miss(k * T, buffer, index, self.n_steps)
+            else:
+                _realtime_step(k * T, q, buffer, index, self._references)
+        _realtime_step(0.0, start, buffer, index, self._references)  # a refused call
+        return self
+
+    # --- references and estimates ------------------------------------------------------------
+
+    def _instant(self, t):
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ConfigError("t", t, "allowed: a time in s") from None
+        k = t / self.control_period
+        if not (math.isfinite(k) and abs(k - round(k)) <= 1e-6 and 0 <= round(k) < self.n_steps):
+            raise ConfigError("t", t, f"allowed: a control instant k * {self.control_period:g} s, "
+                                      f"0 <= k < {self.n_steps}")
+        return int(round(k))
+
+    def q_des(self, t) -> np.ndarray:
+        """The desired joint angles q_d(t) at control instant t, rad (a copy)."""
+        return self._references[self._instant(t), :self._n].copy()
+
+    def qd_des(self, t) -> np.ndarray:
+        """The desired joint velocities at control instant t, rad/s (a copy)."""
+        return self._references[self._instant(t), self._n:2 * self._n].copy()
+
+    def x_des(self, t) -> np.ndarray:
+        """The desired tool pose (x, y, phi_tool) at control instant t, m, m, rad (a copy)."""
+        return np.array(self._x_des[self._instant(t)])
+
+    def lam_des(self, t) -> float:
+        """The desired contact force lam_d(t) of eq. (47) at control instant t, N."""
+        return float(self._references[self._instant(t), 3 * self._n])
+
+    @property
+    def start_pose(self) -> np.ndarray:
+        """The joint angles the scenario starts at (q_d(0), pressed in on a compliant
+        surface) and the observer assumes unless `start` is given a measurement (read-only)."""
+        return self._start_pose
+
+    @property
+    def tau_commanded(self) -> np.ndarray:
+        """The controller's torque before the drive model at the last step (read-only)."""
+        return self._tau_cmd
+
+    @property
+    def saturated(self) -> int:
+        """How many joints the drive model saturated at the last step."""
+        return int(self._index[_SATURATED])
 
     @property
     def qd_hat(self) -> np.ndarray:
@@ -192,41 +527,91 @@ class RealtimeController:
 
     @property
     def t(self) -> float | None:
-        """The time of the last step, s (None before the first)."""
+        """The time of the last instant (stepped or missed), s (None before the first)."""
         k = int(self._index[_LAST_K])
         return None if k < 0 else k * self.control_period
+
+    # --- helpers ---------------------------------------------------------------------------
+
+    def _segment_view(self, i):
+        return self._buffer[self._index[_HEADER + 2 * i]:self._index[_HEADER + 2 * i + 1]]
+
+    def _overrun(self, elapsed):
+        self.overruns += 1
+        self.worst_call_s = max(self.worst_call_s, elapsed)
+        if self.on_overrun == "warn":
+            warnings.warn(f"step: took {elapsed * 1e6:.1f} us; the budget is "
+                          f"{self.budget * 1e6:.1f} us", RuntimeWarning, stacklevel=3)
+        elif self.on_overrun == "raise":
+            raise BudgetOverrun(elapsed, self.budget, self._tau)
 
     def _as_sample(self, q_measured):
         try:
             q = np.asarray(q_measured, dtype=float)
         except (TypeError, ValueError):
-            raise ConfigError("q_measured", q_measured,
-                              f"allowed: {self._n} joint angles in rad") from None
+            raise ImplausibleSample("q_measured", q_measured,
+                                    f"allowed: {self._n} joint angles in rad") from None
         if q.shape != (self._n,):
-            raise ConfigError("q_measured", np.asarray(q_measured).tolist(),
-                              f"allowed: {self._n} joint angles in rad (shape ({self._n},), "
-                              f"got shape {q.shape})")
+            raise ImplausibleSample("q_measured", np.asarray(q_measured).tolist(),
+                                    f"allowed: {self._n} joint angles in rad (shape ({self._n},), "
+                                    f"got shape {q.shape})")
         np.copyto(self._sample, q)
         return self._sample
 
     def _as_time(self, t):
+        if isinstance(t, bool):
+            raise ConfigError("t", t, "allowed: the next control instant in s")
         try:
             return float(t)
         except (TypeError, ValueError):
             raise ConfigError("t", t, "allowed: the next control instant in s") from None
 
-    def _reject(self, status, t, q):
+    def _reject(self, status, t, q, joint=None):
+        j = int(self._index[_BAD]) if joint is None else joint
         k = int(self._index[_LAST_K]) + 1
         expected = f"the next control instant is t = {k * self.control_period:.6g} s"
-        if status == _NON_FINITE:
-            raise ConfigError("q_measured", q.tolist(), "allowed: finite joint angles in rad")
+        if status in (_NON_FINITE, _OUT_OF_LIMITS, _JUMP):
+            values = np.array(q).tolist()
+            if status == _NON_FINITE:
+                raise ImplausibleSample("q_measured", values,
+                                        f"allowed: finite joint angles in rad (q{j + 1} is not)")
+            if status == _OUT_OF_LIMITS:
+                low, high = self._segment_view(S_Q_LOW)[j], self._segment_view(S_Q_HIGH)[j]
+                raise ImplausibleSample("q_measured", values,
+                                        f"q{j + 1} outside the joint limits plus the margin, "
+                                        f"[{low:.4g}, {high:.4g}] rad")
+            last = int(self._index[_LAST_SAMPLE_K])
+            step = self._segment_view(S_MAX_STEP)[0]
+            dt = (k - last) * self.control_period
+            previous = self._segment_view(S_Y)[j]
+            raise ImplausibleSample("q_measured", values,
+                                    f"q{j + 1} jumped {q[j] - previous:.4g} rad in {dt:.6g} s, "
+                                    f"faster than the limit {step / self.control_period:.4g} rad/s")
+        if status == _TAU_NON_FINITE:
+            raise DivergenceError(f"tau{j + 1}", float(self._segment_view(S_TAU_CMD)[j]),
+                                  "a torque must be finite; the controller's state is unchanged")
+        if status == _ESTIMATE_NON_FINITE:
+            which = (f"qd_hat{j + 1}", float(self._segment_view(S_QD_HAT)[j]))
+            if q is None:
+                which = (f"observer state[{j}]", float("nan"))
+            elif math.isfinite(which[1]):
+                which = ("lam_hat", float(self._segment_view(S_LAM_HAT)[0]))
+            raise DivergenceError(*which, "estimates must be finite; the controller's state "
+                                          "is unchanged")
+        if status == _TAU_LIMIT:
+            raise DivergenceError(f"tau{j + 1}", float(self._segment_view(S_TAU_CMD)[j]),
+                                  f"beyond the torque limit {self.torque_limit[j]:g} N m "
+                                  "(saturation='refuse'); the controller's state is unchanged")
+        if status == _NOTHING_TO_HOLD:
+            raise ConfigError("t", t, "no sample has been stepped yet, so there is no torque "
+                                      "to hold: call step() first")
         if status == _PAST_END:
             raise ConfigError("t", t, f"past the scenario's last control instant "
                                       f"t = {(self.n_steps - 1) * self.control_period:.6g} s")
         why = {_BACKWARDS: "time went backwards or repeated",
-               _SKIPPED: "control instants were skipped",
+               _SKIPPED: "control instants were skipped (declare them with miss(t))",
                _OFF_GRID: f"not on the control grid t = k * {self.control_period:g} s"}[status]
         raise ConfigError("t", t, f"{why}; {expected} (one call per control period)")
 
 
-__all__ = ["RealtimeController"]
+__all__ = ["BudgetOverrun", "ImplausibleSample", "RealtimeController", "Q_MARGIN"]

@@ -29,6 +29,7 @@ from .trajectories import build_references, poses
 
 OBSERVER_MODELS = ("true", "nominal", "adaptive")
 CONTACT_MODELS = ("rigid", "compliant")
+ENGINES = ("builtin", "mujoco")  # "mujoco": the plant in MuJoCo, module mujoco_plant
 ORACLE_NAME = "oracle"
 
 
@@ -103,6 +104,8 @@ def _check_plant(scenario, robot):
     _positive("plant.max_force", plant.max_force)
     _positive("plant.joint_friction_speed", plant.joint_friction_speed)
     nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
+    if plant.engine not in ENGINES:
+        raise ConfigError("plant.engine", plant.engine, f"allowed: {', '.join(ENGINES)}")
     contact = plant.contact
     if contact.model not in CONTACT_MODELS:
         raise ConfigError("plant.contact.model", contact.model, f"allowed: {', '.join(CONTACT_MODELS)}")
@@ -261,8 +264,9 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
                               "gives an inertia matrix that is not positive definite")
     path = references.q_des[:: max(1, len(t) // 50)]  # ~50 poses along the path suffice
     lam_max = float(np.max(np.abs(references.lam_des)))
-    _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
-        scenario, robot, surface, path, p_before, lam_max) or True)
+    if scenario.plant.engine == "builtin":  # the RK4 plant's resolution (MuJoCo: its own)
+        _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
+            scenario, robot, surface, path, p_before, lam_max) or True)
     prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
                     p_believed)
     loop_arguments(prep, keep=False)  # builds (and so validates) the observer and controller
@@ -397,6 +401,10 @@ def simulate(scenario: Scenario) -> Result:
     instant, with complete=False and a status naming the time, quantity and value.
     """
     prep = prepare(scenario)
+    if scenario.plant.engine == "mujoco":  # loaded only when asked for
+        from .mujoco_plant import simulate_mujoco
+
+        return simulate_mujoco(prep)[0]
     args = loop_arguments(prep)
     n_done, status, joint = closed_loop(*args)
     return _pack(prep, args[5], args[6], n_done, status, joint)

@@ -1,0 +1,129 @@
+"""MuJoCo as the plant (issue 16 item 2): the generated MJCF is our model (H and the bias
+forces to 1e-12), and with a stiff frictionless contact the closed loop run in MuJoCo
+equals the one on our rigid plant; what MuJoCo cannot run is refused."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sensorless import ConfigError, CRSA465, scenarios, simulate
+
+mujoco = pytest.importorskip("mujoco")
+from sensorless import mujoco_plant  # noqa: E402
+
+
+def test_mjcf_mass_matrix_and_bias_forces_are_ours():
+    robot = CRSA465()
+    model, data = mujoco_plant.build_model(mujoco_plant.link_data(robot))
+    rng = np.random.default_rng(3)
+    H_mj = np.zeros((3, 3))
+    for _ in range(200):
+        q, qd = rng.uniform(-np.pi, np.pi, 3), rng.uniform(-5.0, 5.0, 3)
+        data.qpos[:], data.qvel[:] = q, qd
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, H_mj)
+        # 1e-12: both are sums of O(1) terms in double precision (seen: 1e-15 and 1e-14)
+        assert np.max(np.abs(H_mj - robot.H(q))) < 1e-12
+        # qfrc_bias = C qd + g; our N adds the viscous D qd, which MuJoCo puts in damping
+        assert np.max(np.abs(data.qfrc_bias - (robot.N(q, qd) - robot.D() @ qd))) < 1e-12
+        assert np.allclose(model.dof_damping, np.diag(robot.D()), rtol=0, atol=0)
+
+
+@pytest.fixture(scope="module")
+def both():
+    builtin = simulate(scenarios.load("paper-fig2-3"))
+    in_mujoco = simulate(scenarios.load("paper-fig2-3", ["plant.engine=mujoco"]))
+    return builtin, in_mujoco
+
+
+@pytest.mark.slow
+def test_stiff_frictionless_mujoco_run_equals_our_rigid_plant(both):
+    builtin, in_mujoco = both
+    assert in_mujoco.complete and len(in_mujoco.t) == len(builtin.t)
+    assert np.max(np.abs(in_mujoco.q - builtin.q)) < 1e-4  # rad, the issue's tolerance
+    # MuJoCo's contact starts unloaded (lam = 0 at t = 0 where the rigid one has 12 N) and
+    # loads within a few time constants of solref (2 ms): compare from 10 ms on
+    later = in_mujoco.t >= 0.010
+    assert np.max(np.abs(in_mujoco.lam - builtin.lam)[later]) < 0.05  # N, the issue's
+    assert in_mujoco.lam[0] == 0.0 and builtin.lam[0] > 10.0
+
+
+@pytest.mark.parametrize("override, field", [
+    ("plant.contact.model=compliant", "plant.contact.model"),
+    ("plant.joint_coulomb=[1,0,0]", "plant.joint_coulomb"),
+    ("plant.parameter_change.time=3", "plant.parameter_change.time"),
+    ("plant.mujoco.integrator=leapfrog", "plant.mujoco.integrator"),
+    ("plant.mujoco.solref=[0.002,-1]", "plant.mujoco.solref"),
+])
+def test_what_mujoco_does_not_model_is_refused(override, field):
+    scenario = scenarios.load("paper-fig2-3", ["plant.engine=mujoco", "duration=0.01", override])
+    with pytest.raises(ConfigError) as info:
+        simulate(scenario)
+    assert info.value.field == field
+
+
+def test_unknown_engine_and_batch_are_refused():
+    from sensorless import simulate_batch
+
+    with pytest.raises(ConfigError) as info:
+        simulate(scenarios.load("paper-fig2-3", ["plant.engine=bullet"]))
+    assert info.value.field == "plant.engine"
+    with pytest.raises(ConfigError) as info:
+        simulate_batch([scenarios.load("paper-fig2-3", ["plant.engine=mujoco"])])
+    assert info.value.field == "plant.engine"
+
+
+def test_missing_mujoco_is_one_line_and_exit_2(tmp_path):
+    """With mujoco unimportable (a stub that raises ImportError first on sys.path)."""
+    stub = tmp_path / "stub"
+    stub.mkdir()
+    (stub / "mujoco.py").write_text("raise ImportError('no mujoco here')\n")
+    out = tmp_path / "out"
+    done = subprocess.run([sys.executable, "-c",
+                           f"import sys; sys.path.insert(0, {str(stub)!r}); "
+                           "from sensorless.cli import main; "
+                           f"sys.exit(main(['run', 'paper-fig2-3', '--set', 'plant.engine=mujoco', "
+                           f"'--set', 'duration=0.01', '--out', {str(out)!r}]))"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "pip install 'sensorless[mujoco]'" in lines[0]
+    assert "Traceback" not in done.stderr
+    assert not (out / "timeseries.csv").exists()
+
+
+@pytest.mark.slow
+def test_friction_scenario_chatters_and_the_indicator_sees_it():
+    """paper-mujoco-friction: the tool leaves the surface for much of the move and the
+    true force swings far beyond lam_d while lam_hat stays smooth; the indicator (measured
+    angles only) flags most windows with contact loss and few without (truth = MuJoCo's
+    contact state, scoring only)."""
+    from sensorless import InclinedLine, contact_loss
+    from sensorless.simulate import prepare
+
+    scenario = scenarios.load("paper-mujoco-friction")
+    result, touching = mujoco_plant.simulate_mujoco(prepare(scenario))
+    assert result.complete
+    move = result.t < 6.0
+    assert np.mean(~touching[move]) > 0.1  # lost contact more than 10 % of the move
+    assert np.max(result.lam) > 2.0 * np.max(result.lam_des)  # impacts
+    jumps = np.abs(np.diff(result.lam[move])), np.abs(np.diff(result.lam_hat[move]))
+    assert np.median(jumps[1]) < 0.1 * np.median(jumps[0])  # lam_hat is the smooth one
+    flags = contact_loss.indicator(CRSA465(), InclinedLine(), result.q, 1e-3)
+    figures = contact_loss.score(flags, touching)
+    # measured (README "MuJoCo as the plant"): detection 0.9998, false alarms 0.21 - the
+    # in-contact windows between losses, where the tool still bounces on the surface
+    assert figures["detection_rate"] > 0.9
+    assert figures["false_alarm_rate"] < 0.3
+
+
+def test_indicator_is_quiet_on_the_frictionless_run(both):
+    from sensorless import InclinedLine, contact_loss
+
+    _, in_mujoco = both
+    flags = contact_loss.indicator(CRSA465(), InclinedLine(), in_mujoco.q, 1e-3)
+    assert np.mean(flags[in_mujoco.t >= 0.03]) < 0.01  # after the start's 20 ms window

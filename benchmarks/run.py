@@ -494,6 +494,35 @@ def bench_latency(calls) -> dict:
     return out
 
 
+# --- (h) MuJoCo plant --------------------------------------------------------------------------
+
+def bench_mujoco(repeats, reference) -> dict:
+    """paper-fig2-3 with plant.engine = "mujoco" (4 MuJoCo RK4 steps per period, observer
+    and controller compiled through the per-step API), end to end like simulate(), against
+    simulate() on the compiled plant, timed in alternation in this run."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return {"skipped": "mujoco not installed (pip install -e .[mujoco])"}
+    from sensorless import scenarios, simulate
+
+    scenario = scenarios.load(SCENARIO, ["plant.engine=mujoco"])
+    builtin = scenarios.load(SCENARIO)
+    simulate(scenario)  # compiled code and MuJoCo loaded
+    mj, ours = [], []
+    for _ in range(repeats):
+        mj += time_calls(lambda: simulate(scenario), 1, warmup=0)
+        ours += time_calls(lambda: simulate(builtin), 1, warmup=0)
+    result = simulate(scenario)
+    later = result.t >= 0.010
+    return {"mujoco_s": summary(mj), "builtin_s": summary(ours),
+            "ratio": float(np.median(mj) / np.median(ours)),
+            "substeps": scenario.plant.mujoco.substeps,
+            "sanity": {"max_abs_q_difference_rad": float(np.max(np.abs(result.q - reference.q))),
+                       "max_abs_lam_difference_after_10ms_N":
+                           float(np.max(np.abs(result.lam - reference.lam)[later]))}}
+
+
 # --- (f) batch -------------------------------------------------------------------------------------
 
 def variants(count, duration=None):
@@ -641,6 +670,16 @@ def table(results) -> str:
                      f"{e['budget_ratio_to_baseline']:.2f}x"))
         rows.append(("    d33dc3e's step (no checks), same run",
                      f"median {e['baseline_d33dc3e']['median_us']:.2f} us", "", "1"))
+    if "mujoco" in results:
+        h = results["mujoco"]
+        if "skipped" in h:
+            rows.append(("(h) MuJoCo plant, paper-fig2-3", "skipped", h["skipped"], ""))
+        else:
+            rows.append((f"(h) MuJoCo plant ({h['substeps']} RK4 steps/period) + per-step API",
+                         _s(h["mujoco_s"]),
+                         f"q within {h['sanity']['max_abs_q_difference_rad']:.0e} rad, lam within "
+                         f"{h['sanity']['max_abs_lam_difference_after_10ms_N']:.2f} N of ours",
+                         f"{h['ratio']:.0f}x simulate() ({_ms(h['builtin_s'])})"))
     if "batch" in results:
         f = results["batch"]
         one = f["threads_1"]["scenarios_per_s"]
@@ -678,7 +717,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repeats, smaller batches")
     parser.add_argument("--out", default=str(HERE / "results.json"), help="JSON output path")
     parser.add_argument("--skip", default="", help="comma-separated: pinocchio,solve_ivp,"
-                                                   "startup,latency,batch,memory")
+                                                   "startup,latency,mujoco,batch,memory")
     parser.add_argument("--memory-child", nargs=3, metavar=("COUNT", "DURATION", "TRACE"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -707,6 +746,8 @@ def main(argv=None):
         section("startup", lambda: bench_startup(2 if quick else 5, 1 if quick else 2))
     if "latency" not in skip:
         section("latency", lambda: bench_latency(100_000))
+    if "mujoco" not in skip:
+        section("mujoco", lambda: bench_mujoco(1 if quick else 3, reference))
     if "batch" not in skip:
         section("batch", lambda: bench_batch(50 if quick else 200, 2 if quick else 3))
     if "memory" not in skip:

@@ -94,14 +94,15 @@ def well_typed(default):
     if isinstance(default, float):
         return st.floats(allow_nan=False, allow_infinity=False, width=64)
     if isinstance(default, str):
-        return st.text(max_size=30)
+        # no lone surrogates: the loader refuses them by design (they cannot be written as TOML)
+        return st.text(st.characters(blacklist_categories=("Cs",)), max_size=30)
     if isinstance(default, list):
         return st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=16)
     raise AssertionError(default)
 
 
 # the name doubles as the default output folder: one plain folder name
-FOLDER_NAMES = st.text(st.characters(blacklist_characters="/\\\0"), min_size=1, max_size=30).filter(
+FOLDER_NAMES = st.text(st.characters(blacklist_characters="/\\\0", blacklist_categories=("Cs",)), min_size=1, max_size=30).filter(
     lambda name: name.strip() not in ("", ".", ".."))
 
 

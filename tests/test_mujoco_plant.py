@@ -127,3 +127,25 @@ def test_indicator_is_quiet_on_the_frictionless_run(both):
     _, in_mujoco = both
     flags = contact_loss.indicator(CRSA465(), InclinedLine(), in_mujoco.q, 1e-3)
     assert np.mean(flags[in_mujoco.t >= 0.03]) < 0.01  # after the start's 20 ms window
+
+
+def test_readme_mujoco_commands_run(tmp_path):
+    """README's "MuJoCo as the plant" commands (shortened to 0.5 s) write a complete run."""
+    for scenario, extra in (("paper-fig2-3", ["--set", "plant.engine=mujoco"]),
+                            ("paper-mujoco-friction", [])):
+        out = tmp_path / scenario
+        done = subprocess.run([sys.executable, "-m", "sensorless", "run", scenario, *extra,
+                               "--set", "duration=0.5", "--out", str(out)],
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert (out / "timeseries.csv").exists()
+
+
+def test_readme_python_block_runs():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text.split("## Use it in your own loop")[1].split("\n## ")[0]
+    block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    exec(compile(block, "README", "exec"), {})

@@ -81,13 +81,15 @@ def test_jump_limit_scales_with_the_elapsed_periods(run):
 
 
 def test_margin_is_the_documented_one():
+    """Samples up to Q_MARGIN (0.1 rad) beyond the joint limits are plausible, not beyond."""
     ctrl = RealtimeController(SHORT)
     robot = CRSA465()
-    q = robot.q_max + Q_MARGIN - 1e-9   # just inside the widened limits: accepted
-    q = np.clip(q, None, robot.q_max + Q_MARGIN - 1e-9)
-    ctrl.start(q)  # start checks the sample as step does
+    ctrl.start(robot.q_max + Q_MARGIN - 1e-9)  # start checks the sample as step does
+    ctrl.start(robot.q_min - Q_MARGIN + 1e-9)
     with pytest.raises(ImplausibleSample):
         ctrl.start(robot.q_max + Q_MARGIN + 1e-6)
+    with pytest.raises(ImplausibleSample):
+        ctrl.start(robot.q_min - np.array([0.0, 0.0, Q_MARGIN + 1e-6]) + [0.5, 0.5, 0.0])
 
 
 def test_non_finite_estimate_raises_divergence_and_restores(run):

@@ -260,7 +260,8 @@ def _per_joint(field, values, n, default, unit):
     except (TypeError, ValueError):
         array = None
     if array is None or not np.all(array > 0) or np.any(np.isnan(array)):
-        raise ConfigError(field, values, f"allowed: a positive number or {n} of them ({unit})")
+        many = f" or {n} of them" if n > 1 else ""
+        raise ConfigError(field, values, f"allowed: a positive number{many} ({unit})")
     return array
 
 

@@ -119,6 +119,7 @@ def test_friction_scenario_chatters_and_the_indicator_sees_it():
     # in-contact windows between losses, where the tool still bounces on the surface
     assert figures["detection_rate"] > 0.9
     assert figures["false_alarm_rate"] < 0.3
+    assert figures["false_alarm_rate_steady_contact"] < 0.1  # measured 0.027
 
 
 def test_indicator_is_quiet_on_the_frictionless_run(both):
@@ -149,3 +150,64 @@ def test_readme_python_block_runs():
     section = text.split("## Use it in your own loop")[1].split("\n## ")[0]
     block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     exec(compile(block, "README", "exec"), {})
+
+
+def test_mjcf_generator_is_the_planar_arm_of_its_link_data():
+    """A 2-link arm (not the A465): MuJoCo's H and gravity equal the textbook planar
+    2R formulas written out here from the same link data - the generator takes any
+    planar n-link arm."""
+    links = mujoco_plant.LinkData(base=(0.1, 0.2), lengths=(0.5, 0.4), masses=(3.0, 2.0),
+                                  com=((0.2, 0.0), (0.15, 0.0)), inertias=(0.05, 0.03),
+                                  viscous=(0.1, 0.2), g0=9.81)
+    model, data = mujoco_plant.build_model(links)
+    (m1, m2), (l1, _), (I1, I2), g = links.masses, links.lengths, links.inertias, links.g0
+    c1, c2 = links.com[0][0], links.com[1][0]
+    H_mj = np.zeros((2, 2))
+    for q in np.random.default_rng(5).uniform(-np.pi, np.pi, (20, 2)):
+        data.qpos[:], data.qvel[:] = q, 0.0
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, H_mj)
+        cos2 = np.cos(q[1])
+        H = np.array([[I1 + m1 * c1**2 + I2 + m2 * (l1**2 + c2**2 + 2 * l1 * c2 * cos2),
+                       I2 + m2 * (c2**2 + l1 * c2 * cos2)],
+                      [I2 + m2 * (c2**2 + l1 * c2 * cos2), I2 + m2 * c2**2]])
+        grav = np.array([(m1 * c1 + m2 * l1) * g * np.cos(q[0]) + m2 * c2 * g * np.cos(q.sum()),
+                         m2 * c2 * g * np.cos(q.sum())])
+        assert np.allclose(H_mj, H, rtol=0, atol=1e-12)  # rounding of O(1) sums
+        assert np.allclose(data.qfrc_bias, grav, rtol=0, atol=1e-12)
+
+
+def test_a_run_beyond_max_force_stops_partial_with_a_diagnostic():
+    """plant.max_force = 20 N: lam_d of eq. (47) passes 20 N at about 0.3 s, so the MuJoCo
+    run must stop there, keep what it computed and say why."""
+    result = simulate(scenarios.load("paper-fig2-3", ["plant.engine=mujoco", "duration=1.0",
+                                                      "plant.max_force=20"]))
+    assert not result.complete
+    assert "lam" in result.status and "max_force" in result.status
+    assert 0.1 < result.t[-1] < 0.6 and abs(result.lam[-1]) > 20.0
+    assert np.all(np.abs(result.lam[:-1]) <= 20.0)
+
+
+def test_indicator_on_synthetic_motion():
+    """Independent of any plant: a tool sliding along the line at constant speed gives
+    zero normal acceleration (no flags); a 1 mm, 50 Hz bounce normal to it (one period per
+    20 ms window) gives an RMS of (2 pi 50)^2 1e-3 / sqrt(2) = 70 m/s^2 (flagged)."""
+    from sensorless import InclinedLine, contact_loss
+
+    robot, surface = CRSA465(), InclinedLine()
+    t = np.arange(0.0, 0.3, 1e-3)
+    s = 0.3 + 0.1 * t
+    x, y = surface.point(s)
+    normal = surface.J_phi_x[:2]
+    phi_tool = np.radians(-22.0)
+    slide = np.array([robot.ik(a, b, phi_tool) for a, b in zip(x, y)])
+    depth = 1e-3 * np.sin(2 * np.pi * 50 * t)
+    bounce = np.array([robot.ik(a + d * normal[0], b + d * normal[1], phi_tool)
+                       for a, b, d in zip(x, y, depth)])
+    assert not np.any(contact_loss.indicator(robot, surface, slide, 1e-3))
+    rms = contact_loss.trailing_rms(contact_loss.normal_acceleration(robot, surface, bounce, 1e-3))
+    expected = (2 * np.pi * 50) ** 2 * 1e-3 / np.sqrt(2)
+    # the second difference sees 2 (1 - cos wT) / T^2 = w^2 (1 - 0.8 %) at w T = 0.31
+    assert rms[200] == pytest.approx(expected * (2 - 2 * np.cos(0.1 * np.pi)) / (0.1 * np.pi) ** 2,
+                                     rel=1e-3)
+    assert np.all(contact_loss.indicator(robot, surface, bounce, 1e-3)[5:])

@@ -49,14 +49,25 @@ def indicator(robot, surface, y, control_period, window=WINDOW, threshold=THRESH
     return trailing_rms(normal_acceleration(robot, surface, y, control_period), window) > threshold
 
 
-def score(flags, touching, window=WINDOW) -> dict:
+def score(flags, touching, window=WINDOW, steady=100) -> dict:
     """Detection rate and false-alarm rate against truth: a trailing window is 'lost' if
-    the tool was off the surface at any of its instants (truth, for scoring only)."""
+    the tool was off the surface at any of its instants (truth, for scoring only).
+
+    Also the false-alarm rate over steady contact only: windows with no loss within
+    `steady` samples either side (away from the chatter episodes).
+    """
     lost = np.asarray(~np.asarray(touching, bool), float)
     csum = np.concatenate([[0.0], np.cumsum(lost)])
-    k = np.arange(1, len(lost) + 1)
+    count = len(lost)
+    k = np.arange(1, count + 1)
     truth = (csum[k] - csum[np.maximum(0, k - window)]) > 0
+    near = (csum[np.minimum(count, k + steady)] - csum[np.maximum(0, k - window - steady)]) > 0
     flags = np.asarray(flags, bool)
+
+    def rate(mask):
+        return float(flags[mask].mean()) if mask.any() else float("nan")
+
     return {"windows_lost": int(truth.sum()), "windows_in_contact": int((~truth).sum()),
-            "detection_rate": float(flags[truth].mean()) if truth.any() else float("nan"),
-            "false_alarm_rate": float(flags[~truth].mean()) if (~truth).any() else float("nan")}
+            "windows_in_steady_contact": int((~near).sum()),
+            "detection_rate": rate(truth), "false_alarm_rate": rate(~truth),
+            "false_alarm_rate_steady_contact": rate(~near)}

@@ -514,13 +514,11 @@ def bench_mujoco(repeats, reference) -> dict:
         mj += time_calls(lambda: simulate(scenario), 1, warmup=0)
         ours += time_calls(lambda: simulate(builtin), 1, warmup=0)
     result = simulate(scenario)
-    later = result.t >= 0.010
     return {"mujoco_s": summary(mj), "builtin_s": summary(ours),
             "ratio": float(np.median(mj) / np.median(ours)),
             "substeps": scenario.plant.mujoco.substeps,
             "sanity": {"max_abs_q_difference_rad": float(np.max(np.abs(result.q - reference.q))),
-                       "max_abs_lam_difference_after_10ms_N":
-                           float(np.max(np.abs(result.lam - reference.lam)[later]))}}
+                       "max_abs_lam_difference_N": float(np.max(np.abs(result.lam - reference.lam)))}}
 
 
 # --- (f) batch -------------------------------------------------------------------------------------
@@ -678,7 +676,7 @@ def table(results) -> str:
             rows.append((f"(h) MuJoCo plant ({h['substeps']} RK4 steps/period) + per-step API",
                          _s(h["mujoco_s"]),
                          f"q within {h['sanity']['max_abs_q_difference_rad']:.0e} rad, lam within "
-                         f"{h['sanity']['max_abs_lam_difference_after_10ms_N']:.2f} N of ours",
+                         f"{h['sanity']['max_abs_lam_difference_N']:.2f} N of ours",
                          f"{h['ratio']:.0f}x simulate() ({_ms(h['builtin_s'])})"))
     if "batch" in results:
         f = results["batch"]

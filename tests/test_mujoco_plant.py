@@ -45,11 +45,11 @@ def test_stiff_frictionless_mujoco_run_equals_our_rigid_plant(both):
     builtin, in_mujoco = both
     assert in_mujoco.complete and len(in_mujoco.t) == len(builtin.t)
     assert np.max(np.abs(in_mujoco.q - builtin.q)) < 1e-4  # rad, the tolerance
-    # MuJoCo's contact starts unloaded (lam = 0 at t = 0 where the rigid one has 12 N) and
-    # loads within a few time constants of solref (2 ms): compare from 10 ms on
-    later = in_mujoco.t >= 0.010
-    assert np.max(np.abs(in_mujoco.lam - builtin.lam)[later]) < 0.05  # N, the issue's
-    assert in_mujoco.lam[0] == 0.0 and builtin.lam[0] > 10.0
+    assert np.max(np.abs(in_mujoco.lam - builtin.lam)) < 0.05  # N, the tolerance
+    # the contact is settled at lam_d(0) before t = 0 (press), a few micrometres deep
+    # (lam at t = 0 is under the controller's first torque, 12.06 N on both plants)
+    assert in_mujoco.lam[0] > 0.9 * in_mujoco.lam_des[0]
+    assert 0 < -in_mujoco.phi[0] < 1e-5
 
 
 @pytest.mark.parametrize("override, field", [
@@ -115,11 +115,11 @@ def test_friction_scenario_chatters_and_the_indicator_sees_it():
     assert np.median(jumps[1]) < 0.1 * np.median(jumps[0])  # lam_hat is the smooth one
     flags = contact_loss.indicator(CRSA465(), InclinedLine(), result.q, 1e-3)
     figures = contact_loss.score(flags, touching)
-    # measured (README "MuJoCo as the plant"): detection 0.9998, false alarms 0.21 - the
+    # measured (README "MuJoCo as the plant"): detection 1.0, false alarms 0.21 - the
     # in-contact windows between losses, where the tool still bounces on the surface
     assert figures["detection_rate"] > 0.9
     assert figures["false_alarm_rate"] < 0.3
-    assert figures["false_alarm_rate_steady_contact"] < 0.1  # measured 0.027
+    assert figures["false_alarm_rate_steady_contact"] < 0.1  # measured 0.026
 
 
 def test_indicator_is_quiet_on_the_frictionless_run(both):
@@ -127,7 +127,7 @@ def test_indicator_is_quiet_on_the_frictionless_run(both):
 
     _, in_mujoco = both
     flags = contact_loss.indicator(CRSA465(), InclinedLine(), in_mujoco.q, 1e-3)
-    assert np.mean(flags[in_mujoco.t >= 0.03]) < 0.01  # after the start's 20 ms window
+    assert np.mean(flags) < 0.01  # measured: none flagged
 
 
 def test_readme_mujoco_commands_run(tmp_path):

@@ -16,7 +16,9 @@ when phi(x) = 0. Contact is MuJoCo's soft contact (solref/solimp of `MujocoConfi
 frictionless (condim 1) unless plant.contact.friction_coefficient > 0 (condim 3, pyramidal
 cone). Each control period: the drives' torque is applied (qfrc_applied) and held over
 `substeps` MuJoCo steps; lam logged at t_k is MuJoCo's normal contact force at t_k under
-that torque (after mj_forward), 0 when the tool is not touching. MuJoCo's contact state is
+that torque (after mj_forward), 0 when the tool is not touching. Before t = 0 the contact
+is settled at lam_d(0) (`MujocoPlant.press`), so the run starts in contact at the desired
+force, micrometres deep, like the compliant builtin plant. MuJoCo's contact state is
 truth: it goes to the logs (and `contact_log`), never to the observer or the controller.
 
 This module is imported only when a scenario asks for engine "mujoco".
@@ -196,6 +198,17 @@ class MujocoPlant:
         self._force = np.zeros(6)
         self.mujoco.mj_forward(self.model, self.data)
 
+    def press(self, tau, duration=0.05):
+        """Settle the contact before t = 0: hold `tau` (the static torque that presses with
+        lam_d(0)) for `duration` s, then zero the velocities. MuJoCo's contact is soft, so
+        the tool sinks in by the contact's static penetration (micrometres by default) and
+        the run starts in contact at the desired force, as our compliant plant does."""
+        self.data.qfrc_applied[:] = tau
+        for _ in range(int(round(duration / self.model.opt.timestep))):
+            self.mujoco.mj_step(self.model, self.data)
+        self.data.qvel[:] = 0.0
+        self.mujoco.mj_forward(self.model, self.data)
+
     @property
     def q(self):
         return self.data.qpos
@@ -245,6 +258,10 @@ def simulate_mujoco(prep):
     ctrl = RealtimeController(scenario)
     plant = MujocoPlant(link_data(prep.robot), surface, scenario.plant.mujoco,
                         scenario.plant.contact.friction_coefficient, ctrl.control_period, q0)
+    # in contact at lam_d(0) (spec §5): the static torque N(q0, 0) - J_phi^T lam_d(0)
+    J_phi = surface[:2] @ prep.robot.jacobian(q0)[:2]
+    plant.press(prep.robot.N(q0, np.zeros_like(q0)) - J_phi * max(float(references[3][0]), 0.0))
+    ctrl.start(plant.q.copy())  # the observer starts where the settled arm is
     (_, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
      log_tau_applied, log_saturated) = logs
     windows, window_stats = stats
@@ -274,15 +291,14 @@ def simulate_mujoco(prep):
         log_lam[k], log_lam_hat[k], log_phi[k] = lam, ctrl.lam_hat, phi
         tip = math.hypot(x[0] - x_des[k, 0], x[1] - x_des[k, 1])
         loop.accumulate(window_stats, windows, k * T, lam, lam_des[k], ctrl.lam_hat, tip,
-                        x[2] - x_des[k, 2], float(np.sum((ctrl.qd_hat - qd) ** 2)),
+                        x[2] - x_des[k, 2], float(np.dot(ctrl.qd_hat - qd, ctrl.qd_hat - qd)),
                         log_tau[k], phi, ctrl.saturated)
-        bad = np.flatnonzero(~np.isfinite(plant.q) | ~np.isfinite(plant.qd))
-        if bad.size or not math.isfinite(lam):
+        if not (math.isfinite(lam) and np.isfinite(plant.q).all() and np.isfinite(plant.qd).all()):
+            bad = np.flatnonzero(~np.isfinite(plant.q) | ~np.isfinite(plant.qd))
             status, joint, n_done = loop.NON_FINITE, int(bad[0]) if bad.size else -1, k + 1
             break
-        fast = np.flatnonzero(np.abs(qd) > max_speed)
-        if fast.size:
-            status, joint, n_done = loop.JOINT_SPEED, int(fast[0]), k + 1
+        if np.abs(qd).max() > max_speed:
+            status, joint, n_done = loop.JOINT_SPEED, int(np.argmax(np.abs(qd) > max_speed)), k + 1
             break
         if abs(lam) > max_force:
             status, n_done = loop.CONTACT_FORCE, k + 1

@@ -35,7 +35,7 @@ misses its deadline - and the observer is propagated across the period with that
 and the last good sample held; the controller's own integrators (p_hat, the force
 integral) hold too. Skipping an instant without declaring it is refused.
 
-Budget: with `budget` (s) given, each `step` is timed (two clock reads, ~0.1 us) and a call
+Budget: with `budget` (s) given, each `step` is timed (two clock reads, ~0.2 us) and a call
 longer than the budget is counted (`overruns`, `worst_call_s`) and, by `on_overrun`,
 also warned about ("warn") or raised as an error after its torque is computed ("raise",
 BudgetOverrun carrying the torque).

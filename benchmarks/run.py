@@ -14,7 +14,10 @@ figures measured in this same run:
 (c) the same with the plant integrated by scipy.integrate.solve_ivp between control
     instants (zero-order hold), observer + controller through the per-step API;
 (d) start-up: a fresh process `sensorless run paper-fig2-3 --out TMP`, warm and cold cache;
-(e) per-step API latency over 100,000 calls;
+(e) per-step API latency over 100,000 calls, against the step of git d33dc3e (before the
+    sample/torque checks; frozen in benchmarks/_baseline_realtime.py) in the same run;
+(h) the closed loop with the plant in MuJoCo (`plant.engine = "mujoco"`, 4 MuJoCo steps per
+    control period) against (a)'s compiled plant, paper-fig2-3;
 (f) batch throughput on 1 and 2 threads, and peak memory of 10,000 scenarios, keep="metrics";
 (g) the arithmetic lower bound of one control step and our time as a multiple of it.
 
@@ -441,29 +444,81 @@ def bench_startup(warm_repeats, cold_repeats) -> dict:
 # --- (e) per-step latency ----------------------------------------------------------------------
 
 def bench_latency(calls) -> dict:
+    """Median latency of `RealtimeController.step` with its sample/torque checks, with the
+    per-call budget timer on, and of the step as of git d33dc3e (no checks, the frozen
+    `_baseline_realtime`) in this same run, interleaved to share the machine's state."""
     from sensorless import simulate
     from sensorless.realtime import RealtimeController
+
+    sys.path.insert(0, str(HERE))
+    from _baseline_realtime import RealtimeController as BaselineController
 
     scenario = dataclasses.replace(_paper(), duration=math.ceil(calls / 1000.0))
     result = simulate(scenario)
     samples = [np.ascontiguousarray(q) for q in result.q[:calls]]
     times = [float(t) for t in result.t[:calls]]
-    warm = RealtimeController(scenario)
-    for k in range(1000):
-        warm.step(times[k], samples[k])
-    ctrl = RealtimeController(scenario)
-    step, clock = ctrl.step, time.perf_counter_ns
-    latency = np.empty(len(samples))
-    for k in range(len(samples)):
-        start = clock()
-        step(times[k], samples[k])
-        latency[k] = clock() - start
+    clock = time.perf_counter_ns
+
+    def measure(make):
+        warm = make()  # a throwaway controller loads the compiled code
+        for k in range(1000):
+            warm.step(times[k], samples[k])
+        ctrl = make()
+        step = ctrl.step
+        latency = np.empty(len(samples))
+        for k in range(len(samples)):
+            start = clock()
+            step(times[k], samples[k])
+            latency[k] = clock() - start
+        return latency
+
+    variants_ = {"checked": lambda: RealtimeController(scenario),
+                 "checked_with_budget": lambda: RealtimeController(scenario, budget=1e-3),
+                 "baseline_d33dc3e": lambda: BaselineController(scenario)}
+    runs = {name: [] for name in variants_}
+    for _ in range(3):  # interleaved rounds
+        for name, make in variants_.items():
+            runs[name].append(measure(make))
     overhead = np.median([-(clock() - clock()) for _ in range(10000)])
-    return {"calls": len(samples), "median_us": float(np.median(latency)) / 1e3,
-            "p99_us": float(np.percentile(latency, 99)) / 1e3,
-            "p999_us": float(np.percentile(latency, 99.9)) / 1e3,
-            "max_us": float(latency.max()) / 1e3, "mean_us": float(latency.mean()) / 1e3,
-            "clock_overhead_us": float(overhead) / 1e3}
+    out = {"calls": len(samples), "rounds": 3, "clock_overhead_us": float(overhead) / 1e3}
+    for name, rounds in runs.items():
+        latency = np.concatenate(rounds)
+        out[name] = {"median_us": float(np.median(latency)) / 1e3,
+                     "p99_us": float(np.percentile(latency, 99)) / 1e3,
+                     "p999_us": float(np.percentile(latency, 99.9)) / 1e3,
+                     "max_us": float(latency.max()) / 1e3, "mean_us": float(latency.mean()) / 1e3}
+    base = out["baseline_d33dc3e"]["median_us"]
+    out.update(out["checked"])  # the headline figures: the step as shipped
+    out["ratio_to_baseline"] = out["checked"]["median_us"] / base
+    out["budget_ratio_to_baseline"] = out["checked_with_budget"]["median_us"] / base
+    return out
+
+
+# --- (h) MuJoCo plant --------------------------------------------------------------------------
+
+def bench_mujoco(repeats, reference) -> dict:
+    """paper-fig2-3 with plant.engine = "mujoco" (4 MuJoCo RK4 steps per period, observer
+    and controller compiled through the per-step API), end to end like simulate(), against
+    simulate() on the compiled plant, timed in alternation in this run."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return {"skipped": "mujoco not installed (pip install -e .[mujoco])"}
+    from sensorless import scenarios, simulate
+
+    scenario = scenarios.load(SCENARIO, ["plant.engine=mujoco"])
+    builtin = scenarios.load(SCENARIO)
+    simulate(scenario)  # compiled code and MuJoCo loaded
+    mj, ours = [], []
+    for _ in range(repeats):
+        mj += time_calls(lambda: simulate(scenario), 1, warmup=0)
+        ours += time_calls(lambda: simulate(builtin), 1, warmup=0)
+    result = simulate(scenario)
+    return {"mujoco_s": summary(mj), "builtin_s": summary(ours),
+            "ratio": float(np.median(mj) / np.median(ours)),
+            "substeps": scenario.plant.mujoco.substeps,
+            "sanity": {"max_abs_q_difference_rad": float(np.max(np.abs(result.q - reference.q))),
+                       "max_abs_lam_difference_N": float(np.max(np.abs(result.lam - reference.lam)))}}
 
 
 # --- (f) batch -------------------------------------------------------------------------------------
@@ -606,7 +661,23 @@ def table(results) -> str:
         e = results["latency"]
         rows.append((f"(e) per-step API latency, {e['calls']} calls",
                      f"median {e['median_us']:.2f} us", f"p99 {e['p99_us']:.2f}, p99.9 "
-                     f"{e['p999_us']:.2f}, max {e['max_us']:.0f} us", ""))
+                     f"{e['p999_us']:.2f}, max {e['max_us']:.0f} us",
+                     f"{e['ratio_to_baseline']:.2f}x d33dc3e's unchecked step"))
+        rows.append(("    same, per-call budget timer on",
+                     f"median {e['checked_with_budget']['median_us']:.2f} us", "",
+                     f"{e['budget_ratio_to_baseline']:.2f}x"))
+        rows.append(("    d33dc3e's step (no checks), same run",
+                     f"median {e['baseline_d33dc3e']['median_us']:.2f} us", "", "1"))
+    if "mujoco" in results:
+        h = results["mujoco"]
+        if "skipped" in h:
+            rows.append(("(h) MuJoCo plant, paper-fig2-3", "skipped", h["skipped"], ""))
+        else:
+            rows.append((f"(h) MuJoCo plant ({h['substeps']} RK4 steps/period) + per-step API",
+                         _s(h["mujoco_s"]),
+                         f"q within {h['sanity']['max_abs_q_difference_rad']:.0e} rad, lam within "
+                         f"{h['sanity']['max_abs_lam_difference_N']:.2f} N of ours",
+                         f"{h['ratio']:.0f}x simulate() ({_ms(h['builtin_s'])})"))
     if "batch" in results:
         f = results["batch"]
         one = f["threads_1"]["scenarios_per_s"]
@@ -644,7 +715,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="fewer repeats, smaller batches")
     parser.add_argument("--out", default=str(HERE / "results.json"), help="JSON output path")
     parser.add_argument("--skip", default="", help="comma-separated: pinocchio,solve_ivp,"
-                                                   "startup,latency,batch,memory")
+                                                   "startup,latency,mujoco,batch,memory")
     parser.add_argument("--memory-child", nargs=3, metavar=("COUNT", "DURATION", "TRACE"),
                         help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -673,6 +744,8 @@ def main(argv=None):
         section("startup", lambda: bench_startup(2 if quick else 5, 1 if quick else 2))
     if "latency" not in skip:
         section("latency", lambda: bench_latency(100_000))
+    if "mujoco" not in skip:
+        section("mujoco", lambda: bench_mujoco(1 if quick else 3, reference))
     if "batch" not in skip:
         section("batch", lambda: bench_batch(50 if quick else 200, 2 if quick else 3))
     if "memory" not in skip:

@@ -4,6 +4,7 @@ headings, clipped start-up transients that are still reported, and atomic valid 
 from __future__ import annotations
 
 import dataclasses
+import re
 import subprocess
 import sys
 
@@ -13,6 +14,8 @@ import pytest
 from sensorless import plots
 from sensorless.config import ObserverConfig, ParameterChange, PlantConfig, Scenario
 from sensorless.simulate import simulate
+
+import visibility
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 CHANGE = PlantConfig(parameter_change=ParameterChange(time=2.5))
@@ -35,6 +38,15 @@ def run_fig4_nominal():
                              observer=ObserverConfig(model="nominal")))
 
 
+@pytest.fixture(scope="module")
+def full_fig4():
+    """The paper's 10 s runs: Fig. 4's parameter estimates need the whole run to separate."""
+    from sensorless import scenarios
+
+    return (simulate(scenarios.load("paper-fig4")),
+            simulate(scenarios.load("paper-fig4-nominal-observer")))
+
+
 def _texts(fig):
     """All text a reader sees: heading, axis titles and labels, legends, annotations."""
     texts = [fig._suptitle.get_text()] if fig._suptitle else []
@@ -48,74 +60,143 @@ def _texts(fig):
     return "\n".join(texts)
 
 
-def _line(ax, label):
-    (line,) = [ln for ln in ax.lines if ln.get_label() == label]
-    return line
-
-
-def test_figure2_plots_pose_with_units_and_letters(run_fig23):
-    fig = plots.figure2(run_fig23)
+def _rows(fig):
+    """(startup, main) axes pairs, top to bottom (plots._layout adds main, then startup)."""
     axes = fig.axes
-    assert [ax.get_title(loc="left")[:3] for ax in axes] == ["(a)", "(b)", "(c)"]
-    assert [ax.get_ylabel() for ax in axes] == ["$x$ [m]", "$y$ [m]", r"$\phi$ [deg]"]
-    assert axes[-1].get_xlabel() == "t [s]"
-    assert all(ax.get_legend() is not None for ax in axes)
-    np.testing.assert_array_equal(_line(axes[0], "$x$ (actual)").get_ydata(), run_fig23.x)
-    np.testing.assert_array_equal(_line(axes[1], "$y_d$ (desired)").get_ydata(), run_fig23.y_des)
-    # Orientation in degrees: the paper's tool is held at -22 deg (eq. 46).
-    phi = _line(axes[2], r"$\phi$ (actual)").get_ydata()
-    np.testing.assert_allclose(phi, np.degrees(run_fig23.phi_tool))
-    lo, hi = axes[2].get_ylim()
+    return [(axes[i + 1], axes[i]) for i in range(0, len(axes), 2)]
+
+
+def _series(ax):
+    return [ln for ln in ax.lines if len(ln.get_xdata()) > 2]
+
+
+def _joined(pair, index):
+    """The index-th series of a row, start-up and main parts joined (edge sample once)."""
+    startup, main = (_series(ax)[index] for ax in pair)
+    t = np.concatenate([startup.get_xdata(), main.get_xdata()[2:]])
+    y = np.concatenate([startup.get_ydata(), main.get_ydata()[2:]])
+    return t, y
+
+
+def _outside_math(text):
+    return re.sub(r"\$[^$]*\$", "", text)
+
+
+def test_figure2_plots_pose_and_tracking_errors_with_units(run_fig23):
+    r = run_fig23
+    fig = plots.figure2(r)
+    rows = _rows(fig)
+    assert [main.get_title(loc="left")[:3] for _, main in rows] == [
+        "(a)", "(b)", "(c)", "(d)", "(e)", "(f)"]
+    assert [startup.get_ylabel() for startup, _ in rows] == [
+        "$x$ [m]", "$y$ [m]", r"$\phi$ [deg]",
+        "$x-x_d$ [mm]", "$y-y_d$ [mm]", r"$\phi-\phi_d$ [deg]"]
+    # Pose panels: actual and desired, each drawn whole across the pair.
+    t, x = _joined(rows[0], 0)
+    np.testing.assert_array_equal(t, r.t)
+    np.testing.assert_array_equal(x, r.x)
+    np.testing.assert_array_equal(_joined(rows[1], 1)[1], r.y_des)
+    # Error panels in mm and degrees, computed here from the run's arrays.
+    np.testing.assert_allclose(_joined(rows[3], 0)[1], 1e3 * (r.x - r.x_des))
+    np.testing.assert_allclose(_joined(rows[4], 0)[1], 1e3 * (r.y - r.y_des))
+    np.testing.assert_allclose(_joined(rows[5], 0)[1],
+                               np.degrees(r.phi_tool) - np.degrees(r.phi_tool_des))
+    lo, hi = rows[2][1].get_ylim()
     assert lo < -22.0 < hi and hi - lo >= 1.0  # readable span, not zoomed into the wobble
     text = _texts(fig)
     assert "paper-fig2-3" in text and "model: true (follows plant)" in text
     assert "ω₀ = 50 rad/s" in text and "k = 2" in text
 
 
-def test_figure3_scales_errors_after_startup_but_reports_the_transient(run_fig23):
+def test_figure3_shows_startup_and_converged_errors_unclipped(run_fig23):
     r = run_fig23
     fig = plots.figure3(r)
-    ax_force, ax_track, ax_est = fig.axes
-    assert all("[N]" in ax.get_ylabel() for ax in fig.axes)
-    assert ax_force.get_legend() is not None
-    labels = {ln.get_label() for ln in ax_force.lines}
-    assert {r"$\lambda$ (true)", r"$\hat\lambda$ (estimate)", r"$\lambda_d$ (desired)"} <= labels
-    # Panel data computed here independently of plots.py.
-    np.testing.assert_allclose(ax_track.lines[0].get_ydata(), r.lam - r.lam_des)
-    np.testing.assert_allclose(ax_est.lines[0].get_ydata(), r.lam_hat - r.lam)
+    force, track, est = _rows(fig)
+    assert all("[N]" in pair[0].get_ylabel() for pair in (force, track, est))
+    np.testing.assert_allclose(_joined(track, 0)[1], r.lam - r.lam_des)
+    np.testing.assert_allclose(_joined(est, 0)[1], r.lam_hat - r.lam)
     late = r.t >= plots.STARTUP_WINDOW
-    for ax, error in ((ax_track, r.lam - r.lam_des), (ax_est, r.lam_hat - r.lam)):
-        lo, hi = ax.get_ylim()
-        assert lo <= error[late].min() and error[late].max() <= hi  # converged part visible
-        peak = np.abs(error[~late]).max()
-        assert peak > max(abs(lo), abs(hi))  # the start-up transient is clipped ...
-        note = ax.get_title(loc="right")
-        assert "off scale" in note and f"{peak:.1f}" in note  # ... and its size is stated
+    for (startup, main), error in ((track, r.lam - r.lam_des), (est, r.lam_hat - r.lam)):
+        lo, hi = startup.get_ylim()
+        assert lo <= error[~late].min() and error[~late].max() <= hi  # start-up in full
+        lo, hi = main.get_ylim()
+        assert lo <= error[late].min() and error[late].max() <= hi  # converged part in full
+        note = main.get_title(loc="right")
+        assert f"{np.abs(error[~late]).max():.3g} N in start-up" in note
     # The estimation error converges to ~0.1 N (spec §9), far below the ~14 N start-up
     # peak; a scale set by the whole run would hide it.
-    lo, hi = ax_est.get_ylim()
+    lo, hi = est[1].get_ylim()
     assert hi - lo < 2.0
 
 
-def test_figure4_marks_change_and_overlay_names_observer_models(run_fig4, run_fig4_nominal):
+def test_figure4_has_parameter_panel_and_marks_the_change(run_fig4, run_fig4_nominal):
+    from sensorless.robots.crs_a465 import P_NOMINAL
+
     alone = plots.figure4(run_fig4)
     both = plots.figure4(run_fig4, overlay=run_fig4_nominal)
     for fig in (alone, both):
-        for ax in fig.axes:
-            assert "[N]" in ax.get_ylabel()
-            assert any(np.allclose(ln.get_xdata(), 2.5) for ln in ax.lines)  # change time
+        rows = _rows(fig)
+        assert len(rows) == 4
+        for _, main in rows:
+            assert any(np.allclose(ln.get_xdata(), 2.5) for ln in main.lines)  # change time
+        # (d): relative change of every parameter in %, from the run's p_hat.
+        relative = 100.0 * (run_fig4.p_hat / P_NOMINAL - 1.0)
+        for i in range(relative.shape[1]):
+            np.testing.assert_allclose(_joined(rows[3], i)[1], relative[:, i])
+        assert len(fig.legends) == 1 and not any(ax.get_legend() for ax in fig.axes)
     for ax_alone, ax_both in zip(alone.axes, both.axes):
-        assert len(ax_both.lines) > len(ax_alone.lines)
+        assert len(ax_both.lines) >= len(ax_alone.lines)
     text = _texts(both)
-    assert "observer model: true (follows plant)" in text
-    assert "observer model: nominal" in text
+    assert "observer model true" in text and "observer model nominal" in text
     assert "paper-fig4" in text and "paper-fig4-nominal-observer" in text
+    assert "t = 2.5 s: plant parameters change" in text
     # The nominal observer's bias after the change must lie inside panel (c)'s scale.
-    ax_est = both.axes[2]
+    est = _rows(both)[2][1]
     bias = run_fig4_nominal.lam_hat - run_fig4_nominal.lam
-    lo, hi = ax_est.get_ylim()
+    lo, hi = est.get_ylim()
     after = run_fig4_nominal.t >= 2.5
     assert lo <= bias[after].min() and bias[after].max() <= hi
+
+
+def test_events_name_the_eq47_switch_with_its_step(run_fig23):
+    # A 10 s time axis: the switch at 6 s lies inside the run.
+    long = dataclasses.replace(run_fig23, t=np.array([0.0, 10.0]))
+    (key, t, _, text), = plots.events(long)
+    # eq. 47 just before 6 s: 12 + 50 (1 - e^-3) + 15 sin(3 pi) = 59.51 N; then 60 N.
+    step = 60.0 - (12.0 + 50.0 * (1.0 - np.exp(-3.0)))
+    assert key == "eq47" and t == 6.0 and f"+{step:.2f} N" in text
+    assert plots.events(run_fig23) == []  # a 1 s run has no switch
+
+
+@pytest.mark.parametrize("name", ["figure2", "figure3", "figure4", "figure4-overlay",
+                                  "force-overlay"])
+def test_every_series_is_visible(name, run_fig23, run_fig4, run_fig4_nominal, full_fig4):
+    fig = {"figure2": lambda: plots.figure2(run_fig4),
+           "figure3": lambda: plots.figure3(run_fig23),
+           "figure4": lambda: plots.figure4(full_fig4[0]),
+           "figure4-overlay": lambda: plots.figure4(*full_fig4),
+           "force-overlay": lambda: plots.figure_force_overlay(run_fig23, run_fig4_nominal)}[name]()
+    # Per panel pair: fig2 6 rows (2, 2, 2, 1, 1, 1 series); force rows (a) 1 + 2 per run,
+    # (b) and (c) 1 per run; fig4's (d) one per parameter (15).
+    expected = {"figure2": 9, "figure3": 5, "figure4": 5 + 15, "figure4-overlay": 9 + 15,
+                "force-overlay": 9}[name]
+    assert len(visibility.series(fig)) == 2 * expected
+    assert visibility.invisible_series(fig) == []
+
+
+def test_labels_use_mathtext_not_literal_underscores(run_fig4, run_fig4_nominal):
+    for fig in (plots.figure2(run_fig4), plots.figure4(run_fig4, overlay=run_fig4_nominal)):
+        plain = _outside_math(_texts(fig))
+        # Scenario names contain hyphens, not underscores; symbols go through mathtext.
+        assert "_" not in plain, plain
+
+
+def test_series_styles_differ_pairwise():
+    looks = {(plots.series_style(i)["color"], str(plots.series_style(i)["ls"])) for i in range(42)}
+    assert len(looks) == 42
+    for i in range(41):  # neighbours differ in colour and in style
+        a, b = plots.series_style(i), plots.series_style(i + 1)
+        assert a["color"] != b["color"] and a["ls"] != b["ls"]
 
 
 def test_figure4_refuses_a_run_without_parameter_change(run_fig23):
@@ -169,3 +250,24 @@ def test_plots_module_leaves_pyplot_alone():
     # Headless use: the module must not pull in pyplot (and with it a GUI backend).
     code = "import sys, sensorless.plots; sys.exit('matplotlib.pyplot' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_compare_overlays_show_six_lines_and_the_change(run_fig4):
+    from sensorless import compare
+
+    base = run_fig4.scenario  # parameter change at 2.5 s inside its 3 s
+    t = run_fig4.t
+    rows = []
+    names = ["gpi-k1", "gpi-k2", "gpi-k3", "momentum", "high-gain", "oracle"]
+    for i, name in enumerate(names):
+        # Six distinct curves of similar size, so that each must be told apart by look.
+        y = np.sin(2 * np.pi * (0.5 + 0.3 * i) * t + i)
+        rows.append(compare.Row(compare.Combination(name, compare.PAPER_CONTROLLER), "complete",
+                                "complete", None, True, 0.0, {}, t, y, 0.5 * y))
+    figures = compare.figures(rows, base)
+    for fig in figures.values():
+        looks = {(ln.get_color(), str(ln.get_linestyle())) for _, ln in visibility.series(fig)}
+        assert len(looks) == len(names)
+        assert any(np.allclose(ln.get_xdata(), 2.5) for ax in fig.axes for ln in ax.lines)
+        assert "_" not in _outside_math(fig.axes[1].get_ylabel())
+        assert visibility.invisible_series(fig) == []

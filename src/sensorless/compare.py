@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib.lines import Line2D
 
 from . import controllers, observers
 from .atomic import write_text
@@ -253,9 +254,13 @@ def markdown_text(rows, base, total_runtime=None) -> str:
 
 def figures(rows, base) -> dict:
     """{'force_tracking.png': Figure, 'force_estimation.png': Figure}: λ − λ_d and λ̂ − λ over
-    time, one panel for the estimators (with the paper's controller), one for the
-    controllers (with GPI k = 2), one for any other pairs."""
-    from matplotlib.figure import Figure
+    time, one row for the estimators (with the paper's controller), one for the
+    controllers (with GPI k = 2), one for any other pairs. Each row is a start-up panel
+    and a panel for the rest of the run (plots' layout), with the scenario's events (the
+    switch of eq. 47, a parameter change) marked; every line has its own colour and style."""
+    import matplotlib
+
+    from . import plots
 
     groups = {
         f"estimators, with {PAPER_CONTROLLER}":
@@ -266,45 +271,56 @@ def figures(rows, base) -> dict:
     shown = {id(r) for group in groups.values() for r in group}
     groups["other combinations"] = [r for r in rows if id(r) not in shown]
     groups = {k: [r for r in v if r.status != "not run"] for k, v in groups.items()}
-    groups = {k: v for k, v in groups.items() if v}
-    colours = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442",
-               "#000000")
-    styles = ("-", "--", "-.", ":")
+    groups = {k: v for k, v in groups.items() if v} or {"no completed runs": []}
+    t_end = max([float(r.t[-1]) for r in rows if len(r.t)] + [STARTUP])
+    marks = plots.events(_EventSource(base, t_end))
     out = {}
-    for name, attr, ylabel in (("force_tracking.png", "force_tracking", "λ − λ_d [N]"),
-                               ("force_estimation.png", "force_estimation", "λ̂ − λ [N]")):
-        fig = Figure(figsize=(7.0, 2.6 * max(1, len(groups)) + 0.4), layout="constrained")
-        axes = np.atleast_1d(fig.subplots(max(1, len(groups)), 1, sharex=True, squeeze=False)[:, 0])
-        for ax, (title, group) in zip(axes, groups.items()):
-            span = 0.0
-            for i, row in enumerate(group):
-                y = getattr(row, attr)
-                label = {"estimators": estimator_label(row.combination.estimator),
-                         "controllers": row.combination.controller}.get(
-                    title.split(",")[0], row.combination.label)
-                if row.status == "diverged":
-                    label += f" (diverged at {row.diverged_at:.3f} s)"
-                ax.plot(row.t, y, color=colours[i % len(colours)], linestyle=styles[i % len(styles)],
-                        linewidth=0.9, label=label)
-                if row.status == "diverged" and len(row.t):
-                    ax.plot(row.t[-1], y[-1], "x", color=colours[i % len(colours)])
-                else:
-                    after = row.t >= STARTUP
-                    if np.any(after):
-                        span = max(span, float(np.max(np.abs(y[after]))))
-            ax.axvspan(0.0, STARTUP, color="0.9", zorder=0, linewidth=0)
-            if span > 0:
-                ax.set_ylim(-1.15 * span, 1.15 * span)  # start-up transient clipped (grey band)
-            ax.set_title(title, loc="left", fontsize=9)
-            ax.set_ylabel(ylabel)
-            ax.grid(True, linewidth=0.4, alpha=0.5)
-            ax.legend(fontsize=7, ncols=2, loc="upper right")
-        axes[-1].set_xlabel("t [s]")
-        fig.suptitle(f"{base.name}: {'force tracking' if attr == 'force_tracking' else 'force estimation'}"
-                     f" (observer model '{base.observer.model}'; grey: start-up, y clipped to t ≥ {STARTUP:g} s)",
-                     fontsize=9)
+    for name, attr, ylabel, what in (
+            ("force_tracking.png", "force_tracking", r"$\lambda-\lambda_d$ [N]", "force tracking"),
+            ("force_estimation.png", "force_estimation", r"$\hat\lambda-\lambda$ [N]",
+             "force estimation")):
+        with matplotlib.rc_context(plots.STYLE):
+            fig, panels = plots._layout([False] * len(groups), t_end, STARTUP,
+                                        extra_height=0.8, width=8.0,
+                                        heights=(1.6,) * len(groups))
+            for panel, (title, group) in zip(panels, groups.items()):
+                panel.hline(0.0)
+                entries = []
+                for i, row in enumerate(group):
+                    look = plots.Look(**plots.series_style(i), lw=1.1, zorder=2.0 + 0.01 * i)
+                    y = getattr(row, attr)
+                    panel.plot(row.t, y, look, STARTUP)
+                    label = {"estimators": estimator_label(row.combination.estimator),
+                             "controllers": row.combination.controller}.get(
+                        title.split(",")[0], row.combination.label)
+                    if row.status == "diverged":
+                        label += f" (diverged at {row.diverged_at:.3f} s)"
+                        ax = panel.main if row.t[-1] >= STARTUP else panel.startup
+                        ax.plot(row.t[-1], y[-1], "x", color=look.color)
+                    entries.append((look, label))
+                panel.startup.set_ylabel(ylabel)
+                plots._title(panel, title)
+                event_entries = plots._mark_events([panel], marks, STARTUP)
+                handles = [Line2D([], [], label=label, **look.kw())
+                           for look, label in entries + event_entries]
+                panel.main.legend(handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5),
+                                  fontsize=plots.NOTE_SIZE + 0.5, frameon=False, handlelength=3.0)
+            plots._heading(fig, f"{base.name}: {what} (observer model '{base.observer.model}'); "
+                                f"left: start-up, 0–{STARTUP:g} s")
         out[name] = fig
     return out
+
+
+@dataclass(frozen=True)
+class _EventSource:
+    """What plots.events reads of a run: its scenario and time axis."""
+
+    scenario: object
+    t_end: float
+
+    @property
+    def t(self):
+        return np.array([0.0, self.t_end])
 
 
 def write_outputs(rows, base, out_dir, total_runtime=None) -> list[Path]:

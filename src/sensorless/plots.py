@@ -4,11 +4,22 @@ Pure functions: nothing here runs a simulation or touches pyplot's global state 
 `matplotlib.figure.Figure` objects, so they render headless). Every figure states, in a small
 heading, the scenario and the observer (kind, order, poles, parameter model) behind its
 curves, because the observer's model decides what Fig. 4(c) looks like (spec §7).
+
+Layout shared by every time-series figure: each row is a pair of panels, a narrow one for
+the observer's start-up (0 <= t <= STARTUP_WINDOW) and a wide one for the rest of the run.
+Each panel is scaled to its own data, so the start-up transient is drawn in full and the
+converged errors are readable, and no curve is clipped at a frame. Rows of the same quantity
+(pose, force, p_hat) share their y-scale across the pair; error rows do not. One legend per
+figure, below the panels; every series has its own colour and line style (Okabe-Ito colours,
+distinguishable with colour-vision deficiency), used for the same quantity in every panel.
+Events that explain features of the curves are marked by thin grey lines and named in the
+top panel: the switch of lam_des in eq. (47) and the plant's parameter change (Fig. 4).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -18,8 +29,8 @@ from matplotlib.lines import Line2D
 
 from .atomic import atomic_write
 
-# One-column figures (~3.5 in wide), 8-9 pt text, as in a two-column paper.
-FIGURE_SIZE = (3.5, 5.6)
+WIDTH = 6.0  # in; two panels per row need more than one paper column
+ROW_HEIGHT = 1.35  # in per row of panels
 PNG_DPI = 200
 STYLE = {
     "font.size": 8,
@@ -35,20 +46,49 @@ STYLE = {
     "grid.alpha": 0.5,
     "axes.formatter.useoffset": False,
 }
-NOTE_SIZE = 6.5  # pt, for the off-scale notes and the heading
+NOTE_SIZE = 6.5  # pt, for the notes and the heading
 
-# Okabe-Ito colours (distinguishable with colour-vision deficiency).
-BLUE, ORANGE, VERMILLION, BLACK = "#0072B2", "#E69F00", "#D55E00", "#000000"
+# Okabe-Ito colours (Okabe & Ito 2008), in the order used for series without a fixed role.
+BLUE, ORANGE, GREEN, VERMILLION = "#0072B2", "#E69F00", "#009E73", "#D55E00"
+PURPLE, SKY, BLACK, YELLOW = "#CC79A7", "#56B4E9", "#000000", "#F0E442"
+PALETTE = (BLUE, ORANGE, GREEN, VERMILLION, PURPLE, SKY, BLACK)  # yellow: too pale on white
+LINESTYLES = ("-", (0, (5, 1.5)), (0, (1.2, 1.2)), (0, (6, 1.5, 1.2, 1.5)),
+              (0, (2.5, 1.2)), (0, (6, 1.2, 1.2, 1.2, 1.2, 1.2)))
+EVENT_COLOR = "0.55"  # the vertical lines at events: grey, solid, thin -> not a data series
 
-# Line styles and colours of the force panels: one run alone (Fig. 3) uses a colour per
-# quantity; two runs together (Fig. 4 with overlay) use a colour per run.
-DESIRED_LS = (0, (1.5, 1.5))
-ESTIMATE_LS = (0, (4, 2))
-# The overlay is drawn wider and underneath, so that where the runs coincide (before the
-# parameter change) it shows as a halo around the first run instead of hiding it.
-SINGLE_RUN = {"lam": BLUE, "lam_hat": ORANGE, "widen": 1.0, "zorder": 2}
-FIRST_RUN = {"lam": BLUE, "lam_hat": BLUE, "widen": 1.0, "zorder": 2}
-SECOND_RUN = {"lam": VERMILLION, "lam_hat": VERMILLION, "widen": 1.5, "zorder": 1.5}
+
+def series_style(i: int) -> dict:
+    """Colour and line style of the i-th of several comparable series: both change from
+    one series to the next (7 colours, 6 styles: no two of the first 42 look alike)."""
+    return {"color": PALETTE[i % len(PALETTE)], "ls": LINESTYLES[i % len(LINESTYLES)]}
+
+
+@dataclass(frozen=True)
+class Look:
+    """How one series is drawn (and named in the figure's legend)."""
+
+    color: str
+    ls: object = "-"
+    lw: float = 1.2
+    zorder: float = 2.0
+
+    def kw(self):
+        return {"color": self.color, "ls": self.ls, "lw": self.lw, "zorder": self.zorder}
+
+
+# Force panels: one look per (run, quantity). The desired force is black dots on top; the
+# true force a wide solid line; the estimate a narrower dashed line on top of it, so that
+# where they agree both stay visible.
+DESIRED = Look(BLACK, (0, (1.2, 1.2)), 1.0, 4.0)
+# A second run is drawn wide and underneath, so that where the two runs coincide (before
+# Fig. 4's parameter change) it shows as a halo around the first run instead of hiding it.
+RUN_LOOKS = (
+    {"lam": Look(BLUE, "-", 1.3, 2.2), "lam_hat": Look(ORANGE, (0, (4, 1.5)), 1.1, 3.2)},
+    {"lam": Look(VERMILLION, "-", 3.0, 2.0), "lam_hat": Look(SKY, "-", 3.0, 1.9)},
+)
+POSE_ACTUAL = Look(BLUE, "-", 1.8, 2.0)
+POSE_DESIRED = Look(BLACK, (0, (4, 2)), 0.9, 3.0)
+POSE_ERROR = Look(VERMILLION, "-", 1.1, 2.0)
 
 STARTUP_WINDOW = 0.5  # s; the observer's start-up transient (spec §9, first window)
 
@@ -57,7 +97,7 @@ SUFFIXES = (".png", ".pdf", ".svg")
 OBSERVER_MODEL_LABELS = {
     "true": "true (follows plant)",
     "nominal": "nominal",
-    "adaptive": "adaptive (controller's p_hat)",
+    "adaptive": r"adaptive (controller's $\hat p$)",
 }
 
 
@@ -84,7 +124,7 @@ def describe_run(result) -> str:
 
 
 def describe_comparison(runs) -> str:
-    """Heading for several runs drawn together (colours name their observer models)."""
+    """Heading for several runs drawn together (the legend names each run's looks)."""
     names = " vs ".join(r.scenario.name for r in runs)
     designs = {describe_design(r) for r in runs}
     if len(designs) == 1:
@@ -99,106 +139,319 @@ def _partial(result):
     return "" if result.complete else f"\nPARTIAL RUN {result.scenario.name}: {result.status}"
 
 
-def figure2(result) -> Figure:
-    """Fig. 2: tool position x, y (m) and orientation phi_tool (deg) with their references.
+# ---- layout: rows of (start-up, rest of run) panel pairs -----------------------------------
 
-    Each panel states its largest tracking error over the run (mm, deg) in its top right.
+class Row:
+    """One row of the figure: `startup` (0..window) and `main` (window..end) axes.
+
+    `plot` draws a series on both, each with its part of the samples (the sample at the
+    window's edge in both, so the curve is continuous across the pair).
     """
+
+    def __init__(self, startup, main, shared_y, name):
+        self.startup, self.main, self.shared_y = startup, main, shared_y
+        self.name, self.count = name, 0
+
+    @property
+    def axes(self):
+        return (self.startup, self.main)
+
+    def plot(self, t, y, look: Look, window):
+        edge = np.searchsorted(t, window, side="right")
+        lines = []
+        gid = f"{self.name}/series{self.count}"  # both parts of one series share it
+        self.count += 1
+        for ax, part in ((self.startup, slice(0, min(edge + 1, len(t)))),
+                         (self.main, slice(max(edge - 1, 0), len(t)))):
+            if len(t[part]) and (ax is self.startup or t[-1] > window):
+                lines += ax.plot(t[part], y[part], gid=gid, **look.kw())
+        return lines
+
+    def hline(self, y):
+        for ax in self.axes:
+            ax.axhline(y, color="0.5", lw=0.5, zorder=1)
+
+
+def _layout(shared, t_end, window, *, extra_height=1.3, heights=None, width=WIDTH):
+    """A figure of len(shared) rows; shared[i]: row i's pair share their y-scale."""
+    n_rows = len(shared)
+    heights = heights or (1,) * n_rows
+    fig = Figure(figsize=(width, ROW_HEIGHT * sum(heights) + extra_height), layout="constrained")
+    fig.get_layout_engine().set(h_pad=0.02, hspace=0.03, wspace=0.02)
+    grid = fig.add_gridspec(n_rows, 2, width_ratios=(1, 4), height_ratios=heights)
+    rows = []
+    for i in range(n_rows):
+        main = fig.add_subplot(grid[i, 1], sharex=rows[0].main if rows else None)
+        startup = fig.add_subplot(grid[i, 0], sharex=rows[0].startup if rows else None,
+                                  sharey=main if shared[i] else None)
+        if shared[i]:
+            main.tick_params(labelleft=False)
+        for ax in (startup, main):
+            ax.margins(x=0)
+            if i < n_rows - 1:
+                ax.tick_params(labelbottom=False)
+        rows.append(Row(startup, main, shared[i], f"row{i}"))
+    rows[0].startup.set_xlim(0.0, window)
+    rows[0].main.set_xlim(window, max(t_end, window + 1e-3))
+    rows[0].startup.set_title("start-up", loc="left", fontsize=NOTE_SIZE, color="0.25")
+    rows[-1].startup.set_xlabel("t [s]")
+    rows[-1].main.set_xlabel("t [s]")
+    return fig, rows
+
+
+def _title(row, text, note=None):
+    row.main.set_title(text, loc="left")
+    if note:
+        row.main.set_title(note, loc="right", fontsize=NOTE_SIZE, color="0.25")
+
+
+def _heading(fig, text):
+    fig.suptitle(text, fontsize=NOTE_SIZE, color="0.25")
+
+
+def _legend(fig, entries, ncols=3):
+    """The figure's one legend, below its panels: [(Look, label), ...]."""
+    handles = [Line2D([], [], label=label, **look.kw()) for look, label in entries]
+    fig.legend(handles=handles, loc="outside lower center", ncols=ncols, frameon=False,
+               handlelength=3.0, fontsize=NOTE_SIZE + 0.5, columnspacing=1.5)
+
+
+# ---- events: lam_des switch of eq. 47, parameter change -------------------------------------
+
+EVENT_LOOKS = {"eq47": Look(EVENT_COLOR, "-", 0.8, 1.0),
+               "change": Look(EVENT_COLOR, (0, (5, 1.5, 1, 1.5)), 0.8, 1.0),
+               "note": Look(EVENT_COLOR, (0, (1, 1)), 0.9, 1.0)}
+
+
+def events(result) -> list[tuple[str, float, str, str]]:
+    """(key, time, short label, legend text) of the scenario's events inside the run."""
+    scenario = result.scenario
+    t_end = float(result.t[-1]) if len(result.t) else 0.0
+    out = []
+    force = scenario.force
+    if getattr(force, "kind", None) == "paper-eq47" and 0.0 < force.t_switch < t_end:
+        ts, dt = force.t_switch, 1e-6
+        step = float(force(ts + dt)) - float(force(ts))
+        slope = (float(force(ts)) - float(force(ts - dt))) / dt
+        out.append(("eq47", ts, "eq. 47",
+                    f"t = {ts:g} s: eq. 47 switches $\\lambda_d$ to {force.final:g} N\n"
+                    f"(step {_signed(step, 2)} N, slope {_signed(slope, 0)} N/s $\\to$ 0)"))
+    change = scenario.plant.parameter_change
+    if 0.0 <= change.time < t_end:
+        out.append(("change", change.time, r"$\Delta p$",
+                    f"t = {change.time:g} s: plant parameters change\n(odd $p_i$ "
+                    f"{_percent(change.odd_factor - 1)}, even $p_i$ "
+                    f"{_percent(change.even_factor - 1)})"))
+    return out
+
+
+def _mark_events(rows, marks, window):
+    """Grey lines at each event in every row, a short label on the top row; returns the
+    legend entries that explain them."""
+    entries = []
+    for key, t, short, text in sorted(marks, key=lambda m: m[1]):
+        look = EVENT_LOOKS[key]
+        for row in rows:
+            ax = row.main if t >= window else row.startup
+            ax.axvline(t, **look.kw())
+        ax = rows[0].main if t >= window else rows[0].startup
+        ax.annotate(short, xy=(t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -2),
+                    textcoords="offset points", ha="left", va="top", fontsize=NOTE_SIZE,
+                    color="0.25", bbox={"boxstyle": "square,pad=0.1", "fc": "white",
+                                        "ec": "none", "alpha": 0.8}, zorder=5)
+        entries.append((look, text))
+    return entries
+
+
+# ---- Fig. 2 ---------------------------------------------------------------------------------
+
+def figure2(result, *, startup_window: float = STARTUP_WINDOW) -> Figure:
+    """Fig. 2: (a-c) tool position x, y (m) and orientation phi_tool (deg) with their
+    references; (d-f) the tracking errors x - x_des, y - y_des (mm), phi - phi_des (deg)."""
+    r, w = result, startup_window
     with matplotlib.rc_context(STYLE):
-        fig, (ax_x, ax_y, ax_phi) = _panels(3)
-        _pose_panel(ax_x, result.t, result.x, result.x_des, "x", "m", 1e3, "mm")
-        ax_x.set_title("(a) end-effector position, x", loc="left")
-        _pose_panel(ax_y, result.t, result.y, result.y_des, "y", "m", 1e3, "mm")
-        ax_y.set_title("(b) end-effector position, y", loc="left")
-        _pose_panel(ax_phi, result.t, np.degrees(result.phi_tool),
-                    np.degrees(result.phi_tool_des), r"\phi", "deg", 1.0, "deg", decimals=3)
-        ax_phi.set_title("(c) tool orientation", loc="left")
+        fig, rows = _layout([True] * 3 + [False] * 3, _t_end(r, w), w, extra_height=1.3)
+        poses = ((r.x, r.x_des, "x", "m", 1e3, "mm", "(a) end-effector position $x$"),
+                 (r.y, r.y_des, "y", "m", 1e3, "mm", "(b) end-effector position $y$"),
+                 (np.degrees(r.phi_tool), np.degrees(r.phi_tool_des), r"\phi", "deg", 1.0,
+                  "deg", r"(c) tool orientation $\phi$"))
+        for i, (actual, desired, sym, unit, scale, eunit, title) in enumerate(poses):
+            pose, err = rows[i], rows[3 + i]
+            pose.plot(r.t, actual, POSE_ACTUAL, w)
+            pose.plot(r.t, desired, POSE_DESIRED, w)
+            pose.startup.set_ylabel(f"${sym}$ [{unit}]")
+            _title(pose, title)
+            error = scale * (actual - desired)
+            err.hline(0.0)
+            err.plot(r.t, error, POSE_ERROR, w)
+            err.startup.set_ylabel(f"${sym}-{sym}_d$ [{eunit}]")
+            _title(err, f"({'def'[i]}) tracking error", _error_note([(r.t, error)], w, eunit))
         # The orientation is held constant: give it a readable span (deg) instead of
         # zooming into its sub-degree wobble until it looks like a large error.
-        _at_least_span(ax_phi, 1.0)
-        ax_phi.legend(loc="upper right")
-        for ax in (ax_x, ax_y):  # the moves rise left to right, so the lower right is free
-            ax.legend(loc="lower right")
-        _heading(fig, describe_run(result))
+        _at_least_span(rows[2].main, 1.0)
+        marks = _mark_events(rows, events(r), w)
+        _legend(fig, [(POSE_ACTUAL, r"actual ($x$, $y$, $\phi$)"),
+                      (POSE_DESIRED, r"desired ($x_d$, $y_d$, $\phi_d$)"),
+                      (POSE_ERROR, r"tracking error (actual $-$ desired)")] + marks, ncols=2)
+        _heading(fig, describe_run(r))
     return fig
 
 
-def _pose_panel(ax, t, actual, desired, symbol, unit, error_scale, error_unit, decimals=2):
-    ax.plot(t, actual, color=BLUE, lw=1.4, label=f"${symbol}$ (actual)")
-    ax.plot(t, desired, color=BLACK, lw=0.9, ls=ESTIMATE_LS, label=f"${symbol}_d$ (desired)")
-    ax.set_ylabel(f"${symbol}$ [{unit}]")
-    error = error_scale * np.max(np.abs(actual - desired)) if len(t) else math.nan
-    ax.set_title(f"max $|{symbol}-{symbol}_d|$ = {error:.{decimals}f} {error_unit}",
-                 loc="right", fontsize=NOTE_SIZE, color="0.25")
+# ---- Figs. 3 and 4 --------------------------------------------------------------------------
+
+def _force_rows(rows, runs, window):
+    """Rows (a) force, (b) lam - lam_des, (c) lam_hat - lam for [(result, looks, name)]."""
+    force, track, est = rows
+    for row in (track, est):
+        row.hline(0.0)
+    first = runs[0][0]
+    force.plot(first.t, first.lam_des, DESIRED, window)
+    for result, looks, _ in runs:
+        force.plot(result.t, result.lam, looks["lam"], window)
+        force.plot(result.t, result.lam_hat, looks["lam_hat"], window)
+        track.plot(result.t, result.lam - result.lam_des, looks["lam"], window)
+        est.plot(result.t, result.lam_hat - result.lam, looks["lam_hat"], window)
+    force.startup.set_ylabel("force [N]")
+    _title(force, r"(a) contact force")
+    track.startup.set_ylabel(r"$\lambda-\lambda_d$ [N]")
+    _title(track, "(b) force tracking error",
+           _error_note([(r.t, r.lam - r.lam_des) for r, _, _ in runs], window, "N"))
+    est.startup.set_ylabel(r"$\hat\lambda-\lambda$ [N]")
+    _title(est, "(c) force estimation error",
+           _error_note([(r.t, r.lam_hat - r.lam) for r, _, _ in runs], window, "N"))
+
+
+def _error_note(series, window, unit):
+    """'max |e|: 13.8 N in start-up, 0.99 N after 0.5 s' over all the series of a panel."""
+    early = np.concatenate([np.abs(e[t < window]) for t, e in series])
+    late = np.concatenate([np.abs(e[t >= window]) for t, e in series])
+    parts = []
+    if early.size:
+        parts.append(f"{_num(early.max())} {unit} in start-up")
+    if late.size:
+        parts.append(f"{_num(late.max())} {unit} after {window:g} s")
+    return "max abs: " + ", ".join(parts)
+
+
+def _force_entries(runs):
+    entries = [(DESIRED, r"$\lambda_d$, desired (eq. 47)")]
+    for _, looks, name in runs:
+        suffix = f": {name}" if name else ""
+        entries += [(looks["lam"], f"$\\lambda$ and $\\lambda-\\lambda_d${suffix}"),
+                    (looks["lam_hat"], f"$\\hat\\lambda$ and $\\hat\\lambda-\\lambda${suffix}")]
+    return entries
 
 
 def figure3(result, *, startup_window: float = STARTUP_WINDOW) -> Figure:
-    """Fig. 3: (a) lam, lam_hat, lam_des (N); (b) lam - lam_des; (c) lam_hat - lam.
-
-    The error panels are scaled to the data after `startup_window` (s), so that the
-    converged errors are readable; the clipped start-up peak is stated in the panel.
-    """
+    """Fig. 3: (a) lam, lam_hat, lam_des (N); (b) lam - lam_des; (c) lam_hat - lam."""
+    w = startup_window
     with matplotlib.rc_context(STYLE):
-        fig, axes = _panels(3)
-        _force_panels(axes, [(result, SINGLE_RUN)], startup_window)
-        axes[0].legend(loc="lower right")
+        fig, rows = _layout([True, False, False], _t_end(result, w), w)
+        runs = [(result, RUN_LOOKS[0], "")]
+        _force_rows(rows, runs, w)
+        marks = _mark_events(rows, events(result), w)
+        _legend(fig, _force_entries(runs) + marks, ncols=3)
         _heading(fig, describe_run(result))
     return fig
 
 
 def figure4(result, overlay=None, *, startup_window: float = STARTUP_WINDOW) -> Figure:
-    """Fig. 4: the panels of Fig. 3 for the parameter-change run, change time dashed.
+    """Fig. 4: the panels of Fig. 3 for the parameter-change run, plus (d) the controller's
+    parameter estimates p_hat / p_nominal - 1 (%), with the plant's change for reference.
 
     `overlay` (optional) is a second run of the same scenario with another observer model
-    (e.g. the nominal one); its curves are drawn in another colour so that its bias in
-    (b) and (c) is visible. A legend names each colour's observer model. The dashed line
-    marks `result`'s change time.
+    (e.g. the nominal one); its force curves get their own looks, named in the legend.
     """
-    change_time = result.scenario.plant.parameter_change.time
-    if change_time < 0:
+    change = result.scenario.plant.parameter_change
+    if change.time < 0:
         raise ValueError(f"figure4 needs a run with a parameter change; "
-                         f"{result.scenario.name!r} has parameter_change.time = {change_time}")
+                         f"{result.scenario.name!r} has parameter_change.time = {change.time}")
+    w = startup_window
     with matplotlib.rc_context(STYLE):
-        fig, axes = _panels(3)
-        runs = [(result, SINGLE_RUN if overlay is None else FIRST_RUN)]
+        fig, rows = _layout([True, False, False, True], _t_end(result, w), w,
+                            extra_height=2.2, heights=(1, 1, 1, 1.7))
+        runs = [(result, RUN_LOOKS[0], "" if overlay is None else _run_name(result))]
         if overlay is not None:
-            runs.append((overlay, SECOND_RUN))
-        _force_panels(axes, runs, startup_window)
-        for ax in axes:
-            ax.axvline(change_time, color="0.35", lw=0.8, ls=(0, (5, 3)), zorder=1)
-        axes[0].annotate(f"parameter\nchange at\nt = {change_time:g} s",
-                         xy=(change_time, 1.0), xycoords=("data", "axes fraction"),
-                         xytext=(-3, -3), textcoords="offset points", ha="right", va="top",
-                         fontsize=NOTE_SIZE, color="0.25")
-        if overlay is None:
-            axes[0].legend(loc="lower right")
-            _heading(fig, describe_run(result))
-        else:
-            # Colour = run, line style = quantity: a neutral legend for the quantities in
-            # (a) and, below the panels, one naming each colour's observer model.
-            axes[0].legend(handles=_quantity_handles(), loc="lower right")
-            fig.legend(handles=[_run_handle(r, style) for r, style in runs],
-                       loc="outside lower center", ncols=1, fontsize=NOTE_SIZE + 0.5,
-                       frameon=False, handlelength=2.5)
-            _heading(fig, describe_comparison([r for r, _ in runs]))
+            runs.append((overlay, RUN_LOOKS[1], _run_name(overlay)))
+        _force_rows(rows[:3], runs, w)
+        p_entries = _parameter_row(rows[3], result, w)
+        marks = _mark_events(rows, events(result), w)
+        # One legend: a first column for the force curves and events, then the parameters.
+        first = _force_entries(runs) + marks
+        per_column = max(len(first), math.ceil(len(p_entries) / 2))
+        blank = (Look("none", "-", 0.0), " ")
+        first += [blank] * (per_column - len(first))
+        p_entries += [blank] * (-len(p_entries) % per_column)
+        _legend(fig, first + p_entries, ncols=1 + len(p_entries) // per_column)
+        heading = describe_run(result) if overlay is None else describe_comparison(
+            [r for r, _, _ in runs])
+        _heading(fig, heading)
     return fig
 
 
-def figure_force_overlay(result, other, *, startup_window: float = STARTUP_WINDOW) -> Figure:
+PLANT_CHANGE = Look("0.35", (0, (1, 2.5)), 1.0, 1.5)
+PERCENT_TICKS = (-30, -10, -3, -1, 0, 1, 3, 10, 30)
+
+
+def _parameter_row(row, result, window):
+    """p_hat / p_nominal - 1 in %, per parameter, on a symmetric-log scale (linear within
+    +-1 %: some parameters move by 30 %, others by 0.1 %). Returns the legend entries."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+
+    from .robots import get_robot
+
+    p_nominal = get_robot(result.scenario.robot).p_nominal
+    usable = np.flatnonzero(p_nominal != 0.0)  # a zero nominal has no relative change
+    relative = 100.0 * (result.p_hat[:, usable] / p_nominal[usable] - 1.0)
+    entries = []
+    for j, i in enumerate(usable):
+        look = Look(**series_style(j), lw=1.0, zorder=2.0)
+        row.plot(result.t, relative[:, j], look, window)
+        entries.append((look, f"$\\hat p_{{{i + 1}}}$"))
+    change = result.scenario.plant.parameter_change
+    t_end = _t_end(result, window)
+    if 0.0 <= change.time < t_end:
+        for factor in sorted({change.odd_factor, change.even_factor}):
+            row.main.hlines(100.0 * (factor - 1.0), change.time, t_end, **PLANT_CHANGE.kw())
+        entries.append((PLANT_CHANGE, "the plant's change"))
+    for ax in row.axes:
+        ax.set_yscale("symlog", linthresh=1.0, linscale=0.6)
+        ax.yaxis.set_major_locator(FixedLocator(PERCENT_TICKS))
+        ax.yaxis.set_minor_locator(FixedLocator([]))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: _num(v) if v else "0"))
+    limit = max(float(np.max(np.abs(relative))) if relative.size else 1.0, 6.0) * 1.25
+    row.main.set_ylim(-limit, limit)
+    row.startup.set_ylabel(r"$\hat p_i/p_{i,nom}-1$ [%]")
+    _title(row, r"(d) parameter estimates $\hat p$",
+           f"{result.scenario.name}; linear within ±1 %, log beyond")
+    return entries
+
+
+def _run_name(result):
+    return f"{result.scenario.name}\n(observer model {result.scenario.observer.model})"
+
+
+def figure_force_overlay(result, other, *, startup_window: float = STARTUP_WINDOW,
+                         notes=()) -> Figure:
     """The panels of Fig. 3 for two runs of different scenarios drawn together (e.g.
-    paper-fig2-3 and paper-realistic); the legend below names each colour's scenario."""
+    paper-fig2-3 and paper-realistic). `notes`: extra (time, short label, legend text)
+    events to mark, e.g. what a jump in one of the runs comes from."""
+    w = startup_window
     with matplotlib.rc_context(STYLE):
-        fig, axes = _panels(3)
-        runs = [(result, FIRST_RUN), (other, SECOND_RUN)]
-        _force_panels(axes, runs, startup_window)
-        axes[0].legend(handles=_quantity_handles(), loc="lower right")
-        fig.legend(handles=[Line2D([], [], color=style["lam"], lw=1.4 * style["widen"],
-                                   label=f"{r.scenario.name}: {observer_model_label(r)}")
-                            for r, style in runs],
-                   loc="outside lower center", ncols=1, fontsize=NOTE_SIZE + 0.5,
-                   frameon=False, handlelength=2.5)
-        _heading(fig, describe_comparison([r for r, _ in runs]))
+        fig, rows = _layout([True, False, False], max(_t_end(r, w) for r in (result, other)), w)
+        runs = [(result, RUN_LOOKS[0], _run_name(result)), (other, RUN_LOOKS[1], _run_name(other))]
+        _force_rows(rows, runs, w)
+        marks = {m[:2]: m for m in events(result) + events(other)}  # shared events once
+        marks = sorted(marks.values(), key=lambda m: m[1])
+        marks += [("note", t, short, text) for t, short, text in notes]
+        entries = _mark_events(rows, marks, w)
+        _legend(fig, _force_entries(runs) + entries, ncols=2)
+        _heading(fig, describe_comparison([result, other]))
     return fig
+
+
+def _t_end(result, window):
+    return float(result.t[-1]) if len(result.t) else window
 
 
 def save_figure(fig: Figure, path) -> Path:
@@ -218,82 +471,32 @@ def save_figure(fig: Figure, path) -> Path:
     return path
 
 
-def write_paper_figures(results: dict, out_dir) -> list[Path]:
-    """Write fig2.png, fig3.png (from "paper-fig2-3") and fig4.png (from "paper-fig4",
-    overlaid with "paper-fig4-nominal-observer" when that run is present) into `out_dir`."""
+def paper_figures(results: dict) -> dict:
+    """{'fig2': Figure, 'fig3': ..., 'fig4': ...} from the results "paper-fig2-3" and
+    "paper-fig4" (overlaid with "paper-fig4-nominal-observer" when that run is present)."""
     missing = [name for name in ("paper-fig2-3", "paper-fig4") if name not in results]
     if missing:
-        raise KeyError(f"write_paper_figures needs the results {missing}; got {sorted(results)}")
+        raise KeyError(f"paper figures need the results {missing}; got {sorted(results)}")
+    return {"fig2": figure2(results["paper-fig2-3"]),
+            "fig3": figure3(results["paper-fig2-3"]),
+            "fig4": figure4(results["paper-fig4"],
+                            overlay=results.get("paper-fig4-nominal-observer"))}
+
+
+def write_paper_figures(results: dict, out_dir, formats=("png",)) -> list[Path]:
+    """Write fig2, fig3 and fig4 (see paper_figures) into `out_dir`, one file per format."""
     out_dir = Path(out_dir)
-    figures = {
-        "fig2.png": figure2(results["paper-fig2-3"]),
-        "fig3.png": figure3(results["paper-fig2-3"]),
-        "fig4.png": figure4(results["paper-fig4"],
-                            overlay=results.get("paper-fig4-nominal-observer")),
-    }
-    return [save_figure(fig, out_dir / name) for name, fig in figures.items()]
+    return [save_figure(fig, out_dir / f"{name}.{fmt}")
+            for name, fig in paper_figures(results).items() for fmt in formats]
 
 
-def _panels(n):
-    fig = Figure(figsize=FIGURE_SIZE, layout="constrained")
-    fig.get_layout_engine().set(h_pad=0.02, hspace=0.04)
-    axes = fig.subplots(n, 1, sharex=True)
-    for ax in axes:
-        ax.margins(x=0)
-    axes[-1].set_xlabel("t [s]")
-    return fig, axes
-
-
-def _heading(fig, text):
-    fig.suptitle(text, fontsize=NOTE_SIZE, color="0.25")
-
-
-def _force_panels(axes, runs, startup_window):
-    """Draw Fig. 3/4's three force panels for one or more (result, style) runs."""
-    ax_force, ax_track, ax_est = axes
-    first = runs[0][0]
-    ax_force.plot(first.t, first.lam_des, color=BLACK, lw=0.9, ls=DESIRED_LS,
-                  label=r"$\lambda_d$ (desired)", zorder=4)
-    tracking, estimation = [], []
-    for result, style in runs:
-        widen, zorder = style["widen"], style["zorder"]
-        ax_force.plot(result.t, result.lam, color=style["lam"], lw=1.4 * widen,
-                      label=r"$\lambda$ (true)", zorder=zorder)
-        ax_force.plot(result.t, result.lam_hat, color=style["lam_hat"], lw=0.9 * widen,
-                      ls=ESTIMATE_LS, label=r"$\hat\lambda$ (estimate)", zorder=zorder + 0.1)
-        tracking.append((result.t, result.lam - result.lam_des))
-        estimation.append((result.t, result.lam_hat - result.lam))
-        ax_track.plot(*tracking[-1], color=style["lam"], lw=1.0 * widen, zorder=zorder)
-        ax_est.plot(*estimation[-1], color=style["lam"], lw=1.0 * widen, zorder=zorder)
-    ax_force.set_title("(a) contact force", loc="left")
-    ax_force.set_ylabel("force [N]")
-    ax_track.set_title("(b) force tracking error", loc="left")
-    ax_track.set_ylabel(r"$\lambda-\lambda_d$ [N]")
-    ax_est.set_title("(c) force estimation error", loc="left")
-    ax_est.set_ylabel(r"$\hat\lambda-\lambda$ [N]")
-    for ax, series in ((ax_track, tracking), (ax_est, estimation)):
-        ax.axhline(0.0, color="0.5", lw=0.5, zorder=1)
-        _scale_after_startup(ax, series, startup_window)
-
-
-def _scale_after_startup(ax, series, startup_window):
-    """Set y-limits from the data after `startup_window` (with margin, zero included) and
-    state in the panel's right-hand title how far the clipped start-up transient reaches."""
-    late = np.concatenate([y[t >= startup_window] for t, y in series])
-    if late.size == 0:
-        return
-    lo, hi = min(late.min(), 0.0), max(late.max(), 0.0)
-    margin = 0.12 * max(hi - lo, 1e-3)
-    lo, hi = lo - margin, hi + margin
-    ax.set_ylim(lo, hi)
-    early = np.concatenate([y[t < startup_window] for t, y in series])
-    off_scale = early[(early < lo) | (early > hi)]
-    if off_scale.size:
-        peak = off_scale[np.argmax(np.abs(off_scale))]
-        ax.axvspan(0.0, startup_window, color="0.85", lw=0, zorder=0)
-        ax.set_title(f"y-scale from t ≥ {startup_window:g} s; start-up (grey)\n"
-                     f"off scale, peak {_signed(peak)} N", loc="right",
-                     fontsize=NOTE_SIZE, color="0.25")
+def run_figures(result) -> dict:
+    """A single run's figures: fig2 and fig3, and fig4 if its plant's parameters change."""
+    figures = {"fig2": figure2(result), "fig3": figure3(result)}
+    change = result.scenario.plant.parameter_change.time
+    if 0.0 <= change < (result.t[-1] if len(result.t) else 0.0):
+        figures["fig4"] = figure4(result)
+    return figures
 
 
 def _at_least_span(ax, span):
@@ -303,17 +506,17 @@ def _at_least_span(ax, span):
         ax.set_ylim(mid - span / 2, mid + span / 2)
 
 
-def _run_handle(result, style):
-    return Line2D([], [], color=style["lam"], lw=1.4 * style["widen"],
-                  label=f"{observer_model_label(result)}  ({result.scenario.name})")
+def _num(value):
+    """Three significant digits, typographic minus."""
+    if not np.isfinite(value):
+        return "n/a"
+    return f"{value:.3g}".replace("-", "\N{MINUS SIGN}")
 
 
-def _quantity_handles():
-    return [Line2D([], [], color="0.3", lw=1.4, label=r"$\lambda$ (true)"),
-            Line2D([], [], color="0.3", lw=0.9, ls=ESTIMATE_LS, label=r"$\hat\lambda$ (estimate)"),
-            Line2D([], [], color=BLACK, lw=0.9, ls=DESIRED_LS, label=r"$\lambda_d$ (desired)")]
-
-
-def _signed(value):
+def _signed(value, decimals=1):
     """'+4.5' / '−13.8' with a typographic minus, as on the tick labels."""
-    return f"{value:+.1f}".replace("-", "\N{MINUS SIGN}")
+    return f"{value:+.{decimals}f}".replace("-", "\N{MINUS SIGN}")
+
+
+def _percent(fraction):
+    return f"{_signed(100 * fraction, 0)} %"

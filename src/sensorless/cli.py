@@ -43,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="output folder (default: ./out/SCENARIO)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
+    run.add_argument("--no-plots", dest="plots", action="store_false",
+                     help="skip the figures (default: fig2.png, fig3.png, fig4.png with a "
+                          "parameter change)")
     rep = sub.add_parser("reproduce", help="reproduce the paper's Figs. 2-4 with their data",
                          description="Run the paper's scenarios and write fig2-4.png, "
                                      "metrics.json and one folder of data per scenario.")
@@ -63,6 +66,11 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", default=None, help="output folder (default: ./compare-out/SCENARIO)")
     cmp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting of the scenario for every combination (repeatable)")
+    from .animate import add_animate_command
+    from .plots import add_plot_command
+
+    COMMANDS["plot"] = add_plot_command(sub)
+    COMMANDS["animate"] = add_animate_command(sub)
     return parser
 
 
@@ -109,7 +117,12 @@ def cmd_run(args) -> int:
     print(format_table(result))
     if lift_off_report(result):
         print(lift_off_report(result))
-    print(f"wrote {out}/timeseries.csv, scenario.toml, result.npz, run.json")
+    written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json"]
+    if args.plots:
+        from .plots import write_folder_figures
+
+        written += [p.name for p in write_folder_figures(out)]
+    print(f"wrote {out}/{', '.join(written)}")
     return 0
 
 
@@ -139,6 +152,9 @@ def cmd_reproduce(args) -> int:
               f"model '{obs.model}'")
         print(format_table(result, references.get(name)))
     paths = write_paper_figures(results, out)
+    from .animate import write_setup_figure
+
+    paths.append(write_setup_figure(results["paper-fig2-3"], out / "setup.png"))
     metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
         ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "max_tip_position_error_mm",
          "max_abs_orientation_error_deg"), v)) for (a, b), v in SPEC_REFERENCE.items()}

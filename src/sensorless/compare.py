@@ -11,7 +11,8 @@ Metrics (metrics.comparison_metrics) per combination for t >= STARTUP s (after t
 start-up) and, if the scenario changes the plant's parameters at t_c, for [t_c, t_c + 1 s).
 
 Outputs: comparison.csv (one row per combination, every figure, both windows),
-comparison.md (paste-ready tables), force_tracking.png and force_estimation.png (overlays).
+comparison.md (paste-ready tables), force_tracking.png and force_estimation.png (overlays),
+traces.npz and scenario.toml (what `sensorless plot` needs to redraw the overlays).
 """
 
 from __future__ import annotations
@@ -331,9 +332,47 @@ def write_outputs(rows, base, out_dir, total_runtime=None) -> list[Path]:
     for name, text in (("comparison.csv", csv_text(rows, base)),
                        ("comparison.md", markdown_text(rows, base, total_runtime))):
         paths.append(write_text(out_dir / name, text))
+    paths.append(save_traces(rows, base, out_dir))
     for name, fig in figures(rows, base).items():
         paths.append(save_figure(fig, out_dir / name))
     return paths
+
+
+def save_traces(rows, base, out_dir) -> Path:
+    """traces.npz (each row's t, lam - lam_des, lam_hat - lam and what the figures name)
+    and scenario.toml (the base scenario), so that `sensorless plot` redraws the overlays."""
+    import json
+
+    from .atomic import atomic_write
+    from .configio import dumps_scenario
+
+    out_dir = Path(out_dir)
+    meta = [{"estimator": r.combination.estimator, "controller": r.combination.controller,
+             "status": r.status, "message": r.message, "diverged_at": r.diverged_at}
+            for r in rows]
+    arrays = {"meta": np.array(json.dumps(meta))}
+    for i, r in enumerate(rows):
+        arrays.update({f"t{i}": r.t, f"force_tracking{i}": r.force_tracking,
+                       f"force_estimation{i}": r.force_estimation})
+    with atomic_write(out_dir / "traces.npz") as fh:
+        np.savez(fh, **arrays)
+    write_text(out_dir / "scenario.toml", dumps_scenario(base))
+    return out_dir / "traces.npz"
+
+
+def load_traces(folder):
+    """(rows, base) as saved by save_traces; the rows carry no metrics (figures only)."""
+    import json
+
+    from .configio import load_scenario_file
+
+    folder = Path(folder)
+    with np.load(folder / "traces.npz") as data:
+        meta = json.loads(str(data["meta"]))
+        rows = [Row(Combination(m["estimator"], m["controller"]), m["status"], m["message"],
+                    m["diverged_at"], None, 0.0, {}, data[f"t{i}"], data[f"force_tracking{i}"],
+                    data[f"force_estimation{i}"]) for i, m in enumerate(meta)]
+    return rows, load_scenario_file(folder / "scenario.toml")
 
 
 # ---- command ---------------------------------------------------------------------------

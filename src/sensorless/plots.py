@@ -520,3 +520,75 @@ def _signed(value, decimals=1):
 
 def _percent(fraction):
     return f"{_signed(100 * fraction, 0)} %"
+
+
+# ---- `sensorless plot RUN_DIR` --------------------------------------------------------------
+
+def parse_formats(text: str) -> tuple[str, ...]:
+    """'png,pdf' -> ('png', 'pdf'); ConfigError naming --format for anything else."""
+    from .errors import ConfigError
+
+    allowed = [s[1:] for s in SUFFIXES]
+    formats = tuple(dict.fromkeys(f.strip().lower().lstrip(".") for f in text.split(",")))
+    bad = [f for f in formats if f not in allowed]
+    if bad or not formats:
+        raise ConfigError("--format", text, f"allowed: a comma-separated list of {', '.join(allowed)}")
+    return formats
+
+
+def _is_run(folder: Path) -> bool:
+    return all((folder / name).is_file() for name in ("result.npz", "run.json", "scenario.toml"))
+
+
+def folder_figures(folder) -> dict:
+    """{name: Figure} for a saved folder: a run (fig2, fig3, fig4 with a parameter change),
+    a `reproduce` folder (the paper's fig2-4 from its scenario folders) or a `compare`
+    folder (force_tracking, force_estimation from its traces.npz). ConfigError otherwise."""
+    from .errors import ConfigError
+    from .results import Result
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ConfigError("RUN_DIR", str(folder), "not a folder")
+    if _is_run(folder):
+        return run_figures(Result.load(folder))
+    if (folder / "traces.npz").is_file() and (folder / "comparison.csv").is_file():
+        from . import compare
+
+        rows, base = compare.load_traces(folder)
+        return {Path(name).stem: fig for name, fig in compare.figures(rows, base).items()}
+    runs = {p.name: p for p in sorted(folder.iterdir()) if p.is_dir() and _is_run(p)}
+    if "paper-fig2-3" in runs and "paper-fig4" in runs:
+        return paper_figures({name: Result.load(path) for name, path in runs.items()})
+    raise ConfigError("RUN_DIR", str(folder),
+                      "not a saved run (result.npz, run.json, scenario.toml), a 'reproduce' "
+                      "folder or a 'compare' folder (comparison.csv, traces.npz)")
+
+
+def write_folder_figures(folder, formats=("png",), out=None) -> list[Path]:
+    """Draw `folder`'s figures (folder_figures) into `out` (default: the folder itself)."""
+    figures = folder_figures(folder)
+    out = Path(out) if out is not None else Path(folder)
+    return [save_figure(fig, out / f"{name}.{fmt}") for name, fig in figures.items()
+            for fmt in formats]
+
+
+def add_plot_command(sub):
+    """Register `sensorless plot` on the CLI's subparsers; returns its handler."""
+    parser = sub.add_parser(
+        "plot", help="draw a saved run's figures (run, reproduce or compare folder)",
+        description="Draw the figures of a saved folder without simulating: a run folder "
+                    "(fig2, fig3, and fig4 if its plant's parameters change), a 'reproduce' "
+                    "folder (the paper's fig2-4) or a 'compare' folder (its overlays).")
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder written by run, reproduce or compare")
+    parser.add_argument("--format", default="png", metavar="FORMATS",
+                        help="comma-separated list of png, pdf, svg (default: png)")
+    parser.add_argument("--out", default=None, help="output folder (default: RUN_DIR)")
+    return plot_command
+
+
+def plot_command(args) -> int:
+    formats = parse_formats(args.format)
+    paths = write_folder_figures(args.run_dir, formats, args.out)
+    print(f"wrote {', '.join(p.name for p in paths)} in {paths[0].parent if paths else args.run_dir}")
+    return 0

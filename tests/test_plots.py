@@ -271,3 +271,18 @@ def test_compare_overlays_show_six_lines_and_the_change(run_fig4):
         assert any(np.allclose(ln.get_xdata(), 2.5) for ax in fig.axes for ln in ax.lines)
         assert "_" not in _outside_math(fig.axes[1].get_ylabel())
         assert visibility.invisible_series(fig) == []
+
+
+def test_folder_figures_of_reproduce_and_parameter_change_folders(
+        tmp_path, run_fig23, run_fig4, run_fig4_nominal):
+    for name, run in (("paper-fig2-3", run_fig23), ("paper-fig4", run_fig4),
+                      ("paper-fig4-nominal-observer", run_fig4_nominal)):
+        run.save(tmp_path / name)
+    figures = plots.folder_figures(tmp_path)  # a reproduce folder
+    assert sorted(figures) == ["fig2", "fig3", "fig4"]
+    # fig4 of a reproduce folder overlays the nominal-observer run: 2 runs in panel (c).
+    assert len(_series(_rows(figures["fig4"])[2][1])) == 2
+    # A single run with a parameter change gets fig4 too, alone.
+    alone = plots.folder_figures(tmp_path / "paper-fig4")
+    assert sorted(alone) == ["fig2", "fig3", "fig4"]
+    assert len(_series(_rows(alone["fig4"])[2][1])) == 1

@@ -255,8 +255,9 @@ def _mark_events(rows, marks, window):
             ax = row.main if t >= window else row.startup
             ax.axvline(t, **look.kw())
         ax = rows[0].main if t >= window else rows[0].startup
-        ax.annotate(short, xy=(t, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -2),
-                    textcoords="offset points", ha="left", va="top", fontsize=NOTE_SIZE,
+        # At the foot of the line: the top rows' curves (pose, force) end high on the right.
+        ax.annotate(short, xy=(t, 0.0), xycoords=("data", "axes fraction"), xytext=(2, 2),
+                    textcoords="offset points", ha="left", va="bottom", fontsize=NOTE_SIZE,
                     color="0.25", bbox={"boxstyle": "square,pad=0.1", "fc": "white",
                                         "ec": "none", "alpha": 0.8}, zorder=5)
         entries.append((look, text))

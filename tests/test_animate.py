@@ -110,3 +110,52 @@ def test_plot_command_redraws_a_compare_folder(saved_run, tmp_path):
     for row, back in zip(rows, loaded):
         assert back.combination == row.combination and back.status == row.status
         np.testing.assert_array_equal(back.force_estimation, result.lam_hat - result.lam)
+
+
+def test_joint_points_of_an_n_joint_planar_arm():
+    class FourLinks:  # what an n-joint planar model provides: link lengths and a base
+        name = "four-links"
+        link_lengths = (0.4, 0.3, 0.2, 0.1)
+        base = (0.0, 0.5)
+
+    q = np.array([[0.3, -0.2, 0.5, -0.1], [1.0, 0.5, -1.5, 0.2]])
+    points = animate.joint_points(FourLinks(), q)
+    assert points.shape == (2, 5, 2)
+    for k in range(2):  # the tool point by hand: sum of l_i (cos, sin)(q_1 + .. + q_i)
+        angles = np.cumsum(q[k])
+        tool = np.array([0.0, 0.5]) + np.array(
+            [np.sum(FourLinks.link_lengths * np.cos(angles)),
+             np.sum(FourLinks.link_lengths * np.sin(angles))])
+        np.testing.assert_allclose(points[k, -1], tool)
+
+
+def test_mp4_without_ffmpeg_is_one_line_exit_2(saved_run, tmp_path, monkeypatch, capsys):
+    _, folder = saved_run
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_imageio_ffmpeg(name, *args, **kwargs):
+        if name == "imageio_ffmpeg":
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_imageio_ffmpeg)
+    monkeypatch.setattr(animate.shutil, "which", lambda _: None)
+    assert cli.main(["animate", str(folder), "--out", str(tmp_path / "arm.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert "needs ffmpeg" in err and "[video]" in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_mp4_with_imageio_ffmpeg(saved_run, tmp_path):
+    imageio_ffmpeg = pytest.importorskip(
+        "imageio_ffmpeg", reason="the optional [video] extra (imageio-ffmpeg) is not installed")
+    result, _ = saved_run
+    out = animate.animate(result, tmp_path / "arm.mp4", fps=10, speed=1.0)
+    assert out.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    frames = sum(1 for _ in reader)
+    assert frames == 11  # 1 s at real speed, 10 fps, both ends
+    assert tuple(meta["size"]) == tuple(int(v * animate.FRAME_DPI) for v in animate.FRAME_SIZE)

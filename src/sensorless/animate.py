@@ -155,8 +155,9 @@ def animate(result, out, *, fps: int = FPS, speed: float = SPEED, dpi: int = FRA
         raise ConfigError("--out", str(out), f"allowed suffixes: {', '.join(VIDEO_SUFFIXES)}")
     if not (fps > 0 and speed > 0):
         raise ConfigError("--fps/--speed", f"{fps}/{speed}", "allowed: numbers > 0")
+    rc = plots.STYLE | {"axes.grid": False}
     if suffix == ".mp4":
-        matplotlib.rcParams["animation.ffmpeg_path"] = _ffmpeg(out)
+        rc["animation.ffmpeg_path"] = _ffmpeg(out)  # inside rc_context: no global change
         writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     else:
         writer = PillowWriter(fps=fps)
@@ -170,7 +171,7 @@ def animate(result, out, *, fps: int = FPS, speed: float = SPEED, dpi: int = FRA
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=suffix)
     os.close(fd)
     try:
-        with matplotlib.rc_context(plots.STYLE | {"axes.grid": False}):
+        with matplotlib.rc_context(rc):
             fig = Figure(figsize=FRAME_SIZE, layout="constrained")
             ax = fig.add_subplot()
             _draw_static(ax, result, surface, lo, hi)
@@ -250,10 +251,11 @@ def setup_figure(result, sample: int = 0) -> Figure:
         # The surface frame sits a little below the tool along the surface: at the tool
         # its normal would lie on the wrist link (the tool is held normal to the surface).
         origin = tip - 0.12 * tangent
-        for vec, name in ((0.09 * tangent, "$t$"), (0.09 * normal, "$n$")):
+        for vec, name, at in ((0.09 * tangent, "$t$", 0.5 * 0.09 * tangent - 0.035 * normal),
+                              (0.09 * normal, "$n$", 1.3 * 0.09 * normal)):
             ax.annotate("", xy=origin + vec, xytext=origin,
                         arrowprops=arrow | {"color": plots.PURPLE, "lw": 1.6}, zorder=5)
-            ax.text(*(origin + 1.3 * vec), name, ha="center", va="center", fontsize=8,
+            ax.text(*(origin + at), name, ha="center", va="center", fontsize=8,
                     color=plots.PURPLE, zorder=6)
         lam = float(result.lam_des[sample])
         _force_arrow(ax, tip, normal, tangent, max(lam, 20.0), 0.0, LAM_COLOR, "lam")

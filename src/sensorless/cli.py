@@ -53,6 +53,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
     _output_flags(run)
+    run.add_argument("--no-plots", dest="plots", action="store_false",
+                     help="skip the figures (default: fig2.png, fig3.png, fig4.png with a "
+                          "parameter change)")
     rep = sub.add_parser("reproduce", help="reproduce the paper's Figs. 2-4 with their data",
                          description="Run the paper's scenarios and write fig2-4.png, "
                                      "metrics.json and one folder of data per scenario.")
@@ -79,6 +82,11 @@ def _parser() -> argparse.ArgumentParser:
     _list_compare_names(cmp)
     for register in EXTRA_COMMANDS:
         register(sub)
+    from .animate import add_animate_command
+    from .plots import add_plot_command
+
+    COMMANDS["plot"] = add_plot_command(sub)
+    COMMANDS["animate"] = add_animate_command(sub)
     return parser
 
 
@@ -215,10 +223,15 @@ def cmd_run(args) -> int:
     if not result.complete:
         _report_partial(result, out)
         return EXIT_DIVERGED
+    written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json", "metrics.json"]
+    if args.plots:
+        from .plots import write_folder_figures
+
+        written += [p.name for p in write_folder_figures(out)]
     say(args, f"{scenario.name}: {scenario.observer.design_label()}, model "
               f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s",
         format_table(result), *([lift_off_report(result)] if lift_off_report(result) else []),
-        f"wrote {out}/timeseries.csv, scenario.toml, result.npz, run.json, metrics.json")
+        f"wrote {out}/{', '.join(written)}")
     return 0
 
 
@@ -249,6 +262,9 @@ def cmd_reproduce(args) -> int:
         say(args, f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
                   f"model '{obs.model}'", format_table(result, references.get(name)))
     paths = write_paper_figures(results, out)
+    from .animate import write_setup_figure
+
+    paths.append(write_setup_figure(results["paper-fig2-3"], out / "setup.png"))
     metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
         ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "max_tip_position_error_mm",
          "max_abs_orientation_error_deg"), v)) for (a, b), v in SPEC_REFERENCE.items()}

@@ -321,12 +321,23 @@ def test_divergence_exits_3_with_partial_marked_results(capsys, tmp_path, overri
     time = float(line.split("t = ")[1].split()[0])
     for fragment in says:
         assert fragment in line
+    assert "PARTIAL RUN" in err.splitlines()[1] and str(out) in err.splitlines()[1]
+    # timeseries.csv stays a plain table: one header line, then numbers (issue 10 item 8)
     lines = (out / "timeseries.csv").read_text().splitlines()
-    assert lines[0].startswith("# PARTIAL RUN: diverged at t = ")
-    assert lines[1].startswith("t,q1,")
-    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=2)
+    assert lines[0].startswith("t,q1,") and not any(line.startswith("#") for line in lines)
+    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
     assert data[-1, 0] == pytest.approx(time) and data[-1, 0] < 10.0
-    assert json.loads((out / "run.json").read_text())["complete"] is False
+    named = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    assert named.dtype.names == tuple(lines[0].split(",")) and len(named) == len(data)
+    assert named["t"][-1] == pytest.approx(time)
+    import pandas
+    frame = pandas.read_csv(out / "timeseries.csv")
+    assert list(frame.columns) == lines[0].split(",") and frame.shape == data.shape
+    assert frame["t"].iloc[-1] == pytest.approx(time)
+    # partial is said in run.json, in a marker file and on the console
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["complete"] is False and meta["status"].startswith("diverged at t = ")
+    assert (out / "PARTIAL").read_text().startswith("PARTIAL RUN: diverged at t = ")
     result = Result.load(out)
     assert not result.complete and result.t[-1] == pytest.approx(time)
 
@@ -334,27 +345,26 @@ def test_divergence_exits_3_with_partial_marked_results(capsys, tmp_path, overri
 # --- atomic output -------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("interrupt", [OSError("disk full"), KeyboardInterrupt()],
-                         ids=["error", "ctrl-c"])
-def test_interrupted_write_leaves_no_file_that_looks_complete(monkeypatch, tmp_path, interrupt):
+@pytest.mark.parametrize("interrupt, code", [
+    (lambda fh: OSError(28, "No space left on device", fh.name), 4),  # as the OS raises it
+    (lambda fh: KeyboardInterrupt(), 130)], ids=["error", "ctrl-c"])
+def test_interrupted_write_leaves_the_earlier_run_whole(monkeypatch, capsys, tmp_path, interrupt, code):
     out = tmp_path / "out"
     assert main(["run", "paper-fig2-3", "--out", str(out), "--set", "duration=0.2"]) == 0
-    before = (out / "timeseries.csv").read_bytes()
-    (out / "timeseries.csv").unlink()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
 
     def savetxt_then_fail(fh, table, **kwargs):
         fh.write(b"t,q1,q2\n0,1,2\n")  # half a table, then the interruption
-        raise interrupt
+        raise interrupt(fh)
 
     monkeypatch.setattr(np, "savetxt", savetxt_then_fail)
-    with pytest.raises(type(interrupt)):
-        main(["run", "paper-fig2-3", "--out", str(out), "--set", "duration=0.2"])
-    assert not (out / "timeseries.csv").exists()
-    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temp files left
-    # an older complete file is not clobbered by an interrupted rewrite either
+    assert main(["run", "paper-fig2-3", "--out", str(out), "--set", "duration=0.3"]) == code
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    if code == 4:  # names the final path (not the temporary folder) and the OS's reason
+        assert err == f"sensorless: error: {out}/timeseries.csv: cannot be written: No space left on device\n"
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folder left
     monkeypatch.undo()
-    (out / "timeseries.csv").write_bytes(before)
-    monkeypatch.setattr(np, "savetxt", savetxt_then_fail)
-    with pytest.raises(type(interrupt)):
-        main(["run", "paper-fig2-3", "--out", str(out), "--set", "duration=0.2"])
-    assert (out / "timeseries.csv").read_bytes() == before
+    assert Result.load(out).t[-1] == pytest.approx(0.2)

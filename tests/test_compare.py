@@ -35,10 +35,12 @@ def test_default_matrix_is_every_estimator_and_every_controller_once():
     combos = matrix()
     with_paper = [c.estimator for c in combos if c.controller == PAPER_CONTROLLER]
     with_gpi = [c.controller for c in combos if c.estimator == PAPER_ESTIMATOR]
-    assert sorted(with_paper) == sorted(estimators())
+    default_estimators = [e for e in estimators() if e != "gpi-k4"]  # k = 4 only by name
+    assert sorted(with_paper) == sorted(default_estimators)
     assert sorted(with_gpi) == sorted(controllers.REGISTRY)
-    assert len(combos) == len(set(combos)) == len(estimators()) + len(controllers.REGISTRY) - 1
-    assert {"gpi-k1", "gpi-k2", "gpi-k3", "oracle", "momentum", "high-gain"} <= set(estimators())
+    assert len(combos) == len(set(combos)) == len(default_estimators) + len(controllers.REGISTRY) - 1
+    assert {"gpi-k1", "gpi-k2", "gpi-k3", "gpi-k4", "oracle", "momentum", "high-gain"} <= set(estimators())
+    assert matrix(["gpi-k4"]) == [Combination("gpi-k4", PAPER_CONTROLLER)]
 
 
 def test_both_lists_give_every_pair_and_unknown_names_are_refused():

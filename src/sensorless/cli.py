@@ -1,7 +1,11 @@
 """The `sensorless` command: argument parsing and printing only (no physics here).
 
-Exit status: 0 success, 2 a user mistake (one line on stderr, no traceback), 3 a run that
-diverged (what was computed is saved and marked partial).
+Exit status (README's table): 0 success; 1 an internal error (a bug: traceback); 2 a user
+mistake, including an --out that cannot be written (one line on stderr, nothing written);
+3 a run that diverged (what was computed is saved and marked partial); 4 an OS error while
+writing results or printing (one line naming the path and the OS's reason); 130
+interrupted (Ctrl-C); 141 stdout or stderr closed early (`sensorless list | head -1`):
+quiet, as Unix tools are.
 """
 
 from __future__ import annotations
@@ -14,11 +18,14 @@ import time
 from pathlib import Path
 
 from . import scenarios
-from .atomic import write_text
-from .errors import ConfigError
+from .errors import ConfigError, printable
+from .outdir import OutputError, check_location, output_folder
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
+EXIT_OUTPUT = 4
+EXIT_INTERRUPTED = 130
+EXIT_PIPE = 141  # 128 + SIGPIPE, what a shell shows for a tool stopped by a closed pipe
 
 
 class _Parser(argparse.ArgumentParser):
@@ -66,22 +73,10 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _writable(directory: Path) -> Path:
-    """Check that `directory` can be created and written, without creating anything yet
-    (a run that fails validation must leave no folder behind)."""
-    existing = directory
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise ConfigError("--out", str(directory), f"cannot be written ('{existing}' is not a folder)")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError("--out", str(directory), f"cannot be written (no permission in '{existing}')")
-    return directory
-
-
 def _report_partial(result, directory):
     print(f"sensorless: run diverged: {result.status}", file=sys.stderr)
-    print(f"sensorless: partial results (marked PARTIAL) in {directory}", file=sys.stderr)
+    print(f"sensorless: PARTIAL RUN saved in {printable(directory)} (run.json says "
+          f"\"complete\": false; file PARTIAL holds the status)", file=sys.stderr)
 
 
 def cmd_list(args) -> int:
@@ -93,59 +88,76 @@ def cmd_list(args) -> int:
 
 def cmd_run(args) -> int:
     from .metrics import format_table, lift_off_report
-    from .simulate import simulate
+    from .simulate import prepare, simulate
 
     scenario = scenarios.load(args.scenario, args.overrides)
-    out = _writable(Path(args.out) if args.out else Path("out") / scenario.name)
+    out = Path(args.out) if args.out else Path("out") / scenario.name
+    check_location(out)
+    prepare(scenario)  # every mistake refused before anything is created
     start = time.perf_counter()
-    result = simulate(scenario)
-    elapsed = time.perf_counter() - start
-    result.save(out)
+    with output_folder(out) as tmp:  # proves `out` writable, then swaps it in whole
+        result = simulate(scenario)
+        elapsed = time.perf_counter() - start
+        result.write_files(tmp)
+    shown = printable(out)
     if not result.complete:
-        _report_partial(result, out)
+        _report_partial(result, shown)
         return EXIT_DIVERGED
     print(f"{scenario.name}: {scenario.observer.design_label()}, model "
           f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s")
     print(format_table(result))
     if lift_off_report(result):
         print(lift_off_report(result))
-    print(f"wrote {out}/timeseries.csv, scenario.toml, result.npz, run.json")
+    print(f"wrote {shown}/timeseries.csv, scenario.toml, result.npz, run.json")
     return 0
 
 
 def cmd_reproduce(args) -> int:
     from .metrics import SPEC_REFERENCE, format_table, summary
     from .plots import write_paper_figures
-    from .simulate import simulate
+    from .simulate import prepare, simulate
 
-    out = _writable(Path(args.out))
+    out = Path(args.out)
+    check_location(out)
+    paper = {name: scenarios.load(name) for name in scenarios.PAPER}
+    for scenario in paper.values():
+        prepare(scenario)
     results, metrics = {}, {}
     references = {
         "paper-fig2-3": {w: v for w, v in SPEC_REFERENCE.items() if w[1] <= 2.5},
         "paper-fig4": SPEC_REFERENCE,
     }
-    for name in scenarios.PAPER:
-        scenario = scenarios.load(name)
-        start = time.perf_counter()
-        result = simulate(scenario)
-        result.save(out / name)
-        if not result.complete:
-            _report_partial(result, out / name)
-            return EXIT_DIVERGED
-        results[name] = result
-        metrics[name] = summary(result)
-        obs = scenario.observer
-        print(f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
-              f"model '{obs.model}'")
-        print(format_table(result, references.get(name)))
-    paths = write_paper_figures(results, out)
-    metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
-        ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "max_tip_position_error_mm",
-         "max_abs_orientation_error_deg"), v)) for (a, b), v in SPEC_REFERENCE.items()}
-    write_text(out / "metrics.json", json.dumps(metrics, indent=2))
+    # the whole folder is one unit: it appears (or replaces an earlier one) only when
+    # every scenario, figure and metrics.json is written; manifest.json is written last
+    with output_folder(out) as tmp:
+        for name, scenario in paper.items():
+            start = time.perf_counter()
+            result = simulate(scenario)
+            result.save(tmp / name)
+            if not result.complete:
+                (tmp / "PARTIAL").write_text(f"PARTIAL: {name}: {result.status}; the later "
+                                             "scenarios, figures and metrics.json were not made\n",
+                                             encoding="utf-8")
+                break
+            results[name] = result
+            metrics[name] = summary(result)
+            obs = scenario.observer
+            print(f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
+                  f"model '{obs.model}'")
+            print(format_table(result, references.get(name)))
+        else:
+            paths = write_paper_figures(results, tmp)
+            metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
+                ("max_abs_force_tracking_N", "max_abs_force_estimation_N",
+                 "max_tip_position_error_mm", "max_abs_orientation_error_deg"), v))
+                for (a, b), v in SPEC_REFERENCE.items()}
+            (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
+    if not result.complete:
+        _report_partial(result, printable(out / name))
+        return EXIT_DIVERGED
     print("\n(in parentheses: the independent prototype of spec §9)")
     print(f"wrote {', '.join(p.name for p in paths)}, metrics.json and "
-          f"{', '.join(scenarios.PAPER)}/timeseries.csv in {out}")
+          f"{', '.join(scenarios.PAPER)}/timeseries.csv in {printable(out)}")
     return 0
 
 
@@ -158,13 +170,45 @@ def cmd_compare(args) -> int:
 COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "compare": cmd_compare}
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+def _quiet_stdout():
+    """Point stdout at /dev/null so that the interpreter's last flush cannot fail again."""
     try:
-        return COMMANDS[args.command](args)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _say(line: str) -> None:
+    try:
+        print(line, file=sys.stderr)
+    except OSError:  # stderr itself is gone
+        pass
+
+
+def main(argv=None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # a full disk or closed pipe on stdout shows here, not at exit
+        return code
     except ConfigError as exc:
-        print(f"sensorless: error: {exc}", file=sys.stderr)
+        _say(f"sensorless: error: {exc}")
         return EXIT_USAGE
+    except BrokenPipeError:  # `sensorless list | head -1`: stop quietly
+        _quiet_stdout()
+        return EXIT_PIPE
+    except OutputError as exc:
+        _say(f"sensorless: error: {exc}")
+        return EXIT_OUTPUT
+    except OSError as exc:  # printing to stdout (e.g. /dev/full) or another write
+        where = printable(os.fsdecode(exc.filename), 100) if exc.filename else "stdout"
+        _quiet_stdout()
+        _say(f"sensorless: error: {where}: cannot be written: {exc.strerror or exc}")
+        return EXIT_OUTPUT
+    except KeyboardInterrupt:
+        _say("sensorless: interrupted")
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

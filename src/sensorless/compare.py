@@ -1,6 +1,6 @@
 """`sensorless compare`: estimators x controllers on one scenario and one ground truth.
 
-A combination is an estimator (a name of `estimators()`: "gpi-k1".."gpi-k3", "oracle",
+A combination is an estimator (a name of `estimators()`: "gpi-k1".."gpi-k4", "oracle",
 "momentum", "high-gain") and a controller (a name of `controllers.REGISTRY`). The default
 matrix answers "what does each part buy": every estimator with the paper's controller, and
 every controller with the paper's observer (GPI k = 2). Each combination is the scenario with
@@ -35,7 +35,11 @@ from .plots import save_figure
 
 STARTUP = 0.5  # s: the observers' start-up transient (spec §9, first window)
 CHANGE_WINDOW = 1.0  # s after the parameter change
-GPI_ORDERS = (1, 2, 3)
+GPI_ORDERS = (1, 2, 3, 4)  # every order the GPI observer has (observers.gpi)
+DEFAULT_GPI_ORDERS = (1, 2, 3)  # in the default matrix; k = 4 by name (--estimators gpi-k4)
+# Settings compare sets per row: an override of one is refused, naming the option to use.
+VARIED = {"observer.kind": "--estimators", "observer.order": "--estimators",
+          "controller.kind": "--controllers"}
 ORACLE = "oracle"  # simulate.ORACLE_NAME: served by the loop from truth
 PAPER_ESTIMATOR = "gpi-k2"
 PAPER_CONTROLLER = controllers.PAPER
@@ -91,7 +95,9 @@ def matrix(estimator_names=None, controller_names=None) -> list[Combination]:
     elif controller_names:
         pairs = [(PAPER_ESTIMATOR, c) for c in controller_names]
     else:
-        pairs = ([(e, PAPER_CONTROLLER) for e in known_e]
+        default_e = [e for e in known_e if not e.startswith("gpi-k")
+                     or int(e[5:]) in DEFAULT_GPI_ORDERS]
+        pairs = ([(e, PAPER_CONTROLLER) for e in default_e]
                  + [(PAPER_ESTIMATOR, c) for c in known_c if c != PAPER_CONTROLLER])
     return [Combination(e, c) for e, c in dict.fromkeys(pairs)]
 
@@ -347,24 +353,64 @@ class _Progress:
         self.stream.flush()
 
 
+def refuse_varied(overrides) -> None:
+    """ConfigError for an override of a setting compare sets per row (VARIED), also when
+    given inside a table (--set 'observer={kind="momentum"}')."""
+    from .configio import parse_override
+
+    for text in overrides:
+        keys, value = parse_override(text)
+        flat = {".".join(keys): value}
+        while any(isinstance(v, dict) for v in flat.values()):
+            flat = {(f"{k}.{sub}" if isinstance(v, dict) else k): (v[sub] if isinstance(v, dict) else v)
+                    for k, v in flat.items() for sub in (v if isinstance(v, dict) else (None,))}
+        for key, item in flat.items():
+            if key in VARIED:
+                option = VARIED[key]
+                example = ("--estimators gpi-k4 momentum" if option == "--estimators"
+                           else "--controllers adaptive-hybrid pd-pi")
+                raise ConfigError(key, item, f"compare sets {key} itself for every row; choose "
+                                  f"what to compare with {option} instead (e.g. {example})")
+
+
+def validate(base, combinations) -> None:
+    """Resolve every combination before anything runs: a mistake (a bad override, a bad
+    setting of one of the compared kinds) is a ConfigError naming the combination; only an
+    incompatible pair (IncompatibleError) is left to become a "not run" row."""
+    from .errors import IncompatibleError
+    from .simulate import prepare
+
+    shared = {}
+    for combination in combinations:
+        try:
+            prepare(scenario_for(base, combination), shared=shared)
+        except IncompatibleError:
+            continue
+        except ConfigError as exc:
+            raise ConfigError(exc.field, exc.value,
+                              f"{exc.allowed} (in the combination {combination.label})") from None
+
+
 def command(args) -> int:
     """`sensorless compare` (args: scenario, estimators, controllers, out, overrides)."""
     from . import scenarios
+    from .errors import printable
+    from .outdir import check_location, output_folder
 
+    refuse_varied(args.overrides)
     base = scenarios.load(args.scenario, args.overrides)
     combinations = matrix(args.estimators, args.controllers)
     out = Path(args.out) if args.out else Path("compare-out") / base.name
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError("--out", str(out), f"cannot be written ({exc.strerror or exc})") from None
+    check_location(out)
+    validate(base, combinations)
     start = time.perf_counter()
-    rows = run_comparison(base, combinations, progress=_Progress(sys.stderr))
-    total = time.perf_counter() - start
-    paths = write_outputs(rows, base, out, total)
+    with output_folder(out) as tmp:  # the folder appears (or is replaced) whole, at the end
+        rows = run_comparison(base, combinations, progress=_Progress(sys.stderr))
+        total = time.perf_counter() - start
+        paths = write_outputs(rows, base, tmp, total)
     print(markdown_text(rows, base, total), end="")
     failed = [r for r in rows if r.status != "complete"]
     for r in failed:
         print(f"sensorless: {r.combination.label}: {r.message}", file=sys.stderr)
-    print(f"wrote {', '.join(p.name for p in paths)} in {out}")
+    print(f"wrote {', '.join(p.name for p in paths)} in {printable(out)}")
     return 0

@@ -1,7 +1,50 @@
 """The one exception type users see for their mistakes, and the one for diverging runs;
 plus the per-joint check that several config builders share."""
 
+import reprlib
+
 import numpy as np
+
+MAX_VALUE_CHARS = 80  # a value quoted in a message: at most this many characters
+MAX_FIELD_CHARS = 100
+MAX_ALLOWED_CHARS = 400
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 6, 6, 6
+_REPR.maxset = _REPR.maxfrozenset = _REPR.maxdeque = _REPR.maxarray = 6
+_REPR.maxstring, _REPR.maxlong, _REPR.maxother = MAX_VALUE_CHARS, 40, 40
+
+
+def printable(text: str, limit: int | None = None) -> str:
+    """`text` with every non-printable character (terminal escapes, NUL, bidi controls,
+    newlines) written as a Python escape, cut to `limit` characters with an ellipsis in
+    the middle (so a path keeps its start and its end)."""
+    text = str(text)
+    if limit is not None and len(text) > limit:
+        head = (limit - 1) * 2 // 3
+        text = text[:head] + "…" + text[len(text) - (limit - 1 - head):]
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text
+
+
+def summarise(value, limit: int = MAX_VALUE_CHARS) -> str:
+    """A bounded, printable repr of a value for a message: at most `limit` characters
+    (with an ellipsis) however large or deeply nested the value (YAML alias bombs, 5 MB
+    names), non-printable characters escaped."""
+    if isinstance(value, str):
+        if len(value) > limit:
+            head = (limit - 3) * 2 // 3
+            value = value[:head] + "…" + value[len(value) - (limit - 3 - head):]
+        text = repr(value)
+    else:
+        try:
+            text = _REPR.repr(value)
+        except Exception:  # a value whose repr fails: name its type
+            text = f"<{type(value).__name__}>"
+    if len(text) > limit:
+        text = text[:limit - 1] + "…"
+    return printable(text)
 
 
 class SensorlessError(Exception):
@@ -12,14 +55,23 @@ class ConfigError(SensorlessError, ValueError):
     """A user mistake: bad scenario, argument, pose or path.
 
     The message is one line naming the field (dotted path), the value given and what is
-    allowed; the CLI prints it without a traceback and exits with status 2.
+    allowed; the CLI prints it without a traceback and exits with status 2. Every part is
+    bounded and printable (see `summarise`): a message is never longer than a few hundred
+    characters and never carries a raw control character.
     """
 
     def __init__(self, field: str, value, allowed: str):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field}: got {value!r}; {allowed}")
+        super().__init__(f"{printable(field, MAX_FIELD_CHARS)}: got {summarise(value)}; "
+                         f"{printable(allowed, MAX_ALLOWED_CHARS)}")
+
+
+class IncompatibleError(ConfigError):
+    """A valid setting that cannot be combined with another valid one (e.g. an adaptive
+    observer model with a controller that does not adapt). `compare` reports such a
+    combination as "not run" instead of refusing the whole command."""
 
 
 def nonnegative_per_joint(field: str, values, n: int, unit: str) -> np.ndarray:

@@ -8,8 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
 from .configio import dumps_scenario, load_scenario_file
+from .outdir import output_folder, verify
+
+PARTIAL = "PARTIAL"  # marker file of a partial run (its status line)
 
 # The exact columns of timeseries.csv (SI units, radians), in order.
 CSV_COLUMNS = ("t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qd_hat1", "qd_hat2", "qd_hat3",
@@ -66,36 +68,44 @@ class Result:
                                 self.x_des, self.y_des, self.phi_tool_des, self.phi])
 
     def save(self, directory) -> Path:
-        """Write timeseries.csv, scenario.toml, result.npz and run.json into `directory`.
+        """Write the run into `directory` as a unit (see `outdir.output_folder`): a reader
+        of `directory` finds the earlier complete folder or this one, never a mix."""
+        with output_folder(directory) as tmp:
+            self.write_files(tmp)
+        return Path(directory)
 
-        Each file is written to a temporary name and renamed, so an interrupted run never
-        leaves a file that looks complete; a partial run says so in its CSV header and
-        in run.json.
-        """
+    def write_files(self, directory) -> Path:
+        """Write timeseries.csv, scenario.toml, result.npz and run.json into the existing
+        folder `directory` (no swap: for use inside `output_folder`), and for a partial run
+        a file PARTIAL holding its status line. timeseries.csv stays a plain table (a
+        header line, then numbers) whether the run is complete or not: run.json and
+        PARTIAL say which."""
         directory = Path(directory)
-        directory.mkdir(parents=True, exist_ok=True)
         header = ",".join(CSV_COLUMNS)
-        comments = "" if self.complete else f"# PARTIAL RUN: {self.status}\n"
-        with atomic_write(directory / "timeseries.csv") as fh:
-            fh.write(comments.encode())
+        with open(directory / "timeseries.csv", "wb") as fh:
             np.savetxt(fh, self.csv_table(), delimiter=",", header=header, comments="",
                        fmt="%.17g")
-        with atomic_write(directory / "scenario.toml") as fh:
+        with open(directory / "scenario.toml", "wb") as fh:
             fh.write(dumps_scenario(self.scenario).encode())
-        with atomic_write(directory / "result.npz") as fh:
+        with open(directory / "result.npz", "wb") as fh:
             np.savez(fh, **{name: getattr(self, name) for name in ARRAYS})
+        if not self.complete:
+            (directory / PARTIAL).write_text(f"PARTIAL RUN: {self.status}\n", encoding="utf-8")
         meta = {"complete": self.complete, "status": self.status, "provenance": self.provenance}
-        with atomic_write(directory / "run.json") as fh:
+        with open(directory / "run.json", "wb") as fh:
             fh.write(json.dumps(meta, indent=2).encode())
         return directory
 
     @classmethod
     def load(cls, directory) -> "Result":
-        """Read back what `save` wrote (arrays bit for bit)."""
+        """Read back what `save` wrote (arrays bit for bit), after checking the folder
+        against its manifest: a folder that is incomplete or was modified is refused
+        (ConfigError)."""
         directory = Path(directory)
-        arrays = np.load(directory / "result.npz")
+        verify(directory)
+        with np.load(directory / "result.npz") as arrays:
+            data = {name: arrays[name] for name in ARRAYS}
         meta = json.loads((directory / "run.json").read_text())
-        return cls(**{name: arrays[name] for name in ARRAYS},
-                   scenario=load_scenario_file(directory / "scenario.toml"),
+        return cls(**data, scenario=load_scenario_file(directory / "scenario.toml"),
                    provenance=meta["provenance"], complete=meta["complete"],
                    status=meta["status"])

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import controllers, observers
 from .config import Scenario
-from .errors import ConfigError, nonnegative_per_joint
+from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import ADAPTIVE, CONTACT_FORCE, JOINT_SPEED, NON_FINITE, OK, closed_loop, empty_stats
 from .metrics import SPEC_WINDOWS
 from .plant import plant_params
@@ -229,8 +229,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     if ctrl.kind not in controllers.REGISTRY:
         raise ConfigError("controller.kind", ctrl.kind, f"allowed: {', '.join(controllers.REGISTRY)}")
     if obs.model == "adaptive" and not controllers.REGISTRY[ctrl.kind].adapts:
-        raise ConfigError("observer.model", obs.model,
-                          f"'adaptive' needs an adaptive controller; '{ctrl.kind}' does not adapt")
+        raise IncompatibleError("observer.model", obs.model,
+                                f"'adaptive' needs an adaptive controller; '{ctrl.kind}' does not adapt")
     relative = scenario.model_error.relative
     if not (math.isfinite(relative) and 0.0 <= relative < 1.0):
         raise ConfigError("model_error.relative", relative, "allowed: a number from 0 to below 1")

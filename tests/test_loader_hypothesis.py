@@ -100,9 +100,9 @@ def well_typed(default):
     raise AssertionError(default)
 
 
-# the name doubles as the default output folder: one plain folder name
-FOLDER_NAMES = st.text(st.characters(blacklist_characters="/\\\0"), min_size=1, max_size=30).filter(
-    lambda name: name.strip() not in ("", ".", ".."))
+# the name doubles as the default output folder and is printed: letters, digits, -_. only
+FOLDER_NAMES = st.from_regex(r"[A-Za-z0-9._-]{1,30}", fullmatch=True).filter(
+    lambda name: name not in (".", ".."))
 
 
 @st.composite

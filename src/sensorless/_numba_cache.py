@@ -7,12 +7,23 @@ makes any edit (or upgrade) start from a clean cache, and leaves the installed p
 tree untouched. A NUMBA_CACHE_DIR set by the user is honoured as the parent folder.
 This must run before any kernel module is imported (numba reads the folder when a
 function is decorated).
+
+Security: numba unpickles the index files it finds in the cache, so whoever can write the
+folder can run code as the user. A folder is used only if every component this package
+creates (sensorless/numba/<hash> under the user's cache, sensorless-numba-<uid>/<hash>
+under the temp dir, <hash> under NUMBA_CACHE_DIR) is a real folder (no symlink) owned by
+the current user and not writable by group or others; the package creates them 0700.
+Otherwise one warning line goes to stderr and the cache is a fresh private folder
+(tempfile.mkdtemp, removed at exit): compiled code is then not kept between runs.
 """
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
+import shutil
+import stat
 import sys
 import tempfile
 from pathlib import Path
@@ -30,27 +41,76 @@ def source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
-def _writable(folder: Path) -> bool:
+def _unsafe(folder: Path) -> str | None:
+    """Why `folder` must not hold a cache (None if it is safe): checked with lstat, so a
+    symlink planted in place of a folder is refused too."""
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        st = os.lstat(folder)
+    except OSError as exc:
+        return f"cannot be inspected ({exc.strerror})"
+    if stat.S_ISLNK(st.st_mode):
+        return "is a symbolic link"
+    if not stat.S_ISDIR(st.st_mode):
+        return "is not a folder"
+    if st.st_uid != os.getuid():
+        return f"is owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by {'others' if st.st_mode & stat.S_IWOTH else 'its group'} (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _private_folder(base: Path, parts) -> tuple[Path | None, str | None]:
+    """base/parts..., each part created 0700 if missing and checked: (folder, None) if it
+    is safe and writable, (None, why) if a component is unsafe, (None, None) if it cannot
+    be made (not writable: try the next place, without a warning)."""
+    try:
+        os.makedirs(base, exist_ok=True)  # the cache root itself (~/.cache) is the user's
+    except OSError:
+        return None, None
+    folder = base
+    for part in parts:
+        folder = folder / part
+        try:
+            os.mkdir(folder, 0o700)
+        except FileExistsError:
+            pass
+        except OSError:
+            return None, None
+        why = _unsafe(folder)
+        if why:
+            return None, f"{folder} {why}"
+    try:
         probe = folder / f".probe-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
-        return True
     except OSError:
-        return False
+        return None, None
+    return folder, None
 
 
 def configure() -> Path | None:
     from numba.core import config
 
-    parent = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "sensorless", "numba")
     key = source_hash()
-    for base in (Path(parent), Path(tempfile.gettempdir()) / f"sensorless-numba-{os.getuid()}"):
-        folder = base / key
-        if _writable(folder):
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        places = [(Path(user), (key,))]
+    else:
+        home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        places = [(Path(home), ("sensorless", "numba", key))]
+    places.append((Path(tempfile.gettempdir()), (f"sensorless-numba-{os.getuid()}", key)))
+    for base, parts in places:
+        folder, why = _private_folder(base, parts)
+        if folder is not None:
             config.CACHE_DIR = str(folder)
             return folder
-    return None  # nowhere writable: numba falls back to its own choice (or no cache)
+        if why:
+            break
+    else:
+        return None  # nowhere writable: numba keeps its own choice (or no cache)
+    private = Path(tempfile.mkdtemp(prefix="sensorless-numba-private-"))
+    atexit.register(shutil.rmtree, private, True)
+    config.CACHE_DIR = str(private)
+    sys.stderr.write(f"sensorless: warning: not using the numba cache: {why}; compiling "
+                     f"into a private temporary folder instead (nothing is kept)\n")
+    return private

@@ -10,11 +10,38 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import tomllib
 from pathlib import Path
 
 from .config import Scenario
 from .errors import ConfigError
+
+
+# Bounds on what is read (a scenario file is about 2 kB and 3 levels deep).
+MAX_DOCUMENT_BYTES = 1 << 20  # a scenario file, 1 MiB
+MAX_OVERRIDE_CHARS = 10_000  # one --set KEY=VALUE
+MAX_DEPTH = 16  # nested tables and arrays, in a file or a --set value
+MAX_NAME_CHARS = 100
+NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]+")
+
+
+def _depth(data) -> int:
+    """Nesting depth of dicts/lists (iterative: no recursion however deep)."""
+    deepest, stack = 0, [(data, 1)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, (dict, list, tuple)):
+            deepest = max(deepest, level)
+            if level > MAX_DEPTH:
+                return level
+            stack.extend((v, level + 1) for v in (item.values() if isinstance(item, dict) else item))
+    return deepest
+
+
+def _check_depth(field, value, data):
+    if _depth(data) > MAX_DEPTH:
+        raise ConfigError(field, value, f"nested deeper than {MAX_DEPTH} levels of tables/arrays")
 
 
 def _nested_type(f):
@@ -91,12 +118,14 @@ def from_dict(cls, data, prefix=""):
 
 
 def scenario_from_dict(data) -> Scenario:
+    _check_depth("scenario", "(the document)", data)
     scenario = from_dict(Scenario, data)
-    # the name is the default output folder (out/NAME): it must be one plain folder name
+    # the name is printed and is the default output folder (out/NAME): a safe plain name
     name = scenario.name
-    if name.strip() in ("", ".", "..") or any(c in name for c in "/\\\0"):
-        raise ConfigError("name", name, "allowed: a folder name (not empty, '.' or '..'; "
-                                        "no '/', '\\' or NUL)")
+    if (name in (".", "..") or len(name) > MAX_NAME_CHARS
+            or not NAME_PATTERN.fullmatch(name)):
+        raise ConfigError("name", name, f"allowed: 1 to {MAX_NAME_CHARS} letters, digits and "
+                                        "'-', '_', '.' (not '.' or '..')")
     return scenario
 
 
@@ -160,7 +189,14 @@ def load_scenario_file(path) -> Scenario:
     """Read and validate a TOML (or, with PyYAML installed, YAML) scenario file."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")  # TOML is UTF-8 whatever the locale
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_DOCUMENT_BYTES + 1)
+        if len(raw) > MAX_DOCUMENT_BYTES:
+            raise ConfigError("scenario", str(path), f"larger than {MAX_DOCUMENT_BYTES} bytes: "
+                                                      "not a scenario file")
+        text = raw.decode("utf-8")  # TOML is UTF-8 whatever the locale
+    except ConfigError:
+        raise
     except FileNotFoundError:
         raise ConfigError("scenario", str(path), "no such file") from None
     except IsADirectoryError:
@@ -168,7 +204,9 @@ def load_scenario_file(path) -> Scenario:
     except UnicodeDecodeError as exc:
         raise ConfigError("scenario", str(path),
                           f"cannot be read: not UTF-8 text (byte {exc.start})") from None
-    except (OSError, ValueError) as exc:  # ValueError: e.g. a NUL byte in the path
+    except OSError as exc:
+        raise ConfigError("scenario", str(path), f"cannot be read ({exc.strerror or exc.__class__.__name__})") from None
+    except ValueError as exc:  # e.g. a NUL byte in the path
         raise ConfigError("scenario", str(path), f"cannot be read ({exc.__class__.__name__})") from None
     if path.suffix in (".yaml", ".yml"):
         try:
@@ -176,7 +214,9 @@ def load_scenario_file(path) -> Scenario:
         except ImportError:
             raise ConfigError("scenario", str(path), "YAML needs PyYAML: pip install pyyaml") from None
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_yaml_loader(yaml, str(path)))
+        except RecursionError:
+            raise ConfigError("scenario", str(path), f"nested deeper than {MAX_DEPTH} levels") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown line"
@@ -186,6 +226,9 @@ def load_scenario_file(path) -> Scenario:
     else:
         try:
             data = tomllib.loads(text)
+        except RecursionError:
+            raise ConfigError("scenario", str(path), f"nested deeper than {MAX_DEPTH} levels of "
+                                                      "tables/arrays") from None
         except tomllib.TOMLDecodeError as exc:
             message = str(exc)
             if "(at end of document)" in message:  # say which line that is
@@ -195,8 +238,33 @@ def load_scenario_file(path) -> Scenario:
     return scenario_from_dict(data)
 
 
+def _yaml_loader(yaml, where):
+    """PyYAML's safe loader without aliases (a 384-byte alias bomb expands to gigabytes)
+    and with a nesting limit (its composer recurses)."""
+
+    class Loader(yaml.SafeLoader):
+        _level = 0
+
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                mark = self.peek_event().start_mark
+                raise ConfigError("scenario", where, f"YAML aliases (*name) are not allowed "
+                                                     f"(line {mark.line + 1}); write the value out")
+            self._level += 1
+            try:
+                if self._level > MAX_DEPTH:
+                    raise ConfigError("scenario", where, f"nested deeper than {MAX_DEPTH} levels")
+                return super().compose_node(parent, index)
+            finally:
+                self._level -= 1
+
+    return Loader
+
+
 def parse_override(text):
     """'section.key=value' -> (['section', 'key'], value), value parsed as TOML or a string."""
+    if len(text) > MAX_OVERRIDE_CHARS:
+        raise ConfigError("--set", text, f"longer than {MAX_OVERRIDE_CHARS} characters")
     if "=" not in text:
         raise ConfigError("--set", text, "expected KEY=VALUE, e.g. controller.eta=0.05")
     key, raw = text.split("=", 1)
@@ -207,6 +275,10 @@ def parse_override(text):
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw.strip()  # a bare word is a string: observer.model=nominal
+    except RecursionError:
+        value = None
+    if value is None or _depth(value) > MAX_DEPTH:
+        raise ConfigError(key, raw.strip(), f"nested deeper than {MAX_DEPTH} levels of tables/arrays")
     return key.split("."), value
 
 

@@ -7,6 +7,7 @@ validates what needs physics to validate, and packs the logs into a `Result`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 from dataclasses import dataclass
@@ -74,21 +75,29 @@ def _nonnegative(path, value):
         raise ConfigError(path, value, "allowed: a finite number >= 0")
 
 
+def _within(path, value, low, high, unit):
+    """ConfigError unless low <= value <= high: every number is bounded before it becomes
+    a step count or an array (1e306 would overflow on the way)."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
+        raise ConfigError(path, value, f"allowed: from {low:g} to {high:g} {unit}")
+
+
 def _check_periods(scenario):
     _positive("duration", scenario.duration, "allowed: a positive number of seconds")
     _positive("control_period", scenario.control_period, "allowed: a positive number of seconds")
-    if scenario.control_period > scenario.duration:
-        raise ConfigError("control_period", scenario.control_period,
-                          f"allowed: at most the duration ({scenario.duration:g} s)")
+    _within("control_period", scenario.control_period, MIN_TIME, 1.0, "s")
+    if scenario.control_period > scenario.duration:  # the period is <= 1 s: the duration is short
+        raise ConfigError("duration", scenario.duration,
+                          f"allowed: at least one control period ({scenario.control_period:g} s)")
     periods = scenario.duration / scenario.control_period
+    if not periods <= MAX_SAMPLES:  # before round(): 1e306 periods would overflow it
+        raise ConfigError("duration", scenario.duration,
+                          f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
+                          f"{scenario.control_period:g} s in one run; this is {periods:.3g}")
     if abs(periods - round(periods)) > 1e-6:
         raise ConfigError("duration", scenario.duration,
                           f"allowed: a whole number of control periods ({scenario.control_period:g} s); "
                           f"this is {periods:.6g}")
-    if periods > MAX_SAMPLES:
-        raise ConfigError("duration", scenario.duration,
-                          f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
-                          f"{scenario.control_period:g} s in one run; this is {periods:.3g}")
     substeps = scenario.plant.substeps
     if not (isinstance(substeps, int) and 1 <= substeps <= 10000):
         raise ConfigError("plant.substeps", substeps,
@@ -101,8 +110,11 @@ def _check_plant(scenario, robot):
     _positive("plant.baumgarte", plant.baumgarte, "allowed: a positive rate in 1/s")
     _positive("plant.max_joint_speed", plant.max_joint_speed)
     _positive("plant.max_force", plant.max_force)
-    _positive("plant.joint_friction_speed", plant.joint_friction_speed)
-    nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
+    _within("plant.joint_friction_speed", plant.joint_friction_speed, MIN_SPEED, 1e3, "rad/s")
+    coulomb = nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
+    if np.any(coulomb > MAX_TORQUE):
+        raise ConfigError("plant.joint_coulomb", list(plant.joint_coulomb),
+                          f"allowed: {robot.n} numbers from 0 to {MAX_TORQUE:g} N m")
     contact = plant.contact
     if contact.model not in CONTACT_MODELS:
         raise ConfigError("plant.contact.model", contact.model, f"allowed: {', '.join(CONTACT_MODELS)}")
@@ -110,10 +122,11 @@ def _check_plant(scenario, robot):
     _nonnegative("plant.contact.damping", contact.damping)
     _nonnegative("plant.contact.friction_coefficient", contact.friction_coefficient)
     _nonnegative("plant.contact.viscous_friction", contact.viscous_friction)
-    _positive("plant.contact.friction_velocity", contact.friction_velocity)
+    _within("plant.contact.friction_velocity", contact.friction_velocity, MIN_SPEED, 1e3, "m/s")
     change = plant.parameter_change
     for name in ("odd_factor", "even_factor"):
         _positive(f"plant.parameter_change.{name}", getattr(change, name))
+        _within(f"plant.parameter_change.{name}", getattr(change, name), 1e-3, 1e3, "(a factor)")
 
 
 # Largest (rate x plant step) the explicit RK4 plant is allowed: oscillatory modes need
@@ -122,6 +135,14 @@ def _check_plant(scenario, robot):
 MAX_OSCILLATORY_STEP = 0.5
 MAX_DISSIPATIVE_STEP = 2.0
 MAX_SAMPLES = 2_000_000  # control periods per run (the logs take ~300 bytes per period)
+# Bounds on numbers with no physical limit of their own, far beyond any arm but small
+# enough that squares, products and step counts stay finite.
+MIN_TIME = 1e-9  # s: a control period, a rise time or a period of the force profile
+MIN_SPEED = 1e-9  # m/s or rad/s: smoothing speeds of the friction models (divided by)
+MAX_LENGTH = 100.0  # m: surface offset, path start and length (the A465 reaches ~0.7 m)
+MAX_TORQUE = 1e6  # N m: joint friction
+MAX_FORCE = 1e6  # N: the values of the force profile
+MAX_DEFLECTION = 0.1  # m: how far a compliant surface may start pressed in, lam_des(0) / k
 
 
 def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
@@ -208,6 +229,9 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
         raise ConfigError("surface.kind", scenario.surface.kind, "allowed: 'inclined-line'")
     if not 0.0 < scenario.surface.angle_deg < 180.0:
         raise ConfigError("surface.angle_deg", scenario.surface.angle_deg, "allowed: 0 < angle < 180 degrees")
+    _within("surface.offset", scenario.surface.offset, -MAX_LENGTH, MAX_LENGTH, "m")
+    _within("trajectory.s_start", scenario.trajectory.s_start, -MAX_LENGTH, MAX_LENGTH, "m")
+    _within("trajectory.length", scenario.trajectory.length, -MAX_LENGTH, MAX_LENGTH, "m")
     if scenario.force.kind != "paper-eq47":
         raise ConfigError("force.kind", scenario.force.kind, "allowed: 'paper-eq47'")
     traj = scenario.trajectory
@@ -217,6 +241,10 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
                           f"allowed: from one control period ({scenario.control_period:g} s) to 1e9 s")
     _positive("force.rise_time", scenario.force.rise_time, "allowed: a positive number of seconds")
     _positive("force.period", scenario.force.period, "allowed: a positive number of seconds")
+    _within("force.rise_time", scenario.force.rise_time, MIN_TIME, 1e9, "s")
+    for name in ("base", "rise", "amplitude", "final"):
+        _within(f"force.{name}", getattr(scenario.force, name), -MAX_FORCE, MAX_FORCE, "N")
+    _within("force.period", scenario.force.period, MIN_TIME, 1e9, "s")
     if traj.elbow not in ("up", "down"):
         raise ConfigError("trajectory.elbow", traj.elbow, "allowed: 'up' or 'down'")
     obs, ctrl = scenario.observer, scenario.controller
@@ -252,13 +280,23 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     p_schedule = _reuse(shared, ("parameter schedule", scenario.robot, change),
                         lambda: _parameter_schedule(robot, change))
     p_before, p_after = p_schedule
-    change_step = (int(math.ceil(change.time / scenario.control_period - 1e-9))
-                   if change.time >= 0 else n_steps)
+    # a change after the end never happens: its step is capped before it becomes an int
+    steps_to_change = change.time / scenario.control_period - 1e-9
+    change_step = (int(math.ceil(steps_to_change)) if 0 <= change.time and steps_to_change < n_steps
+                   else n_steps)
     p_believed = perturbed_parameters(robot.p_nominal, scenario.model_error)
-    for name, p in (("model_error.relative", p_believed), ("plant.parameter_change", p_after)):
-        if not np.all(np.linalg.eigvalsh(robot.H(references.q_des[0], p)) > 0):
-            raise ConfigError(name, relative if name.startswith("model") else change.odd_factor,
-                              "gives an inertia matrix that is not positive definite")
+
+    def definite(p):
+        return np.all(np.linalg.eigvalsh(robot.H(references.q_des[0], p)) > 0)
+
+    if not definite(p_believed):
+        raise ConfigError("model_error.relative", relative,
+                          "gives an inertia matrix that is not positive definite")
+    if not definite(p_after):  # name the factor at fault: the one that fails on its own
+        odd_only = changed_parameters(p_before, dataclasses.replace(change, even_factor=1.0))
+        name = "even_factor" if definite(odd_only) else "odd_factor"
+        raise ConfigError(f"plant.parameter_change.{name}", getattr(change, name),
+                          "gives an inertia matrix that is not positive definite")
     path = references.q_des[:: max(1, len(t) // 50)]  # ~50 poses along the path suffice
     lam_max = float(np.max(np.abs(references.lam_des)))
     _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
@@ -310,6 +348,10 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
     if contact.model != "compliant":
         return q0
     depth = max(float(prep.references.lam_des[0]), 0.0) / contact.stiffness
+    if not depth <= MAX_DEFLECTION:
+        raise ConfigError("plant.contact.stiffness", contact.stiffness,
+                          f"too soft: the surface starts pressed in by lam_des(0) / k = {depth:.3g} m "
+                          f"(allowed: at most {MAX_DEFLECTION:g} m)")
     x, y, phi_tool = prep.references.x_des[0]
     normal = prep.surface.J_phi_x
     return prep.robot.ik(x - depth * normal[0], y - depth * normal[1], phi_tool,

@@ -30,9 +30,13 @@ def describe(name: str) -> str:
 def load(name_or_path, overrides=()):
     """A validated Scenario from a registered name or a TOML/YAML path, with overrides."""
     text = str(name_or_path)
+    try:
+        exists = Path(text).exists()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+        exists = False
     if text in REGISTRY:
         scenario = load_scenario_file(REGISTRY[text])
-    elif Path(text).suffix in (".toml", ".yaml", ".yml") or Path(text).exists():
+    elif Path(text).suffix in (".toml", ".yaml", ".yml") or exists:
         scenario = load_scenario_file(Path(text))
     else:
         close = difflib.get_close_matches(text, list(REGISTRY), n=1, cutoff=0.5)

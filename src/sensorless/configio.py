@@ -217,6 +217,10 @@ def load_scenario_file(path) -> Scenario:
             data = yaml.load(text, Loader=_yaml_loader(yaml, str(path)))
         except RecursionError:
             raise ConfigError("scenario", str(path), f"nested deeper than {MAX_DEPTH} levels") from None
+        except ConfigError:
+            raise
+        except (ValueError, OverflowError):  # e.g. an integer of more than 4300 digits
+            raise ConfigError("scenario", str(path), "a value YAML cannot convert (too many digits?)") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown line"
@@ -235,6 +239,8 @@ def load_scenario_file(path) -> Scenario:
                 message = message.replace("(at end of document)",
                                           f"(at end of document, line {text.count(chr(10)) + 1})")
             raise ConfigError("scenario", str(path), f"malformed TOML: {message}") from None
+        except ValueError:  # an integer of more digits than Python converts (4300)
+            raise ConfigError("scenario", str(path), "a number with too many digits") from None
     return scenario_from_dict(data)
 
 
@@ -277,6 +283,8 @@ def parse_override(text):
         value = raw.strip()  # a bare word is a string: observer.model=nominal
     except RecursionError:
         value = None
+    except ValueError:  # an integer of more digits than Python converts (4300)
+        raise ConfigError(key, raw.strip(), "too many digits for a number") from None
     if value is None or _depth(value) > MAX_DEPTH:
         raise ConfigError(key, raw.strip(), f"nested deeper than {MAX_DEPTH} levels of tables/arrays")
     return key.split("."), value

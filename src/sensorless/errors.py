@@ -33,14 +33,14 @@ def summarise(value, limit: int = MAX_VALUE_CHARS) -> str:
     (with an ellipsis) however large or deeply nested the value (YAML alias bombs, 5 MB
     names), non-printable characters escaped."""
     if isinstance(value, str):
-        if len(value) > limit:
-            head = (limit - 3) * 2 // 3
-            value = value[:head] + "…" + value[len(value) - (limit - 3 - head):]
-        text = repr(value)
+        text, keep = repr(value[:4 * limit]) if len(value) > 4 * limit else repr(value), limit - 3
+        while len(text) > limit or (len(value) > 4 * limit and "…" not in text):
+            head = keep * 2 // 3  # keep the start and the end (a path's file name)
+            text, keep = repr(value[:head] + "…" + value[len(value) - (keep - head - 1):]), keep - 4
     else:
         try:
             text = _REPR.repr(value)
-        except Exception:  # a value whose repr fails: name its type
+        except Exception:  # a value whose repr fails (an int of > 4300 digits): its type
             text = f"<{type(value).__name__}>"
     if len(text) > limit:
         text = text[:limit - 1] + "…"

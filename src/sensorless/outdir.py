@@ -27,7 +27,8 @@ while writing inside the block is raised as `OutputError` naming the final path 
 temporary one) and the OS's reason. An existing NAME is replaced only if it is empty or an
 output folder (it holds manifest.json or run.json): never a folder of someone's files.
 
-`verify(folder)` checks a folder against its manifest (Result.load calls it).
+`verify(folder)` checks a folder against its manifest (Result.load calls it);
+`open_for_writing(path)` is open() with the file's name attached to a full-disk error.
 """
 
 from __future__ import annotations
@@ -69,6 +70,20 @@ def _final_path(filename, tmp: Path, path: Path) -> str:
     """The user's path for a file the OS named inside the temporary folder."""
     text = os.fsdecode(filename) if filename is not None else str(path)
     return text.replace(str(tmp), str(path), 1)
+
+
+@contextmanager
+def open_for_writing(path, mode="wb"):
+    """open(path, mode), with the path attached to any OSError raised while writing or
+    closing (a full disk shows at the write or the final flush, where Python's error
+    names no file), so that output_folder's message names the file."""
+    try:
+        with open(path, mode) as fh:
+            yield fh
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
+        raise
 
 
 def check_location(path) -> Path:
@@ -186,15 +201,18 @@ def write_manifest(folder: Path) -> None:
     files = {rel: {"bytes": full.stat().st_size, "sha256": _digest(full)}
              for rel, full in _files(folder) if rel != MANIFEST}
     text = json.dumps({"complete": True, "files": files}, indent=1)
-    with open(folder / MANIFEST, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
+    (folder / MANIFEST).write_text(text, encoding="utf-8")
 
 
 def verify(folder) -> None:
     """ConfigError unless `folder` holds a manifest and exactly the files it lists, intact."""
     folder = Path(folder)
+    if not os.path.lexists(folder):
+        parked = sorted(folder.parent.glob(f".{folder.name}{_OLD}*")) if folder.parent.is_dir() else []
+        if parked:
+            raise ConfigError("results", str(folder), f"missing: a replacement was interrupted; the "
+                              f"earlier run is in {parked[0].name} (the next write puts it back)")
+        raise ConfigError("results", str(folder), "no such folder")
     try:
         manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
         listed = manifest["files"]
@@ -280,8 +298,6 @@ def output_folder(path):
             probe = tmp / ".probe"
             with open(probe, "wb") as fh:
                 fh.write(b"\0" * PROBE_BYTES)
-                fh.flush()
-                os.fsync(fh.fileno())
             os.unlink(probe)
             (tmp / INCOMPLETE).write_text("being written; a folder holding this file is incomplete\n")
         except OSError as exc:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .configio import dumps_scenario, load_scenario_file
-from .outdir import output_folder, verify
+from .outdir import open_for_writing, output_folder, verify
 
 PARTIAL = "PARTIAL"  # marker file of a partial run (its status line)
 
@@ -82,17 +82,18 @@ class Result:
         PARTIAL say which."""
         directory = Path(directory)
         header = ",".join(CSV_COLUMNS)
-        with open(directory / "timeseries.csv", "wb") as fh:
+        with open_for_writing(directory / "timeseries.csv") as fh:
             np.savetxt(fh, self.csv_table(), delimiter=",", header=header, comments="",
                        fmt="%.17g")
-        with open(directory / "scenario.toml", "wb") as fh:
+        with open_for_writing(directory / "scenario.toml") as fh:
             fh.write(dumps_scenario(self.scenario).encode())
-        with open(directory / "result.npz", "wb") as fh:
+        with open_for_writing(directory / "result.npz") as fh:
             np.savez(fh, **{name: getattr(self, name) for name in ARRAYS})
         if not self.complete:
-            (directory / PARTIAL).write_text(f"PARTIAL RUN: {self.status}\n", encoding="utf-8")
+            with open_for_writing(directory / PARTIAL) as fh:
+                fh.write(f"PARTIAL RUN: {self.status}\n".encode())
         meta = {"complete": self.complete, "status": self.status, "provenance": self.provenance}
-        with open(directory / "run.json", "wb") as fh:
+        with open_for_writing(directory / "run.json") as fh:
             fh.write(json.dumps(meta, indent=2).encode())
         return directory
 

@@ -124,6 +124,8 @@ def _check_plant(scenario, robot):
     _nonnegative("plant.contact.viscous_friction", contact.viscous_friction)
     _within("plant.contact.friction_velocity", contact.friction_velocity, MIN_SPEED, 1e3, "m/s")
     change = plant.parameter_change
+    if change.time >= 0:  # negative: never
+        _within("plant.parameter_change.time", change.time, 0.0, 1e9, "s (or negative: never)")
     for name in ("odd_factor", "even_factor"):
         _positive(f"plant.parameter_change.{name}", getattr(change, name))
         _within(f"plant.parameter_change.{name}", getattr(change, name), 1e-3, 1e3, "(a factor)")
@@ -263,8 +265,9 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     if not (math.isfinite(relative) and 0.0 <= relative < 1.0):
         raise ConfigError("model_error.relative", relative, "allowed: a number from 0 to below 1")
     seed = scenario.model_error.seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError("model_error.seed", seed, "allowed: an integer >= 0")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ConfigError("model_error.seed", seed, "allowed: an integer from 0 to 2**63 - 1 "
+                                                    "(a TOML integer)")
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
     surface = _reuse(shared, ("surface", scenario.surface), lambda: InclinedLine(

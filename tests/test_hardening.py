@@ -559,3 +559,26 @@ def test_terminal_escapes_are_never_printed_raw(tmp_path, capsys, monkeypatch, a
     one_error_line(err, code)
     assert "\x1b" not in err + out and "\\x1b" in err
     assert nothing_in(tmp_path) == []
+
+
+def test_out_edge_cases(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for out, says in (("a\0b", "NUL"), (".", "current folder"), (str(tmp_path.parent), "current folder"),
+                      ("x" * 240, "folder name longer than")):
+        code, _, err = run_main(capsys, "run", "paper-fig2-3", "--out", out)
+        one_error_line(err, code)
+        assert err.startswith("sensorless: error: --out: got ") and says in err
+    assert nothing_in(tmp_path) == []
+    # an earlier reproduce folder from before manifests (metrics.json, figures) is ours
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "metrics.json").write_text("{}")
+    (old / "fig2.png").write_bytes(b"png")
+    assert main(["run", "paper-fig2-3", *SHORT, "--out", str(old)]) == 0
+    assert not (old / "fig2.png").exists() and Result.load(old).complete
+    # a symlinked --out (dangling or not) becomes a real folder; no leftovers
+    (tmp_path / "link").symlink_to(tmp_path / "nowhere")
+    assert main(["run", "paper-fig2-3", *SHORT, "--out", str(tmp_path / "link")]) == 0
+    assert Result.load(tmp_path / "link").complete and not (tmp_path / "link").is_symlink()
+    capsys.readouterr()
+    assert nothing_in(tmp_path) == ["link", "old"]

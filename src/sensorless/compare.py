@@ -408,7 +408,8 @@ def command(args) -> int:
         rows = run_comparison(base, combinations, progress=_Progress(sys.stderr))
         total = time.perf_counter() - start
         paths = write_outputs(rows, base, tmp, total)
-    print(markdown_text(rows, base, total), end="")
+    for line in markdown_text(rows, base, total).splitlines():  # the description is the user's
+        print(printable(line))
     failed = [r for r in rows if r.status != "complete"]
     for r in failed:
         print(f"sensorless: {r.combination.label}: {r.message}", file=sys.stderr)

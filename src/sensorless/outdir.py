@@ -48,7 +48,9 @@ from .errors import ConfigError, SensorlessError
 MANIFEST = "manifest.json"
 INCOMPLETE = "INCOMPLETE"
 _TMP, _OLD = ".sensorless-tmp-", ".sensorless-old-"
-_MARKS = (MANIFEST, "run.json")  # what makes an existing folder ours to replace
+# what makes an existing folder ours to replace: a manifest, or what older versions of
+# run / reproduce / compare wrote
+_MARKS = (MANIFEST, "run.json", "metrics.json", "comparison.csv")
 PROBE_BYTES = 4096
 
 
@@ -89,10 +91,9 @@ def open_for_writing(path, mode="wb"):
 def check_location(path) -> Path:
     """`path` as an absolute Path if an output folder can be made there, else ConfigError
     naming --out. Creates nothing."""
-    try:
-        path = Path(os.path.abspath(os.fspath(path)))
-    except (TypeError, ValueError) as exc:  # NUL byte
-        raise ConfigError("--out", str(path), f"not a usable path ({exc})") from None
+    if "\0" in str(path):
+        raise ConfigError("--out", str(path), "not a usable path (a NUL character)")
+    path = Path(os.path.abspath(os.fspath(path)))
 
     def refuse(why):
         raise ConfigError("--out", str(path), f"cannot be written ({why})")
@@ -119,9 +120,13 @@ def check_location(path) -> Path:
         path_max = os.pathconf(existing, "PC_PATH_MAX")
     except (OSError, ValueError):
         name_max, path_max = 255, 4096
-    for part in path.relative_to(existing).parts + (f".{path.name}{_TMP}0000000-xxxxxxxx",):
+    spare = len(f"..{_TMP}0000000-xxxxxxxx")  # the temporary sibling's name is longer
+    for part in path.relative_to(existing).parts:
         if len(os.fsencode(part)) > name_max:
             refuse(f"a name longer than the file system's {name_max} bytes")
+    if len(os.fsencode(path.name)) + spare > name_max:
+        refuse(f"a folder name longer than {name_max - spare} bytes (the file system allows "
+               f"{name_max}; the temporary folder beside it needs the rest)")
     if len(os.fsencode(str(path))) + 64 >= path_max:
         refuse(f"a path longer than the file system's {path_max} bytes")
     if existing == path:
@@ -172,6 +177,9 @@ def clean_leftovers(path: Path) -> None:
             if pid != os.getpid() and _alive(pid):
                 continue
             leftover = parent / entry
+            if os.path.islink(leftover):  # an --out that was a symlink, swapped out
+                os.unlink(leftover)
+                continue
             if kind == _OLD and not os.path.lexists(path):
                 try:
                     os.rename(leftover, path)  # the swap was cut between its renames
@@ -257,8 +265,11 @@ def _swap_in(tmp: Path, path: Path) -> None:
     if not os.path.lexists(path):
         os.rename(tmp, path)
         return
-    if _exchange(tmp, path):
-        shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the old folder
+    if _exchange(tmp, path):  # tmp now holds the old folder (or the old symlink)
+        if os.path.islink(tmp):
+            os.unlink(tmp)
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
         return
     old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}{_OLD}{os.getpid()}-"))
     os.rmdir(old)

@@ -66,6 +66,7 @@ def nothing_in(folder: Path):
     (["controller.K_d=[-1,1,1]"], "controller.K_d", ()),
     (["observer.omega0=-5"], "observer.omega0", ()),
     (["duration=abc"], "duration", ()),
+    (["duration=0.3"], "duration", ("more than 0.5 s",)),  # its metrics start at 0.5 s
     (["controller.switching_gain=[-1,1,1]"], "controller.switching_gain", ("sliding-mode",)),
     (["observer.momentum_gain=-1"], "observer.momentum_gain", ("momentum",)),
     (["observer.order=9"], "observer.order", ("--estimators", "compare sets")),

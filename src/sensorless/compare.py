@@ -380,6 +380,9 @@ def validate(base, combinations) -> None:
     from .errors import IncompatibleError
     from .simulate import prepare
 
+    if not base.duration > STARTUP:
+        raise ConfigError("duration", base.duration, f"allowed: more than {STARTUP:g} s for compare "
+                          f"(its metrics start after the observers' start-up, t >= {STARTUP:g} s)")
     shared = {}
     for combination in combinations:
         try:

@@ -5,7 +5,8 @@ reader finds each time (run by tests/test_hardening.py in a fresh process; print
 
 Each save writes version v: every array filled with v, v + 5 samples, scenario name "vV",
 provenance {"v": v}; odd versions are partial runs. The writer is a forked child (so the
-package is imported once); the parent SIGKILLs it after a random time of up to four saves, then checks
+package is imported once) that reports each completed save through a pipe; the parent
+waits for 0-2 of them and SIGKILLs it a random time (up to 1.5 saves) later, then checks
 FOLDER: absent only before the first save finished; otherwise Result.load must succeed and
 every file must belong to the same version (arrays, CSV, run.json, scenario.toml, PARTIAL
 exactly for partial runs). Half of the rounds force the two-rename fallback of
@@ -44,12 +45,13 @@ def make(v: int) -> Result:
                   status="complete" if complete else f"diverged at t = {v} s")
 
 
-def writer(folder: Path, start: int, fallback: bool) -> None:
+def writer(folder: Path, start: int, fallback: bool, progress: int) -> None:
     if fallback:
         outdir._exchange = lambda a, b: False
     v = start
     while True:
         make(v).save(folder)
+        os.write(progress, b".")  # one byte per completed save
         v += 1
 
 
@@ -91,15 +93,23 @@ def main():
     start = 0
     for i in range(kills):
         fallback = i % 2 == 1
+        read, write = os.pipe()
         pid = os.fork()
         if pid == 0:
             try:
-                writer(folder, start, fallback)
+                os.close(read)
+                writer(folder, start, fallback, write)
             finally:
                 os._exit(1)
-        time.sleep(rng.uniform(0.0, 4 * save_time) + (3 * save_time if i == 0 else 0.0))
+        os.close(write)
+        # wait for 0-2 completed saves of this writer (a busy host slows it down), then
+        # kill it at a random moment within about one save
+        for _ in range(rng.choice((0, 1, 1, 2)) if i else 1):
+            assert os.read(read, 1) == b".", "the writer died"
+        time.sleep(rng.uniform(0.0, 1.5 * save_time))
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
+        os.close(read)
         leftovers = [p.name for p in folder.parent.iterdir() if p.name.startswith(f".{folder.name}.")]
         outcomes["leftovers_after_kill"] += bool(leftovers)
         v = check(folder)

@@ -583,3 +583,25 @@ def test_out_edge_cases(tmp_path, capsys, monkeypatch):
     assert Result.load(tmp_path / "link").complete and not (tmp_path / "link").is_symlink()
     capsys.readouterr()
     assert nothing_in(tmp_path) == ["link", "old"]
+
+
+def test_sigterm_at_any_moment_leaves_no_temporary_folder(tmp_path):
+    """SIGTERM (e.g. from `timeout`) cleans up as Ctrl-C does: at whatever moment it
+    arrives, no hidden temporary folder is left and --out is whole or absent."""
+    import signal
+
+    for delay in (0.3, 1.0, 1.6, 2.2):
+        out = tmp_path / f"o{delay}"
+        proc = subprocess.Popen([sys.executable, "-m", "sensorless", "run", "paper-fig2-3",
+                                 "--set", "duration=2", "--out", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        err = proc.communicate(timeout=300)[1].decode()
+        assert proc.returncode in (-signal.SIGTERM, 143, 0), err  # before main / in it / done
+        if proc.returncode == 143:
+            assert err == "sensorless: terminated\n"
+        assert "Traceback" not in err
+        assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")]
+        if out.exists():
+            assert Result.load(out).complete

@@ -4,7 +4,8 @@ Exit status (README's table): 0 success; 1 an internal error (a bug: traceback);
 mistake, including an --out that cannot be written (one line on stderr, nothing written);
 3 a run that diverged (what was computed is saved and marked partial); 4 an OS error while
 writing results or printing (one line naming the path and the OS's reason); 130
-interrupted (Ctrl-C); 141 stdout or stderr closed early (`sensorless list | head -1`):
+interrupted (Ctrl-C); 143 terminated (SIGTERM, e.g. by `timeout`: temporary output removed
+as for Ctrl-C); 141 stdout or stderr closed early (`sensorless list | head -1`):
 quiet, as Unix tools are.
 """
 
@@ -25,6 +26,7 @@ EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_OUTPUT = 4
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM
 EXIT_PIPE = 141  # 128 + SIGPIPE, what a shell shows for a tool stopped by a closed pipe
 
 
@@ -186,7 +188,33 @@ def _say(line: str) -> None:
         pass
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that output_folder cleans up as on Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
 def main(argv=None) -> int:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:
+        previous = None
+    try:
+        return _main(argv)
+    except _Terminated:
+        _say("sensorless: terminated")
+        return EXIT_TERMINATED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv=None) -> int:
     try:
         args = _parser().parse_args(argv)
         code = COMMANDS[args.command](args)

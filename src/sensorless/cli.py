@@ -1,7 +1,12 @@
 """The `sensorless` command: argument parsing and printing only (no physics here).
 
-Exit status: 0 success, 2 a user mistake (one line on stderr, no traceback), 3 a run that
-diverged (what was computed is saved and marked partial).
+Exit status (README's table): 0 success; 1 an internal error (a bug: traceback); 2 a user
+mistake, including an --out that cannot be written (one line on stderr, nothing written);
+3 a run that diverged (what was computed is saved and marked partial); 4 an OS error while
+writing results or printing (one line naming the path and the OS's reason); 130
+interrupted (Ctrl-C); 143 terminated (SIGTERM, e.g. by `timeout`: temporary output removed
+as for Ctrl-C); 141 stdout or stderr closed early (`sensorless list | head -1`):
+quiet, as Unix tools are.
 """
 
 from __future__ import annotations
@@ -18,11 +23,15 @@ from importlib import metadata
 from pathlib import Path
 
 from . import scenarios
-from .atomic import write_text
-from .errors import ConfigError
+from .errors import ConfigError, printable
+from .outdir import OutputError, check_location, output_folder
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
+EXIT_OUTPUT = 4
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+EXIT_PIPE = 141  # 128 + SIGPIPE, what a shell shows for a tool stopped by a closed pipe
 
 
 class _Parser(argparse.ArgumentParser):
@@ -177,22 +186,10 @@ def with_invocation(result, args):
     return dataclasses.replace(result, provenance={**result.provenance, **extra})
 
 
-def _writable(directory: Path) -> Path:
-    """Check that `directory` can be created and written, without creating anything yet
-    (a run that fails validation must leave no folder behind)."""
-    existing = directory
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise ConfigError("--out", str(directory), f"cannot be written ('{existing}' is not a folder)")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError("--out", str(directory), f"cannot be written (no permission in '{existing}')")
-    return directory
-
-
 def _report_partial(result, directory):
     print(f"sensorless: run diverged: {result.status}", file=sys.stderr)
-    print(f"sensorless: partial results (marked PARTIAL) in {directory}", file=sys.stderr)
+    print(f"sensorless: PARTIAL RUN saved in {printable(directory)} (run.json says "
+          f"\"complete\": false; file PARTIAL holds the status)", file=sys.stderr)
 
 
 def cmd_list(args) -> int:
@@ -207,73 +204,92 @@ def cmd_run(args) -> int:
     from .simulate import prepare, simulate
 
     scenario = scenarios.load(args.scenario, args.overrides)
-    out = _writable(Path(args.out) if args.out else Path("out") / scenario.name)
-    prepare(scenario)  # validate (a few ms) before anything is said or written
+    out = Path(args.out) if args.out else Path("out") / scenario.name
+    check_location(out)
+    prepare(scenario)  # every mistake refused before anything is said or created
     announce_compilation(args)
     start = time.perf_counter()
-    result = with_invocation(simulate(scenario), args)
-    elapsed = time.perf_counter() - start
-    result.save(out)
-    metrics = summary(result)
-    write_text(out / "metrics.json", json.dumps(jsonable(metrics), indent=2))
+    written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json", "metrics.json"]
+    with output_folder(out) as tmp:  # proves `out` writable, then swaps it in whole
+        result = with_invocation(simulate(scenario), args)
+        elapsed = time.perf_counter() - start
+        result.write_files(tmp)
+        metrics = summary(result)
+        (tmp / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2),
+                                          encoding="utf-8")
+        if args.plots and result.complete:
+            from .plots import run_figures, save_figure
+
+            written += [save_figure(fig, tmp / f"{name}.png").name
+                        for name, fig in run_figures(result).items()]
     if args.json:
         print(json.dumps(jsonable({"command": "run", "out": str(out), "complete": result.complete,
                                    "status": result.status, "runtime_s": elapsed,
                                    "metrics": metrics}), indent=2))
+    shown = printable(out)
     if not result.complete:
-        _report_partial(result, out)
+        _report_partial(result, shown)
         return EXIT_DIVERGED
-    written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json", "metrics.json"]
-    if args.plots:
-        from .plots import write_folder_figures
-
-        written += [p.name for p in write_folder_figures(out)]
     say(args, f"{scenario.name}: {scenario.observer.design_label()}, model "
               f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s",
         format_table(result), *([lift_off_report(result)] if lift_off_report(result) else []),
-        f"wrote {out}/{', '.join(written)}")
+        f"wrote {shown}/{', '.join(written)}")
     return 0
 
 
 def cmd_reproduce(args) -> int:
     from .metrics import SPEC_REFERENCE, format_table, summary
     from .plots import write_paper_figures
-    from .simulate import simulate
+    from .simulate import prepare, simulate
 
-    out = _writable(Path(args.out))
+    out = Path(args.out)
+    check_location(out)
+    paper = {name: scenarios.load(name) for name in scenarios.PAPER}
+    for scenario in paper.values():
+        prepare(scenario)
     results, metrics = {}, {}
     references = {
         "paper-fig2-3": {w: v for w, v in SPEC_REFERENCE.items() if w[1] <= 2.5},
         "paper-fig4": SPEC_REFERENCE,
     }
     announce_compilation(args)
-    for i, name in enumerate(scenarios.PAPER):
-        progress(args, f"[{i + 1}/{len(scenarios.PAPER)}] running {name}")
-        scenario = scenarios.load(name)
-        start = time.perf_counter()
-        result = with_invocation(simulate(scenario), args)
-        result.save(out / name)
-        if not result.complete:
-            _report_partial(result, out / name)
-            return EXIT_DIVERGED
-        results[name] = result
-        metrics[name] = summary(result)
-        obs = scenario.observer
-        say(args, f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
-                  f"model '{obs.model}'", format_table(result, references.get(name)))
-    paths = write_paper_figures(results, out)
-    from .animate import write_setup_figure
+    # the whole folder is one unit: it appears (or replaces an earlier one) only when
+    # every scenario, figure and metrics.json is written; manifest.json is written last
+    with output_folder(out) as tmp:
+        for i, (name, scenario) in enumerate(paper.items()):
+            progress(args, f"[{i + 1}/{len(paper)}] running {name}")
+            start = time.perf_counter()
+            result = with_invocation(simulate(scenario), args)
+            result.save(tmp / name)
+            if not result.complete:
+                (tmp / "PARTIAL").write_text(f"PARTIAL: {name}: {result.status}; the later "
+                                             "scenarios, figures and metrics.json were not made\n",
+                                             encoding="utf-8")
+                break
+            results[name] = result
+            metrics[name] = summary(result)
+            obs = scenario.observer
+            say(args, f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
+                      f"model '{obs.model}'", format_table(result, references.get(name)))
+        else:
+            from .animate import write_setup_figure
 
-    paths.append(write_setup_figure(results["paper-fig2-3"], out / "setup.png"))
-    metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
-        ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "max_tip_position_error_mm",
-         "max_abs_orientation_error_deg"), v)) for (a, b), v in SPEC_REFERENCE.items()}
-    write_text(out / "metrics.json", json.dumps(jsonable(metrics), indent=2))
+            paths = write_paper_figures(results, tmp)
+            paths.append(write_setup_figure(results["paper-fig2-3"], tmp / "setup.png"))
+            metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
+                ("max_abs_force_tracking_N", "max_abs_force_estimation_N",
+                 "max_tip_position_error_mm", "max_abs_orientation_error_deg"), v))
+                for (a, b), v in SPEC_REFERENCE.items()}
+            (tmp / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2),
+                                              encoding="utf-8")
+    if not result.complete:
+        _report_partial(result, printable(out / name))
+        return EXIT_DIVERGED
     say(args, "\n(in parentheses: the independent prototype of spec §9, whose tip error is "
               "the larger of abs(x - x_des) and abs(y - y_des), about 8 % below the Euclidean "
               "distance shown here)",
         f"wrote {', '.join(p.name for p in paths)}, metrics.json and "
-        f"{', '.join(scenarios.PAPER)}/timeseries.csv in {out}")
+        f"{', '.join(scenarios.PAPER)}/timeseries.csv in {printable(out)}")
     if args.json:
         print(json.dumps(jsonable({"command": "reproduce", "out": str(out), "metrics": metrics,
                                    "figures": [str(p) for p in paths]}), indent=2))
@@ -301,14 +317,72 @@ def _register_extra(sub):
 EXTRA_COMMANDS = [_register_extra]
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    args.argv = sys.argv[1:] if argv is None else list(argv)
+def _quiet_stdout():
+    """Point stdout at /dev/null so that the interpreter's last flush cannot fail again."""
     try:
-        return COMMANDS[args.command](args)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _say(line: str) -> None:
+    try:
+        print(line, file=sys.stderr)
+    except OSError:  # stderr itself is gone
+        pass
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that output_folder cleans up as on Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
+def main(argv=None) -> int:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:
+        previous = None
+    try:
+        return _main(argv)
+    except _Terminated:
+        _say("sensorless: terminated")
+        return EXIT_TERMINATED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv=None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        args.argv = sys.argv[1:] if argv is None else list(argv)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # a full disk or closed pipe on stdout shows here, not at exit
+        return code
     except ConfigError as exc:
-        print(f"sensorless: error: {exc}", file=sys.stderr)
+        _say(f"sensorless: error: {exc}")
         return EXIT_USAGE
+    except BrokenPipeError:  # `sensorless list | head -1`: stop quietly
+        _quiet_stdout()
+        return EXIT_PIPE
+    except OutputError as exc:
+        _say(f"sensorless: error: {exc}")
+        return EXIT_OUTPUT
+    except OSError as exc:  # printing to stdout (e.g. /dev/full) or another write
+        where = printable(os.fsdecode(exc.filename), 100) if exc.filename else "stdout"
+        _quiet_stdout()
+        _say(f"sensorless: error: {where}: cannot be written: {exc.strerror or exc}")
+        return EXIT_OUTPUT
+    except KeyboardInterrupt:
+        _say("sensorless: interrupted")
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

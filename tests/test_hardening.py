@@ -173,7 +173,9 @@ def test_a_full_disk_while_writing_is_one_line_naming_the_file(tiny_disk):
     assert err.endswith(": cannot be written: No space left on device\n")
     assert nothing_in(tiny_disk) == []  # no half-written folder, no temporary leftovers
     # an earlier run in the folder is kept whole
-    assert cli("run", "paper-fig2-3", "--set", "duration=0.01", "--out", tiny_disk / "out")[0] == 0
+    # (--no-plots: the three figures alone would not fit on the 64 KiB disk)
+    assert cli("run", "paper-fig2-3", "--set", "duration=0.01", "--no-plots",
+               "--out", tiny_disk / "out")[0] == 0
     before = {p.name: p.read_bytes() for p in (tiny_disk / "out").iterdir()}
     code, out, err = cli("run", "paper-fig2-3", "--set", "duration=0.5", "--out", tiny_disk / "out")
     one_error_line(err, code, expected_code=4)
@@ -425,7 +427,8 @@ def test_result_load_refuses_a_folder_that_is_incomplete_or_mixed(tmp_path):
 
     make(2).save(tmp_path / "a")
     make(4).save(tmp_path / "b")
-    assert Result.load(tmp_path / "a").provenance == {"v": 2}
+    provenance = Result.load(tmp_path / "a").provenance
+    assert provenance["v"] == 2 and len(provenance["scenario_sha256"]) == 64
     # a mix: b's arrays in a's folder
     (tmp_path / "a" / "result.npz").write_bytes((tmp_path / "b" / "result.npz").read_bytes())
     with pytest.raises(ConfigError, match="result.npz does not match manifest.json"):
@@ -575,7 +578,7 @@ def test_out_edge_cases(tmp_path, capsys, monkeypatch):
     old.mkdir()
     (old / "metrics.json").write_text("{}")
     (old / "fig2.png").write_bytes(b"png")
-    assert main(["run", "paper-fig2-3", *SHORT, "--out", str(old)]) == 0
+    assert main(["run", "paper-fig2-3", *SHORT, "--no-plots", "--out", str(old)]) == 0
     assert not (old / "fig2.png").exists() and Result.load(old).complete
     # a symlinked --out (dangling or not) becomes a real folder; no leftovers
     (tmp_path / "link").symlink_to(tmp_path / "nowhere")

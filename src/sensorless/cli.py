@@ -63,6 +63,9 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", default=None, help="output folder (default: ./compare-out/SCENARIO)")
     cmp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting of the scenario for every combination (repeatable)")
+    from .sweep.command import register as register_sweep  # sweep, sweep-plot
+
+    COMMANDS.update(register_sweep(sub))
     return parser
 
 

@@ -167,6 +167,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--members", type=int, default=2000)
     parser.add_argument("--memory-members", type=int, default=10000)
+    parser.add_argument("--memory-duration", type=float, default=10.0,
+                        help="simulated seconds of each member of (4) (default: paper length)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip", default="", help="comma-separated: dask,storage,memory")
     args = parser.parse_args()
@@ -190,9 +192,10 @@ def main():
             print(f"(3) storage: {record['storage']['per_member_ms']:.3f} ms per member "
                   f"(chunks of {record['storage']['chunk_members']})")
         if "memory" not in skip:
-            record["memory"] = bench_memory(write_study(tmp, args.memory_members))
+            record["memory"] = bench_memory(write_study(tmp, args.memory_members, args.memory_duration))
+            record["memory"]["duration_s"] = args.memory_duration
             m = record["memory"]
-            print(f"(4) {m['members']} members, local path: peak {m['peak_mb']:.0f} MB "
+            print(f"(4) {m['members']} members of {args.memory_duration:g} s, local path: peak {m['peak_mb']:.0f} MB "
                   f"(after imports {m['rss_after_imports_mb']:.0f} MB, after the study check "
                   f"{m['rss_after_study_check_mb']:.0f} MB)")
     record["machine"]["load_average_at_end"] = os.getloadavg()

@@ -1,9 +1,11 @@
 """Figures of a stored sweep (DIR/study.json + DIR/results): never runs a simulation.
 
-One varied axis: each kept metric against the axis value, the median over the other axes
-with 5-95 % and 25-75 % quantile bands. Two or more: a heatmap over the first two varied
-axes (the median over the others). Monte Carlo (random axes): a histogram and the
-empirical CDF of each metric, with the 95th percentile marked.
+One varied value axis: each kept metric against the axis value, the median over the other
+axes (random draws included) with 5-95 % and 25-75 % quantile bands. Two or more: a
+heatmap over the first two varied value axes (the median over the others; a red x where a
+member diverged, a star at the smallest value of each row). Monte Carlo (random axes and no
+varied value axis): a histogram and the empirical CDF of each metric, with the 95th
+percentile marked. Diverged members are left out of the figures and counted in titles.
 """
 
 from __future__ import annotations
@@ -146,19 +148,20 @@ def sweep_plot(directory, *, fmt="png", metrics=None) -> list[Path]:
     paths = []
     for metric in metrics:
         name = manifest.get("name", "sweep")
-        if random:
-            fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-            plot_monte_carlo(axes, ok[metric].to_numpy(float), metric)
-            fig.suptitle(f"{name}: {len(ok)} members ok, {len(frame) - len(ok)} diverged")
-        elif len(varied) >= 2:
+        if len(varied) >= 2:
             fig, ax = plt.subplots(figsize=(7, 5))
             plot_heatmap(fig, ax, frame, varied[0]["setting"], varied[1]["setting"], metric)
-            fig.suptitle(f"{name} (median over other axes)" if len(varied) > 2 else name)
-        else:
+            fig.suptitle(f"{name} (median over other axes)" if len(frame) > len(
+                frame.groupby([varied[0]["setting"], varied[1]["setting"]])) else name)
+        elif varied or not random:
             axis = (varied or axes_info)[0]
             fig, ax = plt.subplots(figsize=(7, 4.5))
             plot_line(ax, ok, axis["setting"], metric, axis["kind"])
             ax.set_title(name)
+        else:
+            fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+            plot_monte_carlo(axes, ok[metric].to_numpy(float), metric)
+            fig.suptitle(f"{name}: {len(ok)} members ok, {len(frame) - len(ok)} diverged")
         fig.tight_layout()
         path = out / f"{metric.replace('@', '_at_')}.{fmt}"
         fig.savefig(path, dpi=120)

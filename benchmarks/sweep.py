@@ -104,19 +104,25 @@ def bench_dask(study, repeats, local_rate):
             warm = dataclasses.replace(study, points=study.points[:8], hashes=study.hashes[:8],
                                        scenarios=study.scenarios[:8])
             sweep(warm, Path(tmp) / "warm", client=client, chunk=1, quiet=True)
-        times = []
-        for r in range(repeats):
+        times, local = [], []
+        for r in range(repeats):  # alternating with local sweeps: the host's load hits both
             with tempfile.TemporaryDirectory() as tmp:
                 start = time.perf_counter()
                 stats = sweep(study, Path(tmp) / "out", client=client, quiet=True)
                 times.append(time.perf_counter() - start)
                 assert stats["ran"] == len(study.points)
+                start = time.perf_counter()
+                sweep(study, Path(tmp) / "local", quiet=True)
+                local.append(time.perf_counter() - start)
     finally:
         client.close()
         cluster.close()
     rate = len(study.points) / np.median(times)
+    alternating = len(study.points) / np.median(local)
     return {"workers": 2, "numba_threads_per_worker": threads, "startup_s": startup,
-            "sweep_s": summary(times), "rate": rate, "ratio_to_local": rate / local_rate}
+            "sweep_s": summary(times), "rate": rate, "ratio_to_local": rate / local_rate,
+            "local_sweep_s_alternating": summary(local),
+            "ratio_to_local_alternating": rate / alternating}
 
 
 def bench_storage(study, repeats):
@@ -170,23 +176,29 @@ def main():
     parser.add_argument("--memory-duration", type=float, default=10.0,
                         help="simulated seconds of each member of (4) (default: paper length)")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--skip", default="", help="comma-separated: dask,storage,memory")
+    parser.add_argument("--skip", default="", help="comma-separated: local,dask,storage,memory")
     args = parser.parse_args()
     skip = set(filter(None, args.skip.split(",")))
     record = {"machine": machine()}
     with tempfile.TemporaryDirectory() as tmp:
         path = write_study(tmp, args.members)
-        study, record["local"] = bench_local(path, args.repeats)
-        loc = record["local"]
-        print(f"(1) {loc['members']} paper-length members: simulate_batch {loc['simulate_batch_rate']:.0f}/s, "
-              f"sweep {loc['sweep_rate']:.0f}/s ({100 * loc['ratio_sweep_to_batch']:.0f} %), with the "
-              f"study check {loc['sweep_rate_with_study_check']:.0f}/s "
-              f"({100 * loc['ratio_with_study_check']:.0f} %; check {loc['study_check_s']:.1f} s)")
+        if "local" in skip:
+            from sensorless.sweep import load_study
+            study, loc = load_study(path), {"sweep_rate": float("nan")}
+        else:
+            study, record["local"] = bench_local(path, args.repeats)
+            loc = record["local"]
+            print(f"(1) {loc['members']} paper-length members: simulate_batch {loc['simulate_batch_rate']:.0f}/s, "
+                  f"sweep {loc['sweep_rate']:.0f}/s ({100 * loc['ratio_sweep_to_batch']:.0f} %), with the "
+                  f"study check {loc['sweep_rate_with_study_check']:.0f}/s "
+                  f"({100 * loc['ratio_with_study_check']:.0f} %; check {loc['study_check_s']:.1f} s)")
         if "dask" not in skip:
             record["dask"] = bench_dask(study, args.repeats, loc["sweep_rate"])
             d = record["dask"]
             print(f"(2) Dask, 2 workers x {d['numba_threads_per_worker']} thread: {d['rate']:.0f}/s = "
-                  f"{100 * d['ratio_to_local']:.0f} % of the local sweep (start-up {d['startup_s']:.1f} s)")
+                  f"{100 * d['ratio_to_local']:.0f} % of (1)'s local sweep, "
+                  f"{100 * d['ratio_to_local_alternating']:.0f} % of local sweeps alternating "
+                  f"with it (start-up {d['startup_s']:.1f} s)")
         if "storage" not in skip:
             record["storage"] = bench_storage(study, args.repeats)
             print(f"(3) storage: {record['storage']['per_member_ms']:.3f} ms per member "
@@ -201,7 +213,7 @@ def main():
     record["machine"]["load_average_at_end"] = os.getloadavg()
     print(f"load average: start {record['machine']['load_average_at_start']}, end "
           f"{record['machine']['load_average_at_end']}")
-    (HERE / "sweep-results.json").write_text(json.dumps(record, indent=2) + "\n")
+    (HERE / ("sweep-results.json" if not skip else "sweep-results-partial.json")).write_text(json.dumps(record, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -109,6 +109,21 @@ def test_grid_on_a_dask_cluster_gives_simulates_metrics(tmp_path, dask_client):
     # rerun into the same folder: everything is stored already, nothing runs
     assert sweep(load_study(write(tmp_path, GRID)), tmp_path / "out", client=dask_client,
                  quiet=True)["ran"] == 0
+    # --scheduler tcp://HOST:PORT: the same cluster by its address gives the same table
+    address = dask_client.scheduler.address
+    # the local cluster listens on loopback only
+    assert all(a.startswith("tcp://127.0.0.1:") for a in [address, *dask_client.nthreads()])
+    assert sweep(study, tmp_path / "by-address", scheduler=address, quiet=True)["ran"] == 12
+    pd.testing.assert_frame_equal(read(tmp_path / "out"), read(tmp_path / "by-address"))
+
+
+def test_without_dask_the_message_is_one_line(tmp_path, monkeypatch):
+    from sensorless import ConfigError
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    study = load_study(write(tmp_path, GRID), validate=False)
+    with pytest.raises(ConfigError, match=r"pip install 'sensorless\[dask\]'"):
+        sweep(study, tmp_path / "out", workers=2, quiet=True)
 
 
 def test_a_worker_killed_mid_chunk_has_its_chunk_retried(tmp_path, dask_client):
@@ -330,3 +345,18 @@ def test_figures_for_one_axis_two_axes_and_monte_carlo(tmp_path):
         paths = sweep_plot(tmp_path / name, fmt=fmt)
         assert [p.name for p in paths] == [f"{k}_at_run.{fmt}" for k in study.keep]
         assert all(p.read_bytes().startswith(magic) for p in paths)
+
+
+def test_a_folder_holding_another_study_is_refused(tmp_path):
+    from sensorless import ConfigError
+    from sensorless.sweep.store import Store
+
+    Store(tmp_path / "out").open(load_study(write(tmp_path, GRID), validate=False))
+    other = load_study(write(tmp_path, GRID.replace('"max_tip_position_error_mm"', '"min_lam_N"')),
+                       validate=False)
+    with pytest.raises(ConfigError, match="holds the results of another study"):
+        Store(tmp_path / "out").open(other)
+    # more values on an axis is the same study, grown: its stored members would be kept
+    grown = load_study(write(tmp_path, GRID.replace("200.0]", "200.0, 300.0]")), validate=False)
+    assert len(grown.points) == 15
+    Store(tmp_path / "out").open(grown)

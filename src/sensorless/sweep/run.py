@@ -63,7 +63,7 @@ def local_cluster(workers):
     threads = max(1, (os.cpu_count() or 1) // workers)
     cluster = distributed.LocalCluster(
         n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address=None, silence_logs=40, death_timeout=10)
+        dashboard_address="127.0.0.1:0", silence_logs=40, death_timeout=10)
     return cluster, threads
 
 

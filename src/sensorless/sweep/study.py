@@ -200,9 +200,11 @@ class Study:
         return any(a.random for a in self.axes)
 
     def signature(self) -> dict:
-        """What a results folder must agree on to be resumed: base, axes, keep, fixed."""
-        return {"base": self.base, "axes": self.axis_names, "keep": list(self.keep),
-                "fixed": {k: self.fixed[k] for k in sorted(self.fixed)}}
+        """What a results folder must agree on to be resumed: base, axes (names, which are
+        random), keep, fixed. Axis values may change: new members run, stored ones are kept."""
+        return {"base": self.base, "axes": self.axis_names,
+                "random_axes": [a.setting for a in self.axes if a.random],
+                "keep": list(self.keep), "fixed": {k: self.fixed[k] for k in sorted(self.fixed)}}
 
 
 def member_hash(scenario) -> str:

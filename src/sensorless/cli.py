@@ -96,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
 
     COMMANDS["plot"] = add_plot_command(sub)
     COMMANDS["animate"] = add_animate_command(sub)
+    from .sweep.command import register as register_sweep  # sweep, sweep-plot
+
+    COMMANDS.update(register_sweep(sub))
     return parser
 
 

@@ -26,6 +26,7 @@ together), times `samples` random draws of the random axes (seeded by `seed`).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -208,8 +209,11 @@ class Study:
 
 
 def member_hash(scenario) -> str:
-    """Hash of the fully resolved member scenario (its TOML, as configio writes it)."""
-    return hashlib.sha256(dumps_scenario(scenario).encode("utf-8")).hexdigest()[:20]
+    """Hash of the fully resolved member scenario (its TOML, as configio writes it), without
+    its free-text description: `--set` notes the overrides there, and the same physics
+    reached through a study axis or by hand must hash alike."""
+    resolved = dataclasses.replace(scenario, description="")
+    return hashlib.sha256(dumps_scenario(resolved).encode("utf-8")).hexdigest()[:20]
 
 
 def _read(path: Path) -> dict:

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from pathlib import Path
 
@@ -30,15 +31,25 @@ def describe(name: str) -> str:
 def load(name_or_path, overrides=()):
     """A validated Scenario from a registered name or a TOML/YAML path, with overrides."""
     text = str(name_or_path)
+    try:
+        exists = Path(text).exists()
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+        exists = False
     if text in REGISTRY:
         scenario = load_scenario_file(REGISTRY[text])
-    elif Path(text).suffix in (".toml", ".yaml", ".yml") or Path(text).exists():
+    elif Path(text).suffix in (".toml", ".yaml", ".yml") or exists:
         scenario = load_scenario_file(Path(text))
     else:
         close = difflib.get_close_matches(text, list(REGISTRY), n=1, cutoff=0.5)
         hint = f"did you mean '{close[0]}'?" if close else f"known: {', '.join(REGISTRY)}"
         raise ConfigError("scenario", text, f"unknown scenario name; {hint} (or give a .toml path)")
-    return apply_overrides(scenario, overrides) if overrides else scenario
+    if not overrides:
+        return scenario
+    scenario = apply_overrides(scenario, overrides)
+    # the saved description must not describe the defaults the overrides changed
+    note = f"(overrides: {', '.join(str(o).strip() for o in overrides)})"
+    description = f"{scenario.description} {note}" if scenario.description else note
+    return dataclasses.replace(scenario, description=description)
 
 
 __all__ = ["PAPER", "REGISTRY", "describe", "load", "names"]

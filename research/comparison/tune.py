@@ -22,7 +22,8 @@ the budget. The chosen gains per method and condition are the argmin.
 Outputs in --out: search_<method>.csv (every evaluated gain set with its per-run figures),
 tuned.json (search space, budget, chosen gains as --set overrides, scores, ranking per
 condition), evaluation.csv (compare's metrics of the default and tuned gains, each under
-both conditions, from keep="all" runs, with torque chattering), sliding_mode_layer.csv
+both conditions, from keep="all" runs, with torque chattering; plus the oracle estimator
+with the paper's controller as an untuned reference), sliding_mode_layer.csv
 (a boundary-layer sweep of the sliding-mode controller: switching fraction and chattering).
 CPU: about 4,800 runs of 10 s on one thread (under a minute and a half at ~140 runs/s).
 """
@@ -249,6 +250,10 @@ def evaluation(summary, out_dir, log):
                 for name in SCENARIOS:
                     jobs.append(((method, label, cond, name),
                                  scenarios.load(name, overrides_for(method, point) + extra)))
+    for cond, extra in CONDITIONS.items():  # reference, not tuned: ideal velocity and force
+        for name in SCENARIOS:
+            jobs.append((("oracle", "default", cond, name),
+                         scenarios.load(name, ["observer.kind=oracle"] + extra)))
     start = time.perf_counter()
     rows = []
     for i in range(0, len(jobs), 16):

@@ -24,7 +24,8 @@ tuned.json (search space, budget, chosen gains as --set overrides, scores, ranki
 condition), evaluation.csv (compare's metrics of the default and tuned gains, each under
 both conditions, from keep="all" runs, with torque chattering; plus the oracle estimator
 with the paper's controller as an untuned reference), sliding_mode_layer.csv
-(a boundary-layer sweep of the sliding-mode controller: switching fraction and chattering).
+(a boundary-layer sweep of the sliding-mode controller: switching fraction and chattering),
+holdout.csv (default vs tuned on runs the search did not see).
 CPU: about 4,800 runs of 10 s on one thread (under a minute and a half at ~140 runs/s).
 """
 
@@ -336,6 +337,40 @@ def layer_sweep(summary, out_dir, log):
     log(f"sliding-mode layer sweep: {len(jobs)} runs")
 
 
+HOLDOUT = {"ideal": [("paper-fig4", [])],
+           "realistic-sensing": [("paper-fig4", []), ("paper-fig2-3", ["sensing.seed=8"])]}
+
+
+def holdout(summary, out_dir, log):
+    """Default vs tuned gains on runs the search never saw: paper-fig4 (observer model
+    'true', the same +/-5 % change) under both conditions, and paper-fig2-3 with another
+    noise seed under realistic sensing. holdout.csv; J as in the search (one scenario)."""
+    jobs = []
+    for method, entry in summary.items():
+        for cond, extra in CONDITIONS.items():
+            for label, point in (("default", candidates(method)[0]),
+                                 (f"tuned@{cond}", entry["chosen"][cond]["gains"])):
+                for name, more in HOLDOUT[cond]:
+                    jobs.append(((method, label, cond, name + "".join(f" {m}" for m in more)),
+                                 scenarios.load(name, overrides_for(method, point) + extra + more)))
+    batch = simulate_batch([s for _, s in jobs], keep="metrics", threads=1)
+    out = {}
+    with open(out_dir / "holdout.csv", "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["method", "gains", "condition", "run", "J", "rms_force_tracking_N",
+                    "max_tip_position_error_mm"])
+        for i, (key, _) in enumerate(jobs):
+            row = batch[i]
+            figures = combine_windows(row["windows"]) if row["complete"] else None
+            J = score(figures)
+            out[key] = J
+            w.writerow([*key, f"{J:.6g}"] + ([f"{figures['rms_force_tracking_N']:.6g}",
+                                              f"{figures['max_tip_position_error_mm']:.6g}"]
+                                             if figures else ["", ""]))
+    log(f"held-out runs: {len(jobs)}")
+    return out
+
+
 def ranking(summary, key):
     out = {}
     for cond in CONDITIONS:
@@ -357,6 +392,7 @@ def main(argv=None):
     summary = {m: search(m, out_dir, log) for m in args.methods}
     rows = evaluation(summary, out_dir, log)
     layer_sweep(summary, out_dir, log)
+    holdout(summary, out_dir, log)
     doc = {
         "what": "tuning searches of issue 17 (research/comparison/tune.py)",
         "command": "python research/comparison/tune.py --out research/comparison/results",

@@ -3,7 +3,8 @@
     python research/comparison/force_recovery.py --out research/comparison/results
 
 An observer that reconstructs the lumped joint-torque disturbance w (the GPI's z1_hat via
-w = H(q) z1_hat, eq. 10; the momentum observer's residual r) must turn it into the scalar
+w = H(q) z1_hat, eq. 10; the momentum observer's residual r; the high-gain observer's
+residual (a2/eps^2)(q - x1_hat) via w = H z_hat) must turn it into the scalar
 contact force. With w = J_phi^T lam + d (d: whatever is not contact: model error, friction,
 the observer's own lag), every recovery is a left inverse a^T of J_phi^T (a^T J_phi^T = 1):
 
@@ -133,6 +134,29 @@ def replay_momentum(result, y, gain=None, cutoff=None):
     return w
 
 
+def replay_high_gain(result, y):
+    """w_k = H(y_k) z_hat_k, z_hat = (a2/eps^2)(q - x1_hat) of the high-gain observer."""
+    sc = result.scenario
+    T, eps = sc.control_period, sc.observer.epsilon
+    a1, a2 = sc.observer.high_gain_coefficients
+    g1, g2 = a1 / eps, a2 / eps / eps
+    p = observer_model(result)
+    tau = np.asarray(result.tau)
+    x1, x2 = np.asarray(result.q)[0].copy(), np.zeros(y.shape[1])
+    w = np.empty_like(y)
+    for k in range(len(y)):
+        H = ROBOT.H(y[k], p)
+        e = y[k] - x1
+        w[k] = H @ (g2 * e)
+        f = np.linalg.solve(H, tau[k] - ROBOT.N(y[k], x2, p))
+        x1, x2 = x1 + T * (x2 + g1 * e), x2 + T * (f + g2 * e)
+    return w
+
+
+REPLAYS = {"gpi": replay_gpi, "momentum": replay_momentum, "high-gain": replay_high_gain}
+NATIVE = {"gpi": "eq25", "momentum": "ls", "high-gain": "eq25"}  # each kind's in-loop recovery
+
+
 def recover(result, y, w, qd_hat):
     """{recovery: lam_hat series} for the disturbance series w at the samples y."""
     sc = result.scenario
@@ -186,17 +210,17 @@ def main(argv=None):
     runs = []
     for cond, extra in CONDITIONS.items():
         for name in SCENARIOS:
-            for kind in ("gpi", "momentum"):
+            for kind in REPLAYS:
                 runs.append((cond, name, kind, scenarios.load(name, [f"observer.kind={kind}"] + extra)))
     results = simulate_batch([r[3] for r in runs], keep="all", threads=1)
     rows, checks = [], {}
     traces = {}
     for (cond, name, kind, _), result in zip(runs, results):
         y = sampled_angles(result)
-        w = replay_gpi(result, y) if kind == "gpi" else replay_momentum(result, y)
+        w = REPLAYS[kind](result, y)
         qd_hat = np.asarray(result.qd_hat)
         lam_hats = recover(result, y, w, qd_hat)
-        native = "eq25" if kind == "gpi" else "ls"
+        native = NATIVE[kind]
         err = float(np.max(np.abs(lam_hats[native] - result.lam_hat)))
         checks[f"{cond}/{name}/{kind}"] = err
         if not err < 1e-6:  # a replay that does not reproduce the log is not used

@@ -76,6 +76,24 @@ print("weakest learnt and unlearnt directions:")
 for i in range(rank - 3, 18):
     print(f"  sv {sv[i]:.2e}: {describe(Vt[i])}")
 
+# What an unlearnt direction v costs the force estimate: lam_hat moves by c(t)^T Phi(t) S v
+# (c^T = J_phi_x J^-T, eq. 25) while the tangent residual sees only Q Phi S v. Along the path:
+print("\neffect on lam_hat of a 10 % error along each direction (max over the path, N) vs what Q sees (N m):")
+effect = np.zeros(18)
+seen = np.zeros(18)
+for k in range(0, n_t, 10):
+    q, qd, qdd = ref.q_des[k], ref.qd_des[k], ref.qdd_des[k]
+    regressor(q, qd, qd, qdd, Y)
+    jacobian(q, J)
+    Jp = nrm[0] * J[0] + nrm[1] * J[1]
+    Q = np.eye(3) - np.outer(Jp, Jp) / (Jp @ Jp)
+    ck = np.linalg.solve(J, np.array([nrm[0], nrm[1], 0.0]))
+    Phi = np.hstack([Y, np.diag(np.tanh(qd / VC))]) @ S
+    effect = np.maximum(effect, np.abs(ck @ Phi @ (0.1 * Vt.T)))
+    seen = np.maximum(seen, np.linalg.norm(Q @ Phi @ (0.1 * Vt.T), axis=0))
+for i in range(18):
+    print(f"  direction {i + 1:2d} (sv {sv[i]:.1e}): lam_hat {effect[i]:8.3f} N   Q-residual {seen[i]:8.4f} N m")
+
 # Structurally unidentifiable: the null space of Q Y over ALL (q, qd, qdd) - p1 etc.? Check with
 # random samples: rank of the stacked Q-projected regressor over random states and surfaces.
 rng = np.random.default_rng(0)
@@ -131,3 +149,22 @@ ax[2].set_ylabel("static-friction bound\non lam_hat [N]")
 ax[2].set_xlabel("t [s]")
 fig.tight_layout()
 fig.savefig(os.path.join(HERE, "..", "..", "docs", "img", "identification-information.png"), dpi=100)
+
+# With the surface-friction column J_t^T |lam| tanh(v_t / v_t_s) (mu, the 19th parameter; |lam|
+# from lam_des here): how well are joint Coulomb and surface friction told apart on this path?
+VTS = 0.005
+tx, ty = nrm[1], -nrm[0]
+G19 = np.zeros((4, 4))  # fc1..fc3, mu only: the friction block
+for k in range(n_t):
+    q, qd = ref.q_des[k], ref.qd_des[k]
+    jacobian(q, J)
+    Jp = nrm[0] * J[0] + nrm[1] * J[1]
+    Jt = tx * J[0] + ty * J[1]
+    Q = np.eye(3) - np.outer(Jp, Jp) / (Jp @ Jp)
+    cols = np.column_stack([np.diag(np.tanh(qd / VC)), Jt * abs(ref.lam_des[k]) * np.tanh((Jt @ qd) / VTS)])
+    PQ = Q @ cols
+    G19 += T * PQ.T @ PQ
+sv4, V4 = np.linalg.eigh(G19)
+print(f"\nfriction block (fc1, fc2, fc3, mu) of the information along the path: eigenvalues {np.round(sv4, 4)}, "
+      f"condition {sv4[-1] / sv4[0]:.3g}")
+print(f"  weakest direction: {np.round(V4[:, 0], 3)}  (fc1, fc2, fc3 in N m; mu)")

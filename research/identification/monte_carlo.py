@@ -1,8 +1,10 @@
 """Monte Carlo over random +-10 % model errors (model_error.relative = 0.1, seeds 1000-1049)
 on paper-fig4-nominal-observer: mean abs(lam_hat - lam) over 4.5-10 s, package loop (off)
 against the prototype with identification (proto.DEFAULTS). Also paper-fig2-3's windows.
-Writes docs/img/identification-monte-carlo.png. About 15 s after compilation."""
+Writes docs/img/identification-monte-carlo.png. About 15 s after compilation.
+Usage: python monte_carlo.py [relative first_seed count]  (other values: no figure, no fig2-3)."""
 import os
+import sys
 
 import matplotlib
 
@@ -14,12 +16,15 @@ from proto import run, window
 from sensorless import scenarios
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SEEDS = range(1000, 1050)
+ARGS = sys.argv[1:]
+RELATIVE = float(ARGS[0]) if ARGS else 0.1
+SEEDS = range(int(ARGS[1]), int(ARGS[1]) + int(ARGS[2])) if ARGS else range(1000, 1050)
+DEFAULT = not ARGS
 
 off, on, trk_off, trk_on, failed = [], [], [], [], 0
 for seed in SEEDS:
     sc = scenarios.load("paper-fig4-nominal-observer",
-                        [f"model_error.relative=0.1", f"model_error.seed={seed}"])
+                        [f"model_error.relative={RELATIVE}", f"model_error.seed={seed}"])
     a, b = run(sc, on=False), run(sc)
     off.append(window(a, "est", 4.5, 10.01, "mean"))
     trk_off.append(window(a, "track", 3.5, 10.01, "max"))
@@ -30,13 +35,17 @@ for seed in SEEDS:
     on.append(window(b, "est", 4.5, 10.01, "mean"))
     trk_on.append(window(b, "track", 3.5, 10.01, "max"))
 off, on = np.array(off), np.array(on)
-print(f"{len(off)} model errors, {failed} diverged with identification")
+if failed:
+    print('  (diverged runs count as inf in the percentiles)')
+print(f"{len(off)} model errors of +-{RELATIVE:g} (seeds {SEEDS.start}-{SEEDS.stop - 1}), {failed} diverged with identification")
 for label, x in (("package loop (nominal observer)", off), ("prototype + identification", on)):
     print(f"  {label:34s} mean|lam_hat-lam| 4.5-10 s: median {np.median(x):.3f}  "
           f"95th pct {np.percentile(x, 95):.3f}  max {np.max(x):.3f} N")
 print(f"  max|lam-lam_des| 3.5-10 s: off median {np.median(trk_off):.3f} 95th {np.percentile(trk_off, 95):.3f}; "
       f"ident median {np.median(trk_on):.3f} 95th {np.percentile(trk_on, 95):.3f} N")
 
+if not DEFAULT:
+    sys.exit(0)
 fig, ax = plt.subplots(figsize=(6.5, 3.5))
 bins = np.linspace(0, max(np.max(off[np.isfinite(off)]), 1.0), 30)
 ax.hist(off, bins=bins, alpha=0.6, label="nominal observer (package loop)")

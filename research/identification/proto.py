@@ -39,8 +39,8 @@ N_P = 15
 N_TH = 19  # 15 rigid-body parameters + 3 joint Coulomb levels + surface friction mu
 
 # ident params layout
-I_ON, I_A, I_FORGET, I_M, I_VC, I_TSTART, I_CTRL, I_COULOMB, I_GATE, I_VTS, I_REC = range(11)
-I_HEAD = 11  # then R0 diagonal (N_TH), then p_model (N_P)
+I_ON, I_A, I_FORGET, I_M, I_VC, I_TSTART, I_CTRL, I_COULOMB, I_GATE, I_VTS, I_REC, I_FGATE = range(12)
+I_HEAD = 12  # then R0 diagonal (N_TH), then p_model (N_P)
 CTRL_NONE, CTRL_IDENTIFIED, CTRL_COULOMB_ONLY = 0, 1, 2
 
 
@@ -108,6 +108,7 @@ def ident_loop(plant, sensing, observer, controller, references, logs, ident):
     gate = ip[I_GATE]
     vt_s = ip[I_VTS]
     recovery_ls = ip[I_REC] > 0.0
+    fgate = ip[I_FGATE]
     R0 = ip[I_HEAD:I_HEAD + N_TH]
     p_nom = ip[I_HEAD + N_TH:I_HEAD + N_TH + N_P]
     qd_f = filt[0:3]; w_f = filt[3:6]; Pf = filt[6:6 + 3 * N_TH].reshape((3, N_TH))
@@ -170,6 +171,10 @@ def ident_loop(plant, sensing, observer, controller, references, logs, ident):
                     if gate > 0.0:
                         moving = (abs(qd_hat[0]) > gate or abs(qd_hat[1]) > gate
                                   or abs(qd_hat[2]) > gate)
+                    if fgate > 0.0:  # a slow joint with identified friction: its torque is
+                        for j in range(3):  # unknown in [-f_c, f_c] (section 4): skip the sample
+                            if abs(qd_hat[j]) < 3.0 * vc and abs(theta[N_P + j]) > fgate:
+                                moving = False
                     if moving:
                         # Phi_total = F[Q Phi] + Q Y_H qdd_f (inertia part)
                         _project(yt, surface, rows, zero3, QP, qw)
@@ -241,7 +246,7 @@ def ident_loop(plant, sensing, observer, controller, references, logs, ident):
 DEFAULTS = dict(on=True, a=5.0, horizon=2.0, M=5, vc=0.02, t_start=0.3, ctrl="none",
                 coulomb=True, gate=0.0, prior_rel=0.2, prior_coulomb=3.0, noise=0.5,
                 surface_friction=False, vt_s=0.005, prior_mu=0.3,
-                recovery="eq25")
+                recovery="eq25", friction_gate=0.0)
 
 
 def run(scenario, **opts):
@@ -265,7 +270,7 @@ def run(scenario, **opts):
     ip = np.concatenate([[1.0 if o["on"] else 0.0, o["a"], forget, o["M"], o["vc"], o["t_start"],
                           ctrl_mode, 1.0 if o["coulomb"] else 0.0, o["gate"],
                           o["vt_s"] if o["surface_friction"] else 0.0,
-                          1.0 if o["recovery"] == "ls" else 0.0], R0, p_model0])
+                          1.0 if o["recovery"] == "ls" else 0.0, o["friction_gate"]], R0, p_model0])
     R = np.diag(R0).copy()
     ident = (ip, R, np.zeros(N_TH), np.zeros(N_TH), np.zeros(6 + 3 * N_TH))
     logs = (np.zeros((n_steps, 3)), np.zeros((n_steps, 3)), np.zeros((n_steps, 3)),

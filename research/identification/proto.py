@@ -253,6 +253,10 @@ def run(scenario, **opts):
     """Run `scenario` (a Scenario) through the prototype loop; dict of logs."""
     o = dict(DEFAULTS, **opts)
     prep = prepare(scenario)
+    if o.get("change_only") is not None:  # diagnostic: the parameter change on these indices only
+        keep = np.ones(N_P, bool)
+        keep[list(o["change_only"])] = False
+        prep.p_schedule[1][keep] = prep.p_schedule[0][keep]
     plant, sensing, observer, controller, references, _, _ = loop_arguments(prep, keep=False)
     n_steps = len(prep.t)
     T = float(scenario.control_period)

@@ -39,8 +39,8 @@ N_P = 15
 N_TH = 19  # 15 rigid-body parameters + 3 joint Coulomb levels + surface friction mu
 
 # ident params layout
-I_ON, I_A, I_FORGET, I_M, I_VC, I_TSTART, I_CTRL, I_COULOMB, I_GATE, I_VTS, I_REC, I_FGATE = range(12)
-I_HEAD = 12  # then R0 diagonal (N_TH), then p_model (N_P)
+I_ON, I_A, I_FORGET, I_M, I_VC, I_TSTART, I_CTRL, I_COULOMB, I_GATE, I_VTS, I_REC, I_FGATE, I_RESET = range(13)
+I_HEAD = 13  # then R0 diagonal (N_TH), then p_model (N_P)
 CTRL_NONE, CTRL_IDENTIFIED, CTRL_COULOMB_ONLY = 0, 1, 2
 
 
@@ -109,6 +109,8 @@ def ident_loop(plant, sensing, observer, controller, references, logs, ident):
     vt_s = ip[I_VTS]
     recovery_ls = ip[I_REC] > 0.0
     fgate = ip[I_FGATE]
+    reset_ratio = ip[I_RESET]
+    s_fast = 0.0; s_slow = 0.0; last_reset = -1e9
     R0 = ip[I_HEAD:I_HEAD + N_TH]
     p_nom = ip[I_HEAD + N_TH:I_HEAD + N_TH + N_P]
     qd_f = filt[0:3]; w_f = filt[3:6]; Pf = filt[6:6 + 3 * N_TH].reshape((3, N_TH))
@@ -182,6 +184,24 @@ def ident_loop(plant, sensing, observer, controller, references, logs, ident):
                             for c in range(N_TH):
                                 QP[i, c] += Pf[i, c]
                         qw0, qw1, qw2 = w_f[0], w_f[1], w_f[2]
+                        if reset_ratio > 0.0:  # covariance resetting on a jump of the prediction error
+                            e0, e1, e2 = qw0, qw1, qw2
+                            for c in range(N_TH):
+                                e0 += QP[0, c] * theta[c]
+                                e1 += QP[1, c] * theta[c]
+                                e2 += QP[2, c] * theta[c]
+                            ee = e0 * e0 + e1 * e1 + e2 * e2
+                            dt_u = M * T
+                            s_fast += dt_u / 0.05 * (ee - s_fast)
+                            s_slow += dt_u / (ip[I_FORGET + 0] * 0.0 + 2.0) * (ee - s_slow)
+                            if (tk > t_start + 1.0 and tk - last_reset > 2.0
+                                    and s_fast > reset_ratio * s_slow + 1e-6):
+                                last_reset = tk
+                                for c in range(N_TH):
+                                    b[c] *= 0.05
+                                    for d in range(c + 1):
+                                        R[c, d] *= 0.05
+                                    R[c, c] += 0.95 * R0[c]
                         for c in range(N_TH):
                             b[c] = forget * b[c] - (QP[0, c] * qw0 + QP[1, c] * qw1 + QP[2, c] * qw2)
                             for d in range(c + 1):
@@ -246,7 +266,7 @@ def ident_loop(plant, sensing, observer, controller, references, logs, ident):
 DEFAULTS = dict(on=True, a=5.0, horizon=2.0, M=5, vc=0.02, t_start=0.3, ctrl="none",
                 coulomb=True, gate=0.0, prior_rel=0.2, prior_coulomb=3.0, noise=0.5,
                 surface_friction=False, vt_s=0.005, prior_mu=0.3,
-                recovery="eq25", friction_gate=0.0)
+                recovery="eq25", friction_gate=0.0, reset_ratio=0.0)
 
 
 def run(scenario, **opts):
@@ -274,7 +294,7 @@ def run(scenario, **opts):
     ip = np.concatenate([[1.0 if o["on"] else 0.0, o["a"], forget, o["M"], o["vc"], o["t_start"],
                           ctrl_mode, 1.0 if o["coulomb"] else 0.0, o["gate"],
                           o["vt_s"] if o["surface_friction"] else 0.0,
-                          1.0 if o["recovery"] == "ls" else 0.0, o["friction_gate"]], R0, p_model0])
+                          1.0 if o["recovery"] == "ls" else 0.0, o["friction_gate"], o["reset_ratio"]], R0, p_model0])
     R = np.diag(R0).copy()
     ident = (ip, R, np.zeros(N_TH), np.zeros(N_TH), np.zeros(6 + 3 * N_TH))
     logs = (np.zeros((n_steps, 3)), np.zeros((n_steps, 3)), np.zeros((n_steps, 3)),

@@ -9,7 +9,7 @@ from sensorless import scenarios
 
 f4 = scenarios.load("paper-fig4-nominal-observer")
 re_ = scenarios.load("paper-realistic")
-VARIANTS = [dict(), dict(friction_gate=0.1), dict(a=2.0), dict(a=20.0), dict(horizon=1.0), dict(horizon=5.0), dict(noise=0.1),
+VARIANTS = [dict(), dict(friction_gate=0.1), dict(reset_ratio=10.0), dict(a=2.0), dict(a=20.0), dict(horizon=1.0), dict(horizon=5.0), dict(noise=0.1),
             dict(noise=2.0), dict(vc=0.01), dict(vc=0.05), dict(M=1), dict(M=10), dict(M=20),
             dict(coulomb=False), dict(gate=0.02), dict(recovery="ls"), dict(surface_friction=True),
             dict(ctrl="identified"), dict(ctrl="coulomb")]

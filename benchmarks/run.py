@@ -116,7 +116,7 @@ def bench_compiled(repeats) -> dict:
     for _ in range(repeats + 1):  # the first call loads the compiled code from the cache
         args = loop_arguments(prep)  # fresh state and logs, as simulate makes them
         start = time.perf_counter()
-        closed_loop(*args)
+        closed_loop(args)
         loop_samples.append(time.perf_counter() - start)
     simulate_samples = time_calls(lambda: simulate(scenario), max(3, repeats // 3))
     steps = len(prep.t)

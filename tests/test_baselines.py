@@ -21,12 +21,11 @@ from sensorless.configio import dumps_scenario, scenario_from_dict
 from sensorless.controllers import adaptive_hybrid, gpi_rejection, pd_pi, sliding_mode
 from sensorless.observers import high_gain, momentum
 from sensorless.plant import ConstrainedPlant
-from sensorless.robots.crs_a465 import link_trig
+from sensorless.kernels import controller_control, observer_advance, observer_estimate
 from sensorless.simulate import simulate
 
 T = 1.0e-3  # control period of the paper, s
 OBS_WORK = 64
-CTRL_WORK = controllers.WORK_SIZE
 
 # The analytic joint motion of test_observer_gpi (inside the limits, |det J| > 0.05 m^2).
 Q_CENTRE = np.radians([50.0, -100.0, 30.0])
@@ -53,10 +52,9 @@ def drive_momentum(robot, surface, config, *, tau_ext=None, lam_ext=None, contro
     r = H z_hat recovered from the observer's z_hat = H^-1 r.
     """
     p = robot.p_nominal
-    params, state = momentum.build(config, robot, control_period, joint_trajectory(0.0)[0])
-    work = np.zeros(OBS_WORK)
+    observer = momentum.build(config, robot, control_period, joint_trajectory(0.0)[0])
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
-    ks = surface.kernel_params()
+    rb, ks = robot.bundle(), surface.bundle()
     err_r, err_lam, err_qd = [], [], []
     for i in range(int(round(DURATION / control_period)) + 1):
         t = i * control_period
@@ -64,13 +62,12 @@ def drive_momentum(robot, surface, config, *, tau_ext=None, lam_ext=None, contro
         ext = np.asarray(tau_ext, float) if tau_ext is not None else surface.J_phi(robot, q) * lam_ext
         tau = robot.H(q, p) @ qdd + robot.N(q, qd, p) - ext
         y = q.copy()
-        lam_hat = momentum.momentum_estimate(params, state, y, link_trig(y), p, ks, work, qd_hat,
-                                             z_hat)
+        lam_hat = observer_estimate(observer, rb, ks, y, p, qd_hat, z_hat)
         if t >= SETTLE - 1e-12:
             err_r.append(robot.H(q, p) @ z_hat - ext)
             err_lam.append(lam_hat - (lam_ext or 0.0))
             err_qd.append(qd_hat - qd)
-        momentum.momentum_advance(params, state, y, link_trig(y), tau, p, control_period, work)
+        observer_advance(observer, rb, y, tau, p, control_period)
         np.testing.assert_array_equal(y, q)  # the kernels never write their inputs
     return np.array(err_r), np.array(err_lam), np.array(err_qd)
 
@@ -133,14 +130,13 @@ def test_high_gain_observer_is_biased_in_contact_as_documented(robot, surface):
     J_phi = surface.J_phi(robot, q)
     tau = robot.g(q, p) - J_phi * lam  # static balance: g = tau + J_phi^T lam
     config = ObserverConfig(kind="high-gain")
-    params, state = high_gain.build(config, robot, T, q)
-    work = np.zeros(OBS_WORK)
+    observer = high_gain.build(config, robot, T, q)
+    state = observer.state
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
-    ks = surface.kernel_params()
+    rb, ks = robot.bundle(), surface.bundle()
     for _ in range(3000):  # 3 s: the slowest mode (friction on x2_hat) is ~ -10 1/s
-        lam_hat = high_gain.high_gain_estimate(params, state, q, link_trig(q), p, ks, work,
-                                               qd_hat, z_hat)
-        high_gain.high_gain_advance(params, state, q, link_trig(q), tau, p, T, work)
+        lam_hat = observer_estimate(observer, rb, ks, q, p, qd_hat, z_hat)
+        observer_advance(observer, rb, q, tau, p, T)
     a1, a2 = config.high_gain_coefficients
     z1 = np.linalg.solve(robot.H(q, p), J_phi * lam)
     # fixed-point identities: rounding and the e^-30 remainder of the transient
@@ -201,13 +197,11 @@ def control_case(robot, surface, rng):
                 qdd_des=rng.normal(scale=1.0, size=3), lam_des=35.5, dF=1.3)
 
 
-def run_kernel(kernel, params, state, case, surface, z_hat=None):
+def run_kernel(robot, controller, case, surface, z_hat=None):
     tau = np.zeros(3)
-    args = [case["q"], link_trig(case["q"]), case["qd_hat"], case["lam_hat"]]
-    if z_hat is not None:
-        args.append(z_hat)
-    kernel(params, state, *args, case["q_des"], case["qd_des"], case["qdd_des"],
-           case["lam_des"], surface.kernel_params(), T, np.zeros(CTRL_WORK), tau)
+    controller_control(controller, robot.bundle(), surface.bundle(), case["q"], case["qd_hat"],
+                       case["lam_hat"], np.zeros(3) if z_hat is None else z_hat, case["q_des"],
+                       case["qd_des"], case["qdd_des"], case["lam_des"], T, tau)
     return tau
 
 
@@ -221,9 +215,9 @@ def spec_s(robot, surface, config, case):
 
 
 def paper_tau(robot, surface, config, case):
-    params, state = adaptive_hybrid.build(config, robot, robot.p_nominal)
-    state[-1] = case["dF"]
-    return run_kernel(adaptive_hybrid.adaptive_hybrid_control, params, state, case, surface), state
+    controller = adaptive_hybrid.build(config, robot, robot.p_nominal)
+    controller.state[-1] = case["dF"]
+    return run_kernel(robot, controller, case, surface), controller.state
 
 
 def test_sliding_mode_adds_the_saturated_switching_term(robot, surface, control_case):
@@ -231,9 +225,10 @@ def test_sliding_mode_adds_the_saturated_switching_term(robot, surface, control_
     for layer in (1e-4, 10.0):  # saturated everywhere / linear everywhere
         config = ControllerConfig(kind="sliding-mode", boundary_layer=layer,
                                   switching_gain=(4.0, 2.0, 0.5))
-        params, state = sliding_mode.build(config, robot, robot.p_nominal)
+        controller = sliding_mode.build(config, robot, robot.p_nominal)
+        state = controller.state
         state[-1] = control_case["dF"]
-        tau = run_kernel(sliding_mode.sliding_mode_control, params, state, control_case, surface)
+        tau = run_kernel(robot, controller, control_case, surface)
         tau_paper, state_paper = paper_tau(robot, surface, config, control_case)
         s = spec_s(robot, surface, config, control_case)
         expected = tau_paper - np.asarray(config.switching_gain) * np.clip(s / layer, -1, 1)
@@ -251,10 +246,10 @@ def test_gpi_rejection_cancels_only_the_non_contact_disturbance(robot, surface, 
     tau_fixed, _ = paper_tau(robot, surface, fixed, control_case)
     for disturbance, expected in ((np.zeros(3), tau_fixed), (d, tau_fixed - d)):
         z_hat = np.linalg.solve(H, J_phi * control_case["lam_hat"] + disturbance)
-        params, state = gpi_rejection.build(config, robot, robot.p_nominal)
+        controller = gpi_rejection.build(config, robot, robot.p_nominal)
+        state = controller.state
         state[-1] = control_case["dF"]
-        tau = run_kernel(gpi_rejection.gpi_rejection_control, params, state, control_case,
-                         surface, z_hat=z_hat)
+        tau = run_kernel(robot, controller, control_case, surface, z_hat=z_hat)
         # H z_hat round trip: ~1e-15 relative of torques of tens of N m
         np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-10)
         np.testing.assert_array_equal(state[:15], robot.p_nominal)  # no adaptation
@@ -266,11 +261,11 @@ def test_pd_pi_at_rest_presses_with_exactly_lam_des(robot, surface):
     x, y = surface.point(0.4)  # a point on the surface, 0.4 m along it
     q = robot.ik(x, y, np.radians(-22.0))
     config = ControllerConfig(kind="pd-pi")
-    params, state = pd_pi.build(config, robot, robot.p_nominal)
+    controller = pd_pi.build(config, robot, robot.p_nominal)
     lam_des = 40.0
     tau = np.zeros(3)
-    pd_pi.pd_pi_control(params, state, q, link_trig(q), np.zeros(3), lam_des, q, np.zeros(3),
-                        lam_des, surface.kernel_params(), T, np.zeros(CTRL_WORK), tau)
+    controller_control(controller, robot.bundle(), surface.bundle(), q, np.zeros(3), lam_des,
+                       np.zeros(3), q, np.zeros(3), np.zeros(3), lam_des, T, tau)
     plant = ConstrainedPlant(robot, surface, baumgarte=50.0)
     qdd, lam = plant.dynamics(q, np.zeros(3), tau)
     # the IK puts the tool on the surface up to rounding (phi ~ 1e-16 m), so Baumgarte's

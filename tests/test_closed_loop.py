@@ -25,12 +25,14 @@ from sensorless.config import (
     PlantConfig,
     Scenario,
 )
-from sensorless.controllers.adaptive_hybrid import adaptive_hybrid_control
+from sensorless.controllers.adaptive_hybrid import AdaptiveHybrid, adaptive_hybrid_control
 from sensorless.controllers.adaptive_hybrid import initial_state as controller_initial_state
+from sensorless.controllers.adaptive_hybrid import work_size as controller_work_size
+from sensorless.kernels import controller_control, observer_advance, observer_estimate
 from sensorless.loop import closed_loop
-from sensorless.observers.gpi import GPIDesign, gpi_advance, gpi_estimate
+from sensorless.observers.gpi import GPIDesign, GPIObserver, gpi_advance, gpi_estimate
+from sensorless.observers.gpi import work_size as observer_work_size
 from sensorless.results import ARRAYS
-from sensorless.robots.crs_a465 import link_trig
 from sensorless.simulate import loop_arguments, prepare, simulate
 
 T = 1.0e-3
@@ -180,9 +182,9 @@ def test_a_run_mutates_none_of_its_inputs():
                 for name in ("t", "q_des", "qd_des", "qdd_des", "x_des", "lam_des")}
     p_schedule, p_believed, t = prep.p_schedule.copy(), prep.p_believed.copy(), prep.t.copy()
     first = loop_arguments(prep)
-    assert closed_loop(*first)[1] == 0
+    assert closed_loop(first)[1] == 0
     second = loop_arguments(prep)
-    assert closed_loop(*second)[1] == 0
+    assert closed_loop(second)[1] == 0
     for name, before in snapshot.items():
         np.testing.assert_array_equal(getattr(refs, name), before, err_msg=name)
     np.testing.assert_array_equal(prep.p_schedule, p_schedule)
@@ -192,7 +194,7 @@ def test_a_run_mutates_none_of_its_inputs():
     assert sc == Scenario(duration=3.0, plant=PlantConfig(parameter_change=ParameterChange(time=1.0)),
                           observer=ObserverConfig(model="adaptive"))
     # each run gets fresh state: the second run's logs equal the first's
-    for a, b in zip(first[5][1:], second[5][1:]):
+    for a, b in zip(first.logs[1:], second.logs[1:]):
         assert a.tobytes() == b.tobytes()
 
 
@@ -202,20 +204,17 @@ PLANT_TRUTH = {"q", "qd", "qdd", "lam", "p", "p_true", "p_schedule", "phi", "x"}
 
 
 @pytest.mark.parametrize("kernel, expected", [
-    (gpi_estimate, ["params", "state", "y", "y_trig", "p_model", "surface", "work", "qd_hat",
-                    "z_hat"]),
-    (gpi_advance, ["params", "state", "y", "y_trig", "tau", "p_model", "control_period",
-                   "work"]),
-    (adaptive_hybrid_control, ["params", "state", "y", "y_trig", "qd_hat", "lam_hat", "q_des",
-                               "qd_des", "qdd_des", "lam_des", "surface", "control_period",
-                               "work", "tau"]),
-    (observers.estimate, ["kind", "params", "state", "y", "y_trig", "p_model", "surface",
-                          "work", "qd_hat", "z_hat"]),
-    (observers.advance, ["kind", "params", "state", "y", "y_trig", "tau", "p_model",
-                         "control_period", "work"]),
-    (controllers.control, ["kind", "params", "state", "y", "y_trig", "qd_hat", "lam_hat",
-                           "z_hat", "q_des", "qd_des", "qdd_des", "lam_des", "surface",
-                           "control_period", "work", "tau"]),
+    (gpi_estimate, ["observer", "robot", "surface", "kin", "y", "p_model", "qd_hat", "z_hat"]),
+    (gpi_advance, ["observer", "robot", "kin", "y", "tau", "p_model", "control_period"]),
+    (adaptive_hybrid_control, ["params", "state", "work", "robot", "surface", "kin", "y",
+                               "qd_hat", "lam_hat", "q_des", "qd_des", "qdd_des", "lam_des",
+                               "control_period", "tau"]),
+    (observers.estimate, ["observer", "robot", "surface", "kin", "y", "p_model", "qd_hat",
+                          "z_hat"]),
+    (observers.advance, ["observer", "robot", "kin", "y", "tau", "p_model", "control_period"]),
+    (controllers.control, ["controller", "robot", "surface", "kin", "y", "qd_hat", "lam_hat",
+                           "z_hat", "q_des", "qd_des", "qdd_des", "lam_des", "control_period",
+                           "tau"]),
 ])
 def test_kernel_signatures_carry_no_plant_truth(kernel, expected):
     names = list(inspect.signature(getattr(kernel, "py_func", kernel)).parameters)  # no py_func when JIT is off
@@ -225,19 +224,18 @@ def test_kernel_signatures_carry_no_plant_truth(kernel, expected):
 
 def test_nominal_observer_model_ignores_the_plant_schedule():
     prep = prepare(Scenario(plant=FIG4, observer=ObserverConfig(model="nominal")))
-    observer = loop_arguments(prep)[2]
-    p_model_schedule = observer[4]
+    p_model_schedule = loop_arguments(prep).observer_model.schedule
     assert not np.array_equal(prep.p_schedule[1], prep.p_schedule[0])  # the plant changes
     np.testing.assert_array_equal(p_model_schedule, np.stack([CRSA465.p_nominal] * 2))
     assert not np.shares_memory(p_model_schedule, prep.p_schedule)
     assert not np.shares_memory(p_model_schedule, CRSA465.p_nominal)
-    controller_state = loop_arguments(prep)[3][2]
+    controller_state = loop_arguments(prep).controller.state
     assert not np.shares_memory(controller_state, CRSA465.p_nominal)
 
 
 def test_true_observer_model_is_the_declared_schedule_copy():
     prep = prepare(Scenario(plant=FIG4))
-    p_model_schedule = loop_arguments(prep)[2][4]
+    p_model_schedule = loop_arguments(prep).observer_model.schedule
     np.testing.assert_array_equal(p_model_schedule, prep.p_schedule)
     assert not np.shares_memory(p_model_schedule, prep.p_schedule)
 
@@ -248,24 +246,22 @@ def replay(logged_q, prep, p_model, *, order=2, omega0=50.0):
     refs = prep.references
     n_steps = len(logged_q)
     design = GPIDesign.from_config(3, order=order, omega0=omega0, control_period=T)
-    obs_params, obs_state = design.params(), design.initial_state(refs.q_des[0])
-    ctrl_params = ControllerConfig().params()
+    observer = GPIObserver(design.params(), design.initial_state(refs.q_des[0]),
+                           np.zeros(observer_work_size(3)))
     ctrl_state = controller_initial_state(CRSA465.p_nominal.copy())
-    surface = prep.surface.kernel_params()
-    obs_work, ctrl_work = np.zeros(64), np.zeros(160)
+    controller = AdaptiveHybrid(ControllerConfig().params(), ctrl_state,
+                                np.zeros(controller_work_size(3, 15)))
+    robot, surface = CRSA465().bundle(), prep.surface.bundle()
     qd_hat, z_hat, tau = np.zeros(3), np.zeros(3), np.zeros(3)
     out = dict(qd_hat=np.zeros((n_steps, 3)), lam_hat=np.zeros(n_steps),
                tau=np.zeros((n_steps, 3)), p_hat=np.zeros((n_steps, 15)))
     for k in range(n_steps):
         y = logged_q[k].copy()
-        y_trig = link_trig(y)
-        lam_hat = gpi_estimate(obs_params, obs_state, y, y_trig, p_model(k), surface, obs_work,
-                               qd_hat, z_hat)
+        lam_hat = observer_estimate(observer, robot, surface, y, p_model(k), qd_hat, z_hat)
         out["p_hat"][k] = ctrl_state[:15]
-        adaptive_hybrid_control(ctrl_params, ctrl_state, y, y_trig, qd_hat, lam_hat, refs.q_des[k],
-                                refs.qd_des[k], refs.qdd_des[k], refs.lam_des[k], surface, T,
-                                ctrl_work, tau)
-        gpi_advance(obs_params, obs_state, y, y_trig, tau, p_model(k), T, obs_work)
+        controller_control(controller, robot, surface, y, qd_hat, lam_hat, z_hat, refs.q_des[k],
+                           refs.qd_des[k], refs.qdd_des[k], refs.lam_des[k], T, tau)
+        observer_advance(observer, robot, y, tau, p_model(k), T)
         out["qd_hat"][k], out["lam_hat"][k], out["tau"][k] = qd_hat, lam_hat, tau
     return out
 

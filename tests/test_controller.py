@@ -16,11 +16,12 @@ import pytest
 
 from sensorless.config import ControllerConfig, Scenario
 from sensorless.controllers.adaptive_hybrid import (
-    WORK_SIZE,
+    AdaptiveHybrid,
     AdaptiveHybridGains,
-    adaptive_hybrid_control,
     initial_state,
+    work_size,
 )
+from sensorless.kernels import controller_control
 from sensorless.robots import crs_a465 as crs
 from sensorless.simulate import simulate
 
@@ -97,10 +98,10 @@ def kernel_control(gains, p_hat, dF, surface, q, qd_hat, lam_hat, q_des, qd_des,
     tau = np.zeros(3)
     inputs = [np.array(a, float) for a in (q, qd_hat, q_des, qd_des, qdd_des)]
     copies = [a.copy() for a in inputs]
-    adaptive_hybrid_control(gains.params(), state, inputs[0], crs.link_trig(inputs[0]), inputs[1],
-                            float(lam_hat),
-                            inputs[2], inputs[3], inputs[4], float(lam_des),
-                            surface.kernel_params(), T, np.zeros(WORK_SIZE), tau)
+    controller = AdaptiveHybrid(gains.params(), state, np.zeros(work_size(3, 15)))
+    controller_control(controller, crs.CRSA465().bundle(), surface.bundle(), inputs[0],
+                       inputs[1], float(lam_hat), np.zeros(3), inputs[2], inputs[3], inputs[4],
+                       float(lam_des), T, tau)
     for a, b in zip(inputs, copies):
         np.testing.assert_array_equal(a, b)  # inputs are not written
     return tau, state[:-1], state[-1]

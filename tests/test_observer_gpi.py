@@ -15,15 +15,15 @@ import pytest
 from sensorless import ConfigError
 from sensorless.config import ObserverConfig, Scenario
 from sensorless.observers.gpi import (
-    WORK_SIZE,
     GPIDesign,
     companion_matrix,
     discrete_spectral_radius,
     gains_from_poles,
-    gpi_advance,
-    gpi_estimate,
+    GPIObserver,
+    work_size,
 )
-from sensorless.robots.crs_a465 import link_trig
+from sensorless.kernels import observer_advance, observer_estimate
+from sensorless.robots.crs_a465 import CRSA465
 from sensorless.simulate import prepare
 
 N_JOINTS = 3
@@ -122,12 +122,12 @@ def test_build_gives_the_design_and_independent_arrays(robot, config):
 
     q0 = np.array([0.8, -1.8, 0.7])
     design = GPIDesign.from_config(N_JOINTS, order=3, poles=DISTINCT_POLES[3], control_period=T)
-    first_params, first_state = build(config, robot, T, q0)
+    first_params, first_state, _ = build(config, robot, T, q0)
     np.testing.assert_array_equal(first_params, design.params())
     np.testing.assert_array_equal(first_state, design.initial_state(q0))
     first_params[:] = np.nan
     first_state[:] = np.nan
-    second_params, second_state = build(config, robot, T, q0)
+    second_params, second_state, _ = build(config, robot, T, q0)
     np.testing.assert_array_equal(second_params, design.params())
     np.testing.assert_array_equal(second_state, design.initial_state(q0))
 
@@ -215,10 +215,9 @@ def advance_jacobian(params, state0, y, tau, p_model, h=1e-2):
         e = np.zeros(m)
         e[i] = h
         plus, minus = state0 + e, state0 - e
-        gpi_advance(params, plus, y.copy(), link_trig(y), tau.copy(), p_model, T,
-                    np.zeros(WORK_SIZE))
-        gpi_advance(params, minus, y.copy(), link_trig(y), tau.copy(), p_model, T,
-                    np.zeros(WORK_SIZE))
+        for state in (plus, minus):
+            observer_advance(GPIObserver(params, state, np.zeros(work_size(3))),
+                             CRSA465().bundle(), y.copy(), tau.copy(), p_model, T)
         jac[:, i] = (plus - minus) / (2.0 * h)
     return jac
 
@@ -301,8 +300,8 @@ def test_estimate_returns_x2_hat_and_eq25_force(robot, surface, rng):
     state[9:] = rng.normal(size=3)
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
     before = state.copy()
-    lam_hat = gpi_estimate(design.params(), state, q.copy(), link_trig(q), p,
-                           surface.kernel_params(), np.zeros(WORK_SIZE), qd_hat, z_hat)
+    lam_hat = observer_estimate(GPIObserver(design.params(), state, np.zeros(work_size(3))),
+                                robot.bundle(), surface.bundle(), q.copy(), p, qd_hat, z_hat)
     np.testing.assert_array_equal(qd_hat, state[3:6])
     np.testing.assert_array_equal(z_hat, state[6:9])
     assert lam_hat == pytest.approx(lam, rel=1e-10)  # 3x3 solves, rounding only
@@ -339,9 +338,9 @@ def reconstruct(robot, surface, k, *, lam_ext=None, z1=None, control_period=T):
     design = GPIDesign.from_config(N_JOINTS, order=k, omega0=50.0, control_period=control_period)
     params = design.params()
     state = design.initial_state(joint_trajectory(0.0)[0])
-    work = np.zeros(WORK_SIZE)
+    observer = GPIObserver(params, state, np.zeros(work_size(3)))
+    rb, kernel_surface = robot.bundle(), surface.bundle()
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
-    kernel_surface = surface.kernel_params()
     n_steps = int(round(DURATION / control_period)) + 1
     out_t, err_qd, err_lam, err_z1 = [], [], [], []
     for i in range(n_steps):
@@ -357,14 +356,13 @@ def reconstruct(robot, surface, k, *, lam_ext=None, z1=None, control_period=T):
             z1_true = z1(t)
             tau = H @ qdd + robot.N(q, qd, p) - H @ z1_true
         y = q.copy()
-        lam_hat = gpi_estimate(params, state, y, link_trig(y), p, kernel_surface, work, qd_hat,
-                               z_hat)
+        lam_hat = observer_estimate(observer, rb, kernel_surface, y, p, qd_hat, z_hat)
         if t >= SETTLE - 1e-12:
             out_t.append(t)
             err_qd.append(qd_hat - qd)
             err_lam.append(lam_hat - force)
             err_z1.append(z_hat - z1_true)
-        gpi_advance(params, state, y, link_trig(y), tau, p, control_period, work)
+        observer_advance(observer, rb, y, tau, p, control_period)
         np.testing.assert_array_equal(y, q)  # the kernels never write their inputs
     return np.array(out_t), np.array(err_qd), np.array(err_lam), np.array(err_z1)
 

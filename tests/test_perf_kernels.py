@@ -13,7 +13,8 @@ from numba import njit
 from sensorless.borrow import borrowed
 from sensorless.controllers.adaptive_hybrid import normal_projection_rate, tangent_projection
 from sensorless.linalg import cramer3, spd_inverse3, symmetric_matvec3
-from sensorless.plant import constrained_acceleration, contact_dynamics, plant_params
+from sensorless.plant import plant_params
+from sensorless.robots.crs_a465_plant import constrained_acceleration, contact_dynamics
 from sensorless.robots import crs_a465 as crs
 from sensorless.surfaces import projector_dot, projectors
 

@@ -36,8 +36,7 @@ from sensorless.errors import ConfigError
 from sensorless.loop import STAT_SATURATED
 from sensorless.metrics import contact_intervals, lift_off_report
 from sensorless.observers import REGISTRY as OBSERVERS
-from sensorless.observers.gpi import gpi_advance, gpi_estimate
-from sensorless.robots.crs_a465 import link_trig
+from sensorless.kernels import observer_advance, observer_estimate
 from sensorless.sensing import SensingConfig, measure
 from sensorless.simulate import (_observer_model_schedule, initial_configuration, loop_arguments,
                                  prepare, simulate)
@@ -66,20 +65,18 @@ def replay_observer(result, prep, y):
     Returns (qd_hat, z_hat, lam_hat).
     """
     sc = result.scenario
-    params, state = OBSERVERS[sc.observer.kind].build(sc.observer, prep.robot, sc.control_period,
-                                                      initial_configuration(prep))
+    observer = OBSERVERS[sc.observer.kind].build(sc.observer, prep.robot, sc.control_period,
+                                                 initial_configuration(prep))
     p_model = _observer_model_schedule(prep)[0]  # no parameter change in these runs
-    surface = prep.surface.kernel_params()
-    work = np.empty(64)
+    robot, surface = prep.robot.bundle(), prep.surface.bundle()
     n = len(result.t)
     qd_hat, z_hat, lam_hat = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS)), np.zeros(n)
     for k in range(n):
         yk = np.ascontiguousarray(y[k])
-        yk_trig = link_trig(yk)
-        lam_hat[k] = gpi_estimate(params, state, yk, yk_trig, p_model, surface, work, qd_hat[k],
-                                  z_hat[k])
-        gpi_advance(params, state, yk, yk_trig, np.ascontiguousarray(result.tau[k]), p_model,
-                    sc.control_period, work)
+        lam_hat[k] = observer_estimate(observer, robot, surface, yk, p_model, qd_hat[k],
+                                       z_hat[k])
+        observer_advance(observer, robot, yk, np.ascontiguousarray(result.tau[k]), p_model,
+                         sc.control_period)
     return qd_hat, z_hat, lam_hat
 
 
@@ -488,7 +485,7 @@ def test_model_error_perturbs_within_bounds_seeded():
     assert not np.any(prep.p_believed == believed(0.05, 2)[0].p_believed)
     # the plant keeps the truth; the observer's model and the controller's p_hat(0) are believed
     np.testing.assert_array_equal(prep.p_schedule[0], nominal)
-    observer_model = loop_arguments(prep)[2][4]
+    observer_model = loop_arguments(prep).observer_model.schedule
     np.testing.assert_array_equal(observer_model, np.stack([prep.p_believed] * 2))
     r = simulate(sc)
     np.testing.assert_array_equal(r.p_hat[0], prep.p_believed)

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 import pytest
 
 from sensorless import surfaces
@@ -24,13 +25,18 @@ def random_q(robot, rng):
     return rng.uniform(robot.q_min, robot.q_max)
 
 
+@njit
+def _constraint_value(surface, x):
+    return surfaces.constraint_value(surface, x)
+
+
 def test_phi_matches_spec(surface, rng):
     for x, y in rng.uniform(-1.0, 1.0, (100, 2)):
         # same two products in the same order up to rearrangement: round-off
         assert surface.phi(x, y) == pytest.approx(phi_spec(x, y), abs=1e-15)
         # the kernel form n_x x + n_y y + c used by the plant: round-off on ~1 m terms
         xt = np.array([x, y, 0.3])
-        assert surfaces.constraint_value(surface.kernel_params(), xt) == pytest.approx(
+        assert _constraint_value(surface.bundle(), xt) == pytest.approx(
             phi_spec(x, y), abs=1e-15)
 
 
@@ -68,7 +74,7 @@ def test_J_phi_is_gradient_of_phi_of_fk(robot, surface, rng):
         np.testing.assert_allclose(surface.J_phi(robot, q), grad, rtol=0, atol=1e-8)
         # the kernel used by the plant gives the same row: round-off
         out = np.zeros(3)
-        surfaces.constraint_jacobian(surface.kernel_params(), robot.jacobian(q), out)
+        surfaces.constraint_jacobian(surface.bundle(), np.zeros(3), robot.jacobian(q), out)
         np.testing.assert_allclose(out, surface.J_phi(robot, q), atol=1e-15)
 
 

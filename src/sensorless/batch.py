@@ -37,9 +37,7 @@ CHUNK = 256  # members prepared and run together with keep="metrics"
 def _run_members(members, outcome):
     """closed_loop on every member, in parallel; outcome[i] = (instants done, status, joint)."""
     for i in prange(len(members)):
-        plant, sensing, observer, controller, references, logs, stats = members[np.int64(i)]
-        n_done, status, joint = closed_loop(plant, sensing, observer, controller, references,
-                                            logs, stats)
+        n_done, status, joint = closed_loop(members[np.int64(i)])
         outcome[i, 0] = n_done
         outcome[i, 1] = status
         outcome[i, 2] = joint
@@ -75,15 +73,24 @@ def _add_member(members, args):
 
 
 def _run(args_list):
-    """Run closed_loop on every argument tuple; (instants done, status, joint) per member."""
+    """Run closed_loop on every argument tuple; (instants done, status, joint) per member.
+
+    Members of different kinds have different types (the loop is compiled per combination):
+    each group of one type runs as one parallel call.
+    """
     outcome = np.zeros((len(args_list), 3), dtype=np.int64)
-    if args_list:
+    groups = {}
+    for i, args in enumerate(args_list):
+        groups.setdefault(numba.typeof(args), []).append(i)
+    for members_of_type in groups.values():
         # the typed list is built by cached kernels: numba.typed.List's own methods would be
         # compiled afresh in every process (about a second)
-        members = _new_members(args_list[0])
-        for args in args_list[1:]:
-            _add_member(members, args)
-        _run_members(members, outcome)
+        members = _new_members(args_list[members_of_type[0]])
+        for i in members_of_type[1:]:
+            _add_member(members, args_list[i])
+        done = np.zeros((len(members_of_type), 3), dtype=np.int64)
+        _run_members(members, done)
+        outcome[members_of_type] = done
     return outcome
 
 
@@ -173,10 +180,10 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
             outcome[start:start + len(group)] = done
             for i, (prep, args, (n_done, status, joint)) in enumerate(zip(group, args_list, done)):
                 if all_logs:
-                    results.append(_independent(_pack(prep, args[5], args[6], int(n_done),
+                    results.append(_independent(_pack(prep, args.logs, args.stats, int(n_done),
                                                       int(status), int(joint))))
                 else:
-                    stats[start + i] = args[6][1]
+                    stats[start + i] = args.stats.values
     if all_logs:
         return results
     t_end = np.array([float(prep.t[max(0, n_done - 1)])

@@ -36,7 +36,6 @@ from .plots import save_figure
 STARTUP = 0.5  # s: the observers' start-up transient (spec §9, first window)
 CHANGE_WINDOW = 1.0  # s after the parameter change
 GPI_ORDERS = (1, 2, 3)
-ORACLE = "oracle"  # simulate.ORACLE_NAME: served by the loop from truth
 PAPER_ESTIMATOR = "gpi-k2"
 PAPER_CONTROLLER = controllers.PAPER
 
@@ -49,13 +48,18 @@ def estimators() -> dict[str, dict]:
             names.update({f"gpi-k{k}": {"kind": "gpi", "order": k} for k in GPI_ORDERS})
         else:
             names[kind] = {"kind": kind}
-    names[ORACLE] = {"kind": ORACLE}
     return names
 
 
+def _reads_truth(name: str) -> bool:
+    kind = observers.REGISTRY.get(name)
+    return kind is not None and kind.reads_truth
+
+
 def estimator_label(name: str) -> str:
-    if name == ORACLE:
-        return observers.ORACLE_LABEL
+    kind = observers.REGISTRY.get(name)
+    if kind is not None and kind.reads_truth:
+        return kind.label
     if name.startswith("gpi-k"):
         return f"GPI k={name[5:]}"
     return name
@@ -176,7 +180,7 @@ def csv_text(rows, base) -> str:
     writer.writerow(header)
     for row in rows:
         cells = [base.name, row.combination.estimator, row.combination.controller,
-                 "-" if row.combination.estimator == ORACLE else base.observer.model,
+                 "-" if _reads_truth(row.combination.estimator) else base.observer.model,
                  row.status, "" if row.diverged_at is None else f"{row.diverged_at:.4f}",
                  "" if row.in_contact is None else str(row.in_contact).lower(),
                  f"{row.runtime:.3f}"]

@@ -21,47 +21,47 @@ lam is known. Joint friction: tau_f = f_c tanh(qd / w_s).
 lam is the true contact force (ground truth for logs and metrics only); lam <= 0 on the
 rigid surface means the tool would lift off, and the plant reports it rather than hiding it.
 
-Parameter layout (`params`): [0] contact (0 rigid, 1 compliant), [1] Baumgarte rate a (1/s),
-[2] k_e (N/m), [3] b_e (N s/m), [4] mu, [5] b_t (N s/m), [6] v_s (m/s),
-[7 : 7 + n] joint Coulomb friction f_c (N m), [7 + n] w_s (rad/s); the kernels are those
-of the 3-joint arm (n = 3).
-
-The evaluation is written on floats (`constrained_acceleration`): the sines and cosines of
-q once per evaluation, H inverted by its cofactors, no scratch arrays; error_model="numpy"
-as in the robot module.
+The parameter array's layout is `plantlayout` (named offsets). The kernels here are the
+n-joint defaults of the generic plant kernels `robots.interface.contact_acceleration` and
+`plant_step`, written on the robot's and the surface's generic kernels (arrays, a Cholesky
+solve); a robot may specialise them (the A465 does, on floats: `robots.crs_a465_plant`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-from .linalg import spd_inverse3, symmetric_matvec3
-from .robots.crs_a465 import (
-    inertia_from_trig,
-    jacobian_dot_qd_from_trig,
-    jacobian_from_trig,
-    link_trig,
-    nonlinear_forces_from_trig,
-    tool_point_from_trig,
-)
-from .surfaces import constraint_value
+from .kinds import implement
+from .linalg import cholesky_in_place, cholesky_solve
+from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
+                          FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
+                          friction_speed)
+from .robots import interface as rb
+from .surfaces import constraint_value, normal, normal_rate
 
-RIGID = 0
-COMPLIANT = 1
+__all__ = ["COMPLIANT", "RIGID", "ConstrainedPlant", "plant_params", "work_size"]
 
 
 def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.0,
                  friction_coefficient=0.0, viscous_friction=0.0, friction_velocity=1e-3,
                  joint_coulomb=None, joint_friction_speed=1e-2) -> np.ndarray:
-    """The plant's parameter array (layout in the module docstring)."""
+    """The plant's parameter array (layout: `plantlayout`)."""
     joint = np.zeros(n) if joint_coulomb is None else np.asarray(joint_coulomb, float)
     head = [RIGID if contact == "rigid" else COMPLIANT, baumgarte, stiffness, damping,
             friction_coefficient, viscous_friction, friction_velocity]
-    return np.concatenate([head, joint, [joint_friction_speed]]).astype(float)
+    out = np.concatenate([head, joint, [joint_friction_speed]]).astype(float)
+    assert out.shape == (friction_speed(n) + 1,)
+    return out
+
+
+def work_size(n: int) -> int:
+    """Floats of scratch the n-joint default plant needs (RK4 stages included)."""
+    return 2 * n * n + 16 * n + 16 + rb.work_size(n)
 
 
 @njit(cache=True, error_model="numpy")
@@ -70,157 +70,161 @@ def _joint_friction(f_c, qd, w_s):
     return f_c * math.tanh(qd / w_s) if f_c != 0.0 else 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def constrained_acceleration(q, qd, tau, p, surface, params):
-    """(qdd1, qdd2, qdd3, lam): eq. (1) on the surface, the computation of `contact_dynamics`.
-
-    q and qd are arrays or 3-tuples (the RK4 stages pass tuples); the sines and cosines of
-    q are computed once and shared by H, N, the tool point and the Jacobians, and every
-    intermediate stays a float. All NaN if H(q) is not positive definite.
-    """
-    return acceleration_from_trig(link_trig(q), qd, tau, p, surface, params)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def acceleration_from_trig(t, qd, tau, p, surface, params):
-    """`constrained_acceleration` at the q whose trigonometry is t = link_trig(q)."""
-    # A non-positive-definite H gives NaNs that run through to qdd; no early return, which
-    # would keep numba from pruning the reference counting of the array arguments.
-    H_inv, positive = spd_inverse3(inertia_from_trig(t, p))
-    N = nonlinear_forces_from_trig(t, qd, p)
-    J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
-    n_x, n_y = surface[0], surface[1]
-    phi = constraint_value(surface, tool_point_from_trig(t))
-    J_phi = (n_x * J11 + n_y * J21, n_x * J12 + n_y * J22, n_x * J13 + n_y * J23)
-    # tangent t = (n_y, -n_x): the direction of increasing arc length
-    J_t = (n_y * J11 - n_x * J21, n_y * J12 - n_x * J22, n_y * J13 - n_x * J23)
-    phi_dot = J_phi[0] * qd[0] + J_phi[1] * qd[1] + J_phi[2] * qd[2]
-    v_t = J_t[0] * qd[0] + J_t[1] * qd[1] + J_t[2] * qd[2]
-    w_s = params[10]
-    a = (tau[0] - N[0] - _joint_friction(params[7], qd[0], w_s),
-         tau[1] - N[1] - _joint_friction(params[8], qd[1], w_s),
-         tau[2] - N[2] - _joint_friction(params[9], qd[2], w_s))
-    slip = math.tanh(v_t / params[6]) if params[4] > 0.0 else 0.0
-    if params[0] == COMPLIANT:
-        qdd, lam = _compliant_contact(H_inv, a, J_phi, J_t, phi, phi_dot, v_t, slip,
-                                      params[2], params[3], params[4], params[5])
+@implement(rb.contact_acceleration)
+def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
+    n = q.shape[0]
+    o = 0
+    H = work[o:o + n * n].reshape((n, n)); o += n * n
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    a = work[o:o + n]; o += n
+    b = work[o:o + n]; o += n
+    J_phi = work[o:o + n]; o += n
+    J_t = work[o:o + n]; o += n
+    x = work[o:o + 3]; o += 3
+    jdqd = work[o:o + 3]; o += 3
+    xd = work[o:o + 3]; o += 3
+    inertia_ok = True
+    rb.inertia(robot, kin, q, p, H)
+    rb.nonlinear_forces(robot, kin, q, qd, p, a)
+    rb.jacobian(robot, kin, q, J)
+    rb.tool_pose(robot, kin, q, x)
+    phi = constraint_value(surface, x)
+    n_x, n_y = normal(surface, x)
+    phi_dot = 0.0
+    v_t = 0.0
+    w_s = params[friction_speed(n)]
+    for j in range(n):
+        J_phi[j] = n_x * J[0, j] + n_y * J[1, j]
+        J_t[j] = n_y * J[0, j] - n_x * J[1, j]  # tangent (n_y, -n_x): increasing arc length
+        phi_dot += J_phi[j] * qd[j]
+        v_t += J_t[j] * qd[j]
+        a[j] = tau[j] - a[j] - _joint_friction(params[JOINT_COULOMB + j], qd[j], w_s)
+    mu = params[FRICTION_COEFFICIENT]
+    b_t = params[VISCOUS]
+    slip = math.tanh(v_t / params[FRICTION_VELOCITY]) if mu > 0.0 else 0.0
+    inertia_ok = cholesky_in_place(H)
+    if params[CONTACT] == COMPLIANT:
+        lam = params[STIFFNESS] * -phi - params[DAMPING] * phi_dot if phi < 0.0 else 0.0
+        if lam < 0.0:
+            lam = 0.0  # the surface pushes, never pulls
+        f_t = -mu * lam * slip - (b_t * v_t if lam > 0.0 else 0.0)
+        for j in range(n):
+            a[j] += J_phi[j] * lam + J_t[j] * f_t
+        cholesky_solve(H, a, qdd)
     else:
-        jdqd = jacobian_dot_qd_from_trig(t, qd)
-        # Jdot_phi qd = J_phi_x (Jdot qd): the surface normal is constant.
-        qdd, lam = _rigid_contact(H_inv, a, J_phi, J_t, phi, phi_dot,
-                                  n_x * jdqd[0] + n_y * jdqd[1], v_t, slip,
-                                  params[1], params[4], params[5])
-    return qdd[0], qdd[1], qdd[2], (lam if positive else np.nan)
-
-
-@njit(cache=True, error_model="numpy")
-def _compliant_contact(H_inv, a, J_phi, J_t, phi, phi_dot, v_t, slip, k_e, b_e, mu, b_t):
-    """(qdd, lam) with the unilateral spring-damper: lam = max(0, k_e delta + b_e deltadot)."""
-    delta = -phi
-    lam = k_e * delta - b_e * phi_dot if delta > 0.0 else 0.0
-    if lam < 0.0:
-        lam = 0.0  # the surface pushes, never pulls
-    f_t = -mu * lam * slip - (b_t * v_t if lam > 0.0 else 0.0)
-    qdd = symmetric_matvec3(H_inv, (a[0] + J_phi[0] * lam + J_t[0] * f_t,
-                                    a[1] + J_phi[1] * lam + J_t[1] * f_t,
-                                    a[2] + J_phi[2] * lam + J_t[2] * f_t))
-    return qdd, lam
-
-
-@njit(cache=True, error_model="numpy")
-def _rigid_contact(H_inv, a, J_phi, J_t, phi, phi_dot, J_phi_dot_qd, v_t, slip, alpha, mu, b_t):
-    """(qdd, lam) on the rigid surface: qdd = a + b lam, lam from phi'' + 2 a phi' + a^2 phi = 0
-    (Baumgarte rate alpha). The tangential friction that lam itself causes is folded into b.
-    """
-    friction = b_t * v_t
-    a = symmetric_matvec3(H_inv, (a[0] - J_t[0] * friction, a[1] - J_t[1] * friction,
-                                  a[2] - J_t[2] * friction))
-    pull = mu * slip
-    b = symmetric_matvec3(H_inv, (J_phi[0] - pull * J_t[0], J_phi[1] - pull * J_t[1],
-                                  J_phi[2] - pull * J_t[2]))
-    rhs = -(J_phi_dot_qd + 2.0 * alpha * phi_dot + alpha * alpha * phi)
-    num = rhs - J_phi[0] * a[0] - J_phi[1] * a[1] - J_phi[2] * a[2]
-    lam = num / (J_phi[0] * b[0] + J_phi[1] * b[1] + J_phi[2] * b[2])
-    if lam < 0.0 and mu > 0.0:  # pulling: friction grows with |lam|, so flip its sign
-        b = symmetric_matvec3(H_inv, (J_phi[0] + pull * J_t[0], J_phi[1] + pull * J_t[1],
-                                      J_phi[2] + pull * J_t[2]))
-        lam = num / (J_phi[0] * b[0] + J_phi[1] * b[1] + J_phi[2] * b[2])
-    return (a[0] + b[0] * lam, a[1] + b[1] * lam, a[2] + b[2] * lam), lam
-
-
-@njit(cache=True, error_model="numpy")
-def contact_dynamics(q, qd, tau, p, surface, params, qdd):
-    """Joint acceleration `qdd` and the normal contact force lam (returned).
-
-    The array form of `constrained_acceleration`. Returns NaN for lam (and qdd) if H(q) is
-    not positive definite.
-    """
-    qdd[0], qdd[1], qdd[2], lam = constrained_acceleration(q, qd, tau, p, surface, params)
+        alpha = params[BAUMGARTE]
+        rb.jacobian_dot_qd(robot, kin, q, qd, jdqd)
+        for r in range(2):
+            acc = 0.0
+            for j in range(n):
+                acc += J[r, j] * qd[j]
+            xd[r] = acc
+        dn_x, dn_y = normal_rate(surface, x, xd)
+        J_phi_dot_qd = n_x * jdqd[0] + n_y * jdqd[1] + dn_x * xd[0] + dn_y * xd[1]
+        friction = b_t * v_t
+        for j in range(n):
+            a[j] -= J_t[j] * friction
+        cholesky_solve(H, a, a)
+        pull = mu * slip
+        for j in range(n):
+            b[j] = J_phi[j] - pull * J_t[j]
+        cholesky_solve(H, b, b)
+        rhs = -(J_phi_dot_qd + 2.0 * alpha * phi_dot + alpha * alpha * phi)
+        num = rhs
+        den = 0.0
+        for j in range(n):
+            num -= J_phi[j] * a[j]
+            den += J_phi[j] * b[j]
+        lam = num / den
+        if lam < 0.0 and mu > 0.0:  # pulling: friction grows with |lam|, so flip its sign
+            for j in range(n):
+                b[j] = J_phi[j] + pull * J_t[j]
+            cholesky_solve(H, b, b)
+            den = 0.0
+            for j in range(n):
+                den += J_phi[j] * b[j]
+            lam = num / den
+        for j in range(n):
+            qdd[j] = a[j] + b[j] * lam
+    if not inertia_ok:
+        for j in range(n):
+            qdd[j] = np.nan
+        return np.nan
     return lam
 
 
-@njit(cache=True, error_model="numpy")
-def _euler3(x, h, v):
-    """x + h v for 3-vectors (arrays or tuples), as a tuple."""
-    return x[0] + h * v[0], x[1] + h * v[1], x[2] + h * v[2]
-
-
-@njit(cache=True, error_model="numpy")
-def rk4_step(q, qd, tau, p, surface, params, h, q_next, qd_next):
-    """One classical RK4 step of length h (s) with the torque held; returns lam at the start.
-
-    q_next / qd_next may alias q / qd (they are written last).
-    """
-    return rk4_step_at(link_trig(q), q, qd, tau, p, surface, params, h, q_next, qd_next)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def rk4_step_at(q_trig, q, qd, tau, p, surface, params, h, q_next, qd_next):
-    """`rk4_step` given q_trig = link_trig(q), which the loop also uses for the tool pose.
-
-    Inlined (as `acceleration_from_trig`), so that the extra layer costs no call: numba
-    counts references to the array arguments at every call that is not inlined.
-    """
-    a1 = acceleration_from_trig(q_trig, qd, tau, p, surface, params)
-    q2 = _euler3(q, 0.5 * h, qd)
-    v2 = _euler3(qd, 0.5 * h, a1)
-    a2 = constrained_acceleration(q2, v2, tau, p, surface, params)
-    q3 = _euler3(q, 0.5 * h, v2)
-    v3 = _euler3(qd, 0.5 * h, a2)
-    a3 = constrained_acceleration(q3, v3, tau, p, surface, params)
-    q4 = _euler3(q, h, v3)
-    v4 = _euler3(qd, h, a3)
-    a4 = constrained_acceleration(q4, v4, tau, p, surface, params)
+@implement(rb.plant_step)
+def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    n = q.shape[0]
+    o = 0
+    a1 = work[o:o + n]; o += n
+    a2 = work[o:o + n]; o += n
+    a3 = work[o:o + n]; o += n
+    a4 = work[o:o + n]; o += n
+    qs = work[o:o + n]; o += n
+    v2 = work[o:o + n]; o += n
+    v3 = work[o:o + n]; o += n
+    v4 = work[o:o + n]; o += n
+    sub = work[o:]
+    lam = rb.contact_acceleration(robot, surface, kin, q, qd, tau, p, params, sub, a1)
+    for j in range(n):
+        qs[j] = q[j] + 0.5 * h * qd[j]
+        v2[j] = qd[j] + 0.5 * h * a1[j]
+    rb.contact_acceleration(robot, surface, rb.at(robot, qs), qs, v2, tau, p, params, sub, a2)
+    for j in range(n):
+        qs[j] = q[j] + 0.5 * h * v2[j]
+        v3[j] = qd[j] + 0.5 * h * a2[j]
+    rb.contact_acceleration(robot, surface, rb.at(robot, qs), qs, v3, tau, p, params, sub, a3)
+    for j in range(n):
+        qs[j] = q[j] + h * v3[j]
+        v4[j] = qd[j] + h * a3[j]
+    rb.contact_acceleration(robot, surface, rb.at(robot, qs), qs, v4, tau, p, params, sub, a4)
     w = h / 6.0
-    q_new = (q[0] + w * (qd[0] + 2.0 * v2[0] + 2.0 * v3[0] + v4[0]),
-             q[1] + w * (qd[1] + 2.0 * v2[1] + 2.0 * v3[1] + v4[1]),
-             q[2] + w * (qd[2] + 2.0 * v2[2] + 2.0 * v3[2] + v4[2]))
-    qd_new = (qd[0] + w * (a1[0] + 2.0 * a2[0] + 2.0 * a3[0] + a4[0]),
-              qd[1] + w * (a1[1] + 2.0 * a2[1] + 2.0 * a3[1] + a4[1]),
-              qd[2] + w * (a1[2] + 2.0 * a2[2] + 2.0 * a3[2] + a4[2]))
-    q_next[0], q_next[1], q_next[2] = q_new
-    qd_next[0], qd_next[1], qd_next[2] = qd_new
-    return a1[3]
+    for j in range(n):  # q_next / qd_next may alias q / qd: q[j], qd[j] are read first
+        q_new = q[j] + w * (qd[j] + 2.0 * v2[j] + 2.0 * v3[j] + v4[j])
+        qd_new = qd[j] + w * (a1[j] + 2.0 * a2[j] + 2.0 * a3[j] + a4[j])
+        q_next[j] = q_new
+        qd_next[j] = qd_new
+    return lam
 
 
-@njit(cache=True, error_model="numpy")
-def lumped_disturbance(q, p, surface, lam, z):
-    """z1 = H^-1(q) J_phi^T lam (eq. 10): what an ideal observer's z1_hat would be."""
-    t = link_trig(q)
-    H_inv, _ = spd_inverse3(inertia_from_trig(t, p))
-    J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
-    n_x, n_y = surface[0], surface[1]
-    z[0], z[1], z[2] = symmetric_matvec3(H_inv, ((n_x * J11 + n_y * J21) * lam,
-                                                 (n_x * J12 + n_y * J22) * lam,
-                                                 (n_x * J13 + n_y * J23) * lam))
+@implement(rb.lumped_disturbance)
+def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
+    n = q.shape[0]
+    H = work[0:n * n].reshape((n, n))
+    J = work[n * n:n * n + 3 * n].reshape((3, n))
+    x = work[n * n + 3 * n:n * n + 3 * n + 3]
+    rb.inertia(robot, kin, q, p, H)
+    rb.jacobian(robot, kin, q, J)
+    rb.tool_pose(robot, kin, q, x)
+    n_x, n_y = normal(surface, x)
+    for j in range(n):
+        z[j] = (n_x * J[0, j] + n_y * J[1, j]) * lam
+    cholesky_in_place(H)
+    cholesky_solve(H, z, z)
+
+
+@njit(cache=True)
+def contact_dynamics(robot, surface, q, qd, tau, p, params, work, qdd):
+    """qdd on the surface (written) and the contact force lam (returned), at (q, qd, tau)."""
+    return rb.contact_acceleration(robot, surface, rb.at(robot, q), q, qd, tau, p, params,
+                                   work, qdd)
+
+
+@njit(cache=True)
+def rk4_step(robot, surface, q, qd, tau, p, params, h, work, q_next, qd_next):
+    """One RK4 step of length h (s) with tau held; lam at the start (returned)."""
+    return rb.plant_step(robot, surface, rb.at(robot, q), q, qd, tau, p, params, h, work,
+                         q_next, qd_next)
 
 
 @dataclass(frozen=True)
 class ConstrainedPlant:
     """The robot on the surface (spec §6), for interactive use and tests.
 
-    The compiled loop calls `rk4_step` directly; this wrapper allocates and is not for
-    per-step use in a loop. `options` are `plant_params` keywords (contact model, friction).
+    The compiled loop calls the plant kernels directly; this wrapper allocates and is not
+    for per-step use in a loop. `options` are `plant_params` keywords (contact model,
+    friction).
     """
 
     robot: object
@@ -231,20 +235,23 @@ class ConstrainedPlant:
     def params(self):
         return plant_params(self.robot.n, baumgarte=self.baumgarte, **dict(self.options))
 
+    def _args(self, q, qd, tau, p):
+        p = self.robot.p_nominal if p is None else np.asarray(p, float)
+        return (self.robot.bundle(), self.surface.bundle(), np.asarray(q, float),
+                np.asarray(qd, float), np.asarray(tau, float), p, self.params())
+
     def dynamics(self, q, qd, tau, p=None):
         """(qdd, lam) at state (q, qd) under torque tau."""
-        p = self.robot.p_nominal if p is None else np.asarray(p, float)
         qdd = np.zeros(self.robot.n)
-        lam = contact_dynamics(np.asarray(q, float), np.asarray(qd, float),
-                               np.asarray(tau, float), p, self.surface.kernel_params(),
-                               self.params(), qdd)
+        lam = contact_dynamics(*self._args(q, qd, tau, p), np.zeros(work_size(self.robot.n)),
+                               qdd)
         return qdd, lam
 
     def step(self, q, qd, tau, h, p=None):
         """(q_next, qd_next, lam) after one RK4 step of h seconds with tau held."""
-        p = self.robot.p_nominal if p is None else np.asarray(p, float)
         q_next = np.zeros(self.robot.n)
         qd_next = np.zeros(self.robot.n)
-        lam = rk4_step(np.asarray(q, float), np.asarray(qd, float), np.asarray(tau, float), p,
-                       self.surface.kernel_params(), self.params(), float(h), q_next, qd_next)
+        robot, surface, q, qd, tau, p, params = self._args(q, qd, tau, p)
+        lam = rk4_step(robot, surface, q, qd, tau, p, params, float(h),
+                       np.zeros(work_size(self.robot.n)), q_next, qd_next)
         return q_next, qd_next, lam

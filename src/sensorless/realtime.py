@@ -20,14 +20,15 @@ so that numba's dispatch stays short.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
-from . import controllers, observers
+from . import observers
 from .borrow import borrowed
 from .errors import ConfigError
-from .loop import control_step, observer_model
+from .loop import Estimates, control_step, observer_model
 from .simulate import loop_arguments, prepare
 
 # Status codes of `_realtime_step`, turned into ConfigError messages by `step`.
@@ -38,67 +39,49 @@ _BACKWARDS = 3
 _SKIPPED = 4
 _PAST_END = 5
 
-# Header of the integer index array; the segment bounds of `buffer` follow it.
-_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P = range(6)
-_SEGMENTS = ("obs_params", "obs_state", "p_model_schedule", "ctrl_params", "ctrl_state",
-             "surface", "period", "y", "qd_hat", "z_hat", "tau", "obs_work", "ctrl_work",
-             "p_adaptive", "p_hat", "lam_hat")
-_SEG = {name: i for i, name in enumerate(_SEGMENTS)}
-_HEADER = 6
+# Everything one step reads and writes, by name. `counters` = [last k, change step];
+# `references` (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des | lam_des] per instant.
+Realtime = namedtuple("Realtime", "robot surface observer observer_model controller "
+                                  "references counters control_period y out p_hat lam_hat")
 
 
 @njit(cache=True)
-def _segment(buffer, index, i):
-    return buffer[index[_HEADER + 2 * i]:index[_HEADER + 2 * i + 1]]
-
-
-@njit(cache=True)
-def _realtime_step(t, q_measured, buffer, index, references):
+def _realtime_step(t, q_measured, rt):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
     Checks t (the next control instant) and q_measured (finite) before anything changes.
-    references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des | lam_des] per instant.
     """
-    q_measured, buffer, index, references = borrowed((q_measured, buffer, index, references))
+    q_measured, rt = borrowed((q_measured, rt))
     n = q_measured.shape[0]
-    T = _segment(buffer, index, 6)[0]
-    k = index[_LAST_K] + 1
+    T = rt.control_period
+    counters = rt.counters
+    k = counters[0] + 1
     if not abs(t - k * T) <= 1e-6 * T:
         if t < k * T:
             return _BACKWARDS
         if abs(t / T - math.floor(t / T + 0.5)) <= 1e-6:
             return _SKIPPED
         return _OFF_GRID
+    references = rt.references
     if k >= references.shape[0]:
         return _PAST_END
     for j in range(n):
         if not math.isfinite(q_measured[j]):
             return _NON_FINITE
-    obs_state = _segment(buffer, index, 1)
-    ctrl_state = _segment(buffer, index, 4)
-    n_p = index[_N_P]
-    schedule = _segment(buffer, index, 2).reshape((2, n_p))
-    y = _segment(buffer, index, 7)
-    qd_hat = _segment(buffer, index, 8)
-    z_hat = _segment(buffer, index, 9)
-    tau = _segment(buffer, index, 10)
-    p_hat = _segment(buffer, index, 14)
+    y = rt.y
+    ctrl_state = rt.controller.state
+    p_hat = rt.p_hat
     for j in range(n):
         y[j] = q_measured[j]  # ideal sensing in `simulate` copies q(t_k) the same way
-    after = 1 if k >= index[_CHANGE_STEP] else 0
-    p_model = observer_model(index[_OBS_MODEL], schedule, after, ctrl_state,
-                             _segment(buffer, index, 13))
-    for c in range(n_p):  # the p_hat tau_k is computed with, as simulate logs it
+    after = 1 if k >= counters[1] else 0
+    p_model = observer_model(rt.observer_model, after, ctrl_state)
+    for c in range(p_hat.shape[0]):  # the p_hat tau_k is computed with, as simulate logs it
         p_hat[c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
     row = references[k]
-    lam_hat = control_step((index[_OBS_KIND], _segment(buffer, index, 0), obs_state),
-                           (index[_CTRL_KIND], _segment(buffer, index, 3), ctrl_state),
-                           p_model, y, (row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n]),
-                           _segment(buffer, index, 5), T,
-                           (_segment(buffer, index, 11), _segment(buffer, index, 12)),
-                           (qd_hat, z_hat, tau), 0.0)
-    _segment(buffer, index, 15)[0] = lam_hat
-    index[_LAST_K] = k
+    rt.lam_hat[0] = control_step(rt.robot, rt.surface, rt.observer, rt.controller, p_model, y,
+                                 row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n], T,
+                                 rt.out)
+    counters[0] = k
     return _OK
 
 
@@ -118,43 +101,34 @@ class RealtimeController:
     """
 
     def __init__(self, scenario):
-        if scenario.observer.kind not in observers.REGISTRY:
+        kind = observers.REGISTRY.get(scenario.observer.kind)
+        if kind is None or kind.reads_truth:
             raise ConfigError("observer.kind", scenario.observer.kind,
                               "the per-step API needs an observer that works from joint "
-                              f"angles: one of {', '.join(observers.REGISTRY)}")
+                              "angles: one of "
+                              + ", ".join(k for k, v in observers.REGISTRY.items()
+                                          if not v.reads_truth))
         prep = prepare(scenario)
-        plant, _, observer, controller, references, _, _ = loop_arguments(prep, keep=False)
-        obs_kind, obs_params, obs_state, obs_model, schedule = observer
-        ctrl_kind, ctrl_params, ctrl_state = controller
-        q_des, qd_des, qdd_des, lam_des, _ = references
-        n, n_p = q_des.shape[1], schedule.shape[1]
+        args = loop_arguments(prep, keep=False)
+        refs = args.references
+        n, n_p = refs.q_des.shape[1], args.plant.p_schedule.shape[1]
         self.scenario = scenario
-        self.control_period = float(plant[7])
-        self.n_steps = len(q_des)
-        contents = {
-            "obs_params": obs_params, "obs_state": obs_state,
-            "p_model_schedule": schedule.ravel(), "ctrl_params": ctrl_params,
-            "ctrl_state": ctrl_state, "surface": plant[4], "period": [self.control_period],
-            "y": np.zeros(n), "qd_hat": np.zeros(n), "z_hat": np.zeros(n), "tau": np.zeros(n),
-            "obs_work": np.zeros(observers.WORK_SIZE),
-            "ctrl_work": np.zeros(controllers.WORK_SIZE), "p_adaptive": np.zeros(n_p),
-            "p_hat": np.zeros(n_p), "lam_hat": [0.0],
-        }
-        sizes = [len(contents[name]) for name in _SEGMENTS]
-        bounds = np.concatenate([[0], np.cumsum(sizes)])
-        self._buffer = np.concatenate([np.asarray(contents[name], float) for name in _SEGMENTS])
-        self._index = np.zeros(_HEADER + 2 * len(_SEGMENTS), dtype=np.int64)
-        self._index[[_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P]] = (
-            obs_kind, obs_model, ctrl_kind, plant[3], -1, n_p)
-        self._index[_HEADER::2] = bounds[:-1]
-        self._index[_HEADER + 1::2] = bounds[1:]
-        self._references = np.ascontiguousarray(np.column_stack([q_des, qd_des, qdd_des, lam_des]))
+        self.control_period = float(args.plant.control_period)
+        self.n_steps = len(refs.q_des)
+        out = Estimates(np.zeros(n), np.zeros(n), np.zeros(n))
+        self._rt = Realtime(
+            robot=args.robot, surface=args.surface, observer=args.observer,
+            observer_model=args.observer_model, controller=args.controller,
+            references=np.ascontiguousarray(np.column_stack([refs.q_des, refs.qd_des,
+                                                             refs.qdd_des, refs.lam_des])),
+            counters=np.array([-1, args.plant.change_step], dtype=np.int64),
+            control_period=self.control_period, y=np.zeros(n), out=out, p_hat=np.zeros(n_p),
+            lam_hat=np.zeros(1))
         self._n = n
-        view = {name: self._buffer[bounds[i]:bounds[i + 1]] for i, name in enumerate(_SEGMENTS)}
-        self._tau = _read_only(view["tau"])
-        self._qd_hat = _read_only(view["qd_hat"])
-        self._p_hat = _read_only(view["p_hat"])
-        self._lam_hat = view["lam_hat"]
+        self._tau = _read_only(out.tau)
+        self._qd_hat = _read_only(out.qd_hat)
+        self._p_hat = _read_only(self._rt.p_hat)
+        self._lam_hat = self._rt.lam_hat
         self._sample = np.zeros(n)
 
     def step(self, t, q_measured):
@@ -170,7 +144,7 @@ class RealtimeController:
             q = self._as_sample(q_measured)
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_step(t, q, self._buffer, self._index, self._references)
+        status = _realtime_step(t, q, self._rt)
         if status != _OK:
             self._reject(status, t, q)
         return self._tau
@@ -193,7 +167,7 @@ class RealtimeController:
     @property
     def t(self) -> float | None:
         """The time of the last step, s (None before the first)."""
-        k = int(self._index[_LAST_K])
+        k = int(self._rt.counters[0])
         return None if k < 0 else k * self.control_period
 
     def _as_sample(self, q_measured):
@@ -216,7 +190,7 @@ class RealtimeController:
             raise ConfigError("t", t, "allowed: the next control instant in s") from None
 
     def _reject(self, status, t, q):
-        k = int(self._index[_LAST_K]) + 1
+        k = int(self._rt.counters[0]) + 1
         expected = f"the next control instant is t = {k * self.control_period:.6g} s"
         if status == _NON_FINITE:
             raise ConfigError("q_measured", q.tolist(), "allowed: finite joint angles in rad")

@@ -19,9 +19,11 @@ import numpy as np
 from . import controllers, observers
 from .config import Scenario
 from .errors import ConfigError, nonnegative_per_joint
-from .loop import ADAPTIVE, CONTACT_FORCE, JOINT_SPEED, NON_FINITE, OK, closed_loop, empty_stats
+from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
+                   LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
+                   closed_loop, empty_stats)
 from .metrics import SPEC_WINDOWS
-from .plant import plant_params
+from .plant import plant_params, work_size as plant_work_size
 from .results import Result
 from .robots import get_robot
 from .surfaces import InclinedLine
@@ -29,7 +31,6 @@ from .trajectories import build_references, poses
 
 OBSERVER_MODELS = ("true", "nominal", "adaptive")
 CONTACT_MODELS = ("rigid", "compliant")
-ORACLE_NAME = "oracle"
 
 
 def changed_parameters(p, change) -> np.ndarray:
@@ -220,9 +221,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     if traj.elbow not in ("up", "down"):
         raise ConfigError("trajectory.elbow", traj.elbow, "allowed: 'up' or 'down'")
     obs, ctrl = scenario.observer, scenario.controller
-    if obs.kind not in observers.REGISTRY and obs.kind != ORACLE_NAME:
-        raise ConfigError("observer.kind", obs.kind,
-                          f"allowed: {', '.join([*observers.REGISTRY, ORACLE_NAME])}")
+    if obs.kind not in observers.REGISTRY:
+        raise ConfigError("observer.kind", obs.kind, f"allowed: {', '.join(observers.REGISTRY)}")
     if obs.model not in OBSERVER_MODELS:
         raise ConfigError("observer.model", obs.model, f"allowed: {', '.join(OBSERVER_MODELS)}")
     _check_gpi_speed(scenario)
@@ -316,8 +316,8 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
                          elbow=prep.scenario.trajectory.elbow)
 
 
-def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS):
-    """The tuples `closed_loop` takes, with fresh state and log arrays."""
+def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArguments:
+    """The named groups `closed_loop` takes, with fresh state and log arrays."""
     sc = prep.scenario
     robot = prep.robot
     n, n_p = robot.n, len(robot.p_nominal)
@@ -332,31 +332,28 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS):
                           friction_velocity=contact.friction_velocity,
                           joint_coulomb=sc.plant.joint_coulomb,
                           joint_friction_speed=sc.plant.joint_friction_speed)
-    plant = (q0, np.zeros(n), prep.p_schedule, prep.change_step, prep.surface.kernel_params(),
-             params, sc.actuation.build(n), float(sc.control_period), sc.plant.substeps,
-             float(sc.plant.max_joint_speed), float(sc.plant.max_force))
-    sensing = sc.sensing.build(n, q0)
-    if sc.observer.kind == ORACLE_NAME:
-        obs_code, obs_params, obs_state = observers.ORACLE, np.zeros(1), np.zeros(1)
-    else:
-        kind = observers.REGISTRY[sc.observer.kind]
-        obs_code = kind.code
-        obs_params, obs_state = kind.build(sc.observer, robot, sc.control_period, q0)
-    obs_model = ADAPTIVE if sc.observer.model == "adaptive" else 0
-    observer = (obs_code, obs_params, obs_state, obs_model, _observer_model_schedule(prep))
-    ctrl = controllers.REGISTRY[sc.controller.kind]
-    ctrl_params, ctrl_state = ctrl.build(sc.controller, robot, prep.p_believed.copy())
-    controller = (ctrl.code, ctrl_params, ctrl_state)
-    references = (refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
-    logs = (keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
-            np.zeros((n_steps, n)), np.zeros(n_steps), np.zeros(n_steps),
-            np.zeros((n_steps, n_p)), np.zeros(n_steps), np.zeros((n_steps, n)),
-            np.zeros(n_steps, dtype=np.int64))
+    plant = Plant(q=q0, qd=np.zeros(n), p_schedule=prep.p_schedule, change_step=prep.change_step,
+                  params=params, actuation=sc.actuation.build(n),
+                  control_period=float(sc.control_period), substeps=sc.plant.substeps,
+                  max_joint_speed=float(sc.plant.max_joint_speed),
+                  max_force=float(sc.plant.max_force), work=np.zeros(plant_work_size(n)))
+    sensing = Sensing(*sc.sensing.build(n, q0))
+    observer = observers.REGISTRY[sc.observer.kind].build(sc.observer, robot, sc.control_period, q0)
+    model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
+                          _observer_model_schedule(prep), np.zeros(n_p))
+    controller = controllers.REGISTRY[sc.controller.kind].build(sc.controller, robot,
+                                                                prep.p_believed.copy())
+    references = References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
+    logs = Logs(keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
+                np.zeros((n_steps, n)), np.zeros(n_steps), np.zeros(n_steps),
+                np.zeros((n_steps, n_p)), np.zeros(n_steps), np.zeros((n_steps, n)),
+                np.zeros(n_steps, dtype=np.int64))
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
     windows = np.array([(a, np.inf if b >= end else b) for a, b in windows] + [(0.0, np.inf)])
-    stats = (windows, empty_stats(windows))
-    return plant, sensing, observer, controller, references, logs, stats
+    stats = Stats(windows, empty_stats(windows))
+    return LoopArguments(robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
+                         model, controller, references, logs, stats)
 
 
 @lru_cache(maxsize=1)
@@ -398,8 +395,8 @@ def simulate(scenario: Scenario) -> Result:
     """
     prep = prepare(scenario)
     args = loop_arguments(prep)
-    n_done, status, joint = closed_loop(*args)
-    return _pack(prep, args[5], args[6], n_done, status, joint)
+    n_done, status, joint = closed_loop(args)
+    return _pack(prep, args.logs, args.stats, n_done, status, joint)
 
 
 def _pack(prep, logs, stats, n_done, status, joint) -> Result:
@@ -408,7 +405,7 @@ def _pack(prep, logs, stats, n_done, status, joint) -> Result:
     t = prep.t[:n_done]
     refs = prep.references
     pose = np.zeros((n_done, 3))
-    poses(log_q, pose)
+    poses(prep.robot.bundle(), log_q, pose)
     complete = status == OK
     message = "complete"
     if not complete:
@@ -422,4 +419,4 @@ def _pack(prep, logs, stats, n_done, status, joint) -> Result:
         phi_tool_des=refs.x_des[:n_done, 2], q_des=refs.q_des[:n_done],
         tau_applied=log_tau_applied, saturated=log_saturated,
         scenario=prep.scenario, provenance=provenance(), complete=complete, status=message,
-        streamed=stats[1].copy())
+        streamed=stats.values.copy())

@@ -1,31 +1,70 @@
 """Constraint geometry: phi, J_phi, its derivative, and the projectors P, Q (eqs. 2-6, 45).
 
-A straight surface in the task plane is phi(x) = n_x x + n_y y + c with a unit normal
-J_phi_x = (n_x, n_y, 0) pointing to the robot's side, so phi > 0 on the robot's side and
-lambda > 0 means the tool presses on the surface (spec §2, §4). Kernels take the surface as
-the float array `surface = (n_x, n_y, c)`.
+A surface kind is a bundle (a namedtuple class, see `kinds`) and implementations of the
+generic kernels below; the loop, the plant, the observers and the controllers see a surface
+only through them:
+
+    constraint_value(surface, x) -> phi          phi at the task point x = (x, y, phi_tool)
+    normal(surface, x) -> (n_x, n_y)             J_phi_x = d phi / d(x, y) at x (unit)
+    normal_rate(surface, x, xd) -> (dn_x, dn_y)  its time derivative along xd
+
+The one kind so far, "inclined-line", is the paper's straight surface phi(x) = n_x x +
+n_y y + c with a constant unit normal J_phi_x = (n_x, n_y, 0) pointing to the robot's side,
+so phi > 0 on the robot's side and lambda > 0 means the tool presses on the surface (spec
+§2, §4); its bundle `LineSurface` holds `params = (n_x, n_y, c)`.
 """
 
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from .kinds import generic, implement
 
-@njit(cache=True)
+LineSurface = namedtuple("LineSurface", "params")  # params = (n_x, n_y, c)
+
+
+@generic
 def constraint_value(surface, x):
     """phi(x) of eq. (45) at the task point x = (x, y, phi_tool), m."""
-    return surface[0] * x[0] + surface[1] * x[1] + surface[2]
+
+
+@generic
+def normal(surface, x):
+    """(n_x, n_y) = d phi / d(x, y) at the task point x."""
+
+
+@generic
+def normal_rate(surface, x, xd):
+    """d/dt (n_x, n_y) along the task velocity xd."""
+
+
+@implement(constraint_value, LineSurface)
+def _line_value(surface, x):
+    p = surface.params
+    return p[0] * x[0] + p[1] * x[1] + p[2]
+
+
+@implement(normal, LineSurface)
+def _line_normal(surface, x):
+    return surface.params[0], surface.params[1]
+
+
+@implement(normal_rate, LineSurface)
+def _line_normal_rate(surface, x, xd):
+    return 0.0, 0.0
 
 
 @njit(cache=True)
-def constraint_jacobian(surface, J, out):
-    """J_phi = J_phi_x J(q) (1 x n, eq. 4 and 24), written into `out` (n,)."""
+def constraint_jacobian(surface, x, J, out):
+    """J_phi = J_phi_x J(q) (1 x n, eq. 4 and 24) at the tool pose x, into `out` (n,)."""
+    n_x, n_y = normal(surface, x)
     for j in range(J.shape[1]):
-        out[j] = surface[0] * J[0, j] + surface[1] * J[1, j]
+        out[j] = n_x * J[0, j] + n_y * J[1, j]
 
 
 @njit(cache=True)
@@ -85,6 +124,10 @@ class InclinedLine:
         """(n_x, n_y, c) for the kernels: phi = n_x x + n_y y + c."""
         w = self.angle
         return np.array([-math.sin(w), math.cos(w), math.sin(w) * self.offset])
+
+    def bundle(self) -> LineSurface:
+        """What the compiled kernels read (see the module docstring)."""
+        return LineSurface(self.kernel_params())
 
     def phi(self, x, y):
         """Constraint value, m (positive on the robot's side)."""

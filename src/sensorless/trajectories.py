@@ -14,20 +14,22 @@ from numba import njit
 
 from .errors import ConfigError
 from .linalg import solve3
-from .robots.crs_a465 import forward_kinematics, jacobian, jacobian_dot
+from .robots import interface as rb
 
 
 @njit(cache=True)
-def joint_rates(q, xd, xdd, qd, qdd, det):
-    """qd = J^-1 xd and qdd = J^-1 (xdd - Jdot qd) along a path; det J into `det`."""
+def joint_rates(robot, q, xd, xdd, qd, qdd, det):
+    """qd = J^-1 xd and qdd = J^-1 (xdd - Jdot qd) along a path (square J, n = 3);
+    det J into `det`."""
     n = q.shape[1]
-    J = np.empty((n, n))
-    Jdot = np.empty((n, n))
+    J = np.empty((3, n))
+    Jdot = np.empty((3, n))
     rhs = np.empty(n)
     for k in range(q.shape[0]):
-        jacobian(q[k], J)
+        kin = rb.at(robot, q[k])
+        rb.jacobian(robot, kin, q[k], J)
         det[k] = solve3(J, xd[k], qd[k])
-        jacobian_dot(q[k], qd[k], Jdot)
+        rb.jacobian_dot(robot, kin, q[k], qd[k], Jdot)
         for i in range(n):
             acc = xdd[k, i]
             for j in range(n):
@@ -37,10 +39,10 @@ def joint_rates(q, xd, xdd, qd, qdd, det):
 
 
 @njit(cache=True)
-def poses(q, out):
+def poses(robot, q, out):
     """Forward kinematics along a trajectory: out[k] = (x, y, phi_tool) at q[k]."""
     for k in range(q.shape[0]):
-        forward_kinematics(q[k], out[k])
+        rb.tool_pose(robot, rb.at(robot, q[k]), q[k], out[k])
 
 
 @dataclass(frozen=True)
@@ -130,7 +132,7 @@ def build_references(robot, surface, move: QuinticMove, force, t, *, elbow="up",
     qd_des = np.empty_like(q_des)
     qdd_des = np.empty_like(q_des)
     det = np.empty(len(t))
-    joint_rates(q_des, xd, xdd, qd_des, qdd_des, det)
+    joint_rates(robot.bundle(), q_des, xd, xdd, qd_des, qdd_des, det)
     singular = np.abs(det) < min_manipulability
     if np.any(singular):
         k = int(np.argmax(singular))

@@ -18,20 +18,26 @@ Parameter layout: K_d (n), L (n), eta, mu, Gamma^-1 (n_params).
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
-from ..robots.crs_a465 import (
-    jacobian_dot_from_trig,
-    jacobian_from_trig,
-    regressor_from_trig,
-)
+from ..kinds import implement
+from ..robots import interface as rb
+from ..surfaces import normal
+from . import control
 
-N_PARAMS = 15
-WORK_SIZE = 160
+# What the compiled kernel reads (params and state as laid out above, and scratch); the
+# "fixed-parameter" kind is this bundle with Gamma_inv = 0.
+AdaptiveHybrid = namedtuple("AdaptiveHybrid", "params state work")
+
+
+def work_size(n: int, n_params: int) -> int:
+    """Floats of scratch the kernel needs for n joints and n_params parameters."""
+    return 6 * n + 10 * n + n * n_params + 3
 
 
 @dataclass(frozen=True)
@@ -71,22 +77,49 @@ def initial_state(p_hat0) -> np.ndarray:
     return np.concatenate([np.asarray(p_hat0, float), [0.0]])
 
 
-def build(config, robot, p_hat0):
-    """(params, state) of the loop from a ControllerConfig; p_hat(0) = p_hat0."""
+def build(config, robot, p_hat0) -> AdaptiveHybrid:
+    """The controller's bundle from a ControllerConfig; p_hat(0) = p_hat0."""
     config.validate(robot.n, len(robot.p_nominal))
-    return config.params(), initial_state(p_hat0)
+    return AdaptiveHybrid(config.params(), initial_state(p_hat0),
+                          np.zeros(work_size(robot.n, len(robot.p_nominal))))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _dot(a, b, n):
+    acc = 0.0
+    for j in range(n):
+        acc += a[j] * b[j]
+    return acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _tangent_projection(J_phi, norm2, x, out, n):
+    """out = Q x = x - J_phi^T (J_phi x) / |J_phi|^2 (eq. 5, m = 1), without forming Q."""
+    r = _dot(J_phi, x, n) / norm2
+    for j in range(n):
+        out[j] = x[j] - J_phi[j] * r
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _normal_projection_rate(J_phi, J_phi_dot, norm2, x, out, n):
+    """out = Pdot x for P = J_phi^T J_phi / |J_phi|^2 (Qdot x = -Pdot x)."""
+    along = _dot(J_phi, x, n) / norm2
+    rate = _dot(J_phi_dot, x, n) / norm2
+    cross = _dot(J_phi, J_phi_dot, n) / norm2
+    for j in range(n):
+        out[j] = J_phi_dot[j] * along + J_phi[j] * (rate - 2.0 * cross * along)
 
 
 @njit(cache=True, error_model="numpy")
 def tangent_projection(J_phi, norm2, x):
-    """Q x = x - J_phi^T (J_phi x) / |J_phi|^2 (eq. 5, m = 1), without forming Q."""
+    """Q x for 3-vectors (tuples), as `_tangent_projection`."""
     r = (J_phi[0] * x[0] + J_phi[1] * x[1] + J_phi[2] * x[2]) / norm2
     return x[0] - J_phi[0] * r, x[1] - J_phi[1] * r, x[2] - J_phi[2] * r
 
 
 @njit(cache=True, error_model="numpy")
 def normal_projection_rate(J_phi, J_phi_dot, norm2, x):
-    """Pdot x for P = J_phi^T J_phi / |J_phi|^2 (so Qdot x = -Pdot x), as surfaces.projector_dot."""
+    """Pdot x for 3-vectors (tuples), as `_normal_projection_rate`."""
     along = (J_phi[0] * x[0] + J_phi[1] * x[1] + J_phi[2] * x[2]) / norm2
     rate = (J_phi_dot[0] * x[0] + J_phi_dot[1] * x[1] + J_phi_dot[2] * x[2]) / norm2
     cross = (J_phi[0] * J_phi_dot[0] + J_phi[1] * J_phi_dot[1] + J_phi[2] * J_phi_dot[2]) / norm2
@@ -96,13 +129,11 @@ def normal_projection_rate(J_phi, J_phi_dot, norm2, x):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des,
-                            qdd_des, lam_des, surface, control_period, work, tau):
+def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat, lam_hat,
+                            q_des, qd_des, qdd_des, lam_des, control_period, tau):
     """tau of eq. (31) into `tau`, then advance p_hat (eq. 32) and dF by one period.
 
-    y_trig = link_trig(y), evaluated once per instant by the loop.
-
-    `work` holds the regressor Y (3 x n_p, row-major); everything else stays in registers.
+    n joints, n_params = len(state) - 1 parameters; kin = robots.interface.at(robot, y).
     """
     n = y.shape[0]
     n_p = state.shape[0] - 1
@@ -110,41 +141,64 @@ def adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd
     mu = params[2 * n + 1]
     G = 2 * n + 2  # params[G + c] = Gamma^-1 of parameter c
     dF = state[n_p]
-    t = y_trig
-    J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
-    D11, D12, D13, D21, D22, D23 = jacobian_dot_from_trig(t, qd_hat)
-    n_x, n_y = surface[0], surface[1]
-    J_phi = (n_x * J11 + n_y * J21, n_x * J12 + n_y * J22, n_x * J13 + n_y * J23)
-    J_phi_dot = (n_x * D11 + n_y * D21, n_x * D12 + n_y * D22, n_x * D13 + n_y * D23)
-    norm2 = J_phi[0] * J_phi[0] + J_phi[1] * J_phi[1] + J_phi[2] * J_phi[2]
+    o = 0
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    Jd = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J_phi = work[o:o + n]; o += n
+    J_phi_dot = work[o:o + n]; o += n
+    ref = work[o:o + n]; o += n
+    u = work[o:o + n]; o += n
+    du = work[o:o + n]; o += n
+    v = work[o:o + n]; o += n
+    w = work[o:o + n]; o += n
+    qd_r = work[o:o + n]; o += n
+    s = work[o:o + n]; o += n
+    qdd_r = work[o:o + n]; o += n
+    x = work[o:o + 3]; o += 3
+    Y = work[o:o + n * n_p].reshape((n, n_p))
+    rb.jacobian(robot, kin, y, J)
+    rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
+    rb.tool_pose(robot, kin, y, x)
+    n_x, n_y = normal(surface, x)
+    for j in range(n):
+        J_phi[j] = n_x * J[0, j] + n_y * J[1, j]
+        J_phi_dot[j] = n_x * Jd[0, j] + n_y * Jd[1, j]
+    norm2 = _dot(J_phi, J_phi, n)
     dlam = lam_hat - lam_des
-    e = (y[0] - q_des[0], y[1] - q_des[1], y[2] - q_des[2])
-    edot = (qd_hat[0] - qd_des[0], qd_hat[1] - qd_des[1], qd_hat[2] - qd_des[2])
-    L = (params[n], params[n + 1], params[n + 2])
-    ref = (qd_des[0] - L[0] * e[0], qd_des[1] - L[1] * e[1], qd_des[2] - L[2] * e[2])
-    u = tangent_projection(J_phi, norm2, ref)  # Q (qd_des - L e)
-    du = normal_projection_rate(J_phi, J_phi_dot, norm2, ref)  # -Qdot (qd_des - L e)
-    v = tangent_projection(J_phi, norm2, (edot[0] + L[0] * e[0], edot[1] + L[1] * e[1],
-                                          edot[2] + L[2] * e[2]))  # Q (edot + L e)
-    w = tangent_projection(J_phi, norm2, (qdd_des[0] - L[0] * edot[0],
-                                          qdd_des[1] - L[1] * edot[1],
-                                          qdd_des[2] - L[2] * edot[2]))  # Q (qdd_des - L edot)
-    qd_r = (u[0] + eta * J_phi[0] * dF, u[1] + eta * J_phi[1] * dF,
-            u[2] + eta * J_phi[2] * dF)  # (28)
-    s = (v[0] - eta * J_phi[0] * dF, v[1] - eta * J_phi[1] * dF,
-         v[2] - eta * J_phi[2] * dF)  # (29)
-    qdd_r = (w[0] - du[0] + eta * (J_phi_dot[0] * dF + J_phi[0] * dlam),
-             w[1] - du[1] + eta * (J_phi_dot[1] * dF + J_phi[1] * dlam),
-             w[2] - du[2] + eta * (J_phi_dot[2] * dF + J_phi[2] * dlam))
-    Y = work[0:n * n_p]  # Y[i, c] = Y[i * n_p + c], row-major
-    regressor_from_trig(t, qd_hat, qd_r, qdd_r, Y)
+    for j in range(n):  # e = y - q_des, edot = qd_hat - qd_des
+        e = y[j] - q_des[j]
+        edot = qd_hat[j] - qd_des[j]
+        L = params[n + j]
+        ref[j] = qd_des[j] - L * e
+        v[j] = edot + L * e
+        w[j] = qdd_des[j] - L * edot
+    _tangent_projection(J_phi, norm2, ref, u, n)  # Q (qd_des - L e)
+    _normal_projection_rate(J_phi, J_phi_dot, norm2, ref, du, n)  # -Qdot (qd_des - L e)
+    _tangent_projection(J_phi, norm2, v, v, n)  # Q (edot + L e)
+    _tangent_projection(J_phi, norm2, w, w, n)  # Q (qdd_des - L edot)
+    for j in range(n):
+        qd_r[j] = u[j] + eta * J_phi[j] * dF  # (28)
+        s[j] = v[j] - eta * J_phi[j] * dF  # (29)
+        qdd_r[j] = w[j] - du[j] + eta * (J_phi_dot[j] * dF + J_phi[j] * dlam)
+    rb.regressor(robot, kin, y, qd_hat, qd_r, qdd_r, Y)
     force = lam_des - mu * dF
-    for i in range(3):  # (31); three joints, like the tuples above
+    for i in range(n):  # (31)
         acc = -params[i] * s[i] - J_phi[i] * force
         for c in range(n_p):
-            acc += Y[i * n_p + c] * state[c]
+            acc += Y[i, c] * state[c]
         tau[i] = acc
     T = control_period
     for c in range(n_p):  # (32), p_hat = state[0:n_p]
-        state[c] -= T * params[G + c] * (Y[c] * s[0] + Y[n_p + c] * s[1] + Y[2 * n_p + c] * s[2])
+        acc = 0.0
+        for i in range(n):
+            acc += Y[i, c] * s[i]
+        state[c] -= T * params[G + c] * acc
     state[n_p] = dF + T * dlam
+
+
+@implement(control, AdaptiveHybrid)
+def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
+             qdd_des, lam_des, control_period, tau):
+    adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,
+                            surface, kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
+                            lam_des, control_period, tau)

@@ -32,41 +32,55 @@ Parameter layout: the adaptive hybrid parameters with Gamma_inv = 0.
 
 from __future__ import annotations
 
-from numba import njit
+from collections import namedtuple
 
-from ..robots.crs_a465 import inertia, jacobian
+import numpy as np
+
+from ..kinds import implement
+from ..robots import interface as rb
 from ..surfaces import constraint_jacobian
-from . import adaptive_hybrid, fixed_parameter
+from . import adaptive_hybrid, control, fixed_parameter
 
-OWN_WORK = 40  # floats of scratch before the paper kernel's
-
-
-def build(config, robot, p_hat0):
-    """(params, state): the fixed-parameter build (Gamma_inv = 0)."""
-    return fixed_parameter.build(config, robot, p_hat0)
+GPIRejection = namedtuple("GPIRejection", "params state work own")
 
 
-@njit(cache=True)
-def gpi_rejection_control(params, state, y, y_trig, qd_hat, lam_hat, z_hat, q_des, qd_des,
-                          qdd_des, lam_des, surface, control_period, work, tau):
+def own_work_size(n: int) -> int:
+    """Floats of scratch before the paper kernel's (which is `work`)."""
+    return n * n + 3 * n + 2 * n + 3
+
+
+def build(config, robot, p_hat0) -> GPIRejection:
+    """The fixed-parameter build (Gamma_inv = 0) and scratch for the cancellation."""
+    paper = fixed_parameter.build(config, robot, p_hat0)
+    return GPIRejection(paper.params, paper.state, paper.work,
+                        np.zeros(own_work_size(robot.n)))
+
+
+@implement(control, GPIRejection)
+def gpi_rejection_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des,
+                          qd_des, qdd_des, lam_des, control_period, tau):
     """The fixed-parameter paper torque minus H(q; p_hat) z_hat - J_phi^T lam_hat."""
     n = y.shape[0]
+    params, state, own = controller.params, controller.state, controller.own
     n_p = state.shape[0] - 1
     p_hat = state[0:n_p]
-    H = work[0:n * n].reshape((n, n))
-    J = work[n * n:2 * n * n].reshape((n, n))
-    J_phi = work[2 * n * n:2 * n * n + n]
-    d = work[2 * n * n + n:2 * n * n + 2 * n]
-    inertia(y, p_hat, H)
-    jacobian(y, J)
-    constraint_jacobian(surface, J, J_phi)
+    o = 0
+    H = own[o:o + n * n].reshape((n, n)); o += n * n
+    J = own[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J_phi = own[o:o + n]; o += n
+    d = own[o:o + n]; o += n
+    x = own[o:o + 3]
+    rb.inertia(robot, kin, y, p_hat, H)
+    rb.jacobian(robot, kin, y, J)
+    rb.tool_pose(robot, kin, y, x)
+    constraint_jacobian(surface, x, J, J_phi)
     for i in range(n):
         acc = -J_phi[i] * lam_hat
         for j in range(n):
             acc += H[i, j] * z_hat[j]
         d[i] = acc
-    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
-                                            qd_des, qdd_des, lam_des, surface, control_period,
-                                            work[OWN_WORK:], tau)
+    adaptive_hybrid.adaptive_hybrid_control(params, state, controller.work, robot, surface,
+                                            kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
+                                            lam_des, control_period, tau)
     for i in range(n):
         tau[i] -= d[i]

@@ -22,14 +22,22 @@ Parameter layout: K_d (n), L (n), k_F, mu.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
 from ..errors import ConfigError
-from ..robots.crs_a465 import gravity, jacobian
+from ..kinds import implement
+from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
+from . import control
 from .adaptive_hybrid import initial_state
+
+PDPI = namedtuple("PDPI", "params state work")
+
+
+def work_size(n: int) -> int:
+    return 3 * n + 2 * n * n + 3 * n + 3
 
 
 def build(config, robot, p_hat0):
@@ -38,14 +46,15 @@ def build(config, robot, p_hat0):
     if not (math.isfinite(config.force_kp) and config.force_kp >= 0):
         raise ConfigError("controller.force_kp", config.force_kp, "allowed: a finite number >= 0")
     params = np.concatenate([config.K_d, config.L, [config.force_kp, config.mu]]).astype(float)
-    return params, initial_state(p_hat0)
+    return PDPI(params, initial_state(p_hat0), np.zeros(work_size(robot.n)))
 
 
-@njit(cache=True)
-def pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
-                  control_period, work, tau):
+@implement(control, PDPI)
+def pd_pi_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
+                  qdd_des, lam_des, control_period, tau):
     """tau of the PD/PI law into `tau`, then advance dF by one period (forward Euler)."""
     n = y.shape[0]
+    params, state, work = controller.params, controller.state, controller.work
     n_p = state.shape[0] - 1
     K_d = params[0:n]
     L = params[n:2 * n]
@@ -54,16 +63,18 @@ def pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_
     p_hat = state[0:n_p]
     dF = state[n_p]
     o = 0
-    J = work[o:o + n * n].reshape((n, n)); o += n * n
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
     P = work[o:o + n * n].reshape((n, n)); o += n * n
     Q = work[o:o + n * n].reshape((n, n)); o += n * n
     J_phi = work[o:o + n]; o += n
     v = work[o:o + n]; o += n
     g = work[o:o + n]; o += n
-    jacobian(y, J)
-    constraint_jacobian(surface, J, J_phi)
+    x = work[o:o + 3]
+    rb.jacobian(robot, kin, y, J)
+    rb.tool_pose(robot, kin, y, x)
+    constraint_jacobian(surface, x, J, J_phi)
     projectors(J_phi, P, Q)
-    gravity(y, p_hat, g)
+    rb.gravity(robot, kin, y, p_hat, g)
     dlam = lam_hat - lam_des
     for j in range(n):
         v[j] = qd_hat[j] - qd_des[j] + L[j] * (y[j] - q_des[j])

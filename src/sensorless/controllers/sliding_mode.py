@@ -24,45 +24,57 @@ Parameter layout: the adaptive hybrid parameters, then K_s (n), Phi.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from ..errors import ConfigError, nonnegative_per_joint
-from ..robots.crs_a465 import jacobian
+from ..kinds import implement
+from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
-from . import adaptive_hybrid
+from . import adaptive_hybrid, control
 
-OWN_WORK = 40  # floats of scratch before the paper kernel's
+SlidingMode = namedtuple("SlidingMode", "params state work own")
+
+
+def own_work_size(n: int) -> int:
+    """Floats of scratch before the paper kernel's (which is `work`)."""
+    return 3 * n + 2 * n * n + 2 * n + 3 + n
 
 
 def build(config, robot, p_hat0):
     """(params, state) of the loop from a ControllerConfig (+ switching_gain, boundary_layer)."""
-    params, state = adaptive_hybrid.build(config, robot, p_hat0)
+    paper = adaptive_hybrid.build(config, robot, p_hat0)
+    params, state = paper.params, paper.state
     gain = nonnegative_per_joint("controller.switching_gain", config.switching_gain, robot.n,
                                  "N m per joint")
     layer = config.boundary_layer
     if not (math.isfinite(layer) and layer > 0):
         raise ConfigError("controller.boundary_layer", layer,
                           "allowed: a positive width in rad/s (the unit of s)")
-    return np.concatenate([params, gain, [layer]]), state
+    return SlidingMode(np.concatenate([params, gain, [layer]]), state, paper.work,
+                       np.zeros(own_work_size(robot.n)))
 
 
 @njit(cache=True)
-def sliding_variable(params, state, y, qd_hat, q_des, qd_des, surface, work, s):
+def sliding_variable(params, state, robot, surface, kin, y, qd_hat, q_des, qd_des, work, s):
     """s = Q (edot + L e) - eta J_phi^T dF, eq. (29), from the current controller state."""
     n = y.shape[0]
     n_p = state.shape[0] - 1
     L = params[n:2 * n]
     eta = params[2 * n]
     dF = state[n_p]
-    J = work[0:n * n].reshape((n, n))
-    P = work[n * n:2 * n * n].reshape((n, n))
-    Q = work[2 * n * n:3 * n * n].reshape((n, n))
-    J_phi = work[3 * n * n:3 * n * n + n]
-    v = work[3 * n * n + n:3 * n * n + 2 * n]
-    jacobian(y, J)
-    constraint_jacobian(surface, J, J_phi)
+    o = 0
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    P = work[o:o + n * n].reshape((n, n)); o += n * n
+    Q = work[o:o + n * n].reshape((n, n)); o += n * n
+    J_phi = work[o:o + n]; o += n
+    v = work[o:o + n]; o += n
+    x = work[o:o + 3]
+    rb.jacobian(robot, kin, y, J)
+    rb.tool_pose(robot, kin, y, x)
+    constraint_jacobian(surface, x, J, J_phi)
     projectors(J_phi, P, Q)
     for j in range(n):
         v[j] = qd_hat[j] - qd_des[j] + L[j] * (y[j] - q_des[j])
@@ -73,19 +85,22 @@ def sliding_variable(params, state, y, qd_hat, q_des, qd_des, surface, work, s):
         s[i] = acc
 
 
-@njit(cache=True)
-def sliding_mode_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, qdd_des,
-                         lam_des, surface, control_period, work, tau):
+@implement(control, SlidingMode)
+def sliding_mode_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des,
+                         qd_des, qdd_des, lam_des, control_period, tau):
     """The paper's tau plus -K_s sat(s / Phi); p_hat and dF advance as in the paper's law."""
     n = y.shape[0]
+    params, state, own = controller.params, controller.state, controller.own
     n_p = state.shape[0] - 1
     base = 2 * n + 2 + n_p
     K_s = params[base:base + n]
     layer = params[base + n]
-    s = work[OWN_WORK - n:OWN_WORK]
-    sliding_variable(params, state, y, qd_hat, q_des, qd_des, surface, work[0:OWN_WORK - n], s)
-    adaptive_hybrid.adaptive_hybrid_control(params, state, y, y_trig, qd_hat, lam_hat, q_des,
-                                            qd_des, qdd_des, lam_des, surface, control_period,
-                                            work[OWN_WORK:], tau)
+    m = own.shape[0]
+    s = own[m - n:m]
+    sliding_variable(params, state, robot, surface, kin, y, qd_hat, q_des, qd_des,
+                     own[0:m - n], s)
+    adaptive_hybrid.adaptive_hybrid_control(params, state, controller.work, robot, surface,
+                                            kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
+                                            lam_des, control_period, tau)
     for i in range(n):
         tau[i] -= K_s[i] * min(1.0, max(-1.0, s[i] / layer))

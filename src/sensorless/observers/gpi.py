@@ -29,6 +29,7 @@ Parameter layout: params[0] = k, params[1 + j * (k + 2) + i] = lam_i of joint j.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -36,14 +37,17 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
-from ..linalg import cramer3, spd_inverse3, symmetric_matvec3
-from ..robots.crs_a465 import (
-    inertia_from_trig,
-    jacobian_from_trig,
-    nonlinear_forces_from_trig,
-)
+from ..kinds import implement
+from ..robots import interface as rb
+from . import advance, estimate
 
-WORK_SIZE = 64
+# What the compiled kernels read: params and state as laid out above, and scratch.
+GPIObserver = namedtuple("GPIObserver", "params state work")
+
+
+def work_size(n: int) -> int:
+    """Floats of scratch `advance` and `estimate` need for an n-joint arm."""
+    return 2 * n + rb.work_size(n)
 
 
 def gains_from_poles(poles) -> np.ndarray:
@@ -143,40 +147,25 @@ def _design_params(n, order, omega0, poles, gains, control_period) -> np.ndarray
 _cached_design_params = lru_cache(maxsize=256)(_design_params)
 
 
-def build(config, robot, control_period, q0):
-    """(params, state) of the loop from an ObserverConfig (spec §7)."""
+def build(config, robot, control_period, q0) -> GPIObserver:
+    """The observer's bundle from an ObserverConfig (spec §7)."""
     key = (robot.n, config.order, config.omega0, config.poles, config.gains, control_period)
     try:
         params = _cached_design_params(*key).copy()
     except TypeError:  # unhashable poles or gains (lists from hand-made config): no reuse
         params = _design_params(*key)
-    return params, initial_state(config.order, q0)
+    return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n)))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
-    """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25).
-
-    y_trig = link_trig(y), evaluated once per instant by the loop.
-
-    `work` is not needed (intermediates stay in registers); it stays in the interface.
-    """
+@implement(estimate, GPIObserver)
+def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
+    """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25)."""
     n = y.shape[0]
+    state = observer.state
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = state[2 * n + j]
-    return force_from_disturbance(y_trig, p_model, surface, z_hat)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def force_from_disturbance(t, p_model, surface, z):
-    """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), for a lumped disturbance estimate z;
-    t = link_trig(q)."""
-    J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
-    w = symmetric_matvec3(inertia_from_trig(t, p_model), (z[0], z[1], z[2]))
-    # solve J^T u = H z, then project on the surface normal
-    u1, u2, _, _ = cramer3(((J11, J21, 1.0), (J12, J22, 1.0), (J13, J23, 1.0)), w)
-    return surface[0] * u1 + surface[1] * u2
+    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -196,18 +185,19 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
     state[(k + 1) * n + j] += T * params[g] * innovation
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def gpi_advance(params, state, y, y_trig, tau, p_model, control_period, work):
-    """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y
-    (y_trig = link_trig(y))."""
+@implement(advance, GPIObserver)
+def gpi_advance(observer, robot, kin, y, tau, p_model, control_period):
+    """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y."""
     n = y.shape[0]
-    t = y_trig
-    x2 = (state[n], state[n + 1], state[n + 2])
-    H_inv, _ = spd_inverse3(inertia_from_trig(t, p_model))
-    N = nonlinear_forces_from_trig(t, x2, p_model)
-    f = symmetric_matvec3(H_inv, (tau[0] - N[0], tau[1] - N[1], tau[2] - N[2]))
-    # the innovations are taken before any state moves (x1_hat of all joints at t_k)
-    e1, e2, e3 = y[0] - state[0], y[1] - state[1], y[2] - state[2]
-    _advance_joint(params, state, n, 0, e1, x2[0], f[0], control_period)
-    _advance_joint(params, state, n, 1, e2, x2[1], f[1], control_period)
-    _advance_joint(params, state, n, 2, e3, x2[2], f[2], control_period)
+    state = observer.state
+    work = observer.work
+    x2 = work[0:n]
+    f = work[n:2 * n]
+    for j in range(n):
+        x2[j] = state[n + j]
+    rb.free_acceleration(robot, kin, y, x2, tau, p_model, work[2 * n:], f)
+    # each joint's update reads and writes only its own states, so the innovation
+    # y_j - x1_hat_j is taken before anything of joint j moves
+    for j in range(n):
+        _advance_joint(observer.params, state, n, j, y[j] - state[j], x2[j], f[j],
+                       control_period)

@@ -32,14 +32,21 @@ Parameter layout: params = (a1 / eps, a2 / eps^2).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
 from ..errors import ConfigError
+from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
-from ..robots.crs_a465 import inertia, nonlinear_forces
-from .gpi import force_from_disturbance
+from ..robots import interface as rb
+from . import advance, estimate
+
+HighGainObserver = namedtuple("HighGainObserver", "params state work")
+
+
+def work_size(n: int) -> int:
+    return n * n + 3 * n + rb.work_size(n)
 
 
 def error_matrix(coefficients, epsilon) -> np.ndarray:
@@ -75,23 +82,25 @@ def build(config, robot, control_period, q0):
                           f"with a = (2, 1) it needs eps > T / 2)")
     state = np.zeros(2 * robot.n)
     state[:robot.n] = np.asarray(q0, float)  # x1_hat = q(0), x2_hat = 0 (spec §5)
-    return gains, state
+    return HighGainObserver(gains, state, np.zeros(work_size(robot.n)))
 
 
-@njit(cache=True)
-def high_gain_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
+@implement(estimate, HighGainObserver)
+def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = x2_hat, z_hat = (a2/eps^2)(q - x1_hat), lam_hat from z_hat by eq. (25)."""
     n = y.shape[0]
+    params, state = observer.params, observer.state
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = params[1] * (y[j] - state[j])
-    return force_from_disturbance(y_trig, p_model, surface, z_hat)
+    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
 
 
-@njit(cache=True)
-def high_gain_advance(params, state, y, y_trig, tau, p_model, control_period, work):
+@implement(advance, HighGainObserver)
+def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]
+    params, state, work = observer.params, observer.state, observer.work
     H = work[0:n * n].reshape((n, n))
     o = n * n
     N = work[o:o + n]
@@ -99,8 +108,8 @@ def high_gain_advance(params, state, y, y_trig, tau, p_model, control_period, wo
     x2 = work[o + 2 * n:o + 3 * n]
     for j in range(n):
         x2[j] = state[n + j]
-    inertia(y, p_model, H)
-    nonlinear_forces(y, x2, p_model, N)
+    rb.inertia(robot, kin, y, p_model, H)
+    rb.nonlinear_forces(robot, kin, y, x2, p_model, N)
     for j in range(n):
         f[j] = tau[j] - N[j]
     cholesky_in_place(H)

@@ -39,14 +39,23 @@ Parameter layout: params = (a, T, K_o).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
+from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
-from ..robots.crs_a465 import coriolis, inertia, jacobian, nonlinear_forces
+from ..robots import interface as rb
 from ..surfaces import constraint_jacobian
+from . import advance, estimate
+
+MomentumObserver = namedtuple("MomentumObserver", "params state work")
+
+
+def work_size(n: int) -> int:
+    return 2 * n * n + 3 * n + 3 * n + 3
 
 
 def build(config, robot, control_period, q0):
@@ -65,7 +74,7 @@ def build(config, robot, control_period, q0):
     state = np.zeros(3 * n)
     state[:n] = q0  # qd(0) = qd_f(0) = 0, so p(0) = H(q0) qd_f(0) = 0
     params = np.array([math.exp(-cutoff * control_period), float(control_period), float(gain)])
-    return params, state
+    return MomentumObserver(params, state, np.zeros(work_size(n)))
 
 
 @njit(cache=True)
@@ -79,11 +88,11 @@ def _filtered_velocity(params, state, y, qd_f):
 
 
 @njit(cache=True)
-def _residual(params, state, y, qd_f, p_model, H, r):
+def _residual(params, state, robot, kin, y, qd_f, p_model, H, r):
     """r[k] = K_o (H(y) qd_f - (p(0) + integral)); leaves H(y) in H (not factored)."""
     n = y.shape[0]
     K_o = params[2]
-    inertia(y, p_model, H)
+    rb.inertia(robot, kin, y, p_model, H)
     for i in range(n):
         acc = 0.0
         for j in range(n):
@@ -91,19 +100,22 @@ def _residual(params, state, y, qd_f, p_model, H, r):
         r[i] = K_o * (acc - state[2 * n + i])
 
 
-@njit(cache=True)
-def momentum_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
+@implement(estimate, MomentumObserver)
+def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = qd_f, z_hat = H^-1 r, and lam_hat = J_phi r / |J_phi|^2 at the sample y."""
     n = y.shape[0]
-    H = work[0:n * n].reshape((n, n))
-    J = work[n * n:2 * n * n].reshape((n, n))
-    o = 2 * n * n
-    J_phi = work[o:o + n]
-    r = work[o + n:o + 2 * n]
+    params, state, work = observer.params, observer.state, observer.work
+    o = 0
+    H = work[o:o + n * n].reshape((n, n)); o += n * n
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J_phi = work[o:o + n]; o += n
+    r = work[o:o + n]; o += n
+    x = work[o:o + 3]
     _filtered_velocity(params, state, y, qd_hat)
-    _residual(params, state, y, qd_hat, p_model, H, r)
-    jacobian(y, J)
-    constraint_jacobian(surface, J, J_phi)
+    _residual(params, state, robot, kin, y, qd_hat, p_model, H, r)
+    rb.jacobian(robot, kin, y, J)
+    rb.tool_pose(robot, kin, y, x)
+    constraint_jacobian(surface, x, J, J_phi)
     num = 0.0
     den = 0.0
     for j in range(n):
@@ -114,10 +126,11 @@ def momentum_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, 
     return num / den
 
 
-@njit(cache=True)
-def momentum_advance(params, state, y, y_trig, tau, p_model, control_period, work):
+@implement(advance, MomentumObserver)
+def momentum_advance(observer, robot, kin, y, tau, p_model, control_period):
     """Advance the filter and the momentum integral over [t_k, t_k+1) with tau_k held."""
     n = y.shape[0]
+    params, state, work = observer.params, observer.state, observer.work
     H = work[0:n * n].reshape((n, n))
     C = work[n * n:2 * n * n].reshape((n, n))
     o = 2 * n * n
@@ -125,9 +138,9 @@ def momentum_advance(params, state, y, y_trig, tau, p_model, control_period, wor
     r = work[o + n:o + 2 * n]
     N = work[o + 2 * n:o + 3 * n]
     _filtered_velocity(params, state, y, qd_f)
-    _residual(params, state, y, qd_f, p_model, H, r)
-    coriolis(y, qd_f, p_model, C)
-    nonlinear_forces(y, qd_f, p_model, N)
+    _residual(params, state, robot, kin, y, qd_f, p_model, H, r)
+    rb.coriolis(robot, kin, y, qd_f, p_model, C)
+    rb.nonlinear_forces(robot, kin, y, qd_f, p_model, N)
     T = control_period
     for i in range(n):
         # tau + C^T qd - D qd - g = tau - N + (C + C^T) qd

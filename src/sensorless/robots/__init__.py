@@ -1,6 +1,7 @@
-"""Robot models and their registry."""
+"""Robot models and their registry; the compiled kernels' view is `robots.interface`."""
 
 from .base import REGISTRY, RobotModel, get_robot, register
 from .crs_a465 import CRSA465
+from . import crs_a465_plant  # noqa: F401  (registers the A465's closed-form plant)
 
 __all__ = ["REGISTRY", "RobotModel", "get_robot", "register", "CRSA465"]

@@ -25,7 +25,15 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from ..kinds import implement
+from ..linalg import cramer3, spd_inverse3, symmetric_matvec3
+from ..surfaces import LineSurface
+from . import interface as rb
 from .base import RobotModel, register
+
+# The compiled kernels' view of this robot (see `robots.interface`): no data besides the
+# closed forms below, so `constants` is a size-1 dummy.
+CRSA465Bundle = namedtuple("CRSA465Bundle", "constants")
 
 # Kinematics [sourced]: public CRS A465 DH data (spec §3), metres.
 D1 = 0.3302  # base plate -> shoulder (joint 2 axis)
@@ -275,7 +283,13 @@ def inertia(q, p, out):
 @njit(cache=True, error_model="numpy")
 def coriolis(q, qd, p, out):
     """Coriolis/centrifugal matrix C(q, qd) in Christoffel form, so that Hdot - 2C is skew."""
-    h2, h3, h23 = coriolis_coefficients(link_trig(q), p)
+    coriolis_from_trig(link_trig(q), qd, p, out)
+
+
+@njit(cache=True, error_model="numpy")
+def coriolis_from_trig(t, qd, p, out):
+    """`coriolis` at the q whose trigonometry is t."""
+    h2, h3, h23 = coriolis_coefficients(t, p)
     w12 = qd[0] + qd[1]
     w123 = w12 + qd[2]
     out[0, 0] = -(h2 + h23) * qd[1] - (h3 + h23) * qd[2]
@@ -367,6 +381,78 @@ def inverse_kinematics(x, y, phi, elbow="up"):
     return np.stack([q1, q2, q3], axis=-1), reachable
 
 
+# --- the generic robot kernels (robots.interface) for this robot, on its closed forms ---
+
+@implement(rb.at, CRSA465Bundle)
+def _at(robot, q):
+    return link_trig(q)
+
+
+@implement(rb.inertia, CRSA465Bundle)
+def _inertia(robot, kin, q, p, H):
+    write_symmetric(inertia_from_trig(kin, p), H)
+
+
+@implement(rb.coriolis, CRSA465Bundle)
+def _coriolis(robot, kin, q, qd, p, C):
+    coriolis_from_trig(kin, qd, p, C)
+
+
+@implement(rb.gravity, CRSA465Bundle)
+def _gravity(robot, kin, q, p, g):
+    g[0], g[1], g[2] = gravity_from_trig(kin, p)
+
+
+@implement(rb.nonlinear_forces, CRSA465Bundle)
+def _nonlinear_forces(robot, kin, q, qd, p, N):
+    N[0], N[1], N[2] = nonlinear_forces_from_trig(kin, qd, p)
+
+
+@implement(rb.regressor, CRSA465Bundle)
+def _regressor(robot, kin, q, qd, v, a, Y):
+    regressor_from_trig(kin, qd, v, a, Y.reshape(45))
+
+
+@implement(rb.tool_pose, CRSA465Bundle)
+def _tool_pose(robot, kin, q, x):
+    x[0], x[1], x[2] = pose_from_trig(kin, q)
+
+
+@implement(rb.jacobian, CRSA465Bundle)
+def _jacobian(robot, kin, q, J):
+    _write_task_rows(jacobian_from_trig(kin), 1.0, J)
+
+
+@implement(rb.jacobian_dot, CRSA465Bundle)
+def _jacobian_dot(robot, kin, q, qd, Jd):
+    _write_task_rows(jacobian_dot_from_trig(kin, qd), 0.0, Jd)
+
+
+@implement(rb.jacobian_dot_qd, CRSA465Bundle)
+def _jacobian_dot_qd(robot, kin, q, qd, a):
+    a[0], a[1] = jacobian_dot_qd_from_trig(kin, qd)
+    a[2] = 0.0
+
+
+@implement(rb.free_acceleration, CRSA465Bundle)
+def _free_acceleration(robot, kin, q, qd, tau, p, work, out):
+    """H^-1 (tau - N) by the cofactor inverse, on floats (as the observer always did)."""
+    H_inv, _ = spd_inverse3(inertia_from_trig(kin, p))
+    N = nonlinear_forces_from_trig(kin, (qd[0], qd[1], qd[2]), p)
+    out[0], out[1], out[2] = symmetric_matvec3(H_inv, (tau[0] - N[0], tau[1] - N[1],
+                                                       tau[2] - N[2]))
+
+
+@implement(rb.force_from_disturbance, CRSA465Bundle, LineSurface)
+def _force_from_disturbance(robot, surface, kin, q, p, z, work):
+    """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), on floats."""
+    J11, J12, J13, J21, J22, J23 = jacobian_from_trig(kin)
+    w = symmetric_matvec3(inertia_from_trig(kin, p), (z[0], z[1], z[2]))
+    # solve J^T u = H z, then project on the surface normal
+    u1, u2, _, _ = cramer3(((J11, J21, 1.0), (J12, J22, 1.0), (J13, J23, 1.0)), w)
+    return surface.params[0] * u1 + surface.params[1] * u2
+
+
 @register("crs-a465")
 class CRSA465(RobotModel):
     """CRS A465 joints 2, 3, 5 as a planar 3R arm with 15-parameter dynamics (spec §3)."""
@@ -390,6 +476,10 @@ class CRSA465(RobotModel):
         "jacobian_dot": jacobian_dot,
         "jacobian_dot_qd": jacobian_dot_qd,
     }
+
+    def bundle(self):
+        """What the compiled kernels read (see `robots.interface`)."""
+        return CRSA465Bundle(np.zeros(1))
 
     def friction(self, p):
         """D = diag(p13, p14, p15), N m s/rad."""

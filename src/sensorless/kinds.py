@@ -1,0 +1,116 @@
+"""Plug-in kinds and the compile-time dispatch that makes them parameters of the one loop.
+
+Two registries, both filled by decorators in the kind's own module:
+
+- `CONFIGS[section][name]`: the frozen config dataclass of a kind ("observer" "gpi" ->
+  `observers.gpi.GPIConfig`). The scenario loader picks the class by the section's `kind`.
+- compiled implementations of *generic kernels*: a generic kernel (e.g.
+  `observers.estimate`) is a Python stub made callable from numba with `generic`; a kind
+  supplies its implementation for its own bundle type with `implement(generic, Bundle)`.
+  A bundle is a namedtuple class owned by the kind (the arrays its kernels read), so numba
+  resolves the call when it types the loop: the loop is compiled (and cached on disk) once
+  per combination of bundle types, never branches on a kind code, and never imports a
+  kind's module. An implementation registered for `None` is the default for any bundle.
+
+Measured (benchmarks/README.md): dispatcher-typed (first-class function) arguments are
+re-compiled in every process (numba cannot cache them), whereas namedtuple-typed dispatch
+loads from the cache and inlines exactly like a direct call.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+from numba import types
+from numba.extending import overload
+
+from .errors import ConfigError
+
+CONFIGS: dict[str, dict[str, type]] = {}
+_IMPLEMENTATIONS: dict[tuple[str, object], object] = {}
+
+
+def register(section: str, name: str):
+    """Class decorator: the config dataclass of kind `name` in scenario section `section`."""
+
+    def add(cls):
+        CONFIGS.setdefault(section, {})[name] = cls
+        cls.KIND = name
+        return cls
+
+    return add
+
+
+def config_class(section: str, name, field: str | None = None) -> type:
+    """The registered config class of `name` in `section`, or a ConfigError naming the field."""
+    known = CONFIGS.get(section, {})
+    if isinstance(name, str) and name in known:
+        return known[name]
+    raise ConfigError(field or f"{section}.kind", name,
+                      f"allowed: {', '.join(repr(k) for k in known)}")
+
+
+def owner_of(section: str, key: str) -> str | None:
+    """The kind of `section` whose config has a field `key` (None if none has)."""
+    for name, cls in CONFIGS.get(section, {}).items():
+        if key in cls.__dataclass_fields__:
+            return name
+    return None
+
+
+def _bundle_class(ty):
+    if isinstance(ty, types.BaseNamedTuple):
+        return ty.instance_class
+    return None
+
+
+def generic(stub, dispatch_on=(0,), inline: str = "never"):
+    """Make the Python function `stub` a generic kernel, dispatched at compile time on the
+    types of its arguments at positions `dispatch_on` (kinds' bundles).
+
+    An implementation is looked up for the bundle classes at those positions, then with the
+    trailing ones replaced by None (any), down to all None (the default).
+    """
+    key = stub.__qualname__ + "@" + stub.__module__
+    names = list(inspect.signature(stub).parameters)
+    positions = tuple(dispatch_on)
+
+    def pick(args):
+        classes = [_bundle_class(args[i]) for i in positions]
+        for cut in range(len(classes), -1, -1):
+            found = _IMPLEMENTATIONS.get((key, tuple(classes[:cut]) + (None,) * (len(classes) - cut)))
+            if found is not None:
+                return found
+        return None
+
+    # numba wants the typing function to have the stub's own parameter names
+    namespace = {"pick": pick}
+    exec(f"def typer({', '.join(names)}):\n    return pick(({', '.join(names)},))", namespace)
+    overload(stub, jit_options={"cache": True}, inline=inline)(namespace["typer"])
+    stub._generic_key = key
+    stub._dispatch_arity = len(positions)
+    return stub
+
+
+def generic_on(*positions, inline: str = "never"):
+    """Decorator form of `generic` dispatching on the arguments at `positions`."""
+    return lambda stub: generic(stub, dispatch_on=positions, inline=inline)
+
+
+def implement(stub, *bundle_classes):
+    """Decorator: `impl` (a Python function with the stub's parameter names) is the
+    compiled implementation of the generic kernel `stub` for the given bundle classes
+    (fewer than the stub dispatches on, or None: any)."""
+    classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
+
+    def add(impl):
+        _IMPLEMENTATIONS[(stub._generic_key, classes)] = impl
+        return impl
+
+    return add
+
+
+def implementation(stub, *bundle_classes):
+    """The Python implementation registered for exactly these classes, or None."""
+    classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
+    return _IMPLEMENTATIONS.get((stub._generic_key, classes))

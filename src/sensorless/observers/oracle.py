@@ -1,0 +1,60 @@
+"""The oracle: ideal sensors, the one observer that reads the plant's truth.
+
+It stands for a perfect velocity and force sensor, as a reference for the others: at t_k
+it reports the plant's true joint velocity, the true contact force under the torque
+applied until t_k (what a force sensor would read), and the lumped disturbance
+z1 = H^-1 J_phi^T lam (eq. 10) an ideal GPI observer's z1_hat would be. The loop hands it
+the truth through `observers.read_truth`, a no-op for every other observer.
+
+State layout: state[0:n] = qd, state[n:2n] = z1, state[2n] = lam, written by read_truth.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+from ..kinds import implement
+from ..robots import interface as rb
+from . import advance, estimate, read_truth
+
+LABEL = "oracle (ideal sensors)"  # the plant's true velocity and force
+
+OracleObserver = namedtuple("OracleObserver", "state work")
+
+
+def work_size(n: int) -> int:
+    return 2 * n * n + 16 * n + 16 + rb.work_size(n)
+
+
+def build(config, robot, control_period, q0) -> OracleObserver:
+    return OracleObserver(np.zeros(2 * robot.n + 1), np.zeros(work_size(robot.n)))
+
+
+@implement(read_truth, OracleObserver)
+def _read_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
+    n = q.shape[0]
+    state = observer.state
+    for j in range(n):
+        state[j] = qd[j]
+    kin = rb.at(robot, q)
+    qdd = observer.work[0:n]
+    lam = rb.contact_acceleration(robot, surface, kin, q, qd, tau_applied, p, plant_params,
+                                  observer.work[n:], qdd)
+    rb.lumped_disturbance(robot, surface, kin, q, p, lam, observer.work[n:], state[n:2 * n])
+    state[2 * n] = lam
+
+
+@implement(estimate, OracleObserver)
+def _estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
+    n = y.shape[0]
+    for j in range(n):
+        qd_hat[j] = observer.state[j]
+        z_hat[j] = observer.state[n + j]
+    return observer.state[2 * n]
+
+
+@implement(advance, OracleObserver)
+def _advance(observer, robot, kin, y, tau, p_model, control_period):
+    return None

@@ -1,0 +1,184 @@
+"""The robot as the compiled code sees it: generic kernels dispatched on the robot's bundle.
+
+A robot kind's bundle is a namedtuple class (see `kinds`) holding `constants` (its fixed
+data: base, link lengths, ...; a size-1 dummy for a closed-form robot); its module
+registers implementations of these kernels for it. Every kernel takes `kin = at(robot, q)`
+(whatever the robot computes once per configuration: the A465 its sines and cosines; by
+default q itself) and q, and writes into its last argument (no allocation):
+
+    inertia(robot, kin, q, p, H)                 H(q) (n, n), symmetric positive definite
+    coriolis(robot, kin, q, qd, p, C)            C(q, qd) (n, n), Christoffel form
+    gravity(robot, kin, q, p, g)                 g(q) (n,)
+    nonlinear_forces(robot, kin, q, qd, p, N)    N = C qd + D qd + g (eq. 11)
+    regressor(robot, kin, q, qd, v, a, Y)        Y (n, n_params): Y p = H a + C v + D qd + g
+    tool_pose(robot, kin, q, x)                  x (3,) = (x, y, orientation)
+    jacobian(robot, kin, q, J)                   J (3, n) = d tool_pose / dq
+    jacobian_dot(robot, kin, q, qd, Jd)          Jd (3, n) = dJ/dt along qd
+    jacobian_dot_qd(robot, kin, q, qd, a)        a (3,) = Jdot qd
+
+and two composite kernels with n-joint defaults built from those, which a closed-form
+robot may specialise (the A465 does, on floats):
+
+    free_acceleration(robot, kin, q, qd, tau, p, work, out)   out = H^-1 (tau - N(q, qd))
+    force_from_disturbance(robot, surface, kin, q, p, z, work) -> lam
+        eq. (25) generalised: u = (J J^T)^-1 J H z over the task rows the arm controls
+        (x, y and, for n >= 3, the orientation), lam = J_phi_x u; for a square J this is
+        J_phi_x J^-T H z, the paper's formula.
+`work` holds at least `work_size(n)` floats.
+
+The plant (`sensorless.plant`) is two more kernels, dispatched on (robot, surface), with an
+n-joint default there and the A465's closed-form specialisation in `crs_a465_plant`:
+
+    contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd) -> lam
+    plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next) -> lam
+        one RK4 step of length h with tau held; lam at its start (kin = at(robot, q))
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from ..kinds import generic, generic_on, implement
+from ..linalg import cholesky_in_place, cholesky_solve
+from ..surfaces import normal
+
+
+def work_size(n: int) -> int:
+    """Floats of scratch the default composite kernels need for an n-joint arm."""
+    return 2 * n * n + 6 * n + 24
+
+
+@generic
+def at(robot, q):
+    """What the robot's kernels share at configuration q (default: q itself)."""
+
+
+@implement(at)
+def _at_default(robot, q):
+    return q
+
+
+@generic
+def inertia(robot, kin, q, p, H):
+    """H(q) into H."""
+
+
+@generic
+def coriolis(robot, kin, q, qd, p, C):
+    """C(q, qd) into C."""
+
+
+@generic
+def gravity(robot, kin, q, p, g):
+    """g(q) into g."""
+
+
+@generic
+def nonlinear_forces(robot, kin, q, qd, p, N):
+    """C(q, qd) qd + D qd + g(q) into N."""
+
+
+@generic
+def regressor(robot, kin, q, qd, v, a, Y):
+    """Y(q, qd, v, a) (n, n_params) into Y."""
+
+
+@generic
+def tool_pose(robot, kin, q, x):
+    """(x, y, orientation) into x."""
+
+
+@generic
+def jacobian(robot, kin, q, J):
+    """J(q) (3, n) into J."""
+
+
+@generic
+def jacobian_dot(robot, kin, q, qd, Jd):
+    """dJ/dt (3, n) into Jd."""
+
+
+@generic
+def jacobian_dot_qd(robot, kin, q, qd, a):
+    """Jdot qd (3,) into a."""
+
+
+@generic
+def free_acceleration(robot, kin, q, qd, tau, p, work, out):
+    """H^-1 (tau - N(q, qd)) into out."""
+
+
+@generic
+def force_from_disturbance(robot, surface, kin, q, p, z, work):
+    """lam from the lumped disturbance z = H^-1 J_phi^T lam (eq. 25)."""
+
+
+@implement(free_acceleration)
+def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
+    n = q.shape[0]
+    H = work[0:n * n].reshape((n, n))
+    N = work[n * n:n * n + n]
+    inertia(robot, kin, q, p, H)
+    nonlinear_forces(robot, kin, q, qd, p, N)
+    for i in range(n):
+        N[i] = tau[i] - N[i]
+    cholesky_in_place(H)
+    cholesky_solve(H, N, out)
+
+
+@njit(cache=True)
+def task_rows(n):
+    """Task rows an n-joint planar arm controls: x, y, and the orientation if n >= 3."""
+    return 3 if n >= 3 else 2
+
+
+@implement(force_from_disturbance)
+def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
+    n = q.shape[0]
+    m = task_rows(n)
+    H = work[0:n * n].reshape((n, n))
+    J = work[n * n:n * n + 3 * n].reshape((3, n))
+    o = n * n + 3 * n
+    w = work[o:o + n]
+    x = work[o + n:o + n + 3]
+    A = work[o + n + 3:o + n + 12].reshape((3, 3))
+    b = work[o + n + 12:o + n + 15]
+    inertia(robot, kin, q, p, H)
+    jacobian(robot, kin, q, J)
+    tool_pose(robot, kin, q, x)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += H[i, j] * z[j]
+        w[i] = acc
+    for r in range(m):  # (J J^T) u = J w over the controlled rows
+        acc = 0.0
+        for j in range(n):
+            acc += J[r, j] * w[j]
+        b[r] = acc
+        for c in range(m):
+            acc = 0.0
+            for j in range(n):
+                acc += J[r, j] * J[c, j]
+            A[r, c] = acc
+    Am = A[0:m, 0:m]
+    cholesky_in_place(Am)
+    u = b[0:m]
+    cholesky_solve(Am, u, u)
+    n_x, n_y = normal(surface, x)
+    return n_x * u[0] + n_y * u[1]
+
+
+@generic_on(0, 1)
+def contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
+    """Joint acceleration on the surface into qdd; returns the contact force lam."""
+
+
+@generic_on(0, 1)
+def plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    """One RK4 plant step with tau held; returns lam at the start."""
+
+
+@generic_on(0, 1)
+def lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
+    """z1 = H^-1(q) J_phi^T lam (eq. 10) into z: what an ideal observer's z1_hat would be."""

@@ -516,3 +516,521 @@ KERNELS = {
     "jacobian_dot": jacobian_dot,
     "jacobian_dot_qd": jacobian_dot_qd,
 }
+
+
+# --- inverse kinematics along a path -------------------------------------------------------
+# Closed form when the task has as many coordinates as the arm has joints (n = 2: the tool
+# point (x, y), orientation free; n = 3: (x, y, phi)). For a redundant arm (n > m task
+# coordinates) q_des(t) is the posture-optimal solution
+#     min 1/2 (q - q_c)^T W (q - q_c)   subject to   f(q) = x_des(t)
+# (q_c the joint-range centres, W = diag(1 / range^2)): found at the first sample by damped
+# least squares with the posture gradient projected on the null space of J, then tracked
+# by Newton's method on the KKT conditions r1 = W (q - q_c) - J^T mu = 0, r2 = f(q) - x = 0,
+# warm-started by a Taylor step along the path. qd_des and qdd_des are the exact first and
+# second time derivatives of that solution: the KKT matrix K = [[A, -J^T], [J, 0]],
+# A = W - sum_i mu_i d2 f_i / dq2, solves K (qd, mud) = (0, xd) and
+# K (qdd, mudd) = (-Adot qd + Jdot^T mud, xdd - Jdot qd). For a planar chain
+# d2x/dq_j dq_k = -X_max(j,k) and d2y/dq_j dq_k = -Y_max(j,k) with X_r = sum_(i>=r) l_i cos th_i,
+# Y_r = sum_(i>=r) l_i sin th_i, i.e. the Jacobian's own entries.
+
+IK_OK, IK_UNREACHABLE, IK_NOT_CONVERGED, IK_SINGULAR = 0, 1, 2, 3
+_IK_TOL = 1e-12  # Newton's stopping residual, m / rad: far below the 1e-9 m promised
+_IK_NEWTON_MAX = 30
+_IK_COLD_MAX = 5000
+
+
+@njit(cache=True, error_model="numpy")
+def _lu_factor(K, s, piv):
+    """LU with partial pivoting of K[:s, :s] in place; returns |det| (0 if singular)."""
+    det = 1.0
+    for c in range(s):
+        best = c
+        for r in range(c + 1, s):
+            if abs(K[r, c]) > abs(K[best, c]):
+                best = r
+        piv[c] = best
+        if best != c:
+            for j in range(s):
+                K[c, j], K[best, j] = K[best, j], K[c, j]
+        d = K[c, c]
+        det *= abs(d)
+        if d == 0.0:
+            return 0.0
+        for r in range(c + 1, s):
+            f = K[r, c] / d
+            K[r, c] = f
+            for j in range(c + 1, s):
+                K[r, j] -= f * K[c, j]
+    return det
+
+
+@njit(cache=True, error_model="numpy")
+def _lu_solve(K, s, piv, b):
+    """Solve with the factors of _lu_factor; b[:s] overwritten with the solution."""
+    for c in range(s):  # P b: the row swaps in the order they were made
+        p = piv[c]
+        if p != c:
+            b[c], b[p] = b[p], b[c]
+    for c in range(s):
+        for r in range(c + 1, s):
+            b[r] -= K[r, c] * b[c]
+    for c in range(s - 1, -1, -1):
+        acc = b[c]
+        for j in range(c + 1, s):
+            acc -= K[c, j] * b[j]
+        b[c] = acc / K[c, c]
+
+
+@njit(cache=True, error_model="numpy")
+def _wrap_near(angle, centre):
+    """The angle + 2 pi k nearest to centre."""
+    return centre + (angle - centre) - 2.0 * math.pi * math.floor((angle - centre + math.pi)
+                                                                   / (2.0 * math.pi))
+
+
+@njit(cache=True, error_model="numpy")
+def _closed_form(constants, n, target, elbow_sign, q_centre, q):
+    """Two-link (n = 2, tool point) or three-link (n = 3, pose) IK; False if out of reach."""
+    l0 = constants[C_LENGTHS]
+    l1 = constants[C_LENGTHS + 1]
+    wx = target[0] - constants[C_BASE_X]
+    wy = target[1] - constants[C_BASE_Y]
+    if n == 3:
+        l2 = constants[C_LENGTHS + 2]
+        wx -= l2 * math.cos(target[2])
+        wy -= l2 * math.sin(target[2])
+    cos_q2 = (wx * wx + wy * wy - l0 * l0 - l1 * l1) / (2.0 * l0 * l1)
+    if not abs(cos_q2) <= 1.0:
+        return False
+    q2 = elbow_sign * math.acos(cos_q2)
+    q1 = math.atan2(wy, wx) - math.atan2(l1 * math.sin(q2), l0 + l1 * math.cos(q2))
+    q[0] = _wrap_near(q1, q_centre[0])
+    q[1] = _wrap_near(q2, q_centre[1])
+    if n == 3:
+        q[2] = _wrap_near(target[2] - q1 - q2, q_centre[2])
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def _kkt_matrix(n, m, J, mu, weight, K):
+    """K = [[A, -J^T], [J, 0]] with A = W + mu_x X_max(j,k) + mu_y Y_max(j,k); m = 0 ... """
+    for j in range(n):
+        for k in range(n):
+            r = max(j, k)
+            K[j, k] = mu[0] * J[1, r] - mu[1] * J[0, r]
+        K[j, j] += weight[j]
+        for i in range(m):
+            K[j, n + i] = -J[i, j]
+            K[n + i, j] = J[i, j]
+    for i in range(m):
+        for c in range(m):
+            K[n + i, n + c] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, r):
+    """r = (W (q - q_c) - J^T mu, f(q) - x); returns its largest magnitude. J, x written."""
+    tool_pose(constants, q, x)
+    jacobian(constants, q, J)
+    worst = 0.0
+    for j in range(n):
+        acc = weight[j] * (q[j] - q_centre[j])
+        for i in range(m):
+            acc -= J[i, j] * mu[i]
+        r[j] = acc
+        worst = max(worst, abs(acc))
+    for i in range(m):
+        r[n + i] = x[i] - target[i]
+        worst = max(worst, abs(r[n + i]))
+    return worst
+
+
+@njit(cache=True, error_model="numpy")
+def _cold_start(constants, n, m, target, q_centre, weight, q):
+    """Damped least squares with the joint-centring gradient in the null space of J,
+    from q; True when it converged (then polished by Newton on the KKT conditions)."""
+    x = np.empty(3)
+    J = np.empty((3, n))
+    G = np.empty((3, 3))
+    piv = np.empty(3, np.int64)
+    e = np.empty(3)
+    y = np.empty(3)
+    grad = np.empty(n)
+    damping2 = 1e-4  # (0.01 m)^2: keeps the step bounded near singular poses
+    beta = 0.5 / weight.max()  # posture step, stable for the largest weight
+    for _ in range(_IK_COLD_MAX):
+        tool_pose(constants, q, x)
+        jacobian(constants, q, J)
+        err = 0.0
+        for i in range(m):
+            e[i] = target[i] - x[i]
+            err = max(err, abs(e[i]))
+        for i in range(m):
+            for c in range(m):
+                acc = 0.0
+                for j in range(n):
+                    acc += J[i, j] * J[c, j]
+                G[i, c] = acc
+        # null-space projection of the posture gradient (undamped pseudo-inverse)
+        for j in range(n):
+            grad[j] = weight[j] * (q[j] - q_centre[j])
+        for i in range(m):
+            acc = 0.0
+            for j in range(n):
+                acc += J[i, j] * grad[j]
+            y[i] = acc
+        if _lu_factor(G, m, piv) > 1e-9:
+            _lu_solve(G, m, piv, y)
+            for j in range(n):
+                proj = grad[j]
+                for i in range(m):
+                    proj -= J[i, j] * y[i]
+                grad[j] = proj
+        else:  # (near) singular J: no posture step until damped least squares leaves it
+            for j in range(n):
+                grad[j] = 0.0
+        moved = 0.0
+        for i in range(m):  # G + damping: rebuild (G was factorised in place)
+            for c in range(m):
+                acc = damping2 if i == c else 0.0
+                for j in range(n):
+                    acc += J[i, j] * J[c, j]
+                G[i, c] = acc
+            y[i] = e[i]
+        _lu_factor(G, m, piv)
+        _lu_solve(G, m, piv, y)
+        for j in range(n):
+            step = -beta * grad[j]
+            for i in range(m):
+                step += J[i, j] * y[i]
+            step = min(0.2, max(-0.2, step))
+            q[j] += step
+            moved = max(moved, abs(step))
+        if err < 1e-9 and moved < 1e-9:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
+def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_centre,
+               weight, q_des, qd_des, qdd_des, manip):
+    """IK along a sampled path (module comment above): q_des, qd_des, qdd_des (K, n) and the
+    manipulability (|det J| for n = m, sqrt(det J J^T) otherwise) into manip (K,).
+    Returns (status, sample, Newton steps taken).
+
+    x_des, xd_des, xdd_des (K, 3): pose and its time derivatives (m = 2 uses x, y only);
+    q_start: the redundant solver's initial guess. status is IK_OK, or
+    IK_UNREACHABLE / IK_NOT_CONVERGED / IK_SINGULAR at the first sample that fails.
+    """
+    n = q_des.shape[1]
+    s = n + m if n > m else m
+    K = np.empty((s, s))
+    piv = np.empty(s, np.int64)
+    b = np.empty(s)
+    r = np.empty(s)
+    x = np.empty(3)
+    J = np.empty((3, n))
+    Jd = np.empty((3, n))
+    G = np.empty(9)
+    q = q_start.copy()
+    mu = np.zeros(3)
+    mud = np.zeros(3)
+    mudd = np.zeros(3)
+    redundant = n > m
+    newton_steps = 0
+    for k in range(x_des.shape[0]):
+        target = x_des[k]
+        if not redundant:
+            if not _closed_form(constants, n, target, elbow_sign, q_centre, q):
+                return IK_UNREACHABLE, k, newton_steps
+            jacobian(constants, q, J)
+            for i in range(m):
+                for j in range(n):
+                    K[i, j] = J[i, j]
+        else:
+            if k == 0:  # from q_start, then (a straight arm is singular) bent both ways
+                found = False
+                for attempt in range(3):
+                    for j in range(n):
+                        bend = 0.0 if attempt == 0 else (0.3 if (j + attempt) % 2 else -0.3)
+                        q[j] = q_start[j] + (bend if j > 0 else 0.0)
+                    if _cold_start(constants, n, m, target, q_centre, weight, q):
+                        found = True
+                        break
+                if not found:
+                    return IK_NOT_CONVERGED, k, newton_steps
+                jacobian(constants, q, J)  # multipliers: least squares of J^T mu = W (q - q_c)
+                for i in range(m):
+                    acc = 0.0
+                    for j in range(n):
+                        acc += J[i, j] * weight[j] * (q[j] - q_centre[j])
+                    b[i] = acc
+                    for c in range(m):
+                        acc = 0.0
+                        for j in range(n):
+                            acc += J[i, j] * J[c, j]
+                        K[i, c] = acc
+                _lu_factor(K, m, piv)
+                _lu_solve(K, m, piv, b)
+                for i in range(m):
+                    mu[i] = b[i]
+            else:  # Taylor step from the previous sample
+                h = t[k] - t[k - 1]
+                for j in range(n):
+                    q[j] = q_des[k - 1, j] + h * (qd_des[k - 1, j] + 0.5 * h * qdd_des[k - 1, j])
+                for i in range(m):
+                    mu[i] += h * (mud[i] + 0.5 * h * mudd[i])
+            converged = False
+            for _ in range(_IK_NEWTON_MAX):
+                if _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, r) \
+                        <= _IK_TOL:
+                    converged = True
+                    break
+                _kkt_matrix(n, m, J, mu, weight, K)
+                if _lu_factor(K, s, piv) == 0.0:
+                    break
+                for i in range(s):
+                    b[i] = -r[i]
+                _lu_solve(K, s, piv, b)
+                newton_steps += 1
+                for j in range(n):
+                    q[j] += b[j]
+                for i in range(m):
+                    mu[i] += b[n + i]
+            if not converged:
+                return IK_NOT_CONVERGED, k, newton_steps
+            _kkt_matrix(n, m, J, mu, weight, K)
+        # derivatives: K (qd, mud) = (0, xd); K (qdd, mudd) = (-Adot qd + Jdot^T mud, xdd - Jdot qd)
+        det = _lu_factor(K, s, piv)
+        if redundant:  # sqrt(det J J^T) for the manipulability
+            for i in range(m):
+                for c in range(m):
+                    acc = 0.0
+                    for j in range(n):
+                        acc += J[i, j] * J[c, j]
+                    G[i * m + c] = acc
+            if m == 2:
+                manip[k] = math.sqrt(max(0.0, G[0] * G[3] - G[1] * G[2]))
+            else:
+                manip[k] = math.sqrt(max(0.0, G[0] * (G[4] * G[8] - G[5] * G[7])
+                                         - G[1] * (G[3] * G[8] - G[5] * G[6])
+                                         + G[2] * (G[3] * G[7] - G[4] * G[6])))
+        else:
+            manip[k] = det
+        if det == 0.0:
+            return IK_SINGULAR, k, newton_steps
+        off = n if redundant else 0
+        for i in range(s):
+            b[i] = 0.0
+        for i in range(m):
+            b[off + i] = xd_des[k, i]
+        _lu_solve(K, s, piv, b)
+        for j in range(n):
+            qd_des[k, j] = b[j]
+        for i in range(m):
+            mud[i] = b[n + i] if redundant else 0.0
+        jacobian_dot(constants, q, qd_des[k], Jd)
+        for i in range(m):
+            acc = xdd_des[k, i]
+            for j in range(n):
+                acc -= Jd[i, j] * qd_des[k, j]
+            b[off + i] = acc
+        if redundant:
+            for j in range(n):
+                acc = 0.0
+                for c in range(n):
+                    rr = max(j, c)
+                    adot = (mud[0] * J[1, rr] - mud[1] * J[0, rr]
+                            + mu[0] * Jd[1, rr] - mu[1] * Jd[0, rr])
+                    acc -= adot * qd_des[k, c]
+                for i in range(min(m, 2)):  # the phi row of Jdot is zero
+                    acc += Jd[i, j] * mud[i]
+                b[j] = acc
+        _lu_solve(K, s, piv, b)
+        for j in range(n):
+            qdd_des[k, j] = b[j]
+            q_des[k, j] = q[j]
+        for i in range(m):
+            mudd[i] = b[n + i] if redundant else 0.0
+    return IK_OK, -1, newton_steps
+
+
+def _pose_text(x, m):
+    text = f"(x={x[0]:.4f} m, y={x[1]:.4f} m"
+    return text + (f", phi={math.degrees(x[2]):.2f} deg)" if m == 3 else ")")
+
+
+def path_references(arm: PlanarArm, x_des, xd_des, xdd_des, t, *, elbow="up", task_dims=None,
+                    q_start_deg=None, min_manipulability=1e-3, check_limits=True):
+    """(q_des, qd_des, qdd_des) (K, n) for the task path x_des(t) (K, 3) and its derivatives.
+
+    task_dims: 2 = the tool point (x, y), orientation free; 3 = the pose (x, y, phi).
+    Default: 2 for n = 2, else 3. n = task_dims uses the closed form with the elbow branch
+    ("up": q_2 < 0); n > task_dims the posture-optimal redundancy resolution (comment above
+    `solve_path`), started from q_start_deg (default: the joint-range centres). Raises one
+    ConfigError naming the sample, time, pose and joint where the path leaves the reach, the
+    joint limits, or passes within min_manipulability (m^2) of a singular configuration.
+    """
+    n = arm.n
+    m = (2 if n == 2 else 3) if task_dims is None else task_dims
+    if isinstance(m, (bool, np.bool_)) or m not in (2, 3) or m > n:
+        raise ConfigError("trajectory.task_dims", task_dims,
+                          f"allowed: 2 (x, y) or 3 (x, y, phi), at most n = {n}")
+    if elbow not in ("up", "down"):
+        raise ConfigError("trajectory.elbow", elbow, "allowed: 'up' or 'down'")
+    x_des, xd_des, xdd_des = (np.ascontiguousarray(a, dtype=float)
+                              for a in (x_des, xd_des, xdd_des))
+    t = np.ascontiguousarray(t, dtype=float)
+    samples = len(t)
+    q_centre = 0.5 * (arm.q_min + arm.q_max)
+    weight = 1.0 / (arm.q_max - arm.q_min) ** 2
+    q_start = q_centre.copy() if q_start_deg is None else np.radians(
+        np.asarray(_numbers("trajectory.q_start_deg", q_start_deg, n, "deg"), float))
+    q_des, qd_des, qdd_des = (np.empty((samples, n)) for _ in range(3))
+    manip = np.empty(samples)
+    status, k, _ = solve_path(arm.constants, m, x_des, xd_des, xdd_des, t,
+                           -1.0 if elbow == "up" else 1.0, q_start, q_centre, weight,
+                           q_des, qd_des, qdd_des, manip)
+
+    def fail(k, why):
+        raise ConfigError("trajectory", f"sample {k}, t={t[k]:.3f} s, pose "
+                          f"{_pose_text(x_des[k], m)}", f"the path {why}")
+
+    if status == IK_UNREACHABLE:
+        fail(k, "leaves the arm's reach (the wrist point is too far from joint 1)")
+    if status == IK_NOT_CONVERGED:
+        fail(k, "leaves the arm's workspace (no inverse kinematics solution converged)")
+    done = samples if status == IK_OK else k + 1
+    low = manip[:done] < min_manipulability
+    if status == IK_SINGULAR or np.any(low):
+        k = int(np.argmax(low)) if np.any(low) else k
+        fail(k, f"passes a singular configuration: manipulability {manip[k]:.2e} m^2 is below "
+                f"{min_manipulability:g} at q={np.degrees(q_des[k]).round(2).tolist()} deg")
+    if check_limits:
+        outside = (q_des < arm.q_min) | (q_des > arm.q_max)
+        if np.any(outside):
+            k = int(np.argmax(outside.any(axis=1)))
+            bad = [f"q{j + 1}={math.degrees(q_des[k, j]):.2f} deg not in "
+                   f"[{math.degrees(arm.q_min[j]):.1f}, {math.degrees(arm.q_max[j]):.1f}]"
+                   for j in np.flatnonzero(outside[k])]
+            fail(k, f"leaves the joint limits: {'; '.join(bad)}")
+    return q_des, qd_des, qdd_des
+
+
+def line_path(surface, move, t, task_dims=3):
+    """x_des, xd_des, xdd_des (K, 3) of the quintic move along a straight surface (spec §5):
+    the tool point at arc length s(t) on the line, orientation phi_tool_deg (0 when
+    task_dims = 2: the orientation is free and not part of the task)."""
+    s, sd, sdd = move.arc_length(t)
+    px, py = surface.point(s)
+    tx, ty = surface.tangent
+    phi = math.radians(move.phi_tool_deg) if task_dims == 3 else 0.0
+    x_des = np.stack([px, py, np.full_like(s, phi)], axis=-1)
+    xd_des = np.stack([sd * tx, sd * ty, np.zeros_like(s)], axis=-1)
+    xdd_des = np.stack([sdd * tx, sdd * ty, np.zeros_like(s)], axis=-1)
+    return x_des, xd_des, xdd_des
+
+
+def line_references(arm: PlanarArm, surface, move, t, *, elbow="up", task_dims=None,
+                    q_start_deg=None, min_manipulability=1e-3):
+    """(x_des, q_des, qd_des, qdd_des) for the quintic move along the surface: the planar
+    replacement of the A465's IK in trajectories.build_references. For task_dims = 2 the
+    returned x_des[:, 2] is the orientation the solution takes (FK of q_des)."""
+    m = (2 if arm.n == 2 else 3) if task_dims is None else task_dims
+    x_des, xd_des, xdd_des = line_path(surface, move, t, m if m in (2, 3) else 3)
+    q_des, qd_des, qdd_des = path_references(
+        arm, x_des, xd_des, xdd_des, t, elbow=elbow, task_dims=task_dims,
+        q_start_deg=q_start_deg, min_manipulability=min_manipulability)
+    if m == 2:
+        x_des = x_des.copy()
+        x_des[:, 2] = np.cumsum(q_des, axis=1)[:, -1]
+    return x_des, q_des, qd_des, qdd_des
+
+
+# --- arms and proposed scenarios --------------------------------------------------------------
+
+def crs_a465_config() -> PlanarArmConfig:
+    """The CRS A465 (joints 2, 3, 5) as a planar arm from its physical link values (spec §3,
+    §3.1): link 3 has its centre of mass (lc3, d3) = (0.05, 0.01) m in the link frame."""
+    from . import crs_a465 as a465
+    return PlanarArmConfig(
+        base=(0.0, a465.D1), lengths=(a465.L1, a465.L2, a465.L3), masses=a465.MASSES,
+        com=((a465.COM_AXIAL[0], 0.0), (a465.COM_AXIAL[1], 0.0),
+             (a465.COM_AXIAL[2], a465.COM_LATERAL_3)),
+        inertias=a465.INERTIAS, friction=a465.VISCOUS, g0=a465.G0,
+        q_min_deg=tuple(np.degrees(a465.Q_MIN)), q_max_deg=tuple(np.degrees(a465.Q_MAX)))
+
+
+def locked_last_joint(config: PlanarArmConfig) -> PlanarArmConfig:
+    """The arm with its last joint locked at 0: the last two links become one rigid link
+    (masses added, centre of mass combined, inertia by the parallel-axis theorem; the
+    locked joint's friction drops out)."""
+    n = config.n
+    (l_a, l_b), (m_a, m_b) = config.lengths[n - 2:], config.masses[n - 2:]
+    (ax, ay), (bx, by) = config.com[n - 2:]
+    bx += l_a  # link b's centre of mass in link a's frame (joint angle 0)
+    m = m_a + m_b
+    cx, cy = (m_a * ax + m_b * bx) / m, (m_a * ay + m_b * by) / m
+    inertia = (config.inertias[n - 2] + m_a * ((ax - cx) ** 2 + (ay - cy) ** 2)
+               + config.inertias[n - 1] + m_b * ((bx - cx) ** 2 + (by - cy) ** 2))
+    return PlanarArmConfig(
+        base=config.base, lengths=config.lengths[:n - 2] + (l_a + l_b,),
+        masses=config.masses[:n - 2] + (m,), com=config.com[:n - 2] + ((cx, cy),),
+        inertias=config.inertias[:n - 2] + (inertia,), friction=config.friction[:n - 1],
+        q_min_deg=config.q_min_deg[:n - 1], q_max_deg=config.q_max_deg[:n - 1], g0=config.g0)
+
+
+# The proposed scenarios (the loader reads `robot = "<name>"` only, so they are data here and
+# in docs/planar-scenarios.md until [robot] tables are wired). Surface: the paper's line,
+# eq. (45), 68 deg, 0.35 m; move: spec §5's quintic, s = 0.25 -> 0.65 m in 5 s; force: eq. (47).
+#
+# planar-2link-line: the A465 with its wrist joint locked straight (locked_last_joint of
+# crs_a465_config()): shoulder and elbow press the forearm's tip on the line; one motion
+# and one force direction, orientation free (task (x, y)), elbow up.
+#
+# planar-5link-line: a redundant five-link arm of the A465's size and mass (reach
+# 0.706 m vs 0.711 m, 10.2 kg vs 11.2 kg). Links of decreasing linear density (the A465's
+# upper arm is 19.7 kg/m, its forearm 12.1 kg/m), centres of mass at 45 % of each link
+# (the A465's 0.15/0.3048 = 49 %, 0.12/0.33 = 36 %), the tool link with the A465 wrist's
+# lateral offset; inertia about the centre of mass = m l^2 / 12 (a uniform bar) + the
+# reflected rotor inertia of a geared joint, (0.15, 0.10, 0.06, 0.03, 0.015) kg m^2, which
+# brackets the A465's 0.20, 0.10, 0.02 (spec §3.1: I minus the bar's part); viscous friction
+# decreasing from the A465's shoulder value 2.0 N m s/rad. Task (x, y, phi = -22 deg, spec
+# §5) with two redundant joints resolved by the joint-centring posture term.
+PLANAR_5LINK = {
+    "kind": "planar",
+    "base": [0.0, 0.3302],
+    "lengths": [0.20, 0.18, 0.15, 0.10, 0.0762],
+    "masses": [4.0, 2.8, 1.8, 1.0, 0.6],
+    "com": [[0.09, 0.0], [0.081, 0.0], [0.0675, 0.0], [0.045, 0.0], [0.035, 0.005]],
+    "inertias": [0.163, 0.108, 0.063, 0.031, 0.015],
+    "friction": [2.0, 1.5, 1.0, 0.7, 0.4],
+    "q_min_deg": [0.0, -120.0, -120.0, -120.0, -120.0],
+    "q_max_deg": [180.0, 120.0, 120.0, 120.0, 120.0],
+}
+
+
+def _two_link_table():
+    c = locked_last_joint(crs_a465_config())
+    return {"kind": "planar", "base": list(c.base), "lengths": list(c.lengths),
+            "masses": list(c.masses), "com": [list(x) for x in c.com],
+            "inertias": list(c.inertias), "friction": list(c.friction),
+            "q_min_deg": list(c.q_min_deg), "q_max_deg": list(c.q_max_deg)}
+
+
+SCENARIOS = {
+    "planar-2link-line": {
+        "robot": _two_link_table(),
+        "surface": {"kind": "inclined-line", "angle_deg": 68.0, "offset": 0.35},
+        "trajectory": {"s_start": 0.25, "length": 0.4, "duration": 5.0, "elbow": "up",
+                       "task_dims": 2},
+        "force": {"kind": "paper-eq47"},
+    },
+    "planar-5link-line": {
+        "robot": PLANAR_5LINK,
+        "surface": {"kind": "inclined-line", "angle_deg": 68.0, "offset": 0.35},
+        "trajectory": {"s_start": 0.25, "length": 0.4, "duration": 5.0, "phi_tool_deg": -22.0,
+                       "task_dims": 3, "posture": "joint-range centres"},
+        "force": {"kind": "paper-eq47"},
+    },
+}

@@ -1,0 +1,164 @@
+"""Cost of the planar arm's kernels (ns per evaluation) for n = 2, 3, 5, 8, and of its path IK.
+
+    python benchmarks/planar_kernels.py [--repeats 7] [--count 200000]
+
+Each kernel is called `count` times from a compiled loop on a slowly changing state (so
+nothing is hoisted out of the loop), medians (min-max) over `repeats`. Baseline in the same
+run: the CRS A465's closed-form kernels (n = 3), as ratios "x A465". Last: the inverse
+kinematics of the proposed scenarios' paths (10,001 samples), us per sample.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from numba import njit
+
+from sensorless.robots import crs_a465 as a465
+from sensorless.robots import planar
+from sensorless.surfaces import InclinedLine
+from sensorless.trajectories import QuinticMove
+
+
+def _loop(kernel, kind):
+    """A compiled loop calling `kernel` count times; kind: the argument pattern."""
+    if kind == "H":
+        @njit
+        def run(c, q, qd, p, out, count):
+            acc = 0.0
+            for k in range(count):
+                for i in range(q.shape[0]):
+                    q[i] += 1e-7
+                kernel(c, q, p, out)
+                acc += out[0, 0]
+            return acc
+    elif kind == "N":
+        @njit
+        def run(c, q, qd, p, out, count):
+            acc = 0.0
+            for k in range(count):
+                for i in range(q.shape[0]):
+                    q[i] += 1e-7
+                kernel(c, q, qd, p, out)
+                acc += out[0]
+            return acc
+    elif kind == "Y":
+        @njit
+        def run(c, q, qd, p, out, count):
+            acc = 0.0
+            for k in range(count):
+                for i in range(q.shape[0]):
+                    q[i] += 1e-7
+                kernel(c, q, qd, qd, p, out)  # p stands in for qdd_r: same length n here
+                acc += out[0, 0]
+            return acc
+    else:  # J
+        @njit
+        def run(c, q, qd, p, out, count):
+            acc = 0.0
+            for k in range(count):
+                for i in range(q.shape[0]):
+                    q[i] += 1e-7
+                kernel(c, q, out)
+                acc += out[0, 0]
+            return acc
+    return run
+
+
+# The A465's kernels take no constants: adapters with the planar signature.
+@njit
+def _a465_H(c, q, p, out):
+    a465.inertia(q, p, out)
+
+
+@njit
+def _a465_N(c, q, qd, p, out):
+    a465.nonlinear_forces(q, qd, p, out)
+
+
+@njit
+def _a465_Y(c, q, qd, v, a, out):
+    a465.regressor(q, qd, v, a, out)
+
+
+@njit
+def _a465_J(c, q, out):
+    a465.jacobian(q, out)
+
+
+def _time(run, args, repeats, count):
+    run(*args, 10)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        run(*args, count)
+        times.append((time.perf_counter() - start) / count * 1e9)
+    return float(np.median(times)), min(times), max(times)
+
+
+def _arm(n, rng):
+    return planar.PlanarArm(planar.PlanarArmConfig(
+        lengths=rng.uniform(0.1, 0.4, n), masses=rng.uniform(0.5, 5, n),
+        com=rng.uniform(-0.05, 0.2, (n, 2)), inertias=rng.uniform(0.01, 0.2, n),
+        friction=rng.uniform(0, 2, n), q_min_deg=[-170.0] * n, q_max_deg=[170.0] * n))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--count", type=int, default=200_000)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(1)
+    import os
+    print(f"load average at start: {os.getloadavg()[0]:.2f}")
+    kinds = {"H": ("inertia", _a465_H), "N": ("nonlinear_forces", _a465_N),
+             "Y": ("regressor", _a465_Y), "J": ("jacobian", _a465_J)}
+    shapes = {"H": lambda n, npar: (n, n), "N": lambda n, npar: (n,),
+              "Y": lambda n, npar: (n, npar), "J": lambda n, npar: (3, n)}
+    base = {}
+    q3 = rng.uniform(-1, 1, 3)
+    for kind, (_, a465_kernel) in kinds.items():
+        out = np.zeros(shapes[kind](3, 15))
+        p = a465.P_NOMINAL if kind != "Y" else rng.normal(size=3)
+        base[kind] = _time(_loop(a465_kernel, kind),
+                           (np.zeros(1), q3.copy(), rng.normal(size=3), p, out), args.repeats,
+                           args.count)
+    print(f"{'kernel':<8}{'A465 (closed form)':>22}" + "".join(f"{'n = ' + str(n):>24}"
+                                                            for n in (2, 3, 5, 8)))
+    for kind, (name, _) in kinds.items():
+        row = f"{kind:<8}{base[kind][0]:>10.1f} ns ({base[kind][1]:.0f}-{base[kind][2]:.0f})"
+        for n in (2, 3, 5, 8):
+            arm = _arm(n, rng)
+            out = np.zeros(shapes[kind](n, arm.n_params))
+            p = arm.p_nominal if kind != "Y" else rng.normal(size=n)
+            med, lo, hi = _time(_loop(arm.kernels[name], kind),
+                                (arm.constants, rng.uniform(-1, 1, n), rng.normal(size=n), p,
+                                 out), args.repeats, args.count)
+            row += f"{med:>9.1f} ns {med / base[kind][0]:>4.1f}x A465"
+        print(row)
+    print("(ratios: the planar kernel's median over the A465 closed form's, same run)")
+    t = np.arange(10001) * 1e-3
+    for name, scenario in planar.SCENARIOS.items():
+        arm = planar.PlanarArm(planar.PlanarArmConfig.from_table(scenario["robot"]))
+        traj = scenario["trajectory"]
+        move = QuinticMove(traj["s_start"], traj["length"], traj["duration"],
+                           traj.get("phi_tool_deg", -22.0))
+        m = traj["task_dims"]
+        x, xd, xdd = planar.line_path(InclinedLine(), move, t, m)
+        q_c = 0.5 * (arm.q_min + arm.q_max)
+        w = 1.0 / (arm.q_max - arm.q_min) ** 2
+        out = [np.empty((len(t), arm.n)) for _ in range(3)] + [np.empty(len(t))]
+        times = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            status = planar.solve_path(arm.constants, m, x, xd, xdd, t, -1.0, q_c, q_c, w, *out)
+            times.append((time.perf_counter() - start) / len(t) * 1e6)
+        print(f"IK {name}: {np.median(times):.3f} us per sample ({min(times):.3f}-"
+              f"{max(times):.3f}), 10,001 samples, {status[2]} Newton steps")
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

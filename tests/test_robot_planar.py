@@ -458,3 +458,15 @@ def test_proposed_scenario_paths_stay_inside_the_limits_with_a_margin(name):
     on_line = surface.phi(*np.array([arm.fk(q)[:2] for q in q_des[::100]]).T)
     assert np.max(np.abs(on_line)) <= 1e-9  # the tool point is on the surface
     assert np.all(np.linalg.eigvalsh(np.array([arm.H(q) for q in q_des[::500]])) > 0)
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_plant_terms_is_the_single_kernels_at_once(n):
+    arm = random_arm(n, 90 + n)
+    kernel = arm.kernels["plant_terms"]
+    for q, qd, _, _ in random_states(n, 1100 + n, 10):
+        x, H, N, J, a = np.zeros(3), np.zeros((n, n)), np.zeros(n), np.zeros((3, n)), np.zeros(3)
+        kernel(arm.constants, q, qd, arm.p_nominal, x, H, N, J, a)
+        for fused, single in ((x, arm.fk(q)), (H, arm.H(q)), (N, arm.N(q, qd)),
+                              (J, arm.jacobian(q)), (a, arm.jacobian_dot_qd(q, qd))):
+            assert np.max(np.abs(fused - np.asarray(single))) <= 1e-13  # summation order only

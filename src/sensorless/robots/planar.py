@@ -13,6 +13,8 @@ no heap allocation, outputs written into the last argument):
     gravity(constants, q, p, g)             tool_pose(constants, q, x)
     jacobian(constants, q, J)               jacobian_dot_qd(constants, q, qd, a)
     jacobian_dot(constants, q, qd, Jdot)    (extra; "forward_kinematics" = tool_pose)
+    plant_terms(constants, q, qd, p, x, H, N, J, a)   (extra, optional fast path: tool
+        pose, H, N, J and Jdot qd with one trigonometry pass, for the plant's RK4 stages)
 
 ``constants`` layout (named offsets below): [0] n, [1] base x, [2] base y, [3] g0,
 [4 : 4 + n] link lengths. Parameter vector p (n_params = 5 n), per link i = 0..n-1:
@@ -119,12 +121,9 @@ def _suffix_rows_cols(M, n):
             M[j, k] += M[j + 1, k]
 
 
-@njit(cache=True, error_model="numpy")
-def inertia(constants, q, p, H):
-    """Inertia matrix H(q) (n, n) of eq. (1), kg m^2: S^T M(theta) S (module docstring)."""
-    n = q.shape[0]
-    w = _scratch()
-    _absolute_trig(q, n, w)
+@njit(cache=True, error_model="numpy", inline="always")
+def _inertia_from_trig(constants, n, w, p, H):
+    """H from the link trigonometry in w (see inertia)."""
     beyond = 0.0  # mass of the links after b
     for b in range(n - 1, -1, -1):
         lb = constants[C_LENGTHS + b]
@@ -144,6 +143,15 @@ def inertia(constants, q, p, H):
     for j in range(n):  # exactly symmetric
         for k in range(j + 1, n):
             H[k, j] = H[j, k]
+
+
+@njit(cache=True, error_model="numpy")
+def inertia(constants, q, p, H):
+    """Inertia matrix H(q) (n, n) of eq. (1), kg m^2: S^T M(theta) S (module docstring)."""
+    n = q.shape[0]
+    w = _scratch()
+    _absolute_trig(q, n, w)
+    _inertia_from_trig(constants, n, w, p, H)
 
 
 @njit(cache=True, error_model="numpy")
@@ -192,13 +200,10 @@ def gravity(constants, q, p, g):
         beyond += p[P_PER_LINK * b + P_MASS]
 
 
-@njit(cache=True, error_model="numpy")
-def nonlinear_forces(constants, q, qd, p, N):
-    """N(q, qd) = C(q, qd) qd + D qd + g(q) (n,), eq. (11), N m."""
-    n = q.shape[0]
+@njit(cache=True, error_model="numpy", inline="always")
+def _nonlinear_forces_from_trig(constants, n, w, qd, p, N):
+    """N from the link trigonometry in w; leaves the squared link rates in w[_W:]."""
     g0 = constants[C_G0]
-    w = _scratch()
-    _absolute_trig(q, n, w)
     omega = 0.0
     for i in range(n):
         omega += qd[i]
@@ -223,6 +228,15 @@ def nonlinear_forces(constants, q, qd, p, N):
     for i in range(n - 1, -1, -1):
         acc += N[i]
         N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
+
+
+@njit(cache=True, error_model="numpy")
+def nonlinear_forces(constants, q, qd, p, N):
+    """N(q, qd) = C(q, qd) qd + D qd + g(q) (n,), eq. (11), N m."""
+    n = q.shape[0]
+    w = _scratch()
+    _absolute_trig(q, n, w)
+    _nonlinear_forces_from_trig(constants, n, w, qd, p, N)
 
 
 @njit(cache=True, error_model="numpy")
@@ -348,6 +362,44 @@ def jacobian_dot_qd(constants, q, qd, out):
     out[1] = ay
     out[2] = 0.0
 
+
+
+@njit(cache=True, error_model="numpy")
+def plant_terms(constants, q, qd, p, x, H, N, J, a):
+    """Tool pose x (3,), H (n, n), N (n,), J (3, n) and Jdot qd a (3,) at once: what one
+    constrained-dynamics evaluation (spec §6) needs, with the link trigonometry computed
+    once instead of four times (an optional fast path; same numbers as the single kernels).
+    """
+    n = q.shape[0]
+    w = _scratch()
+    _absolute_trig(q, n, w)
+    _inertia_from_trig(constants, n, w, p, H)
+    _nonlinear_forces_from_trig(constants, n, w, qd, p, N)  # w[_W + i] = omega_i^2
+    px = constants[C_BASE_X]
+    py = constants[C_BASE_Y]
+    ax = 0.0
+    ay = 0.0
+    phi = 0.0
+    for i in range(n):
+        li = constants[C_LENGTHS + i]
+        c, s = w[_COS + i], w[_SIN + i]
+        px += li * c
+        py += li * s
+        ax -= li * w[_W + i] * c
+        ay -= li * w[_W + i] * s
+        J[0, i] = -li * s
+        J[1, i] = li * c
+        J[2, i] = 1.0
+        phi += q[i]
+    for k in range(n - 2, -1, -1):
+        J[0, k] += J[0, k + 1]
+        J[1, k] += J[1, k + 1]
+    x[0] = px
+    x[1] = py
+    x[2] = phi
+    a[0] = ax
+    a[1] = ay
+    a[2] = 0.0
 
 # --- configuration -----------------------------------------------------------------------
 
@@ -515,6 +567,7 @@ KERNELS = {
     "jacobian": jacobian,
     "jacobian_dot": jacobian_dot,
     "jacobian_dot_qd": jacobian_dot_qd,
+    "plant_terms": plant_terms,
 }
 
 

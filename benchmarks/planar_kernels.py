@@ -6,6 +6,8 @@ Each kernel is called `count` times from a compiled loop on a slowly changing st
 nothing is hoisted out of the loop), medians (min-max) over `repeats`. Baseline in the same
 run: the CRS A465's closed-form kernels (n = 3), as ratios "x A465". Last: the inverse
 kinematics of the proposed scenarios' paths (10,001 samples), us per sample.
+Times are process CPU time (time.process_time), which the other sessions sharing the host
+inflate less than wall time.
 """
 
 from __future__ import annotations
@@ -54,6 +56,18 @@ def _loop(kernel, kind):
                 kernel(c, q, qd, qd, p, out)  # p stands in for qdd_r: same length n here
                 acc += out[0, 0]
             return acc
+    elif kind == "P":  # plant_terms: pose, H, N, J, Jdot qd in one call
+        @njit
+        def run(c, q, qd, p, out, count):
+            n = q.shape[0]
+            x, H, N, J, a = np.empty(3), np.empty((n, n)), np.empty(n), np.empty((3, n)), np.empty(3)
+            acc = 0.0
+            for k in range(count):
+                for i in range(n):
+                    q[i] += 1e-7
+                kernel(c, q, qd, p, x, H, N, J, a)
+                acc += H[0, 0] + N[0]
+            return acc
     else:  # J
         @njit
         def run(c, q, qd, p, out, count):
@@ -88,13 +102,27 @@ def _a465_J(c, q, out):
     a465.jacobian(q, out)
 
 
+def _jdqd_as_N(kernel):
+    @njit
+    def adapted(c, q, qd, p, out):
+        kernel(c, q, qd, out)
+    return adapted
+
+
+def _pose_as_N(kernel):
+    @njit
+    def adapted(c, q, qd, p, out):
+        kernel(c, q, out)
+    return adapted
+
+
 def _time(run, args, repeats, count):
     run(*args, 10)
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.process_time()
         run(*args, count)
-        times.append((time.perf_counter() - start) / count * 1e9)
+        times.append((time.process_time() - start) / count * 1e9)
     return float(np.median(times)), min(times), max(times)
 
 
@@ -139,6 +167,31 @@ def main(argv=None):
             row += f"{med:>9.1f} ns {med / base[kind][0]:>4.1f}x A465"
         print(row)
     print("(ratios: the planar kernel's median over the A465 closed form's, same run)")
+    row = f"{'H+N+J+a':<8}{'(separate calls)':>22}"
+    fused = f"{'fused':<8}{'plant_terms':>22}"
+    for n in (2, 3, 5, 8):
+        arm = _arm(n, rng)
+        q, qd = rng.uniform(-1, 1, n), rng.normal(size=n)
+        total = 0.0
+        for kind, name in (("H", "inertia"), ("N", "nonlinear_forces"), ("J", "jacobian"),
+                           ("N", "jacobian_dot_qd"), ("N", "tool_pose")):
+            out = np.zeros((n, n) if kind == "H" else (3, n) if kind == "J" else (max(n, 3),))
+            kernel = arm.kernels[name]
+            if name == "jacobian_dot_qd":
+                out = np.zeros(3)
+                kernel = _jdqd_as_N(kernel)
+            elif name == "tool_pose":
+                out = np.zeros(3)
+                kernel = _pose_as_N(kernel)
+            total += _time(_loop(kernel, kind), (arm.constants, q.copy(), qd, arm.p_nominal, out),
+                           args.repeats, args.count)[0]
+        med = _time(_loop(arm.kernels["plant_terms"], "P"),
+                    (arm.constants, q.copy(), qd, arm.p_nominal, None), args.repeats,
+                    args.count)[0]
+        row += f"{total:>9.1f} ns {'':>9}"
+        fused += f"{med:>9.1f} ns {med / total:>4.2f}x sep."
+    print(row)
+    print(fused)
     t = np.arange(10001) * 1e-3
     for name, scenario in planar.SCENARIOS.items():
         arm = planar.PlanarArm(planar.PlanarArmConfig.from_table(scenario["robot"]))
@@ -152,9 +205,9 @@ def main(argv=None):
         out = [np.empty((len(t), arm.n)) for _ in range(3)] + [np.empty(len(t))]
         times = []
         for _ in range(args.repeats):
-            start = time.perf_counter()
+            start = time.process_time()
             status = planar.solve_path(arm.constants, m, x, xd, xdd, t, -1.0, q_c, q_c, w, *out)
-            times.append((time.perf_counter() - start) / len(t) * 1e6)
+            times.append((time.process_time() - start) / len(t) * 1e6)
         print(f"IK {name}: {np.median(times):.3f} us per sample ({min(times):.3f}-"
               f"{max(times):.3f}), 10,001 samples, {status[2]} Newton steps")
     print(f"load average at end: {os.getloadavg()[0]:.2f}")

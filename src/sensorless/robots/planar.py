@@ -59,7 +59,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import carray, njit, types
+from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -77,7 +77,9 @@ P_MASS, P_MX, P_MY, P_IZZ, P_PER_LINK = 0, 1, 2, 3, 4
 # --- stack scratch ---------------------------------------------------------------------
 # The kernels need a few n-vectors (cos, sin of the absolute angles, velocities). They get
 # them from a fixed-size block on the stack (an LLVM alloca in the caller's frame), so no
-# heap allocation and nothing shared between threads (batch runs use prange).
+# heap allocation and nothing shared between threads (batch runs use prange). It is used as
+# a raw pointer (indexed like an array, no bounds): wrapping it with numba.carray costs
+# ~40 ns per kernel call, more than the arithmetic of a 2-link arm.
 _SCRATCH = 6 * N_MAX
 _COS, _SIN, _W, _V, _A, _Z = (k * N_MAX for k in range(6))
 
@@ -97,17 +99,25 @@ else:
     @njit(inline="always")
     def _scratch():
         # inline="always" puts the alloca in the kernel's own frame (it must outlive this).
-        return carray(_stack_block(), (_SCRATCH,))
+        return _stack_block()
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rotate(c, s, angle):
+    """(cos, sin) of theta + angle from (cos, sin) of theta: the trigonometry of the link
+    angles from that of the (smaller, so cheaper for libm) relative joint angles."""
+    ca, sa = math.cos(angle), math.sin(angle)
+    return c * ca - s * sa, s * ca + c * sa
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _absolute_trig(q, n, w):
     """cos, sin of theta_i = q_1 + ... + q_i into w[_COS + i], w[_SIN + i]."""
-    theta = 0.0
+    c, s = 1.0, 0.0
     for i in range(n):
-        theta += q[i]
-        w[_COS + i] = math.cos(theta)
-        w[_SIN + i] = math.sin(theta)
+        c, s = _rotate(c, s, q[i])
+        w[_COS + i] = c
+        w[_SIN + i] = s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -186,16 +196,14 @@ def gravity(constants, q, p, g):
     """Gravity torque g(q) (n,) of eq. (1), N m: S^T dU/dtheta."""
     n = q.shape[0]
     g0 = constants[C_G0]
-    theta = 0.0
-    for i in range(n):
-        theta += q[i]
-        g[i] = theta
+    w = _scratch()
+    _absolute_trig(q, n, w)
     beyond = 0.0
     acc = 0.0
     for b in range(n - 1, -1, -1):
         K = constants[C_LENGTHS + b] * beyond + p[P_PER_LINK * b + P_MX]
         W = p[P_PER_LINK * b + P_MY]
-        acc += g0 * (K * math.cos(g[b]) - W * math.sin(g[b]))
+        acc += g0 * (K * w[_COS + b] - W * w[_SIN + b])
         g[b] = acc
         beyond += p[P_PER_LINK * b + P_MASS]
 
@@ -300,11 +308,13 @@ def tool_pose(constants, q, x):
     theta = 0.0
     px = constants[C_BASE_X]
     py = constants[C_BASE_Y]
+    c, s = 1.0, 0.0
     for i in range(n):
         theta += q[i]
+        c, s = _rotate(c, s, q[i])
         li = constants[C_LENGTHS + i]
-        px += li * math.cos(theta)
-        py += li * math.sin(theta)
+        px += li * c
+        py += li * s
     x[0] = px
     x[1] = py
     x[2] = theta
@@ -314,12 +324,12 @@ def tool_pose(constants, q, x):
 def jacobian(constants, q, J):
     """Task Jacobian J(q) = d(x, y, phi)/dq (3, n)."""
     n = q.shape[0]
-    theta = 0.0
+    c, s = 1.0, 0.0
     for i in range(n):
-        theta += q[i]
+        c, s = _rotate(c, s, q[i])
         li = constants[C_LENGTHS + i]
-        J[0, i] = -li * math.sin(theta)
-        J[1, i] = li * math.cos(theta)
+        J[0, i] = -li * s
+        J[1, i] = li * c
         J[2, i] = 1.0
     for k in range(n - 2, -1, -1):
         J[0, k] += J[0, k + 1]
@@ -330,14 +340,14 @@ def jacobian(constants, q, J):
 def jacobian_dot(constants, q, qd, Jdot):
     """dJ/dt along qd (3, n); the phi row is zero."""
     n = q.shape[0]
-    theta = 0.0
+    c, s = 1.0, 0.0
     omega = 0.0
     for i in range(n):
-        theta += q[i]
+        c, s = _rotate(c, s, q[i])
         omega += qd[i]
         li = constants[C_LENGTHS + i]
-        Jdot[0, i] = -li * math.cos(theta) * omega
-        Jdot[1, i] = -li * math.sin(theta) * omega
+        Jdot[0, i] = -li * c * omega
+        Jdot[1, i] = -li * s * omega
         Jdot[2, i] = 0.0
     for k in range(n - 2, -1, -1):
         Jdot[0, k] += Jdot[0, k + 1]
@@ -348,16 +358,16 @@ def jacobian_dot(constants, q, qd, Jdot):
 def jacobian_dot_qd(constants, q, qd, out):
     """Velocity-product acceleration Jdot(q, qd) qd (3,) of the tool; out[2] = 0."""
     n = q.shape[0]
-    theta = 0.0
+    c, s = 1.0, 0.0
     omega = 0.0
     ax = 0.0
     ay = 0.0
     for i in range(n):
-        theta += q[i]
+        c, s = _rotate(c, s, q[i])
         omega += qd[i]
         li = constants[C_LENGTHS + i] * omega * omega
-        ax -= li * math.cos(theta)
-        ay -= li * math.sin(theta)
+        ax -= li * c
+        ay -= li * s
     out[0] = ax
     out[1] = ay
     out[2] = 0.0
@@ -681,10 +691,50 @@ def _kkt_matrix(n, m, J, mu, weight, K):
 
 
 @njit(cache=True, error_model="numpy")
-def _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, r):
-    """r = (W (q - q_c) - J^T mu, f(q) - x); returns its largest magnitude. J, x written."""
-    tool_pose(constants, q, x)
-    jacobian(constants, q, J)
+def _pose_jacobian(constants, q, n, x, J, cs):
+    """tool_pose and jacobian with one trigonometry pass; cos, sin of theta kept in cs (2, n)."""
+    theta = 0.0
+    px = constants[C_BASE_X]
+    py = constants[C_BASE_Y]
+    c, s = 1.0, 0.0
+    for i in range(n):
+        theta += q[i]
+        c, s = _rotate(c, s, q[i])
+        cs[0, i] = c
+        cs[1, i] = s
+        li = constants[C_LENGTHS + i]
+        px += li * c
+        py += li * s
+        J[0, i] = -li * s
+        J[1, i] = li * c
+        J[2, i] = 1.0
+    for k in range(n - 2, -1, -1):
+        J[0, k] += J[0, k + 1]
+        J[1, k] += J[1, k + 1]
+    x[0] = px
+    x[1] = py
+    x[2] = theta
+
+
+@njit(cache=True, error_model="numpy")
+def _jacobian_dot_from(constants, n, cs, qd, Jdot):
+    """jacobian_dot from the trigonometry cs of _pose_jacobian."""
+    omega = 0.0
+    for i in range(n):
+        omega += qd[i]
+        li = constants[C_LENGTHS + i] * omega
+        Jdot[0, i] = -li * cs[0, i]
+        Jdot[1, i] = -li * cs[1, i]
+        Jdot[2, i] = 0.0
+    for k in range(n - 2, -1, -1):
+        Jdot[0, k] += Jdot[0, k + 1]
+        Jdot[1, k] += Jdot[1, k + 1]
+
+
+@njit(cache=True, error_model="numpy")
+def _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, cs, r):
+    """r = (W (q - q_c) - J^T mu, f(q) - x); returns its largest magnitude. x, J, cs written."""
+    _pose_jacobian(constants, q, n, x, J, cs)
     worst = 0.0
     for j in range(n):
         acc = weight[j] * (q[j] - q_centre[j])
@@ -784,6 +834,7 @@ def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_c
     x = np.empty(3)
     J = np.empty((3, n))
     Jd = np.empty((3, n))
+    cs = np.empty((2, n))
     G = np.empty(9)
     q = q_start.copy()
     mu = np.zeros(3)
@@ -796,7 +847,7 @@ def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_c
         if not redundant:
             if not _closed_form(constants, n, target, elbow_sign, q_centre, q):
                 return IK_UNREACHABLE, k, newton_steps
-            jacobian(constants, q, J)
+            _pose_jacobian(constants, q, n, x, J, cs)
             for i in range(m):
                 for j in range(n):
                     K[i, j] = J[i, j]
@@ -835,7 +886,7 @@ def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_c
                     mu[i] += h * (mud[i] + 0.5 * h * mudd[i])
             converged = False
             for _ in range(_IK_NEWTON_MAX):
-                if _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, r) \
+                if _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, cs, r) \
                         <= _IK_TOL:
                     converged = True
                     break
@@ -882,7 +933,7 @@ def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_c
             qd_des[k, j] = b[j]
         for i in range(m):
             mud[i] = b[n + i] if redundant else 0.0
-        jacobian_dot(constants, q, qd_des[k], Jd)
+        _jacobian_dot_from(constants, n, cs, qd_des[k], Jd)
         for i in range(m):
             acc = xdd_des[k, i]
             for j in range(n):

@@ -116,6 +116,69 @@ def _pose_as_N(kernel):
     return adapted
 
 
+@njit
+def _constrained_acceleration(c, q, qd, tau, p, normal, offset, alpha, x, H, N, J, a, L, u, w,
+                              J_phi, qdd):
+    """Spec §6's constrained dynamics on a line with plant_terms and a Cholesky solve:
+    the plant's share of a closed-loop step (an estimate for the loop, not the loop's code)."""
+    n = q.shape[0]
+    planar.plant_terms(c, q, qd, p, x, H, N, J, a)
+    for i in range(n):  # Cholesky H = L L^T
+        for j in range(i + 1):
+            acc = H[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(acc) if i == j else acc / L[j, j]
+    # u = H^-1 (tau - N), w = H^-1 J_phi^T
+    for i in range(n):
+        u[i] = tau[i] - N[i]
+        J_phi[i] = w[i] = normal[0] * J[0, i] + normal[1] * J[1, i]
+    for vec in (u, w):
+        for i in range(n):
+            acc = vec[i]
+            for k in range(i):
+                acc -= L[i, k] * vec[k]
+            vec[i] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):
+            acc = vec[i]
+            for k in range(i + 1, n):
+                acc -= L[k, i] * vec[k]
+            vec[i] = acc / L[i, i]
+    phi = normal[0] * x[0] + normal[1] * x[1] + offset
+    phidot = 0.0
+    num = normal[0] * a[0] + normal[1] * a[1] + alpha * alpha * phi
+    den = 0.0
+    for i in range(n):
+        phidot += J_phi[i] * qd[i]
+        num += J_phi[i] * u[i]
+        den += J_phi[i] * w[i]
+    lam = -(num + 2.0 * alpha * phidot) / den
+    for i in range(n):
+        qdd[i] = u[i] + w[i] * lam
+    return lam
+
+
+@njit
+def _rk4_steps(c, q, qd, tau, p, normal, offset, h, count):
+    n = q.shape[0]
+    x, H, N, J, a = np.empty(3), np.empty((n, n)), np.empty(n), np.empty((3, n)), np.empty(3)
+    L = np.zeros((n, n))
+    k1, k2, k3, k4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    qs, qds, u, w, J_phi = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    q0, qd0 = q.copy(), qd.copy()
+    total = 0.0
+    for _ in range(count):  # the same state each step: the cost of one step, nothing else
+        total += _constrained_acceleration(c, q0, qd0, tau, p, normal, offset, 50.0,
+                                           x, H, N, J, a, L, u, w, J_phi, k1)
+        for kin, kout, f in ((k1, k2, 0.5), (k2, k3, 0.5), (k3, k4, 1.0)):
+            for i in range(n):
+                qs[i] = q0[i] + f * h * qd0[i]
+                qds[i] = qd0[i] + f * h * kin[i]
+            _constrained_acceleration(c, qs, qds, tau, p, normal, offset, 50.0,
+                                      x, H, N, J, a, L, u, w, J_phi, kout)
+    return total
+
+
 def _time(run, args, repeats, count):
     run(*args, 10)
     times = []
@@ -192,6 +255,22 @@ def main(argv=None):
         fused += f"{med:>9.1f} ns {med / total:>4.2f}x sep."
     print(row)
     print(fused)
+    surface = InclinedLine()
+    arm5 = planar.PlanarArm(planar.PlanarArmConfig.from_table(planar.PLANAR_5LINK))
+    _, q_path, _, _ = planar.line_references(arm5, surface, QuinticMove(), np.zeros(1))
+    rk4 = []
+    for _ in range(args.repeats):
+        q, qd = q_path[0].copy(), np.zeros(5)
+        tau = arm5.g(q) - 50.0 * (surface.J_phi_x @ arm5.jacobian(q))
+        nx, ny, c = surface.kernel_params()
+        _rk4_steps(arm5.constants, q, qd, tau, arm5.p_nominal, np.array([nx, ny]), c, 1e-3, 10)
+        start = time.process_time()
+        _rk4_steps(arm5.constants, q, qd, tau, arm5.p_nominal, np.array([nx, ny]), c, 1e-3,
+                   args.count // 10)
+        rk4.append((time.process_time() - start) / (args.count // 10) * 1e6)
+    print(f"RK4 step of a constrained 5-link plant (4 x plant_terms + Cholesky): "
+          f"{np.median(rk4):.3f} us ({min(rk4):.3f}-{max(rk4):.3f}); x 10,001 steps = "
+          f"{np.median(rk4) * 10.001:.2f} ms of the 15 ms budget for planar-5link-line")
     t = np.arange(10001) * 1e-3
     for name, scenario in planar.SCENARIOS.items():
         arm = planar.PlanarArm(planar.PlanarArmConfig.from_table(scenario["robot"]))

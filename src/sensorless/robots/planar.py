@@ -425,12 +425,16 @@ def _number(field, value, *, positive=False, nonnegative=False):
     return x
 
 
+def _shown(values):
+    """values as the user wrote them, for a message (arrays and tuples as lists)."""
+    return list(values) if isinstance(values, (tuple, np.ndarray)) else values
+
+
 def _numbers(field, values, n, unit, **kind):
     """A list of n numbers (see _number) as a tuple of floats."""
     if isinstance(values, (str, bytes)) or not hasattr(values, "__len__") or len(values) != n:
-        shown = values if isinstance(values, (str, bytes, numbers.Number)) else list(values) \
-            if hasattr(values, "__iter__") else values
-        raise ConfigError(field, shown, f"allowed: a list of {n} numbers ({unit}), one per link")
+        raise ConfigError(field, _shown(values),
+                          f"allowed: a list of {n} numbers ({unit}), one per link")
     return tuple(_number(f"{field}[{i}]", v, **kind) for i, v in enumerate(values))
 
 
@@ -462,8 +466,7 @@ class PlanarArmConfig:
         lengths = self.lengths
         if isinstance(lengths, (str, bytes)) or not hasattr(lengths, "__len__") \
                 or not N_MIN <= len(lengths) <= N_MAX:
-            raise ConfigError(pre + "lengths", lengths if not hasattr(lengths, "__iter__")
-                              or isinstance(lengths, str) else list(lengths),
+            raise ConfigError(pre + "lengths", _shown(lengths),
                               f"allowed: a list of {N_MIN} to {N_MAX} link lengths > 0 (m)")
         n = len(lengths)
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -476,7 +479,7 @@ class PlanarArmConfig:
         set_("q_max_deg", _numbers(pre + "q_max_deg", self.q_max_deg, n, "deg"))
         com = self.com
         if isinstance(com, (str, bytes)) or not hasattr(com, "__len__") or len(com) != n:
-            raise ConfigError(pre + "com", com, f"allowed: {n} pairs [along, across] (m)")
+            raise ConfigError(pre + "com", _shown(com), f"allowed: {n} pairs [along, across] (m)")
         set_("com", tuple(_numbers(f"{pre}com[{i}]", c, 2, "m") for i, c in enumerate(com)))
         set_("base", _numbers(pre + "base", self.base, 2, "m"))
         set_("g0", _number(pre + "g0", self.g0, nonnegative=True))
@@ -971,7 +974,8 @@ def path_references(arm: PlanarArm, x_des, xd_des, xdd_des, t, *, elbow="up", ta
     task_dims: 2 = the tool point (x, y), orientation free; 3 = the pose (x, y, phi).
     Default: 2 for n = 2, else 3. n = task_dims uses the closed form with the elbow branch
     ("up": q_2 < 0); n > task_dims the posture-optimal redundancy resolution (comment above
-    `solve_path`), started from q_start_deg (default: the joint-range centres). Raises one
+    `solve_path`), started from q_start_deg (default: the joint-range centres); there the
+    posture term, not `elbow`, picks the branch. Raises one
     ConfigError naming the sample, time, pose and joint where the path leaves the reach, the
     joint limits, or passes within min_manipulability (m^2) of a singular configuration.
     """

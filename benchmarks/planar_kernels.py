@@ -18,6 +18,7 @@ import time
 import numpy as np
 from numba import njit
 
+from sensorless.plant import plant_params, rk4_step
 from sensorless.robots import crs_a465 as a465
 from sensorless.robots import planar
 from sensorless.surfaces import InclinedLine
@@ -179,6 +180,15 @@ def _rk4_steps(c, q, qd, tau, p, normal, offset, h, count):
     return total
 
 
+@njit
+def _a465_steps(q, qd, tau, p, surface, params, h, count):
+    q_next, qd_next = np.empty(3), np.empty(3)
+    total = 0.0
+    for _ in range(count):
+        total += rk4_step(q, qd, tau, p, surface, params, h, q_next, qd_next)
+    return total
+
+
 def _time(run, args, repeats, count):
     run(*args, 10)
     times = []
@@ -268,9 +278,21 @@ def main(argv=None):
         _rk4_steps(arm5.constants, q, qd, tau, arm5.p_nominal, np.array([nx, ny]), c, 1e-3,
                    args.count // 10)
         rk4.append((time.process_time() - start) / (args.count // 10) * 1e6)
+    a465_rk4 = []
+    robot = a465.CRSA465()
+    q3 = robot.ik(*surface.point(0.45), np.radians(-22.0))
+    tau3 = robot.g(q3) - surface.J_phi(robot, q3) * 50.0
+    plant_args = (q3, np.zeros(3), tau3, robot.p_nominal, surface.kernel_params(),
+                  plant_params(3), 1e-3)
+    _a465_steps(*plant_args, 10)
+    for _ in range(args.repeats):
+        start = time.process_time()
+        _a465_steps(*plant_args, args.count // 10)
+        a465_rk4.append((time.process_time() - start) / (args.count // 10) * 1e6)
+    ratio = np.median(rk4) / np.median(a465_rk4)
     print(f"RK4 step of a constrained 5-link plant (4 x plant_terms + Cholesky): "
-          f"{np.median(rk4):.3f} us ({min(rk4):.3f}-{max(rk4):.3f}); x 10,001 steps = "
-          f"{np.median(rk4) * 10.001:.2f} ms of the 15 ms budget for planar-5link-line")
+          f"{np.median(rk4):.3f} us ({min(rk4):.3f}-{max(rk4):.3f}), {ratio:.1f}x the A465's "
+          f"plant.rk4_step ({np.median(a465_rk4):.3f} us) in the same run")
     t = np.arange(10001) * 1e-3
     for name, scenario in planar.SCENARIOS.items():
         arm = planar.PlanarArm(planar.PlanarArmConfig.from_table(scenario["robot"]))

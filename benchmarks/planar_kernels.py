@@ -13,6 +13,7 @@ inflate less than wall time.
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import numpy as np
@@ -117,7 +118,22 @@ def _pose_as_N(kernel):
     return adapted
 
 
-@njit
+@njit(error_model="numpy")
+def _cholesky_solve(L, vec, n):
+    """vec <- (L L^T)^-1 vec."""
+    for i in range(n):
+        acc = vec[i]
+        for k in range(i):
+            acc -= L[i, k] * vec[k]
+        vec[i] = acc / L[i, i]
+    for i in range(n - 1, -1, -1):
+        acc = vec[i]
+        for k in range(i + 1, n):
+            acc -= L[k, i] * vec[k]
+        vec[i] = acc / L[i, i]
+
+
+@njit(error_model="numpy")
 def _constrained_acceleration(c, q, qd, tau, p, normal, offset, alpha, x, H, N, J, a, L, u, w,
                               J_phi, qdd):
     """Spec §6's constrained dynamics on a line with plant_terms and a Cholesky solve:
@@ -129,22 +145,13 @@ def _constrained_acceleration(c, q, qd, tau, p, normal, offset, alpha, x, H, N, 
             acc = H[i, j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
-            L[i, j] = np.sqrt(acc) if i == j else acc / L[j, j]
+            L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
     # u = H^-1 (tau - N), w = H^-1 J_phi^T
     for i in range(n):
         u[i] = tau[i] - N[i]
         J_phi[i] = w[i] = normal[0] * J[0, i] + normal[1] * J[1, i]
-    for vec in (u, w):
-        for i in range(n):
-            acc = vec[i]
-            for k in range(i):
-                acc -= L[i, k] * vec[k]
-            vec[i] = acc / L[i, i]
-        for i in range(n - 1, -1, -1):
-            acc = vec[i]
-            for k in range(i + 1, n):
-                acc -= L[k, i] * vec[k]
-            vec[i] = acc / L[i, i]
+    _cholesky_solve(L, u, n)
+    _cholesky_solve(L, w, n)
     phi = normal[0] * x[0] + normal[1] * x[1] + offset
     phidot = 0.0
     num = normal[0] * a[0] + normal[1] * a[1] + alpha * alpha * phi
@@ -159,7 +166,7 @@ def _constrained_acceleration(c, q, qd, tau, p, normal, offset, alpha, x, H, N, 
     return lam
 
 
-@njit
+@njit(error_model="numpy")
 def _rk4_steps(c, q, qd, tau, p, normal, offset, h, count):
     n = q.shape[0]
     x, H, N, J, a = np.empty(3), np.empty((n, n)), np.empty(n), np.empty((3, n)), np.empty(3)
@@ -171,7 +178,10 @@ def _rk4_steps(c, q, qd, tau, p, normal, offset, h, count):
     for _ in range(count):  # the same state each step: the cost of one step, nothing else
         total += _constrained_acceleration(c, q0, qd0, tau, p, normal, offset, 50.0,
                                            x, H, N, J, a, L, u, w, J_phi, k1)
-        for kin, kout, f in ((k1, k2, 0.5), (k2, k3, 0.5), (k3, k4, 1.0)):
+        for stage in range(3):
+            f = 1.0 if stage == 2 else 0.5
+            kin = k1 if stage == 0 else k2 if stage == 1 else k3
+            kout = k2 if stage == 0 else k3 if stage == 1 else k4
             for i in range(n):
                 qs[i] = q0[i] + f * h * qd0[i]
                 qds[i] = qd0[i] + f * h * kin[i]

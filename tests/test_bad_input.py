@@ -202,7 +202,7 @@ OUT_OF_RANGE = [
     ("model_error.relative=1.5", "model_error.relative", "below 1"),
     ("sensing.delay_periods=-1", "sensing.delay_periods", "from 0 to 1000"),
     ("actuation.torque_limit=[-5,0,0]", "actuation.torque_limit", ">= 0"),
-    ("plant.joint_coulomb=[0.5,-1,0]", "plant.joint_coulomb", "3 finite numbers >= 0"),
+    ("plant.joint_coulomb=[0.5,-1,0]", "plant.joint_coulomb", "finite numbers >= 0"),
     ("name=../../etc", "name", "a folder name"),  # the default output folder is out/NAME
 ]
 

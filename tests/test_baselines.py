@@ -276,20 +276,35 @@ def test_pd_pi_at_rest_presses_with_exactly_lam_des(robot, surface):
 
 def test_controller_builds_reject_bad_settings(robot):
     with pytest.raises(ConfigError, match="controller.switching_gain"):
-        sliding_mode.build(ControllerConfig(switching_gain=(1.0, 2.0)), robot, robot.p_nominal)
+        sliding_mode.build(ControllerConfig(kind="sliding-mode", switching_gain=(1.0, 2.0)), robot,
+                           robot.p_nominal)
     with pytest.raises(ConfigError, match="controller.boundary_layer"):
-        sliding_mode.build(ControllerConfig(boundary_layer=0.0), robot, robot.p_nominal)
+        ControllerConfig(kind="sliding-mode", boundary_layer=0.0)
     with pytest.raises(ConfigError, match="controller.force_kp"):
-        pd_pi.build(ControllerConfig(force_kp=-1.0), robot, robot.p_nominal)
+        ControllerConfig(kind="pd-pi", force_kp=-1.0)
 
 
 def test_new_settings_round_trip_through_toml():
-    scenario = Scenario(
-        observer=ObserverConfig(kind="momentum", cutoff=150.0, momentum_gain=80.0,
-                                epsilon=0.003, high_gain_coefficients=(1.5, 0.8)),
-        controller=ControllerConfig(kind="sliding-mode", force_kp=0.25,
-                                    switching_gain=(3.0, 1.5, 0.1), boundary_layer=0.02))
-    assert scenario_from_dict(tomllib.loads(dumps_scenario(scenario))) == scenario
+    for observer, controller in (
+            (ObserverConfig(kind="momentum", cutoff=150.0, momentum_gain=80.0),
+             ControllerConfig(kind="sliding-mode", switching_gain=(3.0, 1.5, 0.1),
+                              boundary_layer=0.02)),
+            (ObserverConfig(kind="high-gain", epsilon=0.003, high_gain_coefficients=(1.5, 0.8)),
+             ControllerConfig(kind="pd-pi", force_kp=0.25))):
+        scenario = Scenario(observer=observer, controller=controller)
+        assert scenario_from_dict(tomllib.loads(dumps_scenario(scenario))) == scenario
+
+
+def test_a_setting_of_another_kind_is_refused_naming_its_kind():
+    with pytest.raises(ConfigError, match="a setting of observer kind 'momentum', not of 'gpi'"):
+        ObserverConfig(kind="gpi", cutoff=1.0)
+    with pytest.raises(ConfigError, match="a setting of observer kind 'momentum', not of 'gpi'"):
+        scenarios.load("paper-fig2-3", ["observer.cutoff=1"])
+    with pytest.raises(ConfigError, match="controller kind 'pd-pi', not of 'adaptive-hybrid'"):
+        scenarios.load("paper-fig2-3", ["controller.force_kp=1"])
+    # changing the kind drops the old kind's settings, keeps the shared ones (model)
+    sc = scenarios.load("paper-fig4-nominal-observer", ["observer.kind=momentum"])
+    assert sc.observer.kind == "momentum" and sc.observer.model == "nominal"
 
 
 def test_adaptive_observer_model_needs_an_adaptive_controller():

@@ -156,7 +156,7 @@ def test_bad_arguments(kwargs, field):
 
 
 def test_a_bad_member_is_named_before_anything_runs():
-    bad = dataclasses.replace(BASE, observer=ObserverConfig(omega0=-1.0))
+    bad = dataclasses.replace(BASE, observer=ObserverConfig(omega0=2500.0))  # too fast for T
     with pytest.raises(ConfigError) as info:
         simulate_batch([BASE, bad], keep="metrics")
     assert info.value.field == "observer.omega0"

@@ -115,11 +115,12 @@ def test_compare_cli_writes_the_files(tmp_path, capsys):
 
 def test_a_diverging_combination_is_reported_not_dropped(tmp_path, capsys):
     """pd-pi with a 40x force gain is unstable with the observer's lag; the paper's
-    controller ignores force_kp and completes."""
+    controller has no force_kp (compare drops the settings a kind does not have) and
+    completes."""
     out = tmp_path / "div"
     status = main(["compare", "paper-fig2-3", "--controllers", "adaptive-hybrid", "pd-pi",
-                   "--set", "duration=1.0", "--set", "controller.force_kp=20.0",
-                   "--out", str(out)])
+                   "--set", "duration=1.0", "--set", "controller.kind=pd-pi",
+                   "--set", "controller.force_kp=20.0", "--out", str(out)])
     assert status == 0  # a diverged combination is a result, not an error of the command
     rows = {r["controller"]: r for r in read_csv(out / "comparison.csv")}
     assert rows["adaptive-hybrid"]["status"] == "complete"

@@ -232,6 +232,6 @@ def test_adaptation_moves_p_hat(robot):
 def test_gain_validation(name, value):
     from sensorless import ConfigError
 
-    gains = AdaptiveHybridGains(**{name: value})
     with pytest.raises(ConfigError, match=f"controller.{name}"):
-        gains.validate(3, 15)
+        # signs are checked by the config itself, the number of entries against the robot
+        AdaptiveHybridGains(**{name: value}).validate(3, 15)

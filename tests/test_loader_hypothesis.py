@@ -144,7 +144,10 @@ def test_mutated_scenarios_only_raise_config_error(data):
 @SETTINGS
 @given(valid_dicts())
 def test_valid_scenarios_round_trip_through_toml(data):
-    scenario = scenario_from_dict(data)
+    # well-typed is not always valid: the config classes check ranges themselves
+    scenario = loads_or_config_error(scenario_from_dict, data)
+    if scenario is None:
+        return
     text = dumps_scenario(scenario)
     again = scenario_from_dict(tomllib.loads(text))
     assert again == scenario
@@ -163,7 +166,10 @@ def test_random_toml_text_only_raises_config_error(tmp_path, text):
 @given(valid_dicts(), st.data())
 def test_damaged_toml_only_raises_config_error(tmp_path, data, draw):
     """A valid file with characters deleted, inserted or replaced."""
-    text = dumps_scenario(scenario_from_dict(data))
+    scenario = loads_or_config_error(scenario_from_dict, data)
+    if scenario is None:
+        return
+    text = dumps_scenario(scenario)
     for _ in range(draw.draw(st.integers(1, 3))):
         i = draw.draw(st.integers(0, len(text)))
         j = draw.draw(st.integers(i, min(len(text), i + 5)))
@@ -235,7 +241,9 @@ def test_prepare_only_raises_config_error_on_well_typed_scenarios(changes, name)
     for key, number in changes:
         default = LEAVES[key]
         set_path(data, key, [number] * len(default) if isinstance(default, list) else number)
-    scenario = scenario_from_dict(data)
+    scenario = loads_or_config_error(scenario_from_dict, data)  # ranges: the classes check
+    if scenario is None:
+        return
     with np.errstate(all="ignore"):
         loads_or_config_error(prepare, scenario)
 
@@ -245,6 +253,8 @@ def test_every_leaf_rejects_a_wrong_type_by_its_dotted_name(key):
     """Deterministic companion: each field, given a value of the wrong kind, is named."""
     default = LEAVES[key]
     wrong = {"str": 1.5, "float": "x", "int": "x", "list": "x"}
+    if key == "plant.parameter_change.time":  # "never" or a number of seconds
+        default = 0.0
     kind = ("str" if isinstance(default, str) else "list" if isinstance(default, list)
             else "int" if isinstance(default, int) else "float")
     data = to_dict(Scenario())

@@ -175,12 +175,12 @@ def test_delay_shifts_samples_by_exactly_n_periods(rng, delay):
 
 
 def test_sensing_rejects_bad_values():
-    for bad, field in ((SensingConfig(counts_per_rev=(0.5, 0, 0)), "sensing.counts_per_rev"),
-                       (SensingConfig(noise_std_deg=(-1, 0, 0)), "sensing.noise_std_deg"),
-                       (SensingConfig(delay_periods=True), "sensing.delay_periods"),
-                       (SensingConfig(seed=2**63), "sensing.seed")):
+    for bad, field in (({"counts_per_rev": (0.5, 0, 0)}, "sensing.counts_per_rev"),
+                       ({"noise_std_deg": (-1, 0, 0)}, "sensing.noise_std_deg"),
+                       ({"delay_periods": True}, "sensing.delay_periods"),
+                       ({"seed": 2**63}, "sensing.seed")):
         with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
-            bad.build(N_JOINTS, np.zeros(N_JOINTS))
+            SensingConfig(**bad).build(N_JOINTS, np.zeros(N_JOINTS))
 
 
 def test_closed_loop_feeds_the_observer_quantised_noisy_delayed_samples():

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import validate
 from .errors import nonnegative_per_joint
 
 
@@ -53,8 +54,15 @@ class ActuationConfig:
     torque_limit: per joint, N m (0 = unlimited); torque_step: quantisation, N m (0 = off).
     """
 
-    torque_limit: tuple = (0.0, 0.0, 0.0)
+    SECTION = "actuation"
+
+    torque_limit: tuple = (0.0, 0.0, 0.0)  # zeros of any length: off on every joint
     torque_step: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("torque_limit", "torque_step"):
+            validate.numbers_list(self, name, minimum=0.0,
+                                  allowed="allowed: finite numbers >= 0 per joint (0 = off)")
 
     def build(self, n):
         limit, step = (nonnegative_per_joint(f"actuation.{name}", getattr(self, name), n, "0 = off")

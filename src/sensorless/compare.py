@@ -30,6 +30,7 @@ import numpy as np
 from . import controllers, observers
 from .atomic import write_text
 from .errors import ConfigError
+from .kinds import with_kind
 from .metrics import COMPARISON_FIGURES, comparison_metrics
 from .plots import save_figure
 
@@ -53,13 +54,13 @@ def estimators() -> dict[str, dict]:
 
 def _reads_truth(name: str) -> bool:
     kind = observers.REGISTRY.get(name)
-    return kind is not None and kind.reads_truth
+    return kind is not None and kind.READS_TRUTH
 
 
 def estimator_label(name: str) -> str:
     kind = observers.REGISTRY.get(name)
-    if kind is not None and kind.reads_truth:
-        return kind.label
+    if kind is not None and kind.READS_TRUTH:
+        return kind.LABEL
     if name.startswith("gpi-k"):
         return f"GPI k={name[5:]}"
     return name
@@ -102,8 +103,9 @@ def matrix(estimator_names=None, controller_names=None) -> list[Combination]:
 
 def scenario_for(base, combination: Combination):
     """The base scenario with the combination's observer kind (and order) and controller."""
-    observer = dataclasses.replace(base.observer, **estimators()[combination.estimator])
-    controller = dataclasses.replace(base.controller, kind=combination.controller)
+    settings = dict(estimators()[combination.estimator])
+    observer = with_kind(base.observer, settings.pop("kind"), **settings)
+    controller = with_kind(base.controller, combination.controller)
     return dataclasses.replace(base, observer=observer, controller=controller)
 
 
@@ -112,7 +114,7 @@ def windows(scenario) -> dict[str, tuple[float, float]]:
     inside the run, 'after change' [t_c, t_c + CHANGE_WINDOW)."""
     out = {"after_startup": (STARTUP, math.inf)}
     change = scenario.plant.parameter_change.time
-    if 0.0 <= change < scenario.duration:
+    if scenario.plant.parameter_change.happens and change < scenario.duration:
         out["after_change"] = (change, change + CHANGE_WINDOW)
     return out
 

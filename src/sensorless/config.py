@@ -1,50 +1,100 @@
 """A scenario as frozen dataclasses: what `simulate` runs (spec §5-§8 defaults).
 
 Scenario files (TOML, see `sensorless.scenarios`) map section by section onto these
-classes; every field not given keeps the default written here, once.
+classes; every field not given keeps the default written here, once. Each class checks its
+own fields in `__post_init__` (`validate`), so the library and the file loader refuse the
+same values with the same one-line ConfigError; checks that need physics or several
+sections (the control period against the observer's poles, the plant step against the
+contact stiffness, the path against the workspace) are made by `simulate.prepare`.
+The observer and controller sections have kinds: their classes live with their kernels
+(`observers.gpi.GPIConfig`, ...), and `ObserverConfig(kind=...)` picks one.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
+from . import validate
 from .actuation import ActuationConfig
-from .controllers.adaptive_hybrid import AdaptiveHybridGains
+from .controllers import ControllerConfig
+from .errors import ConfigError
+from .observers import ObserverConfig
 from .sensing import SensingConfig
 from .trajectories import PaperForceProfile, QuinticMove
+
+CONTACT_MODELS = ("rigid", "compliant")
+MAX_SAMPLES = 2_000_000  # control periods per run (the logs take ~300 bytes per period)
 
 
 @dataclass(frozen=True)
 class SurfaceConfig:
     """The paper's inclined line, eq. (45): inclination in degrees, offset sigma in m."""
 
+    SECTION = "surface"
+
     kind: str = "inclined-line"
     angle_deg: float = 68.0
     offset: float = 0.35
+
+    def __post_init__(self):
+        validate.string(self, "kind", choices=("inclined-line",))
+        validate.number(self, "angle_deg", minimum=0.0, maximum=180.0, strict=True,
+                        allowed="allowed: 0 < angle < 180 degrees")
+        if self.angle_deg == 180.0:
+            raise ConfigError("surface.angle_deg", self.angle_deg,
+                              "allowed: 0 < angle < 180 degrees")
+        validate.number(self, "offset")
 
 
 @dataclass(frozen=True)
 class TrajectoryConfig(QuinticMove):
     """The 0.4 m quintic move along the surface (spec §5) and the IK branch."""
 
+    SECTION = "trajectory"
+
     elbow: str = "up"
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.string(self, "elbow", choices=("up", "down"))
 
 
 @dataclass(frozen=True)
 class ForceConfig(PaperForceProfile):
     """lam_des of eq. (47), N."""
 
+    SECTION = "force"
+
     kind: str = "paper-eq47"
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.string(self, "kind", choices=("paper-eq47",))
 
 
 @dataclass(frozen=True)
 class ParameterChange:
-    """The plant's parameter change of Fig. 4: at `time` (s; negative = never) the plant's
+    """The plant's parameter change of Fig. 4: at `time` (s, or "never") the plant's
     p1, p3, ..., p15 are multiplied by `odd_factor` and p2, p4, ..., p14 by `even_factor`."""
 
-    time: float = -1.0
+    SECTION = "plant.parameter_change"
+
+    time: float | str = "never"
     odd_factor: float = 1.05
     even_factor: float = 0.95
+
+    def __post_init__(self):
+        validate.never_or_time(self, "time")
+        if self.happens and self.time > 1e9:
+            raise ConfigError("plant.parameter_change.time", self.time,
+                              'allowed: "never" or a time from 0 to 1e9 s')
+        for name in ("odd_factor", "even_factor"):
+            validate.positive(self, name)
+
+    @property
+    def happens(self) -> bool:
+        return self.time != "never"
 
 
 @dataclass(frozen=True)
@@ -54,12 +104,20 @@ class ContactConfig:
     surface friction for both: Coulomb coefficient, viscous N s/m, and the sliding speed
     (m/s) over which the Coulomb force is smoothed (tanh). Defaults: rigid, frictionless."""
 
+    SECTION = "plant.contact"
+
     model: str = "rigid"
     stiffness: float = 1.0e5
     damping: float = 500.0
     friction_coefficient: float = 0.0
     viscous_friction: float = 0.0
     friction_velocity: float = 1.0e-3
+
+    def __post_init__(self):
+        validate.string(self, "model", choices=CONTACT_MODELS)
+        validate.positive(self, "stiffness", allowed="allowed: a positive stiffness in N/m")
+        validate.nonnegative(self, "damping", "friction_coefficient", "viscous_friction")
+        validate.positive(self, "friction_velocity")
 
 
 @dataclass(frozen=True)
@@ -69,14 +127,29 @@ class PlantConfig:
     smoothed over joint_friction_speed rad/s), and the bounds beyond which a run is
     declared diverged."""
 
+    SECTION = "plant"
+
     substeps: int = 1
     baumgarte: float = 50.0
     parameter_change: ParameterChange = field(default_factory=ParameterChange)
     contact: ContactConfig = field(default_factory=ContactConfig)
-    joint_coulomb: tuple = (0.0, 0.0, 0.0)
+    joint_coulomb: tuple = (0.0, 0.0, 0.0)  # zeros of any length: none on every joint
     joint_friction_speed: float = 0.01
     max_joint_speed: float = 50.0  # rad/s; the A465's joints reach a few rad/s
     max_force: float = 1.0e5  # N
+
+    def __post_init__(self):
+        validate.integer(self, "substeps", minimum=1, maximum=10000,
+                         allowed="allowed: a whole number from 1 to 10000 of plant steps per "
+                                 "control period (the control period must be a whole multiple "
+                                 "of the plant step)")
+        validate.positive(self, "baumgarte", allowed="allowed: a positive rate in 1/s")
+        validate.positive(self, "max_joint_speed", "max_force", "joint_friction_speed")
+        validate.numbers_list(self, "joint_coulomb", minimum=0.0,
+                              allowed="allowed: finite numbers >= 0 (N m), one per joint")
+        for name, cls in (("parameter_change", ParameterChange), ("contact", ContactConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"plant.{name}", getattr(self, name), "expected a table of settings")
 
 
 @dataclass(frozen=True)
@@ -86,91 +159,19 @@ class ModelErrorConfig:
     (1 + relative u_i), u_i uniform in [-1, 1] (seeded). The plant keeps the nominal (true)
     parameters; an observer with model "true" follows the plant regardless. 0 = off."""
 
+    SECTION = "model_error"
+
     relative: float = 0.0
     seed: int = 0
 
-
-@dataclass(frozen=True)
-class ObserverConfig:
-    """The velocity/force estimator; `kind` is a name of observers.REGISTRY or "oracle".
-
-    "gpi" (spec §7): order k, poles all at -omega0 (rad/s) unless `poles` or explicit
-    `gains` (lam_0 .. lam_{k+1}) are given. "momentum": dirty-derivative velocity with
-    `cutoff` (rad/s) and a generalised-momentum observer of the external torque with gain
-    `momentum_gain` (1/s). "high-gain": poles of s^2 + (a1/eps) s + a2/eps^2 with
-    `epsilon` = eps (s) and `high_gain_coefficients` = (a1, a2). "oracle": ideal sensors
-    (the plant's true velocity and force). `model` is the parameter vector the model-based
-    observers use: "true" (follows the plant, reproduces Fig. 4), "nominal", or "adaptive"
-    (the controller's p_hat). Settings of other kinds are ignored.
-    """
-
-    kind: str = "gpi"
-    order: int = 2
-    omega0: float = 50.0
-    poles: tuple | None = None
-    gains: tuple | None = None
-    model: str = "true"
-    # "momentum": a 200 rad/s cutoff keeps the filter lag (about qdd / cutoff) near 1e-3
-    # rad/s on the paper's move; momentum_gain * T = 0.1, the rule of thumb of spec §7 for
-    # a forward-Euler observer (the residual lags tau_ext by 1/momentum_gain = 10 ms).
-    cutoff: float = 200.0
-    momentum_gain: float = 100.0
-    # "high-gain": a double pole at -1/eps = -500 rad/s, eps = 2 T (forward Euler needs
-    # eps > T / 2 for a = (2, 1)); its velocity bias in contact, (a1 eps / a2) z1, grows with eps.
-    epsilon: float = 0.002
-    high_gain_coefficients: tuple = (2.0, 1.0)
-
-    _SETTINGS = {"gpi": ("order", "omega0", "poles", "gains"), "momentum": ("cutoff", "momentum_gain"),
-                 "high-gain": ("epsilon", "high_gain_coefficients"), "oracle": ()}
-
-    def settings(self) -> dict:
-        """The settings that matter for this kind, plus kind and model (for records)."""
-        names = ("kind", *self._SETTINGS.get(self.kind, ()), "model")
-        return {name: getattr(self, name) for name in names}
-
-    def design_label(self) -> str:
-        """A one-line description of the estimator, e.g. 'GPI observer k = 2, ω₀ = 50 rad/s'."""
-        if self.kind == "gpi":
-            if self.gains is not None:
-                placement = "gains " + ", ".join(f"{g:g}" for g in self.gains)
-            elif self.poles is not None:
-                placement = "poles " + ", ".join(f"{p:g}" for p in self.poles)
-            else:
-                placement = f"ω₀ = {self.omega0:g} rad/s"
-            return f"GPI observer k = {self.order}, {placement}"
-        if self.kind == "momentum":
-            return (f"momentum observer, K_o = {self.momentum_gain:g} 1/s, "
-                    f"velocity cutoff {self.cutoff:g} rad/s")
-        if self.kind == "high-gain":
-            return f"high-gain observer, ε = {self.epsilon:g} s"
-        if self.kind == "oracle":
-            return "oracle (ideal sensors)"
-        return f"{self.kind} observer"
-
-
-@dataclass(frozen=True)
-class ControllerConfig(AdaptiveHybridGains):
-    """The controller; `kind` is a name of controllers.REGISTRY. p_hat(0) is the robot's
-    nominal (or model_error-perturbed) vector.
-
-    K_d, L, eta, mu, Gamma_inv: the adaptive hybrid controller (spec §8); "fixed-parameter"
-    uses them with Gamma_inv = 0, "sliding-mode" adds `switching_gain` (N m per joint) times
-    sat(s / `boundary_layer`) (boundary layer in rad/s, the unit of s), "gpi-rejection" adds
-    the cancellation of the observer's non-contact disturbance estimate, "pd-pi" uses K_d and
-    L as the PD gains (K_d (edot + L e)), mu as the force integral gain (1/s) and
-    `force_kp` (dimensionless) as the proportional force gain. Settings of other kinds are
-    ignored.
-    """
-
-    kind: str = "adaptive-hybrid"
-    # "pd-pi": the proportional force loop closes through the observer's lag; with GPI k=2
-    # at 50 rad/s it diverges from force_kp ~ 4 on paper-fig2-3, so 0.5 leaves a margin of 8.
-    force_kp: float = 0.5
-    # "sliding-mode": K_s of the order of the torque the +/-5 % change of Fig. 4 causes
-    # (about 1.2 N m of gravity on joint 1); inside the layer the term is a damping K_s/Phi
-    # = 2 K_d, and K_s T / (Phi H_jj) << 1 keeps the 1 ms discretisation stable.
-    switching_gain: tuple = (2.0, 1.0, 0.2)
-    boundary_layer: float = 0.05
+    def __post_init__(self):
+        validate.number(self, "relative", minimum=0.0,
+                        allowed="allowed: a number from 0 to below 1")
+        if not self.relative < 1.0:
+            raise ConfigError("model_error.relative", self.relative,
+                              "allowed: a number from 0 to below 1")
+        validate.integer(self, "seed", minimum=0, maximum=2**63 - 1,
+                         allowed="allowed: an integer >= 0")
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,7 @@ class Scenario:
 
     name: str = "custom"
     description: str = ""
-    robot: str = "crs-a465"
+    robot: object = "crs-a465"  # a robot name, or a robot config (e.g. PlanarArmConfig)
     duration: float = 10.0
     control_period: float = 1.0e-3
     surface: SurfaceConfig = field(default_factory=SurfaceConfig)
@@ -191,3 +192,35 @@ class Scenario:
     model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+
+    def __post_init__(self):
+        validate.string(self, "name")
+        validate.string(self, "description")
+        # the name is the default output folder (out/NAME): it must be one plain folder name
+        name = self.name
+        if name.strip() in ("", ".", "..") or any(c in name for c in "/\\\0"):
+            raise ConfigError("name", name, "allowed: a folder name (not empty, '.' or '..'; "
+                                            "no '/', '\\' or NUL)")
+        if not (isinstance(self.robot, str) or hasattr(self.robot, "build")):
+            raise ConfigError("robot", self.robot, "expected a robot name or a robot config")
+        validate.positive(self, "duration", "control_period",
+                          allowed="allowed: a positive number of seconds")
+        if self.control_period > self.duration:
+            raise ConfigError("control_period", self.control_period,
+                              f"allowed: at most the duration ({self.duration:g} s)")
+        periods = self.duration / self.control_period
+        if abs(periods - round(periods)) > 1e-6:
+            raise ConfigError("duration", self.duration,
+                              f"allowed: a whole number of control periods ({self.control_period:g} s); "
+                              f"this is {periods:.6g}")
+        if periods > MAX_SAMPLES:
+            raise ConfigError("duration", self.duration,
+                              f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
+                              f"{self.control_period:g} s in one run; this is {periods:.3g}")
+        for name, cls in (("surface", SurfaceConfig), ("trajectory", TrajectoryConfig),
+                          ("force", ForceConfig), ("plant", PlantConfig),
+                          ("sensing", SensingConfig), ("actuation", ActuationConfig),
+                          ("model_error", ModelErrorConfig), ("observer", ObserverConfig),
+                          ("controller", ControllerConfig)):
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(name, getattr(self, name), "expected a table of settings")

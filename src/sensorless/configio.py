@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import math
 import tomllib
 from pathlib import Path
 
+from . import kinds
 from .config import Scenario
 from .errors import ConfigError
 
@@ -23,92 +23,88 @@ def _nested_type(f):
     return None
 
 
-def _finite_float(value):
-    """float(value) for a finite int or float, else None (bools are not numbers here)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return None
-    try:
-        number = float(value)  # an int beyond float range raises OverflowError
-    except OverflowError:
-        return None
-    return number if math.isfinite(number) else None
-
-
-def _check_value(path, kind, value):
-    """Validate one leaf value against its annotation string; return the converted value."""
-    optional = kind.endswith("| None")
-    kind = kind.replace("| None", "").strip()
-    if value is None and optional:
-        return None
-    if kind == "float":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(path, value, "expected a number")
-        number = _finite_float(value)
-        if number is None:
-            raise ConfigError(path, value, "expected a finite number")
-        return number
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(path, value, "expected an integer")
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise ConfigError(path, value, "expected a string")
-        try:
-            value.encode("utf-8")
-        except UnicodeEncodeError:  # lone surrogates cannot be written back as TOML
-            raise ConfigError(path, value, "expected a string of Unicode text") from None
-        return value
-    if kind == "tuple":
-        if not isinstance(value, (list, tuple)) or not value:
-            raise ConfigError(path, value, "expected a non-empty list of numbers")
-        numbers = tuple(_finite_float(item) for item in value)
-        if any(number is None for number in numbers):
-            raise ConfigError(path, value, "expected a list of finite numbers")
-        return numbers
-    raise AssertionError(f"unsupported annotation {kind!r} at {path}")  # a bug in config.py
-
-
 def from_dict(cls, data, prefix=""):
     """Build dataclass `cls` from a (nested) dict, rejecting unknown keys and wrong types."""
     if not isinstance(data, dict):
         raise ConfigError(prefix.rstrip(".") or "scenario", data, "expected a table of settings")
+    if issubclass(cls, kinds.KindConfig):  # the kind's own class; others' keys are refused
+        cls = kinds.config_class(cls.SECTION, data.get("kind", cls.DEFAULT_KIND))
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {}
     for key, value in data.items():
         plain = isinstance(key, str) and key.replace("_", "").replace("-", "").isalnum() and key.isascii()
         path = f"{prefix}{key}" if plain else f"{prefix}{key!r}"  # one printable line
+        section = getattr(cls, "SECTION", None)
+        owner = kinds.owner_of(section, key) if section and key not in fields else None
+        if owner is not None:
+            raise ConfigError(path, value, f"a setting of {section} kind '{owner}', not of "
+                                           f"'{cls.KIND}'")
         if key not in fields:
             close = difflib.get_close_matches(str(key), list(fields), n=1)
             hint = f"did you mean '{prefix}{close[0]}'?" if close else \
                 f"known keys: {', '.join(fields)}"
             raise ConfigError(path, value, f"unknown key; {hint}")
         f = fields[key]
+        if cls is Scenario and key == "robot":
+            kwargs[key] = robot_from_value(value)
+            continue
         nested = _nested_type(f)
         kwargs[key] = (from_dict(nested, value, f"{path}.") if nested is not None
-                       else _check_value(path, f.type, value))
+                       else value)  # checked by the class's own __post_init__
     return cls(**kwargs)
 
 
+def robot_from_value(value):
+    """`robot = "crs-a465"` (a name), or a [robot] table with its `kind` and that kind's
+    settings (e.g. kind = "planar" with the link data); a key the kind does not have is
+    refused by name."""
+    if isinstance(value, str):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError("robot", value, "expected a robot name or a [robot] table with a kind")
+    table = dict(value)
+    kind = table.pop("kind", None)
+    if kind is None:
+        raise ConfigError("robot.kind", None, "missing: a [robot] table needs kind = ...")
+    if kind in ("crs-a465",) and not table:
+        return kind
+    cls = kinds.config_class("robot", kind)
+    known = set(cls.__dataclass_fields__)
+    for key, item in table.items():
+        if key not in known:
+            raise ConfigError(f"robot.{key}", item,
+                              f"not a setting of robot kind '{kind}' (its settings: "
+                              f"{', '.join(sorted(known))})")
+    required = [f.name for f in dataclasses.fields(cls)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    missing = [name for name in required if name not in table]
+    if missing:
+        raise ConfigError("robot", f"kind = '{kind}'", f"missing: {', '.join(missing)}")
+    return cls(**table)
+
+
 def scenario_from_dict(data) -> Scenario:
-    scenario = from_dict(Scenario, data)
-    # the name is the default output folder (out/NAME): it must be one plain folder name
-    name = scenario.name
-    if name.strip() in ("", ".", "..") or any(c in name for c in "/\\\0"):
-        raise ConfigError("name", name, "allowed: a folder name (not empty, '.' or '..'; "
-                                        "no '/', '\\' or NUL)")
-    return scenario
+    return from_dict(Scenario, data)
+
+
+def _plain(value):
+    return [_plain(v) for v in value] if isinstance(value, (tuple, list)) else value
 
 
 def to_dict(obj) -> dict:
-    """Dataclass -> nested dict of plain values (None fields left out: TOML has no null)."""
+    """Dataclass -> nested dict of plain values (None fields left out: TOML has no null).
+
+    A kind's config (one registered in `kinds.CONFIGS`) is written with its `kind` first."""
     out = {}
+    kind = getattr(type(obj), "KIND", None)
+    if kind is not None and not any(f.name == "kind" for f in dataclasses.fields(obj)):
+        out["kind"] = kind
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
         if dataclasses.is_dataclass(value):
             out[f.name] = to_dict(value)
         elif value is not None:
-            out[f.name] = list(value) if isinstance(value, tuple) else value
+            out[f.name] = _plain(value)
     return out
 
 
@@ -213,8 +209,10 @@ def parse_override(text):
 def apply_overrides(scenario: Scenario, overrides) -> Scenario:
     """Scenario with `--set key=value` overrides applied and re-validated."""
     data = to_dict(scenario)
+    given = set()
     for text in overrides:
         keys, value = parse_override(text)
+        given.add(".".join(keys))
         table = data
         for i, part in enumerate(keys[:-1]):
             sub = table.get(part)
@@ -225,4 +223,14 @@ def apply_overrides(scenario: Scenario, overrides) -> Scenario:
                     raise ConfigError(".".join(keys[:i + 1]), sub, "is a value, not a section")
             table = table[part]
         table[keys[-1]] = value
+    for section in ("observer", "controller"):  # a new kind drops the old kind's settings
+        table = data.get(section)
+        if f"{section}.kind" in given and isinstance(table, dict):
+            try:
+                cls = kinds.config_class(section, table.get("kind"))
+            except ConfigError:
+                continue  # from_dict names the bad kind
+            for key in list(table):
+                if key not in cls.__dataclass_fields__ and f"{section}.{key}" not in given:
+                    del table[key]
     return scenario_from_dict(data)

@@ -23,8 +23,15 @@ class ConfigError(SensorlessError, ValueError):
 
 
 def nonnegative_per_joint(field: str, values, n: int, unit: str) -> np.ndarray:
-    """`values` as n finite numbers >= 0 (a float array), or a ConfigError naming `field`."""
-    array = np.asarray(values, float)
+    """`values` as n finite numbers >= 0 (a float array), or a ConfigError naming `field`.
+
+    A list of zeros of any length (the defaults) means 0 for each of the n joints."""
+    try:
+        array = np.asarray(values, float)
+    except (TypeError, ValueError):
+        raise ConfigError(field, values, f"allowed: {n} finite numbers >= 0 ({unit})") from None
+    if array.ndim == 1 and array.size and not np.any(array):
+        return np.zeros(n)
     if array.shape != (n,) or not np.all(np.isfinite(array) & (array >= 0)):
         raise ConfigError(field, list(values), f"allowed: {n} finite numbers >= 0 ({unit})")
     return array

@@ -114,3 +114,59 @@ def implementation(stub, *bundle_classes):
     """The Python implementation registered for exactly these classes, or None."""
     classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
     return _IMPLEMENTATIONS.get((stub._generic_key, classes))
+
+
+def _refuse_foreign(section, kind, cls, data):
+    """ConfigError for the first key of `data` that is not a field of `cls` (naming the kind
+    it belongs to, if any)."""
+    fields = cls.__dataclass_fields__
+    for key, value in data.items():
+        if key in fields:
+            continue
+        owner = owner_of(section, key)
+        if owner is not None:
+            raise ConfigError(f"{section}.{key}", value,
+                              f"a setting of {section} kind '{owner}', not of '{kind}'")
+        import difflib
+        close = difflib.get_close_matches(str(key), list(fields), n=1)
+        hint = f"did you mean '{section}.{close[0]}'?" if close else \
+            f"known keys: {', '.join(fields)}"
+        raise ConfigError(f"{section}.{key}", value, f"unknown key; {hint}")
+
+
+class KindConfig:
+    """Base of the config dataclasses of a section with kinds (observer, controller).
+
+    `SECTION` names the section, `DEFAULT_KIND` its default. Calling the section's base
+    class (or any kind's class) with `kind=...` gives an instance of that kind's registered
+    class; settings that kind does not have are refused with a ConfigError naming the kind
+    they belong to. Every subclass validates its own fields in `__post_init__`.
+    """
+
+    SECTION = ""
+    DEFAULT_KIND = ""
+
+    def __new__(cls, *args, **kwargs):
+        kind = kwargs.get("kind")
+        if kind is None:
+            if getattr(cls, "KIND", None) is not None:
+                return object.__new__(cls)
+            kind = cls.DEFAULT_KIND
+        target = config_class(cls.SECTION, kind)
+        if target is cls:
+            return object.__new__(cls)
+        _refuse_foreign(cls.SECTION, kind, target, kwargs)
+        obj = object.__new__(target)
+        if not isinstance(obj, cls):  # Python calls __init__ only on instances of cls
+            obj.__init__(*args, **kwargs)
+        return obj
+
+
+def with_kind(config, kind, **changes):
+    """`config` as kind `kind`: the settings both kinds have are kept, `changes` applied."""
+    import dataclasses
+    target = config_class(config.SECTION, kind)
+    keep = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
+            if f.name in target.__dataclass_fields__ and f.name != "kind"}
+    keep.update(changes)
+    return target(kind=kind, **keep)

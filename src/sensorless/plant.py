@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .errors import nonnegative_per_joint
 from .kinds import implement
 from .linalg import cholesky_in_place, cholesky_solve
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
@@ -51,7 +52,8 @@ def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.
                  friction_coefficient=0.0, viscous_friction=0.0, friction_velocity=1e-3,
                  joint_coulomb=None, joint_friction_speed=1e-2) -> np.ndarray:
     """The plant's parameter array (layout: `plantlayout`)."""
-    joint = np.zeros(n) if joint_coulomb is None else np.asarray(joint_coulomb, float)
+    joint = (np.zeros(n) if joint_coulomb is None else
+             nonnegative_per_joint("plant.joint_coulomb", joint_coulomb, n, "N m"))
     head = [RIGID if contact == "rigid" else COMPLIANT, baumgarte, stiffness, damping,
             friction_coefficient, viscous_friction, friction_velocity]
     out = np.concatenate([head, joint, [joint_friction_speed]]).astype(float)

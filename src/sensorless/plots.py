@@ -155,7 +155,7 @@ def figure4(result, overlay=None, *, startup_window: float = STARTUP_WINDOW) -> 
     marks `result`'s change time.
     """
     change_time = result.scenario.plant.parameter_change.time
-    if change_time < 0:
+    if not result.scenario.plant.parameter_change.happens:
         raise ValueError(f"figure4 needs a run with a parameter change; "
                          f"{result.scenario.name!r} has parameter_change.time = {change_time}")
     with matplotlib.rc_context(STYLE):

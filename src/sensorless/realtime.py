@@ -102,12 +102,12 @@ class RealtimeController:
 
     def __init__(self, scenario):
         kind = observers.REGISTRY.get(scenario.observer.kind)
-        if kind is None or kind.reads_truth:
+        if kind is None or kind.READS_TRUTH:
             raise ConfigError("observer.kind", scenario.observer.kind,
                               "the per-step API needs an observer that works from joint "
                               "angles: one of "
                               + ", ".join(k for k, v in observers.REGISTRY.items()
-                                          if not v.reads_truth))
+                                          if not v.READS_TRUTH))
         prep = prepare(scenario)
         args = loop_arguments(prep, keep=False)
         refs = args.references

@@ -11,10 +11,16 @@ import numpy as np
 from .atomic import atomic_write
 from .configio import dumps_scenario, load_scenario_file
 
-# The exact columns of timeseries.csv (SI units, radians), in order.
-CSV_COLUMNS = ("t", "q1", "q2", "q3", "qd1", "qd2", "qd3", "qd_hat1", "qd_hat2", "qd_hat3",
-               "tau1", "tau2", "tau3", "lam", "lam_hat", "lam_des", "x", "y", "phi_tool",
-               "x_des", "y_des", "phi_tool_des", "phi_constraint")
+
+
+def csv_columns(n: int) -> tuple:
+    """The exact columns of timeseries.csv for an n-joint arm (SI units, radians), in order."""
+    per_joint = [f"{name}{j + 1}" for name in ("q", "qd", "qd_hat", "tau") for j in range(n)]
+    return ("t", *per_joint, "lam", "lam_hat", "lam_des", "x", "y", "phi_tool", "x_des",
+            "y_des", "phi_tool_des", "phi_constraint")
+
+
+CSV_COLUMNS = csv_columns(3)  # the A465's
 
 ARRAYS = ("t", "q", "qd", "qd_hat", "tau", "lam", "lam_hat", "lam_des", "p_hat", "phi",
           "x", "y", "phi_tool", "x_des", "y_des", "phi_tool_des", "q_des", "tau_applied",
@@ -74,7 +80,7 @@ class Result:
         """
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
-        header = ",".join(CSV_COLUMNS)
+        header = ",".join(csv_columns(self.q.shape[1]))
         comments = "" if self.complete else f"# PARTIAL RUN: {self.status}\n"
         with atomic_write(directory / "timeseries.csv") as fh:
             fh.write(comments.encode())

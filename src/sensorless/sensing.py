@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import validate
 from .errors import ConfigError, nonnegative_per_joint
 
 
@@ -80,10 +81,21 @@ class SensingConfig:
     delay_periods: measurement delay in whole control periods; seed: noise seed.
     """
 
-    counts_per_rev: tuple = (0.0, 0.0, 0.0)
+    SECTION = "sensing"
+
+    counts_per_rev: tuple = (0.0, 0.0, 0.0)  # zeros of any length: off on every joint
     noise_std_deg: tuple = (0.0, 0.0, 0.0)
     delay_periods: int = 0
     seed: int = 0
+
+    def __post_init__(self):
+        for name in ("counts_per_rev", "noise_std_deg"):
+            validate.numbers_list(self, name, minimum=0.0,
+                                  allowed="allowed: finite numbers >= 0 per joint (0 = off)")
+        validate.integer(self, "delay_periods", minimum=0, maximum=1000,
+                         allowed="allowed: a whole number of control periods from 0 to 1000")
+        validate.integer(self, "seed", minimum=0, maximum=2**63 - 1,
+                         allowed="allowed: an integer from 0 to 2^63 - 1")
 
     def build(self, n, q0):
         counts, noise_std_deg = (nonnegative_per_joint(f"sensing.{name}", getattr(self, name), n,

@@ -29,8 +29,7 @@ from .robots import get_robot
 from .surfaces import InclinedLine
 from .trajectories import build_references, poses
 
-OBSERVER_MODELS = ("true", "nominal", "adaptive")
-CONTACT_MODELS = ("rigid", "compliant")
+OBSERVER_MODELS = observers.MODELS
 
 
 def changed_parameters(p, change) -> np.ndarray:
@@ -65,56 +64,9 @@ class Prepared:
     p_believed: np.ndarray  # the observer's and controller's starting model
 
 
-def _positive(path, value, allowed="allowed: a positive number"):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ConfigError(path, value, allowed)
-
-
-def _nonnegative(path, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        raise ConfigError(path, value, "allowed: a finite number >= 0")
-
-
-def _check_periods(scenario):
-    _positive("duration", scenario.duration, "allowed: a positive number of seconds")
-    _positive("control_period", scenario.control_period, "allowed: a positive number of seconds")
-    if scenario.control_period > scenario.duration:
-        raise ConfigError("control_period", scenario.control_period,
-                          f"allowed: at most the duration ({scenario.duration:g} s)")
-    periods = scenario.duration / scenario.control_period
-    if abs(periods - round(periods)) > 1e-6:
-        raise ConfigError("duration", scenario.duration,
-                          f"allowed: a whole number of control periods ({scenario.control_period:g} s); "
-                          f"this is {periods:.6g}")
-    if periods > MAX_SAMPLES:
-        raise ConfigError("duration", scenario.duration,
-                          f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
-                          f"{scenario.control_period:g} s in one run; this is {periods:.3g}")
-    substeps = scenario.plant.substeps
-    if not (isinstance(substeps, int) and 1 <= substeps <= 10000):
-        raise ConfigError("plant.substeps", substeps,
-                          "allowed: a whole number from 1 to 10000 of plant steps per control "
-                          "period (the control period must be a whole multiple of the plant step)")
-
-
-def _check_plant(scenario, robot):
-    plant = scenario.plant
-    _positive("plant.baumgarte", plant.baumgarte, "allowed: a positive rate in 1/s")
-    _positive("plant.max_joint_speed", plant.max_joint_speed)
-    _positive("plant.max_force", plant.max_force)
-    _positive("plant.joint_friction_speed", plant.joint_friction_speed)
-    nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
-    contact = plant.contact
-    if contact.model not in CONTACT_MODELS:
-        raise ConfigError("plant.contact.model", contact.model, f"allowed: {', '.join(CONTACT_MODELS)}")
-    _positive("plant.contact.stiffness", contact.stiffness, "allowed: a positive stiffness in N/m")
-    _nonnegative("plant.contact.damping", contact.damping)
-    _nonnegative("plant.contact.friction_coefficient", contact.friction_coefficient)
-    _nonnegative("plant.contact.viscous_friction", contact.viscous_friction)
-    _positive("plant.contact.friction_velocity", contact.friction_velocity)
-    change = plant.parameter_change
-    for name in ("odd_factor", "even_factor"):
-        _positive(f"plant.parameter_change.{name}", getattr(change, name))
+def _check_per_joint(scenario, robot):
+    """The per-joint settings have one entry per joint of this robot."""
+    nonnegative_per_joint("plant.joint_coulomb", scenario.plant.joint_coulomb, robot.n, "N m")
 
 
 # Largest (rate x plant step) the explicit RK4 plant is allowed: oscillatory modes need
@@ -122,7 +74,6 @@ def _check_plant(scenario, robot):
 # stability (RK4's real-axis limit is 2.785; 2 leaves a margin).
 MAX_OSCILLATORY_STEP = 0.5
 MAX_DISSIPATIVE_STEP = 2.0
-MAX_SAMPLES = 2_000_000  # control periods per run (the logs take ~300 bytes per period)
 
 
 def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
@@ -202,41 +153,22 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     trajectory, force profile, timing) share their references and the plant checks along
     it, as batch runs do; its arrays are read by the loop, never written. None: no reuse.
     """
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
+    # the fields are checked by the config classes themselves (config, validate); here
+    # what needs the robot, physics, or several sections at once
     robot = _reuse(shared, ("robot", scenario.robot), lambda: get_robot(scenario.robot))
-    _check_periods(scenario)
-    _check_plant(scenario, robot)
-    if scenario.surface.kind != "inclined-line":
-        raise ConfigError("surface.kind", scenario.surface.kind, "allowed: 'inclined-line'")
-    if not 0.0 < scenario.surface.angle_deg < 180.0:
-        raise ConfigError("surface.angle_deg", scenario.surface.angle_deg, "allowed: 0 < angle < 180 degrees")
-    if scenario.force.kind != "paper-eq47":
-        raise ConfigError("force.kind", scenario.force.kind, "allowed: 'paper-eq47'")
+    _check_per_joint(scenario, robot)
     traj = scenario.trajectory
-    _positive("trajectory.duration", traj.duration, "allowed: a positive number of seconds")
-    if not scenario.control_period <= traj.duration <= 1e9:
+    if not scenario.control_period <= traj.duration:
         raise ConfigError("trajectory.duration", traj.duration,
                           f"allowed: from one control period ({scenario.control_period:g} s) to 1e9 s")
-    _positive("force.rise_time", scenario.force.rise_time, "allowed: a positive number of seconds")
-    _positive("force.period", scenario.force.period, "allowed: a positive number of seconds")
-    if traj.elbow not in ("up", "down"):
-        raise ConfigError("trajectory.elbow", traj.elbow, "allowed: 'up' or 'down'")
     obs, ctrl = scenario.observer, scenario.controller
-    if obs.kind not in observers.REGISTRY:
-        raise ConfigError("observer.kind", obs.kind, f"allowed: {', '.join(observers.REGISTRY)}")
-    if obs.model not in OBSERVER_MODELS:
-        raise ConfigError("observer.model", obs.model, f"allowed: {', '.join(OBSERVER_MODELS)}")
     _check_gpi_speed(scenario)
-    if ctrl.kind not in controllers.REGISTRY:
-        raise ConfigError("controller.kind", ctrl.kind, f"allowed: {', '.join(controllers.REGISTRY)}")
-    if obs.model == "adaptive" and not controllers.REGISTRY[ctrl.kind].adapts:
+    if obs.model == "adaptive" and not ctrl.ADAPTS:
         raise ConfigError("observer.model", obs.model,
                           f"'adaptive' needs an adaptive controller; '{ctrl.kind}' does not adapt")
     relative = scenario.model_error.relative
-    if not (math.isfinite(relative) and 0.0 <= relative < 1.0):
-        raise ConfigError("model_error.relative", relative, "allowed: a number from 0 to below 1")
-    seed = scenario.model_error.seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError("model_error.seed", seed, "allowed: an integer >= 0")
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
     surface = _reuse(shared, ("surface", scenario.surface), lambda: InclinedLine(
@@ -252,8 +184,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     p_schedule = _reuse(shared, ("parameter schedule", scenario.robot, change),
                         lambda: _parameter_schedule(robot, change))
     p_before, p_after = p_schedule
-    change_step = (int(math.ceil(change.time / scenario.control_period - 1e-9))
-                   if change.time >= 0 else n_steps)
+    change_step = (min(n_steps, int(math.ceil(change.time / scenario.control_period - 1e-9)))
+                   if change.happens else n_steps)
     p_believed = perturbed_parameters(robot.p_nominal, scenario.model_error)
     for name, p in (("model_error.relative", p_believed), ("plant.parameter_change", p_after)):
         if not np.all(np.linalg.eigvalsh(robot.H(references.q_des[0], p)) > 0):
@@ -272,7 +204,7 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 def _parameter_schedule(robot, change) -> np.ndarray:
     """The plant's p before and after the scenario's parameter change, shape (2, n_p)."""
     p_before = robot.p_nominal.copy()
-    p_after = changed_parameters(p_before, change) if change.time >= 0 else p_before.copy()
+    p_after = changed_parameters(p_before, change) if change.happens else p_before.copy()
     return np.stack([p_before, p_after])
 
 
@@ -338,11 +270,10 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                   max_joint_speed=float(sc.plant.max_joint_speed),
                   max_force=float(sc.plant.max_force), work=np.zeros(plant_work_size(n)))
     sensing = Sensing(*sc.sensing.build(n, q0))
-    observer = observers.REGISTRY[sc.observer.kind].build(sc.observer, robot, sc.control_period, q0)
+    observer = sc.observer.build(robot, sc.control_period, q0)
     model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
                           _observer_model_schedule(prep), np.zeros(n_p))
-    controller = controllers.REGISTRY[sc.controller.kind].build(sc.controller, robot,
-                                                                prep.p_believed.copy())
+    controller = sc.controller.build(robot, prep.p_believed.copy())
     references = References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
     logs = Logs(keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
                 np.zeros((n_steps, n)), np.zeros(n_steps), np.zeros(n_steps),

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import validate
 from .errors import ConfigError
 from .linalg import solve3
 from .robots import interface as rb
@@ -55,6 +56,13 @@ class QuinticMove:
     duration: float = 5.0
     phi_tool_deg: float = -22.0
 
+    def __post_init__(self):
+        validate.number(self, "s_start")
+        validate.number(self, "length")
+        validate.number(self, "duration", minimum=0.0, maximum=1e9, strict=True,
+                        allowed="allowed: a positive number of seconds, at most 1e9")
+        validate.number(self, "phi_tool_deg")
+
     def arc_length(self, t):
         """(s, sdot, sddot) at times t."""
         u = np.clip(np.asarray(t, float) / self.duration, 0.0, 1.0)
@@ -79,6 +87,12 @@ class PaperForceProfile:
     period: float = 4.0
     t_switch: float = 6.0
     final: float = 60.0
+
+    def __post_init__(self):
+        for name in ("base", "rise", "amplitude", "t_switch", "final"):
+            validate.number(self, name)
+        validate.positive(self, "rise_time", "period",
+                          allowed="allowed: a positive number of seconds")
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -107,6 +121,10 @@ def build_references(robot, surface, move: QuinticMove, force, t, *, elbow="up",
     naming the time and pose where the path leaves the workspace or the joint limits, or
     passes within `min_manipulability` (|det J|, m^2) of a singular configuration.
     """
+    if hasattr(robot, "line_references"):  # the robot's own path IK (e.g. redundant arms)
+        x_des, q_des, qd_des, qdd_des = robot.line_references(surface, move, t, elbow=elbow)
+        return References(t=t, q_des=q_des, qd_des=qd_des, qdd_des=qdd_des, x_des=x_des,
+                          lam_des=force(t))
     s, sd, sdd = move.arc_length(t)
     px, py = surface.point(s)
     direction = surface.tangent

@@ -16,9 +16,29 @@ Interface of every controller (no plant truth):
 """
 
 from dataclasses import dataclass
-from typing import Callable
 
-from ..kinds import generic
+from .. import validate
+from ..kinds import CONFIGS, KindConfig, generic
+
+
+@dataclass(frozen=True)
+class ControllerConfig(KindConfig):
+    """The controller: `kind` picks the registered kind's config class
+    (`ControllerConfig(kind="pd-pi")` is a PDPIConfig). p_hat(0) is the robot's nominal
+    (or model_error-perturbed) vector. ADAPTS: whether p_hat moves."""
+
+    SECTION = "controller"
+    DEFAULT_KIND = "adaptive-hybrid"
+    LABEL = "controller"
+    ADAPTS = False
+
+    kind: str = "adaptive-hybrid"
+
+    def __post_init__(self):
+        validate.string(self, "kind")
+
+    def build(self, robot, p_hat0):  # pragma: no cover - interface
+        raise NotImplementedError
 
 
 @generic
@@ -30,29 +50,8 @@ def control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, q
 from . import adaptive_hybrid, fixed_parameter, gpi_rejection, pd_pi, sliding_mode  # noqa: E402
 
 PAPER = "adaptive-hybrid"  # the paper's controller (eqs. 28-32)
-
-
-@dataclass(frozen=True)
-class ControllerKind:
-    build: Callable
-    label: str
-    adapts: bool
-
-
-REGISTRY = {
-    "adaptive-hybrid": ControllerKind(adaptive_hybrid.build,
-                                      "adaptive hybrid position/force (eqs. 28-32)", True),
-    "fixed-parameter": ControllerKind(fixed_parameter.build,
-                                      "the paper's law without adaptation (Gamma^-1 = 0)", False),
-    "pd-pi": ControllerKind(pd_pi.build,
-                            "orthogonalised PD position / PI force + gravity compensation", False),
-    "sliding-mode": ControllerKind(sliding_mode.build,
-                                   "the paper's law + boundary-layer sliding term", True),
-    "gpi-rejection": ControllerKind(gpi_rejection.build,
-                                    "fixed-parameter paper law + cancellation of z_hat's "
-                                    "non-contact part", False),
-}
+REGISTRY = CONFIGS["controller"]  # name -> config class (its LABEL, ADAPTS, build)
 
 AdaptiveHybridGains = adaptive_hybrid.AdaptiveHybridGains
 
-__all__ = ["PAPER", "REGISTRY", "ControllerKind", "AdaptiveHybridGains", "control"]
+__all__ = ["PAPER", "REGISTRY", "ControllerConfig", "AdaptiveHybridGains", "control"]

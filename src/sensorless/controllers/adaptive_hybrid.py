@@ -24,11 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement
+from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import normal
-from . import control
+from . import ControllerConfig, control
 
 # What the compiled kernel reads (params and state as laid out above, and scratch); the
 # "fixed-parameter" kind is this bundle with Gamma_inv = 0.
@@ -40,19 +41,38 @@ def work_size(n: int, n_params: int) -> int:
     return 6 * n + 10 * n + n * n_params + 3
 
 
+@register("controller", "adaptive-hybrid")
 @dataclass(frozen=True)
-class AdaptiveHybridGains:
-    """Gains of eqs. (28)-(32); defaults from spec §8.
+class AdaptiveHybridGains(ControllerConfig):
+    """The paper's controller, eqs. (28)-(32); defaults from spec §8 (the A465's).
 
     K_d: N m s/rad per joint; L: 1/s per joint; eta: rad/(N s^2) scale of the force
-    integral in qd_r; mu: 1/s; Gamma_inv: adaptation rates per parameter.
+    integral in qd_r; mu: 1/s; Gamma_inv: adaptation rates per parameter (0 = off).
     """
 
+    LABEL = "adaptive hybrid position/force (eqs. 28-32)"
+    ADAPTS = True
+
+    kind: str = "adaptive-hybrid"
     K_d: tuple = (20.0, 10.0, 2.0)
     L: tuple = (20.0, 20.0, 20.0)
     eta: float = 0.02
     mu: float = 10.0
     Gamma_inv: tuple = (0.5,) * 8 + (5.0,) * 4 + (1.0,) * 3
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name in ("K_d", "L"):
+            validate.numbers_list(self, name, minimum=0.0, strict=True,
+                                  allowed="allowed: finite positive numbers (a positive-definite "
+                                          "diagonal gain)")
+        validate.numbers_list(self, "Gamma_inv", minimum=0.0,
+                              allowed="allowed: finite non-negative (0 switches adaptation off) "
+                                      "numbers (a positive-definite diagonal gain)")
+        validate.nonnegative(self, "eta", "mu")
+
+    def build(self, robot, p_hat0):
+        return build(self, robot, p_hat0)
 
     def validate(self, n, n_params):
         for name, size in (("K_d", n), ("L", n), ("Gamma_inv", n_params)):
@@ -202,3 +222,6 @@ def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, 
     adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,
                             surface, kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
                             lam_des, control_period, tau)
+
+
+AdaptiveHybridConfig = AdaptiveHybridGains

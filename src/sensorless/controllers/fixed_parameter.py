@@ -12,8 +12,24 @@ Composition, not a copy (style §7): only `build` differs.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
+from ..kinds import register
 from . import adaptive_hybrid
+
+
+@register("controller", "fixed-parameter")
+@dataclass(frozen=True)
+class FixedParameterConfig(adaptive_hybrid.AdaptiveHybridGains):
+    """The paper's gains; Gamma_inv is ignored (zeroed at build)."""
+
+    LABEL = "the paper's law without adaptation (Gamma^-1 = 0)"
+    ADAPTS = False
+
+    kind: str = "fixed-parameter"
+
+    def build(self, robot, p_hat0):
+        return build(self, robot, p_hat0)
 
 
 def build(config, robot, p_hat0):

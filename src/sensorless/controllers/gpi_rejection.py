@@ -36,7 +36,9 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..kinds import implement
+from dataclasses import dataclass
+
+from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian
 from . import adaptive_hybrid, control, fixed_parameter
@@ -47,6 +49,19 @@ GPIRejection = namedtuple("GPIRejection", "params state work own")
 def own_work_size(n: int) -> int:
     """Floats of scratch before the paper kernel's (which is `work`)."""
     return n * n + 3 * n + 2 * n + 3
+
+
+@register("controller", "gpi-rejection")
+@dataclass(frozen=True)
+class GPIRejectionConfig(fixed_parameter.FixedParameterConfig):
+    """The fixed-parameter paper law plus the cancellation of z_hat's non-contact part."""
+
+    LABEL = "fixed-parameter paper law + cancellation of z_hat's non-contact part"
+
+    kind: str = "gpi-rejection"
+
+    def build(self, robot, p_hat0):
+        return build(self, robot, p_hat0)
 
 
 def build(config, robot, p_hat0) -> GPIRejection:

@@ -27,17 +27,54 @@ from collections import namedtuple
 import numpy as np
 
 from ..errors import ConfigError
-from ..kinds import implement
+from dataclasses import dataclass
+
+from .. import validate
+from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
-from . import control
-from .adaptive_hybrid import initial_state
+from . import ControllerConfig, control
+from .adaptive_hybrid import AdaptiveHybridGains, initial_state
 
 PDPI = namedtuple("PDPI", "params state work")
 
 
 def work_size(n: int) -> int:
     return 3 * n + 2 * n * n + 3 * n + 3
+
+
+@register("controller", "pd-pi")
+@dataclass(frozen=True)
+class PDPIConfig(ControllerConfig):
+    """K_d and L as the PD gains (K_d (edot + L e)), mu as the force integral gain (1/s),
+    `force_kp` (dimensionless) as the proportional force gain; defaults the paper's gains."""
+
+    LABEL = "orthogonalised PD position / PI force + gravity compensation"
+
+    kind: str = "pd-pi"
+    K_d: tuple = AdaptiveHybridGains.K_d
+    L: tuple = AdaptiveHybridGains.L
+    mu: float = AdaptiveHybridGains.mu
+    # the proportional force loop closes through the observer's lag; with GPI k=2 at
+    # 50 rad/s it diverges from force_kp ~ 4 on paper-fig2-3, so 0.5 leaves a margin of 8.
+    force_kp: float = 0.5
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name in ("K_d", "L"):
+            validate.numbers_list(self, name, minimum=0.0, strict=True,
+                                  allowed="allowed: finite positive numbers (a positive-definite "
+                                          "diagonal gain)")
+        validate.nonnegative(self, "mu", "force_kp")
+
+    def validate(self, n, n_params):
+        for name in ("K_d", "L"):
+            if len(getattr(self, name)) != n:
+                raise ConfigError(f"controller.{name}", list(getattr(self, name)),
+                                  f"expected {n} numbers")
+
+    def build(self, robot, p_hat0):
+        return build(self, robot, p_hat0)
 
 
 def build(config, robot, p_hat0):

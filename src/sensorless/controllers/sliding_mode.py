@@ -30,7 +30,10 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigError, nonnegative_per_joint
-from ..kinds import implement
+from dataclasses import dataclass
+
+from .. import validate
+from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
 from . import adaptive_hybrid, control
@@ -41,6 +44,32 @@ SlidingMode = namedtuple("SlidingMode", "params state work own")
 def own_work_size(n: int) -> int:
     """Floats of scratch before the paper kernel's (which is `work`)."""
     return 3 * n + 2 * n * n + 2 * n + 3 + n
+
+
+@register("controller", "sliding-mode")
+@dataclass(frozen=True)
+class SlidingModeConfig(adaptive_hybrid.AdaptiveHybridGains):
+    """The paper's law plus `switching_gain` (N m per joint) times sat(s / `boundary_layer`)
+    (boundary layer in rad/s, the unit of s)."""
+
+    LABEL = "the paper's law + boundary-layer sliding term"
+    ADAPTS = True
+
+    kind: str = "sliding-mode"
+    # K_s of the order of the torque the +/-5 % change of Fig. 4 causes (about 1.2 N m of
+    # gravity on joint 1); inside the layer the term is a damping K_s/Phi = 2 K_d, and
+    # K_s T / (Phi H_jj) << 1 keeps the 1 ms discretisation stable.
+    switching_gain: tuple = (2.0, 1.0, 0.2)
+    boundary_layer: float = 0.05
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.numbers_list(self, "switching_gain")
+        validate.positive(self, "boundary_layer",
+                          allowed="allowed: a positive width in rad/s (the unit of s)")
+
+    def build(self, robot, p_hat0):
+        return build(self, robot, p_hat0)
 
 
 def build(config, robot, p_hat0):

@@ -26,9 +26,45 @@ by a model-based high-gain observer, force from its residual), "oracle" (ideal s
 """
 
 from dataclasses import dataclass
-from typing import Callable
 
-from ..kinds import generic, implement
+from .. import validate
+from ..kinds import CONFIGS, KindConfig, generic, implement
+
+MODELS = ("true", "nominal", "adaptive")
+
+
+@dataclass(frozen=True)
+class ObserverConfig(KindConfig):
+    """The velocity/force estimator: `kind` picks the registered kind's config class
+    (`ObserverConfig(kind="momentum", cutoff=150.0)` is a MomentumConfig).
+
+    `model` is the parameter vector the model-based observers use: "true" (follows the
+    plant, reproduces Fig. 4), "nominal", or "adaptive" (the controller's p_hat).
+    """
+
+    SECTION = "observer"
+    DEFAULT_KIND = "gpi"
+    LABEL = "observer"
+    READS_TRUTH = False
+
+    kind: str = "gpi"
+    model: str = "true"
+
+    def __post_init__(self):
+        validate.string(self, "kind")
+        validate.string(self, "model", choices=MODELS)
+
+    def settings(self) -> dict:
+        """The settings of this kind, kind first and model last (for records)."""
+        names = [f for f in self.__dataclass_fields__ if f not in ("kind", "model")]
+        return {"kind": self.kind, **{name: getattr(self, name) for name in names},
+                "model": self.model}
+
+    def design_label(self) -> str:
+        return f"{self.kind} observer"
+
+    def build(self, robot, control_period, q0):  # pragma: no cover - interface
+        raise NotImplementedError
 
 
 @generic
@@ -54,25 +90,9 @@ def _no_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
 from . import gpi, high_gain, momentum, oracle  # noqa: E402  (they implement the above)
 
 ORACLE_LABEL = oracle.LABEL
-
-
-@dataclass(frozen=True)
-class ObserverKind:
-    build: Callable
-    label: str
-    reads_truth: bool = False
-
-
-REGISTRY = {
-    "gpi": ObserverKind(gpi.build, "GPI observer (eqs. 15-17, 25)"),
-    "momentum": ObserverKind(momentum.build,
-                             "dirty-derivative velocity + generalised-momentum observer"),
-    "high-gain": ObserverKind(high_gain.build,
-                              "high-gain velocity observer, force from its residual"),
-    "oracle": ObserverKind(oracle.build, oracle.LABEL, reads_truth=True),
-}
+REGISTRY = CONFIGS["observer"]  # name -> config class (its LABEL, READS_TRUTH, build)
 
 GPIDesign = gpi.GPIDesign
 
-__all__ = ["ORACLE_LABEL", "REGISTRY", "ObserverKind", "GPIDesign", "estimate", "advance",
-           "read_truth"]
+__all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "GPIDesign", "estimate",
+           "advance", "read_truth"]

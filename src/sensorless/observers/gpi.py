@@ -37,9 +37,10 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
-from ..kinds import implement
+from .. import validate
+from ..kinds import implement, register
 from ..robots import interface as rb
-from . import advance, estimate
+from . import ObserverConfig, advance, estimate
 
 # What the compiled kernels read: params and state as laid out above, and scratch.
 GPIObserver = namedtuple("GPIObserver", "params state work")
@@ -145,6 +146,49 @@ def _design_params(n, order, omega0, poles, gains, control_period) -> np.ndarray
 # Batch members usually share their observer design: validate and build it once (about
 # half of a member's preparation otherwise). Read-only; `build` hands out copies.
 _cached_design_params = lru_cache(maxsize=256)(_design_params)
+
+
+@register("observer", "gpi")
+@dataclass(frozen=True)
+class GPIConfig(ObserverConfig):
+    """The GPI observer (spec §7): order k (1-4), poles all at -omega0 (rad/s) unless
+    `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given."""
+
+    LABEL = "GPI observer (eqs. 15-17, 25)"
+
+    kind: str = "gpi"
+    order: int = 2
+    omega0: float = 50.0
+    poles: tuple | None = None
+    gains: tuple | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        order = validate.integer(self, "order", minimum=1, maximum=4,
+                                 allowed="allowed: an integer from 1 to 4")
+        validate.positive(self, "omega0", allowed="allowed: a positive number of rad/s")
+        poles = validate.poles_list(self, "poles")
+        gains = validate.numbers_list(self, "gains", optional=True)
+        if poles is not None and len(poles) != order + 2:
+            raise ConfigError("observer.poles", list(poles),
+                              f"expected {order + 2} poles for order {order}")
+        if gains is not None and len(gains) != order + 2:
+            raise ConfigError("observer.gains", list(gains),
+                              f"expected {order + 2} numbers lam_0 .. lam_{order + 1} for "
+                              f"order {order}")
+
+    def design_label(self) -> str:
+        """One line, e.g. 'GPI observer k = 2, ω₀ = 50 rad/s'."""
+        if self.gains is not None:
+            placement = "gains " + ", ".join(f"{g:g}" for g in self.gains)
+        elif self.poles is not None:
+            placement = "poles " + ", ".join(f"{p:g}" for p in self.poles)
+        else:
+            placement = f"ω₀ = {self.omega0:g} rad/s"
+        return f"GPI observer k = {self.order}, {placement}"
+
+    def build(self, robot, control_period, q0) -> "GPIObserver":
+        return build(self, robot, control_period, q0)
 
 
 def build(config, robot, control_period, q0) -> GPIObserver:

@@ -33,14 +33,16 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
+from dataclasses import dataclass
 
 import numpy as np
 
+from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement
+from ..kinds import implement, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from . import advance, estimate
+from . import ObserverConfig, advance, estimate
 
 HighGainObserver = namedtuple("HighGainObserver", "params state work")
 
@@ -59,6 +61,37 @@ def discrete_spectral_radius(coefficients, epsilon, control_period) -> float:
     """Largest |eigenvalue| of the forward-Euler error dynamics I + T A."""
     A = error_matrix(coefficients, epsilon)
     return float(np.max(np.abs(np.linalg.eigvals(np.eye(2) + control_period * A))))
+
+
+@register("observer", "high-gain")
+@dataclass(frozen=True)
+class HighGainConfig(ObserverConfig):
+    """Poles of s^2 + (a1/eps) s + a2/eps^2 with `epsilon` = eps (s) and
+    `high_gain_coefficients` = (a1, a2)."""
+
+    LABEL = "high-gain velocity observer, force from its residual"
+
+    kind: str = "high-gain"
+    # a double pole at -1/eps = -500 rad/s, eps = 2 T (forward Euler needs eps > T / 2 for
+    # a = (2, 1)); its velocity bias in contact, (a1 eps / a2) z1, grows with eps.
+    epsilon: float = 0.002
+    high_gain_coefficients: tuple = (2.0, 1.0)
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.positive(self, "epsilon", allowed="allowed: a positive number of seconds")
+        coefficients = validate.numbers_list(self, "high_gain_coefficients", minimum=0.0,
+                                             strict=True, allowed="allowed: two positive "
+                                             "numbers a1, a2 (s^2 + a1 s + a2 Hurwitz)")
+        if len(coefficients) != 2:
+            raise ConfigError("observer.high_gain_coefficients", list(coefficients),
+                              "allowed: two positive numbers a1, a2 (s^2 + a1 s + a2 Hurwitz)")
+
+    def design_label(self) -> str:
+        return f"high-gain observer, ε = {self.epsilon:g} s"
+
+    def build(self, robot, control_period, q0) -> "HighGainObserver":
+        return build(self, robot, control_period, q0)
 
 
 def build(config, robot, control_period, q0):

@@ -40,22 +40,52 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement
+from ..kinds import implement, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian
-from . import advance, estimate
+from . import ObserverConfig, advance, estimate
 
 MomentumObserver = namedtuple("MomentumObserver", "params state work")
 
 
 def work_size(n: int) -> int:
     return 2 * n * n + 3 * n + 3 * n + 3
+
+
+@register("observer", "momentum")
+@dataclass(frozen=True)
+class MomentumConfig(ObserverConfig):
+    """Dirty-derivative velocity with `cutoff` (rad/s) and a generalised-momentum observer
+    of the external torque with gain `momentum_gain` (1/s)."""
+
+    LABEL = "dirty-derivative velocity + generalised-momentum observer"
+
+    kind: str = "momentum"
+    # a 200 rad/s cutoff keeps the filter lag (about qdd / cutoff) near 1e-3 rad/s on the
+    # paper's move; momentum_gain * T = 0.1, the rule of thumb of spec §7 for a forward-Euler
+    # observer (the residual lags tau_ext by 1/momentum_gain = 10 ms).
+    cutoff: float = 200.0
+    momentum_gain: float = 100.0
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.positive(self, "cutoff", allowed="allowed: a positive number of rad/s")
+        validate.positive(self, "momentum_gain", allowed="allowed: a positive number of 1/s")
+
+    def design_label(self) -> str:
+        return (f"momentum observer, K_o = {self.momentum_gain:g} 1/s, "
+                f"velocity cutoff {self.cutoff:g} rad/s")
+
+    def build(self, robot, control_period, q0) -> "MomentumObserver":
+        return build(self, robot, control_period, q0)
 
 
 def build(config, robot, control_period, q0):

@@ -15,9 +15,11 @@ from collections import namedtuple
 
 import numpy as np
 
-from ..kinds import implement
+from dataclasses import dataclass
+
+from ..kinds import implement, register
 from ..robots import interface as rb
-from . import advance, estimate, read_truth
+from . import ObserverConfig, advance, estimate, read_truth
 
 LABEL = "oracle (ideal sensors)"  # the plant's true velocity and force
 
@@ -26,6 +28,23 @@ OracleObserver = namedtuple("OracleObserver", "state work")
 
 def work_size(n: int) -> int:
     return 2 * n * n + 16 * n + 16 + rb.work_size(n)
+
+
+@register("observer", "oracle")
+@dataclass(frozen=True)
+class OracleConfig(ObserverConfig):
+    """Ideal sensors: the plant's true velocity and force (no settings)."""
+
+    LABEL = LABEL
+    READS_TRUTH = True
+
+    kind: str = "oracle"
+
+    def design_label(self) -> str:
+        return LABEL
+
+    def build(self, robot, control_period, q0) -> "OracleObserver":
+        return build(self, robot, control_period, q0)
 
 
 def build(config, robot, control_period, q0) -> OracleObserver:

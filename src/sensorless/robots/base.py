@@ -25,11 +25,15 @@ def register(name: str):
     return add
 
 
-def get_robot(name: str) -> "RobotModel":
-    """An instance of the registered robot `name`."""
-    if name not in REGISTRY:
-        raise ConfigError("robot", name, f"known robots: {', '.join(sorted(REGISTRY))}")
-    return REGISTRY[name]()
+def get_robot(spec) -> "RobotModel":
+    """The robot a scenario names: a registered name ("crs-a465"), or a robot config
+    (e.g. `PlanarArmConfig`, a [robot] table with kind = "planar"), built."""
+    if hasattr(spec, "build"):
+        return spec.build()
+    if not isinstance(spec, str) or spec not in REGISTRY or spec == "planar":
+        raise ConfigError("robot", spec, f"known robots: {', '.join(sorted(REGISTRY))} "
+                                         "('planar' as a [robot] table with its link data)")
+    return REGISTRY[spec]()
 
 
 class RobotModel:

@@ -1,0 +1,81 @@
+"""The planar n-link arm (`robots.planar`) as a kind of the compiled loop.
+
+Its bundle holds the kernels' `constants` ([n, base x, base y, g0, lengths...]); the
+generic robot kernels (`robots.interface`) call the planar kernels with them. The plant,
+eq. (25) and H^-1 (tau - N) use the n-joint defaults (arrays, Cholesky).
+Scenario: a [robot] table with kind = "planar" (`planar.PlanarArmConfig`).
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+from ..kinds import implement, register
+from . import interface as rb
+from . import planar
+from .base import REGISTRY
+
+PlanarBundle = namedtuple("PlanarBundle", "constants")
+
+
+def _bundle(self) -> PlanarBundle:
+    """What the compiled kernels read (see `robots.interface`)."""
+    return PlanarBundle(self.constants)
+
+
+def _line_references(self, surface, move, t, *, elbow="up"):
+    """(x_des, q_des, qd_des, qdd_des) along the line (planar.line_references): the tool
+    point and, for n >= 3, its orientation; redundancy resolved by the posture term."""
+    return planar.line_references(self, surface, move, t, elbow=elbow)
+
+
+planar.PlanarArm.bundle = _bundle
+planar.PlanarArm.line_references = _line_references
+register("robot", "planar")(planar.PlanarArmConfig)
+planar.PlanarArmConfig.build = lambda self: planar.PlanarArm(self)
+REGISTRY["planar"] = planar.PlanarArm
+
+
+@implement(rb.inertia, PlanarBundle)
+def _inertia(robot, kin, q, p, H):
+    planar.inertia(robot.constants, q, p, H)
+
+
+@implement(rb.coriolis, PlanarBundle)
+def _coriolis(robot, kin, q, qd, p, C):
+    planar.coriolis(robot.constants, q, qd, p, C)
+
+
+@implement(rb.gravity, PlanarBundle)
+def _gravity(robot, kin, q, p, g):
+    planar.gravity(robot.constants, q, p, g)
+
+
+@implement(rb.nonlinear_forces, PlanarBundle)
+def _nonlinear_forces(robot, kin, q, qd, p, N):
+    planar.nonlinear_forces(robot.constants, q, qd, p, N)
+
+
+@implement(rb.regressor, PlanarBundle)
+def _regressor(robot, kin, q, qd, v, a, Y):
+    planar.regressor(robot.constants, q, qd, v, a, Y)
+
+
+@implement(rb.tool_pose, PlanarBundle)
+def _tool_pose(robot, kin, q, x):
+    planar.tool_pose(robot.constants, q, x)
+
+
+@implement(rb.jacobian, PlanarBundle)
+def _jacobian(robot, kin, q, J):
+    planar.jacobian(robot.constants, q, J)
+
+
+@implement(rb.jacobian_dot, PlanarBundle)
+def _jacobian_dot(robot, kin, q, qd, Jd):
+    planar.jacobian_dot(robot.constants, q, qd, Jd)
+
+
+@implement(rb.jacobian_dot_qd, PlanarBundle)
+def _jacobian_dot_qd(robot, kin, q, qd, a):
+    planar.jacobian_dot_qd(robot.constants, q, qd, a)

@@ -86,7 +86,10 @@ def generic(stub, dispatch_on=(0,), inline: str = "never"):
     # numba wants the typing function to have the stub's own parameter names
     namespace = {"pick": pick}
     exec(f"def typer({', '.join(names)}):\n    return pick(({', '.join(names)},))", namespace)
-    overload(stub, jit_options={"cache": True}, inline=inline)(namespace["typer"])
+    # error_model="numpy" as the kernels: an implementation that cannot raise spares its
+    # callers the reference counting of the arrays they pass
+    overload(stub, jit_options={"cache": True, "error_model": "numpy"},
+             inline=inline)(namespace["typer"])
     stub._generic_key = key
     stub._dispatch_arity = len(positions)
     return stub

@@ -12,9 +12,8 @@ sensing and actuation models are not applied: `q_measured` is what your encoders
 the returned torque is the commanded one. The plant parameters the scenario declares are
 used only where the scenario says the observer follows them (observer model "true").
 
-A call allocates no arrays: the state lives in one preallocated buffer, the torque and the
-estimates are read-only views into it, and the compiled step is called with five arguments
-so that numba's dispatch stays short.
+A call allocates no arrays: the state lives in the kinds' bundles and one named group
+(`Realtime`), built once; the torque and the estimates are read-only views into it.
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@ Interface of every controller (no plant truth):
         with the observer.
 """
 
+import importlib
+import pkgutil
 from dataclasses import dataclass
 
 from .. import validate
@@ -47,7 +49,13 @@ def control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, q
     """Write the commanded torque into tau and advance the controller's state."""
 
 
-from . import adaptive_hybrid, fixed_parameter, gpi_rejection, pd_pi, sliding_mode  # noqa: E402
+# Every module of this package is a kind that registers itself on import: adding one is
+# adding its file (see docs/extending.md).
+_FIRST = ("adaptive_hybrid", "fixed_parameter", "pd_pi", "sliding_mode", "gpi_rejection")  # the order of the registry (CLI choices, compare)
+for _name in sorted((m.name for m in pkgutil.iter_modules(__path__)),
+                    key=lambda name: (_FIRST.index(name) if name in _FIRST else len(_FIRST), name)):
+    importlib.import_module(f"{__name__}.{_name}")
+from . import adaptive_hybrid  # noqa: E402  (imported above; named here for its exports)
 
 PAPER = "adaptive-hybrid"  # the paper's controller (eqs. 28-32)
 REGISTRY = CONFIGS["controller"]  # name -> config class (its LABEL, ADAPTS, build)

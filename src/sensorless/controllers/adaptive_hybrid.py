@@ -155,7 +155,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
 
     n joints, n_params = len(state) - 1 parameters; kin = robots.interface.at(robot, y).
     """
-    n = y.shape[0]
+    n = rb.n_joints(robot, y)
     n_p = state.shape[0] - 1
     eta = params[2 * n]
     mu = params[2 * n + 1]

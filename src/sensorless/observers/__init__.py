@@ -25,6 +25,8 @@ velocity + De Luca-Mattone momentum observer of the external torque), "high-gain
 by a model-based high-gain observer, force from its residual), "oracle" (ideal sensors).
 """
 
+import importlib
+import pkgutil
 from dataclasses import dataclass
 
 from .. import validate
@@ -87,7 +89,13 @@ def _no_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     return None
 
 
-from . import gpi, high_gain, momentum, oracle  # noqa: E402  (they implement the above)
+# Every module of this package is a kind that registers itself on import: adding one is
+# adding its file (see docs/extending.md).
+_FIRST = ("gpi", "momentum", "high_gain", "oracle")  # the order of the registry (CLI choices, compare)
+for _name in sorted((m.name for m in pkgutil.iter_modules(__path__)),
+                    key=lambda name: (_FIRST.index(name) if name in _FIRST else len(_FIRST), name)):
+    importlib.import_module(f"{__name__}.{_name}")
+from . import gpi, oracle  # noqa: E402  (imported above; named here for their exports)
 
 ORACLE_LABEL = oracle.LABEL
 REGISTRY = CONFIGS["observer"]  # name -> config class (its LABEL, READS_TRUTH, build)

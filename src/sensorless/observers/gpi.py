@@ -204,7 +204,7 @@ def build(config, robot, control_period, q0) -> GPIObserver:
 @implement(estimate, GPIObserver)
 def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25)."""
-    n = y.shape[0]
+    n = rb.n_joints(robot, y)
     state = observer.state
     for j in range(n):
         qd_hat[j] = state[n + j]
@@ -232,7 +232,7 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
 @implement(advance, GPIObserver)
 def gpi_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y."""
-    n = y.shape[0]
+    n = rb.n_joints(robot, y)
     state = observer.state
     work = observer.work
     x2 = work[0:n]

@@ -383,6 +383,11 @@ def inverse_kinematics(x, y, phi, elbow="up"):
 
 # --- the generic robot kernels (robots.interface) for this robot, on its closed forms ---
 
+@implement(rb.n_joints, CRSA465Bundle)
+def _n_joints(robot, q):
+    return 3
+
+
 @implement(rb.at, CRSA465Bundle)
 def _at(robot, q):
     return link_trig(q)

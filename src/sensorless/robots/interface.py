@@ -49,6 +49,17 @@ def work_size(n: int) -> int:
 
 
 @generic
+def n_joints(robot, q):
+    """The number of joints: q.shape[0] by default; a constant for a robot of fixed size,
+    which lets the compiler unroll the kernels' joint loops."""
+
+
+@implement(n_joints)
+def _n_joints_default(robot, q):
+    return q.shape[0]
+
+
+@generic
 def at(robot, q):
     """What the robot's kernels share at configuration q (default: q itself)."""
 

@@ -1,0 +1,100 @@
+"""Issue 11 benchmarks: the kind-parametrised loop against the old 3-joint loop, the planar
+5-link arm, and simulate() against the loop alone - medians of one run.
+
+    python benchmarks/loop_kinds.py [--old REV] [--repeats N]
+
+(a) `loop.closed_loop` on paper-fig2-3 (10 s at 1 kHz, RK4), this checkout;
+(a0) the same at git REV (default d33dc3e, before issue 11), exported with `git archive`
+     and run in a child process in the same run, as the baseline of the 1.1x target;
+(p) planar-5link-line, 10 s at 1 kHz, RK4 (target <= 15 ms);
+(s) simulate() end to end on paper-fig2-3, and its ratio to (a) (target <= 1.25x).
+Each figure: median (min) of N repeats after a warm-up (compilation excluded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHILD = r"""
+import json, sys, time
+import numpy as np
+from sensorless import scenarios
+from sensorless.loop import closed_loop
+from sensorless.simulate import loop_arguments, prepare
+prep = prepare(scenarios.load("paper-fig2-3"))
+args = loop_arguments(prep)
+call = (lambda a: closed_loop(*a)) if isinstance(args, tuple) and len(args) == 7 else closed_loop
+call(args)
+ts = []
+for _ in range(int(sys.argv[1])):
+    args = loop_arguments(prep)
+    t = time.perf_counter(); call(args); ts.append(time.perf_counter() - t)
+print(json.dumps(ts))
+"""
+
+
+def _times(fn, make, repeats):
+    fn(make())
+    out = []
+    for _ in range(repeats):
+        args = make()
+        start = time.perf_counter()
+        fn(args)
+        out.append(time.perf_counter() - start)
+    return out
+
+
+def _summary(ts):
+    import numpy as np
+    return {"median_ms": 1e3 * float(np.median(ts)), "min_ms": 1e3 * float(np.min(ts))}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--old", default="d33dc3e")
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "loop_kinds.json"))
+    opts = parser.parse_args(argv)
+    from sensorless import scenarios
+    from sensorless.loop import closed_loop
+    from sensorless.simulate import loop_arguments, prepare, simulate
+
+    results = {"load_average_start": os.getloadavg()[0]}
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", opts.old],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        env = dict(os.environ, PYTHONPATH=str(Path(tmp) / "src"))
+        old = json.loads(subprocess.run([sys.executable, "-c", CHILD, str(opts.repeats)],
+                                        env=env, capture_output=True, text=True,
+                                        check=True).stdout)
+    results["a0_old_paper_loop"] = {"rev": opts.old, **_summary(old)}
+    prep = prepare(scenarios.load("paper-fig2-3"))
+    results["a_paper_loop"] = _summary(_times(closed_loop, lambda: loop_arguments(prep),
+                                              opts.repeats))
+    planar = prepare(scenarios.load("planar-5link-line"))
+    results["p_planar_5link_loop"] = _summary(_times(closed_loop, lambda: loop_arguments(planar),
+                                                     opts.repeats))
+    scenario = scenarios.load("paper-fig2-3")
+    results["s_simulate"] = _summary(_times(simulate, lambda: scenario, opts.repeats))
+    results["ratio_new_over_old_median"] = (results["a_paper_loop"]["median_ms"]
+                                            / results["a0_old_paper_loop"]["median_ms"])
+    results["ratio_simulate_over_loop_median"] = (results["s_simulate"]["median_ms"]
+                                                  / results["a_paper_loop"]["median_ms"])
+    results["load_average_end"] = os.getloadavg()[0]
+    Path(opts.out).write_text(json.dumps(results, indent=2) + "\n")
+    for key, value in results.items():
+        print(f"{key:32s} {value}")
+
+
+if __name__ == "__main__":
+    main()

@@ -209,14 +209,14 @@ class Scenario:
             raise ConfigError("control_period", self.control_period,
                               f"allowed: at most the duration ({self.duration:g} s)")
         periods = self.duration / self.control_period
+        if not periods <= MAX_SAMPLES:  # also an overflow to inf
+            raise ConfigError("duration", self.duration,
+                              f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
+                              f"{self.control_period:g} s in one run; this is {periods:.3g}")
         if abs(periods - round(periods)) > 1e-6:
             raise ConfigError("duration", self.duration,
                               f"allowed: a whole number of control periods ({self.control_period:g} s); "
                               f"this is {periods:.6g}")
-        if periods > MAX_SAMPLES:
-            raise ConfigError("duration", self.duration,
-                              f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
-                              f"{self.control_period:g} s in one run; this is {periods:.3g}")
         for name, cls in (("surface", SurfaceConfig), ("trajectory", TrajectoryConfig),
                           ("force", ForceConfig), ("plant", PlantConfig),
                           ("sensing", SensingConfig), ("actuation", ActuationConfig),

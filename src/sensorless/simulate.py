@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import metadata
@@ -151,7 +152,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 
     `shared`: a dict in which scenarios that follow the same path (robot, surface,
     trajectory, force profile, timing) share their references and the plant checks along
-    it, as batch runs do; its arrays are read by the loop, never written. None: no reuse.
+    it, as batch runs do; its arrays are read by the loop, never written (read-only).
+    None: the process keeps the last few paths (`_PROCESS_CACHE`).
     """
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
@@ -208,14 +210,36 @@ def _parameter_schedule(robot, change) -> np.ndarray:
     return np.stack([p_before, p_after])
 
 
+# What prepare computes from a scenario's frozen, hashable parts alone (robot, surface,
+# references by inverse kinematics, parameter schedule, plant checks) is kept for the
+# process, for the last few paths: a second simulate() of the same path skips them
+# (issue 11: simulate() end to end near the loop alone). Arrays in it are read-only.
+_PROCESS_CACHE: OrderedDict = OrderedDict()
+_PROCESS_CACHE_SIZE = 64
+
+
+def _read_only(value):
+    for array in (value if isinstance(value, tuple) else
+                  getattr(value, "__dict__", {}).values() if hasattr(value, "q_des") else
+                  (value,)):
+        if isinstance(array, np.ndarray):
+            array.flags.writeable = False
+    return value
+
+
 def _reuse(shared, key, compute):
-    """compute(), or what it gave for `key` before in `shared` (a dict, or None: no reuse)."""
-    if shared is None:
-        return compute()
+    """compute(), or what it gave for `key` before: in `shared` (a dict), or, if None, in
+    the process's small cache of recent paths."""
+    cache = _PROCESS_CACHE if shared is None else shared
     try:
-        return shared[key]
+        value = cache[key]
+        if shared is None:
+            cache.move_to_end(key)
+        return value
     except KeyError:
-        value = shared[key] = compute()
+        value = cache[key] = _read_only(compute())
+        if shared is None and len(cache) > _PROCESS_CACHE_SIZE:
+            cache.popitem(last=False)
         return value
     except TypeError:  # an unhashable field (a list from hand-made config): no reuse
         return compute()

@@ -381,10 +381,45 @@ def plant_terms(constants, q, qd, p, x, H, N, J, a):
     once instead of four times (an optional fast path; same numbers as the single kernels).
     """
     n = q.shape[0]
+    g0 = constants[C_G0]
     w = _scratch()
     _absolute_trig(q, n, w)
-    _inertia_from_trig(constants, n, w, p, H)
-    _nonlinear_forces_from_trig(constants, n, w, qd, p, N)  # w[_W + i] = omega_i^2
+    omega = 0.0
+    for i in range(n):
+        omega += qd[i]
+        w[_W + i] = omega * omega
+        N[i] = 0.0
+    # one pass over the link pairs for M_ab (inertia) and P_ab (Christoffel), as in
+    # `inertia` and `nonlinear_forces`
+    beyond = 0.0
+    for b in range(n - 1, -1, -1):
+        lb = constants[C_LENGTHS + b]
+        K = lb * beyond + p[P_PER_LINK * b + P_MX]
+        W = p[P_PER_LINK * b + P_MY]
+        H[b, b] = p[P_PER_LINK * b + P_IZZ] + lb * lb * beyond
+        cb, sb = w[_COS + b], w[_SIN + b]
+        acc = g0 * (K * cb - W * sb)
+        for a_ in range(b):
+            ca, sa = w[_COS + a_], w[_SIN + a_]
+            c = cb * ca + sb * sa
+            s = sb * ca - cb * sa
+            la = constants[C_LENGTHS + a_]
+            m_ab = la * (K * c - W * s)
+            H[a_, b] = m_ab
+            H[b, a_] = m_ab
+            P_ab = la * (K * s + W * c)
+            acc += P_ab * w[_W + a_]
+            N[a_] -= P_ab * w[_W + b]
+        N[b] += acc
+        beyond += p[P_PER_LINK * b + P_MASS]
+    _suffix_rows_cols(H, n)
+    for j in range(n):
+        for k in range(j + 1, n):
+            H[k, j] = H[j, k]
+    acc = 0.0
+    for i in range(n - 1, -1, -1):
+        acc += N[i]
+        N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
     px = constants[C_BASE_X]
     py = constants[C_BASE_Y]
     ax = 0.0

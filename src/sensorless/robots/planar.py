@@ -923,14 +923,18 @@ def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_c
                 for i in range(m):
                     mu[i] += h * (mud[i] + 0.5 * h * mudd[i])
             converged = False
-            for _ in range(_IK_NEWTON_MAX):
+            for it in range(_IK_NEWTON_MAX):
                 if _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, cs, r) \
                         <= _IK_TOL:
                     converged = True
                     break
-                _kkt_matrix(n, m, J, mu, weight, K)
-                if _lu_factor(K, s, piv) == 0.0:
-                    break
+                # first step after the Taylor prediction: a chord step with the previous
+                # sample's factorised KKT matrix (still in K, one sample step away); then
+                # full Newton. The residual check above decides, not the step.
+                if it > 0 or k == 0:
+                    _kkt_matrix(n, m, J, mu, weight, K)
+                    if _lu_factor(K, s, piv) == 0.0:
+                        break
                 for i in range(s):
                     b[i] = -r[i]
                 _lu_solve(K, s, piv, b)

@@ -16,6 +16,11 @@ no heap allocation, outputs written into the last argument):
     plant_terms(constants, q, qd, p, x, H, N, J, a)   (extra, optional fast path: tool
         pose, H, N, J and Jdot qd with one trigonometry pass, for the plant's RK4 stages)
 
+The kernels take n from q.shape[0] (constants[0] records it); each keeps its n-vectors
+in a fixed stack block (no heap, thread-safe under prange) and works when passed to
+another jitted function as an argument. ``crs_a465_config()`` is the A465 as a planar
+arm (same H, C, g as robots/crs_a465.py to 1e-12; its p differs: 15 vs 5 n entries).
+
 ``constants`` layout (named offsets below): [0] n, [1] base x, [2] base y, [3] g0,
 [4 : 4 + n] link lengths. Parameter vector p (n_params = 5 n), per link i = 0..n-1:
 

@@ -16,6 +16,11 @@ no heap allocation, outputs written into the last argument):
     plant_terms(constants, q, qd, p, x, H, N, J, a)   (extra, optional fast path: tool
         pose, H, N, J and Jdot qd with one trigonometry pass, for the plant's RK4 stages)
 
+The kernels take n from q.shape[0] (constants[0] records it); each keeps its n-vectors
+in a fixed stack block (no heap, thread-safe under prange) and works when passed to
+another jitted function as an argument. ``crs_a465_config()`` is the A465 as a planar
+arm (same H, C, g as robots/crs_a465.py to 1e-12; its p differs: 15 vs 5 n entries).
+
 ``constants`` layout (named offsets below): [0] n, [1] base x, [2] base y, [3] g0,
 [4 : 4 + n] link lengths. Parameter vector p (n_params = 5 n), per link i = 0..n-1:
 
@@ -381,10 +386,45 @@ def plant_terms(constants, q, qd, p, x, H, N, J, a):
     once instead of four times (an optional fast path; same numbers as the single kernels).
     """
     n = q.shape[0]
+    g0 = constants[C_G0]
     w = _scratch()
     _absolute_trig(q, n, w)
-    _inertia_from_trig(constants, n, w, p, H)
-    _nonlinear_forces_from_trig(constants, n, w, qd, p, N)  # w[_W + i] = omega_i^2
+    omega = 0.0
+    for i in range(n):
+        omega += qd[i]
+        w[_W + i] = omega * omega
+        N[i] = 0.0
+    # one pass over the link pairs for M_ab (inertia) and P_ab (Christoffel), as in
+    # `inertia` and `nonlinear_forces`
+    beyond = 0.0
+    for b in range(n - 1, -1, -1):
+        lb = constants[C_LENGTHS + b]
+        K = lb * beyond + p[P_PER_LINK * b + P_MX]
+        W = p[P_PER_LINK * b + P_MY]
+        H[b, b] = p[P_PER_LINK * b + P_IZZ] + lb * lb * beyond
+        cb, sb = w[_COS + b], w[_SIN + b]
+        acc = g0 * (K * cb - W * sb)
+        for a_ in range(b):
+            ca, sa = w[_COS + a_], w[_SIN + a_]
+            c = cb * ca + sb * sa
+            s = sb * ca - cb * sa
+            la = constants[C_LENGTHS + a_]
+            m_ab = la * (K * c - W * s)
+            H[a_, b] = m_ab
+            H[b, a_] = m_ab
+            P_ab = la * (K * s + W * c)
+            acc += P_ab * w[_W + a_]
+            N[a_] -= P_ab * w[_W + b]
+        N[b] += acc
+        beyond += p[P_PER_LINK * b + P_MASS]
+    _suffix_rows_cols(H, n)
+    for j in range(n):
+        for k in range(j + 1, n):
+            H[k, j] = H[j, k]
+    acc = 0.0
+    for i in range(n - 1, -1, -1):
+        acc += N[i]
+        N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
     px = constants[C_BASE_X]
     py = constants[C_BASE_Y]
     ax = 0.0
@@ -888,14 +928,18 @@ def solve_path(constants, m, x_des, xd_des, xdd_des, t, elbow_sign, q_start, q_c
                 for i in range(m):
                     mu[i] += h * (mud[i] + 0.5 * h * mudd[i])
             converged = False
-            for _ in range(_IK_NEWTON_MAX):
+            for it in range(_IK_NEWTON_MAX):
                 if _residual(constants, n, m, q, mu, target, q_centre, weight, x, J, cs, r) \
                         <= _IK_TOL:
                     converged = True
                     break
-                _kkt_matrix(n, m, J, mu, weight, K)
-                if _lu_factor(K, s, piv) == 0.0:
-                    break
+                # first step after the Taylor prediction: a chord step with the previous
+                # sample's factorised KKT matrix (still in K, one sample step away); then
+                # full Newton. The residual check above decides, not the step.
+                if it > 0 or k == 0:
+                    _kkt_matrix(n, m, J, mu, weight, K)
+                    if _lu_factor(K, s, piv) == 0.0:
+                        break
                 for i in range(s):
                     b[i] = -r[i]
                 _lu_solve(K, s, piv, b)

@@ -19,8 +19,8 @@ from sensorless.controllers import ControllerConfig
 from sensorless.observers import ObserverConfig
 from sensorless.sensing import SensingConfig
 
-SECTIONS = [SurfaceConfig, TrajectoryConfig, ForceConfig, ParameterChange, ContactConfig,
-            PlantConfig, ModelErrorConfig, SensingConfig, ActuationConfig,
+SECTIONS = [*kinds.CONFIGS["surface"].values(), TrajectoryConfig, ForceConfig, ParameterChange,
+            ContactConfig, PlantConfig, ModelErrorConfig, SensingConfig, ActuationConfig,
             *kinds.CONFIGS["observer"].values(), *kinds.CONFIGS["controller"].values()]
 
 

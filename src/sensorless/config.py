@@ -21,30 +21,11 @@ from .controllers import ControllerConfig
 from .errors import ConfigError
 from .observers import ObserverConfig
 from .sensing import SensingConfig
+from .surfaces import SurfaceConfig
 from .trajectories import PaperForceProfile, QuinticMove
 
 CONTACT_MODELS = ("rigid", "compliant")
 MAX_SAMPLES = 2_000_000  # control periods per run (the logs take ~300 bytes per period)
-
-
-@dataclass(frozen=True)
-class SurfaceConfig:
-    """The paper's inclined line, eq. (45): inclination in degrees, offset sigma in m."""
-
-    SECTION = "surface"
-
-    kind: str = "inclined-line"
-    angle_deg: float = 68.0
-    offset: float = 0.35
-
-    def __post_init__(self):
-        validate.string(self, "kind", choices=("inclined-line",))
-        validate.number(self, "angle_deg", minimum=0.0, maximum=180.0, strict=True,
-                        allowed="allowed: 0 < angle < 180 degrees")
-        if self.angle_deg == 180.0:
-            raise ConfigError("surface.angle_deg", self.angle_deg,
-                              "allowed: 0 < angle < 180 degrees")
-        validate.number(self, "offset")
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit
+from numba.typed import List
 
 from . import observers
 from .borrow import borrowed
@@ -45,11 +46,22 @@ Realtime = namedtuple("Realtime", "robot surface observer observer_model control
 
 
 @njit(cache=True)
-def _realtime_step(t, q_measured, rt):
+def _boxed(rt):
+    """`rt` in a one-element typed list: numba unboxes the list (one object) on each call
+    instead of the two dozen arrays of `rt`."""
+    box = List()
+    box.append(rt)
+    return box
+
+
+@njit(cache=True)
+def _realtime_step(t, q_measured, box):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
     Checks t (the next control instant) and q_measured (finite) before anything changes.
+    box = _boxed(Realtime(...)).
     """
+    rt = box[0]
     q_measured, rt = borrowed((q_measured, rt))
     n = q_measured.shape[0]
     T = rt.control_period
@@ -123,6 +135,7 @@ class RealtimeController:
             counters=np.array([-1, args.plant.change_step], dtype=np.int64),
             control_period=self.control_period, y=np.zeros(n), out=out, p_hat=np.zeros(n_p),
             lam_hat=np.zeros(1))
+        self._box = _boxed(self._rt)
         self._n = n
         self._tau = _read_only(out.tau)
         self._qd_hat = _read_only(out.qd_hat)
@@ -143,7 +156,7 @@ class RealtimeController:
             q = self._as_sample(q_measured)
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_step(t, q, self._rt)
+        status = _realtime_step(t, q, self._box)
         if status != _OK:
             self._reject(status, t, q)
         return self._tau

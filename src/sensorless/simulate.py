@@ -173,8 +173,7 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     relative = scenario.model_error.relative
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
-    surface = _reuse(shared, ("surface", scenario.surface), lambda: InclinedLine(
-        scenario.surface.angle_deg, scenario.surface.offset))
+    surface = _reuse(shared, ("surface", scenario.surface), scenario.surface.build)
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
                 scenario.force)
     references = _reuse(shared, ("references", path_key), lambda: build_references(

@@ -23,7 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .kinds import generic, implement
+from .errors import ConfigError
+
+from . import validate
+from .kinds import KindConfig, generic, implement, register
 
 LineSurface = namedtuple("LineSurface", "params")  # params = (n_x, n_y, c)
 
@@ -93,6 +96,45 @@ def projector_dot(J_phi, J_phi_dot, P_dot):
         for j in range(n):
             P_dot[i, j] = ((J_phi_dot[i] * J_phi[j] + J_phi[i] * J_phi_dot[j]) / norm2
                            - 2.0 * cross * J_phi[i] * J_phi[j] / (norm2 * norm2))
+
+
+@dataclass(frozen=True)
+class SurfaceConfig(KindConfig):
+    """The surface: `kind` picks the registered kind's config class; its `build()` gives
+    the geometry object (with `bundle()` for the kernels)."""
+
+    SECTION = "surface"
+    DEFAULT_KIND = "inclined-line"
+
+    kind: str = "inclined-line"
+
+    def __post_init__(self):
+        validate.string(self, "kind")
+
+    def build(self):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+@register("surface", "inclined-line")
+@dataclass(frozen=True)
+class InclinedLineConfig(SurfaceConfig):
+    """The paper's inclined line, eq. (45): inclination in degrees, offset sigma in m."""
+
+    kind: str = "inclined-line"
+    angle_deg: float = 68.0
+    offset: float = 0.35
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.number(self, "angle_deg", minimum=0.0, maximum=180.0, strict=True,
+                        allowed="allowed: 0 < angle < 180 degrees")
+        if self.angle_deg == 180.0:
+            raise ConfigError("surface.angle_deg", self.angle_deg,
+                              "allowed: 0 < angle < 180 degrees")
+        validate.number(self, "offset")
+
+    def build(self) -> "InclinedLine":
+        return InclinedLine(self.angle_deg, self.offset)
 
 
 @dataclass(frozen=True)

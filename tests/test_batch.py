@@ -28,10 +28,10 @@ VARIANTS = [
     BASE,
     dataclasses.replace(BASE, name="change",
                         plant=PlantConfig(parameter_change=ParameterChange(time=0.6))),
-    dataclasses.replace(BASE, name="order 3", observer=ObserverConfig(order=3)),
+    dataclasses.replace(BASE, name="order-3", observer=ObserverConfig(order=3)),
     dataclasses.replace(BASE, name="noise", sensing=SensingConfig(noise_std_deg=(0.01,) * 3,
                                                                   seed=7)),
-    dataclasses.replace(BASE, name="adaptive model", observer=ObserverConfig(model="adaptive")),
+    dataclasses.replace(BASE, name="adaptive-model", observer=ObserverConfig(model="adaptive")),
 ]
 # K_d 250 times the spec's on joint 1 is far beyond what T = 1 ms can discretise: it
 # diverges within a few tens of ms

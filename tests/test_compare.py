@@ -11,6 +11,7 @@ import pytest
 
 from sensorless import ConfigError, controllers, scenarios
 from sensorless.cli import main
+from sensorless.configio import dumps_scenario
 from sensorless.compare import (
     PAPER_CONTROLLER,
     PAPER_ESTIMATOR,
@@ -35,10 +36,12 @@ def test_default_matrix_is_every_estimator_and_every_controller_once():
     combos = matrix()
     with_paper = [c.estimator for c in combos if c.controller == PAPER_CONTROLLER]
     with_gpi = [c.controller for c in combos if c.estimator == PAPER_ESTIMATOR]
-    assert sorted(with_paper) == sorted(estimators())
+    default_estimators = [e for e in estimators() if e != "gpi-k4"]  # k = 4 only by name
+    assert sorted(with_paper) == sorted(default_estimators)
     assert sorted(with_gpi) == sorted(controllers.REGISTRY)
-    assert len(combos) == len(set(combos)) == len(estimators()) + len(controllers.REGISTRY) - 1
-    assert {"gpi-k1", "gpi-k2", "gpi-k3", "oracle", "momentum", "high-gain"} <= set(estimators())
+    assert len(combos) == len(set(combos)) == len(default_estimators) + len(controllers.REGISTRY) - 1
+    assert {"gpi-k1", "gpi-k2", "gpi-k3", "gpi-k4", "oracle", "momentum", "high-gain"} <= set(estimators())
+    assert matrix(["gpi-k4"]) == [Combination("gpi-k4", PAPER_CONTROLLER)]
 
 
 def test_both_lists_give_every_pair_and_unknown_names_are_refused():
@@ -118,9 +121,13 @@ def test_a_diverging_combination_is_reported_not_dropped(tmp_path, capsys):
     controller has no force_kp (compare drops the settings a kind does not have) and
     completes."""
     out = tmp_path / "div"
-    status = main(["compare", "paper-fig2-3", "--controllers", "adaptive-hybrid", "pd-pi",
-                   "--set", "duration=1.0", "--set", "controller.kind=pd-pi",
-                   "--set", "controller.force_kp=20.0", "--out", str(out)])
+    # force_kp is a setting of pd-pi: a scenario whose controller is pd-pi carries it, and
+    # compare varies the kind (keeping the settings each kind has)
+    base = tmp_path / "pd-pi.toml"
+    base.write_text(dumps_scenario(scenarios.load("paper-fig2-3", [
+        "duration=1.0", "controller.kind=pd-pi", "controller.force_kp=20.0"])))
+    status = main(["compare", str(base), "--controllers", "adaptive-hybrid", "pd-pi",
+                   "--out", str(out)])
     assert status == 0  # a diverged combination is a result, not an error of the command
     rows = {r["controller"]: r for r in read_csv(out / "comparison.csv")}
     assert rows["adaptive-hybrid"]["status"] == "complete"

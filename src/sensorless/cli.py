@@ -1,24 +1,37 @@
 """The `sensorless` command: argument parsing and printing only (no physics here).
 
-Exit status: 0 success, 2 a user mistake (one line on stderr, no traceback), 3 a run that
-diverged (what was computed is saved and marked partial).
+Exit status (README's table): 0 success; 1 an internal error (a bug: traceback); 2 a user
+mistake, including an --out that cannot be written (one line on stderr, nothing written);
+3 a run that diverged (what was computed is saved and marked partial); 4 an OS error while
+writing results or printing (one line naming the path and the OS's reason); 130
+interrupted (Ctrl-C); 143 terminated (SIGTERM, e.g. by `timeout`: temporary output removed
+as for Ctrl-C); 141 stdout or stderr closed early (`sensorless list | head -1`):
+quiet, as Unix tools are.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import os
 import sys
+import textwrap
 import time
+from importlib import metadata
 from pathlib import Path
 
 from . import scenarios
-from .atomic import write_text
-from .errors import ConfigError
+from .errors import ConfigError, printable
+from .outdir import OutputError, check_location, output_folder
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
+EXIT_OUTPUT = 4
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+EXIT_PIPE = 141  # 128 + SIGPIPE, what a shell shows for a tool stopped by a closed pipe
 
 
 class _Parser(argparse.ArgumentParser):
@@ -33,27 +46,38 @@ def _parser() -> argparse.ArgumentParser:
                     "sensors (GPI observer + adaptive hybrid controller).",
         epilog="Examples:\n  sensorless reproduce --out paper\n"
                "  sensorless run paper-fig4 --set observer.model=nominal --out run1\n"
+               "  sensorless run my_scenario.yaml   # scenario files: TOML or YAML\n"
                "  sensorless list",
         formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"sensorless {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list the registered scenarios")
     run = sub.add_parser("run", help="run one scenario and write its time series",
-                         description="Run one scenario (a registered name or a TOML file).")
-    run.add_argument("scenario", help="registered name (see 'sensorless list') or path to a .toml")
+                         description="Run one scenario (a registered name or a TOML/YAML "
+                                     "file) and write timeseries.csv, scenario.toml, "
+                                     "result.npz, run.json and metrics.json.",
+                         epilog=METRIC_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_argument("scenario", help=SCENARIO_HELP)
     run.add_argument("--out", default=None, help="output folder (default: ./out/SCENARIO)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
+    _output_flags(run)
+    run.add_argument("--no-plots", dest="plots", action="store_false",
+                     help="skip the figures (default: fig2.png, fig3.png, fig4.png with a "
+                          "parameter change)")
     rep = sub.add_parser("reproduce", help="reproduce the paper's Figs. 2-4 with their data",
                          description="Run the paper's scenarios and write fig2-4.png, "
                                      "metrics.json and one folder of data per scenario.")
     rep.add_argument("--out", default="reproduce-out", help="output folder (default: ./reproduce-out)")
+    _output_flags(rep)
+    rep.epilog, rep.formatter_class = METRIC_HELP, argparse.RawDescriptionHelpFormatter
     cmp = sub.add_parser("compare", help="compare estimators and controllers on one scenario",
                          description="Run estimator x controller combinations on one scenario "
                                      "and write comparison.csv, comparison.md and overlay "
                                      "figures. Default: every estimator with the paper's "
                                      "controller, and every controller with GPI k=2. Given "
                                      "both lists, every pair runs.")
-    cmp.add_argument("scenario", help="registered name (see 'sensorless list') or path to a .toml")
+    cmp.add_argument("scenario", help=SCENARIO_HELP)
     cmp.add_argument("--estimators", nargs="+", default=None, metavar="NAME",
                      help="estimators, e.g. gpi-k2 momentum oracle (default: all; an "
                           "unknown name lists the known ones)")
@@ -63,25 +87,112 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", default=None, help="output folder (default: ./compare-out/SCENARIO)")
     cmp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting of the scenario for every combination (repeatable)")
+    _output_flags(cmp)
+    _list_compare_names(cmp)
+    for register in EXTRA_COMMANDS:
+        register(sub)
+    from .animate import add_animate_command
+    from .plots import add_plot_command
+
+    COMMANDS["plot"] = add_plot_command(sub)
+    COMMANDS["animate"] = add_animate_command(sub)
+    from .sweep.command import register as register_sweep  # sweep, sweep-plot
+
+    COMMANDS.update(register_sweep(sub))
     return parser
 
 
-def _writable(directory: Path) -> Path:
-    """Check that `directory` can be created and written, without creating anything yet
-    (a run that fails validation must leave no folder behind)."""
-    existing = directory
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise ConfigError("--out", str(directory), f"cannot be written ('{existing}' is not a folder)")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError("--out", str(directory), f"cannot be written (no permission in '{existing}')")
-    return directory
+SCENARIO_HELP = ("registered name (see 'sensorless list') or path to a scenario file "
+                 "(.toml, or .yaml/.yml with PyYAML)")
+METRIC_HELP = textwrap.fill(
+    "Figures printed per time window: max|lam-lam_des| and max|lam_hat-lam|: the largest "
+    "absolute force error, N; tip err: the largest Euclidean distance between the tool "
+    "point (x, y) and (x_des, y_des), mm; phi err: the largest abs(phi_tool - "
+    "phi_tool_des), degrees. metrics.json holds these and more (definitions: "
+    "sensorless.metrics.DEFINITIONS).", 79)
+
+
+def _version() -> str:
+    try:
+        return metadata.version("sensorless")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _output_flags(parser):
+    parser.add_argument("--quiet", "-q", action="store_true",
+                        help="print nothing on stdout and no progress (errors still on stderr)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one machine-readable JSON summary on stdout instead of tables")
+
+
+def _list_compare_names(parser):
+    """`compare --help` lists the known names; built when asked for (it imports compare)."""
+    plain = parser.format_help
+
+    def format_help():
+        from . import compare, controllers
+
+        return (plain() + "\nestimators: " + ", ".join(compare.estimators())
+                + "\ncontrollers: " + ", ".join(controllers.REGISTRY) + "\n")
+
+    parser.format_help = format_help
+
+
+def jsonable(value):
+    """Plain JSON values: tuples to lists, non-finite floats to None (JSON has no inf)."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:  # numpy scalars
+        return jsonable(value.item())
+    return value
+
+
+def say(args, *lines):
+    """Print human-readable output unless --quiet or --json."""
+    if not (getattr(args, "quiet", False) or getattr(args, "json", False)):
+        for line in lines:
+            print(line)
+
+
+def progress(args, text):
+    """One progress line on stderr unless --quiet."""
+    if not getattr(args, "quiet", False):
+        print(text, file=sys.stderr, flush=True)
+
+
+def stderr_is_terminal() -> bool:
+    return hasattr(sys.stderr, "isatty") and sys.stderr.isatty()
+
+
+def announce_compilation(args):
+    """Say once, on stderr, that the first run compiles (numba's cache is cold).
+
+    Only on a terminal: where stderr is captured (scripts, CI logs, tests), its first line
+    stays the diagnostic of a mistake or a divergence. Call it after the scenario has been
+    validated, so that a mistake still gets exactly one line."""
+    from . import NUMBA_CACHE, _numba_cache
+
+    if stderr_is_terminal() and _numba_cache.is_cold(NUMBA_CACHE):
+        progress(args, "compiling the closed loop (first run only, about 20 s)")
+
+
+def with_invocation(result, args):
+    """The Result with the command line, overrides and UTC time added to its provenance."""
+    from .provenance import invocation
+
+    extra = invocation(getattr(args, "argv", None), getattr(args, "overrides", ()))
+    return dataclasses.replace(result, provenance={**result.provenance, **extra})
 
 
 def _report_partial(result, directory):
     print(f"sensorless: run diverged: {result.status}", file=sys.stderr)
-    print(f"sensorless: partial results (marked PARTIAL) in {directory}", file=sys.stderr)
+    print(f"sensorless: PARTIAL RUN saved in {printable(directory)} (run.json says "
+          f"\"complete\": false; file PARTIAL holds the status)", file=sys.stderr)
 
 
 def cmd_list(args) -> int:
@@ -92,60 +203,99 @@ def cmd_list(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from .metrics import format_table, lift_off_report
-    from .simulate import simulate
+    from .metrics import format_table, lift_off_report, summary
+    from .simulate import prepare, simulate
 
     scenario = scenarios.load(args.scenario, args.overrides)
-    out = _writable(Path(args.out) if args.out else Path("out") / scenario.name)
+    out = Path(args.out) if args.out else Path("out") / scenario.name
+    check_location(out)
+    prepare(scenario)  # every mistake refused before anything is said or created
+    announce_compilation(args)
     start = time.perf_counter()
-    result = simulate(scenario)
-    elapsed = time.perf_counter() - start
-    result.save(out)
+    written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json", "metrics.json"]
+    with output_folder(out) as tmp:  # proves `out` writable, then swaps it in whole
+        result = with_invocation(simulate(scenario), args)
+        elapsed = time.perf_counter() - start
+        result.write_files(tmp)
+        metrics = summary(result)
+        (tmp / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2),
+                                          encoding="utf-8")
+        if args.plots and result.complete:
+            from .plots import run_figures, save_figure
+
+            written += [save_figure(fig, tmp / f"{name}.png").name
+                        for name, fig in run_figures(result).items()]
+    if args.json:
+        print(json.dumps(jsonable({"command": "run", "out": str(out), "complete": result.complete,
+                                   "status": result.status, "runtime_s": elapsed,
+                                   "metrics": metrics}), indent=2))
+    shown = printable(out)
     if not result.complete:
-        _report_partial(result, out)
+        _report_partial(result, shown)
         return EXIT_DIVERGED
-    print(f"{scenario.name}: {scenario.observer.design_label()}, model "
-          f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s")
-    print(format_table(result))
-    if lift_off_report(result):
-        print(lift_off_report(result))
-    print(f"wrote {out}/timeseries.csv, scenario.toml, result.npz, run.json")
+    say(args, f"{scenario.name}: {scenario.observer.design_label()}, model "
+              f"'{scenario.observer.model}'; {len(result.t)} samples, {elapsed:.2f} s",
+        format_table(result), *([lift_off_report(result)] if lift_off_report(result) else []),
+        f"wrote {shown}/{', '.join(written)}")
     return 0
 
 
 def cmd_reproduce(args) -> int:
     from .metrics import SPEC_REFERENCE, format_table, summary
     from .plots import write_paper_figures
-    from .simulate import simulate
+    from .simulate import prepare, simulate
 
-    out = _writable(Path(args.out))
+    out = Path(args.out)
+    check_location(out)
+    paper = {name: scenarios.load(name) for name in scenarios.PAPER}
+    for scenario in paper.values():
+        prepare(scenario)
     results, metrics = {}, {}
     references = {
         "paper-fig2-3": {w: v for w, v in SPEC_REFERENCE.items() if w[1] <= 2.5},
         "paper-fig4": SPEC_REFERENCE,
     }
-    for name in scenarios.PAPER:
-        scenario = scenarios.load(name)
-        start = time.perf_counter()
-        result = simulate(scenario)
-        result.save(out / name)
-        if not result.complete:
-            _report_partial(result, out / name)
-            return EXIT_DIVERGED
-        results[name] = result
-        metrics[name] = summary(result)
-        obs = scenario.observer
-        print(f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
-              f"model '{obs.model}'")
-        print(format_table(result, references.get(name)))
-    paths = write_paper_figures(results, out)
-    metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
-        ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "max_tip_position_error_mm",
-         "max_abs_orientation_error_deg"), v)) for (a, b), v in SPEC_REFERENCE.items()}
-    write_text(out / "metrics.json", json.dumps(metrics, indent=2))
-    print("\n(in parentheses: the independent prototype of spec §9)")
-    print(f"wrote {', '.join(p.name for p in paths)}, metrics.json and "
-          f"{', '.join(scenarios.PAPER)}/timeseries.csv in {out}")
+    announce_compilation(args)
+    # the whole folder is one unit: it appears (or replaces an earlier one) only when
+    # every scenario, figure and metrics.json is written; manifest.json is written last
+    with output_folder(out) as tmp:
+        for i, (name, scenario) in enumerate(paper.items()):
+            progress(args, f"[{i + 1}/{len(paper)}] running {name}")
+            start = time.perf_counter()
+            result = with_invocation(simulate(scenario), args)
+            result.save(tmp / name)
+            if not result.complete:
+                (tmp / "PARTIAL").write_text(f"PARTIAL: {name}: {result.status}; the later "
+                                             "scenarios, figures and metrics.json were not made\n",
+                                             encoding="utf-8")
+                break
+            results[name] = result
+            metrics[name] = summary(result)
+            obs = scenario.observer
+            say(args, f"\n{name} ({time.perf_counter() - start:.2f} s): {obs.design_label()}, "
+                      f"model '{obs.model}'", format_table(result, references.get(name)))
+        else:
+            from .animate import write_setup_figure
+
+            paths = write_paper_figures(results, tmp)
+            paths.append(write_setup_figure(results["paper-fig2-3"], tmp / "setup.png"))
+            metrics["spec_reference"] = {f"{a}-{b}": dict(zip(
+                ("max_abs_force_tracking_N", "max_abs_force_estimation_N",
+                 "max_tip_position_error_mm", "max_abs_orientation_error_deg"), v))
+                for (a, b), v in SPEC_REFERENCE.items()}
+            (tmp / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2),
+                                              encoding="utf-8")
+    if not result.complete:
+        _report_partial(result, printable(out / name))
+        return EXIT_DIVERGED
+    say(args, "\n(in parentheses: the independent prototype of spec §9, whose tip error is "
+              "the larger of abs(x - x_des) and abs(y - y_des), about 8 % below the Euclidean "
+              "distance shown here)",
+        f"wrote {', '.join(p.name for p in paths)}, metrics.json and "
+        f"{', '.join(scenarios.PAPER)}/timeseries.csv in {printable(out)}")
+    if args.json:
+        print(json.dumps(jsonable({"command": "reproduce", "out": str(out), "metrics": metrics,
+                                   "figures": [str(p) for p in paths]}), indent=2))
     return 0
 
 
@@ -158,13 +308,84 @@ def cmd_compare(args) -> int:
 COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "compare": cmd_compare}
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
+def _register_extra(sub):
+    """Commands that live in their own modules: each has register(sub) -> handler."""
+    from . import export, report
+
+    for module in (export, report):
+        name, handler = module.register(sub, _Parser)
+        COMMANDS[name] = handler
+
+
+EXTRA_COMMANDS = [_register_extra]
+
+
+def _quiet_stdout():
+    """Point stdout at /dev/null so that the interpreter's last flush cannot fail again."""
     try:
-        return COMMANDS[args.command](args)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
+def _say(line: str) -> None:
+    try:
+        print(line, file=sys.stderr)
+    except OSError:  # stderr itself is gone
+        pass
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that output_folder cleans up as on Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
+def main(argv=None) -> int:
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:
+        previous = None
+    try:
+        return _main(argv)
+    except _Terminated:
+        _say("sensorless: terminated")
+        return EXIT_TERMINATED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv=None) -> int:
+    try:
+        args = _parser().parse_args(argv)
+        args.argv = sys.argv[1:] if argv is None else list(argv)
+        code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # a full disk or closed pipe on stdout shows here, not at exit
+        return code
     except ConfigError as exc:
-        print(f"sensorless: error: {exc}", file=sys.stderr)
+        _say(f"sensorless: error: {exc}")
         return EXIT_USAGE
+    except BrokenPipeError:  # `sensorless list | head -1`: stop quietly
+        _quiet_stdout()
+        return EXIT_PIPE
+    except OutputError as exc:
+        _say(f"sensorless: error: {exc}")
+        return EXIT_OUTPUT
+    except OSError as exc:  # printing to stdout (e.g. /dev/full) or another write
+        where = printable(os.fsdecode(exc.filename), 100) if exc.filename else "stdout"
+        _quiet_stdout()
+        _say(f"sensorless: error: {where}: cannot be written: {exc.strerror or exc}")
+        return EXIT_OUTPUT
+    except KeyboardInterrupt:
+        _say("sensorless: interrupted")
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ The observer and controller sections have kinds: their classes live with their k
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 from . import validate
@@ -25,7 +26,17 @@ from .surfaces import SurfaceConfig
 from .trajectories import PaperForceProfile, QuinticMove
 
 CONTACT_MODELS = ("rigid", "compliant")
+MAX_NAME_CHARS = 100
+NAME_PATTERN = re.compile(r"[A-Za-z0-9._-]+")
 MAX_SAMPLES = 2_000_000  # control periods per run (the logs take ~300 bytes per period)
+# Bounds on numbers with no physical limit of their own, far beyond any arm but small
+# enough that squares, products and step counts stay finite.
+MIN_TIME = 1e-9  # s: a control period, a rise time or a period of the force profile
+MIN_SPEED = 1e-9  # m/s or rad/s: smoothing speeds of the friction models (divided by)
+MAX_LENGTH = 100.0  # m: surface offset, path start and length (the A465 reaches ~0.7 m)
+MAX_TORQUE = 1e6  # N m: joint friction
+MAX_FORCE = 1e6  # N: the values of the force profile
+ENGINES = ("builtin", "mujoco")
 
 
 @dataclass(frozen=True)
@@ -71,11 +82,17 @@ class ParameterChange:
             raise ConfigError("plant.parameter_change.time", self.time,
                               'allowed: "never" or a time from 0 to 1e9 s')
         for name in ("odd_factor", "even_factor"):
-            validate.positive(self, name)
+            validate.number(self, name, minimum=1e-3, maximum=1e3,
+                            allowed="allowed: from 0.001 to 1000 (a factor)")
 
     @property
     def happens(self) -> bool:
         return self.time != "never"
+
+    @property
+    def time_s(self) -> float:
+        """The change time in s; inf for "never"."""
+        return math.inf if self.time == "never" else float(self.time)
 
 
 @dataclass(frozen=True)
@@ -98,7 +115,33 @@ class ContactConfig:
         validate.string(self, "model", choices=CONTACT_MODELS)
         validate.positive(self, "stiffness", allowed="allowed: a positive stiffness in N/m")
         validate.nonnegative(self, "damping", "friction_coefficient", "viscous_friction")
-        validate.positive(self, "friction_velocity")
+        validate.number(self, "friction_velocity", minimum=MIN_SPEED, maximum=1e3,
+                        allowed=f"allowed: from {MIN_SPEED:g} to 1000 m/s")
+
+
+@dataclass(frozen=True)
+class MujocoConfig:
+    """The plant in MuJoCo (`plant.engine = "mujoco"`, module `mujoco_plant`): MuJoCo steps
+    per control period, its integrator, the soft contact of the tool (a sphere of
+    `tool_radius` m) with the surface (solref = (time constant s, damping ratio), solimp =
+    (d0, d_width, width m, midpoint, power), MuJoCo's meaning). The surface friction is
+    plant.contact.friction_coefficient. Defaults: a stiff contact (2 ms, critically
+    damped, impedance 0.99) that MuJoCo's 0.25 ms step resolves."""
+
+    SECTION = "plant.mujoco"
+
+    substeps: int = 4
+    integrator: str = "RK4"
+    solref: tuple = (0.002, 1.0)
+    solimp: tuple = (0.9, 0.95, 0.001, 0.5, 2.0)
+    tool_radius: float = 0.005
+
+    def __post_init__(self):  # types here; MuJoCo's own ranges in mujoco_plant
+        validate.integer(self, "substeps", minimum=1, maximum=10000)
+        validate.string(self, "integrator")
+        validate.numbers_list(self, "solref")
+        validate.numbers_list(self, "solimp")
+        validate.positive(self, "tool_radius")
 
 
 @dataclass(frozen=True)
@@ -118,6 +161,10 @@ class PlantConfig:
     joint_friction_speed: float = 0.01
     max_joint_speed: float = 50.0  # rad/s; the A465's joints reach a few rad/s
     max_force: float = 1.0e5  # N
+    # "builtin": the compiled RK4 plant above; "mujoco": MuJoCo steps the arm and its
+    # contact (`mujoco` below; needs the optional package, pip install sensorless[mujoco])
+    engine: str = "builtin"
+    mujoco: MujocoConfig = field(default_factory=MujocoConfig)
 
     def __post_init__(self):
         validate.integer(self, "substeps", minimum=1, maximum=10000,
@@ -125,10 +172,14 @@ class PlantConfig:
                                  "control period (the control period must be a whole multiple "
                                  "of the plant step)")
         validate.positive(self, "baumgarte", allowed="allowed: a positive rate in 1/s")
-        validate.positive(self, "max_joint_speed", "max_force", "joint_friction_speed")
+        validate.positive(self, "max_joint_speed", "max_force")
+        validate.number(self, "joint_friction_speed", minimum=MIN_SPEED, maximum=1e3,
+                        allowed=f"allowed: from {MIN_SPEED:g} to 1000 rad/s")
         validate.numbers_list(self, "joint_coulomb", minimum=0.0,
                               allowed="allowed: finite numbers >= 0 (N m), one per joint")
-        for name, cls in (("parameter_change", ParameterChange), ("contact", ContactConfig)):
+        validate.string(self, "engine", choices=ENGINES)
+        for name, cls in (("parameter_change", ParameterChange), ("contact", ContactConfig),
+                          ("mujoco", MujocoConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"plant.{name}", getattr(self, name), "expected a table of settings")
 
@@ -177,18 +228,21 @@ class Scenario:
     def __post_init__(self):
         validate.string(self, "name")
         validate.string(self, "description")
-        # the name is the default output folder (out/NAME): it must be one plain folder name
+        # the name is printed and is the default output folder (out/NAME): a safe plain name
         name = self.name
-        if name.strip() in ("", ".", "..") or any(c in name for c in "/\\\0"):
-            raise ConfigError("name", name, "allowed: a folder name (not empty, '.' or '..'; "
-                                            "no '/', '\\' or NUL)")
+        if (name in (".", "..") or len(name) > MAX_NAME_CHARS
+                or not NAME_PATTERN.fullmatch(name)):
+            raise ConfigError("name", name, f"allowed: 1 to {MAX_NAME_CHARS} letters, digits and "
+                                            "'-', '_', '.' (not '.' or '..')")
         if not (isinstance(self.robot, str) or hasattr(self.robot, "build")):
             raise ConfigError("robot", self.robot, "expected a robot name or a robot config")
         validate.positive(self, "duration", "control_period",
                           allowed="allowed: a positive number of seconds")
+        validate.number(self, "control_period", minimum=MIN_TIME, maximum=1.0,
+                        allowed=f"allowed: from {MIN_TIME:g} to 1 s")
         if self.control_period > self.duration:
-            raise ConfigError("control_period", self.control_period,
-                              f"allowed: at most the duration ({self.duration:g} s)")
+            raise ConfigError("duration", self.duration,
+                              f"allowed: at least one control period ({self.control_period:g} s)")
         periods = self.duration / self.control_period
         if not periods <= MAX_SAMPLES:  # also an overflow to inf
             raise ConfigError("duration", self.duration,

@@ -7,19 +7,16 @@ validates what needs physics to validate, and packs the logs into a `Result`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import subprocess
 from collections import OrderedDict
 from dataclasses import dataclass
-from functools import lru_cache
-from importlib import metadata
-from pathlib import Path
 
 import numpy as np
 
 from . import controllers, observers
 from .config import Scenario
-from .errors import ConfigError, nonnegative_per_joint
+from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
                    LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
                    closed_loop, empty_stats)
@@ -31,6 +28,7 @@ from .surfaces import InclinedLine
 from .trajectories import build_references, poses
 
 OBSERVER_MODELS = observers.MODELS
+ENGINES = ("builtin", "mujoco")  # "mujoco": the plant in MuJoCo, module mujoco_plant
 
 
 def changed_parameters(p, change) -> np.ndarray:
@@ -67,7 +65,11 @@ class Prepared:
 
 def _check_per_joint(scenario, robot):
     """The per-joint settings have one entry per joint of this robot."""
-    nonnegative_per_joint("plant.joint_coulomb", scenario.plant.joint_coulomb, robot.n, "N m")
+    coulomb = nonnegative_per_joint("plant.joint_coulomb", scenario.plant.joint_coulomb,
+                                    robot.n, "N m")
+    if np.any(coulomb > MAX_TORQUE):
+        raise ConfigError("plant.joint_coulomb", list(scenario.plant.joint_coulomb),
+                          f"allowed: {robot.n} numbers from 0 to {MAX_TORQUE:g} N m")
 
 
 # Largest (rate x plant step) the explicit RK4 plant is allowed: oscillatory modes need
@@ -75,6 +77,11 @@ def _check_per_joint(scenario, robot):
 # stability (RK4's real-axis limit is 2.785; 2 leaves a margin).
 MAX_OSCILLATORY_STEP = 0.5
 MAX_DISSIPATIVE_STEP = 2.0
+# Bounds on numbers with no physical limit of their own (checked by the config classes,
+# `config`), far beyond any arm but small enough that squares, products and step counts stay
+# finite.
+from .config import MAX_FORCE, MAX_LENGTH, MAX_SAMPLES, MAX_TORQUE, MIN_SPEED, MIN_TIME  # noqa: E402,F401
+MAX_DEFLECTION = 0.1  # m: how far a compliant surface may start pressed in, lam_des(0) / k
 
 
 def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
@@ -168,8 +175,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     obs, ctrl = scenario.observer, scenario.controller
     _check_gpi_speed(scenario)
     if obs.model == "adaptive" and not ctrl.ADAPTS:
-        raise ConfigError("observer.model", obs.model,
-                          f"'adaptive' needs an adaptive controller; '{ctrl.kind}' does not adapt")
+        raise IncompatibleError("observer.model", obs.model,
+                                f"'adaptive' needs an adaptive controller; '{ctrl.kind}' does not adapt")
     relative = scenario.model_error.relative
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
@@ -188,14 +195,23 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     change_step = (min(n_steps, int(math.ceil(change.time / scenario.control_period - 1e-9)))
                    if change.happens else n_steps)
     p_believed = perturbed_parameters(robot.p_nominal, scenario.model_error)
-    for name, p in (("model_error.relative", p_believed), ("plant.parameter_change", p_after)):
-        if not np.all(np.linalg.eigvalsh(robot.H(references.q_des[0], p)) > 0):
-            raise ConfigError(name, relative if name.startswith("model") else change.odd_factor,
-                              "gives an inertia matrix that is not positive definite")
+
+    def definite(p):
+        return np.all(np.linalg.eigvalsh(robot.H(references.q_des[0], p)) > 0)
+
+    if not definite(p_believed):
+        raise ConfigError("model_error.relative", relative,
+                          "gives an inertia matrix that is not positive definite")
+    if not definite(p_after):  # name the factor at fault: the one that fails on its own
+        odd_only = changed_parameters(p_before, dataclasses.replace(change, even_factor=1.0))
+        name = "even_factor" if definite(odd_only) else "odd_factor"
+        raise ConfigError(f"plant.parameter_change.{name}", getattr(change, name),
+                          "gives an inertia matrix that is not positive definite")
     path = references.q_des[:: max(1, len(t) // 50)]  # ~50 poses along the path suffice
     lam_max = float(np.max(np.abs(references.lam_des)))
-    _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
-        scenario, robot, surface, path, p_before, lam_max) or True)
+    if scenario.plant.engine == "builtin":  # the RK4 plant's resolution (MuJoCo: its own)
+        _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
+            scenario, robot, surface, path, p_before, lam_max) or True)
     prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
                     p_believed)
     loop_arguments(prep, keep=False)  # builds (and so validates) the observer and controller
@@ -265,6 +281,10 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
     if contact.model != "compliant":
         return q0
     depth = max(float(prep.references.lam_des[0]), 0.0) / contact.stiffness
+    if not depth <= MAX_DEFLECTION:
+        raise ConfigError("plant.contact.stiffness", contact.stiffness,
+                          f"too soft: the surface starts pressed in by lam_des(0) / k = {depth:.3g} m "
+                          f"(allowed: at most {MAX_DEFLECTION:g} m)")
     x, y, phi_tool = prep.references.x_des[0]
     normal = prep.surface.J_phi_x
     return prep.robot.ik(x - depth * normal[0], y - depth * normal[1], phi_tool,
@@ -310,19 +330,12 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                          model, controller, references, logs, stats)
 
 
-@lru_cache(maxsize=1)
 def provenance() -> dict:
-    """Package version and git revision (when run from a checkout)."""
-    try:
-        version = metadata.version("sensorless")
-    except metadata.PackageNotFoundError:
-        version = "unknown"
-    try:
-        revision = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                  text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        revision = ""
-    return {"package": "sensorless", "version": version, "git_revision": revision or "unknown"}
+    """Package version, git revision, library versions, platform and the run's UTC time
+    (`sensorless.provenance`); the command line adds its invocation when it saves."""
+    from . import provenance as _provenance
+
+    return {**_provenance.environment(), "utc_time": _provenance.utc_now()}
 
 
 DIVERGENCE = {
@@ -348,6 +361,10 @@ def simulate(scenario: Scenario) -> Result:
     instant, with complete=False and a status naming the time, quantity and value.
     """
     prep = prepare(scenario)
+    if scenario.plant.engine == "mujoco":  # loaded only when asked for
+        from .mujoco_plant import simulate_mujoco
+
+        return simulate_mujoco(prep)[0]
     args = loop_arguments(prep)
     n_done, status, joint = closed_loop(args)
     return _pack(prep, args.logs, args.stats, n_done, status, joint)

@@ -131,7 +131,8 @@ class InclinedLineConfig(SurfaceConfig):
         if self.angle_deg == 180.0:
             raise ConfigError("surface.angle_deg", self.angle_deg,
                               "allowed: 0 < angle < 180 degrees")
-        validate.number(self, "offset")
+        validate.number(self, "offset", minimum=-100.0, maximum=100.0,
+                        allowed="allowed: from -100 to 100 m")
 
     def build(self) -> "InclinedLine":
         return InclinedLine(self.angle_deg, self.offset)

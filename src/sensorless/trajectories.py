@@ -57,8 +57,9 @@ class QuinticMove:
     phi_tool_deg: float = -22.0
 
     def __post_init__(self):
-        validate.number(self, "s_start")
-        validate.number(self, "length")
+        for name in ("s_start", "length"):
+            validate.number(self, name, minimum=-100.0, maximum=100.0,
+                            allowed="allowed: from -100 to 100 m")
         validate.number(self, "duration", minimum=0.0, maximum=1e9, strict=True,
                         allowed="allowed: a positive number of seconds, at most 1e9")
         validate.number(self, "phi_tool_deg")
@@ -89,10 +90,13 @@ class PaperForceProfile:
     final: float = 60.0
 
     def __post_init__(self):
-        for name in ("base", "rise", "amplitude", "t_switch", "final"):
-            validate.number(self, name)
-        validate.positive(self, "rise_time", "period",
-                          allowed="allowed: a positive number of seconds")
+        for name in ("base", "rise", "amplitude", "final"):
+            validate.number(self, name, minimum=-1e6, maximum=1e6,
+                            allowed="allowed: from -1e+06 to 1e+06 N")
+        validate.number(self, "t_switch")
+        for name in ("rise_time", "period"):
+            validate.number(self, name, minimum=1e-9, maximum=1e9,
+                            allowed="allowed: from 1e-09 to 1e+09 s")
 
     def __call__(self, t):
         t = np.asarray(t, float)

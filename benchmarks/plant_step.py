@@ -11,7 +11,8 @@ import numpy as np
 from numba import njit
 
 from sensorless import CRSA465, InclinedLine
-from sensorless.plant import plant_params, rk4_step
+from sensorless.plant import plant_params
+from sensorless.robots.crs_a465_plant import rk4_step  # the A465 on the line, arrays
 
 
 @njit

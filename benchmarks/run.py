@@ -364,7 +364,8 @@ def bench_solve_ivp(repeats, reference, rtol=1e-3, atol=1e-6) -> dict:
     from scipy.integrate import solve_ivp
 
     from sensorless import ConstrainedPlant, CRSA465, InclinedLine
-    from sensorless.plant import contact_dynamics, plant_params
+    from sensorless.plant import plant_params
+    from sensorless.robots.crs_a465_plant import contact_dynamics  # the A465 on the line
 
     scenario = _paper()
     robot = CRSA465()

@@ -119,7 +119,7 @@ def bench_compiled(repeats) -> dict:
     for _ in range(repeats + 1):  # the first call loads the compiled code from the cache
         args = loop_arguments(prep)  # fresh state and logs, as simulate makes them
         start = time.perf_counter()
-        closed_loop(*args)
+        closed_loop(args)
         loop_samples.append(time.perf_counter() - start)
     simulate_samples = time_calls(lambda: simulate(scenario), max(3, repeats // 3))
     steps = len(prep.t)
@@ -364,7 +364,8 @@ def bench_solve_ivp(repeats, reference, rtol=1e-3, atol=1e-6) -> dict:
     from scipy.integrate import solve_ivp
 
     from sensorless import ConstrainedPlant, CRSA465, InclinedLine
-    from sensorless.plant import contact_dynamics, plant_params
+    from sensorless.plant import plant_params
+    from sensorless.robots.crs_a465_plant import contact_dynamics  # the A465 on the line
 
     scenario = _paper()
     robot = CRSA465()

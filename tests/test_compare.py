@@ -11,6 +11,7 @@ import pytest
 
 from sensorless import ConfigError, controllers, scenarios
 from sensorless.cli import main
+from sensorless.configio import dumps_scenario
 from sensorless.compare import (
     PAPER_CONTROLLER,
     PAPER_ESTIMATOR,
@@ -117,10 +118,15 @@ def test_compare_cli_writes_the_files(tmp_path, capsys):
 
 def test_a_diverging_combination_is_reported_not_dropped(tmp_path, capsys):
     """pd-pi with a 40x force gain is unstable with the observer's lag; the paper's
-    controller ignores force_kp and completes."""
+    controller has no force_kp (compare drops the settings a kind does not have) and
+    completes."""
     out = tmp_path / "div"
-    status = main(["compare", "paper-fig2-3", "--controllers", "adaptive-hybrid", "pd-pi",
-                   "--set", "duration=1.0", "--set", "controller.force_kp=20.0",
+    # force_kp is a setting of pd-pi: a scenario whose controller is pd-pi carries it, and
+    # compare varies the kind (keeping the settings each kind has)
+    base = tmp_path / "pd-pi.toml"
+    base.write_text(dumps_scenario(scenarios.load("paper-fig2-3", [
+        "duration=1.0", "controller.kind=pd-pi", "controller.force_kp=20.0"])))
+    status = main(["compare", str(base), "--controllers", "adaptive-hybrid", "pd-pi",
                    "--out", str(out)])
     assert status == 0  # a diverged combination is a result, not an error of the command
     rows = {r["controller"]: r for r in read_csv(out / "comparison.csv")}

@@ -204,19 +204,24 @@ def test_a_missed_sample_in_a_closed_loop_costs_little():
     from sensorless.simulate import loop_arguments, prepare
     from sensorless.plant import rk4_step
 
+    from sensorless.plant import work_size
+
     prep = prepare(SHORT)
-    plant = loop_arguments(prep, keep=False)[0]
+    args = loop_arguments(prep, keep=False)
+    plant = args.plant
+    work = np.zeros(work_size(3))
     out = []
     for miss_every in (0, 50):
         ctrl = RealtimeController(SHORT)
-        q, qd = plant[0].copy(), np.zeros(3)
+        q, qd = plant.q.copy(), np.zeros(3)
         q_next, qd_next = np.zeros(3), np.zeros(3)
         lams = []
         for k in range(ctrl.n_steps):
             t = k * ctrl.control_period
             tau = ctrl.miss(t) if miss_every and k % miss_every == 7 else ctrl.step(t, q)
-            lams.append(rk4_step(q, qd, tau.copy(), plant[2][0], plant[4], plant[5],
-                                 ctrl.control_period, q_next, qd_next))
+            lams.append(rk4_step(args.robot, args.surface, q, qd, tau.copy(),
+                                 plant.p_schedule[0], plant.params, ctrl.control_period, work,
+                                 q_next, qd_next))
             q, qd = q_next.copy(), qd_next.copy()
         out.append(np.array(lams))
     assert np.max(np.abs(out[0] - out[1])) < 0.5

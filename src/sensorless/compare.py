@@ -33,6 +33,7 @@ from matplotlib.lines import Line2D
 from . import controllers, observers
 from .atomic import write_text
 from .errors import ConfigError
+from .kinds import with_kind
 from .metrics import COMPARISON_FIGURES, comparison_metrics
 from .plots import save_figure
 
@@ -43,7 +44,6 @@ DEFAULT_GPI_ORDERS = (1, 2, 3)  # in the default matrix; k = 4 by name (--estima
 # Settings compare sets per row: an override of one is refused, naming the option to use.
 VARIED = {"observer.kind": "--estimators", "observer.order": "--estimators",
           "controller.kind": "--controllers"}
-ORACLE = "oracle"  # simulate.ORACLE_NAME: served by the loop from truth
 PAPER_ESTIMATOR = "gpi-k2"
 PAPER_CONTROLLER = controllers.PAPER
 
@@ -56,13 +56,18 @@ def estimators() -> dict[str, dict]:
             names.update({f"gpi-k{k}": {"kind": "gpi", "order": k} for k in GPI_ORDERS})
         else:
             names[kind] = {"kind": kind}
-    names[ORACLE] = {"kind": ORACLE}
     return names
 
 
+def _reads_truth(name: str) -> bool:
+    kind = observers.REGISTRY.get(name)
+    return kind is not None and kind.READS_TRUTH
+
+
 def estimator_label(name: str) -> str:
-    if name == ORACLE:
-        return observers.ORACLE_LABEL
+    kind = observers.REGISTRY.get(name)
+    if kind is not None and kind.READS_TRUTH:
+        return kind.LABEL
     if name.startswith("gpi-k"):
         return f"GPI k={name[5:]}"
     return name
@@ -107,8 +112,9 @@ def matrix(estimator_names=None, controller_names=None) -> list[Combination]:
 
 def scenario_for(base, combination: Combination):
     """The base scenario with the combination's observer kind (and order) and controller."""
-    observer = dataclasses.replace(base.observer, **estimators()[combination.estimator])
-    controller = dataclasses.replace(base.controller, kind=combination.controller)
+    settings = dict(estimators()[combination.estimator])
+    observer = with_kind(base.observer, settings.pop("kind"), **settings)
+    controller = with_kind(base.controller, combination.controller)
     return dataclasses.replace(base, observer=observer, controller=controller)
 
 
@@ -117,7 +123,7 @@ def windows(scenario) -> dict[str, tuple[float, float]]:
     inside the run, 'after change' [t_c, t_c + CHANGE_WINDOW)."""
     out = {"after_startup": (STARTUP, math.inf)}
     change = scenario.plant.parameter_change.time
-    if 0.0 <= change < scenario.duration:
+    if scenario.plant.parameter_change.happens and change < scenario.duration:
         out["after_change"] = (change, change + CHANGE_WINDOW)
     return out
 
@@ -185,7 +191,7 @@ def csv_text(rows, base) -> str:
     writer.writerow(header)
     for row in rows:
         cells = [base.name, row.combination.estimator, row.combination.controller,
-                 "-" if row.combination.estimator == ORACLE else base.observer.model,
+                 "-" if _reads_truth(row.combination.estimator) else base.observer.model,
                  row.status, "" if row.diverged_at is None else f"{row.diverged_at:.4f}",
                  "" if row.in_contact is None else str(row.in_contact).lower(),
                  f"{row.runtime:.3f}"]

@@ -21,6 +21,7 @@ import inspect
 import sys
 from pathlib import Path
 
+from .kinds import CONFIGS, KindConfig
 from .config import Scenario
 
 # Unit and allowed range by a field's own (leaf) name, or by its last dotted parts where the
@@ -185,7 +186,11 @@ def sections(cls=Scenario, prefix=""):
         (nested if sub is not None else leaves).append((f, sub))
     yield prefix.rstrip("."), cls, [f for f, _ in leaves]
     for f, sub in nested:
-        yield from sections(sub, f"{prefix}{f.name}.")
+        if issubclass(sub, KindConfig):  # a section with kinds: each kind's own class
+            for kind_cls in CONFIGS.get(sub.SECTION, {}).values():
+                yield from sections(kind_cls, f"{prefix}{f.name}.")
+        else:
+            yield from sections(sub, f"{prefix}{f.name}.")
 
 
 def markdown() -> str:

@@ -173,9 +173,9 @@ def check(scenario, robot):
     if any(v != 0.0 for v in plant.joint_coulomb):
         raise ConfigError("plant.joint_coulomb", list(plant.joint_coulomb),
                           "not modelled by the MuJoCo plant: use zeros")
-    if plant.parameter_change.time >= 0:
+    if plant.parameter_change.happens:
         raise ConfigError("plant.parameter_change.time", plant.parameter_change.time,
-                          "the MuJoCo plant's parameters cannot change during a run: use -1")
+                          'the MuJoCo plant\'s parameters cannot change during a run: use "never"')
     if scenario.model_error.relative != 0.0 and scenario.observer.model == "true":
         pass  # the observer's "true" model is the nominal vector, which MuJoCo's model equals
     if scenario.observer.kind == "oracle":
@@ -245,16 +245,15 @@ def simulate_mujoco(prep):
     truth, for scoring only)."""
     from . import loop
     from .realtime import ImplausibleSample, RealtimeController
-    from .robots.crs_a465 import forward_kinematics
     from .sensing import measure
     from .simulate import _pack, loop_arguments
-    from .surfaces import constraint_value
 
     scenario = prep.scenario
     check(scenario, prep.robot)
-    plant_args, sensing, _, _, references, logs, stats = loop_arguments(prep)
-    q0 = plant_args[0]
-    surface = plant_args[4]
+    args = loop_arguments(prep)
+    sensing, references, logs, stats = args.sensing, args.references, args.logs, args.stats
+    q0 = args.plant.q
+    surface = prep.surface.kernel_params()  # the line's (n_x, n_y, c): MuJoCo's plane
     ctrl = RealtimeController(scenario)
     plant = MujocoPlant(link_data(prep.robot), surface, scenario.plant.mujoco,
                         scenario.plant.contact.friction_coefficient, ctrl.control_period, q0)
@@ -264,9 +263,9 @@ def simulate_mujoco(prep):
     ctrl.start(plant.q.copy())  # the observer starts where the settled arm is
     (_, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
      log_tau_applied, log_saturated) = logs
-    windows, window_stats = stats
+    windows, window_stats = stats.windows, stats.values
     q_des, qd_des, qdd_des, lam_des, x_des = references
-    sensing_params, sensing_buffer = sensing
+    sensing_params, sensing_buffer = sensing.params, sensing.buffer
     n = q0.shape[0]
     T = ctrl.control_period
     max_speed, max_force = float(scenario.plant.max_joint_speed), float(scenario.plant.max_force)
@@ -284,8 +283,8 @@ def simulate_mujoco(prep):
             break
         log_p_hat[k] = ctrl.p_hat  # the p_hat tau_k was computed with, as simulate logs it
         lam, touching[k] = plant.period(tau_applied)
-        forward_kinematics(q, x)
-        phi = constraint_value(surface, x)
+        x[:] = prep.robot.fk(q)
+        phi = float(surface[0] * x[0] + surface[1] * x[1] + surface[2])
         log_q[k], log_qd[k], log_qd_hat[k] = q, qd, ctrl.qd_hat
         log_tau[k], log_tau_applied[k], log_saturated[k] = ctrl.tau_commanded, tau_applied, ctrl.saturated
         log_lam[k], log_lam_hat[k], log_phi[k] = lam, ctrl.lam_hat, phi

@@ -237,7 +237,7 @@ def events(result) -> list[tuple[str, float, str, str]]:
                     f"t = {ts:g} s: eq. 47 switches $\\lambda_d$ to {force.final:g} N\n"
                     f"(step {_signed(step, 2)} N, slope {_signed(slope, 0)} N/s $\\to$ 0)"))
     change = scenario.plant.parameter_change
-    if 0.0 <= change.time < t_end:
+    if change.time_s < t_end:
         out.append(("change", change.time, r"$\Delta p$",
                     f"t = {change.time:g} s: plant parameters change\n(odd $p_i$ "
                     f"{_percent(change.odd_factor - 1)}, even $p_i$ "
@@ -364,7 +364,7 @@ def figure4(result, overlay=None, *, startup_window: float = STARTUP_WINDOW) -> 
     (e.g. the nominal one); its force curves get their own looks, named in the legend.
     """
     change = result.scenario.plant.parameter_change
-    if change.time < 0:
+    if not change.happens:
         raise ValueError(f"figure4 needs a run with a parameter change; "
                          f"{result.scenario.name!r} has parameter_change.time = {change.time}")
     w = startup_window
@@ -411,7 +411,7 @@ def _parameter_row(row, result, window):
         entries.append((look, f"$\\hat p_{{{i + 1}}}$"))
     change = result.scenario.plant.parameter_change
     t_end = _t_end(result, window)
-    if 0.0 <= change.time < t_end:
+    if change.time_s < t_end:
         for factor in sorted({change.odd_factor, change.even_factor}):
             row.main.hlines(100.0 * (factor - 1.0), change.time, t_end, **PLANT_CHANGE.kw())
         entries.append((PLANT_CHANGE, "the plant's change"))
@@ -494,8 +494,8 @@ def write_paper_figures(results: dict, out_dir, formats=("png",)) -> list[Path]:
 def run_figures(result) -> dict:
     """A single run's figures: fig2 and fig3, and fig4 if its plant's parameters change."""
     figures = {"fig2": figure2(result), "fig3": figure3(result)}
-    change = result.scenario.plant.parameter_change.time
-    if 0.0 <= change < (result.t[-1] if len(result.t) else 0.0):
+    change = result.scenario.plant.parameter_change.time_s
+    if change < (result.t[-1] if len(result.t) else 0.0):
         figures["fig4"] = figure4(result)
     return figures
 

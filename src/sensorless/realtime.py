@@ -40,9 +40,9 @@ longer than the budget is counted (`overruns`, `worst_call_s`) and, by `on_overr
 also warned about ("warn") or raised as an error after its torque is computed ("raise",
 BudgetOverrun carrying the torque).
 
-A call allocates no arrays: the state lives in one preallocated buffer, the torque and the
-estimates are read-only views into it, and the compiled step is called with five arguments
-so that numba's dispatch stays short.
+A call allocates no arrays: the state lives in one preallocated buffer and in the kinds'
+bundles (one boxed object, so that numba's dispatch unboxes one argument for them), the
+torque and the estimates are read-only views into it.
 """
 
 from __future__ import annotations
@@ -51,15 +51,19 @@ import math
 import time
 import warnings
 
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
+from numba.typed import List
 
-from . import controllers, observers
+from . import observers
 from .actuation import actuate
 from .borrow import borrowed
 from .errors import ConfigError, DivergenceError, SensorlessError
-from .loop import control_step, observer_model
-from .robots.crs_a465 import link_trig
+from .loop import Estimates, control_step, observer_model
+from .observers import advance
+from .robots import interface as rb
 from .simulate import loop_arguments, prepare
 
 # Status codes of the compiled kernels, turned into exceptions by `_reject`.
@@ -81,15 +85,17 @@ _NOTHING_TO_HOLD = 11
  _BAD, _STATE_START, _STATE_END, _BACKUP_START, _SATURATED) = range(13)
 _HEADER = 13
 # Parameters, then the mutable state (contiguous, so that one copy backs it up), its
-# backup, and scratch.
-_PARAMS = ("obs_params", "p_model_schedule", "ctrl_params", "surface", "period", "q_low",
-           "q_high", "max_step", "actuation", "tau_bound")
-_STATE = ("obs_state", "ctrl_state", "y", "qd_hat", "z_hat", "tau_cmd", "tau", "p_hat",
-          "lam_hat")
-_SEGMENTS = _PARAMS + _STATE + ("backup", "obs_work", "ctrl_work", "p_adaptive")
-(S_OBS_PARAMS, S_SCHEDULE, S_CTRL_PARAMS, S_SURFACE, S_PERIOD, S_Q_LOW, S_Q_HIGH, S_MAX_STEP,
- S_ACTUATION, S_TAU_BOUND, S_OBS_STATE, S_CTRL_STATE, S_Y, S_QD_HAT, S_Z_HAT, S_TAU_CMD, S_TAU,
- S_P_HAT, S_LAM_HAT, S_BACKUP, S_OBS_WORK, S_CTRL_WORK, S_P_ADAPTIVE) = range(len(_SEGMENTS))
+# backup. The observer's and controller's own state is in their bundles (`Kinds`), backed
+# up alongside.
+_PARAMS = ("period", "q_low", "q_high", "max_step", "actuation", "tau_bound")
+_STATE = ("y", "qd_hat", "z_hat", "tau_cmd", "tau", "p_hat", "lam_hat")
+_SEGMENTS = _PARAMS + _STATE + ("backup",)
+(S_PERIOD, S_Q_LOW, S_Q_HIGH, S_MAX_STEP, S_ACTUATION, S_TAU_BOUND, S_Y, S_QD_HAT, S_Z_HAT,
+ S_TAU_CMD, S_TAU, S_P_HAT, S_LAM_HAT, S_BACKUP) = range(len(_SEGMENTS))
+
+# The kinds' bundles one step uses, and backups of the observer's and controller's state.
+Kinds = namedtuple("Kinds", "robot surface observer observer_model controller obs_backup "
+                            "ctrl_backup")
 
 Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5.7 deg)
 
@@ -128,17 +134,38 @@ def _check_time(t, buffer, index, n_steps):
     return _OK, k
 
 
+@njit(cache=True)
+def _boxed(kinds):
+    """`kinds` in a one-element typed list: numba unboxes the list (one object) per call
+    instead of every array of every bundle."""
+    box = List()
+    box.append(kinds)
+    return box
+
+
 @njit(cache=True, inline="always")
-def _backup(buffer, index, restore):
+def _copy(src, dst):
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True, inline="always")
+def _backup(buffer, index, kinds, restore):
     a, b, c = index[_STATE_START], index[_STATE_END], index[_BACKUP_START]
+    obs_state, ctrl_state = kinds.observer.state, kinds.controller.state
+    obs_backup, ctrl_backup = kinds.obs_backup, kinds.ctrl_backup
     if restore:
         buffer[a:b] = buffer[c:c + b - a]
+        _copy(obs_backup, obs_state)
+        _copy(ctrl_backup, ctrl_state)
     else:
         buffer[c:c + b - a] = buffer[a:b]
+        _copy(obs_state, obs_backup)
+        _copy(ctrl_state, ctrl_backup)
 
 
 @njit(cache=True)
-def _realtime_step(t, q_measured, buffer, index, references):
+def _realtime_step(t, q_measured, buffer, index, references, box):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
     Checks t (the next control instant) and q_measured (finite, within the widened joint
@@ -146,7 +173,9 @@ def _realtime_step(t, q_measured, buffer, index, references):
     the commanded torque and the estimates after, and restores the state if they fail.
     references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des | lam_des] per instant.
     """
-    q_measured, buffer, index, references = borrowed((q_measured, buffer, index, references))
+    kinds = box[0]
+    q_measured, buffer, index, references, kinds = borrowed(
+        (q_measured, buffer, index, references, kinds))
     n = q_measured.shape[0]
     status, k = _check_time(t, buffer, index, references.shape[0])
     if status != _OK:
@@ -166,11 +195,9 @@ def _realtime_step(t, q_measured, buffer, index, references):
             return _OUT_OF_LIMITS
         if last >= 0 and not abs(value - y[j]) <= max_step:
             return _JUMP
-    _backup(buffer, index, False)
-    obs_state = _segment(buffer, index, S_OBS_STATE)
-    ctrl_state = _segment(buffer, index, S_CTRL_STATE)
+    _backup(buffer, index, kinds, False)
+    ctrl_state = kinds.controller.state
     n_p = index[_N_P]
-    schedule = _segment(buffer, index, S_SCHEDULE).reshape((2, n_p))
     qd_hat = _segment(buffer, index, S_QD_HAT)
     z_hat = _segment(buffer, index, S_Z_HAT)
     tau_cmd = _segment(buffer, index, S_TAU_CMD)
@@ -178,18 +205,13 @@ def _realtime_step(t, q_measured, buffer, index, references):
     for j in range(n):
         y[j] = q_measured[j]  # ideal sensing in `simulate` copies q(t_k) the same way
     after = 1 if k >= index[_CHANGE_STEP] else 0
-    p_model = observer_model(index[_OBS_MODEL], schedule, after, ctrl_state,
-                             _segment(buffer, index, S_P_ADAPTIVE))
+    p_model = observer_model(kinds.observer_model, after, ctrl_state)
     for c in range(n_p):  # the p_hat tau_k is computed with, as simulate logs it
         p_hat[c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
     row = references[k]
-    lam_hat = control_step((index[_OBS_KIND], _segment(buffer, index, S_OBS_PARAMS), obs_state),
-                           (index[_CTRL_KIND], _segment(buffer, index, S_CTRL_PARAMS), ctrl_state),
-                           p_model, y, (row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n]),
-                           _segment(buffer, index, S_SURFACE), T,
-                           (_segment(buffer, index, S_OBS_WORK),
-                            _segment(buffer, index, S_CTRL_WORK)),
-                           (qd_hat, z_hat, tau_cmd), 0.0)
+    lam_hat = control_step(kinds.robot, kinds.surface, kinds.observer, kinds.controller,
+                           p_model, y, row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n], T,
+                           Estimates(qd_hat, z_hat, tau_cmd))
     _segment(buffer, index, S_LAM_HAT)[0] = lam_hat
     status = _OK
     bound = _segment(buffer, index, S_TAU_BOUND)
@@ -205,7 +227,7 @@ def _realtime_step(t, q_measured, buffer, index, references):
             status = _TAU_LIMIT
             break
     if status != _OK:
-        _backup(buffer, index, True)
+        _backup(buffer, index, kinds, True)
         return status
     index[_SATURATED] = actuate(_segment(buffer, index, S_ACTUATION), tau_cmd,
                                 _segment(buffer, index, S_TAU))
@@ -215,7 +237,7 @@ def _realtime_step(t, q_measured, buffer, index, references):
 
 
 @njit(cache=True)
-def _realtime_miss(t, buffer, index, n_steps):
+def _realtime_miss(t, buffer, index, n_steps, box):
     """Declare instant t = k T missed: the observer advances over [t_k, t_k+1) with the last
     good sample and the held commanded torque; the controller holds. Returns a status."""
     status, k = _check_time(t, buffer, index, n_steps)
@@ -223,26 +245,32 @@ def _realtime_miss(t, buffer, index, n_steps):
         return status
     if index[_LAST_SAMPLE_K] < 0:
         return _NOTHING_TO_HOLD
-    _backup(buffer, index, False)
+    kinds = box[0]
+    _backup(buffer, index, kinds, False)
     T = _segment(buffer, index, S_PERIOD)[0]
-    n_p = index[_N_P]
     y = _segment(buffer, index, S_Y)
-    obs_state = _segment(buffer, index, S_OBS_STATE)
-    ctrl_state = _segment(buffer, index, S_CTRL_STATE)
+    obs_state = kinds.observer.state
+    ctrl_state = kinds.controller.state
     after = 1 if k >= index[_CHANGE_STEP] else 0
-    p_model = observer_model(index[_OBS_MODEL],
-                             _segment(buffer, index, S_SCHEDULE).reshape((2, n_p)), after,
-                             ctrl_state, _segment(buffer, index, S_P_ADAPTIVE))
-    observers.advance(index[_OBS_KIND], _segment(buffer, index, S_OBS_PARAMS), obs_state, y,
-                      link_trig(y), _segment(buffer, index, S_TAU_CMD), p_model, T,
-                      _segment(buffer, index, S_OBS_WORK))
+    p_model = observer_model(kinds.observer_model, after, ctrl_state)
+    advance(kinds.observer, kinds.robot, rb.at(kinds.robot, y), y,
+            _segment(buffer, index, S_TAU_CMD), p_model, T)
     for i in range(obs_state.shape[0]):
         if not math.isfinite(obs_state[i]):
             index[_BAD] = i
-            _backup(buffer, index, True)
+            _backup(buffer, index, kinds, True)
             return _ESTIMATE_NON_FINITE
     index[_LAST_K] = k
     return _OK
+
+
+def _copied(item):
+    """A bundle (namedtuple) with copies of its arrays; an array copied; else as is."""
+    if isinstance(item, np.ndarray):
+        return item.copy()
+    if isinstance(item, tuple) and hasattr(item, "_fields"):
+        return type(item)(*[_copied(value) for value in item])
+    return item
 
 
 def _read_only(array):
@@ -284,10 +312,11 @@ class RealtimeController:
 
     def __init__(self, scenario, *, q_margin=Q_MARGIN, max_joint_speed=None, torque_limit=None,
                  saturation="clip", budget=None, on_overrun="count"):
-        if scenario.observer.kind not in observers.REGISTRY:
+        if scenario.observer.READS_TRUTH:
             raise ConfigError("observer.kind", scenario.observer.kind,
                               "the per-step API needs an observer that works from joint "
-                              f"angles: one of {', '.join(observers.REGISTRY)}")
+                              "angles: one of " + ", ".join(
+                                  k for k, v in observers.REGISTRY.items() if not v.READS_TRUTH))
         if saturation not in ("clip", "refuse"):
             raise ConfigError("saturation", saturation, "allowed: 'clip' or 'refuse'")
         if on_overrun not in ("count", "warn", "raise"):
@@ -298,50 +327,48 @@ class RealtimeController:
         if not (isinstance(q_margin, (int, float)) and math.isfinite(q_margin) and q_margin >= 0):
             raise ConfigError("q_margin", q_margin, "allowed: a finite number of rad >= 0")
         prep = prepare(scenario)
-        plant, _, observer, controller, references, _, _ = loop_arguments(prep, keep=False)
-        obs_kind, obs_params, obs_state, obs_model, schedule = observer
-        ctrl_kind, ctrl_params, ctrl_state = controller
-        q_des, qd_des, qdd_des, lam_des, x_des = references
-        n, n_p = q_des.shape[1], schedule.shape[1]
+        args = loop_arguments(prep, keep=False)
+        plant, observer, controller = args.plant, args.observer, args.controller
+        q_des, qd_des, qdd_des, lam_des, x_des = args.references
+        n, n_p = q_des.shape[1], plant.p_schedule.shape[1]
         robot = prep.robot
         self.scenario = scenario
         self.robot = robot
-        self.control_period = T = float(plant[7])
+        self.control_period = T = float(plant.control_period)
         self.n_steps = len(q_des)
         speed = _per_joint("max_joint_speed", max_joint_speed, 1,
                            scenario.plant.max_joint_speed, "rad/s")
-        actuation = np.array(plant[6], float)
+        actuation = np.array(plant.actuation, float)
         limit = _per_joint("torque_limit", torque_limit, n, actuation[:n], "N m")
         actuation[:n] = limit
         self.torque_limit = _read_only(limit)
         self.saturation = saturation
         contents = {
-            "obs_params": obs_params, "p_model_schedule": schedule.ravel(),
-            "ctrl_params": ctrl_params, "surface": plant[4], "period": [T],
-            "q_low": robot.q_min - q_margin, "q_high": robot.q_max + q_margin,
+            "period": [T], "q_low": robot.q_min - q_margin, "q_high": robot.q_max + q_margin,
             "max_step": [float(np.min(speed)) * T], "actuation": actuation, "tau_bound": limit,
-            "obs_state": obs_state, "ctrl_state": ctrl_state, "y": np.zeros(n),
-            "qd_hat": np.zeros(n), "z_hat": np.zeros(n), "tau_cmd": np.zeros(n),
-            "tau": np.zeros(n), "p_hat": np.zeros(n_p), "lam_hat": [0.0],
-            "obs_work": np.zeros(observers.WORK_SIZE),
-            "ctrl_work": np.zeros(controllers.WORK_SIZE), "p_adaptive": np.zeros(n_p),
+            "y": np.zeros(n), "qd_hat": np.zeros(n), "z_hat": np.zeros(n),
+            "tau_cmd": np.zeros(n), "tau": np.zeros(n), "p_hat": np.zeros(n_p),
+            "lam_hat": [0.0],
         }
+        self._kinds = Kinds(args.robot, args.surface, observer, args.observer_model, controller,
+                            np.zeros(len(observer.state)), np.zeros(len(controller.state)))
+        self._box = _boxed(self._kinds)
+        self._initial_kinds = (observer.state.copy(), controller.state.copy())
         contents["backup"] = np.zeros(sum(len(contents[name]) for name in _STATE))
         sizes = [len(contents[name]) for name in _SEGMENTS]
         bounds = np.concatenate([[0], np.cumsum(sizes)])
         self._buffer = np.concatenate([np.asarray(contents[name], float) for name in _SEGMENTS])
         self._index = np.zeros(_HEADER + 2 * len(_SEGMENTS), dtype=np.int64)
-        self._index[[_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P,
-                     _LAST_SAMPLE_K, _REFUSE]] = (
-            obs_kind, obs_model, ctrl_kind, plant[3], -1, n_p, -1, saturation == "refuse")
+        self._index[[_CHANGE_STEP, _LAST_K, _N_P, _LAST_SAMPLE_K, _REFUSE]] = (
+            plant.change_step, -1, n_p, -1, saturation == "refuse")
         self._index[[_STATE_START, _STATE_END, _BACKUP_START]] = (
-            bounds[S_OBS_STATE], bounds[S_LAM_HAT + 1], bounds[S_BACKUP])
+            bounds[S_Y], bounds[S_LAM_HAT + 1], bounds[S_BACKUP])
         self._index[_HEADER::2] = bounds[:-1]
         self._index[_HEADER + 1::2] = bounds[1:]
         self._initial = (self._buffer.copy(), self._index.copy())
         self._references = np.ascontiguousarray(np.column_stack([q_des, qd_des, qdd_des, lam_des]))
         self._x_des = _read_only(x_des)
-        self._start_pose = _read_only(plant[0].copy())
+        self._start_pose = _read_only(plant.q.copy())
         self._n = n
         view = {name: self._buffer[bounds[i]:bounds[i + 1]] for i, name in enumerate(_SEGMENTS)}
         self._tau = _read_only(view["tau"])
@@ -349,9 +376,9 @@ class RealtimeController:
         self._qd_hat = _read_only(view["qd_hat"])
         self._p_hat = _read_only(view["p_hat"])
         self._lam_hat = view["lam_hat"]
-        self._obs_state = view["obs_state"]
+        self._obs_state = observer.state
         self._sample = np.zeros(n)
-        self._obs_build = observers.REGISTRY[scenario.observer.kind].build
+        self._obs_build = scenario.observer.build
         self._prep = prep
         self.budget = None if budget is None else float(budget)
         self._budget_ns = None if budget is None else budget * 1e9
@@ -382,7 +409,7 @@ class RealtimeController:
             q = self._as_sample(q_measured)
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_step(t, q, self._buffer, self._index, self._references)
+        status = _realtime_step(t, q, self._buffer, self._index, self._references, self._box)
         if status != _OK:
             self._reject(status, t, q)
         return self._tau
@@ -396,7 +423,7 @@ class RealtimeController:
             q = self._as_sample(q_measured)
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_step(t, q, self._buffer, self._index, self._references)
+        status = _realtime_step(t, q, self._buffer, self._index, self._references, self._box)
         if status != _OK:
             self._reject(status, t, q)
         elapsed = clock() - start
@@ -414,7 +441,7 @@ class RealtimeController:
         """
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_miss(t, self._buffer, self._index, self.n_steps)
+        status = _realtime_miss(t, self._buffer, self._index, self.n_steps, self._box)
         if status != _OK:
             self._reject(status, t, None)
         self.missed += 1
@@ -435,13 +462,14 @@ class RealtimeController:
             if not low[j] <= q[j] <= high[j]:
                 self._reject(_OUT_OF_LIMITS, 0.0, q, joint=j)
         sc = self.scenario
-        _, state = self._obs_build(sc.observer, self.robot, self.control_period, q)
-        self._obs_state[:] = state
+        self._obs_state[:] = self._obs_build(self.robot, self.control_period, q).state
 
     def reset(self):
         """Back to the state right after construction (time before t = 0, counters zero)."""
         self._buffer[:] = self._initial[0]
         self._index[:] = self._initial[1]
+        self._kinds.observer.state[:] = self._initial_kinds[0]
+        self._kinds.controller.state[:] = self._initial_kinds[1]
         self.overruns = 0
         self.missed = 0
         self.worst_call_s = 0.0
@@ -453,6 +481,10 @@ class RealtimeController:
         buffer, index = self._buffer.copy(), self._index.copy()
         index[:] = self._initial[1]
         buffer[:] = self._initial[0]
+        kinds = Kinds(*[_copied(item) for item in self._kinds])
+        kinds.observer.state[:] = self._initial_kinds[0]
+        kinds.controller.state[:] = self._initial_kinds[1]
+        box = _boxed(kinds)
         T = self.control_period
         start = np.ascontiguousarray(self._start_pose, dtype=float)
         for k in range(min(calls, self.n_steps)):
@@ -460,10 +492,10 @@ class RealtimeController:
             if k == 0:
                 q = start
             if k == 2:
-                _realtime_miss(k * T, buffer, index, self.n_steps)
+                _realtime_miss(k * T, buffer, index, self.n_steps, box)
             else:
-                _realtime_step(k * T, q, buffer, index, self._references)
-        _realtime_step(0.0, start, buffer, index, self._references)  # a refused call
+                _realtime_step(k * T, q, buffer, index, self._references, box)
+        _realtime_step(0.0, start, buffer, index, self._references, box)  # a refused call
         return self
 
     # --- references and estimates ------------------------------------------------------------

@@ -131,8 +131,8 @@ def run_figures(result) -> list[tuple[str, object]]:
     layout when the plant's parameters change inside the run)."""
     from . import plots
 
-    change = result.scenario.plant.parameter_change.time
-    force = (plots.figure4(result) if 0.0 <= change <= float(result.t[-1])
+    change = result.scenario.plant.parameter_change.time_s
+    force = (plots.figure4(result) if change <= float(result.t[-1])
              else plots.figure3(result))
     return [("tool pose and its desired values", plots.figure2(result)),
             ("contact force: true λ, estimate λ̂, desired λ_d and their errors", force)]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,18 +17,18 @@ import numpy as np
 from . import controllers, observers
 from .config import Scenario
 from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
-from .loop import ADAPTIVE, CONTACT_FORCE, JOINT_SPEED, NON_FINITE, OK, closed_loop, empty_stats
+from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
+                   LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
+                   closed_loop, empty_stats)
 from .metrics import SPEC_WINDOWS
-from .plant import plant_params
+from .plant import plant_params, work_size as plant_work_size
 from .results import Result
 from .robots import get_robot
 from .surfaces import InclinedLine
 from .trajectories import build_references, poses
 
-OBSERVER_MODELS = ("true", "nominal", "adaptive")
-CONTACT_MODELS = ("rigid", "compliant")
+OBSERVER_MODELS = observers.MODELS
 ENGINES = ("builtin", "mujoco")  # "mujoco": the plant in MuJoCo, module mujoco_plant
-ORACLE_NAME = "oracle"
 
 
 def changed_parameters(p, change) -> np.ndarray:
@@ -62,72 +63,13 @@ class Prepared:
     p_believed: np.ndarray  # the observer's and controller's starting model
 
 
-def _positive(path, value, allowed="allowed: a positive number"):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ConfigError(path, value, allowed)
-
-
-def _nonnegative(path, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        raise ConfigError(path, value, "allowed: a finite number >= 0")
-
-
-def _within(path, value, low, high, unit):
-    """ConfigError unless low <= value <= high: every number is bounded before it becomes
-    a step count or an array (1e306 would overflow on the way)."""
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
-        raise ConfigError(path, value, f"allowed: from {low:g} to {high:g} {unit}")
-
-
-def _check_periods(scenario):
-    _positive("duration", scenario.duration, "allowed: a positive number of seconds")
-    _positive("control_period", scenario.control_period, "allowed: a positive number of seconds")
-    _within("control_period", scenario.control_period, MIN_TIME, 1.0, "s")
-    if scenario.control_period > scenario.duration:  # the period is <= 1 s: the duration is short
-        raise ConfigError("duration", scenario.duration,
-                          f"allowed: at least one control period ({scenario.control_period:g} s)")
-    periods = scenario.duration / scenario.control_period
-    if not periods <= MAX_SAMPLES:  # before round(): 1e306 periods would overflow it
-        raise ConfigError("duration", scenario.duration,
-                          f"allowed: at most {MAX_SAMPLES:.0e} control periods of "
-                          f"{scenario.control_period:g} s in one run; this is {periods:.3g}")
-    if abs(periods - round(periods)) > 1e-6:
-        raise ConfigError("duration", scenario.duration,
-                          f"allowed: a whole number of control periods ({scenario.control_period:g} s); "
-                          f"this is {periods:.6g}")
-    substeps = scenario.plant.substeps
-    if not (isinstance(substeps, int) and 1 <= substeps <= 10000):
-        raise ConfigError("plant.substeps", substeps,
-                          "allowed: a whole number from 1 to 10000 of plant steps per control "
-                          "period (the control period must be a whole multiple of the plant step)")
-
-
-def _check_plant(scenario, robot):
-    plant = scenario.plant
-    _positive("plant.baumgarte", plant.baumgarte, "allowed: a positive rate in 1/s")
-    _positive("plant.max_joint_speed", plant.max_joint_speed)
-    _positive("plant.max_force", plant.max_force)
-    _within("plant.joint_friction_speed", plant.joint_friction_speed, MIN_SPEED, 1e3, "rad/s")
-    coulomb = nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
+def _check_per_joint(scenario, robot):
+    """The per-joint settings have one entry per joint of this robot."""
+    coulomb = nonnegative_per_joint("plant.joint_coulomb", scenario.plant.joint_coulomb,
+                                    robot.n, "N m")
     if np.any(coulomb > MAX_TORQUE):
-        raise ConfigError("plant.joint_coulomb", list(plant.joint_coulomb),
+        raise ConfigError("plant.joint_coulomb", list(scenario.plant.joint_coulomb),
                           f"allowed: {robot.n} numbers from 0 to {MAX_TORQUE:g} N m")
-    if plant.engine not in ENGINES:
-        raise ConfigError("plant.engine", plant.engine, f"allowed: {', '.join(ENGINES)}")
-    contact = plant.contact
-    if contact.model not in CONTACT_MODELS:
-        raise ConfigError("plant.contact.model", contact.model, f"allowed: {', '.join(CONTACT_MODELS)}")
-    _positive("plant.contact.stiffness", contact.stiffness, "allowed: a positive stiffness in N/m")
-    _nonnegative("plant.contact.damping", contact.damping)
-    _nonnegative("plant.contact.friction_coefficient", contact.friction_coefficient)
-    _nonnegative("plant.contact.viscous_friction", contact.viscous_friction)
-    _within("plant.contact.friction_velocity", contact.friction_velocity, MIN_SPEED, 1e3, "m/s")
-    change = plant.parameter_change
-    if change.time >= 0:  # negative: never
-        _within("plant.parameter_change.time", change.time, 0.0, 1e9, "s (or negative: never)")
-    for name in ("odd_factor", "even_factor"):
-        _positive(f"plant.parameter_change.{name}", getattr(change, name))
-        _within(f"plant.parameter_change.{name}", getattr(change, name), 1e-3, 1e3, "(a factor)")
 
 
 # Largest (rate x plant step) the explicit RK4 plant is allowed: oscillatory modes need
@@ -135,14 +77,10 @@ def _check_plant(scenario, robot):
 # stability (RK4's real-axis limit is 2.785; 2 leaves a margin).
 MAX_OSCILLATORY_STEP = 0.5
 MAX_DISSIPATIVE_STEP = 2.0
-MAX_SAMPLES = 2_000_000  # control periods per run (the logs take ~300 bytes per period)
-# Bounds on numbers with no physical limit of their own, far beyond any arm but small
-# enough that squares, products and step counts stay finite.
-MIN_TIME = 1e-9  # s: a control period, a rise time or a period of the force profile
-MIN_SPEED = 1e-9  # m/s or rad/s: smoothing speeds of the friction models (divided by)
-MAX_LENGTH = 100.0  # m: surface offset, path start and length (the A465 reaches ~0.7 m)
-MAX_TORQUE = 1e6  # N m: joint friction
-MAX_FORCE = 1e6  # N: the values of the force profile
+# Bounds on numbers with no physical limit of their own (checked by the config classes,
+# `config`), far beyond any arm but small enough that squares, products and step counts stay
+# finite.
+from .config import MAX_FORCE, MAX_LENGTH, MAX_SAMPLES, MAX_TORQUE, MIN_SPEED, MIN_TIME  # noqa: E402,F401
 MAX_DEFLECTION = 0.1  # m: how far a compliant surface may start pressed in, lam_des(0) / k
 
 
@@ -221,56 +159,28 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 
     `shared`: a dict in which scenarios that follow the same path (robot, surface,
     trajectory, force profile, timing) share their references and the plant checks along
-    it, as batch runs do; its arrays are read by the loop, never written. None: no reuse.
+    it, as batch runs do; its arrays are read by the loop, never written (read-only).
+    None: the process keeps the last few paths (`_PROCESS_CACHE`).
     """
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
+    # the fields are checked by the config classes themselves (config, validate); here
+    # what needs the robot, physics, or several sections at once
     robot = _reuse(shared, ("robot", scenario.robot), lambda: get_robot(scenario.robot))
-    _check_periods(scenario)
-    _check_plant(scenario, robot)
-    if scenario.surface.kind != "inclined-line":
-        raise ConfigError("surface.kind", scenario.surface.kind, "allowed: 'inclined-line'")
-    if not 0.0 < scenario.surface.angle_deg < 180.0:
-        raise ConfigError("surface.angle_deg", scenario.surface.angle_deg, "allowed: 0 < angle < 180 degrees")
-    _within("surface.offset", scenario.surface.offset, -MAX_LENGTH, MAX_LENGTH, "m")
-    _within("trajectory.s_start", scenario.trajectory.s_start, -MAX_LENGTH, MAX_LENGTH, "m")
-    _within("trajectory.length", scenario.trajectory.length, -MAX_LENGTH, MAX_LENGTH, "m")
-    if scenario.force.kind != "paper-eq47":
-        raise ConfigError("force.kind", scenario.force.kind, "allowed: 'paper-eq47'")
+    _check_per_joint(scenario, robot)
     traj = scenario.trajectory
-    _positive("trajectory.duration", traj.duration, "allowed: a positive number of seconds")
-    if not scenario.control_period <= traj.duration <= 1e9:
+    if not scenario.control_period <= traj.duration:
         raise ConfigError("trajectory.duration", traj.duration,
                           f"allowed: from one control period ({scenario.control_period:g} s) to 1e9 s")
-    _positive("force.rise_time", scenario.force.rise_time, "allowed: a positive number of seconds")
-    _positive("force.period", scenario.force.period, "allowed: a positive number of seconds")
-    _within("force.rise_time", scenario.force.rise_time, MIN_TIME, 1e9, "s")
-    for name in ("base", "rise", "amplitude", "final"):
-        _within(f"force.{name}", getattr(scenario.force, name), -MAX_FORCE, MAX_FORCE, "N")
-    _within("force.period", scenario.force.period, MIN_TIME, 1e9, "s")
-    if traj.elbow not in ("up", "down"):
-        raise ConfigError("trajectory.elbow", traj.elbow, "allowed: 'up' or 'down'")
     obs, ctrl = scenario.observer, scenario.controller
-    if obs.kind not in observers.REGISTRY and obs.kind != ORACLE_NAME:
-        raise ConfigError("observer.kind", obs.kind,
-                          f"allowed: {', '.join([*observers.REGISTRY, ORACLE_NAME])}")
-    if obs.model not in OBSERVER_MODELS:
-        raise ConfigError("observer.model", obs.model, f"allowed: {', '.join(OBSERVER_MODELS)}")
     _check_gpi_speed(scenario)
-    if ctrl.kind not in controllers.REGISTRY:
-        raise ConfigError("controller.kind", ctrl.kind, f"allowed: {', '.join(controllers.REGISTRY)}")
-    if obs.model == "adaptive" and not controllers.REGISTRY[ctrl.kind].adapts:
+    if obs.model == "adaptive" and not ctrl.ADAPTS:
         raise IncompatibleError("observer.model", obs.model,
                                 f"'adaptive' needs an adaptive controller; '{ctrl.kind}' does not adapt")
     relative = scenario.model_error.relative
-    if not (math.isfinite(relative) and 0.0 <= relative < 1.0):
-        raise ConfigError("model_error.relative", relative, "allowed: a number from 0 to below 1")
-    seed = scenario.model_error.seed
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
-        raise ConfigError("model_error.seed", seed, "allowed: an integer from 0 to 2**63 - 1 "
-                                                    "(a TOML integer)")
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
-    surface = _reuse(shared, ("surface", scenario.surface), lambda: InclinedLine(
-        scenario.surface.angle_deg, scenario.surface.offset))
+    surface = _reuse(shared, ("surface", scenario.surface), scenario.surface.build)
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
                 scenario.force)
     references = _reuse(shared, ("references", path_key), lambda: build_references(
@@ -282,10 +192,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     p_schedule = _reuse(shared, ("parameter schedule", scenario.robot, change),
                         lambda: _parameter_schedule(robot, change))
     p_before, p_after = p_schedule
-    # a change after the end never happens: its step is capped before it becomes an int
-    steps_to_change = change.time / scenario.control_period - 1e-9
-    change_step = (int(math.ceil(steps_to_change)) if 0 <= change.time and steps_to_change < n_steps
-                   else n_steps)
+    change_step = (min(n_steps, int(math.ceil(change.time / scenario.control_period - 1e-9)))
+                   if change.happens else n_steps)
     p_believed = perturbed_parameters(robot.p_nominal, scenario.model_error)
 
     def definite(p):
@@ -313,18 +221,40 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 def _parameter_schedule(robot, change) -> np.ndarray:
     """The plant's p before and after the scenario's parameter change, shape (2, n_p)."""
     p_before = robot.p_nominal.copy()
-    p_after = changed_parameters(p_before, change) if change.time >= 0 else p_before.copy()
+    p_after = changed_parameters(p_before, change) if change.happens else p_before.copy()
     return np.stack([p_before, p_after])
 
 
+# What prepare computes from a scenario's frozen, hashable parts alone (robot, surface,
+# references by inverse kinematics, parameter schedule, plant checks) is kept for the
+# process, for the last few paths: a second simulate() of the same path skips them
+# (issue 11: simulate() end to end near the loop alone). Arrays in it are read-only.
+_PROCESS_CACHE: OrderedDict = OrderedDict()
+_PROCESS_CACHE_SIZE = 64
+
+
+def _read_only(value):
+    for array in (value if isinstance(value, tuple) else
+                  getattr(value, "__dict__", {}).values() if hasattr(value, "q_des") else
+                  (value,)):
+        if isinstance(array, np.ndarray):
+            array.flags.writeable = False
+    return value
+
+
 def _reuse(shared, key, compute):
-    """compute(), or what it gave for `key` before in `shared` (a dict, or None: no reuse)."""
-    if shared is None:
-        return compute()
+    """compute(), or what it gave for `key` before: in `shared` (a dict), or, if None, in
+    the process's small cache of recent paths."""
+    cache = _PROCESS_CACHE if shared is None else shared
     try:
-        return shared[key]
+        value = cache[key]
+        if shared is None:
+            cache.move_to_end(key)
+        return value
     except KeyError:
-        value = shared[key] = compute()
+        value = cache[key] = _read_only(compute())
+        if shared is None and len(cache) > _PROCESS_CACHE_SIZE:
+            cache.popitem(last=False)
         return value
     except TypeError:  # an unhashable field (a list from hand-made config): no reuse
         return compute()
@@ -361,8 +291,8 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
                          elbow=prep.scenario.trajectory.elbow)
 
 
-def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS):
-    """The tuples `closed_loop` takes, with fresh state and log arrays."""
+def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArguments:
+    """The named groups `closed_loop` takes, with fresh state and log arrays."""
     sc = prep.scenario
     robot = prep.robot
     n, n_p = robot.n, len(robot.p_nominal)
@@ -377,31 +307,27 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS):
                           friction_velocity=contact.friction_velocity,
                           joint_coulomb=sc.plant.joint_coulomb,
                           joint_friction_speed=sc.plant.joint_friction_speed)
-    plant = (q0, np.zeros(n), prep.p_schedule, prep.change_step, prep.surface.kernel_params(),
-             params, sc.actuation.build(n), float(sc.control_period), sc.plant.substeps,
-             float(sc.plant.max_joint_speed), float(sc.plant.max_force))
-    sensing = sc.sensing.build(n, q0)
-    if sc.observer.kind == ORACLE_NAME:
-        obs_code, obs_params, obs_state = observers.ORACLE, np.zeros(1), np.zeros(1)
-    else:
-        kind = observers.REGISTRY[sc.observer.kind]
-        obs_code = kind.code
-        obs_params, obs_state = kind.build(sc.observer, robot, sc.control_period, q0)
-    obs_model = ADAPTIVE if sc.observer.model == "adaptive" else 0
-    observer = (obs_code, obs_params, obs_state, obs_model, _observer_model_schedule(prep))
-    ctrl = controllers.REGISTRY[sc.controller.kind]
-    ctrl_params, ctrl_state = ctrl.build(sc.controller, robot, prep.p_believed.copy())
-    controller = (ctrl.code, ctrl_params, ctrl_state)
-    references = (refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
-    logs = (keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
-            np.zeros((n_steps, n)), np.zeros(n_steps), np.zeros(n_steps),
-            np.zeros((n_steps, n_p)), np.zeros(n_steps), np.zeros((n_steps, n)),
-            np.zeros(n_steps, dtype=np.int64))
+    plant = Plant(q=q0, qd=np.zeros(n), p_schedule=prep.p_schedule, change_step=prep.change_step,
+                  params=params, actuation=sc.actuation.build(n),
+                  control_period=float(sc.control_period), substeps=sc.plant.substeps,
+                  max_joint_speed=float(sc.plant.max_joint_speed),
+                  max_force=float(sc.plant.max_force), work=np.zeros(plant_work_size(n)))
+    sensing = Sensing(*sc.sensing.build(n, q0))
+    observer = sc.observer.build(robot, sc.control_period, q0)
+    model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
+                          _observer_model_schedule(prep), np.zeros(n_p))
+    controller = sc.controller.build(robot, prep.p_believed.copy())
+    references = References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
+    logs = Logs(keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
+                np.zeros((n_steps, n)), np.zeros(n_steps), np.zeros(n_steps),
+                np.zeros((n_steps, n_p)), np.zeros(n_steps), np.zeros((n_steps, n)),
+                np.zeros(n_steps, dtype=np.int64))
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
     windows = np.array([(a, np.inf if b >= end else b) for a, b in windows] + [(0.0, np.inf)])
-    stats = (windows, empty_stats(windows))
-    return plant, sensing, observer, controller, references, logs, stats
+    stats = Stats(windows, empty_stats(windows))
+    return LoopArguments(robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
+                         model, controller, references, logs, stats)
 
 
 def provenance() -> dict:
@@ -440,8 +366,8 @@ def simulate(scenario: Scenario) -> Result:
 
         return simulate_mujoco(prep)[0]
     args = loop_arguments(prep)
-    n_done, status, joint = closed_loop(*args)
-    return _pack(prep, args[5], args[6], n_done, status, joint)
+    n_done, status, joint = closed_loop(args)
+    return _pack(prep, args.logs, args.stats, n_done, status, joint)
 
 
 def _pack(prep, logs, stats, n_done, status, joint) -> Result:
@@ -450,7 +376,7 @@ def _pack(prep, logs, stats, n_done, status, joint) -> Result:
     t = prep.t[:n_done]
     refs = prep.references
     pose = np.zeros((n_done, 3))
-    poses(log_q, pose)
+    poses(prep.robot.bundle(), log_q, pose)
     complete = status == OK
     message = "complete"
     if not complete:
@@ -464,4 +390,4 @@ def _pack(prep, logs, stats, n_done, status, joint) -> Result:
         phi_tool_des=refs.x_des[:n_done, 2], q_des=refs.q_des[:n_done],
         tau_applied=log_tau_applied, saturated=log_saturated,
         scenario=prep.scenario, provenance=provenance(), complete=complete, status=message,
-        streamed=stats[1].copy())
+        streamed=stats.values.copy())

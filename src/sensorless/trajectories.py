@@ -12,22 +12,25 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import validate
 from .errors import ConfigError
 from .linalg import solve3
-from .robots.crs_a465 import forward_kinematics, jacobian, jacobian_dot
+from .robots import interface as rb
 
 
 @njit(cache=True)
-def joint_rates(q, xd, xdd, qd, qdd, det):
-    """qd = J^-1 xd and qdd = J^-1 (xdd - Jdot qd) along a path; det J into `det`."""
+def joint_rates(robot, q, xd, xdd, qd, qdd, det):
+    """qd = J^-1 xd and qdd = J^-1 (xdd - Jdot qd) along a path (square J, n = 3);
+    det J into `det`."""
     n = q.shape[1]
-    J = np.empty((n, n))
-    Jdot = np.empty((n, n))
+    J = np.empty((3, n))
+    Jdot = np.empty((3, n))
     rhs = np.empty(n)
     for k in range(q.shape[0]):
-        jacobian(q[k], J)
+        kin = rb.at(robot, q[k])
+        rb.jacobian(robot, kin, q[k], J)
         det[k] = solve3(J, xd[k], qd[k])
-        jacobian_dot(q[k], qd[k], Jdot)
+        rb.jacobian_dot(robot, kin, q[k], qd[k], Jdot)
         for i in range(n):
             acc = xdd[k, i]
             for j in range(n):
@@ -37,10 +40,10 @@ def joint_rates(q, xd, xdd, qd, qdd, det):
 
 
 @njit(cache=True)
-def poses(q, out):
+def poses(robot, q, out):
     """Forward kinematics along a trajectory: out[k] = (x, y, phi_tool) at q[k]."""
     for k in range(q.shape[0]):
-        forward_kinematics(q[k], out[k])
+        rb.tool_pose(robot, rb.at(robot, q[k]), q[k], out[k])
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,14 @@ class QuinticMove:
     length: float = 0.4
     duration: float = 5.0
     phi_tool_deg: float = -22.0
+
+    def __post_init__(self):
+        for name in ("s_start", "length"):
+            validate.number(self, name, minimum=-100.0, maximum=100.0,
+                            allowed="allowed: from -100 to 100 m")
+        validate.number(self, "duration", minimum=0.0, maximum=1e9, strict=True,
+                        allowed="allowed: a positive number of seconds, at most 1e9")
+        validate.number(self, "phi_tool_deg")
 
     def arc_length(self, t):
         """(s, sdot, sddot) at times t."""
@@ -77,6 +88,15 @@ class PaperForceProfile:
     period: float = 4.0
     t_switch: float = 6.0
     final: float = 60.0
+
+    def __post_init__(self):
+        for name in ("base", "rise", "amplitude", "final"):
+            validate.number(self, name, minimum=-1e6, maximum=1e6,
+                            allowed="allowed: from -1e+06 to 1e+06 N")
+        validate.number(self, "t_switch")
+        for name in ("rise_time", "period"):
+            validate.number(self, name, minimum=1e-9, maximum=1e9,
+                            allowed="allowed: from 1e-09 to 1e+09 s")
 
     def __call__(self, t):
         t = np.asarray(t, float)
@@ -105,6 +125,10 @@ def build_references(robot, surface, move: QuinticMove, force, t, *, elbow="up",
     naming the time and pose where the path leaves the workspace or the joint limits, or
     passes within `min_manipulability` (|det J|, m^2) of a singular configuration.
     """
+    if hasattr(robot, "line_references"):  # the robot's own path IK (e.g. redundant arms)
+        x_des, q_des, qd_des, qdd_des = robot.line_references(surface, move, t, elbow=elbow)
+        return References(t=t, q_des=q_des, qd_des=qd_des, qdd_des=qdd_des, x_des=x_des,
+                          lam_des=force(t))
     s, sd, sdd = move.arc_length(t)
     px, py = surface.point(s)
     direction = surface.tangent
@@ -130,7 +154,7 @@ def build_references(robot, surface, move: QuinticMove, force, t, *, elbow="up",
     qd_des = np.empty_like(q_des)
     qdd_des = np.empty_like(q_des)
     det = np.empty(len(t))
-    joint_rates(q_des, xd, xdd, qd_des, qdd_des, det)
+    joint_rates(robot.bundle(), q_des, xd, xdd, qd_des, qdd_des, det)
     singular = np.abs(det) < min_manipulability
     if np.any(singular):
         k = int(np.argmax(singular))

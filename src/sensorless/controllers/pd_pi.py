@@ -22,14 +22,59 @@ Parameter layout: K_d (n), L (n), k_F, mu.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
-from numba import njit
 
 from ..errors import ConfigError
-from ..robots.crs_a465 import gravity, jacobian
+from dataclasses import dataclass
+
+from .. import validate
+from ..kinds import implement, register
+from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
-from .adaptive_hybrid import initial_state
+from . import ControllerConfig, control
+from .adaptive_hybrid import AdaptiveHybridGains, initial_state
+
+PDPI = namedtuple("PDPI", "params state work")
+
+
+def work_size(n: int) -> int:
+    return 3 * n + 2 * n * n + 3 * n + 3
+
+
+@register("controller", "pd-pi")
+@dataclass(frozen=True)
+class PDPIConfig(ControllerConfig):
+    """K_d and L as the PD gains (K_d (edot + L e)), mu as the force integral gain (1/s),
+    `force_kp` (dimensionless) as the proportional force gain; defaults the paper's gains."""
+
+    LABEL = "orthogonalised PD position / PI force + gravity compensation"
+
+    kind: str = "pd-pi"
+    K_d: tuple = AdaptiveHybridGains.K_d
+    L: tuple = AdaptiveHybridGains.L
+    mu: float = AdaptiveHybridGains.mu
+    # the proportional force loop closes through the observer's lag; with GPI k=2 at
+    # 50 rad/s it diverges from force_kp ~ 4 on paper-fig2-3, so 0.5 leaves a margin of 8.
+    force_kp: float = 0.5
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name in ("K_d", "L"):
+            validate.numbers_list(self, name, minimum=0.0, strict=True,
+                                  allowed="allowed: finite positive numbers (a positive-definite "
+                                          "diagonal gain)")
+        validate.nonnegative(self, "mu", "force_kp")
+
+    def validate(self, n, n_params):
+        for name in ("K_d", "L"):
+            if len(getattr(self, name)) != n:
+                raise ConfigError(f"controller.{name}", list(getattr(self, name)),
+                                  f"expected {n} numbers")
+
+    def build(self, robot, p_hat0):
+        return build(self, robot, p_hat0)
 
 
 def build(config, robot, p_hat0):
@@ -38,14 +83,15 @@ def build(config, robot, p_hat0):
     if not (math.isfinite(config.force_kp) and config.force_kp >= 0):
         raise ConfigError("controller.force_kp", config.force_kp, "allowed: a finite number >= 0")
     params = np.concatenate([config.K_d, config.L, [config.force_kp, config.mu]]).astype(float)
-    return params, initial_state(p_hat0)
+    return PDPI(params, initial_state(p_hat0), np.zeros(work_size(robot.n)))
 
 
-@njit(cache=True)
-def pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_des, surface,
-                  control_period, work, tau):
+@implement(control, PDPI)
+def pd_pi_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
+                  qdd_des, lam_des, control_period, tau):
     """tau of the PD/PI law into `tau`, then advance dF by one period (forward Euler)."""
     n = y.shape[0]
+    params, state, work = controller.params, controller.state, controller.work
     n_p = state.shape[0] - 1
     K_d = params[0:n]
     L = params[n:2 * n]
@@ -54,16 +100,18 @@ def pd_pi_control(params, state, y, y_trig, qd_hat, lam_hat, q_des, qd_des, lam_
     p_hat = state[0:n_p]
     dF = state[n_p]
     o = 0
-    J = work[o:o + n * n].reshape((n, n)); o += n * n
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
     P = work[o:o + n * n].reshape((n, n)); o += n * n
     Q = work[o:o + n * n].reshape((n, n)); o += n * n
     J_phi = work[o:o + n]; o += n
     v = work[o:o + n]; o += n
     g = work[o:o + n]; o += n
-    jacobian(y, J)
-    constraint_jacobian(surface, J, J_phi)
+    x = work[o:o + 3]
+    rb.jacobian(robot, kin, y, J)
+    rb.tool_pose(robot, kin, y, x)
+    constraint_jacobian(surface, x, J, J_phi)
     projectors(J_phi, P, Q)
-    gravity(y, p_hat, g)
+    rb.gravity(robot, kin, y, p_hat, g)
     dlam = lam_hat - lam_des
     for j in range(n):
         v[j] = qd_hat[j] - qd_des[j] + L[j] * (y[j] - q_des[j])

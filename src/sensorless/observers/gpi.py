@@ -29,6 +29,7 @@ Parameter layout: params[0] = k, params[1 + j * (k + 2) + i] = lam_i of joint j.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -36,14 +37,18 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigError
-from ..linalg import cramer3, spd_inverse3, symmetric_matvec3
-from ..robots.crs_a465 import (
-    inertia_from_trig,
-    jacobian_from_trig,
-    nonlinear_forces_from_trig,
-)
+from .. import validate
+from ..kinds import implement, register
+from ..robots import interface as rb
+from . import ObserverConfig, advance, estimate
 
-WORK_SIZE = 64
+# What the compiled kernels read: params and state as laid out above, and scratch.
+GPIObserver = namedtuple("GPIObserver", "params state work")
+
+
+def work_size(n: int) -> int:
+    """Floats of scratch `advance` and `estimate` need for an n-joint arm."""
+    return 2 * n + rb.work_size(n)
 
 
 def gains_from_poles(poles) -> np.ndarray:
@@ -143,40 +148,68 @@ def _design_params(n, order, omega0, poles, gains, control_period) -> np.ndarray
 _cached_design_params = lru_cache(maxsize=256)(_design_params)
 
 
-def build(config, robot, control_period, q0):
-    """(params, state) of the loop from an ObserverConfig (spec §7)."""
+@register("observer", "gpi")
+@dataclass(frozen=True)
+class GPIConfig(ObserverConfig):
+    """The GPI observer (spec §7): order k (1-4), poles all at -omega0 (rad/s) unless
+    `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given."""
+
+    LABEL = "GPI observer (eqs. 15-17, 25)"
+
+    kind: str = "gpi"
+    order: int = 2
+    omega0: float = 50.0
+    poles: tuple | None = None
+    gains: tuple | None = None
+
+    def __post_init__(self):
+        super().__post_init__()
+        order = validate.integer(self, "order", minimum=1, maximum=4,
+                                 allowed="allowed: an integer from 1 to 4")
+        validate.positive(self, "omega0", allowed="allowed: a positive number of rad/s")
+        poles = validate.poles_list(self, "poles")
+        gains = validate.numbers_list(self, "gains", optional=True)
+        if poles is not None and len(poles) != order + 2:
+            raise ConfigError("observer.poles", list(poles),
+                              f"expected {order + 2} poles for order {order}")
+        if gains is not None and len(gains) != order + 2:
+            raise ConfigError("observer.gains", list(gains),
+                              f"expected {order + 2} numbers lam_0 .. lam_{order + 1} for "
+                              f"order {order}")
+
+    def design_label(self) -> str:
+        """One line, e.g. 'GPI observer k = 2, ω₀ = 50 rad/s'."""
+        if self.gains is not None:
+            placement = "gains " + ", ".join(f"{g:g}" for g in self.gains)
+        elif self.poles is not None:
+            placement = "poles " + ", ".join(f"{p:g}" for p in self.poles)
+        else:
+            placement = f"ω₀ = {self.omega0:g} rad/s"
+        return f"GPI observer k = {self.order}, {placement}"
+
+    def build(self, robot, control_period, q0) -> "GPIObserver":
+        return build(self, robot, control_period, q0)
+
+
+def build(config, robot, control_period, q0) -> GPIObserver:
+    """The observer's bundle from an ObserverConfig (spec §7)."""
     key = (robot.n, config.order, config.omega0, config.poles, config.gains, control_period)
     try:
         params = _cached_design_params(*key).copy()
     except TypeError:  # unhashable poles or gains (lists from hand-made config): no reuse
         params = _design_params(*key)
-    return params, initial_state(config.order, q0)
+    return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n)))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def gpi_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
-    """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25).
-
-    y_trig = link_trig(y), evaluated once per instant by the loop.
-
-    `work` is not needed (intermediates stay in registers); it stays in the interface.
-    """
-    n = y.shape[0]
+@implement(estimate, GPIObserver)
+def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
+    """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25)."""
+    n = rb.n_joints(robot, y)
+    state = observer.state
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = state[2 * n + j]
-    return force_from_disturbance(y_trig, p_model, surface, z_hat)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def force_from_disturbance(t, p_model, surface, z):
-    """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), for a lumped disturbance estimate z;
-    t = link_trig(q)."""
-    J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
-    w = symmetric_matvec3(inertia_from_trig(t, p_model), (z[0], z[1], z[2]))
-    # solve J^T u = H z, then project on the surface normal
-    u1, u2, _, _ = cramer3(((J11, J21, 1.0), (J12, J22, 1.0), (J13, J23, 1.0)), w)
-    return surface[0] * u1 + surface[1] * u2
+    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -196,18 +229,19 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
     state[(k + 1) * n + j] += T * params[g] * innovation
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def gpi_advance(params, state, y, y_trig, tau, p_model, control_period, work):
-    """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y
-    (y_trig = link_trig(y))."""
-    n = y.shape[0]
-    t = y_trig
-    x2 = (state[n], state[n + 1], state[n + 2])
-    H_inv, _ = spd_inverse3(inertia_from_trig(t, p_model))
-    N = nonlinear_forces_from_trig(t, x2, p_model)
-    f = symmetric_matvec3(H_inv, (tau[0] - N[0], tau[1] - N[1], tau[2] - N[2]))
-    # the innovations are taken before any state moves (x1_hat of all joints at t_k)
-    e1, e2, e3 = y[0] - state[0], y[1] - state[1], y[2] - state[2]
-    _advance_joint(params, state, n, 0, e1, x2[0], f[0], control_period)
-    _advance_joint(params, state, n, 1, e2, x2[1], f[1], control_period)
-    _advance_joint(params, state, n, 2, e3, x2[2], f[2], control_period)
+@implement(advance, GPIObserver)
+def gpi_advance(observer, robot, kin, y, tau, p_model, control_period):
+    """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y."""
+    n = rb.n_joints(robot, y)
+    state = observer.state
+    work = observer.work
+    x2 = work[0:n]
+    f = work[n:2 * n]
+    for j in range(n):
+        x2[j] = state[n + j]
+    rb.free_acceleration(robot, kin, y, x2, tau, p_model, work[2 * n:], f)
+    # each joint's update reads and writes only its own states, so the innovation
+    # y_j - x1_hat_j is taken before anything of joint j moves
+    for j in range(n):
+        _advance_joint(observer.params, state, n, j, y[j] - state[j], x2[j], f[j],
+                       control_period)

@@ -32,14 +32,23 @@ Parameter layout: params = (a1 / eps, a2 / eps^2).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
+from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from .. import validate
 from ..errors import ConfigError
+from ..kinds import implement, register
 from ..linalg import cholesky_in_place, cholesky_solve
-from ..robots.crs_a465 import inertia, nonlinear_forces
-from .gpi import force_from_disturbance
+from ..robots import interface as rb
+from . import ObserverConfig, advance, estimate
+
+HighGainObserver = namedtuple("HighGainObserver", "params state work")
+
+
+def work_size(n: int) -> int:
+    return n * n + 3 * n + rb.work_size(n)
 
 
 def error_matrix(coefficients, epsilon) -> np.ndarray:
@@ -52,6 +61,37 @@ def discrete_spectral_radius(coefficients, epsilon, control_period) -> float:
     """Largest |eigenvalue| of the forward-Euler error dynamics I + T A."""
     A = error_matrix(coefficients, epsilon)
     return float(np.max(np.abs(np.linalg.eigvals(np.eye(2) + control_period * A))))
+
+
+@register("observer", "high-gain")
+@dataclass(frozen=True)
+class HighGainConfig(ObserverConfig):
+    """Poles of s^2 + (a1/eps) s + a2/eps^2 with `epsilon` = eps (s) and
+    `high_gain_coefficients` = (a1, a2)."""
+
+    LABEL = "high-gain velocity observer, force from its residual"
+
+    kind: str = "high-gain"
+    # a double pole at -1/eps = -500 rad/s, eps = 2 T (forward Euler needs eps > T / 2 for
+    # a = (2, 1)); its velocity bias in contact, (a1 eps / a2) z1, grows with eps.
+    epsilon: float = 0.002
+    high_gain_coefficients: tuple = (2.0, 1.0)
+
+    def __post_init__(self):
+        super().__post_init__()
+        validate.positive(self, "epsilon", allowed="allowed: a positive number of seconds")
+        coefficients = validate.numbers_list(self, "high_gain_coefficients", minimum=0.0,
+                                             strict=True, allowed="allowed: two positive "
+                                             "numbers a1, a2 (s^2 + a1 s + a2 Hurwitz)")
+        if len(coefficients) != 2:
+            raise ConfigError("observer.high_gain_coefficients", list(coefficients),
+                              "allowed: two positive numbers a1, a2 (s^2 + a1 s + a2 Hurwitz)")
+
+    def design_label(self) -> str:
+        return f"high-gain observer, ε = {self.epsilon:g} s"
+
+    def build(self, robot, control_period, q0) -> "HighGainObserver":
+        return build(self, robot, control_period, q0)
 
 
 def build(config, robot, control_period, q0):
@@ -75,23 +115,25 @@ def build(config, robot, control_period, q0):
                           f"with a = (2, 1) it needs eps > T / 2)")
     state = np.zeros(2 * robot.n)
     state[:robot.n] = np.asarray(q0, float)  # x1_hat = q(0), x2_hat = 0 (spec §5)
-    return gains, state
+    return HighGainObserver(gains, state, np.zeros(work_size(robot.n)))
 
 
-@njit(cache=True)
-def high_gain_estimate(params, state, y, y_trig, p_model, surface, work, qd_hat, z_hat):
+@implement(estimate, HighGainObserver)
+def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = x2_hat, z_hat = (a2/eps^2)(q - x1_hat), lam_hat from z_hat by eq. (25)."""
     n = y.shape[0]
+    params, state = observer.params, observer.state
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = params[1] * (y[j] - state[j])
-    return force_from_disturbance(y_trig, p_model, surface, z_hat)
+    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
 
 
-@njit(cache=True)
-def high_gain_advance(params, state, y, y_trig, tau, p_model, control_period, work):
+@implement(advance, HighGainObserver)
+def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]
+    params, state, work = observer.params, observer.state, observer.work
     H = work[0:n * n].reshape((n, n))
     o = n * n
     N = work[o:o + n]
@@ -99,8 +141,8 @@ def high_gain_advance(params, state, y, y_trig, tau, p_model, control_period, wo
     x2 = work[o + 2 * n:o + 3 * n]
     for j in range(n):
         x2[j] = state[n + j]
-    inertia(y, p_model, H)
-    nonlinear_forces(y, x2, p_model, N)
+    rb.inertia(robot, kin, y, p_model, H)
+    rb.nonlinear_forces(robot, kin, y, x2, p_model, N)
     for j in range(n):
         f[j] = tau[j] - N[j]
     cholesky_in_place(H)

@@ -1,0 +1,175 @@
+"""Plug-in kinds and the compile-time dispatch that makes them parameters of the one loop.
+
+Two registries, both filled by decorators in the kind's own module:
+
+- `CONFIGS[section][name]`: the frozen config dataclass of a kind ("observer" "gpi" ->
+  `observers.gpi.GPIConfig`). The scenario loader picks the class by the section's `kind`.
+- compiled implementations of *generic kernels*: a generic kernel (e.g.
+  `observers.estimate`) is a Python stub made callable from numba with `generic`; a kind
+  supplies its implementation for its own bundle type with `implement(generic, Bundle)`.
+  A bundle is a namedtuple class owned by the kind (the arrays its kernels read), so numba
+  resolves the call when it types the loop: the loop is compiled (and cached on disk) once
+  per combination of bundle types, never branches on a kind code, and never imports a
+  kind's module. An implementation registered for `None` is the default for any bundle.
+
+Measured (benchmarks/README.md): dispatcher-typed (first-class function) arguments are
+re-compiled in every process (numba cannot cache them), whereas namedtuple-typed dispatch
+loads from the cache and inlines exactly like a direct call.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+from numba import types
+from numba.extending import overload
+
+from .errors import ConfigError
+
+CONFIGS: dict[str, dict[str, type]] = {}
+_IMPLEMENTATIONS: dict[tuple[str, object], object] = {}
+
+
+def register(section: str, name: str):
+    """Class decorator: the config dataclass of kind `name` in scenario section `section`."""
+
+    def add(cls):
+        CONFIGS.setdefault(section, {})[name] = cls
+        cls.KIND = name
+        return cls
+
+    return add
+
+
+def config_class(section: str, name, field: str | None = None) -> type:
+    """The registered config class of `name` in `section`, or a ConfigError naming the field."""
+    known = CONFIGS.get(section, {})
+    if isinstance(name, str) and name in known:
+        return known[name]
+    raise ConfigError(field or f"{section}.kind", name,
+                      f"allowed: {', '.join(repr(k) for k in known)}")
+
+
+def owner_of(section: str, key: str) -> str | None:
+    """The kind of `section` whose config has a field `key` (None if none has)."""
+    for name, cls in CONFIGS.get(section, {}).items():
+        if key in cls.__dataclass_fields__:
+            return name
+    return None
+
+
+def _bundle_class(ty):
+    if isinstance(ty, types.BaseNamedTuple):
+        return ty.instance_class
+    return None
+
+
+def generic(stub, dispatch_on=(0,), inline: str = "never"):
+    """Make the Python function `stub` a generic kernel, dispatched at compile time on the
+    types of its arguments at positions `dispatch_on` (kinds' bundles).
+
+    An implementation is looked up for the bundle classes at those positions, then with the
+    trailing ones replaced by None (any), down to all None (the default).
+    """
+    key = stub.__qualname__ + "@" + stub.__module__
+    names = list(inspect.signature(stub).parameters)
+    positions = tuple(dispatch_on)
+
+    def pick(args):
+        classes = [_bundle_class(args[i]) for i in positions]
+        for cut in range(len(classes), -1, -1):
+            found = _IMPLEMENTATIONS.get((key, tuple(classes[:cut]) + (None,) * (len(classes) - cut)))
+            if found is not None:
+                return found
+        return None
+
+    # numba wants the typing function to have the stub's own parameter names
+    namespace = {"pick": pick}
+    exec(f"def typer({', '.join(names)}):\n    return pick(({', '.join(names)},))", namespace)
+    # error_model="numpy" as the kernels: an implementation that cannot raise spares its
+    # callers the reference counting of the arrays they pass
+    overload(stub, jit_options={"cache": True, "error_model": "numpy"},
+             inline=inline)(namespace["typer"])
+    stub._generic_key = key
+    stub._dispatch_arity = len(positions)
+    return stub
+
+
+def generic_on(*positions, inline: str = "never"):
+    """Decorator form of `generic` dispatching on the arguments at `positions`."""
+    return lambda stub: generic(stub, dispatch_on=positions, inline=inline)
+
+
+def implement(stub, *bundle_classes):
+    """Decorator: `impl` (a Python function with the stub's parameter names) is the
+    compiled implementation of the generic kernel `stub` for the given bundle classes
+    (fewer than the stub dispatches on, or None: any)."""
+    classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
+
+    def add(impl):
+        _IMPLEMENTATIONS[(stub._generic_key, classes)] = impl
+        return impl
+
+    return add
+
+
+def implementation(stub, *bundle_classes):
+    """The Python implementation registered for exactly these classes, or None."""
+    classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
+    return _IMPLEMENTATIONS.get((stub._generic_key, classes))
+
+
+def _refuse_foreign(section, kind, cls, data):
+    """ConfigError for the first key of `data` that is not a field of `cls` (naming the kind
+    it belongs to, if any)."""
+    fields = cls.__dataclass_fields__
+    for key, value in data.items():
+        if key in fields:
+            continue
+        owner = owner_of(section, key)
+        if owner is not None:
+            raise ConfigError(f"{section}.{key}", value,
+                              f"a setting of {section} kind '{owner}', not of '{kind}'")
+        import difflib
+        close = difflib.get_close_matches(str(key), list(fields), n=1)
+        hint = f"did you mean '{section}.{close[0]}'?" if close else \
+            f"known keys: {', '.join(fields)}"
+        raise ConfigError(f"{section}.{key}", value, f"unknown key; {hint}")
+
+
+class KindConfig:
+    """Base of the config dataclasses of a section with kinds (observer, controller).
+
+    `SECTION` names the section, `DEFAULT_KIND` its default. Calling the section's base
+    class (or any kind's class) with `kind=...` gives an instance of that kind's registered
+    class; settings that kind does not have are refused with a ConfigError naming the kind
+    they belong to. Every subclass validates its own fields in `__post_init__`.
+    """
+
+    SECTION = ""
+    DEFAULT_KIND = ""
+
+    def __new__(cls, *args, **kwargs):
+        kind = kwargs.get("kind")
+        if kind is None:
+            if getattr(cls, "KIND", None) is not None:
+                return object.__new__(cls)
+            kind = cls.DEFAULT_KIND
+        target = config_class(cls.SECTION, kind)
+        if target is cls:
+            return object.__new__(cls)
+        _refuse_foreign(cls.SECTION, kind, target, kwargs)
+        obj = object.__new__(target)
+        if not isinstance(obj, cls):  # Python calls __init__ only on instances of cls
+            obj.__init__(*args, **kwargs)
+        return obj
+
+
+def with_kind(config, kind, **changes):
+    """`config` as kind `kind`: the settings both kinds have are kept, `changes` applied."""
+    import dataclasses
+    target = config_class(config.SECTION, kind)
+    keep = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
+            if f.name in target.__dataclass_fields__ and f.name != "kind"}
+    keep.update(changes)
+    return target(kind=kind, **keep)

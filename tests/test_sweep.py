@@ -194,6 +194,19 @@ seed = 7
     # the hash is that of the resolved scenario: equal members, equal hashes
     assert study.hashes[0] == member_hash(study.scenarios[0])
     assert dumps_scenario(study.scenarios[0]) != dumps_scenario(study.scenarios[1])
+    # members keep their unvaried sections shared (memory, issue 14's 10,000 members), yet
+    # each dumps exactly as the member resolved on its own from the base and its axis values
+    from sensorless.configio import apply_overrides
+    from sensorless.scenarios import load
+    from sensorless.sweep.study import _member_overrides, _toml
+
+    base = load(study.base, [f"{k}={_toml(v)}" for k, v in study.fixed.items()])
+    for i in (0, 1, 1999):
+        alone = apply_overrides(base, _member_overrides(study, study.points[i]))
+        assert dumps_scenario(study.scenarios[i]) == dumps_scenario(alone)
+        assert study.hashes[i] == member_hash(alone)
+    assert study.scenarios[0].surface is study.scenarios[1999].surface
+    assert study.scenarios[0].plant is study.scenarios[1].plant
 
 
 BAD = {

@@ -190,7 +190,8 @@ class Study:
     axes: tuple  # Axis, in file order
     points: list = field(default_factory=list)  # per member: axis values (file order)
     hashes: list = field(default_factory=list)  # per member: hash of its resolved scenario
-    scenarios: list = field(default_factory=list)  # per member: the resolved Scenario
+    scenarios: list = field(default_factory=list)  # per member: the resolved Scenario, its
+    # unvaried sections shared with the other members (`_intern`)
 
     @property
     def axis_names(self) -> list[str]:
@@ -368,17 +369,33 @@ def load_study(source, overrides=(), *, validate=True) -> Study:
                                   "only for a per-joint setting (a list, one value per joint)")
             study._joints[a.setting] = len(current)
     study.points = _points(study, np.random.default_rng(seed))
-    shared = {}
+    shared, pool = {}, {}
     for i, point in enumerate(study.points):
         try:
             scenario = apply_overrides(base_scenario, _member_overrides(study, point))
             if validate:
-                prepare(scenario, shared=shared)
+                prepare(scenario, shared=shared)  # checked, then dropped: a chunk re-prepares
         except ConfigError as exc:
             raise _refused(study, i, point, exc) from None
-        study.scenarios.append(scenario)
         study.hashes.append(member_hash(scenario))
+        study.scenarios.append(_intern(scenario, pool))
     return study
+
+
+def _intern(scenario, pool):
+    """`scenario` with every section (surface, plant, observer...) equal to one seen before
+    replaced by that one, so that 10,000 members share the sections they do not vary (a
+    resolved Scenario is ~3 kB of small objects, most of it in unvaried sections).
+    Sections are matched by type and repr, which tells 1 from 1.0 and True from 1, so the
+    shared form dumps (and hashes) exactly as the original."""
+    changed = {}
+    for f in dataclasses.fields(scenario):
+        value = getattr(scenario, f.name)
+        if dataclasses.is_dataclass(value):
+            shared = pool.setdefault((type(value), repr(value)), value)
+            if shared is not value:
+                changed[f.name] = shared
+    return dataclasses.replace(scenario, **changed) if changed else scenario
 
 
 def _flat(key, value):

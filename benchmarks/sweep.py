@@ -14,7 +14,7 @@ Every figure is measured in this run, medians over `--repeats` alternating repea
     start-up (a few seconds) is reported apart and not in the rate.
 (3) storage: `Store.write` of a 256-member chunk (rows + Parquet + fsync + rename), per member.
 (4) peak memory (VmHWM) of a fresh process loading and sweeping M paper-length members on
-    the local path, and its RSS after imports.
+    the local path, and its RSS after imports (numba's cache made current first).
 Writes benchmarks/sweep-results.json. Nothing here asserts a time.
 """
 
@@ -163,7 +163,21 @@ print(json.dumps({"members": stats["ran"], "rss_after_imports_mb": before,
 """
 
 
+WARM_CHILD = """
+import sys, tempfile
+from pathlib import Path
+from sensorless.sweep import load_study, sweep
+with tempfile.TemporaryDirectory() as tmp:
+    sweep(load_study(sys.argv[1]), Path(tmp) / "out", quiet=True)
+"""
+
+
 def bench_memory(path):
+    # numba's cache made current first (a 2-member sweep in its own process): a child that
+    # finds it stale compiles in-process, and its peak is the compiler's (482 MB measured
+    # right after a source edit), not the sweep's
+    subprocess.run([sys.executable, "-c", WARM_CHILD, str(write_study(Path(path).parent, 2, 0.1))],
+                   check=True, capture_output=True)
     out = subprocess.run([sys.executable, "-c", MEMORY_CHILD, str(path)], capture_output=True,
                          text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])

@@ -211,3 +211,30 @@ def test_indicator_on_synthetic_motion():
     assert rms[200] == pytest.approx(expected * (2 - 2 * np.cos(0.1 * np.pi)) / (0.1 * np.pi) ** 2,
                                      rel=1e-3)
     assert np.all(contact_loss.indicator(robot, surface, bounce, 1e-3)[5:])
+
+
+@pytest.mark.parametrize("name", ["planar-2link-line", "planar-5link-line"])
+def test_planar_arms_in_mujoco_are_our_model_and_our_rigid_plant(name):
+    """A planar arm's MJCF (from its own link data) has our H and C qd + g, and a 2 s run
+    with MuJoCo as the plant follows our rigid plant to the issue's tolerances."""
+    from sensorless.simulate import prepare
+
+    robot = prepare(scenarios.load(name, ["duration=0.01"])).robot
+    model, data = mujoco_plant.build_model(mujoco_plant.link_data(robot))
+    rng = np.random.default_rng(5)
+    n = robot.n
+    H_mj = np.zeros((n, n))
+    for _ in range(100):
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-5.0, 5.0, n)
+        data.qpos[:], data.qvel[:] = q, qd
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, H_mj)
+        # 1e-12: sums of O(1) terms in double precision (seen: 9e-16 and 1.4e-14)
+        assert np.max(np.abs(H_mj - robot.H(q))) < 1e-12
+        assert np.max(np.abs(data.qfrc_bias - (robot.N(q, qd) - robot.D() @ qd))) < 1e-12
+    builtin = simulate(scenarios.load(name, ["duration=2"]))
+    in_mujoco = simulate(scenarios.load(name, ["duration=2", "plant.engine=mujoco"]))
+    assert in_mujoco.complete
+    # the issue's tolerances (seen: 3.6e-6 / 1.2e-5 rad and 0.008 / 0.018 N)
+    assert np.max(np.abs(in_mujoco.q - builtin.q)) < 1e-4
+    assert np.max(np.abs(in_mujoco.lam - builtin.lam)) < 0.05

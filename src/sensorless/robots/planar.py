@@ -592,6 +592,15 @@ class PlanarArm(RobotModel):
         """D = diag(p[4n:5n]), N m s/rad."""
         return np.diag(np.asarray(p, float)[4 * self.n:])
 
+    def link_data(self):
+        """The arm's physical link data for a MuJoCo model (`mujoco_plant.LinkData`)."""
+        from ..mujoco_plant import LinkData
+
+        c = self.config
+        return LinkData(base=tuple(c.base), lengths=tuple(c.lengths), masses=tuple(c.masses),
+                        com=tuple(tuple(x) for x in c.com), inertias=tuple(c.inertias),
+                        viscous=tuple(c.friction), g0=c.g0)
+
     def _inverse_kinematics(self, x, y, phi, elbow):
         """(q, reachable) for poses (arrays broadcast), each solved on its own (see ik)."""
         x, y, phi = np.broadcast_arrays(*(np.asarray(v, float) for v in (x, y, phi)))

@@ -476,6 +476,10 @@ def bench_latency(calls) -> dict:
     variants_ = {"checked": lambda: RealtimeController(scenario),
                  "checked_with_budget": lambda: RealtimeController(scenario, budget=1e-3),
                  "baseline_d33dc3e": lambda: BaselineController(scenario)}
+    try:
+        BaselineController(scenario)
+    except (TypeError, ValueError):  # the frozen step is built on the loop before issue 11
+        del variants_["baseline_d33dc3e"]
     runs = {name: [] for name in variants_}
     for _ in range(3):  # interleaved rounds
         for name, make in variants_.items():
@@ -488,10 +492,14 @@ def bench_latency(calls) -> dict:
                      "p99_us": float(np.percentile(latency, 99)) / 1e3,
                      "p999_us": float(np.percentile(latency, 99.9)) / 1e3,
                      "max_us": float(latency.max()) / 1e3, "mean_us": float(latency.mean()) / 1e3}
-    base = out["baseline_d33dc3e"]["median_us"]
     out.update(out["checked"])  # the headline figures: the step as shipped
-    out["ratio_to_baseline"] = out["checked"]["median_us"] / base
-    out["budget_ratio_to_baseline"] = out["checked_with_budget"]["median_us"] / base
+    if "baseline_d33dc3e" in out:
+        base = out["baseline_d33dc3e"]["median_us"]
+        out["ratio_to_baseline"] = out["checked"]["median_us"] / base
+        out["budget_ratio_to_baseline"] = out["checked_with_budget"]["median_us"] / base
+    else:
+        out["baseline_unavailable"] = ("the frozen d33dc3e step needs the loop of before issue 11; "
+                                       "compare with the 0.90 us measured at d33dc3e")
     return out
 
 
@@ -663,12 +671,14 @@ def table(results) -> str:
         rows.append((f"(e) per-step API latency, {e['calls']} calls",
                      f"median {e['median_us']:.2f} us", f"p99 {e['p99_us']:.2f}, p99.9 "
                      f"{e['p999_us']:.2f}, max {e['max_us']:.0f} us",
-                     f"{e['ratio_to_baseline']:.2f}x d33dc3e's unchecked step"))
+                     f"{e['ratio_to_baseline']:.2f}x d33dc3e's unchecked step"
+                     if "ratio_to_baseline" in e else "d33dc3e's step: 0.90 us (not in this run)"))
         rows.append(("    same, per-call budget timer on",
                      f"median {e['checked_with_budget']['median_us']:.2f} us", "",
-                     f"{e['budget_ratio_to_baseline']:.2f}x"))
-        rows.append(("    d33dc3e's step (no checks), same run",
-                     f"median {e['baseline_d33dc3e']['median_us']:.2f} us", "", "1"))
+                     f"{e['budget_ratio_to_baseline']:.2f}x" if "ratio_to_baseline" in e else ""))
+        if "baseline_d33dc3e" in e:
+            rows.append(("    d33dc3e's step (no checks), same run",
+                         f"median {e['baseline_d33dc3e']['median_us']:.2f} us", "", "1"))
     if "mujoco" in results:
         h = results["mujoco"]
         if "skipped" in h:
@@ -715,7 +725,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, smaller batches")
     parser.add_argument("--out", default=str(HERE / "results.json"), help="JSON output path")
-    parser.add_argument("--skip", default="", help="comma-separated: pinocchio,solve_ivp,"
+    parser.add_argument("--skip", default="", help="comma-separated: lower_bound,pinocchio,solve_ivp,"
                                                    "startup,latency,mujoco,batch,memory")
     parser.add_argument("--memory-child", nargs=3, metavar=("COUNT", "DURATION", "TRACE"),
                         help=argparse.SUPPRESS)
@@ -736,7 +746,10 @@ def main(argv=None):
         results[name] = fn()
 
     section("compiled", lambda: bench_compiled(10 if quick else 30))
-    section("lower_bound", lambda: bench_lower_bound(results["compiled"]["per_step_ns"]))
+    if "lower_bound" not in skip:
+        # opcount.py runs the loop with NUMBA_DISABLE_JIT=1, which the kinds-as-parameters
+        # loop of issue 11 no longer supports (its generic kernels dispatch only compiled)
+        section("lower_bound", lambda: bench_lower_bound(results["compiled"]["per_step_ns"]))
     if "pinocchio" not in skip:
         section("pinocchio", lambda: bench_pinocchio(1 if quick else 3, reference))
     if "solve_ivp" not in skip:

@@ -14,8 +14,9 @@ figures measured in this same run:
 (c) the same with the plant integrated by scipy.integrate.solve_ivp between control
     instants (zero-order hold), observer + controller through the per-step API;
 (d) start-up: a fresh process `sensorless run paper-fig2-3 --out TMP`, warm and cold cache;
-(e) per-step API latency over 100,000 calls, against the step of git d33dc3e (before the
-    sample/torque checks; frozen in benchmarks/_baseline_realtime.py) in the same run;
+(e) per-step API latency over 100,000 calls, with and without the per-call budget timer
+    (the step of git d33dc3e, before the checks and the issue 11 loop, measured 0.90 us; a
+    frozen copy of it cannot run on the new loop, so it is no longer timed side by side);
 (h) the closed loop with the plant in MuJoCo (`plant.engine = "mujoco"`, 4 MuJoCo steps per
     control period) against (a)'s compiled plant, paper-fig2-3;
 (f) batch throughput on 1 and 2 threads, and peak memory of 10,000 scenarios, keep="metrics";
@@ -445,14 +446,10 @@ def bench_startup(warm_repeats, cold_repeats) -> dict:
 # --- (e) per-step latency ----------------------------------------------------------------------
 
 def bench_latency(calls) -> dict:
-    """Median latency of `RealtimeController.step` with its sample/torque checks, with the
-    per-call budget timer on, and of the step as of git d33dc3e (no checks, the frozen
-    `_baseline_realtime`) in this same run, interleaved to share the machine's state."""
+    """Median latency of `RealtimeController.step` with its sample/torque checks, and with
+    the per-call budget timer on, interleaved to share the machine's state."""
     from sensorless import simulate
     from sensorless.realtime import RealtimeController
-
-    sys.path.insert(0, str(HERE))
-    from _baseline_realtime import RealtimeController as BaselineController
 
     scenario = dataclasses.replace(_paper(), duration=math.ceil(calls / 1000.0))
     result = simulate(scenario)
@@ -474,12 +471,7 @@ def bench_latency(calls) -> dict:
         return latency
 
     variants_ = {"checked": lambda: RealtimeController(scenario),
-                 "checked_with_budget": lambda: RealtimeController(scenario, budget=1e-3),
-                 "baseline_d33dc3e": lambda: BaselineController(scenario)}
-    try:
-        BaselineController(scenario)
-    except (TypeError, ValueError):  # the frozen step is built on the loop before issue 11
-        del variants_["baseline_d33dc3e"]
+                 "checked_with_budget": lambda: RealtimeController(scenario, budget=1e-3)}
     runs = {name: [] for name in variants_}
     for _ in range(3):  # interleaved rounds
         for name, make in variants_.items():

@@ -159,3 +159,17 @@ def test_mp4_with_imageio_ffmpeg(saved_run, tmp_path):
     frames = sum(1 for _ in reader)
     assert frames == 11  # 1 s at real speed, 10 fps, both ends
     assert tuple(meta["size"]) == tuple(int(v * animate.FRAME_DPI) for v in animate.FRAME_SIZE)
+
+
+def test_joint_points_of_the_planar_5link_scenario_end_at_its_tool_point():
+    """A planar arm is drawn from its own base: the drawing's last point is the tool point
+    of the compiled kinematics (1e-12 m: the same sums of sines and cosines)."""
+    from sensorless import scenarios
+    from sensorless.animate import joint_points
+    from sensorless.simulate import prepare
+
+    prep = prepare(scenarios.load("planar-5link-line", ["duration=0.01"]))
+    q = prep.references.q_des[0]
+    points = joint_points(prep.robot, q)
+    assert np.allclose(points[0], prep.robot.config.base, rtol=0, atol=0)
+    assert np.max(np.abs(points[-1] - np.asarray(prep.robot.fk(q))[:2])) < 1e-12

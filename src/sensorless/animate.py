@@ -63,6 +63,11 @@ def joint_points(robot, q) -> np.ndarray:
                       "cannot be drawn: the model has neither joint_points(q) nor link_lengths")
 
 
+def _robot_name(robot) -> str:
+    """A registered robot's name, or the kind of a robot given as a [robot] table."""
+    return robot if isinstance(robot, str) else f"{getattr(robot, 'kind', 'robot')} arm"
+
+
 def _planar_chain(q, fixed, lengths):
     """Fixed points, then each joint of a planar revolute chain with relative angles q."""
     angles = np.cumsum(q, axis=-1)
@@ -269,7 +274,7 @@ def setup_figure(result, sample: int = 0) -> Figure:
         corner = np.array(surface.point(0.0))
         ax.text(corner[0] + 0.05, corner[1] + 0.012, f"$\\omega$ = {w:g}°", fontsize=7)
         ax.legend(loc="upper left", fontsize=6.5)
-        ax.set_title(f"setup: {result.scenario.robot}, surface eq. 45 at {w:g}°, "
+        ax.set_title(f"setup: {_robot_name(result.scenario.robot)}, surface eq. 45 at {w:g}°, "
                      f"desired path dashed", fontsize=7)
     return fig
 

@@ -579,6 +579,7 @@ class PlanarArm(RobotModel):
         self.q_max = np.radians(np.array(config.q_max_deg))
         self.constants = config.constants()
         self.link_lengths = config.lengths
+        self.base = tuple(config.base)  # joint 1's position, m (drawings start there)
         self.g0 = config.g0
         self.kernels = dict(KERNELS)
 

@@ -403,6 +403,8 @@ class RealtimeController:
         """
         if self._budget_ns is not None:
             return self._timed_step(t, q_measured)
+        # the body is repeated in _timed_step on purpose: one Python call less per step
+        # (the per-call latency is a benchmark target), so keep the two in step
         q = q_measured
         if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._tau.shape
                 and q.flags.c_contiguous):

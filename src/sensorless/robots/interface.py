@@ -60,6 +60,17 @@ def _n_joints_default(robot, q):
 
 
 @generic
+def task_dim(robot, q):
+    """Rows of the robot's Jacobian (SPATIAL_INTERFACE.md): 3 (x, y, orientation) by
+    default, 6 (v, w of the tool point) for a spatial arm; a compile-time constant."""
+
+
+@implement(task_dim)
+def _task_dim_default(robot, q):
+    return 3
+
+
+@generic
 def at(robot, q):
     """What the robot's kernels share at configuration q (default: q itself)."""
 

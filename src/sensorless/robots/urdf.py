@@ -1,0 +1,571 @@
+"""Robots from URDF: any serial chain of revolute and prismatic joints ([robot] kind "urdf").
+
+    [robot]
+    kind = "urdf"
+    urdf = "example-robot-data/panda"     # or a path to a .urdf file
+    tool_frame = "panda_hand_tcp"         # a frame of the URDF (link or joint name)
+    tool_offset = [0.0, 0.0, 0.0]         # the tool point in that frame, m
+    joints = ["panda_joint1", ..., "panda_joint7"]   # actuated, in chain order
+    locked = { panda_finger_joint1 = 0.0, panda_finger_joint2 = 0.0 }  # the others, m / rad
+    friction = [...]                      # viscous, per actuated joint, N m s/rad (N s/m)
+
+Pinocchio (`pin`, extra `urdf`) parses the file and folds the locked joints into their
+parent links (`pin.buildReducedModel`); it is the parser and the test oracle, never called
+in the compiled loop. "example-robot-data/NAME" names a robot of the `example-robot-data`
+package (same extra): panda, ur3, ur5, ur10, or a path below its robots/ directory.
+Joints not listed in `joints` nor `locked` are locked at 0 (clipped into their limits).
+`joints` defaults to every movable joint not in `locked`, in the URDF's order; `friction`
+to the URDF's <dynamics damping>.
+
+Conventions (SPATIAL_INTERFACE.md, `robots.urdf_kernels` for the algorithms): world axes
+are the URDF root link's; the base is fixed. task_dim = 6, pose_size = 12, spatial = True:
+
+    tool_pose        x (12,) = tool point p (m), then R (3x3 row-major, tool -> world)
+    jacobian         J (6, n): (v, w) = J qd, v the tool point's velocity, w the angular
+                     velocity, world axes (Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobian)
+    jacobian_dot     dJ/dt (6, n) along qd;  jacobian_dot_qd  Jdot qd (6,)
+    inertia / coriolis / gravity / nonlinear_forces / regressor: eq. (1), (11), (30)
+
+Parameter vector p (n_params = 11 n), joint/link i = 1..n in chain order:
+
+    p[10 (i-1) : 10 i] = (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz) of
+        link i in its joint frame: Pinocchio's dynamic parameters (`Inertia.
+        toDynamicParameters`), the inertia about the joint frame ORIGIN (not the centre of
+        mass); a locked joint's links are included in its parent link;
+    p[10 n + i - 1] = viscous friction of joint i (D = diag(p[10 n:])).
+
+p_nominal is read from the URDF (and `friction`). The regressor is the Slotine-Li one of
+eq. (30): Y(q, qd, v, a) p = H(q) a + C(q, qd) v + D qd + g(q), C in Christoffel form.
+These are not base parameters: some columns are zero or dependent (e.g. the first link's
+m and m c); the identity holds for every p.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba import njit
+
+from ..errors import ConfigError
+from ..kinds import implement, register
+from . import interface as rb
+from . import urdf_kernels as uk
+from .base import RobotModel
+
+ERD = "example-robot-data/"
+# robots of example-robot-data by name (the files its own loaders read)
+ERD_ROBOTS = {
+    "panda": "panda_description/urdf/panda.urdf",
+    "ur3": "ur_description/urdf/ur3_robot.urdf",
+    "ur5": "ur_description/urdf/ur5_robot.urdf",
+    "ur10": "ur_description/urdf/ur10_robot.urdf",
+}
+
+
+def _pinocchio():
+    try:
+        import pinocchio
+    except ImportError:
+        raise ConfigError("robot.kind", "urdf", "needs the optional package pin (Pinocchio): "
+                                                "pip install 'sensorless[urdf]'") from None
+    return pinocchio
+
+
+def erd_robots_dir() -> str:
+    """The robots/ directory of the installed example-robot-data package."""
+    from importlib import metadata
+    try:
+        dist = metadata.distribution("example-robot-data")
+    except metadata.PackageNotFoundError:
+        raise ConfigError("robot.urdf", "example-robot-data/...",
+                          "needs the optional package example-robot-data: "
+                          "pip install 'sensorless[urdf]'") from None
+    return str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))
+
+
+def resolve_urdf(name: str) -> str:
+    """The file a `urdf` setting names (see the module docstring), or a ConfigError."""
+    if not isinstance(name, str) or not name:
+        raise ConfigError("robot.urdf", name, "allowed: a path to a .urdf file or "
+                                              f"'{ERD}NAME' ({', '.join(ERD_ROBOTS)})")
+    if name.startswith(ERD):
+        rest = name[len(ERD):]
+        path = os.path.join(erd_robots_dir(), ERD_ROBOTS.get(rest, rest))
+        if not os.path.isfile(path):
+            raise ConfigError("robot.urdf", name, f"not a robot of example-robot-data; "
+                                                  f"allowed: {', '.join(ERD + r for r in ERD_ROBOTS)}"
+                                                  f" or {ERD}<path below its robots/ directory>")
+        return path
+    if not os.path.isfile(name):
+        raise ConfigError("robot.urdf", name, "no such file; allowed: a path to a .urdf file "
+                                              f"or '{ERD}NAME' ({', '.join(ERD_ROBOTS)})")
+    return name
+
+
+def _float(field, value, what="a finite number"):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
+            or not math.isfinite(float(value)):
+        raise ConfigError(field, value, f"allowed: {what}")
+    return float(value)
+
+
+def _names(field, value):
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") \
+            or not all(isinstance(v, str) for v in value):
+        raise ConfigError(field, value, "allowed: a list of joint names")
+    return tuple(value)
+
+
+@register("robot", "urdf")
+@dataclass(frozen=True)
+class UrdfRobotConfig:
+    """A serial arm read from a URDF (module docstring). Validated when built (it needs
+    the file): `build()` raises a ConfigError naming the field."""
+
+    urdf: str
+    tool_frame: str
+    tool_offset: tuple = (0.0, 0.0, 0.0)
+    joints: tuple | None = None
+    locked: tuple = ()
+    friction: tuple | None = None
+
+    def __post_init__(self):
+        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        if not isinstance(self.urdf, str) or not self.urdf:
+            raise ConfigError("robot.urdf", self.urdf, "allowed: a path to a .urdf file or "
+                                                       f"'{ERD}NAME' ({', '.join(ERD_ROBOTS)})")
+        if not isinstance(self.tool_frame, str) or not self.tool_frame:
+            raise ConfigError("robot.tool_frame", self.tool_frame, "allowed: a frame name")
+        off = self.tool_offset
+        if isinstance(off, (str, bytes)) or not hasattr(off, "__len__") or len(off) != 3:
+            raise ConfigError("robot.tool_offset", off, "allowed: 3 numbers (m)")
+        set_("tool_offset", tuple(_float(f"robot.tool_offset[{i}]", v) for i, v in enumerate(off)))
+        if self.joints is not None:
+            set_("joints", _names("robot.joints", self.joints))
+        locked = self.locked
+        if isinstance(locked, dict):
+            locked = tuple(locked.items())
+        if isinstance(locked, (str, bytes)) or not hasattr(locked, "__len__") or not all(
+                hasattr(e, "__len__") and len(e) == 2 and isinstance(e[0], str) for e in locked):
+            raise ConfigError("robot.locked", locked,
+                              "allowed: a table { joint_name = value (rad or m) }")
+        set_("locked", tuple((k, _float(f"robot.locked.{k}", v)) for k, v in locked))
+        if self.friction is not None:
+            fr = self.friction
+            if isinstance(fr, (str, bytes)) or not hasattr(fr, "__len__"):
+                raise ConfigError("robot.friction", fr, "allowed: a list of numbers >= 0, "
+                                                        "one per actuated joint")
+            vals = tuple(_float(f"robot.friction[{i}]", v, "a finite number >= 0")
+                         for i, v in enumerate(fr))
+            for i, v in enumerate(vals):
+                if v < 0:
+                    raise ConfigError(f"robot.friction[{i}]", v, "allowed: a number >= 0")
+            set_("friction", vals)
+
+    def build(self) -> "UrdfArm":
+        return UrdfArm(self)
+
+
+# --- parsing -------------------------------------------------------------------------------
+
+_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+             "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
+             "JointModelRevoluteUnboundedUnaligned"}
+_PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+
+
+def _joint_axis(pin, model, data, j):
+    """(type, local axis) of joint j from its motion subspace (Pinocchio: [v; w])."""
+    S = np.asarray(data.joints[j].S).reshape(6)
+    kind = model.joints[j].shortname()
+    if kind in _REVOLUTE and np.allclose(S[:3], 0.0):
+        return uk.REVOLUTE, S[3:] / np.linalg.norm(S[3:])
+    if kind in _PRISMATIC and np.allclose(S[3:], 0.0):
+        return uk.PRISMATIC, S[:3] / np.linalg.norm(S[:3])
+    raise ConfigError("robot.joints", model.names[j], f"joint type {kind} is not supported; "
+                      "allowed: revolute, continuous or prismatic joints")
+
+
+def load_model(config: UrdfRobotConfig):
+    """(reduced Pinocchio model, tool frame id, actuated joint names) for the config."""
+    pin = _pinocchio()
+    path = resolve_urdf(config.urdf)
+    try:
+        full = pin.buildModelFromUrdf(path)
+    except (RuntimeError, ValueError) as e:
+        raise ConfigError("robot.urdf", config.urdf,
+                          f"not a URDF Pinocchio can read ({str(e).splitlines()[0][:120]})") from None
+    movable = [full.names[j] for j in range(1, full.njoints)]
+    mimic = [full.names[j] for j in range(1, full.njoints) if full.joints[j].nv == 0]
+    movable = [m for m in movable if m not in mimic]
+    allowed = ", ".join(movable)
+    locked = dict(config.locked)
+    for name in locked:
+        if name not in movable:
+            raise ConfigError(f"robot.locked.{name}", locked[name],
+                              f"not a movable joint of the URDF; allowed: {allowed}")
+    joints = config.joints if config.joints is not None else tuple(
+        m for m in movable if m not in locked)
+    if not joints:
+        raise ConfigError("robot.joints", list(joints), f"allowed: joint names among {allowed}")
+    seen = set()
+    for i, name in enumerate(joints):
+        if name not in movable:
+            raise ConfigError(f"robot.joints[{i}]", name,
+                              f"not a movable joint of the URDF; allowed: {allowed}")
+        if name in locked:
+            raise ConfigError(f"robot.joints[{i}]", name, "is also in robot.locked; a joint "
+                                                          "is either actuated or locked")
+        if name in seen:
+            raise ConfigError(f"robot.joints[{i}]", name, "listed twice")
+        seen.add(name)
+    if len(joints) > uk.N_MAX:
+        raise ConfigError("robot.joints", f"{len(joints)} joints",
+                          f"allowed: at most {uk.N_MAX} actuated joints")
+    q_ref = pin.neutral(full)
+    lock_ids = []
+    for name in movable:
+        if name in joints:
+            continue
+        j = full.getJointId(name)
+        jm = full.joints[j]
+        lo = full.lowerPositionLimit[jm.idx_q]
+        hi = full.upperPositionLimit[jm.idx_q]
+        if name in locked:
+            value = locked[name]
+            if jm.nq == 1 and np.isfinite(lo) and np.isfinite(hi) and lo < hi \
+                    and not lo <= value <= hi:
+                raise ConfigError(f"robot.locked.{name}", value,
+                                  f"outside the joint's limits [{lo:g}, {hi:g}]")
+        else:
+            value = float(np.clip(0.0, lo, hi)) if jm.nq == 1 and lo <= hi else 0.0
+        if jm.nq == 2:  # continuous: (cos, sin)
+            q_ref[jm.idx_q], q_ref[jm.idx_q + 1] = math.cos(value), math.sin(value)
+        elif jm.nq == 1:
+            q_ref[jm.idx_q] = value
+        else:
+            raise ConfigError(f"robot.locked.{name}", value,
+                              f"joint type {jm.shortname()} cannot be locked here")
+        lock_ids.append(j)
+    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    # a serial chain, in the order given
+    names = [model.names[j] for j in range(1, model.njoints)]
+    for j in range(1, model.njoints):
+        if model.parents[j] != j - 1:
+            raise ConfigError("robot.joints", model.names[j],
+                              f"not a serial chain: its parent is {model.names[model.parents[j]]},"
+                              f" not {model.names[j - 1]}; lock the joints of other branches")
+    if list(joints) != names:
+        raise ConfigError("robot.joints", list(joints),
+                          f"list the actuated joints in chain order: {', '.join(names)}")
+    if not model.existFrame(config.tool_frame):
+        frames = [f.name for f in model.frames if f.name != "universe"]
+        raise ConfigError("robot.tool_frame", config.tool_frame,
+                          f"not a frame of the URDF; allowed: {', '.join(frames)}")
+    tool = model.getFrameId(config.tool_frame)
+    if model.frames[tool].parentJoint == 0:
+        raise ConfigError("robot.tool_frame", config.tool_frame,
+                          "is fixed to the base (no actuated joint moves it)")
+    return model, tool, tuple(names)
+
+
+def chain_constants(pin, model, tool, tool_offset) -> np.ndarray:
+    """The kernels' constants (layout in `urdf_kernels`) from a reduced serial model."""
+    n = model.njoints - 1
+    c = np.zeros(uk.constants_size(n))
+    c[uk.C_N] = n
+    frame = model.frames[tool]
+    c[uk.C_TOOL_JOINT] = frame.parentJoint - 1
+    c[uk.C_GRAVITY:uk.C_GRAVITY + 3] = np.asarray(model.gravity.linear)
+    R = np.asarray(frame.placement.rotation)
+    c[uk.C_TOOL_R:uk.C_TOOL_R + 9] = R.reshape(9)
+    c[uk.C_TOOL_T:uk.C_TOOL_T + 3] = np.asarray(frame.placement.translation) + R @ tool_offset
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    for j in range(1, n + 1):
+        o = uk.C_JOINTS + uk.C_STRIDE * (j - 1)
+        M = model.jointPlacements[j]
+        c[o + uk.J_ROT:o + uk.J_ROT + 9] = np.asarray(M.rotation).reshape(9)
+        c[o + uk.J_POS:o + uk.J_POS + 3] = np.asarray(M.translation)
+        typ, axis = _joint_axis(pin, model, data, j)
+        c[o + uk.J_AXIS:o + uk.J_AXIS + 3] = axis
+        c[o + uk.J_TYPE] = typ
+    return c
+
+
+# --- the bundle and its per-thread kinematics slots ----------------------------------------
+
+UrdfBundle = namedtuple("UrdfBundle", "constants slots")
+
+_threads_launched = False
+
+
+def _launch_threads():
+    """numba.get_thread_id() needs the threading layer loaded before a function using it is
+    read from the cache (else that function crashes the process, numba 0.68)."""
+    global _threads_launched
+    if not _threads_launched:
+        from numba.np.ufunc.parallel import _launch_threads as launch
+        launch()
+        _threads_launched = True
+
+
+def new_slots() -> np.ndarray:
+    """One kinematics slot per numba thread (prange), NaN = holds no configuration."""
+    return np.full((numba.config.NUMBA_NUM_THREADS, uk.SLOT), np.nan)
+
+
+@implement(rb.at, UrdfBundle)
+def _at(robot, q):
+    kin = robot.slots[numba.get_thread_id()]
+    uk._ensure(robot.constants, kin, q)
+    return kin
+
+
+@implement(rb.task_dim, UrdfBundle)
+def _task_dim(robot, q):
+    return 6
+
+
+@implement(rb.inertia, UrdfBundle)
+def _inertia(robot, kin, q, p, H):
+    uk.inertia(robot.constants, kin, q, p, H)
+
+
+@implement(rb.gravity, UrdfBundle)
+def _gravity(robot, kin, q, p, g):
+    uk.gravity(robot.constants, kin, q, p, g)
+
+
+@implement(rb.nonlinear_forces, UrdfBundle)
+def _nonlinear_forces(robot, kin, q, qd, p, N):
+    uk.nonlinear_forces(robot.constants, kin, q, qd, p, N)
+
+
+@implement(rb.coriolis, UrdfBundle)
+def _coriolis(robot, kin, q, qd, p, C):
+    uk.coriolis(robot.constants, kin, q, qd, p, C)
+
+
+@implement(rb.regressor, UrdfBundle)
+def _regressor(robot, kin, q, qd, v, a, Y):
+    uk.regressor(robot.constants, kin, q, qd, v, a, Y)
+
+
+@implement(rb.tool_pose, UrdfBundle)
+def _tool_pose(robot, kin, q, x):
+    uk.tool_pose(robot.constants, kin, q, x)
+
+
+@implement(rb.jacobian, UrdfBundle)
+def _jacobian(robot, kin, q, J):
+    uk.jacobian(robot.constants, kin, q, J)
+
+
+@implement(rb.jacobian_dot, UrdfBundle)
+def _jacobian_dot(robot, kin, q, qd, Jd):
+    uk.jacobian_dot(robot.constants, kin, q, qd, Jd)
+
+
+@implement(rb.jacobian_dot_qd, UrdfBundle)
+def _jacobian_dot_qd(robot, kin, q, qd, a):
+    uk.jacobian_dot_qd(robot.constants, kin, q, qd, a)
+
+
+# Python entry points: one compiled function per kernel, for every UrdfArm (one bundle type)
+@njit(cache=True)
+def _call_inertia(robot, q, p, out):
+    rb.inertia(robot, rb.at(robot, q), q, p, out)
+
+
+@njit(cache=True)
+def _call_gravity(robot, q, p, out):
+    rb.gravity(robot, rb.at(robot, q), q, p, out)
+
+
+@njit(cache=True)
+def _call_nonlinear_forces(robot, q, qd, p, out):
+    rb.nonlinear_forces(robot, rb.at(robot, q), q, qd, p, out)
+
+
+@njit(cache=True)
+def _call_coriolis(robot, q, qd, p, out):
+    rb.coriolis(robot, rb.at(robot, q), q, qd, p, out)
+
+
+@njit(cache=True)
+def _call_regressor(robot, q, qd, v, a, out):
+    rb.regressor(robot, rb.at(robot, q), q, qd, v, a, out)
+
+
+@njit(cache=True)
+def _call_free_acceleration(robot, q, qd, tau, p, work, out):
+    rb.free_acceleration(robot, rb.at(robot, q), q, qd, tau, p, work, out)
+
+
+@njit(cache=True)
+def _call_tool_pose(robot, q, out):
+    rb.tool_pose(robot, rb.at(robot, q), q, out)
+
+
+@njit(cache=True)
+def _call_jacobian(robot, q, out):
+    rb.jacobian(robot, rb.at(robot, q), q, out)
+
+
+@njit(cache=True)
+def _call_jacobian_dot(robot, q, qd, out):
+    rb.jacobian_dot(robot, rb.at(robot, q), q, qd, out)
+
+
+@njit(cache=True)
+def _call_jacobian_dot_qd(robot, q, qd, out):
+    rb.jacobian_dot_qd(robot, rb.at(robot, q), q, qd, out)
+
+
+class UrdfArm(RobotModel):
+    """A serial arm from a URDF (module docstring): its compiled kernels for interactive
+    use, its bundle for the loop, and the reduced Pinocchio model (`pin_model`, oracle)."""
+
+    name = "urdf"
+    task_dim = 6
+    pose_size = 12
+    spatial = True
+
+    def __init__(self, config: UrdfRobotConfig):
+        pin = _pinocchio()
+        model, tool, names = load_model(config)
+        self.config = config
+        self.pin_model = model
+        self.tool_frame_id = tool
+        self.joint_names = names
+        n = len(names)
+        self.n = n
+        self.n_params = 11 * n
+        if config.friction is not None and len(config.friction) != n:
+            raise ConfigError("robot.friction", list(config.friction),
+                              f"allowed: a list of {n} numbers >= 0, one per actuated joint "
+                              f"({', '.join(names)})")
+        self.constants = chain_constants(pin, model, tool, np.asarray(config.tool_offset))
+        p = np.empty(11 * n)
+        for j in range(1, n + 1):
+            p[10 * (j - 1):10 * j] = model.inertias[j].toDynamicParameters()
+        p[10 * n:] = (np.asarray(config.friction) if config.friction is not None
+                      else np.asarray(model.damping)[:n])
+        self.p_nominal = p
+        self._nq_pin = model.nq
+        cont = [j for j in range(1, n + 1) if model.joints[j].nq == 2]
+        self.q_min, self.q_max = self._angle_limits(model, n)
+        self._continuous = cont
+        self.g0 = float(np.linalg.norm(model.gravity.linear))
+        _launch_threads()
+        self._bundle = UrdfBundle(self.constants, new_slots())
+
+    @staticmethod
+    def _angle_limits(model, n):
+        lo, hi = np.empty(n), np.empty(n)
+        for j in range(1, n + 1):
+            jm = model.joints[j]
+            if jm.nq == 2:  # continuous joint: one turn
+                lo[j - 1], hi[j - 1] = -math.pi, math.pi
+            else:
+                lo[j - 1] = model.lowerPositionLimit[jm.idx_q]
+                hi[j - 1] = model.upperPositionLimit[jm.idx_q]
+        return lo, hi
+
+    def bundle(self) -> UrdfBundle:
+        """What the compiled kernels read (see `robots.interface`)."""
+        return self._bundle
+
+    def pin_q(self, q):
+        """Pinocchio's configuration vector for joint angles q (continuous joints as
+        (cos, sin))."""
+        q = np.asarray(q, float)
+        if not self._continuous:
+            return q.copy()
+        out = np.empty(self._nq_pin)
+        for j in range(1, self.n + 1):
+            jm = self.pin_model.joints[j]
+            if jm.nq == 2:
+                out[jm.idx_q], out[jm.idx_q + 1] = math.cos(q[j - 1]), math.sin(q[j - 1])
+            else:
+                out[jm.idx_q] = q[j - 1]
+        return out
+
+    def friction(self, p):
+        """D = diag(p[10 n:]), N m s/rad (N s/m for a prismatic joint)."""
+        return np.diag(np.asarray(p, float)[10 * self.n:])
+
+    def _a(self, x):
+        return np.ascontiguousarray(x, dtype=float)
+
+    def H(self, q, p=None):
+        out = np.empty((self.n, self.n))
+        _call_inertia(self._bundle, self._a(q), self._a(self._p(p)), out)
+        return out
+
+    def g(self, q, p=None):
+        out = np.empty(self.n)
+        _call_gravity(self._bundle, self._a(q), self._a(self._p(p)), out)
+        return out
+
+    def N(self, q, qd, p=None):
+        out = np.empty(self.n)
+        _call_nonlinear_forces(self._bundle, self._a(q), self._a(qd), self._a(self._p(p)), out)
+        return out
+
+    def C(self, q, qd, p=None):
+        out = np.empty((self.n, self.n))
+        _call_coriolis(self._bundle, self._a(q), self._a(qd), self._a(self._p(p)), out)
+        return out
+
+    def Y(self, q, qd, qd_r, qdd_r):
+        out = np.empty((self.n, self.n_params))
+        _call_regressor(self._bundle, self._a(q), self._a(qd), self._a(qd_r), self._a(qdd_r),
+                        out)
+        return out
+
+    def free_acceleration(self, q, qd, tau, p=None):
+        """qdd = H^-1 (tau - N(q, qd)) (no contact)."""
+        out = np.empty(self.n)
+        work = np.empty(rb.work_size(self.n))
+        _call_free_acceleration(self._bundle, self._a(q), self._a(qd), self._a(tau),
+                                self._a(self._p(p)), work, out)
+        return out
+
+    def tool_pose(self, q):
+        """(12,): tool point (m), then R row-major."""
+        out = np.empty(12)
+        _call_tool_pose(self._bundle, self._a(q), out)
+        return out
+
+    def fk(self, q):
+        """(p (3,), R (3, 3)) of the tool."""
+        x = self.tool_pose(q)
+        return x[:3], x[3:].reshape(3, 3)
+
+    def jacobian(self, q):
+        out = np.empty((6, self.n))
+        _call_jacobian(self._bundle, self._a(q), out)
+        return out
+
+    def jacobian_dot(self, q, qd):
+        out = np.empty((6, self.n))
+        _call_jacobian_dot(self._bundle, self._a(q), self._a(qd), out)
+        return out
+
+    def jacobian_dot_qd(self, q, qd):
+        out = np.empty(6)
+        _call_jacobian_dot_qd(self._bundle, self._a(q), self._a(qd), out)
+        return out
+
+    def _inverse_kinematics(self, x, y, phi, elbow):
+        raise ConfigError("robot", "urdf", "planar (x, y, phi) inverse kinematics does not "
+                                           "apply to a spatial arm")
+

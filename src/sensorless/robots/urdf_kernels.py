@@ -1,0 +1,639 @@
+"""Compiled kinematics and dynamics of a serial chain of revolute and prismatic joints.
+
+The kernels of the `urdf` robot kind (`robots.urdf` parses the URDF with Pinocchio and
+fills `constants`; Pinocchio is never called here). All are @njit(cache=True,
+error_model="numpy"), write into their last argument, allocate nothing on the heap (their
+n-vectors live in a fixed block on the stack, as in `robots.planar`) and take n from
+`constants`.
+
+Convention (SPATIAL_INTERFACE.md): every spatial quantity is in WORLD axes, and spatial
+vectors are taken at the WORLD ORIGIN O (Featherstone's "absolute" coordinates): a motion
+(w, v) is the angular velocity w and the velocity v of the body point passing through O;
+a force (n, f) is the moment about O and the force. In these coordinates the composite
+inertia of a subtree is the plain sum of its links' inertias and no frame-to-frame
+transform is needed in the recursions:
+
+    joint j motion subspace   S_j = (z_j, o_j x z_j)  revolute,   (0, z_j)  prismatic
+    link velocity             V_j = V_(j-1) + S_j qd_j
+    dS_j/dt                   = V_j x S_j                      (motion cross product)
+    link inertia (world, at O) I_j (w, v) = (Ibar w + h x v,  m v - h x w)
+    Newton-Euler               F_j = I_j A_j + V_j x* (I_j V_j)  (x* the force cross product)
+
+with z_j the joint axis and o_j the joint frame origin in world axes. Pinocchio's joint
+convention: oMi = oM(parent) * jointPlacement * exp(S q); the rotation of a revolute joint
+about its local axis a is Rodrigues' formula.
+
+Per link the 10 inertial parameters are Pinocchio's dynamic parameters in the link's
+joint frame: (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz), the rotational
+inertia about the JOINT FRAME ORIGIN (I_com + m (|c|^2 1 - c c^T)); p = (pi_1, ..., pi_n,
+d_1, ..., d_n), the d_i viscous friction of joint i (D = diag(d)).
+
+`kin` is a row of the bundle's per-thread slots (see `robots.urdf`): the joint angles it
+was computed for, then the world pose of every joint frame, its motion subspace and the
+tool frame. `_ensure` recomputes it when q differs, so a kernel is right whatever kin it is
+given; sharing one kin across the kernels at one q saves the forward pass.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+N_MAX = 12  # joints a chain may have (the stack blocks are sized for it)
+
+# --- constants layout ------------------------------------------------------------------
+C_N = 0          # number of joints n
+C_TOOL_JOINT = 1  # index (0-based) of the joint the tool frame is attached to
+C_GRAVITY = 2    # gravity vector (3,), m/s^2, world (Pinocchio's model.gravity.linear)
+C_TOOL_R = 5     # tool frame rotation in its joint's frame (3x3 row-major)
+C_TOOL_T = 14    # tool POINT in its joint's frame (frame origin + R_frame tool_offset), m
+C_JOINTS = 17    # per joint, stride C_STRIDE:
+C_STRIDE = 16    # [0:9] placement rotation, [9:12] placement translation, [12:15] axis,
+J_ROT, J_POS, J_AXIS, J_TYPE = 0, 9, 12, 15  # [15] type
+REVOLUTE, PRISMATIC = 0.0, 1.0
+
+# --- kin layout ------------------------------------------------------------------------
+K_Q = 0                  # the q it was computed for (NaN: none yet)
+K_TOOL_R = N_MAX         # tool frame rotation, world (3x3 row-major)
+K_TOOL_P = N_MAX + 9     # tool point, world, m
+K_JOINTS = N_MAX + 12    # per joint, stride K_STRIDE: R (9), o (3), S = (s_a, s_l) (6)
+K_STRIDE = 18
+K_R, K_O, K_SA, K_SL = 0, 9, 12, 15
+SLOT = K_JOINTS + K_STRIDE * N_MAX
+
+
+def constants_size(n: int) -> int:
+    return C_JOINTS + C_STRIDE * n
+
+
+# --- stack scratch (as robots.planar) ----------------------------------------------------
+_V, _A, _F = 0, 6 * N_MAX, 12 * N_MAX  # motion / force blocks, 6 per link
+_I = 18 * N_MAX           # world link inertias, 10 per link
+_W = 28 * N_MAX           # a second motion block
+_Y = 34 * N_MAX           # 60: one link's 6x10 regressor; 60 more: a temporary
+_SCRATCH = 34 * N_MAX + 120
+
+if numba.config.DISABLE_JIT:  # plain Python for debugging
+    def _scratch():
+        return np.empty(_SCRATCH)
+else:
+    @intrinsic
+    def _stack_block(typingctx):
+        """Pointer to _SCRATCH float64 on the stack of the function that calls this."""
+        def codegen(context, builder, signature, args):
+            ty = context.get_value_type(types.float64)
+            return cgutils.alloca_once(builder, ty,
+                                       size=context.get_constant(types.intp, _SCRATCH))
+        return types.CPointer(types.float64)(), codegen
+
+    @njit(inline="always")
+    def _scratch():
+        return _stack_block()
+
+
+# --- small vector algebra on tuples --------------------------------------------------------
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _motion_cross(w0, w1, w2, v0, v1, v2, a0, a1, a2, l0, l1, l2):
+    """(w, v) x (a, l) = (w x a, w x l + v x a): derivative of a motion fixed in a body
+    moving with (w, v)."""
+    c0, c1, c2 = _cross(w0, w1, w2, a0, a1, a2)
+    d0, d1, d2 = _cross(w0, w1, w2, l0, l1, l2)
+    e0, e1, e2 = _cross(v0, v1, v2, a0, a1, a2)
+    return c0, c1, c2, d0 + e0, d1 + e1, d2 + e2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _force_cross(w0, w1, w2, v0, v1, v2, n0, n1, n2, f0, f1, f2):
+    """(w, v) x* (n, f) = (w x n + v x f, w x f)."""
+    c0, c1, c2 = _cross(w0, w1, w2, n0, n1, n2)
+    d0, d1, d2 = _cross(v0, v1, v2, f0, f1, f2)
+    e0, e1, e2 = _cross(w0, w1, w2, f0, f1, f2)
+    return c0 + d0, c1 + d1, c2 + d2, e0, e1, e2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _apply_inertia(I, o, w0, w1, w2, v0, v1, v2):
+    """I (w, v) = (Ibar w + h x v, m v - h x w) for the 10 numbers at I[o:o+10]:
+    m, h (3), Ibar (xx, xy, yy, xz, yz, zz)."""
+    m = I[o]
+    h0, h1, h2 = I[o + 1], I[o + 2], I[o + 3]
+    ixx, ixy, iyy, ixz, iyz, izz = I[o + 4], I[o + 5], I[o + 6], I[o + 7], I[o + 8], I[o + 9]
+    c0, c1, c2 = _cross(h0, h1, h2, v0, v1, v2)
+    d0, d1, d2 = _cross(h0, h1, h2, w0, w1, w2)
+    return (ixx * w0 + ixy * w1 + ixz * w2 + c0,
+            ixy * w0 + iyy * w1 + iyz * w2 + c1,
+            ixz * w0 + iyz * w1 + izz * w2 + c2,
+            m * v0 - d0, m * v1 - d1, m * v2 - d2)
+
+
+# --- forward kinematics ---------------------------------------------------------------------
+
+@njit(cache=True, error_model="numpy")
+def forward_kinematics(c, q, kin):
+    """World pose of every joint frame, their motion subspaces and the tool frame, into kin."""
+    n = int(c[C_N])
+    for j in range(n):
+        cj = C_JOINTS + C_STRIDE * j
+        kj = K_JOINTS + K_STRIDE * j
+        if j == 0:
+            p00, p01, p02, p10, p11, p12, p20, p21, p22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+            po0, po1, po2 = 0.0, 0.0, 0.0
+        else:
+            kp = kj - K_STRIDE
+            p00, p01, p02 = kin[kp], kin[kp + 1], kin[kp + 2]
+            p10, p11, p12 = kin[kp + 3], kin[kp + 4], kin[kp + 5]
+            p20, p21, p22 = kin[kp + 6], kin[kp + 7], kin[kp + 8]
+            po0, po1, po2 = kin[kp + K_O], kin[kp + K_O + 1], kin[kp + K_O + 2]
+        # Rt = P Rp, ot = o_p + P tp
+        r = cj + J_ROT
+        a00 = p00 * c[r] + p01 * c[r + 3] + p02 * c[r + 6]
+        a01 = p00 * c[r + 1] + p01 * c[r + 4] + p02 * c[r + 7]
+        a02 = p00 * c[r + 2] + p01 * c[r + 5] + p02 * c[r + 8]
+        a10 = p10 * c[r] + p11 * c[r + 3] + p12 * c[r + 6]
+        a11 = p10 * c[r + 1] + p11 * c[r + 4] + p12 * c[r + 7]
+        a12 = p10 * c[r + 2] + p11 * c[r + 5] + p12 * c[r + 8]
+        a20 = p20 * c[r] + p21 * c[r + 3] + p22 * c[r + 6]
+        a21 = p20 * c[r + 1] + p21 * c[r + 4] + p22 * c[r + 7]
+        a22 = p20 * c[r + 2] + p21 * c[r + 5] + p22 * c[r + 8]
+        t0, t1, t2 = c[cj + J_POS], c[cj + J_POS + 1], c[cj + J_POS + 2]
+        o0 = po0 + p00 * t0 + p01 * t1 + p02 * t2
+        o1 = po1 + p10 * t0 + p11 * t1 + p12 * t2
+        o2 = po2 + p20 * t0 + p21 * t1 + p22 * t2
+        ax, ay, az = c[cj + J_AXIS], c[cj + J_AXIS + 1], c[cj + J_AXIS + 2]
+        z0 = a00 * ax + a01 * ay + a02 * az
+        z1 = a10 * ax + a11 * ay + a12 * az
+        z2 = a20 * ax + a21 * ay + a22 * az
+        qj = q[j]
+        if c[cj + J_TYPE] == REVOLUTE:
+            # R = Rt Rot(a, q) = cos Rt + sin [z]x Rt + (1 - cos) z a^T, column by column
+            cq, sq = math.cos(qj), math.sin(qj)
+            u = 1.0 - cq
+            x0, x1, x2 = _cross(z0, z1, z2, a00, a10, a20)
+            b00, b10, b20 = cq * a00 + sq * x0 + u * z0 * ax, cq * a10 + sq * x1 + u * z1 * ax, \
+                cq * a20 + sq * x2 + u * z2 * ax
+            x0, x1, x2 = _cross(z0, z1, z2, a01, a11, a21)
+            b01, b11, b21 = cq * a01 + sq * x0 + u * z0 * ay, cq * a11 + sq * x1 + u * z1 * ay, \
+                cq * a21 + sq * x2 + u * z2 * ay
+            x0, x1, x2 = _cross(z0, z1, z2, a02, a12, a22)
+            b02, b12, b22 = cq * a02 + sq * x0 + u * z0 * az, cq * a12 + sq * x1 + u * z1 * az, \
+                cq * a22 + sq * x2 + u * z2 * az
+            l0, l1, l2 = _cross(o0, o1, o2, z0, z1, z2)
+            kin[kj + K_SA], kin[kj + K_SA + 1], kin[kj + K_SA + 2] = z0, z1, z2
+            kin[kj + K_SL], kin[kj + K_SL + 1], kin[kj + K_SL + 2] = l0, l1, l2
+        else:
+            b00, b01, b02, b10, b11, b12, b20, b21, b22 = a00, a01, a02, a10, a11, a12, a20, a21, a22
+            o0 += z0 * qj
+            o1 += z1 * qj
+            o2 += z2 * qj
+            kin[kj + K_SA], kin[kj + K_SA + 1], kin[kj + K_SA + 2] = 0.0, 0.0, 0.0
+            kin[kj + K_SL], kin[kj + K_SL + 1], kin[kj + K_SL + 2] = z0, z1, z2
+        kin[kj], kin[kj + 1], kin[kj + 2] = b00, b01, b02
+        kin[kj + 3], kin[kj + 4], kin[kj + 5] = b10, b11, b12
+        kin[kj + 6], kin[kj + 7], kin[kj + 8] = b20, b21, b22
+        kin[kj + K_O], kin[kj + K_O + 1], kin[kj + K_O + 2] = o0, o1, o2
+    # the tool frame: R_t = R_k Rf, p_t = o_k + R_k tf
+    kj = K_JOINTS + K_STRIDE * int(c[C_TOOL_JOINT])
+    for a in range(3):
+        for b in range(3):
+            kin[K_TOOL_R + 3 * a + b] = (kin[kj + 3 * a] * c[C_TOOL_R + b]
+                                         + kin[kj + 3 * a + 1] * c[C_TOOL_R + 3 + b]
+                                         + kin[kj + 3 * a + 2] * c[C_TOOL_R + 6 + b])
+        kin[K_TOOL_P + a] = kin[kj + K_O + a] + (kin[kj + 3 * a] * c[C_TOOL_T]
+                                                 + kin[kj + 3 * a + 1] * c[C_TOOL_T + 1]
+                                                 + kin[kj + 3 * a + 2] * c[C_TOOL_T + 2])
+    for j in range(n):
+        kin[K_Q + j] = q[j]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _ensure(c, kin, q):
+    """kin computed for this q (recomputed if it holds another configuration)."""
+    n = int(c[C_N])
+    for j in range(n):
+        if kin[K_Q + j] != q[j]:
+            forward_kinematics(c, q, kin)
+            return
+
+
+# --- world link inertias ------------------------------------------------------------------
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _world_inertias(c, kin, p, n, w):
+    """Each link's inertia at O in world axes (m, h, Ibar) into w[_I + 10 j], from its
+    dynamic parameters in its joint frame: h' = R h_l, Ibar_o = R Ibar_l R^T, then the
+    shift from o to O: Ibar_O = Ibar_o + m (|o|^2 1 - o o^T) - (h' o^T + o h'^T)
+    + 2 (o . h') 1, h_O = h' + m o."""
+    for j in range(n):
+        kj = K_JOINTS + K_STRIDE * j
+        pj = 10 * j
+        m = p[pj]
+        hl0, hl1, hl2 = p[pj + 1], p[pj + 2], p[pj + 3]
+        lxx, lxy, lyy, lxz, lyz, lzz = p[pj + 4], p[pj + 5], p[pj + 6], p[pj + 7], p[pj + 8], p[pj + 9]
+        r00, r01, r02 = kin[kj], kin[kj + 1], kin[kj + 2]
+        r10, r11, r12 = kin[kj + 3], kin[kj + 4], kin[kj + 5]
+        r20, r21, r22 = kin[kj + 6], kin[kj + 7], kin[kj + 8]
+        o0, o1, o2 = kin[kj + K_O], kin[kj + K_O + 1], kin[kj + K_O + 2]
+        h0 = r00 * hl0 + r01 * hl1 + r02 * hl2
+        h1 = r10 * hl0 + r11 * hl1 + r12 * hl2
+        h2 = r20 * hl0 + r21 * hl1 + r22 * hl2
+        # T = R Ibar_l
+        t00 = r00 * lxx + r01 * lxy + r02 * lxz
+        t01 = r00 * lxy + r01 * lyy + r02 * lyz
+        t02 = r00 * lxz + r01 * lyz + r02 * lzz
+        t10 = r10 * lxx + r11 * lxy + r12 * lxz
+        t11 = r10 * lxy + r11 * lyy + r12 * lyz
+        t12 = r10 * lxz + r11 * lyz + r12 * lzz
+        t20 = r20 * lxx + r21 * lxy + r22 * lxz
+        t21 = r20 * lxy + r21 * lyy + r22 * lyz
+        t22 = r20 * lxz + r21 * lyz + r22 * lzz
+        oo = o0 * o0 + o1 * o1 + o2 * o2
+        oh = o0 * h0 + o1 * h1 + o2 * h2
+        d = m * oo + 2.0 * oh
+        i = _I + 10 * j
+        w[i] = m
+        w[i + 1] = h0 + m * o0
+        w[i + 2] = h1 + m * o1
+        w[i + 3] = h2 + m * o2
+        w[i + 4] = t00 * r00 + t01 * r01 + t02 * r02 + d - m * o0 * o0 - 2.0 * h0 * o0
+        w[i + 5] = t00 * r10 + t01 * r11 + t02 * r12 - m * o0 * o1 - h0 * o1 - o0 * h1
+        w[i + 6] = t10 * r10 + t11 * r11 + t12 * r12 + d - m * o1 * o1 - 2.0 * h1 * o1
+        w[i + 7] = t00 * r20 + t01 * r21 + t02 * r22 - m * o0 * o2 - h0 * o2 - o0 * h2
+        w[i + 8] = t10 * r20 + t11 * r21 + t12 * r22 - m * o1 * o2 - h1 * o2 - o1 * h2
+        w[i + 9] = t20 * r20 + t21 * r21 + t22 * r22 + d - m * o2 * o2 - 2.0 * h2 * o2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _velocities(kin, qd, n, w, off):
+    """V_j = V_(j-1) + S_j qd_j into w[off + 6 j : off + 6 j + 6]."""
+    v0 = v1 = v2 = v3 = v4 = v5 = 0.0
+    for j in range(n):
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        s = qd[j]
+        v0 += kin[kj] * s
+        v1 += kin[kj + 1] * s
+        v2 += kin[kj + 2] * s
+        v3 += kin[kj + 3] * s
+        v4 += kin[kj + 4] * s
+        v5 += kin[kj + 5] * s
+        o = off + 6 * j
+        w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5] = v0, v1, v2, v3, v4, v5
+
+
+# --- the kernels --------------------------------------------------------------------------
+
+@njit(cache=True, error_model="numpy")
+def tool_pose(c, kin, q, x):
+    """x (12,): the tool point p (world, m), then the tool frame's rotation R (row-major,
+    tool frame -> world)."""
+    _ensure(c, kin, q)
+    for a in range(3):
+        x[a] = kin[K_TOOL_P + a]
+    for a in range(9):
+        x[3 + a] = kin[K_TOOL_R + a]
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian(c, kin, q, J):
+    """J (6, n): (v, w) of the tool point = J qd, world axes (Pinocchio's frame Jacobian
+    LOCAL_WORLD_ALIGNED at the tool point); columns after the tool's joint are zero."""
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    k = int(c[C_TOOL_JOINT])
+    px, py, pz = kin[K_TOOL_P], kin[K_TOOL_P + 1], kin[K_TOOL_P + 2]
+    for j in range(n):
+        if j > k:
+            for r in range(6):
+                J[r, j] = 0.0
+            continue
+        kj = K_JOINTS + K_STRIDE * j
+        a0, a1, a2 = kin[kj + K_SA], kin[kj + K_SA + 1], kin[kj + K_SA + 2]
+        e0, e1, e2 = _cross(a0, a1, a2, px, py, pz)
+        J[0, j] = kin[kj + K_SL] + e0
+        J[1, j] = kin[kj + K_SL + 1] + e1
+        J[2, j] = kin[kj + K_SL + 2] + e2
+        J[3, j] = a0
+        J[4, j] = a1
+        J[5, j] = a2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _jacobian_dot_columns(c, kin, qd, n, w, Jd, want_matrix):
+    """dJ/dt column by column (into Jd if want_matrix); returns Jdot qd (6 floats):
+    dS_j/dt = V_j x S_j; column j of J at the point p is (s_l + s_a x p, s_a), so its
+    derivative is (ds_l + ds_a x p + s_a x pdot, ds_a), pdot = v_k + w_k x p."""
+    k = int(c[C_TOOL_JOINT])
+    _velocities(kin, qd, n, w, _V)
+    px, py, pz = kin[K_TOOL_P], kin[K_TOOL_P + 1], kin[K_TOOL_P + 2]
+    vk = _V + 6 * k
+    e0, e1, e2 = _cross(w[vk], w[vk + 1], w[vk + 2], px, py, pz)
+    pd0, pd1, pd2 = w[vk + 3] + e0, w[vk + 4] + e1, w[vk + 5] + e2
+    a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+    for j in range(n):
+        if j > k:
+            if want_matrix:
+                for r in range(6):
+                    Jd[r, j] = 0.0
+            continue
+        kj = K_JOINTS + K_STRIDE * j
+        vj = _V + 6 * j
+        sa0, sa1, sa2 = kin[kj + K_SA], kin[kj + K_SA + 1], kin[kj + K_SA + 2]
+        d0, d1, d2, d3, d4, d5 = _motion_cross(
+            w[vj], w[vj + 1], w[vj + 2], w[vj + 3], w[vj + 4], w[vj + 5],
+            sa0, sa1, sa2, kin[kj + K_SL], kin[kj + K_SL + 1], kin[kj + K_SL + 2])
+        f0, f1, f2 = _cross(d0, d1, d2, px, py, pz)
+        g0, g1, g2 = _cross(sa0, sa1, sa2, pd0, pd1, pd2)
+        c0, c1, c2 = d3 + f0 + g0, d4 + f1 + g1, d5 + f2 + g2
+        s = qd[j]
+        a0 += c0 * s
+        a1 += c1 * s
+        a2 += c2 * s
+        a3 += d0 * s
+        a4 += d1 * s
+        a5 += d2 * s
+        if want_matrix:
+            Jd[0, j], Jd[1, j], Jd[2, j] = c0, c1, c2
+            Jd[3, j], Jd[4, j], Jd[5, j] = d0, d1, d2
+    return a0, a1, a2, a3, a4, a5
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_dot(c, kin, q, qd, Jd):
+    """dJ/dt (6, n) along qd."""
+    _ensure(c, kin, q)
+    w = _scratch()
+    _jacobian_dot_columns(c, kin, qd, int(c[C_N]), w, Jd, True)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_dot_qd(c, kin, q, qd, a):
+    """Jdot qd (6,): the tool point's classical acceleration (and the angular one) at
+    qdd = 0."""
+    _ensure(c, kin, q)
+    w = _scratch()
+    a[0], a[1], a[2], a[3], a[4], a[5] = _jacobian_dot_columns(c, kin, qd, int(c[C_N]), w,
+                                                               a.reshape((6, 1)), False)
+
+
+@njit(cache=True, error_model="numpy")
+def inertia(c, kin, q, p, H):
+    """H(q) (n, n) by the composite-rigid-body algorithm: H_ij = S_i . (I^c_j S_j) for
+    i <= j, I^c_j = sum_(k >= j) I_k (world coordinates at O)."""
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    w = _scratch()
+    _world_inertias(c, kin, p, n, w)
+    for j in range(n - 2, -1, -1):  # composite inertias, in place
+        for e in range(10):
+            w[_I + 10 * j + e] += w[_I + 10 * (j + 1) + e]
+    for j in range(n):
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        f0, f1, f2, f3, f4, f5 = _apply_inertia(w, _I + 10 * j, kin[kj], kin[kj + 1], kin[kj + 2],
+                                                kin[kj + 3], kin[kj + 4], kin[kj + 5])
+        for i in range(j + 1):
+            ki = K_JOINTS + K_STRIDE * i + K_SA
+            h = (kin[ki] * f0 + kin[ki + 1] * f1 + kin[ki + 2] * f2
+                 + kin[ki + 3] * f3 + kin[ki + 4] * f4 + kin[ki + 5] * f5)
+            H[i, j] = h
+            H[j, i] = h
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rnea(c, kin, qd, p, n, w, tau, with_velocity):
+    """tau = C(q, qd) qd + g(q) (with_velocity) or g(q), by Newton-Euler at qdd = 0."""
+    g0, g1, g2 = c[C_GRAVITY], c[C_GRAVITY + 1], c[C_GRAVITY + 2]
+    _world_inertias(c, kin, p, n, w)
+    a0 = a1 = a2 = 0.0
+    a3, a4, a5 = -g0, -g1, -g2  # the base accelerates upwards: gravity
+    if with_velocity:
+        _velocities(kin, qd, n, w, _V)
+    for j in range(n):
+        i = _I + 10 * j
+        f = _F + 6 * j
+        if with_velocity:
+            kj = K_JOINTS + K_STRIDE * j + K_SA
+            vj = _V + 6 * j
+            v0, v1, v2, v3, v4, v5 = w[vj], w[vj + 1], w[vj + 2], w[vj + 3], w[vj + 4], w[vj + 5]
+            d0, d1, d2, d3, d4, d5 = _motion_cross(v0, v1, v2, v3, v4, v5, kin[kj], kin[kj + 1],
+                                                   kin[kj + 2], kin[kj + 3], kin[kj + 4],
+                                                   kin[kj + 5])
+            s = qd[j]
+            a0 += d0 * s
+            a1 += d1 * s
+            a2 += d2 * s
+            a3 += d3 * s
+            a4 += d4 * s
+            a5 += d5 * s
+            m0, m1, m2, m3, m4, m5 = _apply_inertia(w, i, v0, v1, v2, v3, v4, v5)
+            x0, x1, x2, x3, x4, x5 = _force_cross(v0, v1, v2, v3, v4, v5, m0, m1, m2, m3, m4, m5)
+        else:
+            x0 = x1 = x2 = x3 = x4 = x5 = 0.0
+        e0, e1, e2, e3, e4, e5 = _apply_inertia(w, i, a0, a1, a2, a3, a4, a5)
+        w[f], w[f + 1], w[f + 2] = e0 + x0, e1 + x1, e2 + x2
+        w[f + 3], w[f + 4], w[f + 5] = e3 + x3, e4 + x4, e5 + x5
+    f0 = f1 = f2 = f3 = f4 = f5 = 0.0
+    for j in range(n - 1, -1, -1):
+        f = _F + 6 * j
+        f0 += w[f]
+        f1 += w[f + 1]
+        f2 += w[f + 2]
+        f3 += w[f + 3]
+        f4 += w[f + 4]
+        f5 += w[f + 5]
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        tau[j] = (kin[kj] * f0 + kin[kj + 1] * f1 + kin[kj + 2] * f2
+                  + kin[kj + 3] * f3 + kin[kj + 4] * f4 + kin[kj + 5] * f5)
+
+
+@njit(cache=True, error_model="numpy")
+def nonlinear_forces(c, kin, q, qd, p, N):
+    """N = C(q, qd) qd + D qd + g(q) (n,), eq. (11), by Newton-Euler at qdd = 0."""
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    w = _scratch()
+    _rnea(c, kin, qd, p, n, w, N, True)
+    for j in range(n):
+        N[j] += p[10 * n + j] * qd[j]
+
+
+@njit(cache=True, error_model="numpy")
+def gravity(c, kin, q, p, g):
+    """g(q) (n,)."""
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    w = _scratch()
+    _rnea(c, kin, q, p, n, w, g, False)
+
+
+# --- Coriolis matrix and the Slotine-Li regressor --------------------------------------------
+# C(q, qd) v is symmetric bilinear in (qd, v) for the Christoffel C (Gamma_ijk = Gamma_ikj),
+# and Newton-Euler at qdd = 0 without gravity gives its diagonal C(q, w) w. The symmetric
+# bilinear form with that diagonal is unique (polarisation), and Newton-Euler's is:
+#     A_k = A_(k-1) + S_k a_k + 1/2 (V_k x S_k v_k + W_k x S_k qd_k)     (A_(-1) = -gravity)
+#     F_k = I_k A_k + 1/2 (V_k x* I_k W_k + W_k x* I_k V_k)
+#     tau_i = S_i . sum_(k >= i) F_k  =  H a + C(q, qd) v + g
+# with V the link velocities along qd and W those along v; for v = qd it is the usual
+# Newton-Euler. The regressor takes F_k in the link's joint frame, linear in its 10
+# parameters; C's column j is the case v = e_j: W_k = S_j (k >= j), and
+# A_k = V_j x S_j + 1/2 S_j x V_k.
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _yi_column(col, a0, a1, a2, l0, l1, l2):
+    """Column `col` of the 6 x 10 matrix Y_I(x) with Y_I(x) pi = I x for the motion
+    x = (a, l) in the link frame (pi in Pinocchio's order): (moment, force)."""
+    if col == 0:
+        return 0.0, 0.0, 0.0, l0, l1, l2
+    if col == 1:
+        return 0.0, -l2, l1, 0.0, a2, -a1
+    if col == 2:
+        return l2, 0.0, -l0, -a2, 0.0, a0
+    if col == 3:
+        return -l1, l0, 0.0, a1, -a0, 0.0
+    if col == 4:
+        return a0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if col == 5:
+        return a1, a0, 0.0, 0.0, 0.0, 0.0
+    if col == 6:
+        return 0.0, a1, 0.0, 0.0, 0.0, 0.0
+    if col == 7:
+        return a2, 0.0, a0, 0.0, 0.0, 0.0
+    if col == 8:
+        return 0.0, a2, a1, 0.0, 0.0, 0.0
+    return 0.0, 0.0, a2, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _to_link(kin, kk, w0, w1, w2, v0, v1, v2):
+    """A motion at O in world axes, in joint frame k (at o_k, local axes)."""
+    o0, o1, o2 = kin[kk + K_O], kin[kk + K_O + 1], kin[kk + K_O + 2]
+    e0, e1, e2 = _cross(w0, w1, w2, o0, o1, o2)
+    u0, u1, u2 = v0 + e0, v1 + e1, v2 + e2
+    return (kin[kk] * w0 + kin[kk + 3] * w1 + kin[kk + 6] * w2,
+            kin[kk + 1] * w0 + kin[kk + 4] * w1 + kin[kk + 7] * w2,
+            kin[kk + 2] * w0 + kin[kk + 5] * w1 + kin[kk + 8] * w2,
+            kin[kk] * u0 + kin[kk + 3] * u1 + kin[kk + 6] * u2,
+            kin[kk + 1] * u0 + kin[kk + 4] * u1 + kin[kk + 7] * u2,
+            kin[kk + 2] * u0 + kin[kk + 5] * u1 + kin[kk + 8] * u2)
+
+
+@njit(cache=True, error_model="numpy")
+def regressor(c, kin, q, qd, v, a, Y):
+    """Slotine-Li regressor Y(q, qd, v, a) (n, 11 n), eq. (30):
+    Y p = H(q) a + C(q, qd) v + D qd + g(q), columns in the order of p (robots.urdf)."""
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    w = _scratch()
+    _velocities(kin, qd, n, w, _V)
+    _velocities(kin, v, n, w, _W)
+    A0, A1, A2 = 0.0, 0.0, 0.0
+    A3, A4, A5 = -c[C_GRAVITY], -c[C_GRAVITY + 1], -c[C_GRAVITY + 2]
+    for k in range(n):
+        kk = K_JOINTS + K_STRIDE * k
+        s0, s1, s2 = kin[kk + K_SA], kin[kk + K_SA + 1], kin[kk + K_SA + 2]
+        s3, s4, s5 = kin[kk + K_SL], kin[kk + K_SL + 1], kin[kk + K_SL + 2]
+        o = _V + 6 * k
+        V0, V1, V2, V3, V4, V5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
+        o = _W + 6 * k
+        W0, W1, W2, W3, W4, W5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
+        d0, d1, d2, d3, d4, d5 = _motion_cross(V0, V1, V2, V3, V4, V5, s0, s1, s2, s3, s4, s5)
+        e0, e1, e2, e3, e4, e5 = _motion_cross(W0, W1, W2, W3, W4, W5, s0, s1, s2, s3, s4, s5)
+        hv, hq, ak = 0.5 * v[k], 0.5 * qd[k], a[k]
+        A0 += s0 * ak + d0 * hv + e0 * hq
+        A1 += s1 * ak + d1 * hv + e1 * hq
+        A2 += s2 * ak + d2 * hv + e2 * hq
+        A3 += s3 * ak + d3 * hv + e3 * hq
+        A4 += s4 * ak + d4 * hv + e4 * hq
+        A5 += s5 * ak + d5 * hv + e5 * hq
+        x0, x1, x2, x3, x4, x5 = _to_link(kin, kk, A0, A1, A2, A3, A4, A5)
+        v0, v1, v2, v3, v4, v5 = _to_link(kin, kk, V0, V1, V2, V3, V4, V5)
+        u0, u1, u2, u3, u4, u5 = _to_link(kin, kk, W0, W1, W2, W3, W4, W5)
+        for col in range(10):  # the link's 6 x 10 regressor, column-major in w[_Y:]
+            y0, y1, y2, y3, y4, y5 = _yi_column(col, x0, x1, x2, x3, x4, x5)
+            m0, m1, m2, m3, m4, m5 = _yi_column(col, u0, u1, u2, u3, u4, u5)
+            f0, f1, f2, f3, f4, f5 = _force_cross(v0, v1, v2, v3, v4, v5, m0, m1, m2, m3, m4, m5)
+            m0, m1, m2, m3, m4, m5 = _yi_column(col, v0, v1, v2, v3, v4, v5)
+            g0, g1, g2, g3, g4, g5 = _force_cross(u0, u1, u2, u3, u4, u5, m0, m1, m2, m3, m4, m5)
+            o = _Y + 6 * col
+            w[o] = y0 + 0.5 * (f0 + g0)
+            w[o + 1] = y1 + 0.5 * (f1 + g1)
+            w[o + 2] = y2 + 0.5 * (f2 + g2)
+            w[o + 3] = y3 + 0.5 * (f3 + g3)
+            w[o + 4] = y4 + 0.5 * (f4 + g4)
+            w[o + 5] = y5 + 0.5 * (f5 + g5)
+        for i in range(n):
+            if i > k:
+                for col in range(10):
+                    Y[i, 10 * k + col] = 0.0
+                continue
+            ki = K_JOINTS + K_STRIDE * i
+            t0, t1, t2, t3, t4, t5 = _to_link(kin, kk, kin[ki + K_SA], kin[ki + K_SA + 1],
+                                              kin[ki + K_SA + 2], kin[ki + K_SL],
+                                              kin[ki + K_SL + 1], kin[ki + K_SL + 2])
+            for col in range(10):
+                o = _Y + 6 * col
+                Y[i, 10 * k + col] = (t0 * w[o] + t1 * w[o + 1] + t2 * w[o + 2]
+                                      + t3 * w[o + 3] + t4 * w[o + 4] + t5 * w[o + 5])
+    for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
+        for j in range(n):
+            Y[i, 10 * n + j] = qd[i] if i == j else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def coriolis(c, kin, q, qd, p, C):
+    """C(q, qd) (n, n) in Christoffel form (Hdot - 2 C skew): column j is the bilinear
+    Newton-Euler above with v = e_j."""
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    w = _scratch()
+    _world_inertias(c, kin, p, n, w)
+    _velocities(kin, qd, n, w, _V)
+    for k in range(n):  # momenta I_k V_k
+        o = _V + 6 * k
+        m0, m1, m2, m3, m4, m5 = _apply_inertia(w, _I + 10 * k, w[o], w[o + 1], w[o + 2],
+                                                w[o + 3], w[o + 4], w[o + 5])
+        o = _A + 6 * k
+        w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5] = m0, m1, m2, m3, m4, m5
+    for j in range(n):
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        s0, s1, s2, s3, s4, s5 = kin[kj], kin[kj + 1], kin[kj + 2], kin[kj + 3], kin[kj + 4], \
+            kin[kj + 5]
+        o = _V + 6 * j
+        b0, b1, b2, b3, b4, b5 = _motion_cross(w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4],
+                                               w[o + 5], s0, s1, s2, s3, s4, s5)
+        F0 = F1 = F2 = F3 = F4 = F5 = 0.0
+        for k in range(n - 1, j - 1, -1):
+            o = _V + 6 * k
+            V0, V1, V2, V3, V4, V5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
+            e0, e1, e2, e3, e4, e5 = _motion_cross(s0, s1, s2, s3, s4, s5, V0, V1, V2, V3, V4, V5)
+            ik = _I + 10 * k
+            x0, x1, x2, x3, x4, x5 = _apply_inertia(w, ik, b0 + 0.5 * e0, b1 + 0.5 * e1,
+                                                    b2 + 0.5 * e2, b3 + 0.5 * e3,
+                                                    b4 + 0.5 * e4, b5 + 0.5 * e5)
+            m0, m1, m2, m3, m4, m5 = _apply_inertia(w, ik, s0, s1, s2, s3, s4, s5)
+            y0, y1, y2, y3, y4, y5 = _force_cross(V0, V1, V2, V3, V4, V5, m0, m1, m2, m3, m4, m5)
+            o = _A + 6 * k
+            z0, z1, z2, z3, z4, z5 = _force_cross(s0, s1, s2, s3, s4, s5, w[o], w[o + 1],
+                                                  w[o + 2], w[o + 3], w[o + 4], w[o + 5])
+            F0 += x0 + 0.5 * (y0 + z0)
+            F1 += x1 + 0.5 * (y1 + z1)
+            F2 += x2 + 0.5 * (y2 + z2)
+            F3 += x3 + 0.5 * (y3 + z3)
+            F4 += x4 + 0.5 * (y4 + z4)
+            F5 += x5 + 0.5 * (y5 + z5)
+            kk = K_JOINTS + K_STRIDE * k + K_SA
+            C[k, j] = (kin[kk] * F0 + kin[kk + 1] * F1 + kin[kk + 2] * F2
+                       + kin[kk + 3] * F3 + kin[kk + 4] * F4 + kin[kk + 5] * F5)
+        for i in range(j):
+            ki = K_JOINTS + K_STRIDE * i + K_SA
+            C[i, j] = (kin[ki] * F0 + kin[ki + 1] * F1 + kin[ki + 2] * F2
+                       + kin[ki + 3] * F3 + kin[ki + 4] * F4 + kin[ki + 5] * F5)

@@ -295,6 +295,11 @@ def chain_constants(pin, model, tool, tool_offset) -> np.ndarray:
         c[o + uk.J_POS:o + uk.J_POS + 3] = np.asarray(M.translation)
         typ, axis = _joint_axis(pin, model, data, j)
         c[o + uk.J_AXIS:o + uk.J_AXIS + 3] = axis
+        aligned = np.flatnonzero(np.abs(axis) == 1.0)
+        if typ == uk.REVOLUTE and len(aligned) == 1:
+            typ = (uk.REVOLUTE_X, uk.REVOLUTE_Y, uk.REVOLUTE_Z)[aligned[0]]
+            axis = np.where(np.abs(axis) == 1.0, axis, 0.0)  # exactly +-e_k
+        c[o + uk.J_AXIS:o + uk.J_AXIS + 3] = axis
         c[o + uk.J_TYPE] = typ
     return c
 

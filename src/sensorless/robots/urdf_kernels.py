@@ -42,7 +42,7 @@ import numba
 import numpy as np
 from numba import njit, types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 N_MAX = 12  # joints a chain may have (the stack blocks are sized for it)
 
@@ -55,7 +55,8 @@ C_TOOL_T = 14    # tool POINT in its joint's frame (frame origin + R_frame tool_
 C_JOINTS = 17    # per joint, stride C_STRIDE:
 C_STRIDE = 16    # [0:9] placement rotation, [9:12] placement translation, [12:15] axis,
 J_ROT, J_POS, J_AXIS, J_TYPE = 0, 9, 12, 15  # [15] type
-REVOLUTE, PRISMATIC = 0.0, 1.0
+REVOLUTE, PRISMATIC = 0.0, 1.0  # about / along any unit axis
+REVOLUTE_X, REVOLUTE_Y, REVOLUTE_Z = 2.0, 3.0, 4.0  # about +-x, +-y, +-z (cheaper rotation)
 
 # --- kin layout ------------------------------------------------------------------------
 K_Q = 0                  # the q it was computed for (NaN: none yet)
@@ -76,7 +77,9 @@ _V, _A, _F = 0, 6 * N_MAX, 12 * N_MAX  # motion / force blocks, 6 per link
 _I = 18 * N_MAX           # world link inertias, 10 per link
 _W = 28 * N_MAX           # a second motion block
 _Y = 34 * N_MAX           # 60: one link's 6x10 regressor; 60 more: a temporary
-_SCRATCH = 34 * N_MAX + 120
+_IN = 34 * N_MAX + 120    # copies of strided inputs: q, qd, v, a (N_MAX each), p (11 N_MAX)
+_IN_Q, _IN_QD, _IN_V, _IN_A, _IN_P = (_IN + k * N_MAX for k in range(5))
+_SCRATCH = _IN + 15 * N_MAX
 
 if numba.config.DISABLE_JIT:  # plain Python for debugging
     def _scratch():
@@ -94,6 +97,69 @@ else:
     @njit(inline="always")
     def _scratch():
         return _stack_block()
+
+
+# --- raw pointers ----------------------------------------------------------------------
+# The kernels read their arrays through raw pointers: numba's array indexing checks for
+# negative indices and reloads the array fields, which cost the kernels 3-7x their
+# arithmetic (benchmarks/urdf_kernels.py). A contiguous input is read in place, a strided
+# one is copied into the stack block first (`_vec`); outputs are written through their
+# strides (`_strides`; a constant column stride of 1 for a C-contiguous matrix).
+
+@intrinsic
+def _data(typingctx, arr):
+    """The data pointer of an array (for the kernels' own contiguous arrays)."""
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return context.make_array(sig.args[0])(context, builder, args[0]).data
+    return types.CPointer(arr.dtype)(arr), codegen
+
+
+@intrinsic
+def _at_offset(typingctx, ptr, k):
+    """ptr + k (elements)."""
+    if not isinstance(ptr, types.CPointer):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.gep(args[0], [args[1]])
+    return ptr(ptr, k), codegen
+
+
+@intrinsic
+def _strides(typingctx, arr):
+    """(row, column) strides of a 2-D float64 array in elements."""
+    if not isinstance(arr, types.Array) or arr.ndim != 2:
+        return None
+    contiguous = arr.layout == "C"
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        item = context.get_constant(types.intp, 8)
+        st = cgutils.unpack_tuple(builder, ary.strides, 2)
+        r = builder.sdiv(st[0], item)
+        c = context.get_constant(types.intp, 1) if contiguous else builder.sdiv(st[1], item)
+        return context.make_tuple(builder, sig.return_type, (r, c))
+    return types.UniTuple(types.intp, 2)(arr), codegen
+
+
+def _vec(arr, w, off):
+    """Pointer to the 1-D array's elements: in place if contiguous, else a copy at w + off."""
+
+
+@overload(_vec, jit_options={"cache": True, "error_model": "numpy"})
+def _vec_impl(arr, w, off):
+    if arr.layout in ("C", "F"):
+        return lambda arr, w, off: _data(arr)
+
+    def copy(arr, w, off):
+        ptr = _at_offset(w, off)
+        for i in range(arr.shape[0]):
+            ptr[i] = arr[i]
+        return ptr
+    return copy
 
 
 # --- small vector algebra on tuples --------------------------------------------------------
@@ -141,7 +207,15 @@ def _apply_inertia(I, o, w0, w1, w2, v0, v1, v2):
 
 @njit(cache=True, error_model="numpy")
 def forward_kinematics(c, q, kin):
-    """World pose of every joint frame, their motion subspaces and the tool frame, into kin."""
+    """World pose of every joint frame, their motion subspaces and the tool frame, into
+    kin (arrays; the kernels call `_fk` on pointers)."""
+    w = _scratch()
+    _fk(_data(c), _vec(q, w, _IN_Q), _data(kin))
+
+
+@njit(cache=True, error_model="numpy")
+def _fk(c, q, kin):
+    """forward_kinematics on pointers."""
     n = int(c[C_N])
     for j in range(n):
         cj = C_JOINTS + C_STRIDE * j
@@ -175,19 +249,36 @@ def forward_kinematics(c, q, kin):
         z1 = a10 * ax + a11 * ay + a12 * az
         z2 = a20 * ax + a21 * ay + a22 * az
         qj = q[j]
-        if c[cj + J_TYPE] == REVOLUTE:
-            # R = Rt Rot(a, q) = cos Rt + sin [z]x Rt + (1 - cos) z a^T, column by column
+        typ = c[cj + J_TYPE]
+        if typ != PRISMATIC:
             cq, sq = math.cos(qj), math.sin(qj)
-            u = 1.0 - cq
-            x0, x1, x2 = _cross(z0, z1, z2, a00, a10, a20)
-            b00, b10, b20 = cq * a00 + sq * x0 + u * z0 * ax, cq * a10 + sq * x1 + u * z1 * ax, \
-                cq * a20 + sq * x2 + u * z2 * ax
-            x0, x1, x2 = _cross(z0, z1, z2, a01, a11, a21)
-            b01, b11, b21 = cq * a01 + sq * x0 + u * z0 * ay, cq * a11 + sq * x1 + u * z1 * ay, \
-                cq * a21 + sq * x2 + u * z2 * ay
-            x0, x1, x2 = _cross(z0, z1, z2, a02, a12, a22)
-            b02, b12, b22 = cq * a02 + sq * x0 + u * z0 * az, cq * a12 + sq * x1 + u * z1 * az, \
-                cq * a22 + sq * x2 + u * z2 * az
+            if typ == REVOLUTE:
+                # R = Rt Rot(a, q) = cos Rt + sin [z]x Rt + (1 - cos) z a^T, column by column
+                u = 1.0 - cq
+                x0, x1, x2 = _cross(z0, z1, z2, a00, a10, a20)
+                b00, b10, b20 = (cq * a00 + sq * x0 + u * z0 * ax, cq * a10 + sq * x1 + u * z1 * ax,
+                                 cq * a20 + sq * x2 + u * z2 * ax)
+                x0, x1, x2 = _cross(z0, z1, z2, a01, a11, a21)
+                b01, b11, b21 = (cq * a01 + sq * x0 + u * z0 * ay, cq * a11 + sq * x1 + u * z1 * ay,
+                                 cq * a21 + sq * x2 + u * z2 * ay)
+                x0, x1, x2 = _cross(z0, z1, z2, a02, a12, a22)
+                b02, b12, b22 = (cq * a02 + sq * x0 + u * z0 * az, cq * a12 + sq * x1 + u * z1 * az,
+                                 cq * a22 + sq * x2 + u * z2 * az)
+            elif typ == REVOLUTE_X:  # about +-x: columns 1 and 2 turn
+                sq *= ax
+                b00, b10, b20 = a00, a10, a20
+                b01, b11, b21 = cq * a01 + sq * a02, cq * a11 + sq * a12, cq * a21 + sq * a22
+                b02, b12, b22 = cq * a02 - sq * a01, cq * a12 - sq * a11, cq * a22 - sq * a21
+            elif typ == REVOLUTE_Y:
+                sq *= ay
+                b01, b11, b21 = a01, a11, a21
+                b00, b10, b20 = cq * a00 - sq * a02, cq * a10 - sq * a12, cq * a20 - sq * a22
+                b02, b12, b22 = cq * a02 + sq * a00, cq * a12 + sq * a10, cq * a22 + sq * a20
+            else:  # REVOLUTE_Z
+                sq *= az
+                b02, b12, b22 = a02, a12, a22
+                b00, b10, b20 = cq * a00 + sq * a01, cq * a10 + sq * a11, cq * a20 + sq * a21
+                b01, b11, b21 = cq * a01 - sq * a00, cq * a11 - sq * a10, cq * a21 - sq * a20
             l0, l1, l2 = _cross(o0, o1, o2, z0, z1, z2)
             kin[kj + K_SA], kin[kj + K_SA + 1], kin[kj + K_SA + 2] = z0, z1, z2
             kin[kj + K_SL], kin[kj + K_SL + 1], kin[kj + K_SL + 2] = l0, l1, l2
@@ -222,7 +313,7 @@ def _ensure(c, kin, q):
     n = int(c[C_N])
     for j in range(n):
         if kin[K_Q + j] != q[j]:
-            forward_kinematics(c, q, kin)
+            _fk(c, q, kin)
             return
 
 
@@ -293,9 +384,11 @@ def _velocities(kin, qd, n, w, off):
 # --- the kernels --------------------------------------------------------------------------
 
 @njit(cache=True, error_model="numpy")
-def tool_pose(c, kin, q, x):
+def tool_pose(c_, kin_, q_, x):
     """x (12,): the tool point p (world, m), then the tool frame's rotation R (row-major,
     tool frame -> world)."""
+    w = _scratch()
+    c, kin, q = _data(c_), _data(kin_), _vec(q_, w, _IN_Q)
     _ensure(c, kin, q)
     for a in range(3):
         x[a] = kin[K_TOOL_P + a]
@@ -304,9 +397,13 @@ def tool_pose(c, kin, q, x):
 
 
 @njit(cache=True, error_model="numpy")
-def jacobian(c, kin, q, J):
+def jacobian(c_, kin_, q_, J):
     """J (6, n): (v, w) of the tool point = J qd, world axes (Pinocchio's frame Jacobian
     LOCAL_WORLD_ALIGNED at the tool point); columns after the tool's joint are zero."""
+    w = _scratch()
+    c, kin, q = _data(c_), _data(kin_), _vec(q_, w, _IN_Q)
+    Jp = _data(J)
+    Jr, Jc = _strides(J)
     _ensure(c, kin, q)
     n = int(c[C_N])
     k = int(c[C_TOOL_JOINT])
@@ -314,21 +411,21 @@ def jacobian(c, kin, q, J):
     for j in range(n):
         if j > k:
             for r in range(6):
-                J[r, j] = 0.0
+                Jp[r * Jr + j * Jc] = 0.0
             continue
         kj = K_JOINTS + K_STRIDE * j
         a0, a1, a2 = kin[kj + K_SA], kin[kj + K_SA + 1], kin[kj + K_SA + 2]
         e0, e1, e2 = _cross(a0, a1, a2, px, py, pz)
-        J[0, j] = kin[kj + K_SL] + e0
-        J[1, j] = kin[kj + K_SL + 1] + e1
-        J[2, j] = kin[kj + K_SL + 2] + e2
-        J[3, j] = a0
-        J[4, j] = a1
-        J[5, j] = a2
+        Jp[0 * Jr + j * Jc] = kin[kj + K_SL] + e0
+        Jp[1 * Jr + j * Jc] = kin[kj + K_SL + 1] + e1
+        Jp[2 * Jr + j * Jc] = kin[kj + K_SL + 2] + e2
+        Jp[3 * Jr + j * Jc] = a0
+        Jp[4 * Jr + j * Jc] = a1
+        Jp[5 * Jr + j * Jc] = a2
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _jacobian_dot_columns(c, kin, qd, n, w, Jd, want_matrix):
+def _jacobian_dot_columns(c, kin, qd, n, w, Jdp, Jdr, Jdc, want_matrix):
     """dJ/dt column by column (into Jd if want_matrix); returns Jdot qd (6 floats):
     dS_j/dt = V_j x S_j; column j of J at the point p is (s_l + s_a x p, s_a), so its
     derivative is (ds_l + ds_a x p + s_a x pdot, ds_a), pdot = v_k + w_k x p."""
@@ -343,7 +440,7 @@ def _jacobian_dot_columns(c, kin, qd, n, w, Jd, want_matrix):
         if j > k:
             if want_matrix:
                 for r in range(6):
-                    Jd[r, j] = 0.0
+                    Jdp[r * Jdr + j * Jdc] = 0.0
             continue
         kj = K_JOINTS + K_STRIDE * j
         vj = _V + 6 * j
@@ -362,36 +459,43 @@ def _jacobian_dot_columns(c, kin, qd, n, w, Jd, want_matrix):
         a4 += d1 * s
         a5 += d2 * s
         if want_matrix:
-            Jd[0, j], Jd[1, j], Jd[2, j] = c0, c1, c2
-            Jd[3, j], Jd[4, j], Jd[5, j] = d0, d1, d2
+            Jdp[0 * Jdr + j * Jdc], Jdp[1 * Jdr + j * Jdc], Jdp[2 * Jdr + j * Jdc] = c0, c1, c2
+            Jdp[3 * Jdr + j * Jdc], Jdp[4 * Jdr + j * Jdc], Jdp[5 * Jdr + j * Jdc] = d0, d1, d2
     return a0, a1, a2, a3, a4, a5
 
 
 @njit(cache=True, error_model="numpy")
-def jacobian_dot(c, kin, q, qd, Jd):
+def jacobian_dot(c_, kin_, q_, qd_, Jd):
     """dJ/dt (6, n) along qd."""
-    _ensure(c, kin, q)
     w = _scratch()
-    _jacobian_dot_columns(c, kin, qd, int(c[C_N]), w, Jd, True)
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    Jdp = _data(Jd)
+    Jdr, Jdc = _strides(Jd)
+    _ensure(c, kin, q)
+    _jacobian_dot_columns(c, kin, qd, int(c[C_N]), w, Jdp, Jdr, Jdc, True)
 
 
 @njit(cache=True, error_model="numpy")
-def jacobian_dot_qd(c, kin, q, qd, a):
+def jacobian_dot_qd(c_, kin_, q_, qd_, a):
     """Jdot qd (6,): the tool point's classical acceleration (and the angular one) at
     qdd = 0."""
-    _ensure(c, kin, q)
     w = _scratch()
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    _ensure(c, kin, q)
     a[0], a[1], a[2], a[3], a[4], a[5] = _jacobian_dot_columns(c, kin, qd, int(c[C_N]), w,
-                                                               a.reshape((6, 1)), False)
+                                                               w, 0, 0, False)
 
 
 @njit(cache=True, error_model="numpy")
-def inertia(c, kin, q, p, H):
+def inertia(c_, kin_, q_, p_, H):
     """H(q) (n, n) by the composite-rigid-body algorithm: H_ij = S_i . (I^c_j S_j) for
     i <= j, I^c_j = sum_(k >= j) I_k (world coordinates at O)."""
+    w = _scratch()
+    c, kin, q, p = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(p_, w, _IN_P)
+    Hp = _data(H)
+    Hr, Hc = _strides(H)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    w = _scratch()
     _world_inertias(c, kin, p, n, w)
     for j in range(n - 2, -1, -1):  # composite inertias, in place
         for e in range(10):
@@ -404,8 +508,8 @@ def inertia(c, kin, q, p, H):
             ki = K_JOINTS + K_STRIDE * i + K_SA
             h = (kin[ki] * f0 + kin[ki + 1] * f1 + kin[ki + 2] * f2
                  + kin[ki + 3] * f3 + kin[ki + 4] * f4 + kin[ki + 5] * f5)
-            H[i, j] = h
-            H[j, i] = h
+            Hp[i * Hr + j * Hc] = h
+            Hp[j * Hr + i * Hc] = h
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -456,22 +560,25 @@ def _rnea(c, kin, qd, p, n, w, tau, with_velocity):
 
 
 @njit(cache=True, error_model="numpy")
-def nonlinear_forces(c, kin, q, qd, p, N):
+def nonlinear_forces(c_, kin_, q_, qd_, p_, N):
     """N = C(q, qd) qd + D qd + g(q) (n,), eq. (11), by Newton-Euler at qdd = 0."""
+    w = _scratch()
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    p = _vec(p_, w, _IN_P)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    w = _scratch()
     _rnea(c, kin, qd, p, n, w, N, True)
     for j in range(n):
         N[j] += p[10 * n + j] * qd[j]
 
 
 @njit(cache=True, error_model="numpy")
-def gravity(c, kin, q, p, g):
+def gravity(c_, kin_, q_, p_, g):
     """g(q) (n,)."""
+    w = _scratch()
+    c, kin, q, p = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(p_, w, _IN_P)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    w = _scratch()
     _rnea(c, kin, q, p, n, w, g, False)
 
 
@@ -527,12 +634,16 @@ def _to_link(kin, kk, w0, w1, w2, v0, v1, v2):
 
 
 @njit(cache=True, error_model="numpy")
-def regressor(c, kin, q, qd, v, a, Y):
+def regressor(c_, kin_, q_, qd_, v_, a_, Y):
     """Slotine-Li regressor Y(q, qd, v, a) (n, 11 n), eq. (30):
     Y p = H(q) a + C(q, qd) v + D qd + g(q), columns in the order of p (robots.urdf)."""
+    w = _scratch()
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    v, a = _vec(v_, w, _IN_V), _vec(a_, w, _IN_A)
+    Yp = _data(Y)
+    Yr, Yc = _strides(Y)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    w = _scratch()
     _velocities(kin, qd, n, w, _V)
     _velocities(kin, v, n, w, _W)
     A0, A1, A2 = 0.0, 0.0, 0.0
@@ -573,7 +684,7 @@ def regressor(c, kin, q, qd, v, a, Y):
         for i in range(n):
             if i > k:
                 for col in range(10):
-                    Y[i, 10 * k + col] = 0.0
+                    Yp[i * Yr + (10 * k + col) * Yc] = 0.0
                 continue
             ki = K_JOINTS + K_STRIDE * i
             t0, t1, t2, t3, t4, t5 = _to_link(kin, kk, kin[ki + K_SA], kin[ki + K_SA + 1],
@@ -581,20 +692,24 @@ def regressor(c, kin, q, qd, v, a, Y):
                                               kin[ki + K_SL + 1], kin[ki + K_SL + 2])
             for col in range(10):
                 o = _Y + 6 * col
-                Y[i, 10 * k + col] = (t0 * w[o] + t1 * w[o + 1] + t2 * w[o + 2]
+                Yp[i * Yr + (10 * k + col) * Yc] = (t0 * w[o] + t1 * w[o + 1] + t2 * w[o + 2]
                                       + t3 * w[o + 3] + t4 * w[o + 4] + t5 * w[o + 5])
     for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
         for j in range(n):
-            Y[i, 10 * n + j] = qd[i] if i == j else 0.0
+            Yp[i * Yr + (10 * n + j) * Yc] = qd[i] if i == j else 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def coriolis(c, kin, q, qd, p, C):
+def coriolis(c_, kin_, q_, qd_, p_, C):
     """C(q, qd) (n, n) in Christoffel form (Hdot - 2 C skew): column j is the bilinear
     Newton-Euler above with v = e_j."""
+    w = _scratch()
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    p = _vec(p_, w, _IN_P)
+    Cp = _data(C)
+    Cr, Cc = _strides(C)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    w = _scratch()
     _world_inertias(c, kin, p, n, w)
     _velocities(kin, qd, n, w, _V)
     for k in range(n):  # momenta I_k V_k
@@ -631,9 +746,9 @@ def coriolis(c, kin, q, qd, p, C):
             F4 += x4 + 0.5 * (y4 + z4)
             F5 += x5 + 0.5 * (y5 + z5)
             kk = K_JOINTS + K_STRIDE * k + K_SA
-            C[k, j] = (kin[kk] * F0 + kin[kk + 1] * F1 + kin[kk + 2] * F2
+            Cp[k * Cr + j * Cc] = (kin[kk] * F0 + kin[kk + 1] * F1 + kin[kk + 2] * F2
                        + kin[kk + 3] * F3 + kin[kk + 4] * F4 + kin[kk + 5] * F5)
         for i in range(j):
             ki = K_JOINTS + K_STRIDE * i + K_SA
-            C[i, j] = (kin[ki] * F0 + kin[ki + 1] * F1 + kin[ki + 2] * F2
+            Cp[i * Cr + j * Cc] = (kin[ki] * F0 + kin[ki + 1] * F1 + kin[ki + 2] * F2
                        + kin[ki + 3] * F3 + kin[ki + 4] * F4 + kin[ki + 5] * F5)

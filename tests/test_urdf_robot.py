@@ -337,3 +337,44 @@ def _stale(robot, q1, q2, p, H, J):
     rb.jacobian(robot, kin, q1, J)  # kin now holds q2: recomputed for q1
     rb.jacobian(robot, kin, q2, J)
     return H, J
+
+
+def test_inertia_cache_follows_the_parameters(arm):
+    """H at one q for p and then for 2 p (the world inertias kin keeps are keyed on p):
+    H is linear in the inertial parameters, so the second is exactly twice the first."""
+    q = 0.5 * (arm.q_min + arm.q_max) + 0.1
+    H1, H2 = _twice(arm.bundle(), q, arm.p_nominal, 2.0 * arm.p_nominal,
+                    np.empty((arm.n, arm.n)), np.empty((arm.n, arm.n)))
+    assert np.allclose(H2, 2.0 * H1, rtol=1e-14, atol=0.0) and np.abs(H1).max() > 0
+
+
+def test_strided_arrays_give_the_same_results(arm):
+    """Kernels on strided inputs (copied to the stack) and strided outputs (written through
+    their strides) agree exactly with the contiguous calls."""
+    from sensorless.robots import urdf_kernels as uk
+
+    rng = np.random.default_rng(13)
+    n = arm.n
+    q = rng.uniform(arm.q_min, arm.q_max)
+    qd, v, a = (rng.normal(size=n) for _ in range(3))
+    wide = np.zeros((3, 2 * n))
+    wide[1, ::2] = q
+    kin = np.full(uk.SLOT, np.nan)
+    big = np.zeros((2 * n, 4 * arm.n_params))
+    uk.inertia(arm.constants, kin, wide[1, ::2], arm.p_nominal, big[::2, : 2 * n:2])
+    assert np.array_equal(big[::2, : 2 * n:2][:n, :n], arm.H(q))
+    Y = big[1:1 + n, ::2][:, :arm.n_params]
+    qd2 = np.repeat(qd, 2)[::2]
+    uk.regressor(arm.constants, kin, q, qd2, v, a, Y)
+    assert np.array_equal(Y, arm.Y(q, qd, v, a))
+    J = np.zeros((6, 3 * n))[:, ::3]
+    uk.jacobian(arm.constants, kin, wide[1, ::2], J)
+    assert np.array_equal(J, arm.jacobian(q))
+
+
+@njit(cache=True)
+def _twice(robot, q, p1, p2, H1, H2):
+    kin = rb.at(robot, q)
+    rb.inertia(robot, kin, q, p1, H1)
+    rb.inertia(robot, kin, q, p2, H2)
+    return H1, H2

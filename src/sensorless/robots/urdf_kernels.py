@@ -65,7 +65,10 @@ K_TOOL_P = N_MAX + 9     # tool point, world, m
 K_JOINTS = N_MAX + 12    # per joint, stride K_STRIDE: R (9), o (3), S = (s_a, s_l) (6)
 K_STRIDE = 18
 K_R, K_O, K_SA, K_SL = 0, 9, 12, 15
-SLOT = K_JOINTS + K_STRIDE * N_MAX
+K_P = K_JOINTS + K_STRIDE * N_MAX  # the inertial parameters (10 n) the next block is for
+K_IW = K_P + 10 * N_MAX            # the links' world inertias at O (10 n, see _world_inertias)
+K_IW_VALID = K_IW + 10 * N_MAX     # 1.0 when K_IW holds them for this q and K_P
+SLOT = K_IW_VALID + 1
 
 
 def constants_size(n: int) -> int:
@@ -293,6 +296,7 @@ def _fk(c, q, kin):
         kin[kj + 3], kin[kj + 4], kin[kj + 5] = b10, b11, b12
         kin[kj + 6], kin[kj + 7], kin[kj + 8] = b20, b21, b22
         kin[kj + K_O], kin[kj + K_O + 1], kin[kj + K_O + 2] = o0, o1, o2
+    kin[K_IW_VALID] = 0.0
     # the tool frame: R_t = R_k Rf, p_t = o_k + R_k tf
     kj = K_JOINTS + K_STRIDE * int(c[C_TOOL_JOINT])
     for a in range(3):
@@ -362,6 +366,28 @@ def _world_inertias(c, kin, p, n, w):
         w[i + 7] = t00 * r20 + t01 * r21 + t02 * r22 - m * o0 * o2 - h0 * o2 - o0 * h2
         w[i + 8] = t10 * r20 + t11 * r21 + t12 * r22 - m * o1 * o2 - h1 * o2 - o1 * h2
         w[i + 9] = t20 * r20 + t21 * r21 + t22 * r22 + d - m * o2 * o2 - 2.0 * h2 * o2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _link_inertias(c, kin, p, n, w):
+    """_world_inertias, reused from kin when it holds them for these parameters (H and N
+    at one q and p, as the plant's RK4 stages ask for them)."""
+    m = 10 * n
+    ok = kin[K_IW_VALID] == 1.0
+    if ok:
+        for e in range(m):
+            if kin[K_P + e] != p[e]:
+                ok = False
+                break
+    if ok:
+        for e in range(m):
+            w[_I + e] = kin[K_IW + e]
+    else:
+        _world_inertias(c, kin, p, n, w)
+        for e in range(m):
+            kin[K_P + e] = p[e]
+            kin[K_IW + e] = w[_I + e]
+        kin[K_IW_VALID] = 1.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -496,7 +522,7 @@ def inertia(c_, kin_, q_, p_, H):
     Hr, Hc = _strides(H)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    _world_inertias(c, kin, p, n, w)
+    _link_inertias(c, kin, p, n, w)
     for j in range(n - 2, -1, -1):  # composite inertias, in place
         for e in range(10):
             w[_I + 10 * j + e] += w[_I + 10 * (j + 1) + e]
@@ -516,7 +542,7 @@ def inertia(c_, kin_, q_, p_, H):
 def _rnea(c, kin, qd, p, n, w, tau, with_velocity):
     """tau = C(q, qd) qd + g(q) (with_velocity) or g(q), by Newton-Euler at qdd = 0."""
     g0, g1, g2 = c[C_GRAVITY], c[C_GRAVITY + 1], c[C_GRAVITY + 2]
-    _world_inertias(c, kin, p, n, w)
+    _link_inertias(c, kin, p, n, w)
     a0 = a1 = a2 = 0.0
     a3, a4, a5 = -g0, -g1, -g2  # the base accelerates upwards: gravity
     if with_velocity:
@@ -665,35 +691,49 @@ def regressor(c_, kin_, q_, qd_, v_, a_, Y):
         A3 += s3 * ak + d3 * hv + e3 * hq
         A4 += s4 * ak + d4 * hv + e4 * hq
         A5 += s5 * ak + d5 * hv + e5 * hq
-        x0, x1, x2, x3, x4, x5 = _to_link(kin, kk, A0, A1, A2, A3, A4, A5)
-        v0, v1, v2, v3, v4, v5 = _to_link(kin, kk, V0, V1, V2, V3, V4, V5)
+        al0, al1, al2, x3, x4, x5 = _to_link(kin, kk, A0, A1, A2, A3, A4, A5)
+        w0, w1, w2, v3, v4, v5 = _to_link(kin, kk, V0, V1, V2, V3, V4, V5)
         u0, u1, u2, u3, u4, u5 = _to_link(kin, kk, W0, W1, W2, W3, W4, W5)
-        for col in range(10):  # the link's 6 x 10 regressor, column-major in w[_Y:]
-            y0, y1, y2, y3, y4, y5 = _yi_column(col, x0, x1, x2, x3, x4, x5)
-            m0, m1, m2, m3, m4, m5 = _yi_column(col, u0, u1, u2, u3, u4, u5)
-            f0, f1, f2, f3, f4, f5 = _force_cross(v0, v1, v2, v3, v4, v5, m0, m1, m2, m3, m4, m5)
-            m0, m1, m2, m3, m4, m5 = _yi_column(col, v0, v1, v2, v3, v4, v5)
-            g0, g1, g2, g3, g4, g5 = _force_cross(u0, u1, u2, u3, u4, u5, m0, m1, m2, m3, m4, m5)
-            o = _Y + 6 * col
-            w[o] = y0 + 0.5 * (f0 + g0)
-            w[o + 1] = y1 + 0.5 * (f1 + g1)
-            w[o + 2] = y2 + 0.5 * (f2 + g2)
-            w[o + 3] = y3 + 0.5 * (f3 + g3)
-            w[o + 4] = y4 + 0.5 * (f4 + g4)
-            w[o + 5] = y5 + 0.5 * (f5 + g5)
-        for i in range(n):
-            if i > k:
-                for col in range(10):
-                    Yp[i * Yr + (10 * k + col) * Yc] = 0.0
-                continue
+        # The link's 6 x 10 block in closed form (w, v: V; u: W; alpha, x: A, link frame):
+        # m:    (0, l),  l = x + 1/2 (w x v_W + w_W x v)
+        # h:    moment -[l]x, force [alpha]x - (w . w_W) 1 + P,  P = sym(w w_W^T)
+        # Ibar: moment B_e(alpha) + 1/2 (w x B_e(w_W) + w_W x B_e(w)), force 0
+        # (B_e(x): the column of Ibar x for the entry e), projected on the joint axes below.
+        c0, c1, c2 = _cross(w0, w1, w2, u3, u4, u5)
+        e0, e1, e2 = _cross(u0, u1, u2, v3, v4, v5)
+        l0, l1, l2 = x3 + 0.5 * (c0 + e0), x4 + 0.5 * (c1 + e1), x5 + 0.5 * (c2 + e2)
+        P00, P11, P22 = w0 * u0, w1 * u1, w2 * u2
+        P01 = 0.5 * (w0 * u1 + u0 * w1)
+        P02 = 0.5 * (w0 * u2 + u0 * w2)
+        P12 = 0.5 * (w1 * u2 + u1 * w2)
+        ww = P00 + P11 + P22
+        for i in range(k + 1):
             ki = K_JOINTS + K_STRIDE * i
-            t0, t1, t2, t3, t4, t5 = _to_link(kin, kk, kin[ki + K_SA], kin[ki + K_SA + 1],
-                                              kin[ki + K_SA + 2], kin[ki + K_SL],
-                                              kin[ki + K_SL + 1], kin[ki + K_SL + 2])
+            ta0, ta1, ta2, tl0, tl1, tl2 = _to_link(kin, kk, kin[ki + K_SA], kin[ki + K_SA + 1],
+                                                    kin[ki + K_SA + 2], kin[ki + K_SL],
+                                                    kin[ki + K_SL + 1], kin[ki + K_SL + 2])
+            row = i * Yr
+            col = 10 * k
+            Yp[row + col * Yc] = tl0 * l0 + tl1 * l1 + tl2 * l2
+            # h: l x t_a + t_l x alpha - (w . w_W) t_l + P t_l
+            f0, f1, f2 = _cross(l0, l1, l2, ta0, ta1, ta2)
+            g0, g1, g2 = _cross(tl0, tl1, tl2, al0, al1, al2)
+            Yp[row + (col + 1) * Yc] = f0 + g0 - ww * tl0 + P00 * tl0 + P01 * tl1 + P02 * tl2
+            Yp[row + (col + 2) * Yc] = f1 + g1 - ww * tl1 + P01 * tl0 + P11 * tl1 + P12 * tl2
+            Yp[row + (col + 3) * Yc] = f2 + g2 - ww * tl2 + P02 * tl0 + P12 * tl1 + P22 * tl2
+            # Ibar (xx, xy, yy, xz, yz, zz): t_a . moment column
+            Yp[row + (col + 4) * Yc] = ta0 * al0 + ta1 * P02 - ta2 * P01
+            Yp[row + (col + 5) * Yc] = (ta0 * (al1 - P02) + ta1 * (al0 + P12)
+                                         + ta2 * (P00 - P11))
+            Yp[row + (col + 6) * Yc] = -ta0 * P12 + ta1 * al1 + ta2 * P01
+            Yp[row + (col + 7) * Yc] = (ta0 * (al2 + P01) + ta1 * (P22 - P00)
+                                         + ta2 * (al0 - P12))
+            Yp[row + (col + 8) * Yc] = (ta0 * (P11 - P22) + ta1 * (al2 - P01)
+                                         + ta2 * (al1 + P02))
+            Yp[row + (col + 9) * Yc] = ta0 * P12 - ta1 * P02 + ta2 * al2
+        for i in range(k + 1, n):
             for col in range(10):
-                o = _Y + 6 * col
-                Yp[i * Yr + (10 * k + col) * Yc] = (t0 * w[o] + t1 * w[o + 1] + t2 * w[o + 2]
-                                      + t3 * w[o + 3] + t4 * w[o + 4] + t5 * w[o + 5])
+                Yp[i * Yr + (10 * k + col) * Yc] = 0.0
     for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
         for j in range(n):
             Yp[i * Yr + (10 * n + j) * Yc] = qd[i] if i == j else 0.0
@@ -710,7 +750,7 @@ def coriolis(c_, kin_, q_, qd_, p_, C):
     Cr, Cc = _strides(C)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    _world_inertias(c, kin, p, n, w)
+    _link_inertias(c, kin, p, n, w)
     _velocities(kin, qd, n, w, _V)
     for k in range(n):  # momenta I_k V_k
         o = _V + 6 * k

@@ -161,8 +161,8 @@ def closed_loop(args):
     """
     n = args.plant.q.shape[0]
     n_p = args.plant.p_schedule.shape[1]
-    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n), np.empty(3),
-               np.empty(n), np.empty(n))
+    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n),
+               np.empty(rb.pose_size(args.robot, args.plant.q)), np.empty(n), np.empty(n))
     return _closed_loop(args, scratch)
 
 

@@ -61,9 +61,10 @@ def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.
     return out
 
 
-def work_size(n: int) -> int:
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch the n-joint default plant needs (RK4 stages included)."""
-    return 2 * n * n + 16 * n + 16 + rb.work_size(n)
+    return (n * n + (task_dim + 12) * n + pose_size + task_dim + 3 + n * n + n
+            + rb.work_size(n, task_dim, pose_size))
 
 
 @njit(cache=True, error_model="numpy")
@@ -75,15 +76,17 @@ def _joint_friction(f_c, qd, w_s):
 @implement(rb.contact_acceleration)
 def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
     n = q.shape[0]
+    td = rb.task_dim(robot, q)
+    ps = rb.pose_size(robot, q)
     o = 0
     H = work[o:o + n * n].reshape((n, n)); o += n * n
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J = work[o:o + td * n].reshape((td, n)); o += td * n
     a = work[o:o + n]; o += n
     b = work[o:o + n]; o += n
     J_phi = work[o:o + n]; o += n
     J_t = work[o:o + n]; o += n
-    x = work[o:o + 3]; o += 3
-    jdqd = work[o:o + 3]; o += 3
+    x = work[o:o + ps]; o += ps
+    jdqd = work[o:o + td]; o += td
     xd = work[o:o + 3]; o += 3
     inertia_ok = True
     rb.inertia(robot, kin, q, p, H)
@@ -91,13 +94,15 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)
     phi = constraint_value(surface, x)
-    n_x, n_y = normal(surface, x)
+    n_x, n_y, n_z = normal(surface, x)
     phi_dot = 0.0
     v_t = 0.0
     w_s = params[friction_speed(n)]
     for j in range(n):
-        J_phi[j] = n_x * J[0, j] + n_y * J[1, j]
-        J_t[j] = n_y * J[0, j] - n_x * J[1, j]  # tangent (n_y, -n_x): increasing arc length
+        J_phi[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
+        # planar surfaces: tangent (n_y, -n_x), increasing arc length (spatial surfaces
+        # have no surface friction: refused at prepare)
+        J_t[j] = n_y * J[0, j] - n_x * J[1, j]
         phi_dot += J_phi[j] * qd[j]
         v_t += J_t[j] * qd[j]
         a[j] = tau[j] - a[j] - _joint_friction(params[JOINT_COULOMB + j], qd[j], w_s)
@@ -116,13 +121,15 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     else:
         alpha = params[BAUMGARTE]
         rb.jacobian_dot_qd(robot, kin, q, qd, jdqd)
-        for r in range(2):
+        for r in range(3):  # the tool point's velocity (planar: x, y, orientation rate)
             acc = 0.0
             for j in range(n):
                 acc += J[r, j] * qd[j]
             xd[r] = acc
-        dn_x, dn_y = normal_rate(surface, x, xd)
-        J_phi_dot_qd = n_x * jdqd[0] + n_y * jdqd[1] + dn_x * xd[0] + dn_y * xd[1]
+        dn_x, dn_y, dn_z = normal_rate(surface, x, xd)
+        # Jdot_phi qd = sum_k n_k (Jdot qd)_k + ndot_k (J qd)_k: the curvature term
+        J_phi_dot_qd = (n_x * jdqd[0] + n_y * jdqd[1] + n_z * jdqd[2]
+                        + dn_x * xd[0] + dn_y * xd[1] + dn_z * xd[2])
         friction = b_t * v_t
         for j in range(n):
             a[j] -= J_t[j] * friction
@@ -193,15 +200,16 @@ def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_
 @implement(rb.lumped_disturbance)
 def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
     n = q.shape[0]
+    td = rb.task_dim(robot, q)
     H = work[0:n * n].reshape((n, n))
-    J = work[n * n:n * n + 3 * n].reshape((3, n))
-    x = work[n * n + 3 * n:n * n + 3 * n + 3]
+    J = work[n * n:n * n + td * n].reshape((td, n))
+    x = work[n * n + td * n:n * n + td * n + rb.pose_size(robot, q)]
     rb.inertia(robot, kin, q, p, H)
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)
-    n_x, n_y = normal(surface, x)
+    n_x, n_y, n_z = normal(surface, x)
     for j in range(n):
-        z[j] = (n_x * J[0, j] + n_y * J[1, j]) * lam
+        z[j] = (n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]) * lam
     cholesky_in_place(H)
     cholesky_solve(H, z, z)
 
@@ -234,6 +242,9 @@ class ConstrainedPlant:
     baumgarte: float = 50.0
     options: tuple = ()
 
+    def work_size(self):
+        return work_size(self.robot.n, *rb.task_sizes(self.robot))
+
     def params(self):
         return plant_params(self.robot.n, baumgarte=self.baumgarte, **dict(self.options))
 
@@ -245,8 +256,7 @@ class ConstrainedPlant:
     def dynamics(self, q, qd, tau, p=None):
         """(qdd, lam) at state (q, qd) under torque tau."""
         qdd = np.zeros(self.robot.n)
-        lam = contact_dynamics(*self._args(q, qd, tau, p), np.zeros(work_size(self.robot.n)),
-                               qdd)
+        lam = contact_dynamics(*self._args(q, qd, tau, p), np.zeros(self.work_size()), qdd)
         return qdd, lam
 
     def step(self, q, qd, tau, h, p=None):
@@ -255,5 +265,5 @@ class ConstrainedPlant:
         qd_next = np.zeros(self.robot.n)
         robot, surface, q, qd, tau, p, params = self._args(q, qd, tau, p)
         lam = rk4_step(robot, surface, q, qd, tau, p, params, float(h),
-                       np.zeros(work_size(self.robot.n)), q_next, qd_next)
+                       np.zeros(self.work_size()), q_next, qd_next)
         return q_next, qd_next, lam

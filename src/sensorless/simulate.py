@@ -24,6 +24,7 @@ from .metrics import SPEC_WINDOWS
 from .plant import plant_params, work_size as plant_work_size
 from .results import Result
 from .robots import get_robot
+from .robots.interface import task_sizes
 from .surfaces import InclinedLine
 from .trajectories import build_references, poses
 
@@ -138,6 +139,18 @@ def _check_contact_resolution(scenario, robot, surface, q_path, p, lam_max):
                               f"{h:.3g} s exceeds {bound:g}; {fix}")
 
 
+def _check_dimensions(scenario, robot, surface):
+    """A 3-D surface needs a robot that moves in space and a planar one a planar robot."""
+    spatial_robot = bool(getattr(robot, "spatial", False))
+    if bool(getattr(surface, "spatial", False)) != spatial_robot:
+        robot_kind = getattr(scenario.robot, "kind", scenario.robot)
+        allowed = ("a 3-D surface kind (plane, sphere, cylinder)" if spatial_robot
+                   else "a planar surface kind (inclined-line)")
+        raise IncompatibleError("surface.kind", scenario.surface.kind,
+                                f"robot '{robot_kind}' is {'spatial' if spatial_robot else 'planar'}; "
+                                f"allowed: {allowed}")
+
+
 def _check_gpi_speed(scenario):
     """|1 + T p| < 1 (forward Euler, see observers.gpi) needs |p| T < 2 for every pole p:
     refuse faster poles before designing with them (their polynomial would overflow)."""
@@ -181,6 +194,7 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
     surface = _reuse(shared, ("surface", scenario.surface), scenario.surface.build)
+    _check_dimensions(scenario, robot, surface)
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
                 scenario.force)
     references = _reuse(shared, ("references", path_key), lambda: build_references(
@@ -311,7 +325,8 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                   params=params, actuation=sc.actuation.build(n),
                   control_period=float(sc.control_period), substeps=sc.plant.substeps,
                   max_joint_speed=float(sc.plant.max_joint_speed),
-                  max_force=float(sc.plant.max_force), work=np.zeros(plant_work_size(n)))
+                  max_force=float(sc.plant.max_force),
+                  work=np.zeros(plant_work_size(n, *task_sizes(robot))))
     sensing = Sensing(*sc.sensing.build(n, q0))
     observer = sc.observer.build(robot, sc.control_period, q0)
     model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,

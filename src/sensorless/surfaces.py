@@ -4,9 +4,16 @@ A surface kind is a bundle (a namedtuple class, see `kinds`) and implementations
 generic kernels below; the loop, the plant, the observers and the controllers see a surface
 only through them:
 
-    constraint_value(surface, x) -> phi          phi at the task point x = (x, y, phi_tool)
-    normal(surface, x) -> (n_x, n_y)             J_phi_x = d phi / d(x, y) at x (unit)
-    normal_rate(surface, x, xd) -> (dn_x, dn_y)  its time derivative along xd
+    constraint_value(surface, x) -> phi          phi at the tool pose x
+    normal(surface, x) -> (n_x, n_y, n_z)        d phi / d(tool point) at x
+    normal_rate(surface, x, xd) -> (dn_x, dn_y, dn_z)  its time derivative along xd[0:3]
+
+x is what the robot's `tool_pose` writes: (x, y, orientation) for a planar arm, the tool
+point p (3,) then R (3x3, row-major) for a spatial one (SPATIAL_INTERFACE). The normal is
+the gradient of phi with respect to the tool POINT, so J_phi = sum_k n_k J[k, :] over the
+first three task rows (eq. 4, 24): for a planar arm J[2] is the orientation row and a planar
+surface has n_z = 0. A surface kind declares `spatial` (True for 3-D kinds): `prepare`
+refuses a spatial surface on a planar robot and vice versa.
 
 The one kind so far, "inclined-line", is the paper's straight surface phi(x) = n_x x +
 n_y y + c with a constant unit normal J_phi_x = (n_x, n_y, 0) pointing to the robot's side,
@@ -38,12 +45,12 @@ def constraint_value(surface, x):
 
 @generic
 def normal(surface, x):
-    """(n_x, n_y) = d phi / d(x, y) at the task point x."""
+    """(n_x, n_y, n_z) = d phi / d(tool point) at the tool pose x."""
 
 
 @generic
 def normal_rate(surface, x, xd):
-    """d/dt (n_x, n_y) along the task velocity xd."""
+    """d/dt (n_x, n_y, n_z) along the tool point's velocity xd[0:3]."""
 
 
 @implement(constraint_value, LineSurface)
@@ -54,20 +61,20 @@ def _line_value(surface, x):
 
 @implement(normal, LineSurface)
 def _line_normal(surface, x):
-    return surface.params[0], surface.params[1]
+    return surface.params[0], surface.params[1], 0.0
 
 
 @implement(normal_rate, LineSurface)
 def _line_normal_rate(surface, x, xd):
-    return 0.0, 0.0
+    return 0.0, 0.0, 0.0
 
 
 @njit(cache=True)
 def constraint_jacobian(surface, x, J, out):
     """J_phi = J_phi_x J(q) (1 x n, eq. 4 and 24) at the tool pose x, into `out` (n,)."""
-    n_x, n_y = normal(surface, x)
+    n_x, n_y, n_z = normal(surface, x)
     for j in range(J.shape[1]):
-        out[j] = n_x * J[0, j] + n_y * J[1, j]
+        out[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
 
 
 @njit(cache=True)
@@ -148,6 +155,7 @@ class InclinedLine:
 
     angle_deg: float = 68.0
     offset: float = 0.35
+    spatial = False  # a line in the plane of a planar arm
 
     @property
     def angle(self) -> float:

@@ -36,9 +36,9 @@ from . import ControllerConfig, control
 AdaptiveHybrid = namedtuple("AdaptiveHybrid", "params state work")
 
 
-def work_size(n: int, n_params: int) -> int:
+def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch the kernel needs for n joints and n_params parameters."""
-    return 6 * n + 10 * n + n * n_params + 3
+    return 2 * task_dim * n + 10 * n + n * n_params + pose_size
 
 
 @register("controller", "adaptive-hybrid")
@@ -101,7 +101,8 @@ def build(config, robot, p_hat0) -> AdaptiveHybrid:
     """The controller's bundle from a ControllerConfig; p_hat(0) = p_hat0."""
     config.validate(robot.n, len(robot.p_nominal))
     return AdaptiveHybrid(config.params(), initial_state(p_hat0),
-                          np.zeros(work_size(robot.n, len(robot.p_nominal))))
+                          np.zeros(work_size(robot.n, len(robot.p_nominal),
+                                             *rb.task_sizes(robot))))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -161,9 +162,10 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     mu = params[2 * n + 1]
     G = 2 * n + 2  # params[G + c] = Gamma^-1 of parameter c
     dF = state[n_p]
+    td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
-    Jd = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J = work[o:o + td * n].reshape((td, n)); o += td * n
+    Jd = work[o:o + td * n].reshape((td, n)); o += td * n
     J_phi = work[o:o + n]; o += n
     J_phi_dot = work[o:o + n]; o += n
     ref = work[o:o + n]; o += n
@@ -174,15 +176,16 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     qd_r = work[o:o + n]; o += n
     s = work[o:o + n]; o += n
     qdd_r = work[o:o + n]; o += n
-    x = work[o:o + 3]; o += 3
+    ps = rb.pose_size(robot, y)
+    x = work[o:o + ps]; o += ps
     Y = work[o:o + n * n_p].reshape((n, n_p))
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
-    n_x, n_y = normal(surface, x)
-    for j in range(n):
-        J_phi[j] = n_x * J[0, j] + n_y * J[1, j]
-        J_phi_dot[j] = n_x * Jd[0, j] + n_y * Jd[1, j]
+    n_x, n_y, n_z = normal(surface, x)
+    for j in range(n):  # J_phi = n^T J[0:3], eq. (24); its rate without the curvature term
+        J_phi[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
+        J_phi_dot[j] = n_x * Jd[0, j] + n_y * Jd[1, j] + n_z * Jd[2, j]
     norm2 = _dot(J_phi, J_phi, n)
     dlam = lam_hat - lam_des
     for j in range(n):  # e = y - q_des, edot = qd_hat - qd_des

@@ -46,9 +46,9 @@ from . import adaptive_hybrid, control, fixed_parameter
 GPIRejection = namedtuple("GPIRejection", "params state work own")
 
 
-def own_work_size(n: int) -> int:
+def own_work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch before the paper kernel's (which is `work`)."""
-    return n * n + 3 * n + 2 * n + 3
+    return n * n + task_dim * n + 2 * n + pose_size
 
 
 @register("controller", "gpi-rejection")
@@ -68,7 +68,7 @@ def build(config, robot, p_hat0) -> GPIRejection:
     """The fixed-parameter build (Gamma_inv = 0) and scratch for the cancellation."""
     paper = fixed_parameter.build(config, robot, p_hat0)
     return GPIRejection(paper.params, paper.state, paper.work,
-                        np.zeros(own_work_size(robot.n)))
+                        np.zeros(own_work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @implement(control, GPIRejection)
@@ -79,12 +79,13 @@ def gpi_rejection_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z
     params, state, own = controller.params, controller.state, controller.own
     n_p = state.shape[0] - 1
     p_hat = state[0:n_p]
+    td = rb.task_dim(robot, y)
     o = 0
     H = own[o:o + n * n].reshape((n, n)); o += n * n
-    J = own[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J = own[o:o + td * n].reshape((td, n)); o += td * n
     J_phi = own[o:o + n]; o += n
     d = own[o:o + n]; o += n
-    x = own[o:o + 3]
+    x = own[o:o + rb.pose_size(robot, y)]
     rb.inertia(robot, kin, y, p_hat, H)
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)

@@ -39,8 +39,8 @@ from .adaptive_hybrid import AdaptiveHybridGains, initial_state
 PDPI = namedtuple("PDPI", "params state work")
 
 
-def work_size(n: int) -> int:
-    return 3 * n + 2 * n * n + 3 * n + 3
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    return task_dim * n + 2 * n * n + 3 * n + pose_size
 
 
 @register("controller", "pd-pi")
@@ -83,7 +83,7 @@ def build(config, robot, p_hat0):
     if not (math.isfinite(config.force_kp) and config.force_kp >= 0):
         raise ConfigError("controller.force_kp", config.force_kp, "allowed: a finite number >= 0")
     params = np.concatenate([config.K_d, config.L, [config.force_kp, config.mu]]).astype(float)
-    return PDPI(params, initial_state(p_hat0), np.zeros(work_size(robot.n)))
+    return PDPI(params, initial_state(p_hat0), np.zeros(work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @implement(control, PDPI)
@@ -99,14 +99,15 @@ def pd_pi_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_
     mu = params[2 * n + 1]
     p_hat = state[0:n_p]
     dF = state[n_p]
+    td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J = work[o:o + td * n].reshape((td, n)); o += td * n
     P = work[o:o + n * n].reshape((n, n)); o += n * n
     Q = work[o:o + n * n].reshape((n, n)); o += n * n
     J_phi = work[o:o + n]; o += n
     v = work[o:o + n]; o += n
     g = work[o:o + n]; o += n
-    x = work[o:o + 3]
+    x = work[o:o + rb.pose_size(robot, y)]
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)
     constraint_jacobian(surface, x, J, J_phi)

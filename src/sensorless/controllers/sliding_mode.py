@@ -41,9 +41,9 @@ from . import adaptive_hybrid, control
 SlidingMode = namedtuple("SlidingMode", "params state work own")
 
 
-def own_work_size(n: int) -> int:
+def own_work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch before the paper kernel's (which is `work`)."""
-    return 3 * n + 2 * n * n + 2 * n + 3 + n
+    return task_dim * n + 2 * n * n + 2 * n + pose_size + n
 
 
 @register("controller", "sliding-mode")
@@ -83,7 +83,7 @@ def build(config, robot, p_hat0):
         raise ConfigError("controller.boundary_layer", layer,
                           "allowed: a positive width in rad/s (the unit of s)")
     return SlidingMode(np.concatenate([params, gain, [layer]]), state, paper.work,
-                       np.zeros(own_work_size(robot.n)))
+                       np.zeros(own_work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @njit(cache=True)
@@ -94,13 +94,14 @@ def sliding_variable(params, state, robot, surface, kin, y, qd_hat, q_des, qd_de
     L = params[n:2 * n]
     eta = params[2 * n]
     dF = state[n_p]
+    td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J = work[o:o + td * n].reshape((td, n)); o += td * n
     P = work[o:o + n * n].reshape((n, n)); o += n * n
     Q = work[o:o + n * n].reshape((n, n)); o += n * n
     J_phi = work[o:o + n]; o += n
     v = work[o:o + n]; o += n
-    x = work[o:o + 3]
+    x = work[o:o + rb.pose_size(robot, y)]
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)
     constraint_jacobian(surface, x, J, J_phi)

@@ -46,9 +46,9 @@ from . import ObserverConfig, advance, estimate
 GPIObserver = namedtuple("GPIObserver", "params state work")
 
 
-def work_size(n: int) -> int:
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch `advance` and `estimate` need for an n-joint arm."""
-    return 2 * n + rb.work_size(n)
+    return 2 * n + rb.work_size(n, task_dim, pose_size)
 
 
 def gains_from_poles(poles) -> np.ndarray:
@@ -198,7 +198,7 @@ def build(config, robot, control_period, q0) -> GPIObserver:
         params = _cached_design_params(*key).copy()
     except TypeError:  # unhashable poles or gains (lists from hand-made config): no reuse
         params = _design_params(*key)
-    return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n)))
+    return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @implement(estimate, GPIObserver)

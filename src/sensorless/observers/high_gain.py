@@ -47,8 +47,8 @@ from . import ObserverConfig, advance, estimate
 HighGainObserver = namedtuple("HighGainObserver", "params state work")
 
 
-def work_size(n: int) -> int:
-    return n * n + 3 * n + rb.work_size(n)
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    return n * n + 3 * n + rb.work_size(n, task_dim, pose_size)
 
 
 def error_matrix(coefficients, epsilon) -> np.ndarray:
@@ -115,7 +115,7 @@ def build(config, robot, control_period, q0):
                           f"with a = (2, 1) it needs eps > T / 2)")
     state = np.zeros(2 * robot.n)
     state[:robot.n] = np.asarray(q0, float)  # x1_hat = q(0), x2_hat = 0 (spec §5)
-    return HighGainObserver(gains, state, np.zeros(work_size(robot.n)))
+    return HighGainObserver(gains, state, np.zeros(work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @implement(estimate, HighGainObserver)

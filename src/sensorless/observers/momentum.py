@@ -56,8 +56,8 @@ from . import ObserverConfig, advance, estimate
 MomentumObserver = namedtuple("MomentumObserver", "params state work")
 
 
-def work_size(n: int) -> int:
-    return 2 * n * n + 3 * n + 3 * n + 3
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    return 2 * n * n + max(task_dim * n + 2 * n + pose_size, 3 * n) + 1
 
 
 @register("observer", "momentum")
@@ -104,7 +104,7 @@ def build(config, robot, control_period, q0):
     state = np.zeros(3 * n)
     state[:n] = q0  # qd(0) = qd_f(0) = 0, so p(0) = H(q0) qd_f(0) = 0
     params = np.array([math.exp(-cutoff * control_period), float(control_period), float(gain)])
-    return MomentumObserver(params, state, np.zeros(work_size(n)))
+    return MomentumObserver(params, state, np.zeros(work_size(n, *rb.task_sizes(robot))))
 
 
 @njit(cache=True)
@@ -136,11 +136,12 @@ def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     n = y.shape[0]
     params, state, work = observer.params, observer.state, observer.work
     o = 0
+    td = rb.task_dim(robot, y)
     H = work[o:o + n * n].reshape((n, n)); o += n * n
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J = work[o:o + td * n].reshape((td, n)); o += td * n
     J_phi = work[o:o + n]; o += n
     r = work[o:o + n]; o += n
-    x = work[o:o + 3]
+    x = work[o:o + rb.pose_size(robot, y)]
     _filtered_velocity(params, state, y, qd_hat)
     _residual(params, state, robot, kin, y, qd_hat, p_model, H, r)
     rb.jacobian(robot, kin, y, J)

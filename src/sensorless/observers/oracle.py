@@ -26,8 +26,9 @@ LABEL = "oracle (ideal sensors)"  # the plant's true velocity and force
 OracleObserver = namedtuple("OracleObserver", "state work")
 
 
-def work_size(n: int) -> int:
-    return 2 * n * n + 16 * n + 16 + rb.work_size(n)
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    from ..plant import work_size as plant_work_size
+    return n + plant_work_size(n, task_dim, pose_size)
 
 
 @register("observer", "oracle")
@@ -48,7 +49,7 @@ class OracleConfig(ObserverConfig):
 
 
 def build(config, robot, control_period, q0) -> OracleObserver:
-    return OracleObserver(np.zeros(2 * robot.n + 1), np.zeros(work_size(robot.n)))
+    return OracleObserver(np.zeros(2 * robot.n + 1), np.zeros(work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @implement(read_truth, OracleObserver)

@@ -46,6 +46,11 @@ class RobotModel:
     """
 
     name = "abstract"
+    # task sizes (SPATIAL_INTERFACE): rows of the Jacobian, floats of the tool pose, and
+    # whether the arm moves in space (a spatial robot sets 6, 12, True)
+    task_dim = 3
+    pose_size = 3
+    spatial = False
     n: int
     n_params: int
     p_nominal: np.ndarray

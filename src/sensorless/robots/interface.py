@@ -11,10 +11,17 @@ default q itself) and q, and writes into its last argument (no allocation):
     gravity(robot, kin, q, p, g)                 g(q) (n,)
     nonlinear_forces(robot, kin, q, qd, p, N)    N = C qd + D qd + g (eq. 11)
     regressor(robot, kin, q, qd, v, a, Y)        Y (n, n_params): Y p = H a + C v + D qd + g
-    tool_pose(robot, kin, q, x)                  x (3,) = (x, y, orientation)
-    jacobian(robot, kin, q, J)                   J (3, n) = d tool_pose / dq
-    jacobian_dot(robot, kin, q, qd, Jd)          Jd (3, n) = dJ/dt along qd
-    jacobian_dot_qd(robot, kin, q, qd, a)        a (3,) = Jdot qd
+    tool_pose(robot, kin, q, x)                  x (pose_size,): (x, y, orientation) for a
+                                                 planar arm; p (3,) then R (3x3 row-major)
+    jacobian(robot, kin, q, J)                   J (task_dim, n): planar d tool_pose / dq;
+                                                 spatial (v, w) of the tool point (world)
+    jacobian_dot(robot, kin, q, qd, Jd)          Jd (task_dim, n) = dJ/dt along qd
+    jacobian_dot_qd(robot, kin, q, qd, a)        a (task_dim,) = Jdot qd
+
+A robot declares its task sizes (SPATIAL_INTERFACE): compiled, `task_dim(robot, q)` (rows
+of J: 3 planar / A465, 6 spatial) and `pose_size(robot, q)` (3 / 12), constants; in Python,
+the attributes `task_dim`, `pose_size` and `spatial` of its model (`task_sizes(robot)`).
+Consumers size their Jacobian scratch task_dim * n and their pose scratch pose_size.
 
 and two composite kernels with n-joint defaults built from those, which a closed-form
 robot may specialise (the A465 does, on floats):
@@ -24,7 +31,7 @@ robot may specialise (the A465 does, on floats):
         eq. (25) generalised: u = (J J^T)^-1 J H z over the task rows the arm controls
         (x, y and, for n >= 3, the orientation), lam = J_phi_x u; for a square J this is
         J_phi_x J^-T H z, the paper's formula.
-`work` holds at least `work_size(n)` floats.
+`work` holds at least `work_size(n, task_dim, pose_size)` floats.
 
 The plant (`sensorless.plant`) is two more kernels, dispatched on (robot, surface), with an
 n-joint default there and the A465's closed-form specialisation in `crs_a465_plant`:
@@ -43,9 +50,34 @@ from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
 
 
-def work_size(n: int) -> int:
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch the default composite kernels need for an n-joint arm."""
-    return 2 * n * n + 6 * n + 24
+    return 2 * n * n + (task_dim + 3) * n + pose_size + task_dim * task_dim + task_dim + 24
+
+
+def task_sizes(robot) -> tuple:
+    """(task_dim, pose_size) a robot model declares (3, 3 unless it says otherwise)."""
+    return int(getattr(robot, "task_dim", 3)), int(getattr(robot, "pose_size", 3))
+
+
+@generic
+def task_dim(robot, q):
+    """Rows of the robot's Jacobian, a constant: 3 (planar, A465) by default."""
+
+
+@implement(task_dim)
+def _task_dim_default(robot, q):
+    return 3
+
+
+@generic
+def pose_size(robot, q):
+    """Floats `tool_pose` writes, a constant: 3 (planar, A465) by default."""
+
+
+@implement(pose_size)
+def _pose_size_default(robot, q):
+    return 3
 
 
 @generic
@@ -138,22 +170,26 @@ def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
 
 
 @njit(cache=True)
-def task_rows(n):
-    """Task rows an n-joint planar arm controls: x, y, and the orientation if n >= 3."""
-    return 3 if n >= 3 else 2
+def task_rows(n, rows=3):
+    """Task rows an n-joint arm with `rows` rows of J controls: a planar arm x, y, and the
+    orientation if n >= 3; a spatial one all six if n >= 6 (else its first n)."""
+    if rows == 3:
+        return 3 if n >= 3 else 2
+    return rows if n >= rows else n
 
 
 @implement(force_from_disturbance)
 def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
     n = q.shape[0]
-    m = task_rows(n)
+    td = task_dim(robot, q)
+    m = task_rows(n, td)
     H = work[0:n * n].reshape((n, n))
-    J = work[n * n:n * n + 3 * n].reshape((3, n))
-    o = n * n + 3 * n
-    w = work[o:o + n]
-    x = work[o + n:o + n + 3]
-    A = work[o + n + 3:o + n + 12].reshape((3, 3))
-    b = work[o + n + 12:o + n + 15]
+    J = work[n * n:n * n + td * n].reshape((td, n))
+    o = n * n + td * n
+    w = work[o:o + n]; o += n
+    x = work[o:o + pose_size(robot, q)]; o += pose_size(robot, q)
+    A = work[o:o + td * td].reshape((td, td)); o += td * td
+    b = work[o:o + td]
     inertia(robot, kin, q, p, H)
     jacobian(robot, kin, q, J)
     tool_pose(robot, kin, q, x)
@@ -176,8 +212,8 @@ def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
     cholesky_in_place(Am)
     u = b[0:m]
     cholesky_solve(Am, u, u)
-    n_x, n_y = normal(surface, x)
-    return n_x * u[0] + n_y * u[1]
+    n_x, n_y, n_z = normal(surface, x)
+    return n_x * u[0] + n_y * u[1] + n_z * u[2] if m > 2 else n_x * u[0] + n_y * u[1]
 
 
 @generic_on(0, 1)

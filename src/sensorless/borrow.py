@@ -38,7 +38,8 @@ def _borrow(context, builder, ty, value):
         items = [_borrow(context, builder, item_ty, builder.extract_value(value, i))
                  for i, item_ty in enumerate(ty.types)]
         return context.make_tuple(builder, ty, items)
-    context.nrt.incref(builder, ty, value)  # anything else is returned as a new reference
+    if context.enable_nrt:  # anything else is returned as a new reference
+        context.nrt.incref(builder, ty, value)
     return value
 
 

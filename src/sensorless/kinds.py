@@ -27,6 +27,16 @@ from numba.extending import overload
 from .errors import ConfigError
 
 CONFIGS: dict[str, dict[str, type]] = {}
+
+# Options of the compiled implementations of generic kernels (and of the loop itself):
+# without numba's reference counting (NRT). With it, every array view a kernel takes
+# (`work[o:o + n]`, a reshape, an array in a bundle) costs an NRT_incref/NRT_decref call
+# pair that LLVM may not remove or move (numba marks them noinline): about 300 call sites
+# in the A465's loop, each a barrier for the registers of the float code around it
+# (benchmarks/README.md, issue 11). The rule that makes it safe: an implementation does
+# not allocate (numba refuses to compile one that does) and never returns an array it was
+# given or a view of one unless it is `borrow.borrowed` (no reference to count).
+NO_NRT = {"cache": True, "error_model": "numpy", "_nrt": False}
 _IMPLEMENTATIONS: dict[tuple[str, object], object] = {}
 
 
@@ -64,12 +74,14 @@ def _bundle_class(ty):
     return None
 
 
-def generic(stub, dispatch_on=(0,), inline: str = "never"):
+def generic(stub, dispatch_on=(0,), inline: str = "never", nrt: bool = False):
     """Make the Python function `stub` a generic kernel, dispatched at compile time on the
     types of its arguments at positions `dispatch_on` (kinds' bundles).
 
     An implementation is looked up for the bundle classes at those positions, then with the
     trailing ones replaced by None (any), down to all None (the default).
+    nrt=True: implementations keep numba's reference counting (for a kernel that returns
+    an array view, e.g. `robots.interface.at`, which returns it `borrow.borrowed`).
     """
     key = stub.__qualname__ + "@" + stub.__module__
     names = list(inspect.signature(stub).parameters)
@@ -87,17 +99,18 @@ def generic(stub, dispatch_on=(0,), inline: str = "never"):
     namespace = {"pick": pick}
     exec(f"def typer({', '.join(names)}):\n    return pick(({', '.join(names)},))", namespace)
     # error_model="numpy" as the kernels: an implementation that cannot raise spares its
-    # callers the reference counting of the arrays they pass
-    overload(stub, jit_options={"cache": True, "error_model": "numpy"},
+    # callers the reference counting of the arrays they pass. _nrt=False: no reference
+    # counting at all inside an implementation (see NO_NRT)
+    overload(stub, jit_options=dict(NO_NRT, _nrt=True) if nrt else NO_NRT,
              inline=inline)(namespace["typer"])
     stub._generic_key = key
     stub._dispatch_arity = len(positions)
     return stub
 
 
-def generic_on(*positions, inline: str = "never"):
+def generic_on(*positions, inline: str = "never", nrt: bool = False):
     """Decorator form of `generic` dispatching on the arguments at `positions`."""
-    return lambda stub: generic(stub, dispatch_on=positions, inline=inline)
+    return lambda stub: generic(stub, dispatch_on=positions, inline=inline, nrt=nrt)
 
 
 def implement(stub, *bundle_classes):

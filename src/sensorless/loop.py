@@ -17,6 +17,7 @@ from . import plant as _plant  # noqa: F401  (the n-joint default plant kernels)
 from .actuation import actuate
 from .borrow import borrowed
 from .controllers import control
+from .kinds import NO_NRT
 from .observers import advance, estimate, read_truth
 from .robots import interface as rb
 from .sensing import measure
@@ -166,7 +167,7 @@ def closed_loop(args):
     return _closed_loop(args, scratch)
 
 
-@njit(cache=True)
+@njit(**NO_NRT)
 def _closed_loop(args, scratch):
     """`closed_loop` on borrowed views of its arguments (see `borrow`) and `scratch`."""
     args, scratch = borrowed((args, scratch))

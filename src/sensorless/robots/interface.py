@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from ..borrow import borrowed
 from ..kinds import generic, generic_on, implement
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
@@ -59,14 +60,14 @@ def _n_joints_default(robot, q):
     return q.shape[0]
 
 
-@generic
+@generic_on(0, nrt=True)  # may return (a borrowed view of) q
 def at(robot, q):
     """What the robot's kernels share at configuration q (default: q itself)."""
 
 
 @implement(at)
 def _at_default(robot, q):
-    return q
+    return borrowed(q)  # no reference to count: kin lives only while q does
 
 
 @generic

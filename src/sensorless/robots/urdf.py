@@ -52,6 +52,7 @@ import numba
 import numpy as np
 from numba import njit
 
+from ..borrow import borrowed
 from ..errors import ConfigError
 from ..kinds import implement, register
 from . import interface as rb
@@ -329,13 +330,18 @@ def new_slots() -> np.ndarray:
 @implement(rb.at, UrdfBundle)
 def _at(robot, q):
     kin = robot.slots[numba.get_thread_id()]
-    uk._ensure(robot.constants, kin, q)
-    return kin
+    uk.forward_kinematics_if_new(robot.constants, kin, q)
+    return borrowed(kin)  # the slot lives as long as the bundle
 
 
 @implement(rb.task_dim, UrdfBundle)
 def _task_dim(robot, q):
     return 6
+
+
+@implement(rb.pose_size, UrdfBundle)
+def _pose_size(robot, q):
+    return 12
 
 
 @implement(rb.inertia, UrdfBundle)

@@ -311,6 +311,13 @@ def _fk(c, q, kin):
         kin[K_Q + j] = q[j]
 
 
+@njit(cache=True, error_model="numpy")
+def forward_kinematics_if_new(c_, kin_, q_):
+    """forward_kinematics unless kin holds it for q already (arrays)."""
+    w = _scratch()
+    _ensure(_data(c_), _data(kin_), _vec(q_, w, _IN_Q))
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _ensure(c, kin, q):
     """kin computed for this q (recomputed if it holds another configuration)."""

@@ -8,13 +8,15 @@ own compiled loop, with the bundles of `loop_arguments` and the same compile opt
 the loop (`kinds.NO_NRT`, borrowed arrays), so that what is measured is what the loop
 runs:
 
+  at + pose   rb.at(q) + rb.tool_pose: what each of the rows below includes once
   observer    rb.at(y) + estimate + advance (GPI: eq. 25 and H^-1 (tau - N))
   controller  rb.at(y) + control (the adaptive hybrid law, eqs. 28-32)
   plant       rb.at(q) + one RK4 step of the plant (4 contact-dynamics evaluations)
   loop        the whole closed loop (`loop.closed_loop`), for the sum's remainder:
               sampling, actuation, tool pose, logs, statistics, checks.
 
-Medians (min) in ns per sample over `repeats` replays; the figure depends on the host's
+Medians (min) in ns per sample over `repeats` replays, in process CPU time (which the other
+sessions sharing the host inflate less than wall time); the figure depends on the host's
 load (the other sessions), the ratios between the rows much less.
 """
 
@@ -34,6 +36,17 @@ from sensorless.loop import closed_loop
 from sensorless.observers import advance, estimate
 from sensorless.robots import interface as rb
 from sensorless.simulate import loop_arguments, prepare, simulate
+
+
+@njit(**NO_NRT)
+def _at(robot, surface, q, x):
+    q, x = borrowed((q, x))
+    acc = 0.0
+    for k in range(q.shape[0]):
+        kin = rb.at(robot, q[k])
+        rb.tool_pose(robot, kin, q[k], x)
+        acc += x[0]
+    return acc
 
 
 @njit(**NO_NRT)
@@ -77,9 +90,9 @@ def _median_min(fn, repeats):
     fn()
     ts = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.process_time()
         fn()
-        ts.append(time.perf_counter() - start)
+        ts.append(time.process_time() - start)
     return float(np.median(ts)), float(np.min(ts))
 
 
@@ -93,6 +106,10 @@ def profile(name, repeats):
     h = T / scenario.plant.substeps
     p = prep.p_schedule[0]
     refs = prep.references
+
+    def at():
+        a = loop_arguments(prep)
+        _at(a.robot, a.surface, result.q, np.zeros(3))
 
     def observer():
         a = loop_arguments(prep)
@@ -114,7 +131,7 @@ def profile(name, repeats):
         closed_loop(loop_arguments(prep))
 
     rows = {}
-    for label, fn in (("observer", observer), ("controller", controller), ("plant", plant),
+    for label, fn in (("at + pose", at), ("observer", observer), ("controller", controller), ("plant", plant),
                       ("loop", loop)):
         med, low = _median_min(fn, repeats)
         rows[label] = (1e9 * med / steps, 1e9 * low / steps)

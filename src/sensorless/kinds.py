@@ -20,6 +20,7 @@ loads from the cache and inlines exactly like a direct call.
 from __future__ import annotations
 
 import inspect
+from collections import namedtuple
 
 from numba import types
 from numba.extending import overload
@@ -27,6 +28,12 @@ from numba.extending import overload
 from .errors import ConfigError
 
 CONFIGS: dict[str, dict[str, type]] = {}
+_WORK: dict[tuple[str, tuple], dict] = {}  # (kernel, classes) -> {scratch name: declaration}
+
+# What a scratch declaration is evaluated on: the number of joints and of model
+# parameters, and the robot's and the surface's bundles (so that a composite kernel can
+# add what the kernels it calls declare, with `work_of`).
+WorkContext = namedtuple("WorkContext", "n n_params robot surface")
 
 # Options of the compiled implementations of generic kernels (and of the loop itself):
 # without numba's reference counting (NRT). With it, every array view a kernel takes
@@ -68,6 +75,16 @@ def owner_of(section: str, key: str) -> str | None:
     return None
 
 
+def _lookup(key, classes):
+    """The registry key of the implementation of kernel `key` for these bundle classes:
+    exact, then with the trailing ones replaced by None (any), down to all None."""
+    for cut in range(len(classes), -1, -1):
+        found = (key, tuple(classes[:cut]) + (None,) * (len(classes) - cut))
+        if found in _IMPLEMENTATIONS:
+            return found
+    return None
+
+
 def _bundle_class(ty):
     if isinstance(ty, types.BaseNamedTuple):
         return ty.instance_class
@@ -88,12 +105,8 @@ def generic(stub, dispatch_on=(0,), inline: str = "never", nrt: bool = False):
     positions = tuple(dispatch_on)
 
     def pick(args):
-        classes = [_bundle_class(args[i]) for i in positions]
-        for cut in range(len(classes), -1, -1):
-            found = _IMPLEMENTATIONS.get((key, tuple(classes[:cut]) + (None,) * (len(classes) - cut)))
-            if found is not None:
-                return found
-        return None
+        found = _lookup(key, [_bundle_class(args[i]) for i in positions])
+        return None if found is None else _IMPLEMENTATIONS[found]
 
     # numba wants the typing function to have the stub's own parameter names
     namespace = {"pick": pick}
@@ -113,17 +126,37 @@ def generic_on(*positions, inline: str = "never", nrt: bool = False):
     return lambda stub: generic(stub, dispatch_on=positions, inline=inline, nrt=nrt)
 
 
-def implement(stub, *bundle_classes):
+def implement(stub, *bundle_classes, work=None):
     """Decorator: `impl` (a Python function with the stub's parameter names) is the
     compiled implementation of the generic kernel `stub` for the given bundle classes
-    (fewer than the stub dispatches on, or None: any)."""
+    (fewer than the stub dispatches on, or None: any).
+
+    work: the implementation's scratch declaration, the floats it uses (itself and in the
+    kernels it passes scratch to) as a function of a `WorkContext`: one function for the
+    array named `work` (a bundle's field or the kernel's argument), or a dict {field name:
+    function} for several. The kernels do not check bounds (numba), so `loop.check_scratch`
+    refuses at prepare a bundle whose arrays are smaller than what its kernels declare.
+    """
+    if len(bundle_classes) > stub._dispatch_arity:  # it would never be picked
+        raise TypeError(f"{stub.__name__} dispatches on {stub._dispatch_arity} bundle(s), "
+                        f"not {len(bundle_classes)}")
     classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
 
     def add(impl):
         _IMPLEMENTATIONS[(stub._generic_key, classes)] = impl
+        if work is not None:
+            _WORK[(stub._generic_key, classes)] = work if isinstance(work, dict) else {"work": work}
         return impl
 
     return add
+
+
+def work_of(stub, context, *bundles, field="work") -> int:
+    """Floats of scratch `field` that the implementation of `stub` the loop compiles for
+    `bundles` (the arguments it dispatches on) declares in `context`; 0 if it declares none."""
+    found = _lookup(stub._generic_key, [type(b) for b in bundles])
+    declared = _WORK.get(found, {}).get(field) if found is not None else None
+    return 0 if declared is None else int(declared(context))
 
 
 def implementation(stub, *bundle_classes):

@@ -17,7 +17,8 @@ from . import plant as _plant  # noqa: F401  (the n-joint default plant kernels)
 from .actuation import actuate
 from .borrow import borrowed
 from .controllers import control
-from .kinds import NO_NRT
+from .errors import ConfigError
+from .kinds import NO_NRT, WorkContext, work_of
 from .observers import advance, estimate, read_truth
 from .robots import interface as rb
 from .sensing import measure
@@ -60,6 +61,32 @@ STAT_SSQ_TORQUE = 12  # sum over samples of |tau|^2
 STAT_MAX_CONSTRAINT = 13  # max |phi(q)|, m
 STAT_SATURATED = 14  # samples with at least one saturated joint
 N_STATS = 15
+
+
+def check_scratch(args: LoopArguments, n_params: int, kinds: dict) -> None:
+    """Refuse with one ConfigError a group whose scratch arrays hold fewer floats than the
+    kernels the loop runs on it declare (`kinds.implement(..., work=...)`): the observer's
+    (estimate, advance, read_truth), the controller's (control) and the plant's (plant_step
+    with the robot and the surface). The compiled kernels check no bounds, so an undersized
+    array would be overrun silently. kinds: {"observer": name, ...} for the message.
+    """
+    c = WorkContext(args.plant.q.shape[0], n_params, args.robot, args.surface)
+    users = (("observer", args.observer, [(k, (args.observer,))
+                                          for k in (estimate, advance, read_truth)]),
+             ("controller", args.controller, [(control, (args.controller,))]),
+             ("robot", args.plant, [(rb.plant_step, (args.robot, args.surface))]))
+    for section, group, kernels in users:
+        for field in group._fields:
+            need = max(work_of(stub, c, *on, field=field) for stub, on in kernels)
+            if not need:
+                continue
+            array = getattr(group, field)
+            size = array.size if isinstance(array, np.ndarray) else 0
+            if size < need:
+                raise ConfigError(f"{section}.kind", kinds.get(section, type(group).__name__),
+                                  f"its scratch '{field}' holds {size} floats but its kernels "
+                                  f"declare {need} for n = {c.n}, {n_params} parameters "
+                                  "(the builder must allocate at least that)")
 
 
 def empty_stats(windows) -> np.ndarray:

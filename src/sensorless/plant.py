@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 from .errors import nonnegative_per_joint
-from .kinds import implement
+from .kinds import implement, work_of
 from .linalg import cholesky_in_place, cholesky_solve
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
@@ -72,7 +72,7 @@ def _joint_friction(f_c, qd, w_s):
     return f_c * math.tanh(qd / w_s) if f_c != 0.0 else 0.0
 
 
-@implement(rb.contact_acceleration)
+@implement(rb.contact_acceleration, work=lambda c: c.n * c.n + 7 * c.n + 9)
 def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
     n = q.shape[0]
     o = 0
@@ -85,11 +85,9 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     x = work[o:o + 3]; o += 3
     jdqd = work[o:o + 3]; o += 3
     xd = work[o:o + 3]; o += 3
-    inertia_ok = True
-    rb.inertia(robot, kin, q, p, H)
-    rb.nonlinear_forces(robot, kin, q, qd, p, a)
-    rb.jacobian(robot, kin, q, J)
-    rb.tool_pose(robot, kin, q, x)
+    # tool pose, H, N (into a), J and Jdot qd (also for the compliant contact, which does
+    # not use it: one call lets the robot share its trigonometry)
+    rb.contact_terms(robot, kin, q, qd, p, x, H, a, J, jdqd)
     phi = constraint_value(surface, x)
     n_x, n_y = normal(surface, x)
     phi_dot = 0.0
@@ -115,7 +113,6 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
         cholesky_solve(H, a, qdd)
     else:
         alpha = params[BAUMGARTE]
-        rb.jacobian_dot_qd(robot, kin, q, qd, jdqd)
         for r in range(2):
             acc = 0.0
             for j in range(n):
@@ -155,7 +152,8 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     return lam
 
 
-@implement(rb.plant_step)
+@implement(rb.plant_step, work=lambda c: 8 * c.n + work_of(rb.contact_acceleration, c,
+                                                               c.robot, c.surface))
 def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
     n = q.shape[0]
     o = 0
@@ -190,7 +188,7 @@ def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_
     return lam
 
 
-@implement(rb.lumped_disturbance)
+@implement(rb.lumped_disturbance, work=lambda c: c.n * c.n + 3 * c.n + 3)
 def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
     n = q.shape[0]
     H = work[0:n * n].reshape((n, n))

@@ -19,7 +19,7 @@ from .config import Scenario
 from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
                    LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
-                   closed_loop, empty_stats)
+                   check_scratch, closed_loop, empty_stats)
 from .metrics import SPEC_WINDOWS
 from .plant import plant_params, work_size as plant_work_size
 from .results import Result
@@ -326,8 +326,11 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
     end = prep.t[-1]
     windows = np.array([(a, np.inf if b >= end else b) for a, b in windows] + [(0.0, np.inf)])
     stats = Stats(windows, empty_stats(windows))
-    return LoopArguments(robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
+    args = LoopArguments(robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
                          model, controller, references, logs, stats)
+    check_scratch(args, n_p, {"observer": sc.observer.kind, "controller": sc.controller.kind,
+                              "robot": getattr(sc.robot, "KIND", sc.robot)})
+    return args
 
 
 def provenance() -> dict:

@@ -216,7 +216,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     state[n_p] = dF + T * dlam
 
 
-@implement(control, AdaptiveHybrid)
+@implement(control, AdaptiveHybrid, work=lambda c: work_size(c.n, c.n_params))
 def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
              qdd_des, lam_des, control_period, tau):
     adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,

@@ -71,7 +71,9 @@ def build(config, robot, p_hat0) -> GPIRejection:
                         np.zeros(own_work_size(robot.n)))
 
 
-@implement(control, GPIRejection)
+@implement(control, GPIRejection,
+           work={"work": lambda c: adaptive_hybrid.work_size(c.n, c.n_params),
+                 "own": lambda c: own_work_size(c.n)})
 def gpi_rejection_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des,
                           qd_des, qdd_des, lam_des, control_period, tau):
     """The fixed-parameter paper torque minus H(q; p_hat) z_hat - J_phi^T lam_hat."""

@@ -86,7 +86,7 @@ def build(config, robot, p_hat0):
     return PDPI(params, initial_state(p_hat0), np.zeros(work_size(robot.n)))
 
 
-@implement(control, PDPI)
+@implement(control, PDPI, work=lambda c: work_size(c.n))
 def pd_pi_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
                   qdd_des, lam_des, control_period, tau):
     """tau of the PD/PI law into `tau`, then advance dF by one period (forward Euler)."""

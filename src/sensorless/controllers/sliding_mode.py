@@ -114,7 +114,9 @@ def sliding_variable(params, state, robot, surface, kin, y, qd_hat, q_des, qd_de
         s[i] = acc
 
 
-@implement(control, SlidingMode)
+@implement(control, SlidingMode,
+           work={"work": lambda c: adaptive_hybrid.work_size(c.n, c.n_params),
+                 "own": lambda c: own_work_size(c.n)})
 def sliding_mode_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des,
                          qd_des, qdd_des, lam_des, control_period, tau):
     """The paper's tau plus -K_s sat(s / Phi); p_hat and dF advance as in the paper's law."""

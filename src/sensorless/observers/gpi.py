@@ -38,7 +38,7 @@ from numba import njit
 
 from ..errors import ConfigError
 from .. import validate
-from ..kinds import implement, register
+from ..kinds import implement, register, work_of
 from ..robots import interface as rb
 from . import ObserverConfig, advance, estimate
 
@@ -201,7 +201,8 @@ def build(config, robot, control_period, q0) -> GPIObserver:
     return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n)))
 
 
-@implement(estimate, GPIObserver)
+@implement(estimate, GPIObserver,
+           work=lambda c: work_of(rb.force_from_disturbance, c, c.robot, c.surface))
 def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25)."""
     n = rb.n_joints(robot, y)
@@ -229,7 +230,8 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
     state[(k + 1) * n + j] += T * params[g] * innovation
 
 
-@implement(advance, GPIObserver)
+@implement(advance, GPIObserver,
+           work=lambda c: 2 * c.n + work_of(rb.free_acceleration, c, c.robot))
 def gpi_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y."""
     n = rb.n_joints(robot, y)

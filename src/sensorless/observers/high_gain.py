@@ -39,7 +39,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement, register
+from ..kinds import implement, register, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from . import ObserverConfig, advance, estimate
@@ -118,7 +118,8 @@ def build(config, robot, control_period, q0):
     return HighGainObserver(gains, state, np.zeros(work_size(robot.n)))
 
 
-@implement(estimate, HighGainObserver)
+@implement(estimate, HighGainObserver,
+           work=lambda c: work_of(rb.force_from_disturbance, c, c.robot, c.surface))
 def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = x2_hat, z_hat = (a2/eps^2)(q - x1_hat), lam_hat from z_hat by eq. (25)."""
     n = y.shape[0]
@@ -129,7 +130,7 @@ def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat)
     return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
 
 
-@implement(advance, HighGainObserver)
+@implement(advance, HighGainObserver, work=lambda c: c.n * c.n + 3 * c.n)
 def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]

@@ -130,7 +130,7 @@ def _residual(params, state, robot, kin, y, qd_f, p_model, H, r):
         r[i] = K_o * (acc - state[2 * n + i])
 
 
-@implement(estimate, MomentumObserver)
+@implement(estimate, MomentumObserver, work=lambda c: c.n * c.n + 5 * c.n + 3)
 def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = qd_f, z_hat = H^-1 r, and lam_hat = J_phi r / |J_phi|^2 at the sample y."""
     n = y.shape[0]
@@ -156,7 +156,7 @@ def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     return num / den
 
 
-@implement(advance, MomentumObserver)
+@implement(advance, MomentumObserver, work=lambda c: 2 * c.n * c.n + 3 * c.n)
 def momentum_advance(observer, robot, kin, y, tau, p_model, control_period):
     """Advance the filter and the momentum integral over [t_k, t_k+1) with tau_k held."""
     n = y.shape[0]

@@ -17,7 +17,7 @@ import numpy as np
 
 from dataclasses import dataclass
 
-from ..kinds import implement, register
+from ..kinds import implement, register, work_of
 from ..robots import interface as rb
 from . import ObserverConfig, advance, estimate, read_truth
 
@@ -51,7 +51,9 @@ def build(config, robot, control_period, q0) -> OracleObserver:
     return OracleObserver(np.zeros(2 * robot.n + 1), np.zeros(work_size(robot.n)))
 
 
-@implement(read_truth, OracleObserver)
+@implement(read_truth, OracleObserver,
+           work=lambda c: c.n + max(work_of(rb.contact_acceleration, c, c.robot, c.surface),
+                                    work_of(rb.lumped_disturbance, c, c.robot, c.surface)))
 def _read_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     n = q.shape[0]
     state = observer.state

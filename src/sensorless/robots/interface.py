@@ -39,13 +39,15 @@ from __future__ import annotations
 from numba import njit
 
 from ..borrow import borrowed
-from ..kinds import generic, generic_on, implement
+from ..kinds import generic, generic_on, implement, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
 
 
 def work_size(n: int) -> int:
-    """Floats of scratch the default composite kernels need for an n-joint arm."""
+    """Floats of scratch the default composite kernels need for an n-joint arm (at least
+    what each declares: `free_acceleration` n^2 + n, `force_from_disturbance` n^2 + 4 n +
+    15, checked at prepare by `loop.check_scratch`)."""
     return 2 * n * n + 6 * n + 24
 
 
@@ -116,16 +118,33 @@ def jacobian_dot_qd(robot, kin, q, qd, a):
 
 
 @generic
+def contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd):
+    """What one evaluation of the plant's contact dynamics needs at (q, qd): tool_pose
+    into x, inertia into H, nonlinear_forces into N, jacobian into J, jacobian_dot_qd
+    into jdqd. The default calls the five kernels; a robot may compute them in one pass
+    (the planar arm: its link trigonometry once), with the same numbers."""
+
+
+@implement(contact_terms)
+def _contact_terms_default(robot, kin, q, qd, p, x, H, N, J, jdqd):
+    inertia(robot, kin, q, p, H)
+    nonlinear_forces(robot, kin, q, qd, p, N)
+    jacobian(robot, kin, q, J)
+    tool_pose(robot, kin, q, x)
+    jacobian_dot_qd(robot, kin, q, qd, jdqd)
+
+
+@generic
 def free_acceleration(robot, kin, q, qd, tau, p, work, out):
     """H^-1 (tau - N(q, qd)) into out."""
 
 
-@generic
+@generic_on(0, 1)
 def force_from_disturbance(robot, surface, kin, q, p, z, work):
     """lam from the lumped disturbance z = H^-1 J_phi^T lam (eq. 25)."""
 
 
-@implement(free_acceleration)
+@implement(free_acceleration, work=lambda c: c.n * c.n + c.n)
 def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
     n = q.shape[0]
     H = work[0:n * n].reshape((n, n))
@@ -144,7 +163,7 @@ def task_rows(n):
     return 3 if n >= 3 else 2
 
 
-@implement(force_from_disturbance)
+@implement(force_from_disturbance, work=lambda c: c.n * c.n + 4 * c.n + 15)
 def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
     n = q.shape[0]
     m = task_rows(n)

@@ -380,6 +380,48 @@ def jacobian_dot_qd(constants, q, qd, out):
 
 
 @njit(cache=True, error_model="numpy")
+def contact_terms(constants, q, qd, p, x, H, N, J, a):
+    """Tool pose x (3,), H (n, n), N (n,), J (3, n) and Jdot qd a (3,), each computed
+    exactly as its single kernel computes it (the same operations in the same order, so
+    the same numbers bit for bit), with the link trigonometry evaluated once instead of
+    five times: what the plant's constrained dynamics needs at every RK4 stage.
+    """
+    n = q.shape[0]
+    w = _scratch()
+    _absolute_trig(q, n, w)
+    _inertia_from_trig(constants, n, w, p, H)
+    _nonlinear_forces_from_trig(constants, n, w, qd, p, N)
+    theta = 0.0
+    px = constants[C_BASE_X]
+    py = constants[C_BASE_Y]
+    omega = 0.0
+    ax = 0.0
+    ay = 0.0
+    for i in range(n):
+        theta += q[i]
+        c, s = w[_COS + i], w[_SIN + i]
+        li = constants[C_LENGTHS + i]
+        px += li * c  # tool_pose
+        py += li * s
+        J[0, i] = -li * s  # jacobian
+        J[1, i] = li * c
+        J[2, i] = 1.0
+        omega += qd[i]  # jacobian_dot_qd
+        lw = li * omega * omega
+        ax -= lw * c
+        ay -= lw * s
+    for k in range(n - 2, -1, -1):
+        J[0, k] += J[0, k + 1]
+        J[1, k] += J[1, k + 1]
+    x[0] = px
+    x[1] = py
+    x[2] = theta
+    a[0] = ax
+    a[1] = ay
+    a[2] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
 def plant_terms(constants, q, qd, p, x, H, N, J, a):
     """Tool pose x (3,), H (n, n), N (n,), J (3, n) and Jdot qd a (3,) at once: what one
     constrained-dynamics evaluation (spec §6) needs, with the link trigonometry computed
@@ -631,6 +673,7 @@ KERNELS = {
     "jacobian_dot": jacobian_dot,
     "jacobian_dot_qd": jacobian_dot_qd,
     "plant_terms": plant_terms,
+    "contact_terms": contact_terms,
 }
 
 

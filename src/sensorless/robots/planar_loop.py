@@ -76,6 +76,11 @@ def _jacobian_dot(robot, kin, q, qd, Jd):
     planar.jacobian_dot(robot.constants, q, qd, Jd)
 
 
+@implement(rb.contact_terms, PlanarBundle)
+def _contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd):
+    planar.contact_terms(robot.constants, q, qd, p, x, H, N, J, jdqd)
+
+
 @implement(rb.jacobian_dot_qd, PlanarBundle)
 def _jacobian_dot_qd(robot, kin, q, qd, a):
     planar.jacobian_dot_qd(robot.constants, q, qd, a)

@@ -1,0 +1,105 @@
+"""Scratch sizes: every kernel declares the scratch it uses, and prepare checks the bundles.
+
+The compiled kernels check no bounds (numba), so a bundle whose scratch is smaller than
+its kernels use would be overrun silently; `loop.check_scratch` refuses it at prepare
+from the kernels' own declarations (`kinds.implement(..., work=...)`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sensorless import controllers, observers, scenarios
+from sensorless.errors import ConfigError
+from sensorless.kinds import WorkContext, with_kind, work_of
+from sensorless.loop import check_scratch, closed_loop
+from sensorless.observers import gpi
+from sensorless.robots import interface as rb
+from sensorless.simulate import loop_arguments, prepare
+
+TWO_LINK = "planar-2link-line"
+GUARD = 64  # floats after the declared scratch, filled with a sentinel
+SENTINEL = 1.2345e300
+
+
+def _scenario(robot, observer, controller):
+    sc = scenarios.load(TWO_LINK if robot == TWO_LINK else "paper-fig2-3")
+    per_joint = {}
+    if controller == "sliding-mode" and robot == TWO_LINK:
+        per_joint["switching_gain"] = (2.0, 1.0)
+    return dataclasses.replace(sc, duration=0.05, observer=with_kind(sc.observer, observer),
+                               controller=with_kind(sc.controller, controller, **per_joint))
+
+
+def _declared(args, n_params):
+    """{(group, field): floats declared} for the scratch of observer, controller, plant."""
+    c = WorkContext(args.plant.q.shape[0], n_params, args.robot, args.surface)
+    users = {"observer": [(k, (args.observer,)) for k in
+                          (observers.estimate, observers.advance, observers.read_truth)],
+             "controller": [(controllers.control, (args.controller,))],
+             "plant": [(rb.plant_step, (args.robot, args.surface))]}
+    out = {}
+    for group, kernels in users.items():
+        bundle = getattr(args, group)
+        for field in bundle._fields:
+            need = max(work_of(stub, c, *on, field=field) for stub, on in kernels)
+            if need:
+                out[(group, field)] = need
+    return out
+
+
+@pytest.mark.parametrize("robot", ["crs-a465", TWO_LINK])
+@pytest.mark.parametrize("observer, controller", [
+    *[(kind, controllers.PAPER) for kind in observers.REGISTRY],
+    *[("gpi", kind) for kind in controllers.REGISTRY if kind != controllers.PAPER],
+])
+def test_declared_scratch_is_what_the_kernels_use(robot, observer, controller):
+    """With every scratch array cut to exactly its declared size, inside a larger buffer
+    whose tail holds a sentinel, the loop gives the same run bit for bit and never writes
+    past the declaration (an under-declaration would overwrite the sentinel or change the
+    run); and every kind's builder allocates at least what its kernels declare."""
+    prep = prepare(_scenario(robot, observer, controller))
+    n_params = len(prep.robot.p_nominal)
+    reference = loop_arguments(prep)
+    closed_loop(reference)
+    args = loop_arguments(prep)
+    declared = _declared(args, n_params)
+    assert ("plant", "work") in declared or robot == "crs-a465"  # the n-joint plant uses scratch
+    buffers = {}
+    for (group, field), need in declared.items():
+        assert getattr(args, group).__getattribute__(field).size >= need  # the builder's size
+        buf = np.full(need + GUARD, SENTINEL)
+        buf[:need] = 0.0
+        buffers[(group, field)] = buf
+        bundle = getattr(args, group)
+        args = args._replace(**{group: bundle._replace(**{field: buf[:need]})})
+    check_scratch(args, n_params, {})  # exactly the declaration passes
+    closed_loop(args)
+    for key, buf in buffers.items():
+        assert np.all(buf[-GUARD:] == SENTINEL), key  # nothing written past the declaration
+    assert np.array_equal(args.logs.q, reference.logs.q)
+    assert np.array_equal(args.logs.lam_hat, reference.logs.lam_hat)
+    assert np.array_equal(args.logs.tau, reference.logs.tau)
+
+
+def test_a_builder_that_allocates_less_than_its_kernels_declare_is_refused(monkeypatch):
+    sc = scenarios.load("paper-fig2-3")
+    n = 3
+    # the GPI observer's kernels declare 2 n (its own) + n^2 + n (the A465 computes
+    # H^-1 (tau - N) without scratch, so only the default would add it) ... here: what the
+    # declaration says, from the kernels, not from the builder
+    args = loop_arguments(prepare(sc))
+    c = WorkContext(n, 15, args.robot, args.surface)
+    need = max(work_of(observers.advance, c, args.observer),
+               work_of(observers.estimate, c, args.observer))
+    assert need == 2 * n  # x2_hat and H^-1 (tau - N); eq. (25) and H^-1 are closed form
+    monkeypatch.setattr(gpi, "work_size", lambda n: 2 * n - 1)
+    with pytest.raises(ConfigError) as info:
+        prepare(sc)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("observer.kind: got 'gpi';")
+    assert f"holds {2 * n - 1} floats" in message and f"declare {2 * n}" in message

@@ -36,7 +36,7 @@ def _scenario(robot, observer, controller):
 
 def _declared(args, n_params):
     """{(group, field): floats declared} for the scratch of observer, controller, plant."""
-    c = WorkContext(args.plant.q.shape[0], n_params, args.robot, args.surface)
+    c = WorkContext(args.plant.q.shape[0], n_params, 3, 3, args.robot, args.surface)
     users = {"observer": [(k, (args.observer,)) for k in
                           (observers.estimate, observers.advance, observers.read_truth)],
              "controller": [(controllers.control, (args.controller,))],
@@ -92,7 +92,7 @@ def test_a_builder_that_allocates_less_than_its_kernels_declare_is_refused(monke
     # H^-1 (tau - N) without scratch, so only the default would add it) ... here: what the
     # declaration says, from the kernels, not from the builder
     args = loop_arguments(prepare(sc))
-    c = WorkContext(n, 15, args.robot, args.surface)
+    c = WorkContext(n, 15, 3, 3, args.robot, args.surface)
     need = max(work_of(observers.advance, c, args.observer),
                work_of(observers.estimate, c, args.observer))
     assert need == 2 * n  # x2_hat and H^-1 (tau - N); eq. (25) and H^-1 are closed form

@@ -31,9 +31,9 @@ CONFIGS: dict[str, dict[str, type]] = {}
 _WORK: dict[tuple[str, tuple], dict] = {}  # (kernel, classes) -> {scratch name: declaration}
 
 # What a scratch declaration is evaluated on: the number of joints and of model
-# parameters, and the robot's and the surface's bundles (so that a composite kernel can
+# parameters, the robot's task sizes (rows of J, floats of the tool pose), and the robot's and the surface's bundles (so that a composite kernel can
 # add what the kernels it calls declare, with `work_of`).
-WorkContext = namedtuple("WorkContext", "n n_params robot surface")
+WorkContext = namedtuple("WorkContext", "n n_params task_dim pose_size robot surface")
 
 # Options of the compiled implementations of generic kernels (and of the loop itself):
 # without numba's reference counting (NRT). With it, every array view a kernel takes

@@ -63,14 +63,17 @@ STAT_SATURATED = 14  # samples with at least one saturated joint
 N_STATS = 15
 
 
-def check_scratch(args: LoopArguments, n_params: int, kinds: dict) -> None:
+def check_scratch(args: LoopArguments, n_params: int, kinds: dict, task_dim: int = 3,
+                  pose_size: int = 3) -> None:
     """Refuse with one ConfigError a group whose scratch arrays hold fewer floats than the
     kernels the loop runs on it declare (`kinds.implement(..., work=...)`): the observer's
     (estimate, advance, read_truth), the controller's (control) and the plant's (plant_step
     with the robot and the surface). The compiled kernels check no bounds, so an undersized
-    array would be overrun silently. kinds: {"observer": name, ...} for the message.
+    array would be overrun silently. kinds: {"observer": name, ...} for the message;
+    task_dim, pose_size: the robot's (`robots.interface.task_sizes`).
     """
-    c = WorkContext(args.plant.q.shape[0], n_params, args.robot, args.surface)
+    c = WorkContext(args.plant.q.shape[0], n_params, task_dim, pose_size, args.robot,
+                    args.surface)
     users = (("observer", args.observer, [(k, (args.observer,))
                                           for k in (estimate, advance, read_truth)]),
              ("controller", args.controller, [(control, (args.controller,))]),
@@ -189,8 +192,8 @@ def closed_loop(args):
     """
     n = args.plant.q.shape[0]
     n_p = args.plant.p_schedule.shape[1]
-    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n), np.empty(3),
-               np.empty(n), np.empty(n))
+    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n),
+               np.empty(rb.pose_size(args.robot, args.plant.q)), np.empty(n), np.empty(n))
     return _closed_loop(args, scratch)
 
 

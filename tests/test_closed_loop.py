@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from sensorless import CRSA465
-from sensorless import controllers, observers
+from sensorless import controllers, force_recovery, observers
 from sensorless.config import (
     ControllerConfig,
     ObserverConfig,
@@ -247,7 +247,7 @@ def replay(logged_q, prep, p_model, *, order=2, omega0=50.0):
     n_steps = len(logged_q)
     design = GPIDesign.from_config(3, order=order, omega0=omega0, control_period=T)
     observer = GPIObserver(design.params(), design.initial_state(refs.q_des[0]),
-                           np.zeros(observer_work_size(3)))
+                           np.zeros(observer_work_size(3)), force_recovery.build("eq25", 3))
     ctrl_state = controller_initial_state(CRSA465.p_nominal.copy())
     controller = AdaptiveHybrid(ControllerConfig().params(), ctrl_state,
                                 np.zeros(controller_work_size(3, 15)))

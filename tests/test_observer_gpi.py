@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from sensorless import ConfigError
+from sensorless import ConfigError, force_recovery
 from sensorless.config import ObserverConfig, Scenario
 from sensorless.observers.gpi import (
     GPIDesign,
@@ -25,6 +25,8 @@ from sensorless.observers.gpi import (
 from sensorless.kernels import observer_advance, observer_estimate
 from sensorless.robots.crs_a465 import CRSA465
 from sensorless.simulate import prepare
+
+EQ25 = force_recovery.build("eq25", 3)  # the paper's recovery (scratch only)
 
 N_JOINTS = 3
 T = 1.0e-3  # control period of the paper, s
@@ -122,12 +124,14 @@ def test_build_gives_the_design_and_independent_arrays(robot, config):
 
     q0 = np.array([0.8, -1.8, 0.7])
     design = GPIDesign.from_config(N_JOINTS, order=3, poles=DISTINCT_POLES[3], control_period=T)
-    first_params, first_state, _ = build(config, robot, T, q0)
+    first = build(config, robot, T, q0)
+    first_params, first_state = first.params, first.state
     np.testing.assert_array_equal(first_params, design.params())
     np.testing.assert_array_equal(first_state, design.initial_state(q0))
     first_params[:] = np.nan
     first_state[:] = np.nan
-    second_params, second_state, _ = build(config, robot, T, q0)
+    second = build(config, robot, T, q0)
+    second_params, second_state = second.params, second.state
     np.testing.assert_array_equal(second_params, design.params())
     np.testing.assert_array_equal(second_state, design.initial_state(q0))
 
@@ -216,7 +220,7 @@ def advance_jacobian(params, state0, y, tau, p_model, h=1e-2):
         e[i] = h
         plus, minus = state0 + e, state0 - e
         for state in (plus, minus):
-            observer_advance(GPIObserver(params, state, np.zeros(work_size(3))),
+            observer_advance(GPIObserver(params, state, np.zeros(work_size(3)), EQ25),
                              CRSA465().bundle(), y.copy(), tau.copy(), p_model, T)
         jac[:, i] = (plus - minus) / (2.0 * h)
     return jac
@@ -300,7 +304,7 @@ def test_estimate_returns_x2_hat_and_eq25_force(robot, surface, rng):
     state[9:] = rng.normal(size=3)
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
     before = state.copy()
-    lam_hat = observer_estimate(GPIObserver(design.params(), state, np.zeros(work_size(3))),
+    lam_hat = observer_estimate(GPIObserver(design.params(), state, np.zeros(work_size(3)), EQ25),
                                 robot.bundle(), surface.bundle(), q.copy(), p, qd_hat, z_hat)
     np.testing.assert_array_equal(qd_hat, state[3:6])
     np.testing.assert_array_equal(z_hat, state[6:9])
@@ -338,7 +342,7 @@ def reconstruct(robot, surface, k, *, lam_ext=None, z1=None, control_period=T):
     design = GPIDesign.from_config(N_JOINTS, order=k, omega0=50.0, control_period=control_period)
     params = design.params()
     state = design.initial_state(joint_trajectory(0.0)[0])
-    observer = GPIObserver(params, state, np.zeros(work_size(3)))
+    observer = GPIObserver(params, state, np.zeros(work_size(3)), EQ25)
     rb, kernel_surface = robot.bundle(), surface.bundle()
     qd_hat, z_hat = np.zeros(3), np.zeros(3)
     n_steps = int(round(DURATION / control_period)) + 1

@@ -113,7 +113,12 @@ def matrix(estimator_names=None, controller_names=None) -> list[Combination]:
 def scenario_for(base, combination: Combination):
     """The base scenario with the combination's observer kind (and order) and controller."""
     settings = dict(estimators()[combination.estimator])
-    observer = with_kind(base.observer, settings.pop("kind"), **settings)
+    kind = settings.pop("kind")
+    fields = observers.REGISTRY[kind].__dataclass_fields__
+    if "force_recovery" in fields and kind != base.observer.kind:
+        # each kind's own recovery, not the scenario observer's of another kind
+        settings["force_recovery"] = fields["force_recovery"].default
+    observer = with_kind(base.observer, kind, **settings)
     controller = with_kind(base.controller, combination.controller)
     return dataclasses.replace(base, observer=observer, controller=controller)
 

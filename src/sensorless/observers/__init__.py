@@ -27,7 +27,7 @@ by a model-based high-gain observer, force from its residual), "oracle" (ideal s
 
 import importlib
 import pkgutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .. import validate
 from ..kinds import CONFIGS, KindConfig, generic, implement
@@ -69,6 +69,33 @@ class ObserverConfig(KindConfig):
         raise NotImplementedError
 
 
+def recovery_field(default: str = "eq25"):
+    """The `force_recovery` field (a kind whose own recovery is not eq. 25 redeclares it)."""
+    return field(default=default, metadata={
+        "unit": "—", "range": "`eq25` (J_φx J⁻ᵀ H ẑ), `least-squares` (J_φ w / ‖J_φ‖²) or "
+                              "`h-weighted` (J_φ H⁻¹ w / J_φ H⁻¹ J_φᵀ); docs/comparison-method.md"})
+
+
+@dataclass(frozen=True)
+class DisturbanceObserverConfig(ObserverConfig):
+    """An observer that reconstructs a lumped disturbance and turns it into lam_hat by the
+    recovery `force_recovery` (`sensorless.force_recovery`: "eq25", "least-squares",
+    "h-weighted"). Its `build` puts `self.recovery_bundle(robot.n)` in its bundle and its
+    `estimate` calls `force_recovery.from_acceleration` / `from_torque` with it; the kernel
+    is picked by the bundle's type when the loop is compiled."""
+
+    force_recovery: str = recovery_field()
+
+    def __post_init__(self):
+        super().__post_init__()
+        from ..force_recovery import RECOVERIES
+        validate.string(self, "force_recovery", choices=tuple(RECOVERIES))
+
+    def recovery_bundle(self, n: int):
+        from .. import force_recovery
+        return force_recovery.build(self.force_recovery, n)
+
+
 @generic
 def estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """Write qd_hat and z_hat and return lam_hat."""
@@ -102,5 +129,6 @@ REGISTRY = CONFIGS["observer"]  # name -> config class (its LABEL, READS_TRUTH, 
 
 GPIDesign = gpi.GPIDesign
 
-__all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "GPIDesign", "estimate",
+__all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "DisturbanceObserverConfig",
+           "GPIDesign", "estimate",
            "advance", "read_truth"]

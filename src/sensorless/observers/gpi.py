@@ -7,7 +7,8 @@ Per joint, order k (1-4): states x1_hat, x2_hat, z1_hat, ..., zk_hat,
     zi_hat' = z(i+1)_hat + lam_{k-i} (q - x1_hat),  zk_hat' = lam_0 (q - x1_hat)  (17)
 
 with gains from a Hurwitz polynomial s^(k+2) + lam_{k+1} s^(k+1) + ... + lam_0 (eq. 21);
-the contact force is recovered as lam_hat = J_phi_x J^-T(q) H(q) z1_hat (eq. 25).
+the contact force is recovered as lam_hat = J_phi_x J^-T(q) H(q) z1_hat (eq. 25), or by the
+recovery `force_recovery` names (sensorless.force_recovery).
 
 Discretisation: forward Euler at the control period T with q sampled and tau held (the
 continuous observer driven by the zero-order-hold torque). Without friction the
@@ -40,10 +41,11 @@ from ..errors import ConfigError
 from .. import validate
 from ..kinds import implement, register
 from ..robots import interface as rb
-from . import ObserverConfig, advance, estimate
+from .. import force_recovery
+from . import DisturbanceObserverConfig, advance, estimate
 
 # What the compiled kernels read: params and state as laid out above, and scratch.
-GPIObserver = namedtuple("GPIObserver", "params state work")
+GPIObserver = namedtuple("GPIObserver", "params state work recovery")
 
 
 def work_size(n: int) -> int:
@@ -150,7 +152,7 @@ _cached_design_params = lru_cache(maxsize=256)(_design_params)
 
 @register("observer", "gpi")
 @dataclass(frozen=True)
-class GPIConfig(ObserverConfig):
+class GPIConfig(DisturbanceObserverConfig):
     """The GPI observer (spec §7): order k (1-4), poles all at -omega0 (rad/s) unless
     `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given."""
 
@@ -198,18 +200,21 @@ def build(config, robot, control_period, q0) -> GPIObserver:
         params = _cached_design_params(*key).copy()
     except TypeError:  # unhashable poles or gains (lists from hand-made config): no reuse
         params = _design_params(*key)
-    return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n)))
+    return GPIObserver(params, initial_state(config.order, q0), np.zeros(work_size(robot.n)),
+                       config.recovery_bundle(robot.n))
 
 
 @implement(estimate, GPIObserver)
 def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
-    """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat of eq. (25)."""
+    """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat from z1_hat by the
+    run's force recovery (eq. (25) by default)."""
     n = rb.n_joints(robot, y)
     state = observer.state
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = state[2 * n + j]
-    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
+    return force_recovery.from_acceleration(observer.recovery, robot, surface, kin, y, p_model,
+                                            z_hat)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -17,6 +17,8 @@ state the output-injection term equals the disturbance, (a2/eps^2)(q - x1_hat) =
     z_hat   = (a2 / eps^2) (q - x1_hat)
     lam_hat = J_phi_x J^-T(q) H(q) z_hat                          (as eq. 25 for the GPI)
 
+(or by the recovery `force_recovery` names, sensorless.force_recovery),
+
 i.e. the innovation of a high-gain observer is a (lag-free only at steady state) disturbance
 estimate; we do not add a momentum observer here, so that this kind shows what a velocity
 observer without a disturbance model gives on its own.
@@ -42,9 +44,10 @@ from ..errors import ConfigError
 from ..kinds import implement, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from . import ObserverConfig, advance, estimate
+from .. import force_recovery
+from . import DisturbanceObserverConfig, advance, estimate
 
-HighGainObserver = namedtuple("HighGainObserver", "params state work")
+HighGainObserver = namedtuple("HighGainObserver", "params state work recovery")
 
 
 def work_size(n: int) -> int:
@@ -65,7 +68,7 @@ def discrete_spectral_radius(coefficients, epsilon, control_period) -> float:
 
 @register("observer", "high-gain")
 @dataclass(frozen=True)
-class HighGainConfig(ObserverConfig):
+class HighGainConfig(DisturbanceObserverConfig):
     """Poles of s^2 + (a1/eps) s + a2/eps^2 with `epsilon` = eps (s) and
     `high_gain_coefficients` = (a1, a2)."""
 
@@ -115,7 +118,8 @@ def build(config, robot, control_period, q0):
                           f"with a = (2, 1) it needs eps > T / 2)")
     state = np.zeros(2 * robot.n)
     state[:robot.n] = np.asarray(q0, float)  # x1_hat = q(0), x2_hat = 0 (spec §5)
-    return HighGainObserver(gains, state, np.zeros(work_size(robot.n)))
+    return HighGainObserver(gains, state, np.zeros(work_size(robot.n)),
+                            config.recovery_bundle(robot.n))
 
 
 @implement(estimate, HighGainObserver)
@@ -126,7 +130,8 @@ def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat)
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = params[1] * (y[j] - state[j])
-    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
+    return force_recovery.from_acceleration(observer.recovery, robot, surface, kin, y, p_model,
+                                            z_hat)
 
 
 @implement(advance, HighGainObserver)

@@ -20,7 +20,8 @@ Hdot = C + C^T):
 so that r' = K_o (tau_ext - r): r is tau_ext = J_phi^T lam filtered at K_o (1/s), with no
 acceleration needed. The integral uses tau - N(q, qd_f) + (C + C^T) qd_f, the same terms.
 
-contact force and lumped disturbance from r (m = 1, least squares through J_phi):
+contact force and lumped disturbance from r (m = 1; by default least squares through J_phi,
+or the recovery `force_recovery` names, sensorless.force_recovery):
 
     lam_hat = J_phi r / (J_phi J_phi^T),        z_hat = H^-1(q) r
 
@@ -50,10 +51,10 @@ from ..errors import ConfigError
 from ..kinds import implement, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from ..surfaces import constraint_jacobian
-from . import ObserverConfig, advance, estimate
+from .. import force_recovery
+from . import DisturbanceObserverConfig, advance, estimate, recovery_field
 
-MomentumObserver = namedtuple("MomentumObserver", "params state work")
+MomentumObserver = namedtuple("MomentumObserver", "params state work recovery")
 
 
 def work_size(n: int) -> int:
@@ -62,7 +63,7 @@ def work_size(n: int) -> int:
 
 @register("observer", "momentum")
 @dataclass(frozen=True)
-class MomentumConfig(ObserverConfig):
+class MomentumConfig(DisturbanceObserverConfig):
     """Dirty-derivative velocity with `cutoff` (rad/s) and a generalised-momentum observer
     of the external torque with gain `momentum_gain` (1/s)."""
 
@@ -74,6 +75,8 @@ class MomentumConfig(ObserverConfig):
     # observer (the residual lags tau_ext by 1/momentum_gain = 10 ms).
     cutoff: float = 200.0
     momentum_gain: float = 100.0
+    # this kind's own recovery since it was added (DisturbanceObserverConfig's default is eq. 25)
+    force_recovery: str = recovery_field("least-squares")
 
     def __post_init__(self):
         super().__post_init__()
@@ -104,7 +107,7 @@ def build(config, robot, control_period, q0):
     state = np.zeros(3 * n)
     state[:n] = q0  # qd(0) = qd_f(0) = 0, so p(0) = H(q0) qd_f(0) = 0
     params = np.array([math.exp(-cutoff * control_period), float(control_period), float(gain)])
-    return MomentumObserver(params, state, np.zeros(work_size(n)))
+    return MomentumObserver(params, state, np.zeros(work_size(n)), config.recovery_bundle(n))
 
 
 @njit(cache=True)
@@ -132,28 +135,17 @@ def _residual(params, state, robot, kin, y, qd_f, p_model, H, r):
 
 @implement(estimate, MomentumObserver)
 def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
-    """qd_hat = qd_f, z_hat = H^-1 r, and lam_hat = J_phi r / |J_phi|^2 at the sample y."""
+    """qd_hat = qd_f, z_hat = H^-1 r, and lam_hat from r by the run's force recovery (least
+    squares, J_phi r / |J_phi|^2, by default) at the sample y."""
     n = y.shape[0]
     params, state, work = observer.params, observer.state, observer.work
-    o = 0
-    H = work[o:o + n * n].reshape((n, n)); o += n * n
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
-    J_phi = work[o:o + n]; o += n
-    r = work[o:o + n]; o += n
-    x = work[o:o + 3]
+    H = work[0:n * n].reshape((n, n))
+    r = work[n * n + 4 * n:n * n + 5 * n]
     _filtered_velocity(params, state, y, qd_hat)
     _residual(params, state, robot, kin, y, qd_hat, p_model, H, r)
-    rb.jacobian(robot, kin, y, J)
-    rb.tool_pose(robot, kin, y, x)
-    constraint_jacobian(surface, x, J, J_phi)
-    num = 0.0
-    den = 0.0
-    for j in range(n):
-        num += J_phi[j] * r[j]
-        den += J_phi[j] * J_phi[j]
     cholesky_in_place(H)
     cholesky_solve(H, r, z_hat)
-    return num / den
+    return force_recovery.from_torque(observer.recovery, robot, surface, kin, y, p_model, r, z_hat)
 
 
 @implement(advance, MomentumObserver)

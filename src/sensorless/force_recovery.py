@@ -28,7 +28,7 @@ loop and the observers never branch on the name. Observers call
     from_torque(recovery, robot, surface, kin, q, p, w, z) -> lam_hat      (given w and z = H^-1 w)
 
 An observer kind outside the package honours the setting by subclassing
-`observers.DisturbanceObserverConfig` and calling `config.recovery_bundle(robot.n)` in its
+`observers.DisturbanceObserverConfig` and calling `config.recovery_bundle(robot)` in its
 `build` (see docs/extending.md).
 """
 
@@ -56,14 +56,15 @@ LABELS = {"eq25": "eq. 25 (J_φx J⁻ᵀ H ẑ)",
           "h-weighted": "H⁻¹-weighted least squares (J_φ H⁻¹ w / J_φ H⁻¹ J_φᵀ)"}
 
 
-def work_size(n: int) -> int:
-    """Floats of scratch any recovery needs for an n-joint arm."""
-    return max(rb.work_size(n), n * n + 5 * n + 3)
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    """Floats of scratch any recovery needs for an n-joint arm with a task_dim-row Jacobian
+    and a pose of pose_size floats (robots.interface.task_sizes)."""
+    return max(rb.work_size(n, task_dim, pose_size), (task_dim + 2) * n + pose_size + n * n)
 
 
-def build(name: str, n: int):
+def build(name: str, n: int, task_dim: int = 3, pose_size: int = 3):
     """The bundle of recovery `name` (a key of RECOVERIES; validated by the config)."""
-    return RECOVERIES[name](np.zeros(work_size(n)))
+    return RECOVERIES[name](np.zeros(work_size(n, task_dim, pose_size)))
 
 
 @generic
@@ -90,9 +91,11 @@ def _from_torque_default(recovery, robot, surface, kin, q, p, w, z):
 def _least_squares_torque(recovery, robot, surface, kin, q, p, w, z):
     n = q.shape[0]
     work = recovery.work
-    J = work[0:3 * n].reshape((3, n))
-    J_phi = work[3 * n:4 * n]
-    x = work[4 * n:4 * n + 3]
+    td = rb.task_dim(robot, q)
+    o = td * n
+    J = work[0:o].reshape((td, n))
+    J_phi = work[o:o + n]; o += n
+    x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)
     constraint_jacobian(surface, x, J, J_phi)
@@ -108,10 +111,12 @@ def _least_squares_torque(recovery, robot, surface, kin, q, p, w, z):
 def _least_squares_acceleration(recovery, robot, surface, kin, q, p, z):
     n = q.shape[0]
     work = recovery.work
-    J = work[0:3 * n].reshape((3, n))
-    J_phi = work[3 * n:4 * n]
-    x = work[4 * n:4 * n + 3]
-    H = work[4 * n + 3:4 * n + 3 + n * n].reshape((n, n))
+    td = rb.task_dim(robot, q)
+    o = td * n
+    J = work[0:o].reshape((td, n))
+    J_phi = work[o:o + n]; o += n
+    x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
+    H = work[o:o + n * n].reshape((n, n))
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)
     constraint_jacobian(surface, x, J, J_phi)
@@ -131,11 +136,13 @@ def _least_squares_acceleration(recovery, robot, surface, kin, q, p, z):
 def _h_weighted(recovery, robot, surface, kin, q, p, z):
     n = q.shape[0]
     work = recovery.work
-    J = work[0:3 * n].reshape((3, n))
-    J_phi = work[3 * n:4 * n]
-    x = work[4 * n:4 * n + 3]
-    H = work[4 * n + 3:4 * n + 3 + n * n].reshape((n, n))
-    v = work[4 * n + 3 + n * n:5 * n + 3 + n * n]
+    td = rb.task_dim(robot, q)
+    o = td * n
+    J = work[0:o].reshape((td, n))
+    J_phi = work[o:o + n]; o += n
+    x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
+    H = work[o:o + n * n].reshape((n, n)); o += n * n
+    v = work[o:o + n]
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)
     constraint_jacobian(surface, x, J, J_phi)

@@ -80,7 +80,7 @@ def recovery_field(default: str = "eq25"):
 class DisturbanceObserverConfig(ObserverConfig):
     """An observer that reconstructs a lumped disturbance and turns it into lam_hat by the
     recovery `force_recovery` (`sensorless.force_recovery`: "eq25", "least-squares",
-    "h-weighted"). Its `build` puts `self.recovery_bundle(robot.n)` in its bundle and its
+    "h-weighted"). Its `build` puts `self.recovery_bundle(robot)` in its bundle and its
     `estimate` calls `force_recovery.from_acceleration` / `from_torque` with it; the kernel
     is picked by the bundle's type when the loop is compiled."""
 
@@ -91,9 +91,11 @@ class DisturbanceObserverConfig(ObserverConfig):
         from ..force_recovery import RECOVERIES
         validate.string(self, "force_recovery", choices=tuple(RECOVERIES))
 
-    def recovery_bundle(self, n: int):
+    def recovery_bundle(self, robot):
+        """The recovery's bundle for the robot model `robot` (its n and task sizes)."""
         from .. import force_recovery
-        return force_recovery.build(self.force_recovery, n)
+        from ..robots.interface import task_sizes
+        return force_recovery.build(self.force_recovery, robot.n, *task_sizes(robot))
 
 
 @generic

@@ -57,8 +57,8 @@ from . import DisturbanceObserverConfig, advance, estimate, recovery_field
 MomentumObserver = namedtuple("MomentumObserver", "params state work recovery")
 
 
-def work_size(n: int) -> int:
-    return 2 * n * n + 3 * n + 3 * n + 3
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    return 2 * n * n + max(task_dim * n + 2 * n + pose_size, 3 * n) + 1
 
 
 @register("observer", "momentum")
@@ -107,7 +107,8 @@ def build(config, robot, control_period, q0):
     state = np.zeros(3 * n)
     state[:n] = q0  # qd(0) = qd_f(0) = 0, so p(0) = H(q0) qd_f(0) = 0
     params = np.array([math.exp(-cutoff * control_period), float(control_period), float(gain)])
-    return MomentumObserver(params, state, np.zeros(work_size(n)), config.recovery_bundle(n))
+    return MomentumObserver(params, state, np.zeros(work_size(n, *rb.task_sizes(robot))),
+                            config.recovery_bundle(robot))
 
 
 @njit(cache=True)
@@ -139,8 +140,9 @@ def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     squares, J_phi r / |J_phi|^2, by default) at the sample y."""
     n = y.shape[0]
     params, state, work = observer.params, observer.state, observer.work
+    td = rb.task_dim(robot, y)
     H = work[0:n * n].reshape((n, n))
-    r = work[n * n + 4 * n:n * n + 5 * n]
+    r = work[n * n + td * n + n:n * n + td * n + 2 * n]
     _filtered_velocity(params, state, y, qd_hat)
     _residual(params, state, robot, kin, y, qd_hat, p_model, H, r)
     cholesky_in_place(H)

@@ -40,9 +40,11 @@ longer than the budget is counted (`overruns`, `worst_call_s`) and, by `on_overr
 also warned about ("warn") or raised as an error after its torque is computed ("raise",
 BudgetOverrun carrying the torque).
 
-A call allocates no arrays: the state lives in one preallocated buffer and in the kinds'
-bundles (one boxed object, so that numba's dispatch unboxes one argument for them), the
-torque and the estimates are read-only views into it.
+A call allocates no arrays and runs one compiled function: the state lives in one
+preallocated buffer and in the kinds' bundles, which the compiled call reaches from one
+address (`native.Record`: numba's dispatch would type and unbox every array of them at
+every call, which cost more than the step itself); the torque and the estimates are
+read-only views into the buffer. A controller cannot be copied or pickled.
 """
 
 from __future__ import annotations
@@ -54,14 +56,14 @@ import warnings
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
-from numba.typed import List
+from numba import njit, types
 
 from . import observers
 from .actuation import actuate
 from .borrow import borrowed
 from .errors import ConfigError, DivergenceError, SensorlessError
 from .loop import Estimates, control_step, observer_model
+from .native import Record, entry_point, load
 from .observers import advance
 from .robots import interface as rb
 from .simulate import loop_arguments, prepare
@@ -79,6 +81,7 @@ _TAU_NON_FINITE = 8
 _TAU_LIMIT = 9
 _ESTIMATE_NON_FINITE = 10
 _NOTHING_TO_HOLD = 11
+_BAD_SHAPE = 12
 
 # Header of the integer index array; the segment bounds of `buffer` follow it.
 (_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P, _LAST_SAMPLE_K, _REFUSE,
@@ -134,15 +137,6 @@ def _check_time(t, buffer, index, n_steps):
     return _OK, k
 
 
-@njit(cache=True)
-def _boxed(kinds):
-    """`kinds` in a one-element typed list: numba unboxes the list (one object) per call
-    instead of every array of every bundle."""
-    box = List()
-    box.append(kinds)
-    return box
-
-
 @njit(cache=True, inline="always")
 def _copy(src, dst):
     for i in range(src.shape[0]):
@@ -165,25 +159,33 @@ def _backup(buffer, index, kinds, restore):
 
 
 @njit(cache=True)
-def _realtime_step(t, q_measured, buffer, index, references, box):
+def _realtime_step(t, q_measured, address, state):
+    """`step` in one compiled call: `_step` on the controller's arrays, loaded from its
+    `native.Record` at address (state: the record's type); returns a status code."""
+    buffer, index, references, kinds = load(address, state)
+    return _step(t, borrowed(q_measured), buffer, index, references, kinds)
+
+
+@njit(cache=True)
+def _step(t, q_measured, buffer, index, references, kinds):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
-    Checks t (the next control instant) and q_measured (finite, within the widened joint
-    limits, no jump beyond max_step per elapsed period) before anything changes; checks
-    the commanded torque and the estimates after, and restores the state if they fail.
-    references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des | lam_des] per instant.
+    Checks q_measured's length, t (the next control instant) and q_measured (finite,
+    within the widened joint limits, no jump beyond max_step per elapsed period) before
+    anything changes; checks the commanded torque and the estimates after, and restores
+    the state if they fail. references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des |
+    lam_des] per instant.
     """
-    kinds = box[0]
-    q_measured, buffer, index, references, kinds = borrowed(
-        (q_measured, buffer, index, references, kinds))
-    n = q_measured.shape[0]
+    y = _segment(buffer, index, S_Y)
+    n = y.shape[0]
+    if q_measured.shape[0] != n:
+        return _BAD_SHAPE
     status, k = _check_time(t, buffer, index, references.shape[0])
     if status != _OK:
         return status
     T = _segment(buffer, index, S_PERIOD)[0]
     q_low = _segment(buffer, index, S_Q_LOW)
     q_high = _segment(buffer, index, S_Q_HIGH)
-    y = _segment(buffer, index, S_Y)
     last = index[_LAST_SAMPLE_K]
     max_step = _segment(buffer, index, S_MAX_STEP)[0] * (k - last)
     for j in range(n):
@@ -237,15 +239,16 @@ def _realtime_step(t, q_measured, buffer, index, references, box):
 
 
 @njit(cache=True)
-def _realtime_miss(t, buffer, index, n_steps, box):
+def _realtime_miss(t, address, state):
     """Declare instant t = k T missed: the observer advances over [t_k, t_k+1) with the last
-    good sample and the held commanded torque; the controller holds. Returns a status."""
-    status, k = _check_time(t, buffer, index, n_steps)
+    good sample and the held commanded torque; the controller holds. Returns a status.
+    The controller's arrays are loaded from its record at address, as in `_realtime_step`."""
+    buffer, index, references, kinds = load(address, state)
+    status, k = _check_time(t, buffer, index, references.shape[0])
     if status != _OK:
         return status
     if index[_LAST_SAMPLE_K] < 0:
         return _NOTHING_TO_HOLD
-    kinds = box[0]
     _backup(buffer, index, kinds, False)
     T = _segment(buffer, index, S_PERIOD)[0]
     y = _segment(buffer, index, S_Y)
@@ -262,6 +265,20 @@ def _realtime_miss(t, buffer, index, n_steps, box):
             return _ESTIMATE_NON_FINITE
     index[_LAST_K] = k
     return _OK
+
+
+_FLOAT64 = np.dtype(np.float64)
+_SAMPLE = types.Array(types.float64, 1, "A")  # q_measured as the step's entry point takes it
+_ENTRIES = {}
+
+
+def _entries(state):
+    """The compiled entry points of `_realtime_step` and `_realtime_miss` for a record of
+    numba type `state` (a TypeRef); looked up once per process and type."""
+    if state not in _ENTRIES:
+        _ENTRIES[state] = (entry_point(_realtime_step, (types.float64, _SAMPLE, types.intp, state)),
+                           entry_point(_realtime_miss, (types.float64, types.intp, state)))
+    return _ENTRIES[state]
 
 
 def _copied(item):
@@ -352,7 +369,6 @@ class RealtimeController:
         }
         self._kinds = Kinds(args.robot, args.surface, observer, args.observer_model, controller,
                             np.zeros(len(observer.state)), np.zeros(len(controller.state)))
-        self._box = _boxed(self._kinds)
         self._initial_kinds = (observer.state.copy(), controller.state.copy())
         contents["backup"] = np.zeros(sum(len(contents[name]) for name in _STATE))
         sizes = [len(contents[name]) for name in _SEGMENTS]
@@ -377,6 +393,10 @@ class RealtimeController:
         self._p_hat = _read_only(view["p_hat"])
         self._lam_hat = view["lam_hat"]
         self._obs_state = observer.state
+        # the arrays every call uses, reached by the kernels from one address (`native`)
+        self._record = Record((self._buffer, self._index, self._references, self._kinds))
+        self._address = self._record.address
+        self._step_entry, self._miss_entry = self._first_step, self._first_miss
         self._sample = np.zeros(n)
         self._obs_build = scenario.observer.build
         self._prep = prep
@@ -393,26 +413,31 @@ class RealtimeController:
         """The torque for the drives (N m) at t = t_k from the measured angles q (rad).
 
         Returns a read-only view of the controller's torque buffer: the same array on
-        every call, overwritten by the next one (copy it to keep it). It is the commanded
-        torque after the drive model (saturation to `torque_limit`, quantisation):
-        `tau_commanded` holds the controller's own. Raises ImplausibleSample (a
-        ConfigError) for a q that is not n plausible angles, ConfigError for a t that is
-        not the next control instant, DivergenceError for a non-finite torque or
-        estimate or (saturation="refuse") a torque beyond the limit; in every case the
-        controller's state is as before the call.
+        every call, overwritten by the next one (copy it to keep it; a real loop sends it
+        to the drives before the next call, so it allocates nothing per step). It is the
+        commanded torque after the drive model (saturation to `torque_limit`,
+        quantisation): `tau_commanded` holds the controller's own. Raises
+        ImplausibleSample (a ConfigError) for a q that is not n plausible angles,
+        ConfigError for a t that is not the next control instant, DivergenceError for a
+        non-finite torque or estimate or (saturation="refuse") a torque beyond the limit;
+        in every case the controller's state is as before the call.
+
+        Fastest with q a float64 numpy array of n angles and t a float: anything else is
+        converted first (a copy into a buffer of the controller).
         """
         if self._budget_ns is not None:
             return self._timed_step(t, q_measured)
         # the body is repeated in _timed_step on purpose: one Python call less per step
-        # (the per-call latency is a benchmark target), so keep the two in step
+        # (the per-call latency is a benchmark target), so keep the two in step. The
+        # entry point trusts its argument types: q must be a 1-d float64 array (its
+        # length, layout and values are checked in the compiled call), t a float.
         q = q_measured
-        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._tau.shape
-                and q.flags.c_contiguous):
+        if not (type(q) is np.ndarray and q.dtype is _FLOAT64 and q.ndim == 1):
             q = self._as_sample(q_measured)
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_step(t, q, self._buffer, self._index, self._references, self._box)
-        if status != _OK:
+        status = self._step_entry(t, q, self._address, None)
+        if status:
             self._reject(status, t, q)
         return self._tau
 
@@ -420,13 +445,12 @@ class RealtimeController:
         clock = time.perf_counter_ns
         start = clock()
         q = q_measured
-        if not (type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._tau.shape
-                and q.flags.c_contiguous):
+        if not (type(q) is np.ndarray and q.dtype is _FLOAT64 and q.ndim == 1):
             q = self._as_sample(q_measured)
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_step(t, q, self._buffer, self._index, self._references, self._box)
-        if status != _OK:
+        status = self._step_entry(t, q, self._address, None)
+        if status:
             self._reject(status, t, q)
         elapsed = clock() - start
         if elapsed > self._budget_ns:
@@ -443,11 +467,24 @@ class RealtimeController:
         """
         if type(t) is not float:
             t = self._as_time(t)
-        status = _realtime_miss(t, self._buffer, self._index, self.n_steps, self._box)
-        if status != _OK:
+        status = self._miss_entry(t, self._address, None)
+        if status:
             self._reject(status, t, None)
         self.missed += 1
         return self._tau
+
+    # The compiled entry points are looked up (compiled, or loaded from numba's cache) at
+    # the first call or at warm_up, then bound: no check per call.
+    def _first_step(self, t, q, address, state):
+        self._bind()
+        return self._step_entry(t, q, address, state)
+
+    def _first_miss(self, t, address, state):
+        self._bind()
+        return self._miss_entry(t, address, state)
+
+    def _bind(self):
+        self._step_entry, self._miss_entry = _entries(self._record.type_ref)
 
     def start(self, q_measured):
         """Reset, and start the observer from the measured angles instead of the
@@ -486,7 +523,9 @@ class RealtimeController:
         kinds = Kinds(*[_copied(item) for item in self._kinds])
         kinds.observer.state[:] = self._initial_kinds[0]
         kinds.controller.state[:] = self._initial_kinds[1]
-        box = _boxed(kinds)
+        record = Record((buffer, index, self._references, kinds))
+        step, miss = _entries(record.type_ref)  # the same as the controller's (a test checks)
+        self._bind()
         T = self.control_period
         start = np.ascontiguousarray(self._start_pose, dtype=float)
         for k in range(min(calls, self.n_steps)):
@@ -494,10 +533,10 @@ class RealtimeController:
             if k == 0:
                 q = start
             if k == 2:
-                _realtime_miss(k * T, buffer, index, self.n_steps, box)
+                miss(k * T, record.address, None)
             else:
-                _realtime_step(k * T, q, buffer, index, self._references, box)
-        _realtime_step(0.0, start, buffer, index, self._references, box)  # a refused call
+                step(k * T, q, record.address, None)
+        step(0.0, start, record.address, None)  # a refused call
         return self
 
     # --- references and estimates ------------------------------------------------------------
@@ -602,6 +641,8 @@ class RealtimeController:
             raise ConfigError("t", t, "allowed: the next control instant in s") from None
 
     def _reject(self, status, t, q, joint=None):
+        if status == _BAD_SHAPE:
+            self._as_sample(q)  # raises, naming the shape
         j = int(self._index[_BAD]) if joint is None else joint
         k = int(self._index[_LAST_K]) + 1
         expected = f"the next control instant is t = {k * self.control_period:.6g} s"

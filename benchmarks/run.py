@@ -14,9 +14,11 @@ figures measured in this same run:
 (c) the same with the plant integrated by scipy.integrate.solve_ivp between control
     instants (zero-order hold), observer + controller through the per-step API;
 (d) start-up: a fresh process `sensorless run paper-fig2-3 --out TMP`, warm and cold cache;
-(e) per-step API latency over 100,000 calls, with and without the per-call budget timer
-    (the step of git d33dc3e, before the checks and the issue 11 loop, measured 0.90 us; a
-    frozen copy of it cannot run on the new loop, so it is no longer timed side by side);
+(e) per-step API latency over 100,000 calls, with and without the per-call budget timer,
+    and where it goes: the same compiled step from a compiled loop, an empty Python method
+    call, an empty compiled function through step's entry point (the step of git d33dc3e,
+    before the checks and the issue 11 loop, measured 0.90 us; a frozen copy of it cannot
+    run on the new loop, so it is no longer timed side by side);
 (h) the closed loop with the plant in MuJoCo (`plant.engine = "mujoco"`, 4 MuJoCo steps per
     control period) against (a)'s compiled plant, paper-fig2-3;
 (f) batch throughput on 1 and 2 threads, and peak memory of 10,000 scenarios, keep="metrics";
@@ -446,10 +448,15 @@ def bench_startup(warm_repeats, cold_repeats) -> dict:
 # --- (e) per-step latency ----------------------------------------------------------------------
 
 def bench_latency(calls) -> dict:
-    """Median latency of `RealtimeController.step` with its sample/torque checks, and with
-    the per-call budget timer on, interleaved to share the machine's state."""
+    """Latency of `RealtimeController.step` with its checks, and with the per-call budget
+    timer on, interleaved to share the machine's state; and where it goes: the same
+    compiled step called from a compiled loop (no Python), an empty Python method call and
+    an empty compiled function called through the same entry point as `step`'s."""
+    from numba import njit, types
+
     from sensorless import simulate
-    from sensorless.realtime import RealtimeController
+    from sensorless.native import entry_point
+    from sensorless.realtime import _SAMPLE, RealtimeController, _realtime_step
 
     scenario = dataclasses.replace(_paper(), duration=math.ceil(calls / 1000.0))
     result = simulate(scenario)
@@ -470,14 +477,77 @@ def bench_latency(calls) -> dict:
             latency[k] = clock() - start
         return latency
 
-    variants_ = {"checked": lambda: RealtimeController(scenario),
-                 "checked_with_budget": lambda: RealtimeController(scenario, budget=1e-3)}
+    @njit
+    def compiled_loop(ts, qs, address, state):
+        for k in range(ts.shape[0]):
+            status = _realtime_step(ts[k], qs[k], address, state)
+            if status != 0:
+                return k
+        return -1
+
+    all_t, all_q = np.array(times), np.ascontiguousarray(result.q[:calls])
+
+    def kernel_alone(count, chunk=100):
+        """Per-call time of the compiled step from a compiled loop, timed per chunk of
+        `chunk` consecutive calls: the median over chunks, comparable to the median per
+        call from Python (a single timing of the whole run would count every preemption
+        of a shared machine)."""
+        ctrl = RealtimeController(scenario)
+        state = ctrl._record.type_ref.instance_type
+        per_call = []
+        for k0 in range(0, count - chunk + 1, chunk):
+            ts, qs = all_t[k0:k0 + chunk], all_q[k0:k0 + chunk]
+            start = clock()
+            failed = compiled_loop(ts, qs, ctrl._address, state)
+            per_call.append((clock() - start) / chunk)
+            assert failed == -1
+        return float(np.median(per_call))
+
+    @njit
+    def empty(t, q, address, state):
+        return 0
+
+    class Empty:
+        def __init__(self, tau):
+            self._tau = tau
+
+        def step(self, t, q):
+            return self._tau
+
+    def floor(kind):
+        ctrl = RealtimeController(scenario)
+        entry = entry_point(empty, (types.float64, _SAMPLE, types.intp,
+                                    ctrl._record.type_ref))
+        address = ctrl._address
+        method = Empty(ctrl.tau_commanded).step
+        latency = np.empty(len(samples))
+        for k in range(len(samples)):
+            if kind == "method":
+                start = clock()
+                method(times[k], samples[k])
+            else:
+                start = clock()
+                entry(times[k], samples[k], address, None)
+            latency[k] = clock() - start
+        return latency
+
+    kernel_alone(1000)  # compiles the loop
+    variants_ = {"checked": lambda: measure(lambda: RealtimeController(scenario)),
+                 "checked_with_budget": lambda: measure(
+                     lambda: RealtimeController(scenario, budget=1e-3)),
+                 "empty_method": lambda: floor("method"),
+                 "empty_compiled_call": lambda: floor("entry")}
     runs = {name: [] for name in variants_}
+    kernel = []
     for _ in range(3):  # interleaved rounds
-        for name, make in variants_.items():
-            runs[name].append(measure(make))
+        for name, run in variants_.items():
+            runs[name].append(run())
+        kernel.append(kernel_alone(len(samples)))
     overhead = np.median([-(clock() - clock()) for _ in range(10000)])
-    out = {"calls": len(samples), "rounds": 3, "clock_overhead_us": float(overhead) / 1e3}
+    out = {"calls": len(samples), "rounds": 3, "clock_overhead_us": float(overhead) / 1e3,
+           "compiled_step_in_compiled_loop_us": float(np.median(kernel)) / 1e3,
+           "compiled_step_chunk": 100,
+           "compiled_step_rounds_us": [k / 1e3 for k in kernel]}
     for name, rounds in runs.items():
         latency = np.concatenate(rounds)
         out[name] = {"median_us": float(np.median(latency)) / 1e3,
@@ -485,13 +555,9 @@ def bench_latency(calls) -> dict:
                      "p999_us": float(np.percentile(latency, 99.9)) / 1e3,
                      "max_us": float(latency.max()) / 1e3, "mean_us": float(latency.mean()) / 1e3}
     out.update(out["checked"])  # the headline figures: the step as shipped
-    if "baseline_d33dc3e" in out:
-        base = out["baseline_d33dc3e"]["median_us"]
-        out["ratio_to_baseline"] = out["checked"]["median_us"] / base
-        out["budget_ratio_to_baseline"] = out["checked_with_budget"]["median_us"] / base
-    else:
-        out["baseline_unavailable"] = ("the frozen d33dc3e step needs the loop of before issue 11; "
-                                       "compare with the 0.90 us measured at d33dc3e")
+    out["python_share_us"] = out["median_us"] - out["compiled_step_in_compiled_loop_us"]
+    out["baseline_unavailable"] = ("the frozen d33dc3e step needs the loop of before issue 11; "
+                                   "compare with the 0.90 us measured at d33dc3e")
     return out
 
 
@@ -660,17 +726,23 @@ def table(results) -> str:
         rows.append(("    same, cold cache (empty NUMBA_CACHE_DIR)", _s(d["cold_s"]), "", ""))
     if "latency" in results:
         e = results["latency"]
+        per_step_us = results["compiled"]["per_step_ns"] / 1e3
         rows.append((f"(e) per-step API latency, {e['calls']} calls",
                      f"median {e['median_us']:.2f} us", f"p99 {e['p99_us']:.2f}, p99.9 "
                      f"{e['p999_us']:.2f}, max {e['max_us']:.0f} us",
-                     f"{e['ratio_to_baseline']:.2f}x d33dc3e's unchecked step"
-                     if "ratio_to_baseline" in e else "d33dc3e's step: 0.90 us (not in this run)"))
+                     f"{e['median_us'] / per_step_us:.2f}x (a)'s step"))
         rows.append(("    same, per-call budget timer on",
-                     f"median {e['checked_with_budget']['median_us']:.2f} us", "",
-                     f"{e['budget_ratio_to_baseline']:.2f}x" if "ratio_to_baseline" in e else ""))
-        if "baseline_d33dc3e" in e:
-            rows.append(("    d33dc3e's step (no checks), same run",
-                         f"median {e['baseline_d33dc3e']['median_us']:.2f} us", "", "1"))
+                     f"median {e['checked_with_budget']['median_us']:.2f} us",
+                     f"p99 {e['checked_with_budget']['p99_us']:.2f}, p99.9 "
+                     f"{e['checked_with_budget']['p999_us']:.2f} us",
+                     f"{e['checked_with_budget']['median_us'] / per_step_us:.2f}x"))
+        rows.append(("    its compiled call alone, from a compiled loop",
+                     f"{e['compiled_step_in_compiled_loop_us']:.2f} us", "observer + controller "
+                     "+ checks + drive model", f"{e['compiled_step_in_compiled_loop_us'] / per_step_us:.2f}x"))
+        rows.append(("    an empty Python method call, same loop",
+                     f"median {e['empty_method']['median_us']:.2f} us", "", ""))
+        rows.append(("    an empty compiled function through step's entry point",
+                     f"median {e['empty_compiled_call']['median_us']:.2f} us", "", ""))
     if "mujoco" in results:
         h = results["mujoco"]
         if "skipped" in h:

@@ -145,15 +145,21 @@ def _copy(src, dst):
 
 @njit(cache=True, inline="always")
 def _backup(buffer, index, kinds, restore):
+    """Back up (restore=False) or restore the mutable state: the state segments of buffer,
+    the observer's and the controller's state. Element loops, not slice assignments: numba
+    copies a slice assigned from an overlapping array (the same buffer) through a
+    temporary it allocates."""
     a, b, c = index[_STATE_START], index[_STATE_END], index[_BACKUP_START]
     obs_state, ctrl_state = kinds.observer.state, kinds.controller.state
     obs_backup, ctrl_backup = kinds.obs_backup, kinds.ctrl_backup
     if restore:
-        buffer[a:b] = buffer[c:c + b - a]
+        for i in range(b - a):
+            buffer[a + i] = buffer[c + i]
         _copy(obs_backup, obs_state)
         _copy(ctrl_backup, ctrl_state)
     else:
-        buffer[c:c + b - a] = buffer[a:b]
+        for i in range(b - a):
+            buffer[c + i] = buffer[a + i]
         _copy(obs_state, obs_backup)
         _copy(ctrl_state, ctrl_backup)
 
@@ -517,14 +523,8 @@ class RealtimeController:
         """Compile (if needed) and run the compiled kernels `calls` times on a copy of the
         state, including a missed sample and a refused one: the first real call is then
         as fast as the others. The controller's state is not touched."""
-        buffer, index = self._buffer.copy(), self._index.copy()
-        index[:] = self._initial[1]
-        buffer[:] = self._initial[0]
-        kinds = Kinds(*[_copied(item) for item in self._kinds])
-        kinds.observer.state[:] = self._initial_kinds[0]
-        kinds.controller.state[:] = self._initial_kinds[1]
-        record = Record((buffer, index, self._references, kinds))
-        step, miss = _entries(record.type_ref)  # the same as the controller's (a test checks)
+        record = self._scratch_record()
+        step, miss = _entries(record.type_ref)  # the controller's own (a test checks)
         self._bind()
         T = self.control_period
         start = np.ascontiguousarray(self._start_pose, dtype=float)
@@ -538,6 +538,14 @@ class RealtimeController:
                 step(k * T, q, record.address, None)
         step(0.0, start, record.address, None)  # a refused call
         return self
+
+    def _scratch_record(self):
+        """A record of copies of the controller's arrays in their initial state."""
+        buffer, index = self._initial[0].copy(), self._initial[1].copy()
+        kinds = Kinds(*[_copied(item) for item in self._kinds])
+        kinds.observer.state[:] = self._initial_kinds[0]
+        kinds.controller.state[:] = self._initial_kinds[1]
+        return Record((buffer, index, self._references, kinds))
 
     # --- references and estimates ------------------------------------------------------------
 

@@ -17,6 +17,7 @@ from . import plant as _plant  # noqa: F401  (the n-joint default plant kernels)
 from .actuation import actuate
 from .borrow import borrowed
 from .controllers import control
+from .kinds import NO_NRT
 from .observers import advance, estimate, read_truth
 from .robots import interface as rb
 from .sensing import measure
@@ -161,12 +162,12 @@ def closed_loop(args):
     """
     n = args.plant.q.shape[0]
     n_p = args.plant.p_schedule.shape[1]
-    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n), np.empty(3),
-               np.empty(n), np.empty(n))
+    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n),
+               np.empty(rb.pose_size(args.robot, args.plant.q)), np.empty(n), np.empty(n))
     return _closed_loop(args, scratch)
 
 
-@njit(cache=True)
+@njit(**NO_NRT)
 def _closed_loop(args, scratch):
     """`closed_loop` on borrowed views of its arguments (see `borrow`) and `scratch`."""
     args, scratch = borrowed((args, scratch))

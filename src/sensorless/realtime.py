@@ -62,6 +62,7 @@ from . import observers
 from .actuation import actuate
 from .borrow import borrowed
 from .errors import ConfigError, DivergenceError, SensorlessError
+from .kinds import NO_NRT
 from .loop import Estimates, control_step, observer_model
 from .native import Record, entry_point, load
 from .observers import advance
@@ -116,8 +117,9 @@ class BudgetOverrun(SensorlessError):
         super().__init__(f"step: took {elapsed * 1e6:.1f} us; the budget is {budget * 1e6:.1f} us")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a kernel without NRT returns no view
 def _segment(buffer, index, i):
+    """Segment i of buffer (a view)."""
     return buffer[index[_HEADER + 2 * i]:index[_HEADER + 2 * i + 1]]
 
 
@@ -172,7 +174,7 @@ def _realtime_step(t, q_measured, address, state):
     return _step(t, borrowed(q_measured), buffer, index, references, kinds)
 
 
-@njit(cache=True)
+@njit(**NO_NRT)
 def _step(t, q_measured, buffer, index, references, kinds):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
@@ -180,7 +182,8 @@ def _step(t, q_measured, buffer, index, references, kinds):
     within the widened joint limits, no jump beyond max_step per elapsed period) before
     anything changes; checks the commanded torque and the estimates after, and restores
     the state if they fail. references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des |
-    lam_des] per instant.
+    lam_des] per instant. Compiled without reference counting (`kinds.NO_NRT`): its
+    arrays are borrowed and it allocates nothing.
     """
     y = _segment(buffer, index, S_Y)
     n = y.shape[0]

@@ -409,3 +409,13 @@ def test_cli_refuses_a_bad_urdf_table_in_one_line(capsys, tmp_path):
     assert captured.err.startswith("sensorless: error: robot.tool_frame: got 'hand'")
     assert "panda_hand_tcp" in captured.err
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_urdf_by_name_alone_is_refused():
+    """`robot = "urdf"` without a table cannot be built: one ConfigError saying to give a
+    [robot] table."""
+    from sensorless.robots import get_robot
+
+    with pytest.raises(ConfigError) as err:
+        get_robot("urdf")
+    assert str(err.value).startswith("robot:") and "[robot] table" in str(err.value)

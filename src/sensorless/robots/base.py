@@ -30,9 +30,10 @@ def get_robot(spec) -> "RobotModel":
     (e.g. `PlanarArmConfig`, a [robot] table with kind = "planar"), built."""
     if hasattr(spec, "build"):
         return spec.build()
-    if not isinstance(spec, str) or spec not in REGISTRY or spec == "planar":
+    if not isinstance(spec, str) or spec not in REGISTRY or spec in ("planar", "urdf"):
         raise ConfigError("robot", spec, f"known robots: {', '.join(sorted(REGISTRY))} "
-                                         "('planar' as a [robot] table with its link data)")
+                                         "('planar' and 'urdf' as a [robot] table with "
+                                         "their settings)")
     return REGISTRY[spec]()
 
 

@@ -57,7 +57,7 @@ from ..errors import ConfigError
 from ..kinds import implement, register
 from . import interface as rb
 from . import urdf_kernels as uk
-from .base import RobotModel
+from .base import REGISTRY, RobotModel
 
 ERD = "example-robot-data/"
 # robots of example-robot-data by name (the files its own loaders read)
@@ -580,3 +580,5 @@ class UrdfArm(RobotModel):
         raise ConfigError("robot", "urdf", "planar (x, y, phi) inverse kinematics does not "
                                            "apply to a spatial arm")
 
+
+REGISTRY["urdf"] = UrdfArm  # named in the scenario reference; built from a [robot] table only

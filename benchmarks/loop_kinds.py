@@ -8,7 +8,10 @@
      and run in a child process in the same run, as the baseline of the 1.1x target;
 (p) planar-5link-line, 10 s at 1 kHz, RK4 (target <= 15 ms);
 (s) simulate() end to end on paper-fig2-3, and its ratio to (a) (target <= 1.25x).
-Each figure: median (min) of N repeats after a warm-up (compilation excluded).
+Each figure: median (min) of N repeats after a warm-up (compilation excluded), in process
+CPU time (time.process_time), which the other sessions sharing the host inflate much less
+than wall time (at load 8-10, wall-time medians of the same loop varied 2x between runs,
+CPU-time ones by a few per cent).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ call(args)
 ts = []
 for _ in range(int(sys.argv[1])):
     args = loop_arguments(prep)
-    t = time.perf_counter(); call(args); ts.append(time.perf_counter() - t)
+    t = time.process_time(); call(args); ts.append(time.process_time() - t)
 print(json.dumps(ts))
 """
 
@@ -47,9 +50,9 @@ def _times(fn, make, repeats):
     out = []
     for _ in range(repeats):
         args = make()
-        start = time.perf_counter()
+        start = time.process_time()
         fn(args)
-        out.append(time.perf_counter() - start)
+        out.append(time.process_time() - start)
     return out
 
 

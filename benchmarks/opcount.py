@@ -79,6 +79,8 @@ for name, kind in (("sin", "sin"), ("cos", "cos"), ("tanh", "tanh"), ("exp", "ex
 
 def counted_arrays(value):
     """Every float array in `value` (nested tuples) as an object array of Counted."""
+    if isinstance(value, tuple) and hasattr(type(value), "_fields"):  # a named group
+        return type(value)(*(counted_arrays(v) for v in value))
     if isinstance(value, tuple):
         return tuple(counted_arrays(v) for v in value)
     if isinstance(value, np.ndarray) and value.dtype == np.float64:
@@ -109,14 +111,13 @@ def main(steps=40):
 
     loop.np = _CountingNumpy()
     prep = prepare(scenarios.load("paper-fig2-3"))
-    args = list(loop_arguments(prep, keep=True))
-    references = tuple(a[:steps] for a in args[4])
-    args[4] = references
-    logs = args[5]
-    args[5] = (logs[0], *[a[:steps] for a in logs[1:]])
-    args = counted_arrays(tuple(args))
+    args = loop_arguments(prep, keep=True)
+    references = type(args.references)(*(a[:steps] for a in args.references))
+    logs = args.logs
+    logs = type(logs)(logs[0], *[a[:steps] for a in logs[1:]])
+    args = counted_arrays(args._replace(references=references, logs=logs))
     COUNTS.clear()
-    n_done, status, _ = loop.closed_loop(*args)
+    n_done, status, _ = loop.closed_loop(args)
     assert n_done == steps and status == loop.OK
     per_step = {kind: count / steps for kind, count in sorted(COUNTS.items())}
     json.dump({"steps": steps, "per_step": per_step}, sys.stdout)

@@ -103,3 +103,13 @@ def test_a_builder_that_allocates_less_than_its_kernels_declare_is_refused(monke
     assert "\n" not in message
     assert message.startswith("observer.kind: got 'gpi';")
     assert f"holds {2 * n - 1} floats" in message and f"declare {2 * n}" in message
+
+
+def test_an_implementation_for_more_bundles_than_the_kernel_dispatches_on_is_refused():
+    # it could never be picked (the A465's eq. (25) was registered so and silently
+    # replaced by the n-joint default until the kernel dispatched on the surface too)
+    from sensorless.kinds import implement
+    from sensorless.robots.crs_a465 import CRSA465Bundle
+    from sensorless.surfaces import LineSurface
+    with pytest.raises(TypeError):
+        implement(rb.n_joints, CRSA465Bundle, LineSurface)

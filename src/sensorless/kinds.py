@@ -22,6 +22,7 @@ from __future__ import annotations
 import inspect
 from collections import namedtuple
 
+from numba import config as numba_config
 from numba import types
 from numba.extending import overload
 
@@ -116,6 +117,16 @@ def generic(stub, dispatch_on=(0,), inline: str = "never", nrt: bool = False):
     # counting at all inside an implementation (see NO_NRT)
     overload(stub, jit_options=dict(NO_NRT, _nrt=True) if nrt else NO_NRT,
              inline=inline)(namespace["typer"])
+    if numba_config.DISABLE_JIT:  # plain Python (debugging, benchmarks/opcount.py): dispatch
+        # on the bundles' classes at each call, as the compiler does once when it types
+        def dispatch(*args):
+            found = _lookup(key, [type(args[i]) if hasattr(type(args[i]), "_fields") else None
+                                  for i in positions])
+            return _IMPLEMENTATIONS[found](*args)
+
+        dispatch.__name__, dispatch.__qualname__ = stub.__name__, stub.__qualname__
+        dispatch.__doc__, dispatch.__module__ = stub.__doc__, stub.__module__
+        stub = dispatch
     stub._generic_key = key
     stub._dispatch_arity = len(positions)
     return stub

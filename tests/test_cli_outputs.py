@@ -74,9 +74,12 @@ def test_compare_json_is_machine_readable(tmp_path, capsys):
                  "duration=0.6", "--out", str(tmp_path)]) == 0
     captured = capsys.readouterr()
     data = json.loads(captured.out)
-    (row,) = data["rows"]
+    row, realistic = data["rows"]  # ideal, then paper-realistic sensing
     assert (row["estimator"], row["controller"], row["status"]) == ("gpi-k2", "adaptive-hybrid",
                                                                     "complete")
+    assert (row["sensing"], realistic["sensing"], row["force_recovery"]) == (
+        "ideal", "paper-realistic", "eq25")
+    assert row["observer_settings"]["order"] == 2  # the row's full settings
     assert row["metrics"]["after_startup"]["end"] is None  # inf has no JSON form
     assert row["metrics"]["after_startup"]["samples"] == 101  # t = 0.5 .. 0.6 s inclusive
 

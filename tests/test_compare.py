@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sensorless import ConfigError, controllers, scenarios
+from sensorless import ConfigError, compare, controllers, scenarios
 from sensorless.cli import main
 from sensorless.configio import dumps_scenario
 from sensorless.compare import (
@@ -36,10 +36,15 @@ def test_default_matrix_is_every_estimator_and_every_controller_once():
     combos = matrix()
     with_paper = [c.estimator for c in combos if c.controller == PAPER_CONTROLLER]
     with_gpi = [c.controller for c in combos if c.estimator == PAPER_ESTIMATOR]
-    default_estimators = [e for e in estimators() if e != "gpi-k4"]  # k = 4 only by name
+    # k = 4 only by name, equal-gain and tuned
+    default_estimators = [e for e in estimators() if not e.startswith("gpi-k4")]
     assert sorted(with_paper) == sorted(default_estimators)
-    assert sorted(with_gpi) == sorted(controllers.REGISTRY)
-    assert len(combos) == len(set(combos)) == len(default_estimators) + len(controllers.REGISTRY) - 1
+    # every controller kind, at equal gains and tuned
+    assert sorted(with_gpi) == sorted(compare.controller_rows())
+    assert set(controllers.REGISTRY) <= set(with_gpi)
+    assert {c + "@tuned" for c in ("pd-pi", "sliding-mode", "adaptive-hybrid")} <= set(with_gpi)
+    assert {"momentum@tuned", "high-gain@tuned", "gpi-k2@tuned"} <= set(with_paper)
+    assert len(combos) == len(set(combos)) == len(default_estimators) + len(with_gpi) - 1
     assert {"gpi-k1", "gpi-k2", "gpi-k3", "gpi-k4", "oracle", "momentum", "high-gain"} <= set(estimators())
     assert matrix(["gpi-k4"]) == [Combination("gpi-k4", PAPER_CONTROLLER)]
 
@@ -98,20 +103,23 @@ def test_compare_cli_writes_the_files(tmp_path, capsys):
         assert (out / name).stat().st_size > 0
     assert (out / "force_tracking.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = read_csv(out / "comparison.csv")
-    assert [(r["estimator"], r["controller"]) for r in rows] == [
-        (c.estimator, c.controller) for c in matrix()]
+    # every pair under ideal, then paper-realistic sensing, with eq. 25 for every row
+    assert [(r["estimator"], r["controller"], r["sensing"]) for r in rows] == [
+        (c.estimator, c.controller, s) for s in ("ideal", "paper-realistic") for c in matrix()]
+    assert {r["force_recovery"] for r in rows} == {"eq25", "-"}  # '-': the oracle
     assert all(r["status"] == "complete" and r["in_contact"] == "true" for r in rows)
     assert all(r["observer_model"] in ("true", "-") for r in rows)
     # the CSV's figures are those of a direct run, computed here from its arrays
     direct = simulate(scenarios.load("paper-fig4", ["duration=3.0"]))
-    paper = next(r for r in rows if (r["estimator"], r["controller"]) == ("gpi-k2", PAPER_CONTROLLER))
+    paper = next(r for r in rows if (r["estimator"], r["controller"], r["sensing"])
+                 == ("gpi-k2", PAPER_CONTROLLER, "ideal"))
     after = direct.t >= 0.5
     change = (direct.t >= 2.5) & (direct.t < 3.5)
     err = np.abs(direct.lam - direct.lam_des)
     assert float(paper["after_startup.max_abs_force_tracking_N"]) == np.max(err[after])
     assert float(paper["after_change.max_abs_force_tracking_N"]) == np.max(err[change])
     md = (out / "comparison.md").read_text(encoding="utf-8")
-    assert "## t ≥ 0.5 s" in md and "the second after the parameter change" in md
+    assert "### t ≥ 0.5 s" in md and "the second after the parameter change" in md
     assert "oracle (ideal sensors)" in md and "`true`" in md
     assert md in capsys.readouterr().out  # the table is also printed
 

@@ -32,7 +32,7 @@ def folders(tmp_path_factory):
     for name in scenarios.PAPER:
         simulate(scenarios.load(name, ["duration=3.0"])).save(paper / name)
     assert main(["compare", "paper-fig2-3", "--estimators", "gpi-k2", "momentum", "--quiet",
-                 "--set", "duration=0.8", "--out", str(root / "cmp")]) == 0
+                 "--sensing", "ideal", "--set", "duration=0.8", "--out", str(root / "cmp")]) == 0
     return {"paper": paper, "run": paper / "paper-fig2-3", "compare": root / "cmp"}
 
 

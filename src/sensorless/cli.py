@@ -84,6 +84,12 @@ def _parser() -> argparse.ArgumentParser:
     cmp.add_argument("--controllers", nargs="+", default=None, metavar="NAME",
                      help="controllers, e.g. adaptive-hybrid pd-pi (default: all; an "
                           "unknown name lists the known ones)")
+    cmp.add_argument("--sensing", nargs="+", default=None, metavar="CONDITION",
+                     help="sensing conditions, each a set of rows: ideal, paper-realistic "
+                          "(default: both), scenario (the scenario's own [sensing])")
+    cmp.add_argument("--recovery", nargs="+", default=None, metavar="NAME",
+                     help="force recovery of every estimator: eq25 (default), least-squares, "
+                          "h-weighted, own (each kind's own); several give a set of rows each")
     cmp.add_argument("--out", default=None, help="output folder (default: ./compare-out/SCENARIO)")
     cmp.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting of the scenario for every combination (repeatable)")
@@ -131,10 +137,10 @@ def _list_compare_names(parser):
     plain = parser.format_help
 
     def format_help():
-        from . import compare, controllers
+        from . import compare
 
         return (plain() + "\nestimators: " + ", ".join(compare.estimators())
-                + "\ncontrollers: " + ", ".join(controllers.REGISTRY) + "\n")
+                + "\ncontrollers: " + ", ".join(compare.controller_rows()) + "\n")
 
     parser.format_help = format_help
 

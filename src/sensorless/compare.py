@@ -1,18 +1,30 @@
 """`sensorless compare`: estimators x controllers on one scenario and one ground truth.
 
-A combination is an estimator (a name of `estimators()`: "gpi-k1".."gpi-k4", "oracle",
-"momentum", "high-gain") and a controller (a name of `controllers.REGISTRY`). The default
-matrix answers "what does each part buy": every estimator with the paper's controller, and
-every controller with the paper's observer (GPI k = 2). Each combination is the scenario with
-`observer` / `controller` replaced (everything else, including the observer's parameter
-model, is the scenario's), run once; a run that diverges is a row saying so, with the time.
+A combination is an estimator (a name of `ESTIMATORS`: "gpi-k1".."gpi-k4", "oracle",
+"momentum", "high-gain", and the tuned presets "NAME@tuned") and a controller (a name of
+`CONTROLLERS`: every registered controller kind and its "@tuned" presets). Both are
+registries of rows (`add_estimator`, `add_controller`): a new observer or controller kind
+is a row by registering it, and a named preset is a row by adding it. The default matrix
+answers "what does each part buy": every estimator with the paper's controller, and every
+controller with the paper's observer (GPI k = 2).
 
-Metrics (metrics.comparison_metrics) per combination for t >= STARTUP s (after the observer
-start-up) and, if the scenario changes the plant's parameters at t_c, for [t_c, t_c + 1 s).
+Every combination runs under every sensing condition (`SENSING`: "ideal", the scenario
+with its [sensing] section off; "paper-realistic", with paper-realistic's quantised, noisy,
+delayed encoders; "scenario", as the scenario gives it) and with one force recovery for
+every row (`observer.force_recovery` of every estimator that has one, default "eq25", the
+paper's; "own" keeps each kind's own; several recoveries give one set of rows each). Each
+run is the scenario with `observer`, `controller` (and `sensing`) replaced, everything
+else, including the observer's parameter model, the scenario's; a run that diverges is a
+row saying so, with the time.
 
-Outputs: comparison.csv (one row per combination, every figure, both windows),
-comparison.md (paste-ready tables), force_tracking.png and force_estimation.png (overlays),
-traces.npz and scenario.toml (what `sensorless plot` needs to redraw the overlays).
+Metrics (metrics.comparison_metrics, plus the signed mean of lam_hat - lam and the torque
+chattering) per run for t >= STARTUP s (after the observer start-up) and, if the scenario
+changes the plant's parameters at t_c, for [t_c, t_c + 1 s) and for t >= t_c + SETTLED s.
+
+Outputs: comparison.csv (one row per run, every figure, every window, and the full
+observer and controller settings of the row), comparison.md (paste-ready tables),
+force_tracking.png and force_estimation.png (overlays), traces.npz and scenario.toml (what
+`sensorless plot` needs to redraw the overlays).
 """
 
 from __future__ import annotations
@@ -24,7 +36,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -39,58 +51,205 @@ from .plots import save_figure
 
 STARTUP = 0.5  # s: the observers' start-up transient (spec §9, first window)
 CHANGE_WINDOW = 1.0  # s after the parameter change
+SETTLED = 1.5  # s after the parameter change: the 'settled' window starts there (t >= 4 s in Fig. 4)
+CHATTER_HZ = 50.0  # torque chattering: the commanded torque's part above this frequency
 GPI_ORDERS = (1, 2, 3, 4)  # every order the GPI observer has (observers.gpi)
 DEFAULT_GPI_ORDERS = (1, 2, 3)  # in the default matrix; k = 4 by name (--estimators gpi-k4)
 # Settings compare sets per row: an override of one is refused, naming the option to use.
 VARIED = {"observer.kind": "--estimators", "observer.order": "--estimators",
-          "controller.kind": "--controllers"}
+          "controller.kind": "--controllers", "observer.force_recovery": "--recovery"}
 PAPER_ESTIMATOR = "gpi-k2"
 PAPER_CONTROLLER = controllers.PAPER
+OWN = "own"  # --recovery own: each estimator keeps its kind's own recovery
+DEFAULT_RECOVERY = "eq25"  # one recovery for every row: the paper's eq. 25
+TUNED = "@tuned"  # suffix of the presets of sensorless/tuning/presets.json
+
+
+# ---- the rows: registries of estimators and controllers --------------------------------
+
+@dataclass(frozen=True)
+class Entry:
+    """One estimator or controller of compare: the config fields it sets (kind first; the
+    rest of the section is the scenario's), its label, and whether the default matrix has it."""
+
+    name: str
+    settings: dict
+    label: str
+    default: bool = True
+    note: str = ""  # where the settings come from (a preset's search)
+
+
+ESTIMATORS: dict[str, Entry] = {}
+CONTROLLERS: dict[str, Entry] = {}
+
+
+def add_estimator(name, settings, label=None, *, default=True, note=""):
+    """Register an estimator row: `settings` are ObserverConfig fields, `kind` required."""
+    ESTIMATORS[name] = Entry(name, dict(settings), label or name, default, note)
+
+
+def add_controller(name, settings, label=None, *, default=True, note=""):
+    """Register a controller row: `settings` are ControllerConfig fields, `kind` required."""
+    CONTROLLERS[name] = Entry(name, dict(settings), label or name, default, note)
+
+
+def _register_kinds():
+    """A row per registered kind (GPI: one per order); kinds registered later (imported
+    after compare) are added when the registries are read."""
+    for kind, cls in observers.REGISTRY.items():
+        if kind == "gpi":
+            for k in GPI_ORDERS:
+                if f"gpi-k{k}" not in ESTIMATORS:
+                    add_estimator(f"gpi-k{k}", {"kind": "gpi", "order": k}, f"GPI k={k}",
+                                  default=k in DEFAULT_GPI_ORDERS)
+        elif kind not in ESTIMATORS:
+            add_estimator(kind, {"kind": kind}, cls.LABEL if cls.READS_TRUTH else kind)
+    for kind in controllers.REGISTRY:
+        if kind not in CONTROLLERS:
+            add_controller(kind, {"kind": kind})
+
+
+def _register_presets():
+    """The '@tuned' rows of sensorless/tuning/presets.json (python -m sensorless.tuning)."""
+    from .tuning import load_presets
+
+    presets = load_presets()
+    note = presets.get("note", "")
+    for name, entry in presets.get("estimators", {}).items():
+        settings = {k: v for k, v in _as_config(entry["settings"]).items() if k != "force_recovery"}
+        add_estimator(name + TUNED, settings, f"{_label(name)} (tuned)", note=note)
+    for name, entry in presets.get("controllers", {}).items():
+        add_controller(name + TUNED, _as_config(entry["settings"]), f"{name} (tuned)", note=note)
+
+
+def _label(name):
+    entry = ESTIMATORS.get(name)
+    return entry.label if entry else name
+
+
+def _as_config(settings):
+    """JSON lists as the tuples the frozen config classes hold."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+
+
+def _rows(registry):
+    _register_kinds()
+    if not any(name.endswith(TUNED) for name in registry):
+        _register_presets()
+    return registry
 
 
 def estimators() -> dict[str, dict]:
     """Estimator name -> the ObserverConfig fields it sets (kind, and order for the GPI)."""
-    names = {}
-    for kind in observers.REGISTRY:
-        if kind == "gpi":
-            names.update({f"gpi-k{k}": {"kind": "gpi", "order": k} for k in GPI_ORDERS})
-        else:
-            names[kind] = {"kind": kind}
-    return names
+    return {name: dict(e.settings) for name, e in _rows(ESTIMATORS).items()}
+
+
+def controller_rows() -> dict[str, dict]:
+    """Controller name -> the ControllerConfig fields it sets (kind, and a preset's gains)."""
+    return {name: dict(e.settings) for name, e in _rows(CONTROLLERS).items()}
 
 
 def _reads_truth(name: str) -> bool:
-    kind = observers.REGISTRY.get(name)
+    entry = _rows(ESTIMATORS).get(name)
+    kind = observers.REGISTRY.get(entry.settings["kind"]) if entry else None
     return kind is not None and kind.READS_TRUTH
 
 
 def estimator_label(name: str) -> str:
-    kind = observers.REGISTRY.get(name)
-    if kind is not None and kind.READS_TRUTH:
-        return kind.LABEL
-    if name.startswith("gpi-k"):
-        return f"GPI k={name[5:]}"
-    return name
+    entry = _rows(ESTIMATORS).get(name)
+    return entry.label if entry else name
+
+
+# ---- sensing conditions and recoveries -------------------------------------------------
+
+def _per_joint(values, n):
+    """A per-joint tuple of paper-realistic's (3 joints) for an n-joint arm: the same value
+    on every joint where paper-realistic has one value on all."""
+    values = tuple(float(v) for v in values)
+    if len(values) == n:
+        return values
+    if len(set(values)) == 1:
+        return values[:1] * n
+    raise ConfigError("--sensing", "paper-realistic",
+                      f"its per-joint values {list(values)} do not fit a {n}-joint arm")
+
+
+def sensing_for(base, condition):
+    """The base scenario's [sensing] under `condition` (a key of SENSING)."""
+    from . import scenarios
+    from .sensing import SensingConfig
+
+    if condition == "scenario":
+        return base.sensing
+    if condition == "ideal":
+        return SensingConfig()
+    if condition != "paper-realistic":
+        raise ConfigError("--sensing", condition, f"allowed: {', '.join(SENSING)}")
+    from .robots import get_robot
+
+    realistic = scenarios.load("paper-realistic").sensing
+    n = get_robot(base.robot).n
+    return dataclasses.replace(realistic, counts_per_rev=_per_joint(realistic.counts_per_rev, n),
+                               noise_std_deg=_per_joint(realistic.noise_std_deg, n))
+
+
+SENSING = {
+    "ideal": "no quantisation, noise or delay (the scenario's [sensing] switched off)",
+    "paper-realistic": "paper-realistic's encoders: 400,000 counts/rev, 0.001° noise, "
+                       "1-period delay (seed 7); nothing else of paper-realistic",
+    "scenario": "the scenario's own [sensing] section, with any --set sensing.*",
+}
+DEFAULT_SENSING = ("ideal", "paper-realistic")
+
+
+def recoveries() -> list[str]:
+    from .force_recovery import RECOVERIES
+    return [*RECOVERIES, OWN]
+
+
+def sensing_description(condition) -> str:
+    """One line saying what a sensing condition is, with paper-realistic's values read from
+    its file."""
+    if condition != "paper-realistic":
+        return SENSING.get(condition, condition)
+    from . import scenarios
+
+    s = scenarios.load("paper-realistic").sensing
+    return (f"paper-realistic's encoders: {s.counts_per_rev[0]:,.0f} counts/rev, "
+            f"{s.noise_std_deg[0]:g}° noise, {s.delay_periods}-period delay (seed {s.seed}); "
+            "nothing else of paper-realistic")
 
 
 @dataclass(frozen=True)
 class Combination:
+    """An estimator and a controller, and the sensing condition and force recovery they
+    run under (None: as the scenario gives / each kind's own)."""
+
     estimator: str
     controller: str
+    sensing: str | None = None
+    recovery: str | None = None
 
     @property
     def label(self) -> str:
-        return f"{estimator_label(self.estimator)} + {self.controller}"
+        extra = [x for x in (self.sensing, None if self.recovery in (None, OWN) else
+                             f"recovery {self.recovery}") if x]
+        more = f" [{', '.join(extra)}]" if extra else ""
+        return f"{estimator_label(self.estimator)} + {self.controller}{more}"
+
+    @property
+    def pair(self) -> tuple:
+        return (self.estimator, self.controller)
 
 
 def matrix(estimator_names=None, controller_names=None) -> list[Combination]:
-    """The combinations to run.
+    """The estimator x controller pairs to run.
 
-    Neither given: every estimator with the paper's controller, then every other controller
-    with GPI k = 2. Only estimators: each with the paper's controller. Only controllers:
-    each with GPI k = 2. Both: every pair. Unknown names raise ConfigError.
+    Neither given: every default estimator with the paper's controller, then every other
+    default controller with GPI k = 2. Only estimators: each with the paper's controller.
+    Only controllers: each with GPI k = 2. Both: every pair. Unknown names raise ConfigError.
     """
-    known_e, known_c = list(estimators()), list(controllers.REGISTRY)
+    known_e, known_c = _rows(ESTIMATORS), _rows(CONTROLLERS)
     for option, names, known in (("--estimators", estimator_names, known_e),
                                  ("--controllers", controller_names, known_c)):
         for name in names or ():
@@ -103,39 +262,104 @@ def matrix(estimator_names=None, controller_names=None) -> list[Combination]:
     elif controller_names:
         pairs = [(PAPER_ESTIMATOR, c) for c in controller_names]
     else:
-        default_e = [e for e in known_e if not e.startswith("gpi-k")
-                     or int(e[5:]) in DEFAULT_GPI_ORDERS]
-        pairs = ([(e, PAPER_CONTROLLER) for e in default_e]
-                 + [(PAPER_ESTIMATOR, c) for c in known_c if c != PAPER_CONTROLLER])
+        pairs = ([(e, PAPER_CONTROLLER) for e, entry in known_e.items() if entry.default]
+                 + [(PAPER_ESTIMATOR, c) for c, entry in known_c.items()
+                    if entry.default and c != PAPER_CONTROLLER])
     return [Combination(e, c) for e, c in dict.fromkeys(pairs)]
 
 
+def plan(combinations, sensing=DEFAULT_SENSING, recovery=(DEFAULT_RECOVERY,)) -> list[Combination]:
+    """Every combination under every sensing condition and force recovery, in that order
+    (condition, then recovery, then the matrix's order)."""
+    for option, names, known in (("--sensing", sensing, list(SENSING)),
+                                 ("--recovery", recovery, recoveries())):
+        for name in names:
+            if name not in known:
+                raise ConfigError(option, name, f"allowed: {', '.join(known)}")
+    return [dataclasses.replace(c, sensing=s, recovery=r)
+            for s in dict.fromkeys(sensing) for r in dict.fromkeys(recovery) for c in combinations]
+
+
 def scenario_for(base, combination: Combination):
-    """The base scenario with the combination's observer kind (and order) and controller."""
-    settings = dict(estimators()[combination.estimator])
+    """The base scenario with the combination's observer (kind, order, a preset's gains and
+    the recovery) and controller, under its sensing condition."""
+    settings = dict(_rows(ESTIMATORS)[combination.estimator].settings)
     kind = settings.pop("kind")
     fields = observers.REGISTRY[kind].__dataclass_fields__
-    if "force_recovery" in fields and kind != base.observer.kind:
-        # each kind's own recovery, not the scenario observer's of another kind
-        settings["force_recovery"] = fields["force_recovery"].default
+    if "force_recovery" in fields:  # the oracle reconstructs nothing
+        # 'own' (or None): the kind's own default, never the scenario observer's of another kind
+        settings.setdefault("force_recovery", fields["force_recovery"].default
+                            if combination.recovery in (None, OWN) else combination.recovery)
+        if combination.recovery not in (None, OWN):
+            settings["force_recovery"] = combination.recovery
     observer = with_kind(base.observer, kind, **settings)
-    controller = with_kind(base.controller, combination.controller)
-    return dataclasses.replace(base, observer=observer, controller=controller)
+    c_settings = dict(_rows(CONTROLLERS)[combination.controller].settings)
+    controller = with_kind(base.controller, c_settings.pop("kind"), **c_settings)
+    changes = {"observer": observer, "controller": controller}
+    if combination.sensing is not None:
+        changes["sensing"] = sensing_for(base, combination.sensing)
+    return dataclasses.replace(base, **changes)
 
 
 def windows(scenario) -> dict[str, tuple[float, float]]:
     """Metric windows: 'after start-up' (t >= STARTUP) and, with a parameter change at t_c
-    inside the run, 'after change' [t_c, t_c + CHANGE_WINDOW)."""
+    inside the run, 'after change' [t_c, t_c + CHANGE_WINDOW) and 'settled'
+    (t >= t_c + SETTLED, if that is inside the run)."""
     out = {"after_startup": (STARTUP, math.inf)}
     change = scenario.plant.parameter_change.time
     if scenario.plant.parameter_change.happens and change < scenario.duration:
         out["after_change"] = (change, change + CHANGE_WINDOW)
+        if change + SETTLED < scenario.duration:
+            out["settled"] = (change + SETTLED, math.inf)
     return out
+
+
+WINDOW_TITLES = {
+    "after_startup": "t ≥ {a:g} s",
+    "after_change": "{a:g} s ≤ t < {b:g} s (the second after the parameter change)",
+    "settled": "t ≥ {a:g} s (settled after the parameter change)",
+}
+
+# Figures compare adds to metrics.comparison_metrics (key, heading, unit).
+EXTRA_FIGURES = (
+    ("mean_force_estimation_N", "mean lam_hat - lam (signed: the bias)", "N"),
+    ("chattering_Nm", f"RMS ||tau above {CHATTER_HZ:g} Hz||", "N m"),
+)
+FIGURES = tuple(COMPARISON_FIGURES) + EXTRA_FIGURES
+
+
+def chattering(result, start, end=math.inf, cutoff_hz=CHATTER_HZ) -> float:
+    """RMS over start <= t < end of the Euclidean norm of the commanded torque's part above
+    cutoff_hz (zero-phase 2nd-order Butterworth high-pass over the whole run), N m; NaN for
+    a run too short to filter."""
+    from scipy import signal
+
+    tau = np.asarray(result.tau, float)
+    t = np.asarray(result.t)
+    period = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    if len(t) < 16 or not period > 0 or cutoff_hz >= 0.5 / period:
+        return math.nan
+    sos = signal.butter(2, cutoff_hz, "highpass", fs=1.0 / period, output="sos")
+    high = signal.sosfiltfilt(sos, tau, axis=0)
+    m = (t >= start) & (t < end)
+    return float(np.sqrt(np.mean(np.sum(high[m] ** 2, axis=1)))) if np.any(m) else math.nan
+
+
+def row_metrics(result, start, end=math.inf) -> dict:
+    """comparison_metrics plus the signed mean of lam_hat - lam and the torque chattering."""
+    m = comparison_metrics(result, start, end)
+    if m["samples"]:
+        t = np.asarray(result.t)
+        mask = (t >= start) & (t < end)
+        m["mean_force_estimation_N"] = float(np.mean((result.lam_hat - result.lam)[mask]))
+        m["chattering_Nm"] = chattering(result, start, end)
+    return m
 
 
 @dataclass(frozen=True)
 class Row:
-    """One combination's outcome: metrics per window, status, and the traces to plot."""
+    """One run's outcome: metrics per window, status, the traces to plot, and the full
+    settings of its observer and controller."""
 
     combination: Combination
     status: str  # "complete", "diverged", or "not run"
@@ -143,28 +367,41 @@ class Row:
     diverged_at: float | None  # s
     in_contact: bool | None  # lam > 0 at every computed sample
     runtime: float  # s
-    metrics: dict  # window name -> comparison_metrics dict
+    metrics: dict  # window name -> row_metrics dict
     t: np.ndarray
     force_tracking: np.ndarray  # lam - lam_des, N
     force_estimation: np.ndarray  # lam_hat - lam, N
+    observer_settings: dict = field(default_factory=dict)
+    controller_settings: dict = field(default_factory=dict)
+
+
+def _settings(config) -> dict:
+    """Every field of a config dataclass, plain values (tuples as lists)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
 
 
 def run_one(base, combination: Combination, simulate) -> Row:
     """Run one combination; a ConfigError (e.g. an incompatible pair) becomes a 'not run' row."""
     empty = np.zeros(0)
     start = time.perf_counter()
+    settings = ({}, {})
     try:
         scenario = scenario_for(base, combination)
+        settings = (_settings(scenario.observer), _settings(scenario.controller))
         result = simulate(scenario)
     except ConfigError as exc:
         return Row(combination, "not run", str(exc), None, None, time.perf_counter() - start,
-                   {}, empty, empty, empty)
+                   {}, empty, empty, empty, *settings)
     runtime = time.perf_counter() - start
-    metrics = {name: comparison_metrics(result, a, b) for name, (a, b) in windows(scenario).items()}
+    metrics = {name: row_metrics(result, a, b) for name, (a, b) in windows(scenario).items()}
     diverged_at = None if result.complete else float(result.t[-1])
     return Row(combination, "complete" if result.complete else "diverged", result.status,
                diverged_at, bool(np.all(result.lam > 0)), runtime, metrics, result.t.copy(),
-               result.lam - result.lam_des, result.lam_hat - result.lam)
+               result.lam - result.lam_des, result.lam_hat - result.lam, *settings)
 
 
 def run_comparison(base, combinations, progress=None) -> list[Row]:
@@ -184,25 +421,41 @@ def run_comparison(base, combinations, progress=None) -> list[Row]:
 
 # ---- outputs ---------------------------------------------------------------------------
 
+def _conditions(rows):
+    """The (sensing, recovery) pairs of the rows, in order."""
+    return list(dict.fromkeys((r.combination.sensing, r.combination.recovery) for r in rows))
+
+
+def _recovery_of(row) -> str:
+    """The recovery the row's estimator used ('-' for the oracle, which has none)."""
+    return str(row.observer_settings.get("force_recovery", "-")) if row.observer_settings else (
+        row.combination.recovery or "")
+
+
 def csv_text(rows, base) -> str:
-    """comparison.csv: one row per combination; figures as '<window>.<figure>' columns."""
+    """comparison.csv: one row per run; figures as '<window>.<figure>' columns; the full
+    observer and controller settings as JSON."""
     names = list(windows(base))
-    keys = [key for key, _, _ in COMPARISON_FIGURES]
-    header = (["scenario", "estimator", "controller", "observer_model", "status",
-               "diverged_at_s", "in_contact", "runtime_s"]
-              + [f"{w}.{k}" for w in names for k in keys])
+    keys = [key for key, _, _ in FIGURES]
+    header = (["scenario", "estimator", "controller", "sensing", "force_recovery",
+               "observer_model", "status", "diverged_at_s", "in_contact", "runtime_s"]
+              + [f"{w}.{k}" for w in names for k in keys]
+              + ["observer_settings", "controller_settings"])
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(header)
     for row in rows:
-        cells = [base.name, row.combination.estimator, row.combination.controller,
-                 "-" if _reads_truth(row.combination.estimator) else base.observer.model,
+        c = row.combination
+        cells = [base.name, c.estimator, c.controller, c.sensing or "scenario", _recovery_of(row),
+                 "-" if _reads_truth(c.estimator) else base.observer.model,
                  row.status, "" if row.diverged_at is None else f"{row.diverged_at:.4f}",
                  "" if row.in_contact is None else str(row.in_contact).lower(),
                  f"{row.runtime:.3f}"]
         for w in names:
             m = row.metrics.get(w, {})
             cells += [repr(m[k]) if k in m else "" for k in keys]
+        cells += [json.dumps(row.observer_settings, sort_keys=False),
+                  json.dumps(row.controller_settings, sort_keys=False)]
         writer.writerow(cells)
     return out.getvalue()
 
@@ -211,10 +464,12 @@ def csv_text(rows, base) -> str:
 MD_COLUMNS = (
     ("abs(λ − λ_d) N<br>RMS / max", ("rms_force_tracking_N", "max_abs_force_tracking_N"), 3),
     ("abs(λ̂ − λ) N<br>RMS / max", ("rms_force_estimation_N", "max_abs_force_estimation_N"), 3),
+    ("λ̂ − λ N<br>mean", ("mean_force_estimation_N",), 3),
     ("abs(q̇̂ − q̇) rad/s<br>RMS", ("rms_velocity_estimation_rad_s",), 4),
     ("tip error mm<br>RMS / max", ("rms_tip_position_error_mm", "max_tip_position_error_mm"), 3),
     ("abs(ϕ error) deg<br>max", ("max_abs_orientation_error_deg",), 4),
     ("‖τ‖ N m (vector norm)<br>RMS / max", ("rms_torque_Nm", "peak_torque_Nm"), 2),
+    (f"chattering N m<br>RMS ‖τ > {CHATTER_HZ:g} Hz‖", ("chattering_Nm",), 4),
 )
 
 
@@ -225,6 +480,8 @@ def _md_cells(row, window):
         contact = f"**diverged at {row.diverged_at:.3f} s**"
         return [contact] + ["—"] * len(MD_COLUMNS)
     m = row.metrics[window]
+    if not m.get("samples"):
+        return ["—"] * (len(MD_COLUMNS) + 1)
     contact = "yes" if row.in_contact else "**no** (λ ≤ 0)"
     cells = [contact]
     for _, keys, decimals in MD_COLUMNS:
@@ -232,8 +489,19 @@ def _md_cells(row, window):
     return cells
 
 
+def window_title(name, a, b) -> str:
+    return WINDOW_TITLES.get(name, name + " {a:g}–{b:g} s").format(a=a, b=b)
+
+
+def condition_title(sensing, recovery) -> str:
+    rec = {None: "each estimator's own force recovery", OWN: "each estimator's own force recovery"}.get(
+        recovery, f"force recovery `{recovery}` for every estimator (the oracle reads the true force)")
+    return f"{sensing or 'scenario'} sensing, {rec}"
+
+
 def markdown_text(rows, base, total_runtime=None) -> str:
-    """comparison.md: one table per metric window, then notes on the combinations."""
+    """comparison.md: per sensing condition and recovery, one table per metric window, then
+    notes on the combinations."""
     model = base.observer.model
     lines = [f"# Comparison on `{base.name}`", ""]
     if base.description:
@@ -245,19 +513,33 @@ def markdown_text(rows, base, total_runtime=None) -> str:
     lines += [f"Observer parameter model of every model-based estimator: `{model}`{meaning}. "
               "The oracle reads the plant's true velocity and force (ideal sensors).",
               "",
-              "Contact: λ > 0 at every sample of the run (the whole run, from t = 0)."]
-    for window, (a, b) in windows(base).items():
-        span = f"t ≥ {a:g} s" if math.isinf(b) else f"{a:g} s ≤ t < {b:g} s (the second after the parameter change)"
-        lines += ["", f"## {span}", ""]
-        head = ["estimator", "controller", "contact"] + [h for h, _, _ in MD_COLUMNS]
-        lines.append("| " + " | ".join(head) + " |")
-        lines.append("|" + "|".join(["---"] * 3 + ["---:"] * len(MD_COLUMNS)) + "|")
-        for row in rows:
-            c = row.combination
-            lines.append("| " + " | ".join([estimator_label(c.estimator), c.controller]
-                                           + _md_cells(row, window)) + " |")
+              "Contact: λ > 0 at every sample of the run (the whole run, from t = 0). "
+              "Tip error: the Euclidean distance of the tool point from its desired position. "
+              f"Chattering: RMS of the Euclidean norm of the commanded torque's part above "
+              f"{CHATTER_HZ:g} Hz (zero-phase 2nd-order Butterworth high-pass)."]
+    sensing_used = list(dict.fromkeys(r.combination.sensing for r in rows))
+    if any(s is not None for s in sensing_used):
+        lines += ["", "Sensing conditions: " + "; ".join(
+            f"**{s}**: {sensing_description(s)}" for s in sensing_used if s is not None) + "."]
+    presets = [e for e in {r.combination.estimator: None for r in rows}] + \
+        [c for c in {r.combination.controller: None for r in rows}]
+    if any(p.endswith(TUNED) for p in presets):
+        from .tuning import load_presets
+        lines += ["", "`@tuned` rows: " + load_presets().get("note", "")]
+    for sensing, recovery in _conditions(rows):
+        group = [r for r in rows if (r.combination.sensing, r.combination.recovery) == (sensing, recovery)]
+        lines += ["", f"## {condition_title(sensing, recovery)}"]
+        for window, (a, b) in windows(base).items():
+            lines += ["", f"### {window_title(window, a, b)}", ""]
+            head = ["estimator", "controller", "contact"] + [h for h, _, _ in MD_COLUMNS]
+            lines.append("| " + " | ".join(head) + " |")
+            lines.append("|" + "|".join(["---"] * 3 + ["---:"] * len(MD_COLUMNS)) + "|")
+            for row in group:
+                c = row.combination
+                lines.append("| " + " | ".join([estimator_label(c.estimator), c.controller]
+                                               + _md_cells(row, window)) + " |")
     if (model == "true" and "after_change" in windows(base)
-            and any(r.combination.controller == "gpi-rejection" for r in rows)):
+            and any(r.combination.controller.startswith("gpi-rejection") for r in rows)):
         lines += ["", "Note: with observer model `true`, gpi-rejection's cancellation term after "
                   "the change is the disagreement between the controller's nominal model and the "
                   "observer's (the plant's) one, i.e. plant knowledge a real robot does not have; "
@@ -266,8 +548,9 @@ def markdown_text(rows, base, total_runtime=None) -> str:
     if notes:
         lines += ["", "Runs that did not complete:", ""] + notes
     runtime = sum(r.runtime for r in rows) if total_runtime is None else total_runtime
-    lines += ["", f"{len(rows)} combinations, {runtime:.1f} s in all. Torque: the Euclidean "
-              "norm of the commanded joint torque vector (RMS and largest value)."]
+    lines += ["", f"{len(rows)} runs, {runtime:.1f} s in all. Torque: the Euclidean "
+              "norm of the commanded joint torque vector (RMS and largest value). Every row's "
+              "full observer and controller settings are in comparison.csv."]
     return "\n".join(lines) + "\n"
 
 
@@ -281,14 +564,23 @@ def figures(rows, base) -> dict:
 
     from . import plots
 
-    groups = {
-        f"estimators, with {PAPER_CONTROLLER}":
-            [r for r in rows if r.combination.controller == PAPER_CONTROLLER],
-        f"controllers, with {estimator_label(PAPER_ESTIMATOR)}":
-            [r for r in rows if r.combination.estimator == PAPER_ESTIMATOR],
-    }
-    shown = {id(r) for group in groups.values() for r in group}
-    groups["other combinations"] = [r for r in rows if id(r) not in shown]
+    conditions = _conditions(rows)
+    groups = {}
+    for sensing, recovery in conditions:
+        these = [r for r in rows if (r.combination.sensing, r.combination.recovery) == (sensing, recovery)]
+        suffix = ""
+        if len(conditions) > 1 or sensing is not None:
+            rec = f", recovery {recovery}" if recovery not in (None, OWN) else ""
+            suffix = f" ({sensing or 'scenario'} sensing{rec})"
+        group = {
+            f"estimators, with {PAPER_CONTROLLER}{suffix}":
+                [r for r in these if r.combination.controller == PAPER_CONTROLLER],
+            f"controllers, with {estimator_label(PAPER_ESTIMATOR)}{suffix}":
+                [r for r in these if r.combination.estimator == PAPER_ESTIMATOR],
+        }
+        shown = {id(r) for g in group.values() for r in g}
+        group[f"other combinations{suffix}"] = [r for r in these if id(r) not in shown]
+        groups.update(group)
     groups = {k: [r for r in v if r.status != "not run"] for k, v in groups.items()}
     groups = {k: v for k, v in groups.items() if v} or {"no completed runs": []}
     t_end = max([float(r.t[-1]) for r in rows if len(r.t)] + [STARTUP])
@@ -366,6 +658,7 @@ def save_traces(rows, base, out_dir) -> Path:
 
     out_dir = Path(out_dir)
     meta = [{"estimator": r.combination.estimator, "controller": r.combination.controller,
+             "sensing": r.combination.sensing, "recovery": r.combination.recovery,
              "status": r.status, "message": r.message, "diverged_at": r.diverged_at}
             for r in rows]
     arrays = {"meta": np.array(json.dumps(meta))}
@@ -387,7 +680,8 @@ def load_traces(folder):
     folder = Path(folder)
     with np.load(folder / "traces.npz") as data:
         meta = json.loads(str(data["meta"]))
-        rows = [Row(Combination(m["estimator"], m["controller"]), m["status"], m["message"],
+        rows = [Row(Combination(m["estimator"], m["controller"], m.get("sensing"), m.get("recovery")),
+                    m["status"], m["message"],
                     m["diverged_at"], None, 0.0, {}, data[f"t{i}"], data[f"force_tracking{i}"],
                     data[f"force_estimation{i}"]) for i, m in enumerate(meta)]
     return rows, load_scenario_file(folder / "scenario.toml")
@@ -420,9 +714,10 @@ class _Progress:
         self.stream.flush()
 
 
-def refuse_varied(overrides) -> None:
-    """ConfigError for an override of a setting compare sets per row (VARIED), also when
-    given inside a table (--set 'observer={kind="momentum"}')."""
+def refuse_varied(overrides, keep_sensing=False) -> None:
+    """ConfigError for an override of a setting compare sets per row (VARIED; and the
+    [sensing] section unless one condition is the scenario's own), also when given inside a
+    table (--set 'observer={kind="momentum"}')."""
     from .configio import parse_override
 
     for text in overrides:
@@ -432,10 +727,15 @@ def refuse_varied(overrides) -> None:
             flat = {(f"{k}.{sub}" if isinstance(v, dict) else k): (v[sub] if isinstance(v, dict) else v)
                     for k, v in flat.items() for sub in (v if isinstance(v, dict) else (None,))}
         for key, item in flat.items():
+            if key.split(".")[0] == "sensing" and not keep_sensing:
+                raise ConfigError(key, item, "compare sets the [sensing] section per condition "
+                                  "(--sensing ideal paper-realistic); add --sensing scenario to "
+                                  "run the scenario's own sensing with your --set")
             if key in VARIED:
                 option = VARIED[key]
-                example = ("--estimators gpi-k4 momentum" if option == "--estimators"
-                           else "--controllers adaptive-hybrid pd-pi")
+                example = {"--estimators": "--estimators gpi-k4 momentum",
+                           "--recovery": "--recovery eq25 least-squares"}.get(
+                    option, "--controllers adaptive-hybrid pd-pi")
                 raise ConfigError(key, item, f"compare sets {key} itself for every row; choose "
                                   f"what to compare with {option} instead (e.g. {example})")
 
@@ -467,9 +767,11 @@ def command(args) -> int:
     from .errors import printable
     from .outdir import check_location, output_folder
 
-    refuse_varied(args.overrides)
+    sensing = tuple(getattr(args, "sensing", None) or DEFAULT_SENSING)
+    recovery = tuple(getattr(args, "recovery", None) or (DEFAULT_RECOVERY,))
+    refuse_varied(args.overrides, keep_sensing="scenario" in sensing)
     base = scenarios.load(args.scenario, args.overrides)
-    combinations = matrix(args.estimators, args.controllers)
+    combinations = plan(matrix(args.estimators, args.controllers), sensing, recovery)
     out = Path(args.out) if args.out else Path("compare-out") / base.name
     check_location(out)
     validate(base, combinations)
@@ -501,5 +803,7 @@ def command(args) -> int:
 def row_summary(row) -> dict:
     """One combination's outcome as plain values (for --json)."""
     return {"estimator": row.combination.estimator, "controller": row.combination.controller,
-            "status": row.status, "message": row.message, "diverged_at_s": row.diverged_at,
+            "sensing": row.combination.sensing, "force_recovery": _recovery_of(row),
+            "observer_settings": row.observer_settings,
+            "controller_settings": row.controller_settings, "status": row.status, "message": row.message, "diverged_at_s": row.diverged_at,
             "in_contact": row.in_contact, "runtime_s": row.runtime, "metrics": row.metrics}

@@ -220,15 +220,17 @@ def compare_section(folder: Path) -> str:
     parts = [f"<h2>Comparison: {_e(rows[0]['scenario'])}</h2>",
              f"<p>Observer parameter model: <code>{_e(rows[0]['observer_model'])}</code>.</p>"]
     for window in windows:
-        head = ["estimator", "controller", "status", *(f"{h} {u}" for _, h, u in COMPARISON_FIGURES)]
+        head = ["estimator", "controller", "sensing", "force recovery", "status",
+                *(f"{h} {u}" for _, h, u in COMPARISON_FIGURES)]
         body = []
         for row in rows:
-            cells = [row["estimator"], row["controller"], row["status"]]
+            cells = [row["estimator"], row["controller"], row.get("sensing", ""),
+                     row.get("force_recovery", ""), row["status"]]
             for key, _, _ in COMPARISON_FIGURES:
                 raw = row.get(f"{window}.{key}", "")
                 cells.append(_number(float(raw), 3) if raw else "—")
             body.append(cells)
-        parts += [f"<h3>window: {_e(window.replace('_', ' '))}</h3>", _table(head, body, left=3)]
+        parts += [f"<h3>window: {_e(window.replace('_', ' '))}</h3>", _table(head, body, left=5)]
     parts.append(_definitions([(h, k) for k, h, _ in COMPARISON_FIGURES]))
     parts += [_figure(_file_data_uri(p), p.stem.replace("_", " "))
               for p in sorted(folder.glob("*.png"))]

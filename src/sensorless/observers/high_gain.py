@@ -41,7 +41,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement, register
+from ..kinds import implement, register, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from .. import force_recovery
@@ -122,7 +122,8 @@ def build(config, robot, control_period, q0):
                             config.recovery_bundle(robot))
 
 
-@implement(estimate, HighGainObserver)
+@implement(estimate, HighGainObserver,
+           work=lambda c: work_of(rb.force_from_disturbance, c, c.robot, c.surface))
 def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = x2_hat, z_hat = (a2/eps^2)(q - x1_hat), lam_hat from z_hat by eq. (25)."""
     n = y.shape[0]
@@ -134,7 +135,7 @@ def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat)
                                             z_hat)
 
 
-@implement(advance, HighGainObserver)
+@implement(advance, HighGainObserver, work=lambda c: c.n * c.n + 3 * c.n)
 def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]

@@ -134,7 +134,8 @@ def _residual(params, state, robot, kin, y, qd_f, p_model, H, r):
         r[i] = K_o * (acc - state[2 * n + i])
 
 
-@implement(estimate, MomentumObserver)
+@implement(estimate, MomentumObserver,
+           work=lambda c: c.n * c.n + c.task_dim * c.n + 2 * c.n + c.pose_size)
 def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = qd_f, z_hat = H^-1 r, and lam_hat from r by the run's force recovery (least
     squares, J_phi r / |J_phi|^2, by default) at the sample y."""
@@ -150,7 +151,7 @@ def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     return force_recovery.from_torque(observer.recovery, robot, surface, kin, y, p_model, r, z_hat)
 
 
-@implement(advance, MomentumObserver)
+@implement(advance, MomentumObserver, work=lambda c: 2 * c.n * c.n + 3 * c.n)
 def momentum_advance(observer, robot, kin, y, tau, p_model, control_period):
     """Advance the filter and the momentum integral over [t_k, t_k+1) with tau_k held."""
     n = y.shape[0]

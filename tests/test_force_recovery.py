@@ -68,6 +68,14 @@ def test_each_recovery_is_exact_where_it_assumes_d_lies(arm, name, rng):
             # round-off of 3x3 solves on O(10) numbers
             assert lam_a == pytest.approx(expected, abs=1e-9)
             assert lam_w == pytest.approx(expected, abs=1e-9)
+    # its bundle holds the scratch its kernels declare (kinds.implement(..., work=))
+    from sensorless.kinds import WorkContext, work_of
+    from sensorless.robots.interface import task_sizes
+    c = WorkContext(robot.n, robot.n_params, *task_sizes(robot), rb, ks)
+    for kernel in (force_recovery.from_acceleration, force_recovery.from_torque):
+        assert work_of(kernel, c, rec) <= rec.work.size
+    if name != "eq25" or arm != "crs-a465":  # the A465's closed-form eq. 25 needs no scratch
+        assert work_of(force_recovery.from_acceleration, c, rec) > 0
     # the three rows differ, so the choice matters whenever d is not zero
     others = [r for key, r in rows.items() if key != name]
     assert all(np.linalg.norm(a - b) > 1e-3 * np.linalg.norm(a) for b in others)

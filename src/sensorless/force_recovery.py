@@ -39,7 +39,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .kinds import generic, implement
+from .kinds import generic, implement, work_of
 from .linalg import cholesky_in_place, cholesky_solve
 from .robots import interface as rb
 from .surfaces import constraint_jacobian
@@ -77,7 +77,12 @@ def from_torque(recovery, robot, surface, kin, q, p, w, z):
     """lam_hat from the joint-torque disturbance w, with z = H^-1(q; p) w."""
 
 
-@implement(from_acceleration, Eq25Recovery)
+# scratch declarations (kinds.implement): floats of the recovery bundle's `work` each uses
+_ROW = lambda c: (c.task_dim + 1) * c.n + c.pose_size  # noqa: E731  J, J_phi, tool pose
+
+
+@implement(from_acceleration, Eq25Recovery,
+           work=lambda c: work_of(rb.force_from_disturbance, c, c.robot, c.surface))
 def _eq25(recovery, robot, surface, kin, q, p, z):
     return rb.force_from_disturbance(robot, surface, kin, q, p, z, recovery.work)
 
@@ -87,7 +92,7 @@ def _from_torque_default(recovery, robot, surface, kin, q, p, w, z):
     return from_acceleration(recovery, robot, surface, kin, q, p, z)
 
 
-@implement(from_torque, LeastSquaresRecovery)
+@implement(from_torque, LeastSquaresRecovery, work=_ROW)
 def _least_squares_torque(recovery, robot, surface, kin, q, p, w, z):
     n = q.shape[0]
     work = recovery.work
@@ -107,7 +112,7 @@ def _least_squares_torque(recovery, robot, surface, kin, q, p, w, z):
     return num / den
 
 
-@implement(from_acceleration, LeastSquaresRecovery)
+@implement(from_acceleration, LeastSquaresRecovery, work=lambda c: _ROW(c) + c.n * c.n)
 def _least_squares_acceleration(recovery, robot, surface, kin, q, p, z):
     n = q.shape[0]
     work = recovery.work
@@ -132,7 +137,8 @@ def _least_squares_acceleration(recovery, robot, surface, kin, q, p, z):
     return num / den
 
 
-@implement(from_acceleration, HWeightedRecovery)
+@implement(from_acceleration, HWeightedRecovery,
+           work=lambda c: _ROW(c) + c.n * c.n + c.n)
 def _h_weighted(recovery, robot, surface, kin, q, p, z):
     n = q.shape[0]
     work = recovery.work

@@ -8,7 +8,9 @@ centres of mass, viscous joint friction) - the values the 15-parameter model of 
 is built from, so MuJoCo's H(q) and C(q, qd) qd + g(q) are ours (tests check 1e-12). A
 planar n-link arm drops in: joints rotate about z, the arm moves in the (x, y) plane with
 gravity along -y, link i+1 hangs at (l_i, 0, 0) of link i, the tool point is l_n along
-the last link.
+the last link. A URDF arm (`robots.urdf`) is written from its reduced Pinocchio model by
+`spatial_mjcf` (H and C qd + g equal the robot's kernels to 1e-12 too); running it as a
+plant waits for 3-D surfaces as MuJoCo geometry, and is refused until then.
 
 The surface (the paper's inclined line, eq. 45) is a MuJoCo plane; the tool is a sphere
 of `tool_radius` whose centre is the tool point, so the sphere touches the plane exactly
@@ -144,10 +146,65 @@ def build_model(links, surface=None, settings=None, friction=0.0, timestep=2.5e-
     return model, mujoco.MjData(model)
 
 
+def spatial_mjcf(robot, timestep=2.5e-4, integrator="RK4") -> str:
+    """The MJCF text of a URDF arm (`robots.urdf.UrdfArm`), from its reduced Pinocchio
+    model (`robot.pin_model`: the URDF with the locked joints folded into their parents):
+    one body per joint at the joint's placement in its parent, the joint (hinge or
+    slide) along its axis, the link's mass, centre of mass and full inertia about it, the
+    joint's viscous friction p[10 n + j] as MuJoCo damping; gravity the model's. No
+    surface yet: 3-D surfaces as MuJoCo geometry come with the spatial surface kinds.
+    MuJoCo's H(q) and C(q, qd) qd + g(q) are then the robot's kernels' (a test checks 1e-12).
+    """
+    import pinocchio as pin
+
+    from .robots.urdf import _joint_axis
+    from .robots import urdf_kernels as uk
+
+    model = robot.pin_model
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    friction = np.asarray(robot.p_nominal, float)[10 * robot.n:]
+    g = model.gravity.linear
+    lines = [f'<mujoco model="urdf-{robot.n}-joint">',
+             '  <compiler angle="radian" autolimits="true"/>',
+             f'  <option timestep="{_f(timestep)}" gravity="{" ".join(map(_f, g))}" '
+             f'integrator="{integrator}"/>',
+             '  <worldbody>']
+    children = {j: [] for j in range(model.njoints)}
+    for j in range(1, model.njoints):
+        children[model.parents[j]].append(j)
+
+    def body(j, indent):
+        placement, inertia = model.jointPlacements[j], model.inertias[j]
+        quat = pin.Quaternion(placement.rotation)
+        kind, axis = _joint_axis(pin, model, data, j)
+        I = inertia.inertia  # about the centre of mass, joint frame axes
+        out = [f'{indent}<body name="{model.names[j]}" pos="{" ".join(map(_f, placement.translation))}" '
+               f'quat="{_f(quat.w)} {_f(quat.x)} {_f(quat.y)} {_f(quat.z)}">',
+               f'{indent}  <joint name="{model.names[j]}" '
+               f'type="{"hinge" if kind == uk.REVOLUTE else "slide"}" '
+               f'axis="{" ".join(map(_f, axis))}" damping="{_f(friction[j - 1])}"/>',
+               f'{indent}  <inertial pos="{" ".join(map(_f, inertia.lever))}" mass="{_f(inertia.mass)}" '
+               f'fullinertia="{_f(I[0, 0])} {_f(I[1, 1])} {_f(I[2, 2])} {_f(I[0, 1])} '
+               f'{_f(I[0, 2])} {_f(I[1, 2])}"/>']
+        for k in children[j]:
+            out += body(k, indent + "  ")
+        return out + [f"{indent}</body>"]
+
+    for j in children[0]:
+        lines += body(j, "    ")
+    return "\n".join(lines + ["  </worldbody>", "</mujoco>"]) + "\n"
+
+
 def check(scenario, robot):
     """Refuse what the MuJoCo plant does not model (never silently dropped)."""
     plant = scenario.plant
     settings = plant.mujoco
+    if getattr(robot, "spatial", False):
+        raise ConfigError("plant.engine", "mujoco", "not yet for spatial (URDF) arms: their "
+                                                    "MJCF exists (mujoco_plant.spatial_mjcf), "
+                                                    "3-D surfaces as MuJoCo geometry do not; "
+                                                    "use engine 'builtin'")
     if settings.integrator not in INTEGRATORS:
         raise ConfigError("plant.mujoco.integrator", settings.integrator,
                           f"allowed: {', '.join(INTEGRATORS)}")

@@ -23,6 +23,7 @@ from .errors import ConfigError
 from .observers import ObserverConfig
 from .sensing import SensingConfig
 from .surfaces import SurfaceConfig
+from . import surfaces_spatial  # noqa: F401  (registers the 3-D surface kinds)
 from .trajectories import PaperForceProfile, QuinticMove
 
 CONTACT_MODELS = ("rigid", "compliant")

@@ -149,6 +149,13 @@ def _check_dimensions(scenario, robot, surface):
         raise IncompatibleError("surface.kind", scenario.surface.kind,
                                 f"robot '{robot_kind}' is {'spatial' if spatial_robot else 'planar'}; "
                                 f"allowed: {allowed}")
+    contact = scenario.plant.contact
+    if spatial_robot:  # the plant's surface friction acts along a planar tangent only
+        for name in ("friction_coefficient", "viscous_friction"):
+            if getattr(contact, name) != 0.0:
+                raise IncompatibleError(f"plant.contact.{name}", getattr(contact, name),
+                                        "allowed: 0 on a 3-D surface (surface friction is "
+                                        "modelled for planar arms only)")
 
 
 def _check_gpi_speed(scenario):

@@ -61,16 +61,6 @@ def task_sizes(robot) -> tuple:
 
 
 @generic
-def task_dim(robot, q):
-    """Rows of the robot's Jacobian, a constant: 3 (planar, A465) by default."""
-
-
-@implement(task_dim)
-def _task_dim_default(robot, q):
-    return 3
-
-
-@generic
 def pose_size(robot, q):
     """Floats `tool_pose` writes, a constant: 3 (planar, A465) by default."""
 

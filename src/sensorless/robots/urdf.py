@@ -333,6 +333,11 @@ def _task_dim(robot, q):
     return 6
 
 
+@implement(rb.pose_size, UrdfBundle)
+def _pose_size(robot, q):
+    return 12
+
+
 @implement(rb.inertia, UrdfBundle)
 def _inertia(robot, kin, q, p, H):
     uk.inertia(robot.constants, kin, q, p, H)

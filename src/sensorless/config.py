@@ -225,6 +225,8 @@ class Scenario:
     model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    # a spatial robot's task ([task], tasks_spatial.TaskConfig); planar ones use trajectory
+    task: object = None
 
     def __post_init__(self):
         validate.string(self, "name")
@@ -260,3 +262,6 @@ class Scenario:
                           ("controller", ControllerConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(name, getattr(self, name), "expected a table of settings")
+        from .tasks_spatial import TaskConfig
+        if self.task is not None and not isinstance(self.task, TaskConfig):
+            raise ConfigError("task", self.task, "expected a [task] table with a kind")

@@ -73,6 +73,10 @@ def from_dict(cls, data, prefix=""):
         if cls is Scenario and key == "robot":
             kwargs[key] = robot_from_value(value)
             continue
+        if cls is Scenario and key == "task":  # optional: a spatial robot's [task]
+            from .tasks_spatial import TaskConfig
+            kwargs[key] = from_dict(TaskConfig, value, "task.")
+            continue
         nested = _nested_type(f)
         kwargs[key] = (from_dict(nested, value, f"{path}.") if nested is not None
                        else value)  # checked by the class's own __post_init__

@@ -99,6 +99,32 @@ def accumulate(stats, windows, t, lam, lam_des, lam_hat, tip_error, orientation_
 
 
 @njit(cache=True, inline="always")
+def pose_errors(x, x_des):
+    """(tool point error, m; orientation error, rad) of the pose x against x_des.
+
+    Planar (3 floats): the distance in (x, y) and phi_tool - phi_tool_des (signed).
+    Spatial (12: p, R row-major): |p - p_des| and the angle of R_des^T R (>= 0).
+    """
+    if x.shape[0] != 12:
+        return math.hypot(x[0] - x_des[0], x[1] - x_des[1]), x[2] - x_des[2]
+    d0, d1, d2 = x[0] - x_des[0], x[1] - x_des[1], x[2] - x_des[2]
+    trace = 0.0  # trace of M = R_des^T R: sum_ij R_des[i, j] R[i, j]
+    for i in range(9):
+        trace += x_des[3 + i] * x[3 + i]
+    # M[a, b] = sum_i R_des[i, a] R[i, b]; w = vee(M - M^T) = 2 sin(angle) axis
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    for i in range(3):
+        r = 3 + 3 * i
+        w0 += x_des[r + 1] * x[r + 2] - x_des[r + 2] * x[r + 1]
+        w1 += x_des[r + 2] * x[r + 0] - x_des[r + 0] * x[r + 2]
+        w2 += x_des[r + 0] * x[r + 1] - x_des[r + 1] * x[r + 0]
+    angle = math.atan2(0.5 * math.sqrt(w0 * w0 + w1 * w1 + w2 * w2), 0.5 * (trace - 1.0))
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), angle
+
+
+@njit(cache=True, inline="always")
 def observer_model(model, after, ctrl_state):
     """The parameter vector the observer's model uses over [t_k, t_k+1).
 
@@ -243,9 +269,9 @@ def _closed_loop(args, scratch):
                 qd[j] = qd_next[j]
         if keep:
             log_lam[k] = lam
-        tip = math.hypot(x[0] - x_des[k, 0], x[1] - x_des[k, 1])
+        tip, orientation_error = pose_errors(x, x_des[k])
         accumulate(window_stats, windows, t, lam, lam_des[k], lam_hat, tip,
-                   x[2] - x_des[k, 2], vel_err_sq, tau, phi, saturated)
+                   orientation_error, vel_err_sq, tau, phi, saturated)
         if not (math.isfinite(lam) and math.isfinite(lam_hat)):
             return k + 1, NON_FINITE, -1
         if abs(lam) > plant.max_force:

@@ -26,7 +26,10 @@ def errors(result):
     return {
         "force_tracking": result.lam - result.lam_des,
         "force_estimation": result.lam_hat - result.lam,
-        "tip_position": np.hypot(result.x - result.x_des, result.y - result.y_des),
+        "tip_position": (np.hypot(result.x - result.x_des, result.y - result.y_des)
+                         if getattr(result, "z", None) is None else
+                         np.sqrt((result.x - result.x_des) ** 2 + (result.y - result.y_des) ** 2
+                                 + (result.z - result.z_des) ** 2)),
         "orientation": result.phi_tool - result.phi_tool_des,
         "velocity_estimation": np.linalg.norm(result.qd_hat - result.qd, axis=1),
     }

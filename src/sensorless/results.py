@@ -30,12 +30,25 @@ def csv_columns(n: int, n_params: int) -> tuple:
             *_joints("tau_applied", n))
 
 
+def spatial_csv_columns(n: int, n_params: int, m: int = 1) -> tuple:
+    """The columns of a spatial run's timeseries.csv (issue 12, general form): forces and
+    constraint values per constraint (lam1..lamm, phi1..phim), the tool point (x, y, z) and
+    its rotation vector (rx, ry, rz, rad, world axes), each with its desired value, then
+    p_hat, q_des, tau_applied as for planar runs."""
+    return ("t", *_joints("q", n), *_joints("qd", n), *_joints("qd_hat", n), *_joints("tau", n),
+            *_joints("lam", m), *_joints("lam_hat", m), *_joints("lam_des", m),
+            "x", "y", "z", "x_des", "y_des", "z_des", "rx", "ry", "rz", "rx_des", "ry_des",
+            "rz_des", *_joints("phi", m), *_joints("p_hat", n_params), *_joints("q_des", n),
+            *_joints("tau_applied", n))
+
+
 # Units of every CSV column stem (and of the Result arrays of the same name).
 UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qd_hat": "rad/s", "tau": "N m", "lam": "N",
          "lam_hat": "N", "lam_des": "N", "x": "m", "y": "m", "phi_tool": "rad", "x_des": "m",
          "y_des": "m", "phi_tool_des": "rad", "phi_constraint": "m", "phi": "m",
          "p_hat": "SI (per parameter: kg m^2, N m or N m s/rad)", "q_des": "rad",
-         "tau_applied": "N m", "saturated": "joints", "streamed": "see loop.STAT_*"}
+         "tau_applied": "N m", "saturated": "joints", "streamed": "see loop.STAT_*",
+         "z": "m", "z_des": "m", "rot": "rad", "rot_des": "rad"}
 
 # The columns for the paper's 3-joint, 15-parameter arm.
 CSV_COLUMNS = csv_columns(3, 15)
@@ -43,6 +56,7 @@ CSV_COLUMNS = csv_columns(3, 15)
 ARRAYS = ("t", "q", "qd", "qd_hat", "tau", "lam", "lam_hat", "lam_des", "p_hat", "phi",
           "x", "y", "phi_tool", "x_des", "y_des", "phi_tool_des", "q_des", "tau_applied",
           "saturated", "streamed")
+SPATIAL_ARRAYS = ("z", "z_des", "rot", "rot_des")  # spatial runs only (None otherwise)
 
 
 @dataclass(frozen=True)
@@ -55,6 +69,9 @@ class Result:
     lam, lam_hat, lam_des: true,
     estimated and desired contact force (N); p_hat: the controller's parameter estimate;
     phi: the constraint value phi(q) (m); x, y, phi_tool and their _des: tool pose (m, rad).
+    Spatial runs (issue 12) also have z, z_des (m) and rot, rot_des (K, 3): the tool's
+    rotation vector (rad, world axes); their phi_tool is the angle of R_des^T R (the
+    orientation error, rad) and phi_tool_des 0, so orientation metrics read the same.
     `streamed`: the loop's per-window statistics (loop.STAT_*; windows metrics.SPEC_WINDOWS
     and the whole run). `complete` is False when the run stopped early (see `status`).
     """
@@ -83,12 +100,27 @@ class Result:
     provenance: dict = field(default_factory=dict)
     complete: bool = True
     status: str = "complete"
+    z: np.ndarray | None = None
+    z_des: np.ndarray | None = None
+    rot: np.ndarray | None = None
+    rot_des: np.ndarray | None = None
+
+    @property
+    def spatial(self) -> bool:
+        return self.z is not None
 
     def csv_columns(self) -> tuple:
         """The header of timeseries.csv for this run's number of joints and parameters."""
+        if self.spatial:
+            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
         return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
 
     def csv_table(self) -> np.ndarray:
+        if self.spatial:
+            return np.column_stack([self.t, self.q, self.qd, self.qd_hat, self.tau, self.lam,
+                                    self.lam_hat, self.lam_des, self.x, self.y, self.z,
+                                    self.x_des, self.y_des, self.z_des, self.rot, self.rot_des,
+                                    self.phi, self.p_hat, self.q_des, self.tau_applied])
         return np.column_stack([self.t, self.q, self.qd, self.qd_hat, self.tau, self.lam,
                                 self.lam_hat, self.lam_des, self.x, self.y, self.phi_tool,
                                 self.x_des, self.y_des, self.phi_tool_des, self.phi,
@@ -116,7 +148,8 @@ class Result:
         with open_for_writing(directory / "scenario.toml") as fh:
             fh.write(toml_text.encode())
         with open_for_writing(directory / "result.npz") as fh:
-            np.savez(fh, **{name: getattr(self, name) for name in ARRAYS})
+            np.savez(fh, **{name: getattr(self, name) for name in ARRAYS + SPATIAL_ARRAYS
+                            if getattr(self, name) is not None})
         if not self.complete:
             with open_for_writing(directory / PARTIAL) as fh:
                 fh.write(f"PARTIAL RUN: {self.status}\n".encode())
@@ -137,6 +170,7 @@ class Result:
         verify(directory)
         with np.load(directory / "result.npz") as arrays:
             data = {name: arrays[name] for name in ARRAYS}
+            data.update({name: arrays[name] for name in SPATIAL_ARRAYS if name in arrays})
         meta = json.loads((directory / "run.json").read_text())
         return cls(**data, scenario=load_scenario_file(directory / "scenario.toml"),
                    provenance=meta["provenance"], complete=meta["complete"],

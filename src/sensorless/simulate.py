@@ -92,11 +92,15 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
     """
     plant, contact = scenario.plant, scenario.plant.contact
     H_inv = np.linalg.inv(np.array([robot.H(q, p) for q in q_path]))  # (poses, n, n)
-    J = np.array([robot.jacobian(q) for q in q_path])  # (poses, 3, n)
-    J_phi = surface.J_phi_x @ J
-    J_t = np.append(surface.tangent, 0.0) @ J
+    if getattr(surface, "spatial", False):  # no surface friction on 3-D surfaces (refused)
+        J_phi = np.array([surface.J_phi(robot, q) for q in q_path])
+        tangent_mass = math.inf
+    else:
+        J = np.array([robot.jacobian(q) for q in q_path])  # (poses, 3, n)
+        J_phi = surface.J_phi_x @ J
+        J_t = np.append(surface.tangent, 0.0) @ J
+        tangent_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_t, H_inv, J_t)))
     normal_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_phi, H_inv, J_phi)))
-    tangent_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_t, H_inv, J_t)))
     joint_inertia = np.min(1.0 / np.diagonal(H_inv, axis1=1, axis2=2), axis=0)
     rates = []
     if contact.model == "compliant":
@@ -150,6 +154,16 @@ def _check_dimensions(scenario, robot, surface):
                                 f"robot '{robot_kind}' is {'spatial' if spatial_robot else 'planar'}; "
                                 f"allowed: {allowed}")
     contact = scenario.plant.contact
+    if spatial_robot and scenario.task is None:
+        raise ConfigError("task", None, "missing: a spatial robot needs a [task] table (kinds: "
+                                        "plane-segment, plane-circle, sphere-arc, cylinder-helix)")
+    if not spatial_robot and scenario.task is not None:
+        raise IncompatibleError("task.kind", scenario.task.kind,
+                                "a [task] is for spatial robots; a planar robot follows [trajectory]")
+    if spatial_robot and contact.model != "rigid":
+        raise IncompatibleError("plant.contact.model", contact.model,
+                                "allowed: 'rigid' on a 3-D surface (the compliant contact is "
+                                "modelled for planar arms only)")
     if spatial_robot:  # the plant's surface friction acts along a planar tangent only
         for name in ("friction_coefficient", "viscous_friction"):
             if getattr(contact, name) != 0.0:
@@ -203,10 +217,16 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     surface = _reuse(shared, ("surface", scenario.surface), scenario.surface.build)
     _check_dimensions(scenario, robot, surface)
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
-                scenario.force)
-    references = _reuse(shared, ("references", path_key), lambda: build_references(
-        robot, surface, traj, scenario.force, np.arange(n_steps) * scenario.control_period,
-        elbow=traj.elbow))
+                scenario.force, scenario.task)
+    if scenario.task is not None:  # a spatial robot: its task by posture-optimal IK
+        from .tasks_spatial import task_references
+        references = _reuse(shared, ("references", path_key), lambda: task_references(
+            robot, surface, scenario.task, scenario.force,
+            np.arange(n_steps) * scenario.control_period))
+    else:
+        references = _reuse(shared, ("references", path_key), lambda: build_references(
+            robot, surface, traj, scenario.force, np.arange(n_steps) * scenario.control_period,
+            elbow=traj.elbow))
     t = references.t
 
     change = scenario.plant.parameter_change
@@ -397,9 +417,19 @@ def _pack(prep, logs, stats, n_done, status, joint) -> Result:
      log_tau_applied, log_saturated) = (a[:n_done] if isinstance(a, np.ndarray) else a for a in logs)
     t = prep.t[:n_done]
     refs = prep.references
-    pose = np.zeros((n_done, 3))
+    pose = np.zeros((n_done, task_sizes(prep.robot)[1]))
     poses(prep.robot.bundle(), log_q, pose)
     complete = status == OK
+    spatial = {}
+    x_des = refs.x_des[:n_done]
+    if pose.shape[1] == 12:  # p, R row-major (tasks_spatial); orientation error as phi_tool
+        from .tasks_spatial import rotation_vector
+        R, R_des = pose[:, 3:].reshape(-1, 3, 3), x_des[:, 3:].reshape(-1, 3, 3)
+        error = np.linalg.norm(rotation_vector(np.swapaxes(R_des, 1, 2) @ R), axis=1)
+        spatial = dict(z=pose[:, 2], z_des=x_des[:, 2], rot=rotation_vector(R),
+                       rot_des=rotation_vector(R_des))
+        pose = np.column_stack([pose[:, 0], pose[:, 1], error])
+        x_des = np.column_stack([x_des[:, 0], x_des[:, 1], np.zeros(n_done)])
     message = "complete"
     if not complete:
         k = n_done - 1
@@ -408,8 +438,8 @@ def _pack(prep, logs, stats, n_done, status, joint) -> Result:
         t=t, q=log_q, qd=log_qd, qd_hat=log_qd_hat, tau=log_tau, lam=log_lam,
         lam_hat=log_lam_hat, lam_des=refs.lam_des[:n_done], p_hat=log_p_hat, phi=log_phi,
         x=pose[:, 0], y=pose[:, 1], phi_tool=pose[:, 2],
-        x_des=refs.x_des[:n_done, 0], y_des=refs.x_des[:n_done, 1],
-        phi_tool_des=refs.x_des[:n_done, 2], q_des=refs.q_des[:n_done],
+        x_des=x_des[:, 0], y_des=x_des[:, 1],
+        phi_tool_des=x_des[:, 2], q_des=refs.q_des[:n_done],
         tau_applied=log_tau_applied, saturated=log_saturated,
         scenario=prep.scenario, provenance=provenance(), complete=complete, status=message,
-        streamed=stats.values.copy())
+        streamed=stats.values.copy(), **spatial)

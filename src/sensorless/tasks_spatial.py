@@ -467,3 +467,13 @@ def spatial_references(robot, surface, task: TaskConfig, t, *, damping=1e-3,
     qd_des, qdd_des = differentiate(q_des, t[1] - t[0])
     x_des = np.concatenate([p_des, R_flat], axis=1)
     return x_des, q_des, qd_des, qdd_des
+
+
+def task_references(robot, surface, task: TaskConfig, force, t):
+    """The loop's references (trajectories.References) for a spatial robot's task: x_des
+    (K, 12) the desired tool point and rotation, lam_des from the force profile."""
+    from .trajectories import References
+
+    x_des, q_des, qd_des, qdd_des = spatial_references(robot, surface, task, t)
+    return References(t=np.asarray(t, float), q_des=q_des, qd_des=qd_des, qdd_des=qdd_des,
+                      x_des=x_des, lam_des=force(t))

@@ -60,3 +60,40 @@ def test_spatial_csv_has_the_general_form_columns(panda_run, tmp_path):
     rot = table[:, [col["rx_des"], col["ry_des"], col["rz_des"]]]
     assert np.allclose(np.linalg.norm(rot, axis=1), np.pi, atol=1e-9)
     assert np.allclose(rot[:, 2], 0.0, atol=1e-9)
+
+
+def test_ur5_sphere_arc_bounds():
+    """Measured: during the arc (0.5-4.5 s) max |lam - lam_des| 0.14 N, max |lam_hat - lam|
+    0.19 N, tool point 0.032 mm, orientation 0.005 deg; after it (the force still varying
+    until 6 s, then a 0.025 N step of eq. 47's form) 0.18 N and 0.29 N. Bounds about 1.6x."""
+    r = simulate(scenarios.load("ur5-sphere-arc"))
+    assert r.complete
+    arc = metrics.window_metrics(r, 0.5, 4.5)
+    late = metrics.window_metrics(r, 4.5, 10.0, last=True)
+    assert arc["max_abs_force_tracking_N"] < 0.23
+    assert arc["max_abs_force_estimation_N"] < 0.3
+    assert arc["max_tip_position_error_mm"] < 0.05
+    assert arc["max_abs_orientation_error_deg"] < 0.01
+    assert late["max_abs_force_tracking_N"] < 0.3
+    assert late["max_abs_force_estimation_N"] < 0.46
+    assert np.max(np.abs(r.phi)) <= 1e-9
+    # the tool slid over the sphere: its point moved ~26 cm, always on the surface, the
+    # tool's z axis along the inward normal (orientation "normal")
+    p = np.column_stack([r.x, r.y, r.z])
+    centre = np.array([0.45, 0.1, 0.0])
+    assert np.linalg.norm(p[-1] - p[0]) > 0.2
+    assert np.allclose(np.linalg.norm(p - centre, axis=1), 0.25, atol=1e-9)
+
+
+def test_spatial_run_figures_draw_the_run(panda_run, tmp_path):
+    from sensorless.plots import run_figures, save_figure
+    figures = run_figures(panda_run)
+    assert set(figures) == {"force", "tool"}
+    top = figures["tool"].axes[0]
+    desired, actual = top.lines[0], top.lines[1]
+    assert np.array_equal(desired.get_xdata(), 1e3 * panda_run.x_des)
+    assert np.array_equal(actual.get_ydata(), 1e3 * panda_run.y)
+    force = figures["force"].axes[0]
+    assert np.array_equal(force.lines[2].get_ydata(), panda_run.lam_hat)
+    for name, fig in figures.items():
+        assert save_figure(fig, tmp_path / f"{name}.png").stat().st_size > 10_000

@@ -493,6 +493,9 @@ def write_paper_figures(results: dict, out_dir, formats=("png",)) -> list[Path]:
 
 def run_figures(result) -> dict:
     """A single run's figures: fig2 and fig3, and fig4 if its plant's parameters change."""
+    if getattr(result, "spatial", False):  # a spatial robot's run (issue 12)
+        from .plots_spatial import spatial_figures
+        return spatial_figures(result)
     figures = {"fig2": figure2(result), "fig3": figure3(result)}
     change = result.scenario.plant.parameter_change.time_s
     if change < (result.t[-1] if len(result.t) else 0.0):

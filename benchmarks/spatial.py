@@ -1,0 +1,179 @@
+"""`panda-table-circle` in the compiled loop, against the same loop written with
+Pinocchio's Python bindings, and a batch of 100 Panda variants (issue 12's speed targets).
+
+    python benchmarks/spatial.py [--repeats 5] [--baseline-steps 500] [--batch 100]
+
+(a) ours: `closed_loop` on the scenario's prepared arguments (10 s at 1 kHz, RK4, logs
+    kept), ms per run, median (min-max) over `repeats`; references (the IK) are prepared
+    once before, as `simulate` caches them per process. Target <= 60 ms.
+(b) baseline: the same loop (sample -> GPI k = 2 -> adaptive hybrid law -> RK4 plant on the
+    table with Baumgarte) in Python, with Pinocchio for every dynamics quantity: the plant's
+    4 RK4 stages each call crba + nonLinearEffects + the frame Jacobian and classical
+    acceleration; the observer crba + nonLinearEffects; the controller the frame Jacobian,
+    its time variation, crba, computeCoriolisMatrix, computeGeneralizedGravity and
+    computeJointTorqueRegressor (Y (7 x 70) for p_hat's update). It runs `baseline-steps`
+    steps and is scaled to 10,000 (its cost per step is constant). Ratio target >= 8x.
+(c) batch: `simulate_batch` of `batch` Panda variants (model_error seeds: each member's
+    controller starts from a different 10 % perturbation of the parameters), runs per
+    second on all numba threads. Target >= 30 runs/s on 2 cores.
+Times: (a) and (b) process CPU time (time.process_time: one thread each), (c) wall clock
+(time.perf_counter, its threads in parallel); the machine's load shows in (c) most.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+
+def ours(repeats):
+    from sensorless import scenarios
+    from sensorless.loop import closed_loop
+    from sensorless.simulate import loop_arguments, prepare
+
+    prep = prepare(scenarios.load("panda-table-circle"))
+    closed_loop(loop_arguments(prep))  # compile / load the cache
+    times = []
+    for _ in range(repeats):
+        args = loop_arguments(prep)
+        start = time.process_time()
+        n_done, status, _ = closed_loop(args)
+        times.append(time.process_time() - start)
+        assert status == 0 and n_done == len(prep.t)
+    return prep, times
+
+
+def baseline(prep, steps):
+    """The loop in Python + Pinocchio (module docstring (b)); seconds for `steps` steps."""
+    import pinocchio as pin
+
+    robot = prep.robot
+    model, data = robot.pin_model, robot.pin_model.createData()
+    fid = robot.tool_frame_id
+    sc = prep.scenario
+    refs = prep.references
+    T = sc.control_period
+    n = robot.n
+    K_d, L = np.asarray(sc.controller.K_d), np.asarray(sc.controller.L)
+    eta, mu = sc.controller.eta, sc.controller.mu
+    normal = np.array(sc.surface.normal, float)
+    c = -normal @ np.array(sc.surface.point, float)
+    alpha = sc.plant.baumgarte
+    D = robot.p_nominal[10 * n:]
+    # GPI k = 2 from observers.gpi: the scenario's gains
+    obs = sc.observer.build(robot, T, refs.q_des[0])
+    lam0, lam1, lam2, lam3 = obs.params[1:5]  # k = 2: the same gains for every joint
+
+    def dyn(q, qd, tau):
+        H = pin.crba(model, data, q)
+        b = pin.nonLinearEffects(model, data, q, qd) + D * qd
+        pin.forwardKinematics(model, data, q, qd, np.zeros(n))
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        a = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+        p = data.oMf[fid].translation
+        J_phi = normal @ J
+        phi = normal @ p + c
+        phidot = J_phi @ qd
+        Hinv_f = np.linalg.solve(H, tau - b)
+        Hinv_J = np.linalg.solve(H, J_phi)
+        lam = -(J_phi @ Hinv_f + normal @ a + 2 * alpha * phidot + alpha**2 * phi) / (J_phi @ Hinv_J)
+        return Hinv_f + Hinv_J * lam, lam
+
+    q = refs.q_des[0].copy()
+    qd = np.zeros(n)
+    x1, x2, z, z2 = q.copy(), np.zeros(n), np.zeros(n), np.zeros(n)
+    p_hat = prep.p_believed[:10 * n].copy()
+    dF = 0.0
+    start = time.process_time()
+    for k in range(steps):
+        y = q.copy()
+        # observer: z = H^-1 J_phi^T lam estimate; lam_hat by eq. (25)
+        H = pin.crba(model, data, y)
+        nle = pin.nonLinearEffects(model, data, y, x2) + D * x2
+        e_o = y - x1
+        pin.computeJointJacobians(model, data, y)
+        pin.updateFramePlacements(model, data)
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        lam_hat = float(normal @ np.linalg.lstsq(J.T, H @ z, rcond=None)[0][:3])
+        # controller (eqs. 28-32)
+        pin.computeJointJacobiansTimeVariation(model, data, y, x2)
+        Jd = pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        J_phi, J_phi_dot = normal @ J[:3], normal @ Jd[:3]
+        P = np.outer(J_phi, J_phi) / (J_phi @ J_phi)
+        Q = np.eye(n) - P
+        e, edot = y - refs.q_des[k], x2 - refs.qd_des[k]
+        dlam = lam_hat - refs.lam_des[k]
+        qd_r = Q @ (refs.qd_des[k] - L * e) + eta * J_phi * dF
+        s = Q @ (edot + L * e) - eta * J_phi * dF
+        qdd_r = Q @ (refs.qdd_des[k] - L * edot) + eta * (J_phi_dot * dF + J_phi * dlam)
+        Hc = pin.crba(model, data, y)
+        C = pin.computeCoriolisMatrix(model, data, y, x2)
+        g = pin.computeGeneralizedGravity(model, data, y)
+        Y = pin.computeJointTorqueRegressor(model, data, y, x2, qdd_r)
+        tau = -K_d * s + Hc @ qdd_r + C @ qd_r + g + D * x2 - J_phi * (refs.lam_des[k] - mu * dF)
+        p_hat -= T * 0.5 * (Y.T @ s)
+        dF += T * dlam
+        # observer update (GPI k = 2, eqs. 15-17, forward Euler)
+        f = np.linalg.solve(H, tau - nle)
+        x1, x2, z, z2 = (x1 + T * (x2 + lam3 * e_o), x2 + T * (f + z + lam2 * e_o),
+                         z + T * (z2 + lam1 * e_o), z2 + T * lam0 * e_o)
+        # plant: one RK4 step
+        a1, lam = dyn(q, qd, tau)
+        a2, _ = dyn(q + 0.5 * T * qd, qd + 0.5 * T * a1, tau)
+        a3, _ = dyn(q + 0.5 * T * (qd + 0.5 * T * a1), qd + 0.5 * T * a2, tau)
+        a4, _ = dyn(q + T * (qd + 0.5 * T * a2), qd + T * a3, tau)
+        q = q + T / 6 * (qd + 2 * (qd + 0.5 * T * a1) + 2 * (qd + 0.5 * T * a2) + qd + T * a3)
+        qd = qd + T / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return time.process_time() - start
+
+
+def batch(count):
+    from sensorless import scenarios
+    from sensorless.batch import simulate_batch
+
+    base = scenarios.load("panda-table-circle")
+    members = [dataclasses.replace(base, model_error=dataclasses.replace(
+        base.model_error, relative=0.1, seed=i)) for i in range(count)]
+    simulate_batch(members[:2])  # compile / load the cache, prepare the shared references
+    start, cpu = time.perf_counter(), time.process_time()
+    out = simulate_batch(members)
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
+    assert np.all(out.complete), "a batch member diverged"
+    return elapsed, cpu, out
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--baseline-steps", type=int, default=500)
+    parser.add_argument("--batch", type=int, default=100)
+    args = parser.parse_args()
+    prep, times = ours(args.repeats)
+    ms = 1e3 * np.median(times)
+    print(f"(a) panda-table-circle loop: {ms:.1f} ms per run (median of {args.repeats}; "
+          f"{1e3 * min(times):.1f}-{1e3 * max(times):.1f}); target <= 60 ms")
+    base_s = baseline(prep, args.baseline_steps) * len(prep.t) / args.baseline_steps
+    print(f"(b) the same loop in Python + Pinocchio: {base_s * 1e3:.0f} ms per run "
+          f"({args.baseline_steps} steps scaled to {len(prep.t)}); ratio "
+          f"{base_s * 1e3 / ms:.1f}x (target >= 8x)")
+    elapsed, cpu, _ = batch(args.batch)
+    print(f"(c) batch of {args.batch} Panda variants: {args.batch / elapsed:.1f} runs/s wall "
+          f"({elapsed:.2f} s on {os.cpu_count()} cpus, load {os.getloadavg()[0]:.1f}); "
+          f"{cpu / args.batch * 1e3:.0f} ms CPU per member (prepare included), i.e. "
+          f"{2 * args.batch / cpu:.1f} runs/s on 2 idle cores; target >= 30 runs/s on 2 cores")
+    print(json.dumps({"loop_ms": ms, "baseline_ms": base_s * 1e3, "ratio": base_s * 1e3 / ms,
+                      "batch_runs_per_s_wall": args.batch / elapsed,
+                      "batch_cpu_ms_per_member": cpu / args.batch * 1e3,
+                      "loads": os.getloadavg()}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,89 @@
+"""Figures of a spatial run (issue 12): the force and its estimate, and the tool in space.
+
+    force   (a) lam, lam_hat, lam_des (N); (b) lam - lam_des and lam_hat - lam (N)
+    tool    (a) the tool point's path seen from above the surface normal's main axis with
+            the desired one; (b) |p - p_des| (mm) and the orientation error (deg); (c) the
+            constraint value phi (m): the drift of the rigid contact
+"""
+
+from __future__ import annotations
+
+import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+
+
+def _describe(r):
+    sc = r.scenario
+    return (f"{sc.name}: {sc.observer.design_label()}, model '{sc.observer.model}'; "
+            f"controller {sc.controller.kind}")
+
+
+def force_figure(r) -> Figure:
+    fig = Figure(figsize=(8.0, 5.6), layout="constrained")
+    a, b = fig.subplots(2, 1, sharex=True)
+    a.plot(r.t, r.lam_des, "k--", lw=1.0, label=r"$\lambda_d$")
+    a.plot(r.t, r.lam, color="C0", lw=1.2, label=r"$\lambda$ (true)")
+    a.plot(r.t, r.lam_hat, color="C3", lw=0.9, alpha=0.8, label=r"$\hat\lambda$ (GPI, joint angles)")
+    a.set_ylabel("force [N]")
+    a.set_title("(a) contact force, desired and estimated", loc="left", fontsize=10)
+    lo, hi = np.percentile(r.lam_des, [0, 100])
+    a.set_ylim(lo - 0.5 * max(hi - lo, 4.0), hi + 0.5 * max(hi - lo, 4.0))
+    a.legend(fontsize=8, ncols=3, loc="lower right")
+    b.axhline(0.0, color="0.6", lw=0.6)
+    b.plot(r.t, r.lam - r.lam_des, color="C0", lw=1.0, label=r"$\lambda-\lambda_d$")
+    b.plot(r.t, r.lam_hat - r.lam, color="C3", lw=0.8, alpha=0.8, label=r"$\hat\lambda-\lambda$")
+    late = r.t >= 0.5
+    if np.any(late):
+        span = max(np.max(np.abs(r.lam - r.lam_des)[late]), np.max(np.abs(r.lam_hat - r.lam)[late]))
+        b.set_ylim(-1.5 * span - 1e-3, 1.5 * span + 1e-3)
+    b.set_ylabel("error [N]")
+    b.set_xlabel("t [s]")
+    b.set_title("(b) tracking and estimation errors (after the 0.5 s observer start-up: "
+                "the axis is scaled to t >= 0.5 s)", loc="left", fontsize=10)
+    b.legend(fontsize=8, ncols=2, loc="upper right")
+    fig.suptitle(_describe(r), fontsize=9)
+    return fig
+
+
+def tool_figure(r) -> Figure:
+    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
+    grid = fig.add_gridspec(3, 2, height_ratios=[1.6, 1, 1])
+    top = fig.add_subplot(grid[0, 0])
+    side = fig.add_subplot(grid[0, 1])
+    err = fig.add_subplot(grid[1, :])
+    drift = fig.add_subplot(grid[2, :], sharex=err)
+    top.plot(1e3 * r.x_des, 1e3 * r.y_des, "k--", lw=1.0, label="desired")
+    top.plot(1e3 * r.x, 1e3 * r.y, color="C0", lw=1.0, label="actual")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("x [mm]")
+    top.set_ylabel("y [mm]")
+    top.set_title("(a) tool point from above", loc="left", fontsize=10)
+    top.legend(fontsize=8)
+    side.plot(1e3 * r.x_des, 1e3 * r.z_des, "k--", lw=1.0)
+    side.plot(1e3 * r.x, 1e3 * r.z, color="C0", lw=1.0)
+    side.set_xlabel("x [mm]")
+    side.set_ylabel("z [mm]")
+    side.set_title("(b) from the side", loc="left", fontsize=10)
+    tip = np.sqrt((r.x - r.x_des) ** 2 + (r.y - r.y_des) ** 2 + (r.z - r.z_des) ** 2)
+    err.plot(r.t, 1e3 * tip, color="C0", lw=1.0, label=r"$|p-p_d|$ [mm]")
+    err2 = err.twinx()
+    err2.plot(r.t, np.degrees(r.phi_tool), color="C2", lw=0.9, label="orientation error [deg]")
+    err.set_ylabel(r"$|p-p_d|$ [mm]")
+    err2.set_ylabel("orientation [deg]", color="C2")
+    err.set_yscale("log")
+    err2.set_yscale("log")
+    err.set_title("(c) tool point error (log) and orientation error (angle of "
+                  r"$R_d^T R$, log)", loc="left", fontsize=10)
+    drift.plot(r.t, r.phi, color="C1", lw=0.9)
+    drift.set_ylabel(r"$\phi(q)$ [m]")
+    drift.set_xlabel("t [s]")
+    drift.set_title(f"(d) constraint value (max |phi| = {np.max(np.abs(r.phi)):.2g} m)",
+                    loc="left", fontsize=10)
+    fig.suptitle(_describe(r), fontsize=9)
+    return fig
+
+
+def spatial_figures(result) -> dict:
+    with matplotlib.rc_context({"font.size": 9}):
+        return {"force": force_figure(result), "tool": tool_figure(result)}

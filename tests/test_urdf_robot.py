@@ -378,3 +378,34 @@ def _twice(robot, q, p1, p2, H1, H2):
     rb.inertia(robot, kin, q, p1, H1)
     rb.inertia(robot, kin, q, p2, H2)
     return H1, H2
+
+
+def test_missing_pinocchio_is_one_line(monkeypatch):
+    """Without the `urdf` extra, building the robot says what to install, in one line."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pinocchio", None)  # `import pinocchio` raises
+    with pytest.raises(ConfigError) as err:
+        UrdfRobotConfig(**PANDA).build()
+    message = str(err.value)
+    assert message.startswith("robot.kind:") and "sensorless[urdf]" in message
+    assert "\n" not in message
+
+
+def test_cli_refuses_a_bad_urdf_table_in_one_line(capsys, tmp_path):
+    """`sensorless run` on a scenario whose [robot] table names an unknown tool frame:
+    exit 2, one line naming the field and listing the frames, nothing written."""
+    from sensorless.cli import main
+
+    path = tmp_path / "panda.toml"
+    path.write_text('name = "panda-bad"\n\n[robot]\nkind = "urdf"\n'
+                    'urdf = "example-robot-data/panda"\ntool_frame = "hand"\n'
+                    'locked = { panda_finger_joint1 = 0.0, panda_finger_joint2 = 0.0 }\n')
+    out = tmp_path / "out"
+    code = main(["run", str(path), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 2, captured.err
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err
+    assert captured.err.startswith("sensorless: error: robot.tool_frame: got 'hand'")
+    assert "panda_hand_tcp" in captured.err
+    assert not out.exists() or not any(out.iterdir())

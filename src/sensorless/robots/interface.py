@@ -63,6 +63,17 @@ def task_sizes(robot) -> tuple:
 
 
 @generic
+def task_dim(robot, q):
+    """Rows of the robot's Jacobian (SPATIAL_INTERFACE.md): 3 (x, y, orientation) by
+    default, 6 (v, w of the tool point) for a spatial arm; a compile-time constant."""
+
+
+@implement(task_dim)
+def _task_dim_default(robot, q):
+    return 3
+
+
+@generic
 def pose_size(robot, q):
     """Floats `tool_pose` writes, a constant: 3 (planar, A465) by default."""
 

@@ -129,7 +129,7 @@ def test_reproduce_reports_progress_and_prints_json(tmp_path, capsys):
     assert main(["reproduce", "--out", str(out), "--json"]) == 0
     captured = capsys.readouterr()
     data = json.loads(captured.out)  # nothing but the JSON on stdout
-    assert list(data["metrics"]) == [*scenarios.PAPER, "spec_reference"]
+    assert list(data["metrics"]) == [*scenarios.PAPER, "spec_reference", "identification"]
     assert data["metrics"] == json.loads((out / "metrics.json").read_text())
     for i, name in enumerate(scenarios.PAPER):
         assert f"[{i + 1}/{len(scenarios.PAPER)}] running {name}\n" in captured.err

@@ -101,7 +101,10 @@ def test_compare_cli_writes_the_files(tmp_path, capsys):
     assert [(r["estimator"], r["controller"]) for r in rows] == [
         (c.estimator, c.controller) for c in matrix()]
     assert all(r["status"] == "complete" and r["in_contact"] == "true" for r in rows)
-    assert all(r["observer_model"] in ("true", "-") for r in rows)
+    # the scenario's model, but "identified" for the rows with identification (issue 13)
+    assert all(r["observer_model"] == ("identified" if r["estimator"].startswith("identified-")
+                                       else "-" if r["estimator"] == "oracle" else "true")
+               for r in rows)
     # the CSV's figures are those of a direct run, computed here from its arrays
     direct = simulate(scenarios.load("paper-fig4", ["duration=3.0"]))
     paper = next(r for r in rows if (r["estimator"], r["controller"]) == ("gpi-k2", PAPER_CONTROLLER))

@@ -283,6 +283,11 @@ def cmd_reproduce(args) -> int:
                 ("max_abs_force_tracking_N", "max_abs_force_estimation_N",
                  "max_tip_position_error_mm", "max_abs_orientation_error_deg"), v))
                 for (a, b), v in SPEC_REFERENCE.items()}
+            from .identification_figures import write_comparison  # issue 13
+
+            extra, metrics["identification"] = write_comparison(
+                tmp, lambda sc: with_invocation(simulate(sc), args))
+            paths.extend(extra)
             (tmp / "metrics.json").write_text(json.dumps(jsonable(metrics), indent=2),
                                               encoding="utf-8")
     if not result.complete:

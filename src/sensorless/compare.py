@@ -56,7 +56,18 @@ def estimators() -> dict[str, dict]:
             names.update({f"gpi-k{k}": {"kind": "gpi", "order": k} for k in GPI_ORDERS})
         else:
             names[kind] = {"kind": kind}
+    for kind, cls in observers.REGISTRY.items():  # issue 13: + online identification
+        if cls.DISTURBANCE_TORQUE:
+            base = {"kind": "gpi", "order": 2} if kind == "gpi" else {"kind": kind}
+            names[f"identified-{'gpi-k2' if kind == 'gpi' else kind}"] = {**base, "model": "identified"}
     return names
+
+
+def _observer_model(name, base) -> str:
+    """The observer model of estimator `name` on `base` ('-' for ideal sensors)."""
+    if _reads_truth(name):
+        return "-"
+    return estimators().get(name, {}).get("model", base.observer.model)
 
 
 def _reads_truth(name: str) -> bool:
@@ -70,6 +81,8 @@ def estimator_label(name: str) -> str:
         return kind.LABEL
     if name.startswith("gpi-k"):
         return f"GPI k={name[5:]}"
+    if name.startswith("identified-"):
+        return f"{estimator_label(name[len('identified-'):])} + identification"
     return name
 
 
@@ -191,7 +204,7 @@ def csv_text(rows, base) -> str:
     writer.writerow(header)
     for row in rows:
         cells = [base.name, row.combination.estimator, row.combination.controller,
-                 "-" if _reads_truth(row.combination.estimator) else base.observer.model,
+                 _observer_model(row.combination.estimator, base),
                  row.status, "" if row.diverged_at is None else f"{row.diverged_at:.4f}",
                  "" if row.in_contact is None else str(row.in_contact).lower(),
                  f"{row.runtime:.3f}"]
@@ -237,7 +250,9 @@ def markdown_text(rows, base, total_runtime=None) -> str:
                        "reproduces Fig. 4(c))",
                "nominal": " (the believed starting parameters; a change is not followed)",
                "adaptive": " (the controller's p̂)"}.get(model, "")
-    lines += [f"Observer parameter model of every model-based estimator: `{model}`{meaning}. "
+    lines += [f"Observer parameter model of every model-based estimator: `{model}`{meaning}"
+              " (`+ identification`: the believed model with online identification of its "
+              "error, `observer.model = \"identified\"`). "
               "The oracle reads the plant's true velocity and force (ideal sensors).",
               "",
               "Contact: λ > 0 at every sample of the run (the whole run, from t = 0)."]

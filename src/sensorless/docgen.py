@@ -57,7 +57,8 @@ LEAF_FACTS = {
     "odd_factor": ("—", "> 0"),
     "even_factor": ("—", "> 0"),
     "contact.model": ("—", "`rigid` or `compliant`"),
-    "observer.model": ("—", "`true` (follows the plant), `nominal` or `adaptive` (the controller's p_hat)"),
+    "observer.model": ("—", "`true` (follows the plant), `nominal`, `adaptive` (the controller's p_hat) "
+                            "or `identified` (nominal + online identification, gpi and momentum)"),
     "stiffness": ("N/m", "> 0"),
     "damping": ("N s/m", ">= 0"),
     "friction_coefficient": ("—", ">= 0"),

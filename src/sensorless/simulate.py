@@ -313,7 +313,7 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                   max_joint_speed=float(sc.plant.max_joint_speed),
                   max_force=float(sc.plant.max_force), work=np.zeros(plant_work_size(n)))
     sensing = Sensing(*sc.sensing.build(n, q0))
-    observer = sc.observer.build(robot, sc.control_period, q0)
+    observer = sc.observer.bundle(robot, sc.control_period, q0, prep.p_believed)
     model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
                           _observer_model_schedule(prep), np.zeros(n_p))
     controller = sc.controller.build(robot, prep.p_believed.copy())

@@ -25,14 +25,16 @@ velocity + De Luca-Mattone momentum observer of the external torque), "high-gain
 by a model-based high-gain observer, force from its residual), "oracle" (ideal sensors).
 """
 
+import dataclasses
 import importlib
 import pkgutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from .. import validate
+from ..identification import IdentificationConfig
 from ..kinds import CONFIGS, KindConfig, generic, implement
 
-MODELS = ("true", "nominal", "adaptive")
+MODELS = ("true", "nominal", "adaptive", "identified")
 
 
 @dataclass(frozen=True)
@@ -41,26 +43,48 @@ class ObserverConfig(KindConfig):
     (`ObserverConfig(kind="momentum", cutoff=150.0)` is a MomentumConfig).
 
     `model` is the parameter vector the model-based observers use: "true" (follows the
-    plant, reproduces Fig. 4), "nominal", or "adaptive" (the controller's p_hat).
+    plant, reproduces Fig. 4), "nominal", "adaptive" (the controller's p_hat), or
+    "identified" (the believed model plus the online identification of its error and
+    joint friction, `[observer.identification]`, module `observers.identified`; only for
+    kinds with DISTURBANCE_TORQUE, whose z_hat is H^-1 times their disturbance torque).
     """
 
     SECTION = "observer"
     DEFAULT_KIND = "gpi"
     LABEL = "observer"
     READS_TRUTH = False
+    DISTURBANCE_TORQUE = False  # z_hat = H_m^-1 (disturbance torque): "identified" allowed
+    FORCE_RECOVERY = "eq25"  # how lam_hat is recovered from the disturbance torque
 
     kind: str = "gpi"
     model: str = "true"
+    identification: IdentificationConfig = field(default_factory=IdentificationConfig)
 
     def __post_init__(self):
         validate.string(self, "kind")
         validate.string(self, "model", choices=MODELS)
+        if self.model == "identified":
+            from .identified import refuse
+            refuse(self)
 
     def settings(self) -> dict:
         """The settings of this kind, kind first and model last (for records)."""
-        names = [f for f in self.__dataclass_fields__ if f not in ("kind", "model")]
+        names = [f for f in self.__dataclass_fields__
+                 if f not in ("kind", "model", "identification")]
+        extra = ({"identification": dataclasses.asdict(self.identification)}
+                 if self.model == "identified" else {})
         return {"kind": self.kind, **{name: getattr(self, name) for name in names},
-                "model": self.model}
+                "model": self.model, **extra}
+
+    def bundle(self, robot, control_period, q0, p_model):
+        """`build`, wrapped with the identification for model "identified" (p_model: the
+        believed model it starts from)."""
+        inner = self.build(robot, control_period, q0)
+        if self.model != "identified":
+            return inner
+        from .identified import wrap
+        return wrap(self.identification, inner, robot, control_period, p_model,
+                    getattr(self, "force_recovery", self.FORCE_RECOVERY))
 
     def design_label(self) -> str:
         return f"{self.kind} observer"

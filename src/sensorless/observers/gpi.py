@@ -155,6 +155,7 @@ class GPIConfig(ObserverConfig):
     `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given."""
 
     LABEL = "GPI observer (eqs. 15-17, 25)"
+    DISTURBANCE_TORQUE = True  # H_m z_hat is the lumped disturbance torque (eq. 10)
 
     kind: str = "gpi"
     order: int = 2

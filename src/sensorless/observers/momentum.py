@@ -67,6 +67,8 @@ class MomentumConfig(ObserverConfig):
     of the external torque with gain `momentum_gain` (1/s)."""
 
     LABEL = "dirty-derivative velocity + generalised-momentum observer"
+    DISTURBANCE_TORQUE = True  # H_m z_hat = r, the momentum residual
+    FORCE_RECOVERY = "least-squares"  # lam_hat = J_phi r / |J_phi|^2
 
     kind: str = "momentum"
     # a 200 rad/s cutoff keeps the filter lag (about qdd / cutoff) near 1e-3 rad/s on the

@@ -1,0 +1,138 @@
+"""Online identification of model error and joint friction (`observer.model = "identified"`).
+
+The settings (`[observer.identification]`, `IdentificationConfig`) and the Python-side
+analysis of docs/identification.md: the information matrix along a reference path
+(identifiability) and the standstill bound of Coulomb friction against the normal force.
+The compiled estimator is `observers.identified` (a wrapper of the observer's bundle);
+equations (I-n) are those of docs/identification.md, (n) the paper's.
+
+In one paragraph: the contact pushes only along J_phi^T, so the observer's lumped
+disturbance torque w = H_m(q) z_hat projected onto the annihilator Q(q) of J_phi^T (eq. 5)
+contains no contact force, only model error Y Delta_p and joint friction (I-4). A
+regularised exponentially weighted least squares on the filtered projected equation (I-5,
+I-6) identifies theta = (Delta_p, f_c); the force is then eq. (25) applied to w + Phi theta
+(I-7). Observers never read the plant: theta is built from (y, qd_hat, z_hat, tau).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import validate
+from .errors import ConfigError
+
+
+def _boolean(obj, name):
+    value = getattr(obj, name)
+    if not isinstance(value, (bool, np.bool_)):
+        raise ConfigError(validate.path(obj, name), value, "expected true or false")
+    object.__setattr__(obj, name, bool(value))
+
+
+@dataclass(frozen=True)
+class IdentificationConfig:
+    """The estimator of `observer.model = "identified"` (docs/identification.md §2):
+    filter F = a / (s + a) with a = `filter_rate` (I-5); exponential forgetting over
+    `horizon`, a least-squares update every `update_every` periods from `start` (I-6);
+    Coulomb columns tanh(qd_hat / `coulomb_speed`) if `coulomb` (I-3); the prior
+    R0 = (`residual_level` / sigma)^2 with sigma = `prior_relative` abs(p_i) or
+    `prior_coulomb`; optional `significance` test (kappa standard deviations) and
+    `friction_gate` (a joint slower than this does not update its Coulomb column)."""
+
+    SECTION = "observer.identification"
+
+    filter_rate: float = field(default=5.0, metadata={"unit": "1/s", "range": "> 0, filter_rate T < 1"})
+    horizon: float = field(default=2.0, metadata={"unit": "s", "range": "> update_every T"})
+    update_every: int = field(default=5, metadata={"unit": "control periods", "range": "integer 1 to 100000"})
+    start: float = field(default=0.3, metadata={"unit": "s", "range": ">= 0"})
+    coulomb: bool = field(default=True, metadata={"unit": "—", "range": "true or false"})
+    coulomb_speed: float = field(default=0.02, metadata={"unit": "rad/s", "range": "> 0"})
+    prior_relative: float = field(default=0.2, metadata={"unit": "— (of abs(p_i))", "range": "> 0"})
+    prior_coulomb: float = field(default=3.0, metadata={"unit": "N m", "range": "> 0"})
+    residual_level: float = field(default=0.5, metadata={"unit": "N m", "range": "> 0"})
+    significance: float = field(default=0.0, metadata={"unit": "standard deviations", "range": "0 (off) to 100"})
+    # 3 coulomb_speed: below it tanh(qd / v_c) < 0.995, the sign of the friction is not
+    # defined by the estimated velocity (docs/identification.md §5)
+    friction_gate: float = field(default=0.06, metadata={"unit": "rad/s", "range": ">= 0 (0 = off)"})
+
+    def __post_init__(self):
+        validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")
+        validate.positive(self, "horizon", allowed="allowed: a positive number of s")
+        validate.integer(self, "update_every", minimum=1, maximum=100000,
+                         allowed="allowed: an integer number of control periods from 1 to 100000")
+        validate.number(self, "start", minimum=0.0, allowed="allowed: a time >= 0 s")
+        _boolean(self, "coulomb")
+        validate.positive(self, "coulomb_speed", allowed="allowed: a positive number of rad/s")
+        validate.positive(self, "prior_relative", "prior_coulomb", "residual_level")
+        validate.number(self, "significance", minimum=0.0, maximum=100.0,
+                        allowed="allowed: a number of standard deviations from 0 (off) to 100")
+        validate.number(self, "friction_gate", minimum=0.0, allowed="allowed: a speed >= 0 rad/s (0: off)")
+
+    def forgetting(self, control_period) -> float:
+        """rho of (I-6); ConfigError if the horizon is not longer than one update."""
+        step = self.update_every * control_period
+        if not self.horizon > step:
+            raise ConfigError("observer.identification.horizon", self.horizon,
+                              f"must exceed update_every x control period = {step:g} s")
+        if not self.filter_rate * control_period < 1.0:
+            raise ConfigError("observer.identification.filter_rate", self.filter_rate,
+                              f"too fast for the control period {control_period:g} s "
+                              "(needs filter_rate x T < 1)")
+        return 1.0 - step / self.horizon
+
+    def prior_information(self, p_model, n) -> np.ndarray:
+        """Diagonal of R0 (I-6): (sigma_e / sigma_theta)^2 per entry of theta = (Delta_p, f_c).
+
+        A parameter whose believed value is 0 gets the prior of the largest one scaled by
+        1e-3 (a zero entry of p would otherwise get infinite information)."""
+        scale = np.abs(np.asarray(p_model, float))
+        floor = 1e-3 * float(np.max(scale)) if np.max(scale) > 0 else 1.0
+        sigma = np.concatenate([self.prior_relative * np.maximum(scale, floor),
+                                np.full(n, self.prior_coulomb)])
+        return (self.residual_level / sigma) ** 2
+
+
+def normal_force_bound(J, normal_xy, coulomb, recovery="eq25"):
+    """(I-9) / (I-10): the largest |lam_hat - lam| a static friction torque in the box
+    |tau_s,j| <= f_c,j can cause at a standstill pose with Jacobian J (3, n).
+
+    eq25: lam_hat = c . w with c the row of eq. (25) (J_phi_x J^-T for a square J), so the
+    worst tau_s gives sum_j |c_j| f_c,j; least squares (I-10): c = J_phi / |J_phi|^2."""
+    J = np.asarray(J, float)
+    n = J.shape[1]
+    J_phi = np.asarray(normal_xy, float) @ J[:2]
+    if recovery == "eq25":
+        m = 3 if n >= 3 else 2
+        Jm = J[:m]
+        u_row = np.linalg.solve(Jm @ Jm.T, Jm)  # u = (J J^T)^-1 J w
+        c = np.asarray(normal_xy, float) @ u_row[:2]
+    else:
+        c = J_phi / (J_phi @ J_phi)
+    return float(np.abs(c) @ np.asarray(coulomb, float))
+
+
+def information_along(robot, surface, q, qd, qdd, t, coulomb_speed=0.02, scale=None):
+    """Identifiability along a path (docs/identification.md §3): the projected regressor
+    Phi_Q = Q(q) [Y(q, qd, qd, qdd) | diag tanh(qd / v_c)] S at each sample, and the
+    information G(t) = int_0^t Phi_Q^T Phi_Q dt at every sample (len(t), n_theta, n_theta).
+
+    S = diag(scale) (default |p_nominal| and 1 N m per Coulomb level), so that singular
+    values compare relative errors. Uses only the path (a design quantity), no plant run."""
+    n = robot.n
+    if scale is None:
+        scale = np.concatenate([np.abs(robot.p_nominal), np.ones(n)])
+    G = np.zeros((len(t), len(scale), len(scale)))
+    acc = np.zeros((len(scale), len(scale)))
+    dt = np.diff(t, prepend=t[0])
+    for k in range(len(t)):
+        Y = robot.Y(q[k], qd[k], qd[k], qdd[k])
+        Phi = np.hstack([Y, np.diag(np.tanh(qd[k] / coulomb_speed))]) * scale
+        QP = surface.Q(robot, q[k]) @ Phi
+        acc = acc + dt[k] * QP.T @ QP
+        G[k] = acc
+    return G
+
+
+__all__ = ["IdentificationConfig", "information_along", "normal_force_bound"]

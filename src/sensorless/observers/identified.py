@@ -1,0 +1,369 @@
+"""`observer.model = "identified"`: any observer whose z_hat is H_m^-1 times its lumped
+disturbance torque (gpi, momentum), wrapped with the online identification of the model
+error and joint friction from the directions the contact cannot push.
+
+Not a kind of its own: `wrap(config, inner, robot, control_period, p_model)` returns an
+`IdentifiedObserver` bundle holding the observer kind's bundle (`inner`), and the generic
+`estimate` / `advance` below call the inner kind's kernels first, so the loop compiles the
+combination like any other bundle (it never branches on the model). Equations: (I-n) of
+docs/identification.md, (n) the paper's.
+
+Every M control periods (an update instant t_k), `estimate` samples into the scratch
+    w      = H_m(y) z_hat                                     disturbance torque      (I-2)
+    Phi    = [Y(y, qd_hat, qd_hat, qdd_f) | diag tanh(qd_hat / v_c)]   regressor      (I-3)
+    qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)
+and `advance` then updates, with Phi_f = F[Q Phi(y, qd_hat, 0)] + Q H_Y(y) qdd_f, w_f = F[Q w],
+    R <- rho R + (1 - rho) R0 + Phi_f^T Phi_f,  b <- rho b - Phi_f^T w_f,  theta = R^-1 b (I-6)
+    d = g . Phi theta, g the observer's force recovery of a torque (eq. 25 or least squares)
+and advances the filters F = a / (s + a) over the M periods (forward Euler, step M T).
+At every t_k: lam_hat = (the observer's own lam_hat) + d, i.e. eq. (25) of w + Phi theta
+(I-7) with the correction held between updates (so that the per-step cost is the
+observer's). A joint slower than the friction gate (default 3 v_c) does not update its
+Coulomb column: there the sign of its friction is not defined by qd_hat (docs §5).
+Optional significance test (kappa > 0): d is applied only if it exceeds kappa standard
+deviations, s^2 (Phi^T g)^T R^-1 (Phi^T g), s^2 the measured prediction-error variance
+(docs §6.3: measured, off by default).
+Q = I - J_phi^T J_phi / |J_phi|^2 (eq. 5) is applied before filtering (§2.4 of the doc).
+
+`advance` uses what `estimate` left in the scratch at the same instant (the loop and the
+per-step API always call them in that order, `loop.control_step`). Nothing here reads the
+plant: only y, the observer's own qd_hat and z_hat, and its model p_model.
+
+Layouts (n joints, n_p model parameters, n_theta = n_p + n):
+params = (T, a, rho, M, v_c, start step, coulomb 0/1, kappa, n_p, 1 / (a M T), friction gate),
+         then R0 (n_theta)
+ident  = (k, started, weighted sum of squared prediction errors, weighted count), theta (n_theta), theta applied (n_theta), b (n_theta), qd_f (n),
+         w_f (n), R (n_theta^2), Phi_f (n n_theta)
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from ..errors import ConfigError
+from ..kinds import implement
+from ..linalg import cholesky_in_place, cholesky_solve
+from ..robots import interface as rb
+from ..surfaces import constraint_jacobian, normal
+from . import advance, estimate
+
+# `state` is the inner observer's state (the same array), so that resetting an observer's
+# state (realtime) re-initialises its estimates and keeps the identified model.
+IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work")
+
+(P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_KAPPA, P_NP, P_CORRELATED, P_GATE,
+ P_RECOVERY) = range(12)
+P_HEAD = 12
+I_K, I_STARTED, I_SSR, I_COUNT, I_DLAM, I_SAMPLED = range(6)
+I_HEAD = 6
+
+
+def ident_size(n, n_p):
+    nth = n_p + n
+    return I_HEAD + 3 * nth + 2 * n + nth * nth + n * nth
+
+
+def work_size(n, n_p):
+    nth = n_p + n
+    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + 12 + nth
+
+
+def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -> IdentifiedObserver:
+    """The bundle of `inner` (an observer kind's) with the estimator of `config`
+    (an IdentificationConfig) on the observer's model p_model; the correction of (I-7) goes
+    through the observer's own force recovery ("eq25" or "least-squares")."""
+    n, n_p = robot.n, len(robot.p_nominal)
+    rho = config.forgetting(control_period)
+    recovery = force_recovery
+    R0 = config.prior_information(p_model, n)
+    start = int(math.ceil(config.start / control_period - 1e-9))
+    params = np.concatenate([[control_period, config.filter_rate, rho, float(config.update_every),
+                              config.coulomb_speed, float(start), 1.0 if config.coulomb else 0.0,
+                              config.significance, float(n_p),
+                              1.0 / (config.filter_rate * config.update_every * control_period),
+                              config.friction_gate,
+                              1.0 if recovery == "least-squares" else 0.0], R0])
+    ident = np.zeros(ident_size(n, n_p))
+    nth = n_p + n
+    R = _ident_views(ident, n, n_p)[6]
+    for c in range(nth):
+        R[c, c] = R0[c]
+    return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p)))
+
+
+def theta(observer: IdentifiedObserver) -> np.ndarray:
+    """theta = (Delta_p, f_c) as identified so far (a copy)."""
+    n_p = int(observer.params[P_NP])
+    n = (len(observer.params) - P_HEAD) - n_p
+    return _ident_views(observer.ident, n, n_p)[0].copy()
+
+
+@njit(cache=True, error_model="numpy")
+def _ident_views(ident, n, n_p):
+    nth = n_p + n
+    o = I_HEAD
+    th = ident[o:o + nth]; o += nth
+    th_applied = ident[o:o + nth]; o += nth
+    b = ident[o:o + nth]; o += nth
+    qd_f = ident[o:o + n]; o += n
+    w_f = ident[o:o + n]; o += n
+    R = ident[o:o + nth * nth].reshape((nth, nth)); o += nth * nth
+    Pf = ident[o:o + n * nth].reshape((n, nth))
+    return th, th_applied, b, qd_f, w_f, Pf, R
+
+
+@njit(cache=True, error_model="numpy")
+def _work_views(work, n, n_p):
+    nth = n_p + n
+    o = 0
+    Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
+    Y0 = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
+    rows0 = work[o:o + n * nth].reshape((n, nth)); o += n * nth
+    rowsH = work[o:o + n * nth].reshape((n, nth)); o += n * nth
+    QP = work[o:o + n * nth].reshape((n, nth)); o += n * nth
+    L = work[o:o + nth * nth].reshape((nth, nth)); o += nth * nth
+    H = work[o:o + n * n].reshape((n, n)); o += n * n
+    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    J_phi = work[o:o + n]; o += n
+    w = work[o:o + n]; o += n
+    qdd_f = work[o:o + n]; o += n
+    qw = work[o:o + n]; o += n
+    qd_copy = work[o:o + n]; o += n
+    zero = work[o:o + n]; o += n
+    c = work[o:o + n]; o += n
+    x = work[o:o + 3]; o += 3
+    A = work[o:o + 9].reshape((3, 3)); o += 9
+    u = work[o:o + 3]; o += 3
+    col = work[o:o + nth]
+    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, c, x, A, u, col
+
+
+@njit(cache=True, error_model="numpy")
+def _project(J_phi, rows, out):
+    """out = Q rows, Q = I - J_phi^T J_phi / |J_phi|^2 (eq. 5), column by column."""
+    n = J_phi.shape[0]
+    norm2 = 0.0
+    for j in range(n):
+        norm2 += J_phi[j] * J_phi[j]
+    for c in range(rows.shape[1]):
+        r = 0.0
+        for i in range(n):
+            r += J_phi[i] * rows[i, c]
+        r /= norm2
+        for i in range(n):
+            out[i, c] = rows[i, c] - J_phi[i] * r
+
+
+@njit(cache=True, error_model="numpy")
+def _project_vector(J_phi, v, out):
+    n = J_phi.shape[0]
+    norm2 = 0.0
+    r = 0.0
+    for j in range(n):
+        norm2 += J_phi[j] * J_phi[j]
+        r += J_phi[j] * v[j]
+    r /= norm2
+    for i in range(n):
+        out[i] = v[i] - J_phi[i] * r
+
+
+@njit(cache=True, error_model="numpy")
+def _eq25(J, n_x, n_y, tau, A, u):
+    """lam from a torque tau = J_phi^T lam (eq. 25 generalised as in
+    `robots.interface.force_from_disturbance`): u = (J J^T)^-1 J tau over the controlled
+    task rows, lam = n_x u_0 + n_y u_1."""
+    n = J.shape[1]
+    m = rb.task_rows(n)
+    for r in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += J[r, j] * tau[j]
+        u[r] = acc
+        for s in range(m):
+            acc = 0.0
+            for j in range(n):
+                acc += J[r, j] * J[s, j]
+            A[r, s] = acc
+    Am = A[0:m, 0:m]
+    cholesky_in_place(Am)
+    um = u[0:m]
+    cholesky_solve(Am, um, um)
+    return n_x * u[0] + n_y * u[1]
+
+
+@implement(estimate, IdentifiedObserver)
+def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
+    lam_hat = estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat)
+    ident = observer.ident
+    k = ident[I_K]
+    params = observer.params
+    if k >= params[P_START] and int(k - params[P_START]) % int(params[P_M]) == 0:
+        _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat)
+    return lam_hat + ident[I_DLAM]  # (I-7): the correction of the last update, held
+
+
+@njit(cache=True, error_model="numpy")
+def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
+    """At an update instant: w (I-2), the regressor rows (I-3) at (y, qd_hat, qdd_f), their
+    projections by Q (I-4) and the row g of the force recovery, into the scratch."""
+    n = y.shape[0]
+    params = observer.params
+    n_p = int(params[P_NP])
+    nth = n_p + n
+    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(observer.ident, n, n_p)
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x, A, u,
+     col) = _work_views(observer.work, n, n_p)
+    rb.inertia(robot, kin, y, p_model, H)
+    for i in range(n):  # (I-2)
+        acc = 0.0
+        for j in range(n):
+            acc += H[i, j] * z_hat[j]
+        w[i] = acc
+        qd_copy[i] = qd_hat[i]
+    rb.jacobian(robot, kin, y, J)
+    rb.tool_pose(robot, kin, y, x)
+    constraint_jacobian(surface, x, J, J_phi)
+    n_x, n_y = normal(surface, x)
+    if params[P_RECOVERY] > 0.0:  # least squares: lam = J_phi tau / |J_phi|^2
+        norm2 = 0.0
+        for j in range(n):
+            norm2 += J_phi[j] * J_phi[j]
+        for j in range(n):
+            g[j] = J_phi[j] / norm2
+    else:  # eq. (25): lam = g . tau, g the recovery of a unit torque on each joint
+        for j in range(n):
+            for r in range(n):
+                qw[r] = 1.0 if r == j else 0.0
+            g[j] = _eq25(J, n_x, n_y, qw, A, u)
+    a = params[P_A]
+    started = observer.ident[I_STARTED] > 0.0
+    for j in range(n):  # (I-5): no acceleration estimate, the filtered derivative of qd_hat
+        qdd_f[j] = a * (qd_hat[j] - qd_f[j]) if started else 0.0
+    rb.regressor(robot, kin, y, qd_hat, qd_hat, zero, Y0)  # Phi(y, qd_hat, 0)
+    rb.regressor(robot, kin, y, qd_hat, qd_hat, qdd_f, Y)  # Phi(y, qd_hat, qdd_f)
+    v_c = params[P_VC]
+    coulomb = params[P_COULOMB] > 0.0
+    for i in range(n):
+        for c in range(n_p):
+            rows0[i, c] = Y0[i, c]
+            rowsH[i, c] = Y[i, c] - Y0[i, c]  # the inertia part H_Y(y) qdd_f
+        for j in range(n):
+            rows0[i, n_p + j] = math.tanh(qd_hat[j] / v_c) if (coulomb and i == j) else 0.0
+            rowsH[i, n_p + j] = 0.0
+    observer.ident[I_SAMPLED] = 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def _learn(observer, n):
+    """At an update instant, after `_sample`: (I-6), the correction of (I-7) for the next M
+    periods, and the filters of (I-5) over those M periods (forward Euler, step M T)."""
+    params = observer.params
+    ident = observer.ident
+    n_p = int(params[P_NP])
+    nth = n_p + n
+    k = ident[I_K]
+    ident[I_K] = k + 1.0
+    if ident[I_SAMPLED] == 0.0:
+        return
+    ident[I_SAMPLED] = 0.0
+    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(ident, n, n_p)
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x, A, u,
+     col) = _work_views(observer.work, n, n_p)
+    if ident[I_STARTED] == 0.0:  # the filters start on the current values
+        ident[I_STARTED] = 1.0
+        for j in range(n):
+            qd_f[j] = qd_copy[j]
+        _project_vector(J_phi, w, w_f)
+        _project(J_phi, rows0, Pf)
+    rho = params[P_RHO]
+    R0 = params[P_HEAD:P_HEAD + nth]
+    _project(J_phi, rowsH, QP)  # Phi_f = F[Q Phi] + Q H_Y qdd_f
+    ssq = 0.0
+    for i in range(n):
+        e = w_f[i]
+        for c in range(nth):
+            QP[i, c] += Pf[i, c]
+            e += QP[i, c] * th[c]
+        ssq += e * e  # prediction error of the filtered projected equation (I-6)
+    ident[I_SSR] = rho * ident[I_SSR] + ssq
+    ident[I_COUNT] = rho * ident[I_COUNT] + (n - 1)  # n - m equations per update
+    gate = params[P_GATE]
+    if gate > 0.0:  # a joint near rest: its Coulomb column is not its friction (§5)
+        for j in range(n):
+            if abs(qd_copy[j]) < gate:
+                for i in range(n):
+                    QP[i, n_p + j] = 0.0
+    for r in range(nth):
+        acc = 0.0
+        for i in range(n):
+            acc += QP[i, r] * w_f[i]
+        b[r] = rho * b[r] - acc
+        for s_i in range(r + 1):
+            acc = 0.0
+            for i in range(n):
+                acc += QP[i, r] * QP[i, s_i]
+            R[r, s_i] = rho * R[r, s_i] + acc
+        R[r, r] += (1.0 - rho) * R0[r]
+    for r in range(nth):
+        for s_i in range(r + 1):
+            L[r, s_i] = R[r, s_i]
+    factored = cholesky_in_place(L)
+    if factored:
+        cholesky_solve(L, b, th)
+    # (I-7): d = g . Phi(y, qd_hat, qdd_f) theta, held until the next update
+    d = 0.0
+    for c in range(nth):
+        acc = 0.0
+        for i in range(n):
+            acc += g[i] * (rows0[i, c] + rowsH[i, c])
+        col[c] = acc  # Phi^T g
+        d += acc * th[c]
+    kappa = params[P_KAPPA]
+    if kappa > 0.0 and factored:
+        # significance test of the correction: its standard deviation is s |L^-1 Phi^T g|,
+        # s^2 the measured residual variance inflated by the 1 / (a M T) updates that
+        # share one filter memory
+        var = 0.0
+        for r in range(nth):
+            acc = col[r]
+            for s_i in range(r):
+                acc -= L[r, s_i] * col[s_i]
+            col[r] = acc / L[r, r]
+            var += col[r] * col[r]
+        s2 = ident[I_SSR] / ident[I_COUNT] * params[P_CORRELATED]
+        if d * d <= kappa * kappa * s2 * var:
+            d = 0.0
+    ident[I_DLAM] = d
+    step = params[P_M] * params[P_T] * params[P_A]
+    _project_vector(J_phi, w, qw)
+    _project(J_phi, rows0, QP)
+    for j in range(n):
+        qd_f[j] += step * (qd_copy[j] - qd_f[j])
+        w_f[j] += step * (qw[j] - w_f[j])
+    for i in range(n):
+        for c in range(nth):
+            Pf[i, c] += step * (QP[i, c] - Pf[i, c])
+
+
+@implement(advance, IdentifiedObserver)
+def _identified_advance(observer, robot, kin, y, tau, p_model, control_period):
+    advance(observer.inner, robot, kin, y, tau, p_model, control_period)
+    _learn(observer, y.shape[0])
+
+
+def refuse(config):
+    """ConfigError unless the observer kind of `config` can be identified."""
+    from . import REGISTRY
+    if not getattr(type(config), "DISTURBANCE_TORQUE", False):
+        able = ", ".join(repr(name) for name, cls in REGISTRY.items()
+                         if getattr(cls, "DISTURBANCE_TORQUE", False))
+        raise ConfigError("observer.model", "identified",
+                          f"needs an observer whose z_hat is H^-1 times its disturbance torque "
+                          f"({able}); '{config.kind}' is not one")
+
+
+__all__ = ["IdentifiedObserver", "theta", "wrap"]

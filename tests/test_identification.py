@@ -1,0 +1,212 @@
+"""Online identification of model error and joint friction (issue 13, docs/identification.md).
+
+Targets of issue 13 are asserted where the estimator meets them; where it does not, the
+achieved figure is asserted as a regression bound and the miss is stated (README,
+docs/identification.md §1). Every scenario runs with the estimator's defaults.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sensorless import scenarios, simulate
+from sensorless.errors import ConfigError
+from sensorless.identification import IdentificationConfig, normal_force_bound
+from sensorless.loop import closed_loop
+from sensorless.observers import identified
+from sensorless.robots import get_robot
+from sensorless.simulate import loop_arguments, prepare
+
+
+def window(result, start, end):
+    return (result.t >= start) & (result.t < end + 1e-9)
+
+
+def mean_abs_estimation(result, start=4.5, end=10.0):
+    m = window(result, start, end)
+    return float(np.mean(np.abs(result.lam_hat[m] - result.lam[m])))
+
+
+def max_abs_tracking(result, start, end):
+    m = window(result, start, end)
+    return float(np.max(np.abs(result.lam[m] - result.lam_des[m])))
+
+
+def rms_tracking(result, start, end):
+    m = window(result, start, end)
+    return float(np.sqrt(np.mean((result.lam[m] - result.lam_des[m]) ** 2)))
+
+
+def run_with_theta(scenario):
+    """(Result-like logs, theta) of one run: the identified parameters are read from the
+    observer's bundle after the compiled loop."""
+    prep = prepare(scenario)
+    args = loop_arguments(prep)
+    n_done, status, _ = closed_loop(args)
+    assert status == 0
+    return args, identified.theta(args.observer)
+
+
+@pytest.fixture(scope="module")
+def fig4():
+    return simulate(scenarios.load("paper-fig4-identified"))
+
+
+def test_fig4_identified_force_estimate(fig4):
+    # issue 13 target 0.5 N (nominal observer: 4.36 N); measured 0.29 N
+    assert fig4.complete
+    assert mean_abs_estimation(fig4) <= 0.5
+
+
+def test_fig4_identified_tracking(fig4):
+    """Issue 13's 1 N over 3.5-10 s after Fig. 4's abrupt change (nominal observer 4.78 N;
+    measured 0.74 N with the friction gate: without it 1.65 N, docs §6.1)."""
+    assert max_abs_tracking(fig4, 3.5, 10.0) <= 1.0
+
+
+def test_gravity_error_is_identified():
+    """The plant's +5 / -5 / +5 % change of p9, p10, p11 (gravity, excited along the path)
+    is learnt; p3 (multiplies the tool's angular acceleration, zero on this path: §3)
+    stays at the prior."""
+    sc = scenarios.load("paper-fig4-identified")
+    args, theta = run_with_theta(sc)
+    p = get_robot(sc.robot).p_nominal
+    relative = theta[:len(p)] / p
+    # 1 % (of p) on the two best-excited directions (information 5.9e2 and 3.4e2, §3)
+    assert abs(relative[8] - 0.05) < 0.01 and abs(relative[9] + 0.05) < 0.01
+    # p11 shares its direction with the wrist Coulomb level (§3): 1.5 %
+    assert abs(relative[10] - 0.05) < 0.015
+    # unexcited: the prior R0 keeps it at zero to within 0.1 % of p3
+    assert abs(relative[2]) < 1e-3
+
+
+def test_identification_off_is_the_observer():
+    """With updates that never start, lam_hat is eq. (25) of the GPI's own z1_hat: the
+    nominal-observer run to rounding (the A465's closed-form eq. 25 vs the n-joint one)."""
+    base = scenarios.load("paper-fig4-nominal-observer", ["duration=3.0"])
+    off = simulate(dataclasses.replace(base, observer=dataclasses.replace(
+        base.observer, model="identified",
+        identification=IdentificationConfig(start=100.0))))
+    plain = simulate(base)
+    # 1e-9 N: floating-point rounding of two evaluations of the same formula
+    assert np.max(np.abs(off.lam_hat - plain.lam_hat)) < 1e-9
+    assert np.array_equal(off.q, plain.q)  # the loop itself is untouched by the wrapper
+
+
+def test_identification_monte_carlo_random_model_errors():
+    """+-10 % random model errors on top of Fig. 4's change (seeds 500-519, unused
+    elsewhere): the 95th percentile of mean abs(lam_hat - lam) over 4.5-10 s is <= 1 N
+    (issue 13; measured over seeds 0-99 and 100-199: see docs/identification.md §7)."""
+    errors = []
+    for seed in range(500, 520):
+        r = simulate(scenarios.load("paper-fig4-nominal-observer", [
+            "observer.model=identified", "model_error.relative=0.1",
+            f"model_error.seed={seed}"]))
+        assert r.complete
+        errors.append(mean_abs_estimation(r))
+    assert np.percentile(errors, 95) <= 1.0
+
+
+def test_realistic_identified():
+    """paper-realistic's targets (3 N max over 3.5-6 s, 1 N RMS over 0.5-10 s) are NOT met
+    (docs §6.2: surface friction pushes along J_t, which Q does not remove, and Coulomb
+    friction at the stop and reversals is the standstill ambiguity of §5). Asserted: the
+    achieved 6.96 N / 2.95 N (nominal observer: 16.4 / 7.05 N) as regression bounds; and
+    with both frictions off the full targets (noise, quantisation, delay, compliance and
+    the 5 % model error remain)."""
+    r = simulate(scenarios.load("paper-realistic-identified"))
+    assert r.complete
+    # measured 6.96 N and 2.95 N; + ~7 % for rounding of the noisy closed loop
+    assert max_abs_tracking(r, 3.5, 6.0) <= 7.5
+    assert rms_tracking(r, 0.5, 10.0) <= 3.2
+    frictionless = simulate(scenarios.load("paper-realistic-identified", [
+        "plant.joint_coulomb=[0.0, 0.0, 0.0]", "plant.contact.friction_coefficient=0.0"]))
+    assert max_abs_tracking(frictionless, 3.5, 6.0) <= 3.0  # issue 13 target (measured 0.19 N)
+    assert rms_tracking(frictionless, 0.5, 10.0) <= 1.0  # issue 13 target (measured 0.27 N)
+
+
+def test_fig2_3_windows_with_identification():
+    """paper-fig2-3 (exact model) with the estimator: issue 13 asks no window worse by
+    more than 10 %. Not met in 2.5-6 s (docs §6.3: spurious Coulomb levels from lag at the
+    velocity reversals); asserted: the achieved figures as bounds, and the other windows
+    within the 10 %."""
+    plain = simulate(scenarios.load("paper-fig2-3"))
+    ident = simulate(scenarios.load("paper-fig2-3", ["observer.model=identified"]))
+    for a, b in ((0.0, 0.5), (0.5, 2.5), (6.0, 10.0)):
+        # issue 13's 10 %
+        assert max_abs_tracking(ident, a, b) <= 1.1 * max_abs_tracking(plain, a, b)
+    # measured 0.108 / 0.115 N (exact model: 0.057 / 0.084 N); + ~10 %
+    assert max_abs_tracking(ident, 2.5, 3.5) <= 0.12
+    assert max_abs_tracking(ident, 3.5, 6.0) <= 0.13
+
+
+def test_planar_arm_identified():
+    """A two-link planar arm with a +-10 % model error: the identification removes the
+    force bias the nominal observer has (measured 4.15 -> 0.04 N at seed 3)."""
+    over = ["model_error.relative=0.1", "model_error.seed=3"]
+    nominal = simulate(scenarios.load("planar-2link-line", over + ["observer.model=nominal"]))
+    ident = simulate(scenarios.load("planar-2link-line", over + ["observer.model=identified"]))
+    assert ident.complete
+    # at least 3x smaller, and under the 0.5 N of the A465 target
+    assert mean_abs_estimation(ident) <= min(0.5, mean_abs_estimation(nominal) / 3.0)
+
+
+def test_momentum_observer_identified():
+    """The momentum observer's residual is the disturbance torque too: identification
+    runs on it and keeps the fig4 force estimate under the 0.5 N target."""
+    r = simulate(scenarios.load("paper-fig4-identified", ["observer.kind=momentum"]))
+    assert r.complete
+    assert mean_abs_estimation(r) <= 0.5  # measured 0.16 N
+
+
+@pytest.mark.parametrize("kind", ["oracle", "high-gain"])
+def test_identified_refused_for_other_kinds(kind):
+    with pytest.raises(ConfigError, match="observer.model.*identified.*'gpi', 'momentum'"):
+        scenarios.load("paper-fig4-identified", [f"observer.kind={kind}"])
+
+
+def test_identification_settings_are_checked():
+    with pytest.raises(ConfigError, match="observer.identification.horizon"):  # < M T
+        prepare(scenarios.load("paper-fig4-identified", ["observer.identification.horizon=0.001"]))
+    with pytest.raises(ConfigError, match="observer.identification.coulomb"):
+        scenarios.load("paper-fig4-identified", ["observer.identification.coulomb=1"])
+
+
+def test_standstill_bound_matches_the_jacobian():
+    """(I-9) and (I-10) at the final pose of the paper's task for paper-realistic's
+    f_c = (2, 1, 0.3) N m, against eq. (25) written with an explicit inverse."""
+    sc = scenarios.load("paper-realistic")
+    prep = prepare(sc)
+    robot, surface = prep.robot, prep.surface
+    q = prep.references.q_des[-1]
+    J = robot.jacobian(q)
+    fc = np.array([2.0, 1.0, 0.3])
+    c = surface.J_phi_x @ np.linalg.inv(J).T  # lam_hat = J_phi_x J^-T w (eq. 25)
+    J_phi = surface.J_phi(robot, q)
+    # same formula, two evaluations: rounding only
+    assert normal_force_bound(J, surface.J_phi_x[:2], fc) == pytest.approx(np.abs(c) @ fc, rel=1e-9)
+    assert normal_force_bound(J, surface.J_phi_x[:2], fc, recovery="least-squares") == \
+        pytest.approx(np.abs(J_phi) @ fc / (J_phi @ J_phi), rel=1e-9)
+    # the figures docs/identification.md §4 quotes (15.85 N, 4.36 N), to their 0.01 N
+    assert abs(np.abs(c) @ fc - 15.85) < 0.01
+    assert abs(np.abs(J_phi) @ fc / (J_phi @ J_phi) - 4.36) < 0.01
+    # a static torque along J_phi^T is invisible to Q (eq. 5): it cannot be identified away
+    Q = surface.Q(robot, q)
+    assert np.max(np.abs(Q @ J_phi)) < 1e-12
+
+
+def test_identification_reads_no_truth():
+    """The wrapper's kernels take only what every observer gets (the sample y, its model
+    p_model, the commanded tau) and its own estimates: no plant state, force or
+    parameters are among their arguments, and the bundle holds none."""
+    import inspect
+    est = inspect.signature(identified._identified_estimate).parameters
+    adv = inspect.signature(identified._identified_advance).parameters
+    assert list(est) == ["observer", "robot", "surface", "kin", "y", "p_model", "qd_hat", "z_hat"]
+    assert list(adv) == ["observer", "robot", "kin", "y", "tau", "p_model", "control_period"]
+    sc = scenarios.load("paper-fig4-identified", ["duration=0.01"])
+    bundle = loop_arguments(prepare(sc)).observer
+    # params: settings, the prior R0 and nothing else (no copy of the plant's schedule)
+    n, n_p = 3, 15
+    assert len(bundle.params) == identified.P_HEAD + n_p + n

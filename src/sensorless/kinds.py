@@ -20,6 +20,7 @@ loads from the cache and inlines exactly like a direct call.
 from __future__ import annotations
 
 import inspect
+from collections import namedtuple
 
 from numba import types
 from numba.extending import overload
@@ -27,6 +28,22 @@ from numba.extending import overload
 from .errors import ConfigError
 
 CONFIGS: dict[str, dict[str, type]] = {}
+_WORK: dict[tuple[str, tuple], dict] = {}  # (kernel, classes) -> {scratch name: declaration}
+
+# What a scratch declaration is evaluated on: the number of joints and of model
+# parameters, the robot's task sizes (rows of J, floats of the tool pose), and the robot's and the surface's bundles (so that a composite kernel can
+# add what the kernels it calls declare, with `work_of`).
+WorkContext = namedtuple("WorkContext", "n n_params task_dim pose_size robot surface")
+
+# Options of the compiled implementations of generic kernels (and of the loop itself):
+# without numba's reference counting (NRT). With it, every array view a kernel takes
+# (`work[o:o + n]`, a reshape, an array in a bundle) costs an NRT_incref/NRT_decref call
+# pair that LLVM may not remove or move (numba marks them noinline): about 300 call sites
+# in the A465's loop, each a barrier for the registers of the float code around it
+# (benchmarks/README.md, issue 11). The rule that makes it safe: an implementation does
+# not allocate (numba refuses to compile one that does) and never returns an array it was
+# given or a view of one unless it is `borrow.borrowed` (no reference to count).
+NO_NRT = {"cache": True, "error_model": "numpy", "_nrt": False}
 _IMPLEMENTATIONS: dict[tuple[str, object], object] = {}
 
 
@@ -58,59 +75,88 @@ def owner_of(section: str, key: str) -> str | None:
     return None
 
 
+def _lookup(key, classes):
+    """The registry key of the implementation of kernel `key` for these bundle classes:
+    exact, then with the trailing ones replaced by None (any), down to all None."""
+    for cut in range(len(classes), -1, -1):
+        found = (key, tuple(classes[:cut]) + (None,) * (len(classes) - cut))
+        if found in _IMPLEMENTATIONS:
+            return found
+    return None
+
+
 def _bundle_class(ty):
     if isinstance(ty, types.BaseNamedTuple):
         return ty.instance_class
     return None
 
 
-def generic(stub, dispatch_on=(0,), inline: str = "never"):
+def generic(stub, dispatch_on=(0,), inline: str = "never", nrt: bool = False):
     """Make the Python function `stub` a generic kernel, dispatched at compile time on the
     types of its arguments at positions `dispatch_on` (kinds' bundles).
 
     An implementation is looked up for the bundle classes at those positions, then with the
     trailing ones replaced by None (any), down to all None (the default).
+    nrt=True: implementations keep numba's reference counting (for a kernel that returns
+    an array view, e.g. `robots.interface.at`, which returns it `borrow.borrowed`).
     """
     key = stub.__qualname__ + "@" + stub.__module__
     names = list(inspect.signature(stub).parameters)
     positions = tuple(dispatch_on)
 
     def pick(args):
-        classes = [_bundle_class(args[i]) for i in positions]
-        for cut in range(len(classes), -1, -1):
-            found = _IMPLEMENTATIONS.get((key, tuple(classes[:cut]) + (None,) * (len(classes) - cut)))
-            if found is not None:
-                return found
-        return None
+        found = _lookup(key, [_bundle_class(args[i]) for i in positions])
+        return None if found is None else _IMPLEMENTATIONS[found]
 
     # numba wants the typing function to have the stub's own parameter names
     namespace = {"pick": pick}
     exec(f"def typer({', '.join(names)}):\n    return pick(({', '.join(names)},))", namespace)
     # error_model="numpy" as the kernels: an implementation that cannot raise spares its
-    # callers the reference counting of the arrays they pass
-    overload(stub, jit_options={"cache": True, "error_model": "numpy"},
+    # callers the reference counting of the arrays they pass. _nrt=False: no reference
+    # counting at all inside an implementation (see NO_NRT)
+    overload(stub, jit_options=dict(NO_NRT, _nrt=True) if nrt else NO_NRT,
              inline=inline)(namespace["typer"])
     stub._generic_key = key
     stub._dispatch_arity = len(positions)
     return stub
 
 
-def generic_on(*positions, inline: str = "never"):
+def generic_on(*positions, inline: str = "never", nrt: bool = False):
     """Decorator form of `generic` dispatching on the arguments at `positions`."""
-    return lambda stub: generic(stub, dispatch_on=positions, inline=inline)
+    return lambda stub: generic(stub, dispatch_on=positions, inline=inline, nrt=nrt)
 
 
-def implement(stub, *bundle_classes):
+def implement(stub, *bundle_classes, work=None):
     """Decorator: `impl` (a Python function with the stub's parameter names) is the
     compiled implementation of the generic kernel `stub` for the given bundle classes
-    (fewer than the stub dispatches on, or None: any)."""
+    (fewer than the stub dispatches on, or None: any).
+
+    work: the implementation's scratch declaration, the floats it uses (itself and in the
+    kernels it passes scratch to) as a function of a `WorkContext`: one function for the
+    array named `work` (a bundle's field or the kernel's argument), or a dict {field name:
+    function} for several. The kernels do not check bounds (numba), so `loop.check_scratch`
+    refuses at prepare a bundle whose arrays are smaller than what its kernels declare.
+    """
+    if len(bundle_classes) > stub._dispatch_arity:  # it would never be picked
+        raise TypeError(f"{stub.__name__} dispatches on {stub._dispatch_arity} bundle(s), "
+                        f"not {len(bundle_classes)}")
     classes = tuple(bundle_classes) + (None,) * (stub._dispatch_arity - len(bundle_classes))
 
     def add(impl):
         _IMPLEMENTATIONS[(stub._generic_key, classes)] = impl
+        if work is not None:
+            _WORK[(stub._generic_key, classes)] = work if isinstance(work, dict) else {"work": work}
         return impl
 
     return add
+
+
+def work_of(stub, context, *bundles, field="work") -> int:
+    """Floats of scratch `field` that the implementation of `stub` the loop compiles for
+    `bundles` (the arguments it dispatches on) declares in `context`; 0 if it declares none."""
+    found = _lookup(stub._generic_key, [type(b) for b in bundles])
+    declared = _WORK.get(found, {}).get(field) if found is not None else None
+    return 0 if declared is None else int(declared(context))
 
 
 def implementation(stub, *bundle_classes):

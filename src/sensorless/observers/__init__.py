@@ -54,7 +54,6 @@ class ObserverConfig(KindConfig):
     LABEL = "observer"
     READS_TRUTH = False
     DISTURBANCE_TORQUE = False  # z_hat = H_m^-1 (disturbance torque): "identified" allowed
-    FORCE_RECOVERY = "eq25"  # how lam_hat is recovered from the disturbance torque
 
     kind: str = "gpi"
     model: str = "true"
@@ -84,13 +83,42 @@ class ObserverConfig(KindConfig):
             return inner
         from .identified import wrap
         return wrap(self.identification, inner, robot, control_period, p_model,
-                    getattr(self, "force_recovery", self.FORCE_RECOVERY))
+                    getattr(self, "force_recovery", "eq25"))
 
     def design_label(self) -> str:
         return f"{self.kind} observer"
 
     def build(self, robot, control_period, q0):  # pragma: no cover - interface
         raise NotImplementedError
+
+
+def recovery_field(default: str = "eq25"):
+    """The `force_recovery` field (a kind whose own recovery is not eq. 25 redeclares it)."""
+    return field(default=default, metadata={
+        "unit": "—", "range": "`eq25` (J_φx J⁻ᵀ H ẑ), `least-squares` (J_φ w / ‖J_φ‖²) or "
+                              "`h-weighted` (J_φ H⁻¹ w / J_φ H⁻¹ J_φᵀ); docs/comparison-method.md"})
+
+
+@dataclass(frozen=True)
+class DisturbanceObserverConfig(ObserverConfig):
+    """An observer that reconstructs a lumped disturbance and turns it into lam_hat by the
+    recovery `force_recovery` (`sensorless.force_recovery`: "eq25", "least-squares",
+    "h-weighted"). Its `build` puts `self.recovery_bundle(robot)` in its bundle and its
+    `estimate` calls `force_recovery.from_acceleration` / `from_torque` with it; the kernel
+    is picked by the bundle's type when the loop is compiled."""
+
+    force_recovery: str = recovery_field()
+
+    def __post_init__(self):
+        super().__post_init__()
+        from ..force_recovery import RECOVERIES
+        validate.string(self, "force_recovery", choices=tuple(RECOVERIES))
+
+    def recovery_bundle(self, robot):
+        """The recovery's bundle for the robot model `robot` (its n and task sizes)."""
+        from .. import force_recovery
+        from ..robots.interface import task_sizes
+        return force_recovery.build(self.force_recovery, robot.n, *task_sizes(robot))
 
 
 @generic
@@ -126,5 +154,6 @@ REGISTRY = CONFIGS["observer"]  # name -> config class (its LABEL, READS_TRUTH, 
 
 GPIDesign = gpi.GPIDesign
 
-__all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "GPIDesign", "estimate",
+__all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "DisturbanceObserverConfig",
+           "GPIDesign", "estimate",
            "advance", "read_truth"]

@@ -17,6 +17,8 @@ state the output-injection term equals the disturbance, (a2/eps^2)(q - x1_hat) =
     z_hat   = (a2 / eps^2) (q - x1_hat)
     lam_hat = J_phi_x J^-T(q) H(q) z_hat                          (as eq. 25 for the GPI)
 
+(or by the recovery `force_recovery` names, sensorless.force_recovery),
+
 i.e. the innovation of a high-gain observer is a (lag-free only at steady state) disturbance
 estimate; we do not add a momentum observer here, so that this kind shows what a velocity
 observer without a disturbance model gives on its own.
@@ -39,16 +41,17 @@ import numpy as np
 
 from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement, register
+from ..kinds import implement, register, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from . import ObserverConfig, advance, estimate
+from .. import force_recovery
+from . import DisturbanceObserverConfig, advance, estimate
 
-HighGainObserver = namedtuple("HighGainObserver", "params state work")
+HighGainObserver = namedtuple("HighGainObserver", "params state work recovery")
 
 
-def work_size(n: int) -> int:
-    return n * n + 3 * n + rb.work_size(n)
+def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
+    return n * n + 3 * n + rb.work_size(n, task_dim, pose_size)
 
 
 def error_matrix(coefficients, epsilon) -> np.ndarray:
@@ -65,7 +68,7 @@ def discrete_spectral_radius(coefficients, epsilon, control_period) -> float:
 
 @register("observer", "high-gain")
 @dataclass(frozen=True)
-class HighGainConfig(ObserverConfig):
+class HighGainConfig(DisturbanceObserverConfig):
     """Poles of s^2 + (a1/eps) s + a2/eps^2 with `epsilon` = eps (s) and
     `high_gain_coefficients` = (a1, a2)."""
 
@@ -115,10 +118,12 @@ def build(config, robot, control_period, q0):
                           f"with a = (2, 1) it needs eps > T / 2)")
     state = np.zeros(2 * robot.n)
     state[:robot.n] = np.asarray(q0, float)  # x1_hat = q(0), x2_hat = 0 (spec §5)
-    return HighGainObserver(gains, state, np.zeros(work_size(robot.n)))
+    return HighGainObserver(gains, state, np.zeros(work_size(robot.n, *rb.task_sizes(robot))),
+                            config.recovery_bundle(robot))
 
 
-@implement(estimate, HighGainObserver)
+@implement(estimate, HighGainObserver,
+           work=lambda c: work_of(rb.force_from_disturbance, c, c.robot, c.surface))
 def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """qd_hat = x2_hat, z_hat = (a2/eps^2)(q - x1_hat), lam_hat from z_hat by eq. (25)."""
     n = y.shape[0]
@@ -126,10 +131,11 @@ def high_gain_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat)
     for j in range(n):
         qd_hat[j] = state[n + j]
         z_hat[j] = params[1] * (y[j] - state[j])
-    return rb.force_from_disturbance(robot, surface, kin, y, p_model, z_hat, observer.work)
+    return force_recovery.from_acceleration(observer.recovery, robot, surface, kin, y, p_model,
+                                            z_hat)
 
 
-@implement(advance, HighGainObserver)
+@implement(advance, HighGainObserver, work=lambda c: c.n * c.n + 3 * c.n)
 def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]

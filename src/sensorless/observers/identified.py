@@ -59,6 +59,7 @@ IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident 
  P_RECOVERY) = range(12)
 P_HEAD = 12
 I_K, I_STARTED, I_SSR, I_COUNT, I_DLAM, I_SAMPLED = range(6)
+RECOVERY_CODES = {"eq25": 0.0, "least-squares": 1.0, "h-weighted": 2.0}  # observer.force_recovery
 I_HEAD = 6
 
 
@@ -75,7 +76,8 @@ def work_size(n, n_p):
 def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -> IdentifiedObserver:
     """The bundle of `inner` (an observer kind's) with the estimator of `config`
     (an IdentificationConfig) on the observer's model p_model; the correction of (I-7) goes
-    through the observer's own force recovery ("eq25" or "least-squares")."""
+    through the observer's own force recovery (`observer.force_recovery`: "eq25",
+    "least-squares" or "h-weighted")."""
     n, n_p = robot.n, len(robot.p_nominal)
     rho = config.forgetting(control_period)
     recovery = force_recovery
@@ -86,7 +88,7 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               config.significance, float(n_p),
                               1.0 / (config.filter_rate * config.update_every * control_period),
                               config.friction_gate,
-                              1.0 if recovery == "least-squares" else 0.0], R0])
+                              RECOVERY_CODES[recovery]], R0])
     ident = np.zeros(ident_size(n, n_p))
     nth = n_p + n
     R = _ident_views(ident, n, n_p)[6]
@@ -227,13 +229,26 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)
     constraint_jacobian(surface, x, J, J_phi)
-    n_x, n_y = normal(surface, x)
-    if params[P_RECOVERY] > 0.0:  # least squares: lam = J_phi tau / |J_phi|^2
+    n_x, n_y, _ = normal(surface, x)
+    recovery = params[P_RECOVERY]
+    if recovery == 1.0:  # least squares: lam = J_phi tau / |J_phi|^2
         norm2 = 0.0
         for j in range(n):
             norm2 += J_phi[j] * J_phi[j]
         for j in range(n):
             g[j] = J_phi[j] / norm2
+    elif recovery == 2.0:  # H-weighted: lam = J_phi H^-1 tau / (J_phi H^-1 J_phi^T)
+        for i in range(n):
+            for j in range(n):
+                L[i, j] = H[i, j]  # L: free until the update's factorisation
+        Ln = L[0:n, 0:n]
+        cholesky_in_place(Ln)
+        cholesky_solve(Ln, J_phi, g)
+        den = 0.0
+        for j in range(n):
+            den += J_phi[j] * g[j]
+        for j in range(n):
+            g[j] = g[j] / den
     else:  # eq. (25): lam = g . tau, g the recovery of a unit torque on each joint
         for j in range(n):
             for r in range(n):

@@ -104,6 +104,13 @@ def _register_kinds():
                                   default=k in DEFAULT_GPI_ORDERS)
         elif kind not in ESTIMATORS:
             add_estimator(kind, {"kind": kind}, cls.LABEL if cls.READS_TRUTH else kind)
+    for kind, cls in observers.REGISTRY.items():  # issue 13: + online identification
+        if cls.DISTURBANCE_TORQUE:
+            base = "gpi-k2" if kind == "gpi" else kind
+            name = f"identified-{base}"
+            if name not in ESTIMATORS:
+                add_estimator(name, {**ESTIMATORS[base].settings, "model": "identified"},
+                              f"{ESTIMATORS[base].label} + identification")
     for kind in controllers.REGISTRY:
         if kind not in CONTROLLERS:
             add_controller(kind, {"kind": kind})
@@ -147,6 +154,13 @@ def estimators() -> dict[str, dict]:
 def controller_rows() -> dict[str, dict]:
     """Controller name -> the ControllerConfig fields it sets (kind, and a preset's gains)."""
     return {name: dict(e.settings) for name, e in _rows(CONTROLLERS).items()}
+
+
+def _observer_model(name, base) -> str:
+    """The observer model of estimator `name` on `base` ('-' for ideal sensors)."""
+    if _reads_truth(name):
+        return "-"
+    return estimators().get(name, {}).get("model", base.observer.model)
 
 
 def _reads_truth(name: str) -> bool:
@@ -447,7 +461,7 @@ def csv_text(rows, base) -> str:
     for row in rows:
         c = row.combination
         cells = [base.name, c.estimator, c.controller, c.sensing or "scenario", _recovery_of(row),
-                 "-" if _reads_truth(c.estimator) else base.observer.model,
+                 _observer_model(c.estimator, base),
                  row.status, "" if row.diverged_at is None else f"{row.diverged_at:.4f}",
                  "" if row.in_contact is None else str(row.in_contact).lower(),
                  f"{row.runtime:.3f}"]
@@ -510,7 +524,9 @@ def markdown_text(rows, base, total_runtime=None) -> str:
                        "reproduces Fig. 4(c))",
                "nominal": " (the believed starting parameters; a change is not followed)",
                "adaptive": " (the controller's p̂)"}.get(model, "")
-    lines += [f"Observer parameter model of every model-based estimator: `{model}`{meaning}. "
+    lines += [f"Observer parameter model of every model-based estimator: `{model}`{meaning}"
+              " (`+ identification`: the believed model with online identification of its "
+              "error, `observer.model = \"identified\"`). "
               "The oracle reads the plant's true velocity and force (ideal sensors).",
               "",
               "Contact: λ > 0 at every sample of the run (the whole run, from t = 0). "

@@ -68,6 +68,7 @@ class MomentumConfig(DisturbanceObserverConfig):
     of the external torque with gain `momentum_gain` (1/s)."""
 
     LABEL = "dirty-derivative velocity + generalised-momentum observer"
+    DISTURBANCE_TORQUE = True  # H_m z_hat = r, the momentum residual
 
     kind: str = "momentum"
     # a 200 rad/s cutoff keeps the filter lag (about qdd / cutoff) near 1e-3 rad/s on the

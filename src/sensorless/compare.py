@@ -394,6 +394,8 @@ def _settings(config) -> dict:
     out = {}
     for f in dataclasses.fields(config):
         value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):  # a sub-table, e.g. [observer.identification]
+            value = _settings(value)
         out[f.name] = list(value) if isinstance(value, tuple) else value
     return out
 

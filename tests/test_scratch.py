@@ -88,15 +88,14 @@ def test_declared_scratch_is_what_the_kernels_use(robot, observer, controller):
 def test_a_builder_that_allocates_less_than_its_kernels_declare_is_refused(monkeypatch):
     sc = scenarios.load("paper-fig2-3")
     n = 3
-    # the GPI observer's kernels declare 2 n (its own) + n^2 + n (the A465 computes
-    # H^-1 (tau - N) without scratch, so only the default would add it) ... here: what the
-    # declaration says, from the kernels, not from the builder
+    # the GPI observer's kernels declare 2 n of their own, plus what H^-1 (tau - N) and
+    # eq. (25) declare: nothing for the A465, whose closed forms use no scratch
     args = loop_arguments(prepare(sc))
     c = WorkContext(n, 15, 3, 3, args.robot, args.surface)
     need = max(work_of(observers.advance, c, args.observer),
                work_of(observers.estimate, c, args.observer))
     assert need == 2 * n  # x2_hat and H^-1 (tau - N); eq. (25) and H^-1 are closed form
-    monkeypatch.setattr(gpi, "work_size", lambda n: 2 * n - 1)
+    monkeypatch.setattr(gpi, "work_size", lambda n, *task_sizes: 2 * n - 1)
     with pytest.raises(ConfigError) as info:
         prepare(sc)
     message = str(info.value)

@@ -23,6 +23,7 @@ from .errors import ConfigError
 from .observers import ObserverConfig
 from .sensing import SensingConfig
 from .surfaces import SurfaceConfig
+from . import surfaces_spatial  # noqa: F401  (registers the 3-D surface kinds)
 from .trajectories import PaperForceProfile, QuinticMove
 
 CONTACT_MODELS = ("rigid", "compliant")
@@ -224,6 +225,8 @@ class Scenario:
     model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    # a spatial robot's task ([task], tasks_spatial.TaskConfig); planar ones use trajectory
+    task: object = None
 
     def __post_init__(self):
         validate.string(self, "name")
@@ -259,3 +262,6 @@ class Scenario:
                           ("controller", ControllerConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(name, getattr(self, name), "expected a table of settings")
+        from .tasks_spatial import TaskConfig
+        if self.task is not None and not isinstance(self.task, TaskConfig):
+            raise ConfigError("task", self.task, "expected a [task] table with a kind")

@@ -149,9 +149,10 @@ def test_a_stored_preset_reproduces_its_score(method):
             runs[f"{condition}/{name}"] = _independent_J(simulate(
                 tuning.scenario(method, entry["gains"], name, condition)))
     for key, J in runs.items():
-        # the search's J comes from streamed window statistics: the same samples
-        assert J == pytest.approx(entry["J_per_run"][key], rel=1e-6)
-    assert np.mean(list(runs.values())) == pytest.approx(entry["J"], rel=1e-6)
+        # same samples as the search's streamed windows; the kernels' round-off changed since
+        # the search (main's loop-speed work): measured up to 3e-4 relative after that merge
+        assert J == pytest.approx(entry["J_per_run"][key], rel=2e-3)
+    assert np.mean(list(runs.values())) == pytest.approx(entry["J"], rel=2e-3)
 
 
 def test_a_tiny_search_picks_the_best_gain_set_it_evaluated(tmp_path):

@@ -96,7 +96,7 @@ def test_a_builder_that_allocates_less_than_its_kernels_declare_is_refused(monke
     need = max(work_of(observers.advance, c, args.observer),
                work_of(observers.estimate, c, args.observer))
     assert need == 2 * n  # x2_hat and H^-1 (tau - N); eq. (25) and H^-1 are closed form
-    monkeypatch.setattr(gpi, "work_size", lambda n: 2 * n - 1)
+    monkeypatch.setattr(gpi, "work_size", lambda n, *task_sizes: 2 * n - 1)
     with pytest.raises(ConfigError) as info:
         prepare(sc)
     message = str(info.value)

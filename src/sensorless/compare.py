@@ -437,8 +437,8 @@ def csv_text(rows, base) -> str:
     observer and controller settings as JSON."""
     names = list(windows(base))
     keys = [key for key, _, _ in FIGURES]
-    header = (["scenario", "estimator", "controller", "sensing", "force_recovery",
-               "observer_model", "status", "diverged_at_s", "in_contact", "runtime_s"]
+    header = (["scenario", "estimator", "controller", "observer_model", "status",
+               "diverged_at_s", "in_contact", "runtime_s", "sensing", "force_recovery"]
               + [f"{w}.{k}" for w in names for k in keys]
               + ["observer_settings", "controller_settings"])
     out = io.StringIO()
@@ -446,11 +446,11 @@ def csv_text(rows, base) -> str:
     writer.writerow(header)
     for row in rows:
         c = row.combination
-        cells = [base.name, c.estimator, c.controller, c.sensing or "scenario", _recovery_of(row),
+        cells = [base.name, c.estimator, c.controller,
                  "-" if _reads_truth(c.estimator) else base.observer.model,
                  row.status, "" if row.diverged_at is None else f"{row.diverged_at:.4f}",
                  "" if row.in_contact is None else str(row.in_contact).lower(),
-                 f"{row.runtime:.3f}"]
+                 f"{row.runtime:.3f}", c.sensing or "scenario", _recovery_of(row)]
         for w in names:
             m = row.metrics.get(w, {})
             cells += [repr(m[k]) if k in m else "" for k in keys]

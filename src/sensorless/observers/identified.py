@@ -78,6 +78,11 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
     (an IdentificationConfig) on the observer's model p_model; the correction of (I-7) goes
     through the observer's own force recovery (`observer.force_recovery`: "eq25",
     "least-squares" or "h-weighted")."""
+    if getattr(robot, "task_dim", 3) != 3 or getattr(robot, "pose_size", 3) != 3:
+        # its scratch, eq. (25) and (x, y) normal are laid out for planar task rows
+        raise ConfigError("observer.model", "identified",
+                          f"not yet for spatial arms (robot '{robot.name}' has "
+                          f"{robot.task_dim} task rows); allowed on planar arms and the A465")
     n, n_p = robot.n, len(robot.p_nominal)
     rho = config.forgetting(control_period)
     recovery = force_recovery
@@ -173,30 +178,6 @@ def _project_vector(J_phi, v, out):
         out[i] = v[i] - J_phi[i] * r
 
 
-@njit(cache=True, error_model="numpy")
-def _eq25(J, n_x, n_y, tau, A, u):
-    """lam from a torque tau = J_phi^T lam (eq. 25 generalised as in
-    `robots.interface.force_from_disturbance`): u = (J J^T)^-1 J tau over the controlled
-    task rows, lam = n_x u_0 + n_y u_1."""
-    n = J.shape[1]
-    m = rb.task_rows(n)
-    for r in range(m):
-        acc = 0.0
-        for j in range(n):
-            acc += J[r, j] * tau[j]
-        u[r] = acc
-        for s in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += J[r, j] * J[s, j]
-            A[r, s] = acc
-    Am = A[0:m, 0:m]
-    cholesky_in_place(Am)
-    um = u[0:m]
-    cholesky_solve(Am, um, um)
-    return n_x * u[0] + n_y * u[1]
-
-
 @implement(estimate, IdentifiedObserver)
 def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     lam_hat = estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat)
@@ -253,7 +234,7 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
         for j in range(n):
             for r in range(n):
                 qw[r] = 1.0 if r == j else 0.0
-            g[j] = _eq25(J, n_x, n_y, qw, A, u)
+            g[j] = rb.task_space_force(J, rb.task_rows(n), n_x, n_y, 0.0, qw, A, u)
     a = params[P_A]
     started = observer.ident[I_STARTED] > 0.0
     for j in range(n):  # (I-5): no acceleration estimate, the filtered derivative of qd_hat

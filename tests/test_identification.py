@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sensorless import scenarios, simulate
+from sensorless import force_recovery, scenarios, simulate
 from sensorless.errors import ConfigError
 from sensorless.identification import IdentificationConfig, normal_force_bound
 from sensorless.loop import closed_loop
@@ -194,6 +194,38 @@ def test_standstill_bound_matches_the_jacobian():
     # a static torque along J_phi^T is invisible to Q (eq. 5): it cannot be identified away
     Q = surface.Q(robot, q)
     assert np.max(np.abs(Q @ J_phi)) < 1e-12
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig4-identified", "planar-2link-line"])
+def test_correction_uses_the_runs_force_recovery(scenario, rng):
+    """The correction of (I-7) goes through the bundle of observer.force_recovery: its row g
+    (g . w = lam_hat of a disturbance torque w) equals force_recovery's kernels on the same
+    (q, w, z = H^-1 w) for each recovery, is exact for a pure contact torque, and differs
+    between the recoveries (so a run given the wrong one would fail here)."""
+    rows = {}
+    for name in force_recovery.RECOVERIES:
+        prep = prepare(scenarios.load(scenario, ["observer.model=identified",
+                                                 f"observer.force_recovery={name}"]))
+        args = loop_arguments(prep)
+        robot, surface = prep.robot, prep.surface
+        q = prep.references.q_des[len(prep.t) // 3]  # a pose on the surface, mid-path
+        p = prep.p_believed
+        g = identified.recovery_row(args.observer, args.robot, args.surface, q, p)
+        reference = force_recovery.build(name, robot.n)
+        H = robot.H(q, p)
+        J_phi = surface.J_phi(robot, q)
+        for trial in range(3):
+            w = rng.normal(size=robot.n) * 5.0  # N m, a disturbance of the paper's order
+            lam_a, lam_w = force_recovery.recover(reference, args.robot, args.surface, q, p,
+                                                  w, np.linalg.solve(H, w))
+            # round-off of n x n solves on O(10) numbers
+            assert g @ w == pytest.approx(lam_w, abs=1e-9)
+            assert g @ w == pytest.approx(lam_a, abs=1e-9)
+        assert g @ J_phi == pytest.approx(1.0, abs=1e-12)  # every recovery: a^T J_phi^T = 1
+        rows[name] = g
+    values = list(rows.values())
+    assert all(np.linalg.norm(values[i] - values[j]) > 1e-3 * np.linalg.norm(values[i])
+               for i in range(3) for j in range(i))
 
 
 def test_identification_reads_no_truth():

@@ -14,7 +14,8 @@ Every M control periods (an update instant t_k), `estimate` samples into the scr
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)
 and `advance` then updates, with Phi_f = F[Q Phi(y, qd_hat, 0)] + Q H_Y(y) qdd_f, w_f = F[Q w],
     R <- rho R + (1 - rho) R0 + Phi_f^T Phi_f,  b <- rho b - Phi_f^T w_f,  theta = R^-1 b (I-6)
-    d = g . Phi theta, g the observer's force recovery of a torque (eq. 25 or least squares)
+    d = g . Phi theta, g . tau the run's force recovery of a torque tau (force_recovery's
+        bundle, observer.force_recovery: eq. 25, least squares or h-weighted)
 and advances the filters F = a / (s + a) over the M periods (forward Euler, step M T).
 At every t_k: lam_hat = (the observer's own lam_hat) + d, i.e. eq. (25) of w + Phi theta
 (I-7) with the correction held between updates (so that the per-step cost is the
@@ -44,22 +45,24 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .. import force_recovery as recoveries
 from ..errors import ConfigError
 from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from ..surfaces import constraint_jacobian, normal
+from ..surfaces import constraint_jacobian
 from . import advance, estimate
 
 # `state` is the inner observer's state (the same array), so that resetting an observer's
 # state (realtime) re-initialises its estimates and keeps the identified model.
-IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work")
+# `recovery` is a bundle of sensorless.force_recovery (observer.force_recovery): numba picks
+# its kernel when it compiles the loop, as for the observer kinds themselves.
+IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
-(P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_KAPPA, P_NP, P_CORRELATED, P_GATE,
- P_RECOVERY) = range(12)
-P_HEAD = 12
+(P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_KAPPA, P_NP, P_CORRELATED,
+ P_GATE) = range(11)
+P_HEAD = 11
 I_K, I_STARTED, I_SSR, I_COUNT, I_DLAM, I_SAMPLED = range(6)
-RECOVERY_CODES = {"eq25": 0.0, "least-squares": 1.0, "h-weighted": 2.0}  # observer.force_recovery
 I_HEAD = 6
 
 
@@ -70,7 +73,7 @@ def ident_size(n, n_p):
 
 def work_size(n, n_p):
     nth = n_p + n
-    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + 12 + nth
+    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + nth
 
 
 def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -> IdentifiedObserver:
@@ -85,21 +88,20 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                           f"{robot.task_dim} task rows); allowed on planar arms and the A465")
     n, n_p = robot.n, len(robot.p_nominal)
     rho = config.forgetting(control_period)
-    recovery = force_recovery
     R0 = config.prior_information(p_model, n)
     start = int(math.ceil(config.start / control_period - 1e-9))
     params = np.concatenate([[control_period, config.filter_rate, rho, float(config.update_every),
                               config.coulomb_speed, float(start), 1.0 if config.coulomb else 0.0,
                               config.significance, float(n_p),
                               1.0 / (config.filter_rate * config.update_every * control_period),
-                              config.friction_gate,
-                              RECOVERY_CODES[recovery]], R0])
+                              config.friction_gate], R0])
     ident = np.zeros(ident_size(n, n_p))
     nth = n_p + n
     R = _ident_views(ident, n, n_p)[6]
     for c in range(nth):
         R[c, c] = R0[c]
-    return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p)))
+    return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p)),
+                              recoveries.build(force_recovery, n, *rb.task_sizes(robot)))
 
 
 def theta(observer: IdentifiedObserver) -> np.ndarray:
@@ -143,10 +145,8 @@ def _work_views(work, n, n_p):
     zero = work[o:o + n]; o += n
     c = work[o:o + n]; o += n
     x = work[o:o + 3]; o += 3
-    A = work[o:o + 9].reshape((3, 3)); o += 9
-    u = work[o:o + 3]; o += 3
     col = work[o:o + nth]
-    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, c, x, A, u, col
+    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, c, x, col
 
 
 @njit(cache=True, error_model="numpy")
@@ -178,6 +178,37 @@ def _project_vector(J_phi, v, out):
         out[i] = v[i] - J_phi[i] * r
 
 
+@njit(cache=True, error_model="numpy")
+def _recovery_row(observer, robot, surface, kin, y, p_model, H, L, e, z, g):
+    """g with g . tau = the run's force recovery (force_recovery.from_torque, linear in the
+    torque) of a joint torque tau: one unit torque e_j per joint, with z = H^-1 e_j for the
+    recoveries that work on the acceleration-level disturbance. L (n x n) is scratch."""
+    n = y.shape[0]
+    for i in range(n):
+        for j in range(n):
+            L[i, j] = H[i, j]
+    cholesky_in_place(L)
+    for j in range(n):
+        for r in range(n):
+            e[r] = 1.0 if r == j else 0.0
+        cholesky_solve(L, e, z)
+        g[j] = recoveries.from_torque(observer.recovery, robot, surface, kin, y, p_model, e, z)
+
+
+@njit(cache=True)
+def recovery_row(observer, robot, surface, q, p):
+    """The row g of the estimator's force recovery at q on the model p (`_recovery_row`):
+    a Python entry point for tests (g . w is lam_hat of a disturbance torque w)."""
+    n = q.shape[0]
+    kin = rb.at(robot, q)
+    H = np.zeros((n, n))
+    rb.inertia(robot, kin, q, p, H)
+    g = np.zeros(n)
+    _recovery_row(observer, robot, surface, kin, q, p, H, np.zeros((n, n)), np.zeros(n),
+                  np.zeros(n), g)
+    return g
+
+
 @implement(estimate, IdentifiedObserver)
 def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     lam_hat = estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat)
@@ -198,7 +229,7 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     n_p = int(params[P_NP])
     nth = n_p + n
     th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(observer.ident, n, n_p)
-    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x, A, u,
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x,
      col) = _work_views(observer.work, n, n_p)
     rb.inertia(robot, kin, y, p_model, H)
     for i in range(n):  # (I-2)
@@ -210,31 +241,8 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)
     constraint_jacobian(surface, x, J, J_phi)
-    n_x, n_y, _ = normal(surface, x)
-    recovery = params[P_RECOVERY]
-    if recovery == 1.0:  # least squares: lam = J_phi tau / |J_phi|^2
-        norm2 = 0.0
-        for j in range(n):
-            norm2 += J_phi[j] * J_phi[j]
-        for j in range(n):
-            g[j] = J_phi[j] / norm2
-    elif recovery == 2.0:  # H-weighted: lam = J_phi H^-1 tau / (J_phi H^-1 J_phi^T)
-        for i in range(n):
-            for j in range(n):
-                L[i, j] = H[i, j]  # L: free until the update's factorisation
-        Ln = L[0:n, 0:n]
-        cholesky_in_place(Ln)
-        cholesky_solve(Ln, J_phi, g)
-        den = 0.0
-        for j in range(n):
-            den += J_phi[j] * g[j]
-        for j in range(n):
-            g[j] = g[j] / den
-    else:  # eq. (25): lam = g . tau, g the recovery of a unit torque on each joint
-        for j in range(n):
-            for r in range(n):
-                qw[r] = 1.0 if r == j else 0.0
-            g[j] = rb.task_space_force(J, rb.task_rows(n), n_x, n_y, 0.0, qw, A, u)
+    # g: L and col are free until _learn (its factorisation, its Phi^T g)
+    _recovery_row(observer, robot, surface, kin, y, p_model, H, L[0:n, 0:n], qw, col[0:n], g)
     a = params[P_A]
     started = observer.ident[I_STARTED] > 0.0
     for j in range(n):  # (I-5): no acceleration estimate, the filtered derivative of qd_hat
@@ -267,7 +275,7 @@ def _learn(observer, n):
         return
     ident[I_SAMPLED] = 0.0
     th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(ident, n, n_p)
-    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x, A, u,
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x,
      col) = _work_views(observer.work, n, n_p)
     if ident[I_STARTED] == 0.0:  # the filters start on the current values
         ident[I_STARTED] = 1.0

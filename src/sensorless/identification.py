@@ -56,6 +56,15 @@ class IdentificationConfig:
     # 3 coulomb_speed: below it tanh(qd / v_c) < 0.995, the sign of the friction is not
     # defined by the estimated velocity (docs/identification.md §5)
     friction_gate: float = field(default=0.06, metadata={"unit": "rad/s", "range": ">= 0 (0 = off)"})
+    # (I-11): one column J_t^T |lam_hat| tanh(v_t / surface_speed) for the surface's
+    # Coulomb friction coefficient mu (prior sigma prior_surface); gated below
+    # 3 surface_speed when friction_gate > 0
+    surface_friction: bool = field(default=False, metadata={"unit": "—", "range": "true or false"})
+    surface_speed: float = field(default=0.005, metadata={"unit": "m/s", "range": "> 0"})
+    prior_surface: float = field(default=0.3, metadata={"unit": "—", "range": "> 0"})
+    # (I-12): weight an update by sigma_e^2 / (sigma_e^2 + s^2), s the static friction
+    # the identified levels allow at the current speeds (docs/identification.md §5)
+    static_weighting: bool = field(default=False, metadata={"unit": "—", "range": "true or false"})
 
     def __post_init__(self):
         validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")
@@ -69,6 +78,10 @@ class IdentificationConfig:
         validate.number(self, "significance", minimum=0.0, maximum=100.0,
                         allowed="allowed: a number of standard deviations from 0 (off) to 100")
         validate.number(self, "friction_gate", minimum=0.0, allowed="allowed: a speed >= 0 rad/s (0: off)")
+        _boolean(self, "surface_friction")
+        _boolean(self, "static_weighting")
+        validate.positive(self, "surface_speed", allowed="allowed: a positive number of m/s")
+        validate.positive(self, "prior_surface")
 
     def forgetting(self, control_period) -> float:
         """rho of (I-6); ConfigError if the horizon is not longer than one update."""
@@ -90,7 +103,8 @@ class IdentificationConfig:
         scale = np.abs(np.asarray(p_model, float))
         floor = 1e-3 * float(np.max(scale)) if np.max(scale) > 0 else 1.0
         sigma = np.concatenate([self.prior_relative * np.maximum(scale, floor),
-                                np.full(n, self.prior_coulomb)])
+                                np.full(n, self.prior_coulomb),
+                                [self.prior_surface] if self.surface_friction else []])
         return (self.residual_level / sigma) ** 2
 
 

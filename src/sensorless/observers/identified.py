@@ -50,7 +50,7 @@ from ..errors import ConfigError
 from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from ..surfaces import constraint_jacobian
+from ..surfaces import constraint_jacobian, normal
 from . import advance, estimate
 
 # `state` is the inner observer's state (the same array), so that resetting an observer's
@@ -60,19 +60,19 @@ from . import advance, estimate
 IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
 (P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_KAPPA, P_NP, P_CORRELATED,
- P_GATE) = range(11)
-P_HEAD = 11
-I_K, I_STARTED, I_SSR, I_COUNT, I_DLAM, I_SAMPLED = range(6)
-I_HEAD = 6
+ P_GATE, P_NS, P_VT, P_TGATE, P_SE2, P_STATIC) = range(16)
+P_HEAD = 16
+I_K, I_STARTED, I_SSR, I_COUNT, I_DLAM, I_SAMPLED, I_VT, I_LAM, I_JT2 = range(9)
+I_HEAD = 9
 
 
-def ident_size(n, n_p):
-    nth = n_p + n
+def ident_size(n, n_p, n_s=0):
+    nth = n_p + n + n_s
     return I_HEAD + 3 * nth + 2 * n + nth * nth + n * nth
 
 
-def work_size(n, n_p):
-    nth = n_p + n
+def work_size(n, n_p, n_s=0):
+    nth = n_p + n + n_s
     return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + nth
 
 
@@ -87,6 +87,7 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                           f"not yet for spatial arms (robot '{robot.name}' has "
                           f"{robot.task_dim} task rows); allowed on planar arms and the A465")
     n, n_p = robot.n, len(robot.p_nominal)
+    n_s = 1 if config.surface_friction else 0
     rho = config.forgetting(control_period)
     R0 = config.prior_information(p_model, n)
     start = int(math.ceil(config.start / control_period - 1e-9))
@@ -94,26 +95,28 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               config.coulomb_speed, float(start), 1.0 if config.coulomb else 0.0,
                               config.significance, float(n_p),
                               1.0 / (config.filter_rate * config.update_every * control_period),
-                              config.friction_gate], R0])
-    ident = np.zeros(ident_size(n, n_p))
-    nth = n_p + n
-    R = _ident_views(ident, n, n_p)[6]
+                              config.friction_gate, float(n_s), config.surface_speed,
+                              3.0 * config.surface_speed if config.friction_gate > 0 else 0.0,
+                              config.residual_level ** 2,
+                              1.0 if config.static_weighting else 0.0], R0])
+    ident = np.zeros(ident_size(n, n_p, n_s))
+    nth = n_p + n + n_s
+    R = _ident_views(ident, n, nth)[6]
     for c in range(nth):
         R[c, c] = R0[c]
-    return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p)),
+    return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p, n_s)),
                               recoveries.build(force_recovery, n, *rb.task_sizes(robot)))
 
 
 def theta(observer: IdentifiedObserver) -> np.ndarray:
-    """theta = (Delta_p, f_c) as identified so far (a copy)."""
-    n_p = int(observer.params[P_NP])
-    n = (len(observer.params) - P_HEAD) - n_p
-    return _ident_views(observer.ident, n, n_p)[0].copy()
+    """theta = (Delta_p, f_c[, mu]) as identified so far (a copy)."""
+    nth = len(observer.params) - P_HEAD
+    n = nth - int(observer.params[P_NP]) - int(observer.params[P_NS])
+    return _ident_views(observer.ident, n, nth)[0].copy()
 
 
 @njit(cache=True, error_model="numpy")
-def _ident_views(ident, n, n_p):
-    nth = n_p + n
+def _ident_views(ident, n, nth):
     o = I_HEAD
     th = ident[o:o + nth]; o += nth
     th_applied = ident[o:o + nth]; o += nth
@@ -126,8 +129,7 @@ def _ident_views(ident, n, n_p):
 
 
 @njit(cache=True, error_model="numpy")
-def _work_views(work, n, n_p):
-    nth = n_p + n
+def _work_views(work, n, n_p, nth):
     o = 0
     Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
     Y0 = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
@@ -211,26 +213,27 @@ def recovery_row(observer, robot, surface, q, p):
 
 @implement(estimate, IdentifiedObserver)
 def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
-    lam_hat = estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat)
     ident = observer.ident
+    # (I-7): the correction of the last update, held
+    lam_hat = estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat) + ident[I_DLAM]
     k = ident[I_K]
     params = observer.params
     if k >= params[P_START] and int(k - params[P_START]) % int(params[P_M]) == 0:
-        _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat)
-    return lam_hat + ident[I_DLAM]  # (I-7): the correction of the last update, held
+        _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat)
+    return lam_hat
 
 
 @njit(cache=True, error_model="numpy")
-def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
+def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     """At an update instant: w (I-2), the regressor rows (I-3) at (y, qd_hat, qdd_f), their
     projections by Q (I-4) and the row g of the force recovery, into the scratch."""
     n = y.shape[0]
     params = observer.params
     n_p = int(params[P_NP])
-    nth = n_p + n
-    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(observer.ident, n, n_p)
+    nth = len(params) - P_HEAD
+    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(observer.ident, n, nth)
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x,
-     col) = _work_views(observer.work, n, n_p)
+     col) = _work_views(observer.work, n, n_p, nth)
     rb.inertia(robot, kin, y, p_model, H)
     for i in range(n):  # (I-2)
         acc = 0.0
@@ -258,6 +261,22 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
         for j in range(n):
             rows0[i, n_p + j] = math.tanh(qd_hat[j] / v_c) if (coulomb and i == j) else 0.0
             rowsH[i, n_p + j] = 0.0
+    if params[P_NS] > 0.0:  # (I-11): surface Coulomb friction, J_t^T |lam_hat| tanh(v_t / v_ts)
+        n_x, n_y, _ = normal(surface, x)
+        v_t = 0.0
+        for j in range(n):
+            qw[j] = n_y * J[0, j] - n_x * J[1, j]  # J_t, tangent (n_y, -n_x) as the plant's
+            v_t += qw[j] * qd_hat[j]
+        slip = abs(lam_hat) * math.tanh(v_t / params[P_VT])
+        observer.ident[I_VT] = v_t
+        observer.ident[I_LAM] = abs(lam_hat)
+        jt2 = 0.0
+        for j in range(n):
+            jt2 += qw[j] * qw[j]
+        observer.ident[I_JT2] = jt2
+        for i in range(n):
+            rows0[i, n_p + n] = qw[i] * slip
+            rowsH[i, n_p + n] = 0.0
     observer.ident[I_SAMPLED] = 1.0
 
 
@@ -268,15 +287,15 @@ def _learn(observer, n):
     params = observer.params
     ident = observer.ident
     n_p = int(params[P_NP])
-    nth = n_p + n
+    nth = len(params) - P_HEAD
     k = ident[I_K]
     ident[I_K] = k + 1.0
     if ident[I_SAMPLED] == 0.0:
         return
     ident[I_SAMPLED] = 0.0
-    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(ident, n, n_p)
+    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(ident, n, nth)
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x,
-     col) = _work_views(observer.work, n, n_p)
+     col) = _work_views(observer.work, n, n_p, nth)
     if ident[I_STARTED] == 0.0:  # the filters start on the current values
         ident[I_STARTED] = 1.0
         for j in range(n):
@@ -301,16 +320,34 @@ def _learn(observer, n):
             if abs(qd_copy[j]) < gate:
                 for i in range(n):
                     QP[i, n_p + j] = 0.0
+        if params[P_NS] > 0.0 and abs(ident[I_VT]) < params[P_TGATE]:  # the tool near rest
+            for i in range(n):
+                QP[i, n_p + n] = 0.0
+    gamma = 1.0
+    if params[P_STATIC] > 0.0:
+        # (I-12): near rest the friction holds the arm with any torque its levels allow,
+        # a term of no regressor: its variance s^2 (from the identified levels) lowers the
+        # weight of the update to sigma_e^2 / (sigma_e^2 + s^2)
+        v_c = params[P_VC]
+        s2 = 0.0
+        for j in range(n):
+            s_j = max(th[n_p + j], 0.0) * (1.0 - abs(math.tanh(qd_copy[j] / v_c)))
+            s2 += s_j * s_j
+        if params[P_NS] > 0.0:
+            s_t = (max(th[n_p + n], 0.0) * ident[I_LAM]
+                   * (1.0 - abs(math.tanh(ident[I_VT] / params[P_VT]))))
+            s2 += s_t * s_t * ident[I_JT2]
+        gamma = params[P_SE2] / (params[P_SE2] + s2)
     for r in range(nth):
         acc = 0.0
         for i in range(n):
             acc += QP[i, r] * w_f[i]
-        b[r] = rho * b[r] - acc
+        b[r] = rho * b[r] - gamma * acc
         for s_i in range(r + 1):
             acc = 0.0
             for i in range(n):
                 acc += QP[i, r] * QP[i, s_i]
-            R[r, s_i] = rho * R[r, s_i] + acc
+            R[r, s_i] = rho * R[r, s_i] + gamma * acc
         R[r, r] += (1.0 - rho) * R0[r]
     for r in range(nth):
         for s_i in range(r + 1):

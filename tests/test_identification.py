@@ -198,11 +198,12 @@ def test_standstill_bound_matches_the_jacobian():
 
 @pytest.mark.parametrize("scenario", ["paper-fig4-identified", "planar-2link-line"])
 def test_correction_uses_the_runs_force_recovery(scenario, rng):
-    """The correction of (I-7) goes through the bundle of observer.force_recovery: its row g
-    (g . w = lam_hat of a disturbance torque w) equals force_recovery's kernels on the same
-    (q, w, z = H^-1 w) for each recovery, is exact for a pure contact torque, and differs
-    between the recoveries (so a run given the wrong one would fail here)."""
-    rows = {}
+    """The correction of (I-7) is the bundle of observer.force_recovery applied to the
+    torque Phi theta: for each recovery it equals force_recovery's kernels on the same
+    (q, v, z = H^-1 v), and the row a of that recovery built here with numpy from H, J and
+    the normal (a . J_phi^T = 1); the rows differ, so a correction through the wrong
+    recovery (or the wrong H, z or model) fails here."""
+    from test_force_recovery import _rows  # the numpy rows of the three recoveries
     for name in force_recovery.RECOVERIES:
         prep = prepare(scenarios.load(scenario, ["observer.model=identified",
                                                  f"observer.force_recovery={name}"]))
@@ -210,22 +211,19 @@ def test_correction_uses_the_runs_force_recovery(scenario, rng):
         robot, surface = prep.robot, prep.surface
         q = prep.references.q_des[len(prep.t) // 3]  # a pose on the surface, mid-path
         p = prep.p_believed
-        g = identified.recovery_row(args.observer, args.robot, args.surface, q, p)
+        J_phi, H, rows = _rows(robot, surface, q, p)
         reference = force_recovery.build(name, robot.n)
-        H = robot.H(q, p)
-        J_phi = surface.J_phi(robot, q)
         for trial in range(3):
-            w = rng.normal(size=robot.n) * 5.0  # N m, a disturbance of the paper's order
+            v = rng.normal(size=robot.n) * 5.0  # N m, a correction of the paper's order
+            d = identified.recover_torque(args.observer, args.robot, args.surface, q, p, v)
             lam_a, lam_w = force_recovery.recover(reference, args.robot, args.surface, q, p,
-                                                  w, np.linalg.solve(H, w))
+                                                  v, np.linalg.solve(H, v))
             # round-off of n x n solves on O(10) numbers
-            assert g @ w == pytest.approx(lam_w, abs=1e-9)
-            assert g @ w == pytest.approx(lam_a, abs=1e-9)
-        assert g @ J_phi == pytest.approx(1.0, abs=1e-12)  # every recovery: a^T J_phi^T = 1
-        rows[name] = g
-    values = list(rows.values())
-    assert all(np.linalg.norm(values[i] - values[j]) > 1e-3 * np.linalg.norm(values[i])
-               for i in range(3) for j in range(i))
+            assert d == pytest.approx(lam_w, abs=1e-9)
+            assert d == pytest.approx(lam_a, abs=1e-9)
+            assert d == pytest.approx(rows[name] @ v, abs=1e-9)
+        others = [a for key, a in rows.items() if key != name]
+        assert all(np.linalg.norm(rows[name] - a) > 1e-3 * np.linalg.norm(a) for a in others)
 
 
 def test_identification_reads_no_truth():

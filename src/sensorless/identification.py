@@ -38,8 +38,8 @@ class IdentificationConfig:
     `horizon`, a least-squares update every `update_every` periods from `start` (I-6);
     Coulomb columns tanh(qd_hat / `coulomb_speed`) if `coulomb` (I-3); the prior
     R0 = (`residual_level` / sigma)^2 with sigma = `prior_relative` abs(p_i) or
-    `prior_coulomb`; optional `significance` test (kappa standard deviations) and
-    `friction_gate` (a joint slower than this does not update its Coulomb column)."""
+    `prior_coulomb`; `friction_gate` (a joint slower than this does not update its Coulomb
+    column); the measured options `surface_friction` (I-11) and `static_weighting` (I-12)."""
 
     SECTION = "observer.identification"
 
@@ -52,7 +52,6 @@ class IdentificationConfig:
     prior_relative: float = field(default=0.2, metadata={"unit": "— (of abs(p_i))", "range": "> 0"})
     prior_coulomb: float = field(default=3.0, metadata={"unit": "N m", "range": "> 0"})
     residual_level: float = field(default=0.5, metadata={"unit": "N m", "range": "> 0"})
-    significance: float = field(default=0.0, metadata={"unit": "standard deviations", "range": "0 (off) to 100"})
     # 3 coulomb_speed: below it tanh(qd / v_c) < 0.995, the sign of the friction is not
     # defined by the estimated velocity (docs/identification.md §5)
     friction_gate: float = field(default=0.06, metadata={"unit": "rad/s", "range": ">= 0 (0 = off)"})
@@ -75,8 +74,6 @@ class IdentificationConfig:
         _boolean(self, "coulomb")
         validate.positive(self, "coulomb_speed", allowed="allowed: a positive number of rad/s")
         validate.positive(self, "prior_relative", "prior_coulomb", "residual_level")
-        validate.number(self, "significance", minimum=0.0, maximum=100.0,
-                        allowed="allowed: a number of standard deviations from 0 (off) to 100")
         validate.number(self, "friction_gate", minimum=0.0, allowed="allowed: a speed >= 0 rad/s (0: off)")
         _boolean(self, "surface_friction")
         _boolean(self, "static_weighting")

@@ -11,30 +11,32 @@ docs/identification.md, (n) the paper's.
 Every M control periods (an update instant t_k), `estimate` samples into the scratch
     w      = H_m(y) z_hat                                     disturbance torque      (I-2)
     Phi    = [Y(y, qd_hat, qd_hat, qdd_f) | diag tanh(qd_hat / v_c)]   regressor      (I-3)
+             (| J_t^T |lam_hat| tanh(v_t / v_ts) if surface_friction: (I-11))
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)
-and `advance` then updates, with Phi_f = F[Q Phi(y, qd_hat, 0)] + Q H_Y(y) qdd_f, w_f = F[Q w],
-    R <- rho R + (1 - rho) R0 + Phi_f^T Phi_f,  b <- rho b - Phi_f^T w_f,  theta = R^-1 b (I-6)
-    d = g . Phi theta, g . tau the run's force recovery of a torque tau (force_recovery's
-        bundle, observer.force_recovery: eq. 25, least squares or h-weighted)
-and advances the filters F = a / (s + a) over the M periods (forward Euler, step M T).
-At every t_k: lam_hat = (the observer's own lam_hat) + d, i.e. eq. (25) of w + Phi theta
-(I-7) with the correction held between updates (so that the per-step cost is the
-observer's). A joint slower than the friction gate (default 3 v_c) does not update its
-Coulomb column: there the sign of its friction is not defined by qd_hat (docs §5).
-Optional significance test (kappa > 0): d is applied only if it exceeds kappa standard
-deviations, s^2 (Phi^T g)^T R^-1 (Phi^T g), s^2 the measured prediction-error variance
-(docs §6.3: measured, off by default).
+and updates, with Phi_f = F[Q Phi(y, qd_hat, 0)] + Q H_Y(y) qdd_f, w_f = F[Q w],
+    R <- rho R + (1 - rho) R0 + gamma Phi_f^T Phi_f,  b <- rho b - gamma Phi_f^T w_f,
+    theta = R^-1 b                                                                     (I-6)
+    d = the run's force recovery of the torque Phi theta (force_recovery's bundle of
+        observer.force_recovery: eq. 25, least squares or h-weighted)                  (I-7)
+(gamma = 1, or (I-12) if static_weighting) and advances the filters F = a / (s + a) over
+the M periods (forward Euler, step M T). lam_hat = (the observer's own lam_hat) + d, i.e.
+the recovery of w + Phi theta (I-7) with the correction held for the M periods after the
+update (so that the per-step cost is the observer's). A joint slower than the friction
+gate (default 3 v_c) does not update its Coulomb column: there the sign of its friction is
+not defined by qd_hat (docs §5).
 Q = I - J_phi^T J_phi / |J_phi|^2 (eq. 5) is applied before filtering (§2.4 of the doc).
 
-`advance` uses what `estimate` left in the scratch at the same instant (the loop and the
-per-step API always call them in that order, `loop.control_step`). Nothing here reads the
-plant: only y, the observer's own qd_hat and z_hat, and its model p_model.
+The update runs in `estimate` (it has the surface the recovery needs) after the inner
+observer's estimate; `advance` only counts the periods. Nothing here reads the plant:
+only y, the observer's own qd_hat, z_hat and lam_hat, and its model p_model.
 
-Layouts (n joints, n_p model parameters, n_theta = n_p + n):
-params = (T, a, rho, M, v_c, start step, coulomb 0/1, kappa, n_p, 1 / (a M T), friction gate),
-         then R0 (n_theta)
-ident  = (k, started, weighted sum of squared prediction errors, weighted count), theta (n_theta), theta applied (n_theta), b (n_theta), qd_f (n),
-         w_f (n), R (n_theta^2), Phi_f (n n_theta)
+Layouts (n joints, n_p model parameters, n_s = 1 with surface_friction else 0,
+n_theta = n_p + n + n_s):
+params = (T, a, rho, M, v_c, start step, coulomb 0/1, n_p, friction gate, n_s, v_ts,
+          tangential gate, sigma_e^2, static weighting 0/1), then R0 (n_theta)
+ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2), theta (n_theta),
+         theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), R (n_theta^2),
+         Phi_f (n n_theta)
 """
 
 from __future__ import annotations
@@ -59,11 +61,11 @@ from . import advance, estimate
 # its kernel when it compiles the loop, as for the observer kinds themselves.
 IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
-(P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_KAPPA, P_NP, P_CORRELATED,
- P_GATE, P_NS, P_VT, P_TGATE, P_SE2, P_STATIC) = range(16)
-P_HEAD = 16
-I_K, I_STARTED, I_SSR, I_COUNT, I_DLAM, I_SAMPLED, I_VT, I_LAM, I_JT2 = range(9)
-I_HEAD = 9
+(P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_NP, P_GATE, P_NS, P_VT, P_TGATE,
+ P_SE2, P_STATIC) = range(14)
+P_HEAD = 14
+I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2 = range(6)
+I_HEAD = 6
 
 
 def ident_size(n, n_p, n_s=0):
@@ -73,7 +75,7 @@ def ident_size(n, n_p, n_s=0):
 
 def work_size(n, n_p, n_s=0):
     nth = n_p + n + n_s
-    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + nth
+    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 6 * n + 3 + nth
 
 
 def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -> IdentifiedObserver:
@@ -93,9 +95,7 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
     start = int(math.ceil(config.start / control_period - 1e-9))
     params = np.concatenate([[control_period, config.filter_rate, rho, float(config.update_every),
                               config.coulomb_speed, float(start), 1.0 if config.coulomb else 0.0,
-                              config.significance, float(n_p),
-                              1.0 / (config.filter_rate * config.update_every * control_period),
-                              config.friction_gate, float(n_s), config.surface_speed,
+                              float(n_p), config.friction_gate, float(n_s), config.surface_speed,
                               3.0 * config.surface_speed if config.friction_gate > 0 else 0.0,
                               config.residual_level ** 2,
                               1.0 if config.static_weighting else 0.0], R0])
@@ -145,10 +145,9 @@ def _work_views(work, n, n_p, nth):
     qw = work[o:o + n]; o += n
     qd_copy = work[o:o + n]; o += n
     zero = work[o:o + n]; o += n
-    c = work[o:o + n]; o += n
     x = work[o:o + 3]; o += 3
     col = work[o:o + nth]
-    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, c, x, col
+    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x, col
 
 
 @njit(cache=True, error_model="numpy")
@@ -181,34 +180,24 @@ def _project_vector(J_phi, v, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _recovery_row(observer, robot, surface, kin, y, p_model, H, L, e, z, g):
-    """g with g . tau = the run's force recovery (force_recovery.from_torque, linear in the
-    torque) of a joint torque tau: one unit torque e_j per joint, with z = H^-1 e_j for the
-    recoveries that work on the acceleration-level disturbance. L (n x n) is scratch."""
-    n = y.shape[0]
-    for i in range(n):
-        for j in range(n):
-            L[i, j] = H[i, j]
-    cholesky_in_place(L)
-    for j in range(n):
-        for r in range(n):
-            e[r] = 1.0 if r == j else 0.0
-        cholesky_solve(L, e, z)
-        g[j] = recoveries.from_torque(observer.recovery, robot, surface, kin, y, p_model, e, z)
+def _recover_torque(observer, robot, surface, kin, y, p_model, H, v, z):
+    """The run's force recovery (force_recovery.from_torque of observer.force_recovery's
+    bundle) of the joint torque v, with z = H^-1 v; H (the model inertia at y) is factored
+    in place."""
+    cholesky_in_place(H)
+    cholesky_solve(H, v, z)
+    return recoveries.from_torque(observer.recovery, robot, surface, kin, y, p_model, v, z)
 
 
 @njit(cache=True)
-def recovery_row(observer, robot, surface, q, p):
-    """The row g of the estimator's force recovery at q on the model p (`_recovery_row`):
-    a Python entry point for tests (g . w is lam_hat of a disturbance torque w)."""
+def recover_torque(observer, robot, surface, q, p, v):
+    """`_recover_torque` at q on the model p: a Python entry point for tests (lam_hat of a
+    disturbance torque v as the correction of (I-7) computes it)."""
     n = q.shape[0]
     kin = rb.at(robot, q)
     H = np.zeros((n, n))
     rb.inertia(robot, kin, q, p, H)
-    g = np.zeros(n)
-    _recovery_row(observer, robot, surface, kin, q, p, H, np.zeros((n, n)), np.zeros(n),
-                  np.zeros(n), g)
-    return g
+    return _recover_torque(observer, robot, surface, kin, q, p, H, v.copy(), np.zeros(n))
 
 
 @implement(estimate, IdentifiedObserver)
@@ -220,19 +209,20 @@ def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_ha
     params = observer.params
     if k >= params[P_START] and int(k - params[P_START]) % int(params[P_M]) == 0:
         _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat)
+        _learn(observer, robot, surface, kin, y, p_model)
     return lam_hat
 
 
 @njit(cache=True, error_model="numpy")
 def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     """At an update instant: w (I-2), the regressor rows (I-3) at (y, qd_hat, qdd_f), their
-    projections by Q (I-4) and the row g of the force recovery, into the scratch."""
+    projections by Q (I-4), into the scratch."""
     n = y.shape[0]
     params = observer.params
     n_p = int(params[P_NP])
     nth = len(params) - P_HEAD
     th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(observer.ident, n, nth)
-    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x,
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
      col) = _work_views(observer.work, n, n_p, nth)
     rb.inertia(robot, kin, y, p_model, H)
     for i in range(n):  # (I-2)
@@ -244,8 +234,6 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)
     constraint_jacobian(surface, x, J, J_phi)
-    # g: L and col are free until _learn (its factorisation, its Phi^T g)
-    _recovery_row(observer, robot, surface, kin, y, p_model, H, L[0:n, 0:n], qw, col[0:n], g)
     a = params[P_A]
     started = observer.ident[I_STARTED] > 0.0
     for j in range(n):  # (I-5): no acceleration estimate, the filtered derivative of qd_hat
@@ -277,24 +265,19 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
         for i in range(n):
             rows0[i, n_p + n] = qw[i] * slip
             rowsH[i, n_p + n] = 0.0
-    observer.ident[I_SAMPLED] = 1.0
 
 
 @njit(cache=True, error_model="numpy")
-def _learn(observer, n):
+def _learn(observer, robot, surface, kin, y, p_model):
     """At an update instant, after `_sample`: (I-6), the correction of (I-7) for the next M
     periods, and the filters of (I-5) over those M periods (forward Euler, step M T)."""
+    n = y.shape[0]
     params = observer.params
     ident = observer.ident
     n_p = int(params[P_NP])
     nth = len(params) - P_HEAD
-    k = ident[I_K]
-    ident[I_K] = k + 1.0
-    if ident[I_SAMPLED] == 0.0:
-        return
-    ident[I_SAMPLED] = 0.0
     th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(ident, n, nth)
-    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, g, x,
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
      col) = _work_views(observer.work, n, n_p, nth)
     if ident[I_STARTED] == 0.0:  # the filters start on the current values
         ident[I_STARTED] = 1.0
@@ -305,15 +288,9 @@ def _learn(observer, n):
     rho = params[P_RHO]
     R0 = params[P_HEAD:P_HEAD + nth]
     _project(J_phi, rowsH, QP)  # Phi_f = F[Q Phi] + Q H_Y qdd_f
-    ssq = 0.0
     for i in range(n):
-        e = w_f[i]
         for c in range(nth):
             QP[i, c] += Pf[i, c]
-            e += QP[i, c] * th[c]
-        ssq += e * e  # prediction error of the filtered projected equation (I-6)
-    ident[I_SSR] = rho * ident[I_SSR] + ssq
-    ident[I_COUNT] = rho * ident[I_COUNT] + (n - 1)  # n - m equations per update
     gate = params[P_GATE]
     if gate > 0.0:  # a joint near rest: its Coulomb column is not its friction (§5)
         for j in range(n):
@@ -352,32 +329,15 @@ def _learn(observer, n):
     for r in range(nth):
         for s_i in range(r + 1):
             L[r, s_i] = R[r, s_i]
-    factored = cholesky_in_place(L)
-    if factored:
+    if cholesky_in_place(L):
         cholesky_solve(L, b, th)
-    # (I-7): d = g . Phi(y, qd_hat, qdd_f) theta, held until the next update
-    d = 0.0
-    for c in range(nth):
+    # (I-7): d = the recovery of Phi(y, qd_hat, qdd_f) theta, held until the next update
+    for i in range(n):
         acc = 0.0
-        for i in range(n):
-            acc += g[i] * (rows0[i, c] + rowsH[i, c])
-        col[c] = acc  # Phi^T g
-        d += acc * th[c]
-    kappa = params[P_KAPPA]
-    if kappa > 0.0 and factored:
-        # significance test of the correction: its standard deviation is s |L^-1 Phi^T g|,
-        # s^2 the measured residual variance inflated by the 1 / (a M T) updates that
-        # share one filter memory
-        var = 0.0
-        for r in range(nth):
-            acc = col[r]
-            for s_i in range(r):
-                acc -= L[r, s_i] * col[s_i]
-            col[r] = acc / L[r, r]
-            var += col[r] * col[r]
-        s2 = ident[I_SSR] / ident[I_COUNT] * params[P_CORRELATED]
-        if d * d <= kappa * kappa * s2 * var:
-            d = 0.0
+        for c in range(nth):
+            acc += (rows0[i, c] + rowsH[i, c]) * th[c]
+        qw[i] = acc
+    d = _recover_torque(observer, robot, surface, kin, y, p_model, H, qw, col[0:n])
     ident[I_DLAM] = d
     step = params[P_M] * params[P_T] * params[P_A]
     _project_vector(J_phi, w, qw)
@@ -393,7 +353,7 @@ def _learn(observer, n):
 @implement(advance, IdentifiedObserver)
 def _identified_advance(observer, robot, kin, y, tau, p_model, control_period):
     advance(observer.inner, robot, kin, y, tau, p_model, control_period)
-    _learn(observer, y.shape[0])
+    observer.ident[I_K] += 1.0  # the update itself runs in `estimate`, on its sample
 
 
 def refuse(config):

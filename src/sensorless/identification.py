@@ -31,6 +31,11 @@ def _boolean(obj, name):
     object.__setattr__(obj, name, bool(value))
 
 
+# The data time one residual_level (sigma_e) refers to: 5 ms, the update period of the
+# first design (update_every 5 at 1 kHz), whose prior and data balance it keeps (I-6).
+RESIDUAL_PERIOD = 0.005
+
+
 @dataclass(frozen=True)
 class IdentificationConfig:
     """The estimator of `observer.model = "identified"` (docs/identification.md §2):
@@ -45,7 +50,7 @@ class IdentificationConfig:
 
     filter_rate: float = field(default=5.0, metadata={"unit": "1/s", "range": "> 0, filter_rate T < 1"})
     horizon: float = field(default=2.0, metadata={"unit": "s", "range": "> update_every T"})
-    update_every: int = field(default=5, metadata={"unit": "control periods", "range": "integer 1 to 100000"})
+    update_every: int = field(default=10, metadata={"unit": "control periods", "range": "integer 1 to 100000"})
     start: float = field(default=0.3, metadata={"unit": "s", "range": ">= 0"})
     coulomb: bool = field(default=True, metadata={"unit": "—", "range": "true or false"})
     coulomb_speed: float = field(default=0.02, metadata={"unit": "rad/s", "range": "> 0"})
@@ -91,6 +96,12 @@ class IdentificationConfig:
                               f"too fast for the control period {control_period:g} s "
                               "(needs filter_rate x T < 1)")
         return 1.0 - step / self.horizon
+
+    def update_weight(self, control_period) -> float:
+        """gamma of (I-6): an update stands for the M T seconds of data since the last, in
+        units of RESIDUAL_PERIOD (the time residual_level refers to), so that the balance of
+        data and prior R0 does not depend on how often the fit is updated."""
+        return self.update_every * control_period / RESIDUAL_PERIOD
 
     def prior_information(self, p_model, n) -> np.ndarray:
         """Diagonal of R0 (I-6): (sigma_e / sigma_theta)^2 per entry of theta = (Delta_p, f_c).

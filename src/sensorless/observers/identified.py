@@ -15,10 +15,10 @@ Every M control periods (an update instant t_k), `estimate` samples into the scr
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)
 and updates, with Phi_f = F[Q Phi(y, qd_hat, 0)] + Q H_Y(y) qdd_f, w_f = F[Q w],
     R <- rho R + (1 - rho) R0 + gamma Phi_f^T Phi_f,  b <- rho b - gamma Phi_f^T w_f,
-    theta = R^-1 b                                                                     (I-6)
+    theta = R^-1 b, gamma = M T / T_e (the information of M periods)                  (I-6)
     d = the run's force recovery of the torque Phi theta (force_recovery's bundle of
         observer.force_recovery: eq. 25, least squares or h-weighted)                  (I-7)
-(gamma = 1, or (I-12) if static_weighting) and advances the filters F = a / (s + a) over
+(gamma times (I-12) if static_weighting) and advances the filters F = a / (s + a) over
 the M periods (forward Euler, step M T). lam_hat = (the observer's own lam_hat) + d, i.e.
 the recovery of w + Phi theta (I-7) with the correction held for the M periods after the
 update (so that the per-step cost is the observer's). A joint slower than the friction
@@ -33,7 +33,7 @@ only y, the observer's own qd_hat, z_hat and lam_hat, and its model p_model.
 Layouts (n joints, n_p model parameters, n_s = 1 with surface_friction else 0,
 n_theta = n_p + n + n_s):
 params = (T, a, rho, M, v_c, start step, coulomb 0/1, n_p, friction gate, n_s, v_ts,
-          tangential gate, sigma_e^2, static weighting 0/1), then R0 (n_theta)
+          tangential gate, sigma_e^2, static weighting 0/1, M T / T_e), then R0 (n_theta)
 ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2), theta (n_theta),
          theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), R (n_theta^2),
          Phi_f (n n_theta)
@@ -62,8 +62,8 @@ from . import advance, estimate
 IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
 (P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_NP, P_GATE, P_NS, P_VT, P_TGATE,
- P_SE2, P_STATIC) = range(14)
-P_HEAD = 14
+ P_SE2, P_STATIC, P_DW) = range(15)
+P_HEAD = 15
 I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2 = range(6)
 I_HEAD = 6
 
@@ -98,7 +98,8 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               float(n_p), config.friction_gate, float(n_s), config.surface_speed,
                               3.0 * config.surface_speed if config.friction_gate > 0 else 0.0,
                               config.residual_level ** 2,
-                              1.0 if config.static_weighting else 0.0], R0])
+                              1.0 if config.static_weighting else 0.0,
+                              config.update_weight(control_period)], R0])
     ident = np.zeros(ident_size(n, n_p, n_s))
     nth = n_p + n + n_s
     R = _ident_views(ident, n, nth)[6]
@@ -300,7 +301,7 @@ def _learn(observer, robot, surface, kin, y, p_model):
         if params[P_NS] > 0.0 and abs(ident[I_VT]) < params[P_TGATE]:  # the tool near rest
             for i in range(n):
                 QP[i, n_p + n] = 0.0
-    gamma = 1.0
+    gamma = params[P_DW]  # M T / T_e: the information of M periods (I-6)
     if params[P_STATIC] > 0.0:
         # (I-12): near rest the friction holds the arm with any torque its levels allow,
         # a term of no regressor: its variance s^2 (from the identified levels) lowers the
@@ -314,7 +315,7 @@ def _learn(observer, robot, surface, kin, y, p_model):
             s_t = (max(th[n_p + n], 0.0) * ident[I_LAM]
                    * (1.0 - abs(math.tanh(ident[I_VT] / params[P_VT]))))
             s2 += s_t * s_t * ident[I_JT2]
-        gamma = params[P_SE2] / (params[P_SE2] + s2)
+        gamma *= params[P_SE2] / (params[P_SE2] + s2)
     for r in range(nth):
         acc = 0.0
         for i in range(n):

@@ -65,6 +65,17 @@ def test_fig4_identified_tracking(fig4):
     assert max_abs_tracking(fig4, 3.5, 10.0) <= 1.0
 
 
+def test_update_rate_does_not_change_the_fit(fig4):
+    """Each update weighs the M T seconds of data it stands for (I-6), so that fitting every
+    5 periods instead of the default 10 gives the same result (unweighted, 10 gave 0.97 N
+    against 5's 0.74 N: the prior weighed twice as much against the data)."""
+    five = simulate(scenarios.load("paper-fig4-identified",
+                                   ["observer.identification.update_every=5"]))
+    # 0.05 N: 7 % of the 0.74 N, the difference the sampling of the correction may make
+    assert abs(max_abs_tracking(five, 3.5, 10.0) - max_abs_tracking(fig4, 3.5, 10.0)) < 0.05
+    assert abs(mean_abs_estimation(five) - mean_abs_estimation(fig4)) < 0.05
+
+
 def test_gravity_error_is_identified():
     """The plant's +5 / -5 / +5 % change of p9, p10, p11 (gravity, excited along the path)
     is learnt; p3 (multiplies the tool's angular acceleration, zero on this path: §3)

@@ -8,9 +8,10 @@ without it, measured in the same run (target: ratio <= 2).
 (i) the same with `observer.model = "identified"` (paper-fig4-identified), the defaults;
 (p) planar-5link-line without / with identification (and a 10 % model error, so that
     there is something to identify);
-(m) the paper loop with `update_every = 10` instead of the default 5.
-Each figure: median (min) of N repeats after a warm-up (compilation excluded); the two
-loops of a pair are timed alternately, so that a change of the machine's load hits both.
+(m) the paper loop with `update_every = 5` instead of the default 10.
+Each figure: median (min) of N repeats of process CPU time after a warm-up (compilation
+excluded); the two loops of a pair are timed alternately, so that a change of the machine's
+load hits both.
 """
 
 from __future__ import annotations
@@ -33,9 +34,9 @@ def _alternate(make_a, make_b, repeats):
     for _ in range(repeats):
         for make, out in ((make_a, ta), (make_b, tb)):
             args = make()
-            start = time.perf_counter()
+            start = time.process_time()
             closed_loop(args)
-            out.append(time.perf_counter() - start)
+            out.append(time.process_time() - start)
     return ta, tb
 
 
@@ -61,8 +62,8 @@ def main(argv=None):
                          scenarios.load("planar-5link-line", ["model_error.relative=0.1",
                                                               "observer.model=identified"])),
     }
-    pairs["paper_update_every_10"] = (pairs["paper"][0], scenarios.load(
-        "paper-fig4-identified", ["observer.identification.update_every=10"]))
+    pairs["paper_update_every_5"] = (pairs["paper"][0], scenarios.load(
+        "paper-fig4-identified", ["observer.identification.update_every=5"]))
     for name, (plain, identified) in pairs.items():
         prep_a, prep_b = prepare(plain), prepare(identified)
         ta, tb = _alternate(lambda: loop_arguments(prep_a), lambda: loop_arguments(prep_b),

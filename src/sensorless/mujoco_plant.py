@@ -9,12 +9,21 @@ is built from, so MuJoCo's H(q) and C(q, qd) qd + g(q) are ours (tests check 1e-
 planar n-link arm drops in: joints rotate about z, the arm moves in the (x, y) plane with
 gravity along -y, link i+1 hangs at (l_i, 0, 0) of link i, the tool point is l_n along
 the last link. A URDF arm (`robots.urdf`) is written from its reduced Pinocchio model by
-`spatial_mjcf` (H and C qd + g equal the robot's kernels to 1e-12 too); running it as a
-plant waits for 3-D surfaces as MuJoCo geometry, and is refused until then.
+`spatial_mjcf` (H and C qd + g equal the robot's kernels to 1e-12 too), the tool sphere
+at its tool point (tool_frame + tool_offset).
 
-The surface (the paper's inclined line, eq. 45) is a MuJoCo plane; the tool is a sphere
-of `tool_radius` whose centre is the tool point, so the sphere touches the plane exactly
-when phi(x) = 0. Contact is MuJoCo's soft contact (solref/solimp of `MujocoConfig`),
+The surface is MuJoCo geometry and the tool a sphere of `tool_radius` whose centre is the
+tool point, placed so that the sphere touches the geometry exactly when phi(x) = 0: the
+paper's inclined line (eq. 45) and the 3-D `plane` are MuJoCo planes shifted by the
+radius towards the tool, a `sphere` with the tool outside is a sphere of radius R - r, a
+`cylinder` with the tool outside a capsule of radius R - r whose ends are far beyond any
+reach (`_FAR`). MuJoCo's contact normal for these pairs is the line through the tool's
+centre normal to the surface, i.e. our n = grad phi at the tool point, so the normal
+force of the contact frame is lam with our sign. A tool inside a sphere is not a MuJoCo
+geom pair (MuJoCo has no hollow primitive, and its meshes collide as convex hulls): it is
+a spatial tendon from the sphere's centre to the tool point, limited to length <= R - the
+same soft constraint (solref/solimp as limit settings) on the same row n^T J_v, exact,
+but without friction. A tool inside a cylinder has no exact MuJoCo model and is refused. Contact is MuJoCo's soft contact (solref/solimp of `MujocoConfig`),
 frictionless (condim 1) unless plant.contact.friction_coefficient > 0 (condim 3, pyramidal
 cone). Each control period: the drives' torque is applied (qfrc_applied) and held over
 `substeps` MuJoCo steps; lam logged at t_k is MuJoCo's normal contact force at t_k under
@@ -109,12 +118,7 @@ def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.
         px, py = -(c + radius) * n_x, -(c + radius) * n_y
         lines.append(f'    <geom name="surface" type="plane" size="0 0 1" pos="{_f(px)} {_f(py)} 0" '
                      f'zaxis="{_f(n_x)} {_f(n_y)} 0" {{contact}}/>')
-    # MuJoCo combines a pair's condim and friction by max, solref/solimp by mix: the tool
-    # gets the surface's own, so that the surface's settings are the contact's
-    condim = 3 if friction > 0 else 1
-    contact = (f'condim="{condim}" friction="{_f(friction)} 0 0" '
-               f'solref="{" ".join(map(_f, settings.solref))}" '
-               f'solimp="{" ".join(map(_f, settings.solimp))}"')
+    contact = _contact(settings, friction)
     indent = "    "
     pos = (links.base[0], links.base[1])
     for i in range(n):
@@ -146,30 +150,91 @@ def build_model(links, surface=None, settings=None, friction=0.0, timestep=2.5e-
     return model, mujoco.MjData(model)
 
 
-def spatial_mjcf(robot, timestep=2.5e-4, integrator="RK4") -> str:
+_FAR = 1000.0  # m: half-length of a cylinder's capsule (surface points lie within 100 m)
+
+
+def _contact(settings, friction):
+    """The contact attributes the tool and the surface both get (MuJoCo combines a
+    pair's condim and friction by max, solref/solimp by mix, so these are the pair's)."""
+    condim = 3 if friction > 0 else 1
+    return (f'condim="{condim}" friction="{_f(friction)} 0 0" '
+            f'solref="{" ".join(map(_f, settings.solref))}" '
+            f'solimp="{" ".join(map(_f, settings.solimp))}"')
+
+
+def _vec(v):
+    return " ".join(map(_f, v))
+
+
+def _plane_xml(params, radius, contact):
+    n, c = params[:3], params[3]  # phi = n . p + c; the plane's points n . p = -c - radius
+    return [f'    <geom name="surface" type="plane" size="0 0 1" pos="{_vec(-(c + radius) * n)}" '
+            f'zaxis="{_vec(n)}" {contact}/>'], []
+
+
+def _sphere_xml(params, radius, contact):
+    centre, R = params[:3], params[3]
+    if params[4] > 0:  # tool outside: a sphere of R - radius touches the tool's at |p - c| = R
+        return [f'    <geom name="surface" type="sphere" size="{_f(R - radius)}" '
+                f'pos="{_vec(centre)}" {contact}/>'], []
+    limit = contact.replace("solref=", "solreflimit=").replace("solimp=", "solimplimit=")
+    limit = limit[limit.index("solreflimit"):]  # a limit has no condim or friction
+    return ([f'    <site name="centre" pos="{_vec(centre)}"/>'],
+            ['  <tendon>',
+             f'    <spatial name="surface" limited="true" range="0 {_f(R)}" {limit}>',
+             '      <site site="centre"/>', '      <site site="tool"/>',
+             '    </spatial>', '  </tendon>'])
+
+
+def _cylinder_xml(params, radius, contact):
+    a, u, R = params[:3], params[3:6], params[6]
+    return [f'    <geom name="surface" type="capsule" size="{_f(R - radius)}" '
+            f'fromto="{_vec(a - _FAR * u)} {_vec(a + _FAR * u)}" {contact}/>'], []
+
+
+def _geometry_writers():
+    from .surfaces_spatial import Cylinder, Plane, Sphere
+
+    return {Plane: _plane_xml, Sphere: _sphere_xml, Cylinder: _cylinder_xml}
+
+
+def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e-4) -> str:
     """The MJCF text of a URDF arm (`robots.urdf.UrdfArm`), from its reduced Pinocchio
     model (`robot.pin_model`: the URDF with the locked joints folded into their parents):
     one body per joint at the joint's placement in its parent, the joint (hinge or
     slide) along its axis, the link's mass, centre of mass and full inertia about it, the
-    joint's viscous friction p[10 n + j] as MuJoCo damping; gravity the model's. No
-    surface yet: 3-D surfaces as MuJoCo geometry come with the spatial surface kinds.
-    MuJoCo's H(q) and C(q, qd) qd + g(q) are then the robot's kernels' (a test checks 1e-12).
+    joint's viscous friction p[10 n + j] as MuJoCo damping; gravity the model's; a site
+    "tool" and the massless tool sphere at the tool point (the kernels' tool translation
+    in the tool frame's parent joint). With `surface` (a `surfaces_spatial` object) its
+    geometry (module docstring). MuJoCo's H(q) and C(q, qd) qd + g(q) are then the
+    robot's kernels' (a test checks 1e-12).
     """
     import pinocchio as pin
 
+    from .config import MujocoConfig
     from .robots.urdf import _joint_axis
     from .robots import urdf_kernels as uk
 
+    settings = settings or MujocoConfig()
     model = robot.pin_model
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
-    friction = np.asarray(robot.p_nominal, float)[10 * robot.n:]
+    damping = np.asarray(robot.p_nominal, float)[10 * robot.n:]
+    tool_joint = model.frames[robot.tool_frame_id].parentJoint
+    tool_point = robot.constants[uk.C_TOOL_T:uk.C_TOOL_T + 3]
+    radius = settings.tool_radius
+    contact = _contact(settings, friction)
     g = model.gravity.linear
     lines = [f'<mujoco model="urdf-{robot.n}-joint">',
              '  <compiler angle="radian" autolimits="true"/>',
-             f'  <option timestep="{_f(timestep)}" gravity="{" ".join(map(_f, g))}" '
-             f'integrator="{integrator}"/>',
+             f'  <option timestep="{_f(timestep)}" gravity="{_vec(g)}" '
+             f'integrator="{settings.integrator}" cone="pyramidal"/>',
              '  <worldbody>']
+    tendon = []
+    if surface is not None:
+        geometry, tendon = _geometry_writers()[type(surface)](surface.kernel_params(), radius,
+                                                               contact)
+        lines += geometry
     children = {j: [] for j in range(model.njoints)}
     for j in range(1, model.njoints):
         children[model.parents[j]].append(j)
@@ -179,21 +244,25 @@ def spatial_mjcf(robot, timestep=2.5e-4, integrator="RK4") -> str:
         quat = pin.Quaternion(placement.rotation)
         kind, axis = _joint_axis(pin, model, data, j)
         I = inertia.inertia  # about the centre of mass, joint frame axes
-        out = [f'{indent}<body name="{model.names[j]}" pos="{" ".join(map(_f, placement.translation))}" '
+        out = [f'{indent}<body name="{model.names[j]}" pos="{_vec(placement.translation)}" '
                f'quat="{_f(quat.w)} {_f(quat.x)} {_f(quat.y)} {_f(quat.z)}">',
                f'{indent}  <joint name="{model.names[j]}" '
                f'type="{"hinge" if kind == uk.REVOLUTE else "slide"}" '
-               f'axis="{" ".join(map(_f, axis))}" damping="{_f(friction[j - 1])}"/>',
-               f'{indent}  <inertial pos="{" ".join(map(_f, inertia.lever))}" mass="{_f(inertia.mass)}" '
+               f'axis="{_vec(axis)}" damping="{_f(damping[j - 1])}"/>',
+               f'{indent}  <inertial pos="{_vec(inertia.lever)}" mass="{_f(inertia.mass)}" '
                f'fullinertia="{_f(I[0, 0])} {_f(I[1, 1])} {_f(I[2, 2])} {_f(I[0, 1])} '
                f'{_f(I[0, 2])} {_f(I[1, 2])}"/>']
+        if j == tool_joint:
+            out += [f'{indent}  <site name="tool" pos="{_vec(tool_point)}"/>',
+                    f'{indent}  <geom name="tool" type="sphere" size="{_f(radius)}" '
+                    f'pos="{_vec(tool_point)}" mass="0" contype="1" conaffinity="1" {contact}/>']
         for k in children[j]:
             out += body(k, indent + "  ")
         return out + [f"{indent}</body>"]
 
     for j in children[0]:
         lines += body(j, "    ")
-    return "\n".join(lines + ["  </worldbody>", "</mujoco>"]) + "\n"
+    return "\n".join(lines + ["  </worldbody>", *tendon, "</mujoco>"]) + "\n"
 
 
 def check(scenario, robot):
@@ -201,10 +270,7 @@ def check(scenario, robot):
     plant = scenario.plant
     settings = plant.mujoco
     if getattr(robot, "spatial", False):
-        raise ConfigError("plant.engine", "mujoco", "not yet for spatial (URDF) arms: their "
-                                                    "MJCF exists (mujoco_plant.spatial_mjcf), "
-                                                    "3-D surfaces as MuJoCo geometry do not; "
-                                                    "use engine 'builtin'")
+        _check_spatial_surface(scenario)
     if settings.integrator not in INTEGRATORS:
         raise ConfigError("plant.mujoco.integrator", settings.integrator,
                           f"allowed: {', '.join(INTEGRATORS)}")
@@ -240,20 +306,41 @@ def check(scenario, robot):
                                                      "controller, which needs a real observer")
 
 
+def _check_spatial_surface(scenario):
+    """What of a 3-D surface MuJoCo cannot model exactly (module docstring), refused."""
+    surface, settings = scenario.surface, scenario.plant.mujoco
+    side = getattr(surface, "side", "outside")
+    if surface.kind == "cylinder" and side == "inside":
+        raise ConfigError("surface.side", side, "a tool inside a cylinder has no exact MuJoCo "
+                                                "model (no hollow primitive; meshes collide as "
+                                                "convex hulls): use 'outside' or engine 'builtin'")
+    if side == "inside" and scenario.plant.contact.friction_coefficient > 0:
+        raise ConfigError("plant.contact.friction_coefficient",
+                          scenario.plant.contact.friction_coefficient,
+                          "a tool inside a sphere is a MuJoCo tendon limit, which has no "
+                          "friction: use 0 or engine 'builtin'")
+    if side == "outside" and surface.kind in ("sphere", "cylinder") \
+            and not settings.tool_radius < surface.radius:
+        raise ConfigError("plant.mujoco.tool_radius", settings.tool_radius,
+                          f"allowed: below the surface's radius {surface.radius:g} m")
+
+
 class MujocoPlant:
     """The arm on the surface in MuJoCo, stepped one control period at a time."""
 
-    def __init__(self, links, surface, settings, friction, control_period, q0):
-        self.mujoco = _mujoco()
-        self.substeps = settings.substeps
-        self.model, self.data = build_model(links, surface, settings, friction,
-                                            control_period / settings.substeps)
+    def __init__(self, xml, substeps, q0):
+        self.mujoco = mujoco = _mujoco()
+        self.substeps = substeps
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = q0
         self.data.qvel[:] = 0.0
         self.tool = self.model.geom("tool").id
-        self.surface = self.model.geom("surface").id
+        # the surface: a geom touched by the tool, or (a tool inside a sphere) a tendon limit
+        self.surface = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "surface")
+        self.tendon = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_TENDON, "surface")
         self._force = np.zeros(6)
-        self.mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
 
     def press(self, tau, duration=0.05):
         """Settle the contact before t = 0: hold `tau` (the static torque that presses with
@@ -275,8 +362,17 @@ class MujocoPlant:
         return self.data.qvel
 
     def contact_force(self):
-        """(normal force N, in contact?) of the tool on the surface, from the last forward."""
+        """(normal force N, in contact?) of the tool on the surface, from the last forward:
+        the normal component of MuJoCo's contact force (along our n, module docstring),
+        or the force of the active tendon limit."""
         lam, touching = 0.0, False
+        if self.tendon >= 0:
+            limit = self.mujoco.mjtConstraint.mjCNSTR_LIMIT_TENDON
+            for i in range(self.data.nefc):
+                if self.data.efc_type[i] == limit and self.data.efc_id[i] == self.tendon:
+                    touching = touching or self.data.efc_pos[i] <= 0.0
+                    lam += self.data.efc_force[i]
+            return lam, touching
         for i in range(self.data.ncon):
             contact = self.data.contact[i]
             if {contact.geom1, contact.geom2} == {self.tool, self.surface}:
@@ -296,6 +392,17 @@ class MujocoPlant:
         return lam, touching
 
 
+def model_xml(prep, control_period):
+    """The MJCF of a prepared scenario's robot and surface (`mjcf` for planar arms,
+    `spatial_mjcf` for URDF arms), MuJoCo's step the control period / substeps."""
+    settings, robot = prep.scenario.plant.mujoco, prep.robot
+    friction = prep.scenario.plant.contact.friction_coefficient
+    timestep = control_period / settings.substeps
+    if getattr(robot, "spatial", False):
+        return spatial_mjcf(robot, prep.surface, settings, friction, timestep)
+    return mjcf(link_data(robot), prep.surface.kernel_params(), settings, friction, timestep)
+
+
 def simulate_mujoco(prep):
     """`simulate` with the plant in MuJoCo: (the same Result as `simulate` gives, and
     MuJoCo's contact state per control instant, True where the tool touches the surface:
@@ -310,13 +417,16 @@ def simulate_mujoco(prep):
     args = loop_arguments(prep)
     sensing, references, logs, stats = args.sensing, args.references, args.logs, args.stats
     q0 = args.plant.q
-    surface = prep.surface.kernel_params()  # the line's (n_x, n_y, c): MuJoCo's plane
+    robot, surface = prep.robot, prep.surface
     ctrl = RealtimeController(scenario)
-    plant = MujocoPlant(link_data(prep.robot), surface, scenario.plant.mujoco,
-                        scenario.plant.contact.friction_coefficient, ctrl.control_period, q0)
+    plant = MujocoPlant(model_xml(prep, ctrl.control_period), scenario.plant.mujoco.substeps, q0)
     # in contact at lam_d(0) (spec §5): the static torque N(q0, 0) - J_phi^T lam_d(0)
-    J_phi = surface[:2] @ prep.robot.jacobian(q0)[:2]
-    plant.press(prep.robot.N(q0, np.zeros_like(q0)) - J_phi * max(float(references[3][0]), 0.0))
+    plant.press(robot.N(q0, np.zeros_like(q0))
+                - surface.J_phi(robot, q0) * max(float(references[3][0]), 0.0))
+    if getattr(robot, "spatial", False):
+        pose, phi_of = robot.tool_pose, lambda x: surface.phi(x[:3])
+    else:
+        pose, phi_of = lambda q: np.array(robot.fk(q)), lambda x: float(surface.phi(x[0], x[1]))
     ctrl.start(plant.q.copy())  # the observer starts where the settled arm is
     (_, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
      log_tau_applied, log_saturated) = logs
@@ -327,7 +437,6 @@ def simulate_mujoco(prep):
     T = ctrl.control_period
     max_speed, max_force = float(scenario.plant.max_joint_speed), float(scenario.plant.max_force)
     y = np.zeros(n)
-    x = np.zeros(3)
     touching = np.zeros(len(q_des), dtype=bool)
     status, joint, n_done, message = loop.OK, -1, len(q_des), None
     for k in range(len(q_des)):
@@ -340,14 +449,14 @@ def simulate_mujoco(prep):
             break
         log_p_hat[k] = ctrl.p_hat  # the p_hat tau_k was computed with, as simulate logs it
         lam, touching[k] = plant.period(tau_applied)
-        x[:] = prep.robot.fk(q)
-        phi = float(surface[0] * x[0] + surface[1] * x[1] + surface[2])
+        x = pose(q)
+        phi = phi_of(x)
         log_q[k], log_qd[k], log_qd_hat[k] = q, qd, ctrl.qd_hat
         log_tau[k], log_tau_applied[k], log_saturated[k] = ctrl.tau_commanded, tau_applied, ctrl.saturated
         log_lam[k], log_lam_hat[k], log_phi[k] = lam, ctrl.lam_hat, phi
-        tip = math.hypot(x[0] - x_des[k, 0], x[1] - x_des[k, 1])
+        tip, orientation_error = loop.pose_errors(x, x_des[k])
         loop.accumulate(window_stats, windows, k * T, lam, lam_des[k], ctrl.lam_hat, tip,
-                        x[2] - x_des[k, 2], float(np.dot(ctrl.qd_hat - qd, ctrl.qd_hat - qd)),
+                        orientation_error, float(np.dot(ctrl.qd_hat - qd, ctrl.qd_hat - qd)),
                         log_tau[k], phi, ctrl.saturated)
         if not (math.isfinite(lam) and np.isfinite(plant.q).all() and np.isfinite(plant.qd).all()):
             bad = np.flatnonzero(~np.isfinite(plant.q) | ~np.isfinite(plant.qd))

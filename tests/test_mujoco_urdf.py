@@ -8,6 +8,7 @@ exactly is refused in one line."""
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -19,9 +20,10 @@ mujoco = pytest.importorskip("mujoco")
 
 from sensorless import ConfigError, ConstrainedPlant, scenarios, simulate  # noqa: E402
 from sensorless.config import MujocoConfig  # noqa: E402
-from sensorless.mujoco_plant import MujocoPlant, spatial_mjcf  # noqa: E402
+from sensorless.mujoco_plant import MujocoPlant, check, spatial_mjcf  # noqa: E402
 from sensorless.robots.urdf import UrdfRobotConfig  # noqa: E402
-from sensorless.surfaces_spatial import Cylinder, Plane, Sphere  # noqa: E402
+from sensorless.surfaces_spatial import (Cylinder, CylinderConfig, Plane, Sphere,  # noqa: E402
+                                         SphereConfig)
 
 PANDA = dict(urdf="example-robot-data/panda", tool_frame="panda_hand_tcp",
              joints=[f"panda_joint{i}" for i in range(1, 8)],
@@ -184,15 +186,14 @@ def test_readme_urdf_mujoco_command_runs(tmp_path):
 
 # --- what MuJoCo cannot model exactly: one line each --------------------------------------
 
-@pytest.mark.parametrize("overrides, field", [
-    (["surface.kind=cylinder", "surface.side=inside"], "surface.side"),
-    (["surface.kind=sphere", "surface.side=inside", "plant.contact.friction_coefficient=0.1"],
-     "plant.contact.friction_coefficient"),
-    (["surface.kind=sphere", "surface.radius=0.004"], "plant.mujoco.tool_radius"),
+@pytest.mark.parametrize("surface, friction, field", [
+    (CylinderConfig(side="inside"), 0.0, "surface.side"),
+    (SphereConfig(side="inside"), 0.1, "plant.contact.friction_coefficient"),
+    (SphereConfig(radius=0.004), 0.0, "plant.mujoco.tool_radius"),  # the tool's is 5 mm
 ])
-def test_what_mujoco_cannot_model_exactly_is_refused(overrides, field):
-    scenario = scenarios.load("panda-table-circle", ["plant.engine=mujoco", "duration=0.01",
-                                                     *overrides])
+def test_what_mujoco_cannot_model_exactly_is_refused(panda, surface, friction, field):
+    scenario = scenarios.load("panda-table-circle", ["plant.engine=mujoco",
+                                                     f"plant.contact.friction_coefficient={friction}"])
     with pytest.raises(ConfigError) as info:
-        simulate(scenario)
+        check(dataclasses.replace(scenario, surface=surface), panda)
     assert info.value.field == field

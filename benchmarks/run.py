@@ -20,7 +20,8 @@ figures measured in this same run:
     before the checks and the issue 11 loop, measured 0.90 us; a frozen copy of it cannot
     run on the new loop, so it is no longer timed side by side);
 (h) the closed loop with the plant in MuJoCo (`plant.engine = "mujoco"`, 4 MuJoCo steps per
-    control period) against (a)'s compiled plant, paper-fig2-3;
+    control period) against (a)'s compiled plant, paper-fig2-3, and on panda-table-circle
+    (a URDF arm; process CPU time) against our compiled plant on it;
 (f) batch throughput on 1 and 2 threads, and peak memory of 10,000 scenarios, keep="metrics";
 (g) the arithmetic lower bound of one control step and our time as a multiple of it.
 
@@ -585,6 +586,36 @@ def bench_mujoco(repeats, reference) -> dict:
             "ratio": float(np.median(mj) / np.median(ours)),
             "substeps": scenario.plant.mujoco.substeps,
             "sanity": {"max_abs_q_difference_rad": float(np.max(np.abs(result.q - reference.q))),
+                       "max_abs_lam_difference_N": float(np.max(np.abs(result.lam - reference.lam)))},
+            "panda": bench_mujoco_urdf(repeats)}
+
+
+def bench_mujoco_urdf(repeats) -> dict:
+    """panda-table-circle (a URDF arm, 7 joints, on a MuJoCo plane; 10 s at 1 kHz) with
+    plant.engine = "mujoco" against simulate() on the compiled plant, in alternation, in
+    process CPU time (a busy host's other processes do not count)."""
+    from sensorless import scenarios, simulate
+
+    try:
+        scenario = scenarios.load("panda-table-circle", ["plant.engine=mujoco"])
+        builtin = scenarios.load("panda-table-circle")
+        reference = simulate(builtin)  # compiled code loaded
+    except Exception as e:  # noqa: BLE001 - no Pinocchio or example-robot-data
+        return {"skipped": f"panda-table-circle needs pip install -e .[urdf] ({e})"}
+    result = simulate(scenario)
+
+    def cpu(fn):
+        start = time.process_time()
+        fn()
+        return time.process_time() - start
+
+    mj, ours = [], []
+    for _ in range(repeats):
+        mj.append(cpu(lambda: simulate(scenario)))
+        ours.append(cpu(lambda: simulate(builtin)))
+    return {"mujoco_cpu_s": summary(mj), "builtin_cpu_s": summary(ours),
+            "ratio": float(np.median(mj) / np.median(ours)),
+            "sanity": {"max_abs_q_difference_rad": float(np.max(np.abs(result.q - reference.q))),
                        "max_abs_lam_difference_N": float(np.max(np.abs(result.lam - reference.lam)))}}
 
 
@@ -753,6 +784,14 @@ def table(results) -> str:
                          f"q within {h['sanity']['max_abs_q_difference_rad']:.0e} rad, lam within "
                          f"{h['sanity']['max_abs_lam_difference_N']:.2f} N of ours",
                          f"{h['ratio']:.0f}x simulate() ({_ms(h['builtin_s'])})"))
+            u = h["panda"]
+            if "skipped" in u:
+                rows.append(("(h) MuJoCo plant, panda-table-circle", "skipped", u["skipped"], ""))
+            else:
+                rows.append(("(h) MuJoCo plant, panda-table-circle (CPU time)", _s(u["mujoco_cpu_s"]),
+                             f"q within {u['sanity']['max_abs_q_difference_rad']:.0e} rad, lam within "
+                             f"{u['sanity']['max_abs_lam_difference_N']:.2f} N of ours",
+                             f"{u['ratio']:.1f}x simulate() ({_ms(u['builtin_cpu_s'])})"))
     if "batch" in results:
         f = results["batch"]
         one = f["threads_1"]["scenarios_per_s"]

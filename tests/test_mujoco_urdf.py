@@ -165,9 +165,11 @@ def test_stiff_frictionless_mujoco_run_follows_our_rigid_plant(both):
     # soft contact passes a fraction d(0) = solimp[0] = 0.9 of that change at once (its
     # regulariser R = (1 - d) / d A), the rest over its 2 ms time constant: the step's
     # missing share, (1 - d) (lam_rigid(0) - lam_des(0)), is the difference at t = 0
-    # (seen 0.089 N of a 0.81 N step, Panda; 0.018 of 0.24 N, UR5)
+    # (seen 0.089 N of a 0.81 N step, Panda; 0.018 of 0.24 N, UR5), up to the first
+    # torques' own difference: the MuJoCo run starts 2 um deep, so its controller sees
+    # micro-radians of position error the rigid run does not (seen 0.008 / 0.007 N)
     step = builtin.lam[0] - builtin.lam_des[0]
-    assert in_mujoco.lam[0] - builtin.lam[0] == pytest.approx(-0.1 * step, rel=0.25)
+    assert in_mujoco.lam[0] - builtin.lam[0] == pytest.approx(-0.1 * step, abs=0.015)
     # after that transient (5 ms, 2.5 time constants) the issue's 0.05 N holds (seen
     # 0.031 N at 2 ms, 0.011 N from 10 ms on, Panda; 0.018 N over the run, UR5)
     settled = in_mujoco.t >= 0.005

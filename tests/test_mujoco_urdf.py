@@ -176,6 +176,35 @@ def test_stiff_frictionless_mujoco_run_follows_our_rigid_plant(both):
     assert np.max(np.abs(in_mujoco.lam - builtin.lam)[settled]) < 0.05
 
 
+@pytest.mark.slow
+def test_table_friction_in_mujoco_chatters_and_the_indicator_sees_it():
+    """panda-table-circle with mu = 0.1 on the table, MuJoCo only (our plant's surface
+    friction is planar: refused on a 3-D surface): as on the A465, the tool leaves the
+    table for much of the circle and the true force swings far beyond lam_d while lam_hat
+    stays near it; the contact-loss indicator (measured angles only, its threshold from
+    the planar frictionless run) flags the loss windows. 1.5 s: the circle's first third."""
+    from sensorless import contact_loss
+    from sensorless.errors import IncompatibleError
+    from sensorless.mujoco_plant import simulate_mujoco
+    from sensorless.simulate import prepare
+
+    friction = ["duration=1.5", "plant.contact.friction_coefficient=0.1"]
+    with pytest.raises(IncompatibleError) as info:
+        prepare(scenarios.load("panda-table-circle", friction))
+    assert info.value.field == "plant.contact.friction_coefficient"
+    prep = prepare(scenarios.load("panda-table-circle", [*friction, "plant.engine=mujoco"]))
+    result, touching = simulate_mujoco(prep)
+    assert result.complete
+    moving = result.t >= 0.5  # after the observer's start-up transient
+    # seen over 0.5-1.5 s: off the table 64 % of the time, lam up to 79 N, lam_hat 18.6-20.8 N
+    assert np.mean(~touching[moving]) > 0.2
+    assert np.max(result.lam[moving]) > 2.0 * 20.0
+    assert np.max(np.abs(result.lam_hat[moving] - 20.0)) < 5.0
+    flags = contact_loss.indicator(prep.robot, prep.surface, result.q, 1e-3)
+    # seen over the full 10 s: detection 1.0, false alarms 0.05 (0.02 in steady contact)
+    assert contact_loss.score(flags[moving], touching[moving])["detection_rate"] > 0.9
+
+
 def test_readme_urdf_mujoco_command_runs(tmp_path):
     """README's "MuJoCo as the plant" command for a URDF arm (shortened to 0.3 s)."""
     out = tmp_path / "panda"

@@ -29,7 +29,10 @@ THRESHOLD = 0.01  # m/s^2 RMS normal acceleration
 
 def normal_acceleration(robot, surface, y, control_period) -> np.ndarray:
     """a_k from the measured angles y (K, n); a_0 = 0 and a_{K-1} = 0 (not yet known)."""
-    phi = np.array([surface.phi(*robot.fk(q)[:2]) for q in np.asarray(y, float)])
+    if getattr(robot, "spatial", False):  # a URDF arm on a 3-D surface: phi of the tool point
+        phi = np.array([surface.phi(robot.tool_pose(q)[:3]) for q in np.asarray(y, float)])
+    else:
+        phi = np.array([surface.phi(*robot.fk(q)[:2]) for q in np.asarray(y, float)])
     a = np.zeros(len(phi))
     a[1:-1] = (phi[2:] - 2.0 * phi[1:-1] + phi[:-2]) / control_period**2
     return a

@@ -164,8 +164,10 @@ def _check_dimensions(scenario, robot, surface):
         raise IncompatibleError("plant.contact.model", contact.model,
                                 "allowed: 'rigid' on a 3-D surface (the compliant contact is "
                                 "modelled for planar arms only)")
-    if spatial_robot:  # the plant's surface friction acts along a planar tangent only
-        for name in ("friction_coefficient", "viscous_friction"):
+    if spatial_robot:  # the builtin plant's surface friction acts along a planar tangent only
+        # (MuJoCo's contact has its own friction cone: mujoco_plant)
+        mujoco = scenario.plant.engine == "mujoco"
+        for name in ("viscous_friction",) if mujoco else ("friction_coefficient", "viscous_friction"):
             if getattr(contact, name) != 0.0:
                 raise IncompatibleError(f"plant.contact.{name}", getattr(contact, name),
                                         "allowed: 0 on a 3-D surface (surface friction is "

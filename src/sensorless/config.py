@@ -126,8 +126,9 @@ class MujocoConfig:
     per control period, its integrator, the soft contact of the tool (a sphere of
     `tool_radius` m) with the surface (solref = (time constant s, damping ratio), solimp =
     (d0, d_width, width m, midpoint, power), MuJoCo's meaning). The surface friction is
-    plant.contact.friction_coefficient. Defaults: a stiff contact (2 ms, critically
-    damped, impedance 0.99) that MuJoCo's 0.25 ms step resolves."""
+    plant.contact.friction_coefficient. A tool inside a sphere is a tendon limit with the
+    same solref/solimp. Defaults: a stiff contact (2 ms, critically damped, impedance 0.9
+    rising to 0.95 over 1 mm of penetration) that MuJoCo's 0.25 ms step resolves."""
 
     SECTION = "plant.mujoco"
 

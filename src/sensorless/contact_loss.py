@@ -4,8 +4,9 @@ A sensorless controller cannot see intermittent contact in lam_hat: the observer
 estimate is a low-pass view (its poles, 50 rad/s in the paper) of a force that chatters at
 the contact's own frequency. What the encoders do see is the tool bouncing normal to the
 surface. The indicator: the normal coordinate of the tool from the measured angles,
-phi_k = phi(FK(y_k)) (eq. 45), its second difference a_k = (phi_{k+1} - 2 phi_k +
-phi_{k-1}) / T^2 (the estimated normal acceleration, known one sample late), and its RMS
+phi_k = phi(FK(y_k)) (eq. 45; on a URDF arm phi of the 3-D surface at the tool point), its
+second difference a_k = (phi_{k+1} - 2 phi_k + phi_{k-1}) / T^2 (the estimated normal
+acceleration, known one sample late), and its RMS
 over the trailing `window` samples; contact is flagged as intermittent where the RMS
 exceeds `threshold` (m/s^2). On a tool that stays on the surface a_k is the surface's
 curvature seen by the path (zero on a line) plus integration noise.

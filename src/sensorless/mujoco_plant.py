@@ -309,6 +309,11 @@ def check(scenario, robot):
 def _check_spatial_surface(scenario):
     """What of a 3-D surface MuJoCo cannot model exactly (module docstring), refused."""
     surface, settings = scenario.surface, scenario.plant.mujoco
+    writers = _geometry_writers()
+    if type(surface.build()) not in writers:
+        raise ConfigError("surface.kind", surface.kind, "no MuJoCo geometry for it; allowed with "
+                                                        "plant.engine 'mujoco': plane, sphere, "
+                                                        "cylinder")
     side = getattr(surface, "side", "outside")
     if surface.kind == "cylinder" and side == "inside":
         raise ConfigError("surface.side", side, "a tool inside a cylinder has no exact MuJoCo "

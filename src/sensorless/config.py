@@ -16,6 +16,8 @@ import math
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import validate
 from .actuation import ActuationConfig
 from .controllers import ControllerConfig
@@ -24,6 +26,7 @@ from .observers import ObserverConfig
 from .sensing import SensingConfig
 from .surfaces import SurfaceConfig
 from . import surfaces_spatial  # noqa: F401  (registers the 3-D surface kinds)
+from . import surfaces_groove  # noqa: F401  (registers the groove, m = 2, and its task)
 from .trajectories import PaperForceProfile, QuinticMove
 
 CONTACT_MODELS = ("rigid", "compliant")
@@ -60,10 +63,25 @@ class ForceConfig(PaperForceProfile):
     SECTION = "force"
 
     kind: str = "paper-eq47"
+    # m > 1 constraints: lam_des of constraint r is scale[r] times the profile (one
+    # number per constraint, checked against the surface at prepare); None: 1 each
+    scale: tuple | None = None
 
     def __post_init__(self):
         super().__post_init__()
         validate.string(self, "kind", choices=("paper-eq47",))
+        scale = validate.numbers_list(self, "scale", optional=True)
+        if scale is not None and max(abs(x) for x in scale) > 1e3:
+            raise ConfigError("force.scale", list(scale),
+                              "allowed: numbers from -1000 to 1000, one per constraint")
+
+    def values(self, t, m=1):
+        """lam_des at the instants t: (K,) for m = 1, (K, m) for m constraints."""
+        lam = self(t)
+        if m == 1:
+            return lam if self.scale is None else lam * float(self.scale[0])
+        scale = np.ones(m) if self.scale is None else np.asarray(self.scale, float)
+        return lam[:, None] * scale[None, :]
 
 
 @dataclass(frozen=True)

@@ -78,11 +78,17 @@ def owner_of(section: str, key: str) -> str | None:
 
 def _lookup(key, classes):
     """The registry key of the implementation of kernel `key` for these bundle classes:
-    exact, then with the trailing ones replaced by None (any), down to all None."""
-    for cut in range(len(classes), -1, -1):
-        found = (key, tuple(classes[:cut]) + (None,) * (len(classes) - cut))
-        if found in _IMPLEMENTATIONS:
-            return found
+    exact, then (for several) one for the last class alone (None, ..., class), then with the
+    trailing ones replaced by None (any), down to all None. The second is a surface's own
+    kernel for any robot (m > 1 constraints, `surfaces_groove`), which must win over a
+    robot's kernel for any (m = 1) surface."""
+    k = len(classes)
+    tried = [tuple(classes[:cut]) + (None,) * (k - cut) for cut in range(k, -1, -1)]
+    if k > 1 and classes[-1] is not None:
+        tried.insert(1, (None,) * (k - 1) + (classes[-1],))
+    for found in tried:
+        if (key, found) in _IMPLEMENTATIONS:
+            return (key, found)
     return None
 
 

@@ -20,6 +20,7 @@ from .controllers import control
 from .errors import ConfigError
 from .kinds import NO_NRT, WorkContext, work_of
 from .observers import advance, estimate, read_truth
+from .per_constraint import component, count, store, zero_like
 from .robots import interface as rb
 from .sensing import measure
 from .surfaces import constraint_value
@@ -46,6 +47,7 @@ ADAPTIVE = 1  # the controller's p_hat
 
 # Per-window streamed statistics, columns of `stats` (W, N_STATS).
 STAT_COUNT = 0
+# m > 1 constraints: max over the constraints, sums of squares and sums over them
 STAT_MAX_FORCE_TRACKING = 1  # max |lam - lam_des|, N
 STAT_SSQ_FORCE_TRACKING = 2
 STAT_MAX_FORCE_ESTIMATION = 3  # max |lam_hat - lam|, N
@@ -101,30 +103,35 @@ def empty_stats(windows) -> np.ndarray:
 @njit(cache=True, inline="always")
 def accumulate(stats, windows, t, lam, lam_des, lam_hat, tip_error, orientation_error,
                velocity_error_sq, tau, phi, saturated):
-    """Add one sample at time t to every window start <= t < end of `windows`."""
+    """Add one sample at time t to every window start <= t < end of `windows`.
+
+    lam, lam_des, lam_hat, phi: per constraint (`per_constraint`: floats for m = 1)."""
     for w in range(windows.shape[0]):
         if t < windows[w, 0] or t >= windows[w, 1]:
             continue
         row = stats[w]
         row[STAT_COUNT] += 1.0
-        e = abs(lam - lam_des)
-        row[STAT_MAX_FORCE_TRACKING] = max(row[STAT_MAX_FORCE_TRACKING], e)
-        row[STAT_SSQ_FORCE_TRACKING] += e * e
-        e = lam_hat - lam
-        row[STAT_MAX_FORCE_ESTIMATION] = max(row[STAT_MAX_FORCE_ESTIMATION], abs(e))
-        row[STAT_SSQ_FORCE_ESTIMATION] += e * e
-        row[STAT_SUM_FORCE_ESTIMATION] += e
+        for r in range(count(lam)):
+            lam_r = component(lam, r)
+            e = abs(lam_r - component(lam_des, r))
+            row[STAT_MAX_FORCE_TRACKING] = max(row[STAT_MAX_FORCE_TRACKING], e)
+            row[STAT_SSQ_FORCE_TRACKING] += e * e
+            e = component(lam_hat, r) - lam_r
+            row[STAT_MAX_FORCE_ESTIMATION] = max(row[STAT_MAX_FORCE_ESTIMATION], abs(e))
+            row[STAT_SSQ_FORCE_ESTIMATION] += e * e
+            row[STAT_SUM_FORCE_ESTIMATION] += e
+            row[STAT_MIN_LAM] = min(row[STAT_MIN_LAM], lam_r)
         row[STAT_MAX_TIP] = max(row[STAT_MAX_TIP], tip_error)
         row[STAT_SSQ_TIP] += tip_error * tip_error
         row[STAT_MAX_ORIENTATION] = max(row[STAT_MAX_ORIENTATION], abs(orientation_error))
         row[STAT_SSQ_VELOCITY] += velocity_error_sq
-        row[STAT_MIN_LAM] = min(row[STAT_MIN_LAM], lam)
         ssq = 0.0
         for j in range(tau.shape[0]):
             row[STAT_MAX_TORQUE] = max(row[STAT_MAX_TORQUE], abs(tau[j]))
             ssq += tau[j] * tau[j]
         row[STAT_SSQ_TORQUE] += ssq
-        row[STAT_MAX_CONSTRAINT] = max(row[STAT_MAX_CONSTRAINT], abs(phi))
+        for r in range(count(phi)):
+            row[STAT_MAX_CONSTRAINT] = max(row[STAT_MAX_CONSTRAINT], abs(component(phi, r)))
         if saturated > 0:
             row[STAT_SATURATED] += 1.0
 
@@ -272,8 +279,8 @@ def _closed_loop(args, scratch):
         for j in range(n):
             vel_err_sq += (qd_hat[j] - qd[j]) ** 2
         if keep:
-            log_phi[k] = phi
-            log_lam_hat[k] = lam_hat
+            store(log_phi, k, phi)
+            store(log_lam_hat, k, lam_hat)
             log_saturated[k] = saturated
             for j in range(n):
                 log_q[k, j] = q[j]
@@ -288,7 +295,7 @@ def _closed_loop(args, scratch):
             if abs(qd[j]) > plant.max_joint_speed:
                 return k + 1, JOINT_SPEED, j
         p = p_schedule[after]
-        lam = 0.0
+        lam = zero_like(phi)  # per constraint, as phi
         for sub in range(substeps):
             lam_sub = rb.plant_step(robot, surface, q_kin if sub == 0 else rb.at(robot, q), q,
                                     qd, tau_applied, p, plant_params, h, plant_work, q_next,
@@ -299,12 +306,13 @@ def _closed_loop(args, scratch):
                 q[j] = q_next[j]
                 qd[j] = qd_next[j]
         if keep:
-            log_lam[k] = lam
+            store(log_lam, k, lam)
         tip, orientation_error = pose_errors(x, x_des[k])
         accumulate(window_stats, windows, t, lam, lam_des[k], lam_hat, tip,
                    orientation_error, vel_err_sq, tau, phi, saturated)
-        if not (math.isfinite(lam) and math.isfinite(lam_hat)):
-            return k + 1, NON_FINITE, -1
-        if abs(lam) > plant.max_force:
-            return k + 1, CONTACT_FORCE, -1
+        for r in range(count(lam)):
+            if not (math.isfinite(component(lam, r)) and math.isfinite(component(lam_hat, r))):
+                return k + 1, NON_FINITE, -1
+            if abs(component(lam, r)) > plant.max_force:
+                return k + 1, CONTACT_FORCE, -1
     return n_steps, OK, -1

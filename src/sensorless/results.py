@@ -112,7 +112,8 @@ class Result:
     def csv_columns(self) -> tuple:
         """The header of timeseries.csv for this run's number of joints and parameters."""
         if self.spatial:
-            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
+            m = 1 if np.ndim(self.lam) == 1 else np.shape(self.lam)[1]
+            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m)
         return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
 
     def csv_table(self) -> np.ndarray:

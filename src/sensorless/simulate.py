@@ -92,7 +92,13 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
     """
     plant, contact = scenario.plant, scenario.plant.contact
     H_inv = np.linalg.inv(np.array([robot.H(q, p) for q in q_path]))  # (poses, n, n)
-    if getattr(surface, "spatial", False):  # no surface friction on 3-D surfaces (refused)
+    if getattr(surface, "constraints", 1) > 1:  # m rows: the lightest normal direction
+        J_phi = np.array([surface.J_phi(robot, q) for q in q_path])  # (poses, m, n)
+        A = np.einsum("kri,kij,ksj->krs", J_phi, H_inv, J_phi)
+        J_phi = None
+        normal_mass = float(np.min(1.0 / np.linalg.eigvalsh(A)[:, -1]))
+        tangent_mass = math.inf
+    elif getattr(surface, "spatial", False):  # no surface friction on 3-D surfaces (refused)
         J_phi = np.array([surface.J_phi(robot, q) for q in q_path])
         tangent_mass = math.inf
     else:
@@ -100,7 +106,8 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
         J_phi = surface.J_phi_x @ J
         J_t = np.append(surface.tangent, 0.0) @ J
         tangent_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_t, H_inv, J_t)))
-    normal_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_phi, H_inv, J_phi)))
+    if J_phi is not None:
+        normal_mass = float(np.min(1.0 / np.einsum("ki,kij,kj->k", J_phi, H_inv, J_phi)))
     joint_inertia = np.min(1.0 / np.diagonal(H_inv, axis1=1, axis2=2), axis=0)
     rates = []
     if contact.model == "compliant":
@@ -172,6 +179,43 @@ def _check_dimensions(scenario, robot, surface):
                                         "modelled for planar arms only)")
 
 
+def constraint_count(surface) -> int:
+    """m, the surface's number of constraints (1 but for kinds like the groove)."""
+    return int(getattr(surface, "constraints", 1))
+
+
+def _check_constraints(scenario, surface):
+    """m > 1 constraints run only with the kinds whose kernels are written for m rows (a
+    kind's own class declares CONSTRAINTS), eq. (25)'s recovery, the builtin plant; and
+    `force.scale` has one number per constraint."""
+    m = constraint_count(surface)
+    scale = scenario.force.scale
+    if scale is not None and len(scale) != m:
+        raise ConfigError("force.scale", list(scale),
+                          f"expected {m} number(s), one per constraint of surface "
+                          f"'{scenario.surface.kind}'")
+    if m == 1:
+        return
+    what = f"surface '{scenario.surface.kind}' has m = {m} constraints"
+    for section, config, registry in (("observer", scenario.observer, observers.REGISTRY),
+                                      ("controller", scenario.controller, controllers.REGISTRY)):
+        if vars(type(config)).get("CONSTRAINTS", 1) < m:
+            able = [name for name, cls in registry.items() if vars(cls).get("CONSTRAINTS", 1) >= m]
+            raise IncompatibleError(f"{section}.kind", config.kind,
+                                    f"{what}; allowed: {', '.join(map(repr, able))}")
+    obs = scenario.observer
+    if obs.model == "identified":
+        raise IncompatibleError("observer.model", obs.model,
+                                f"{what}; allowed: 'true', 'nominal', 'adaptive' (the "
+                                "identification is written for one constraint)")
+    if getattr(obs, "force_recovery", "eq25") != "eq25":
+        raise IncompatibleError("observer.force_recovery", obs.force_recovery,
+                                f"{what}; allowed: 'eq25' (eq. 25 for m constraints)")
+    if scenario.plant.engine != "builtin":
+        raise IncompatibleError("plant.engine", scenario.plant.engine,
+                                f"{what}; allowed: 'builtin' (the MuJoCo plant has one contact)")
+
+
 def _check_gpi_speed(scenario):
     """|1 + T p| < 1 (forward Euler, see observers.gpi) needs |p| T < 2 for every pole p:
     refuse faster poles before designing with them (their polynomial would overflow)."""
@@ -216,6 +260,7 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
     surface = _reuse(shared, ("surface", scenario.surface), scenario.surface.build)
     _check_dimensions(scenario, robot, surface)
+    _check_constraints(scenario, surface)
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
                 scenario.force, scenario.task)
     if scenario.task is not None:  # a spatial robot: its task by posture-optimal IK
@@ -355,14 +400,17 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                   max_force=float(sc.plant.max_force),
                   work=np.zeros(plant_work_size(n, *task_sizes(robot))))
     sensing = Sensing(*sc.sensing.build(n, q0))
-    observer = sc.observer.bundle(robot, sc.control_period, q0, prep.p_believed)
+    m = constraint_count(prep.surface)
+    per_constraint = (n_steps,) if m == 1 else (n_steps, m)  # lam, lam_hat, phi
+    observer = sc.observer.bundle(robot, sc.control_period, q0, prep.p_believed, m)
     model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
                           _observer_model_schedule(prep), np.zeros(n_p))
-    controller = sc.controller.build(robot, prep.p_believed.copy())
+    controller = sc.controller.build(robot, prep.p_believed.copy(),
+                                     **({"constraints": m} if m > 1 else {}))
     references = References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
     logs = Logs(keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
-                np.zeros((n_steps, n)), np.zeros(n_steps), np.zeros(n_steps),
-                np.zeros((n_steps, n_p)), np.zeros(n_steps), np.zeros((n_steps, n)),
+                np.zeros((n_steps, n)), np.zeros(per_constraint), np.zeros(per_constraint),
+                np.zeros((n_steps, n_p)), np.zeros(per_constraint), np.zeros((n_steps, n)),
                 np.zeros(n_steps, dtype=np.int64))
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
@@ -395,7 +443,7 @@ def divergence_message(status, joint, t, q, qd, lam) -> str:
     """One line: when the run diverged, which quantity, its value, and the state."""
     which = {NON_FINITE: "non-finite state, torque or estimate" + (f" (joint {joint + 1})" if joint >= 0 else ""),
              JOINT_SPEED: f"qd{joint + 1} = {qd[joint]:.4g} rad/s" if joint >= 0 else "",
-             CONTACT_FORCE: f"lam = {lam:.4g} N"}[status]
+             CONTACT_FORCE: "lam = " + ", ".join(f"{v:.4g}" for v in np.ravel(lam)) + " N"}[status]
     return (f"diverged at t = {t:.4f} s: {which} ({DIVERGENCE[status]}); "
             f"q = {np.round(q, 4).tolist()} rad, qd = {np.round(qd, 4).tolist()} rad/s")
 

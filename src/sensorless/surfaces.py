@@ -8,6 +8,17 @@ only through them:
     normal(surface, x) -> (n_x, n_y, n_z)        d phi / d(tool point) at x
     normal_rate(surface, x, xd) -> (dn_x, dn_y, dn_z)  its time derivative along xd[0:3]
 
+and, for the kernels written for m constraints (the plant, the controllers), two with
+defaults on the three above (m = 1):
+
+    n_constraints(surface) -> m                  a compile-time constant (1 by default)
+    constraint_rows(surface, x, J, Jd, J_phi, J_phi_dot)   the m rows of J_phi and of
+                                                 J_phi_x Jd, flat (row r at r n)
+    gather(surface, a, o)                        a per-constraint value from a[o:o + m]
+
+A kind with m > 1 (`surfaces_groove`) gives phi and lam as tuples of m floats instead of
+floats (`per_constraint`) and implements the plant's and the recovery's kernels for itself.
+
 x is what the robot's `tool_pose` writes: (x, y, orientation) for a planar arm, the tool
 point p (3,) then R (3x3, row-major) for a spatial one (SPATIAL_INTERFACE). The normal is
 the gradient of phi with respect to the tool POINT, so J_phi = sum_k n_k J[k, :] over the
@@ -33,7 +44,7 @@ from numba import njit
 from .errors import ConfigError
 
 from . import validate
-from .kinds import KindConfig, generic, implement, register
+from .kinds import KindConfig, generic, generic_on, implement, register
 
 LineSurface = namedtuple("LineSurface", "params")  # params = (n_x, n_y, c)
 
@@ -51,6 +62,45 @@ def normal(surface, x):
 @generic
 def normal_rate(surface, x, xd):
     """d/dt (n_x, n_y, n_z) along the tool point's velocity xd[0:3]."""
+
+
+@generic_on(0, inline="always")
+def n_constraints(surface):
+    """m, the number of constraints (rows of J_phi): a compile-time constant, 1 by default."""
+
+
+@implement(n_constraints)
+def _one_constraint(surface):
+    return 1
+
+
+@generic_on(0, inline="always")
+def gather(surface, a, o):
+    """A per-constraint value (`per_constraint`) read from a[o:o + m]: a[o] for m = 1."""
+
+
+@implement(gather)
+def _gather_one(surface, a, o):
+    return a[o]
+
+
+def constraint_count(bundle) -> int:
+    """m of a surface bundle in Python (its class's CONSTRAINTS, 1 by default)."""
+    return int(getattr(type(bundle), "CONSTRAINTS", 1))
+
+
+@generic
+def constraint_rows(surface, x, J, Jd, J_phi, J_phi_dot):
+    """The m rows of J_phi = J_phi_x J (eq. 24) and of J_phi_x Jd (its rate without the
+    curvature term) at the tool pose x, row r in J_phi[r n:(r + 1) n] (flat, m n floats)."""
+
+
+@implement(constraint_rows)
+def _normal_row(surface, x, J, Jd, J_phi, J_phi_dot):
+    n_x, n_y, n_z = normal(surface, x)
+    for j in range(J.shape[1]):
+        J_phi[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
+        J_phi_dot[j] = n_x * Jd[0, j] + n_y * Jd[1, j] + n_z * Jd[2, j]
 
 
 @implement(constraint_value, LineSurface)

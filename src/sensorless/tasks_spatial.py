@@ -476,4 +476,5 @@ def task_references(robot, surface, task: TaskConfig, force, t):
 
     x_des, q_des, qd_des, qdd_des = spatial_references(robot, surface, task, t)
     return References(t=np.asarray(t, float), q_des=q_des, qd_des=qd_des, qdd_des=qdd_des,
-                      x_des=x_des, lam_des=force(t))
+                      x_des=x_des, lam_des=(force.values(t, getattr(surface, "constraints", 1))
+                                            if hasattr(force, "values") else force(t)))

@@ -33,6 +33,7 @@ class ControllerConfig(KindConfig):
     DEFAULT_KIND = "adaptive-hybrid"
     LABEL = "controller"
     ADAPTS = False
+    CONSTRAINTS = 1  # the most constraints (m) its kernel is written for (own class only)
 
     kind: str = "adaptive-hybrid"
 

@@ -12,7 +12,12 @@ evaluated at the estimated velocity. The controller uses only the sampled angles
 observer's qd_hat and lam_hat, and the references. p_hat and dF are discretised by
 forward Euler at the control period, after tau has been computed from their current values.
 
-State layout: state[0:15] = p_hat, state[15] = dF (N s).
+For m constraints (`surfaces.n_constraints`: 1 but on a groove) J_phi is m x n, dlam
+and dF are in R^m, P = J_phi^+ J_phi and Q = I - P (eq. 5): each J_phi^T term is a sum
+over the m rows, and the projections solve with the m x m J_phi J_phi^T (for m = 1 the
+paper's formulas, computed as before).
+
+State layout: state[0:n_params] = p_hat, state[n_params:n_params + m] = dF (N s).
 Parameter layout: K_d (n), L (n), eta, mu, Gamma^-1 (n_params).
 """
 
@@ -27,8 +32,10 @@ from numba import njit
 from .. import validate
 from ..errors import ConfigError
 from ..kinds import implement, register
+from ..linalg import cholesky_in_place, cholesky_solve
+from ..per_constraint import component
 from ..robots import interface as rb
-from ..surfaces import normal
+from ..surfaces import constraint_count, constraint_rows, n_constraints
 from . import ControllerConfig, control
 
 # What the compiled kernel reads (params and state as laid out above, and scratch); the
@@ -36,9 +43,10 @@ from . import ControllerConfig, control
 AdaptiveHybrid = namedtuple("AdaptiveHybrid", "params state work")
 
 
-def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3) -> int:
-    """Floats of scratch the kernel needs for n joints and n_params parameters."""
-    return 2 * task_dim * n + 10 * n + n * n_params + pose_size
+def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3, m: int = 1) -> int:
+    """Floats of scratch the kernel needs for n joints, n_params parameters, m constraints."""
+    return 2 * task_dim * n + (10 + 2 * (m - 1)) * n + n * n_params + pose_size + (
+        m * m + m if m > 1 else 0)
 
 
 @register("controller", "adaptive-hybrid")
@@ -52,6 +60,7 @@ class AdaptiveHybridGains(ControllerConfig):
 
     LABEL = "adaptive hybrid position/force (eqs. 28-32)"
     ADAPTS = True
+    CONSTRAINTS = 2  # m its kernel is written for (any; 2 is the most a surface kind has)
 
     kind: str = "adaptive-hybrid"
     K_d: tuple = (20.0, 10.0, 2.0)
@@ -71,8 +80,8 @@ class AdaptiveHybridGains(ControllerConfig):
                                       "numbers (a positive-definite diagonal gain)")
         validate.nonnegative(self, "eta", "mu")
 
-    def build(self, robot, p_hat0):
-        return build(self, robot, p_hat0)
+    def build(self, robot, p_hat0, constraints=1):
+        return build(self, robot, p_hat0, constraints)
 
     def validate(self, n, n_params):
         for name, size in (("K_d", n), ("L", n), ("Gamma_inv", n_params)):
@@ -93,16 +102,17 @@ class AdaptiveHybridGains(ControllerConfig):
         return np.concatenate([self.K_d, self.L, [self.eta, self.mu], self.Gamma_inv]).astype(float)
 
 
-def initial_state(p_hat0) -> np.ndarray:
-    return np.concatenate([np.asarray(p_hat0, float), [0.0]])
+def initial_state(p_hat0, constraints=1) -> np.ndarray:
+    return np.concatenate([np.asarray(p_hat0, float), np.zeros(constraints)])
 
 
-def build(config, robot, p_hat0) -> AdaptiveHybrid:
-    """The controller's bundle from a ControllerConfig; p_hat(0) = p_hat0."""
+def build(config, robot, p_hat0, constraints=1) -> AdaptiveHybrid:
+    """The controller's bundle from a ControllerConfig; p_hat(0) = p_hat0; dF(0) = 0 for
+    each of the `constraints` (m)."""
     config.validate(robot.n, len(robot.p_nominal))
-    return AdaptiveHybrid(config.params(), initial_state(p_hat0),
+    return AdaptiveHybrid(config.params(), initial_state(p_hat0, constraints),
                           np.zeros(work_size(robot.n, len(robot.p_nominal),
-                                             *rb.task_sizes(robot))))
+                                             *rb.task_sizes(robot), constraints)))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -150,24 +160,60 @@ def normal_projection_rate(J_phi, J_phi_dot, norm2, x):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _projection_rows(J_phi, G, x, out, n, m, c):
+    """out = Q x = x - J_phi^T G^-1 J_phi x (eq. 5, m rows; G = chol(J_phi J_phi^T));
+    c (m) receives G^-1 J_phi x. out may alias x."""
+    for r in range(m):
+        c[r] = _dot(J_phi[r * n:(r + 1) * n], x, n)
+    cholesky_solve(G, c, c)
+    for j in range(n):
+        acc = x[j]
+        for r in range(m):
+            acc -= J_phi[r * n + j] * c[r]
+        out[j] = acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _projection_rate_rows(J_phi, J_phi_dot, G, x, out, n, m, c, d):
+    """out = Pdot x for P = J_phi^T (J_phi J_phi^T)^-1 J_phi (m rows, G its Cholesky factor):
+    Pdot x = Jd^T c + J^T (G^-1 (Jd x - (Jd J^T + J Jd^T) c)), c = G^-1 J x. c, d (m): scratch."""
+    for r in range(m):
+        c[r] = _dot(J_phi[r * n:(r + 1) * n], x, n)
+    cholesky_solve(G, c, c)
+    for r in range(m):
+        acc = _dot(J_phi_dot[r * n:(r + 1) * n], x, n)
+        for k in range(m):
+            acc -= (_dot(J_phi_dot[r * n:(r + 1) * n], J_phi[k * n:(k + 1) * n], n)
+                    + _dot(J_phi[r * n:(r + 1) * n], J_phi_dot[k * n:(k + 1) * n], n)) * c[k]
+        d[r] = acc
+    cholesky_solve(G, d, d)
+    for j in range(n):
+        acc = 0.0
+        for r in range(m):
+            acc += J_phi_dot[r * n + j] * c[r] + J_phi[r * n + j] * d[r]
+        out[j] = acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat, lam_hat,
                             q_des, qd_des, qdd_des, lam_des, control_period, tau):
     """tau of eq. (31) into `tau`, then advance p_hat (eq. 32) and dF by one period.
 
-    n joints, n_params = len(state) - 1 parameters; kin = robots.interface.at(robot, y).
+    n joints, m = n_constraints(surface), n_params = len(state) - m parameters;
+    kin = robots.interface.at(robot, y); lam_hat, lam_des per constraint (`per_constraint`).
     """
     n = rb.n_joints(robot, y)
-    n_p = state.shape[0] - 1
+    m = n_constraints(surface)
+    n_p = state.shape[0] - m
     eta = params[2 * n]
     mu = params[2 * n + 1]
     G = 2 * n + 2  # params[G + c] = Gamma^-1 of parameter c
-    dF = state[n_p]
     td = rb.task_dim(robot, y)
     o = 0
     J = work[o:o + td * n].reshape((td, n)); o += td * n
     Jd = work[o:o + td * n].reshape((td, n)); o += td * n
-    J_phi = work[o:o + n]; o += n
-    J_phi_dot = work[o:o + n]; o += n
+    J_phi = work[o:o + m * n]; o += m * n  # row r at r n
+    J_phi_dot = work[o:o + m * n]; o += m * n
     ref = work[o:o + n]; o += n
     u = work[o:o + n]; o += n
     du = work[o:o + n]; o += n
@@ -178,16 +224,12 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     qdd_r = work[o:o + n]; o += n
     ps = rb.pose_size(robot, y)
     x = work[o:o + ps]; o += ps
-    Y = work[o:o + n * n_p].reshape((n, n_p))
+    Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
-    n_x, n_y, n_z = normal(surface, x)
-    for j in range(n):  # J_phi = n^T J[0:3], eq. (24); its rate without the curvature term
-        J_phi[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
-        J_phi_dot[j] = n_x * Jd[0, j] + n_y * Jd[1, j] + n_z * Jd[2, j]
-    norm2 = _dot(J_phi, J_phi, n)
-    dlam = lam_hat - lam_des
+    # J_phi = J_phi_x J[0:3], eq. (24); its rate without the curvature term
+    constraint_rows(surface, x, J, Jd, J_phi, J_phi_dot)
     for j in range(n):  # e = y - q_des, edot = qd_hat - qd_des
         e = y[j] - q_des[j]
         edot = qd_hat[j] - qd_des[j]
@@ -195,32 +237,59 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
         ref[j] = qd_des[j] - L * e
         v[j] = edot + L * e
         w[j] = qdd_des[j] - L * edot
-    _tangent_projection(J_phi, norm2, ref, u, n)  # Q (qd_des - L e)
-    _normal_projection_rate(J_phi, J_phi_dot, norm2, ref, du, n)  # -Qdot (qd_des - L e)
-    _tangent_projection(J_phi, norm2, v, v, n)  # Q (edot + L e)
-    _tangent_projection(J_phi, norm2, w, w, n)  # Q (qdd_des - L edot)
+    if m == 1:  # the paper's m = 1 formulas
+        norm2 = _dot(J_phi, J_phi, n)
+        _tangent_projection(J_phi, norm2, ref, u, n)  # Q (qd_des - L e)
+        _normal_projection_rate(J_phi, J_phi_dot, norm2, ref, du, n)  # -Qdot (qd_des - L e)
+        _tangent_projection(J_phi, norm2, v, v, n)  # Q (edot + L e)
+        _tangent_projection(J_phi, norm2, w, w, n)  # Q (qdd_des - L edot)
+    else:
+        Gram = work[o:o + m * m].reshape((m, m)); o += m * m
+        c = work[o:o + m]; o += m
+        d = u[0:m]  # free until u is written below
+        for r in range(m):
+            for k in range(m):
+                Gram[r, k] = _dot(J_phi[r * n:(r + 1) * n], J_phi[k * n:(k + 1) * n], n)
+        cholesky_in_place(Gram)
+        _projection_rate_rows(J_phi, J_phi_dot, Gram, ref, du, n, m, c, d)
+        _projection_rows(J_phi, Gram, ref, u, n, m, c)
+        _projection_rows(J_phi, Gram, v, v, n, m, c)
+        _projection_rows(J_phi, Gram, w, w, n, m, c)
     for j in range(n):
-        qd_r[j] = u[j] + eta * J_phi[j] * dF  # (28)
-        s[j] = v[j] - eta * J_phi[j] * dF  # (29)
-        qdd_r[j] = w[j] - du[j] + eta * (J_phi_dot[j] * dF + J_phi[j] * dlam)
+        qd_r[j] = u[j]
+        s[j] = v[j]
+        qdd_r[j] = w[j] - du[j]
+    for r in range(m):  # the force terms, row by row (eqs. 28, 29 and qdd_r)
+        dF = state[n_p + r]
+        dlam = component(lam_hat, r) - component(lam_des, r)
+        for j in range(n):
+            qd_r[j] += eta * J_phi[r * n + j] * dF  # (28)
+            s[j] -= eta * J_phi[r * n + j] * dF  # (29)
+            qdd_r[j] += eta * (J_phi_dot[r * n + j] * dF + J_phi[r * n + j] * dlam)
     rb.regressor(robot, kin, y, qd_hat, qd_r, qdd_r, Y)
-    force = lam_des - mu * dF
     for i in range(n):  # (31)
-        acc = -params[i] * s[i] - J_phi[i] * force
-        for c in range(n_p):
-            acc += Y[i, c] * state[c]
+        tau[i] = -params[i] * s[i]
+    for r in range(m):
+        force = component(lam_des, r) - mu * state[n_p + r]
+        for i in range(n):
+            tau[i] -= J_phi[r * n + i] * force
+    for i in range(n):
+        acc = tau[i]
+        for c_ in range(n_p):
+            acc += Y[i, c_] * state[c_]
         tau[i] = acc
     T = control_period
-    for c in range(n_p):  # (32), p_hat = state[0:n_p]
+    for c_ in range(n_p):  # (32), p_hat = state[0:n_p]
         acc = 0.0
         for i in range(n):
-            acc += Y[i, c] * s[i]
-        state[c] -= T * params[G + c] * acc
-    state[n_p] = dF + T * dlam
+            acc += Y[i, c_] * s[i]
+        state[c_] -= T * params[G + c_] * acc
+    for r in range(m):
+        state[n_p + r] += T * (component(lam_hat, r) - component(lam_des, r))
 
 
-@implement(control, AdaptiveHybrid, work=lambda c: work_size(c.n, c.n_params, c.task_dim,
-                                                                c.pose_size))
+@implement(control, AdaptiveHybrid, work=lambda c: work_size(
+    c.n, c.n_params, c.task_dim, c.pose_size, constraint_count(c.surface)))
 def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
              qdd_des, lam_des, control_period, tau):
     adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,

@@ -26,13 +26,14 @@ class FixedParameterConfig(adaptive_hybrid.AdaptiveHybridGains):
     LABEL = "the paper's law without adaptation (Gamma^-1 = 0)"
     ADAPTS = False
 
+    CONSTRAINTS = 2  # the kernel's, for m constraints
     kind: str = "fixed-parameter"
 
-    def build(self, robot, p_hat0):
-        return build(self, robot, p_hat0)
+    def build(self, robot, p_hat0, constraints=1):
+        return build(self, robot, p_hat0, constraints)
 
 
-def build(config, robot, p_hat0):
+def build(config, robot, p_hat0, constraints=1):
     """(params, state) of the adaptive hybrid kernel with Gamma_inv zeroed."""
     fixed = dataclasses.replace(config, Gamma_inv=(0.0,) * len(robot.p_nominal))
-    return adaptive_hybrid.build(fixed, robot, p_hat0)
+    return adaptive_hybrid.build(fixed, robot, p_hat0, constraints)

@@ -26,6 +26,7 @@ by a model-based high-gain observer, force from its residual), "oracle" (ideal s
 """
 
 import dataclasses
+import inspect
 import importlib
 import pkgutil
 from dataclasses import dataclass, field
@@ -54,6 +55,7 @@ class ObserverConfig(KindConfig):
     LABEL = "observer"
     READS_TRUTH = False
     DISTURBANCE_TORQUE = False  # z_hat = H_m^-1 (disturbance torque): "identified" allowed
+    CONSTRAINTS = 1  # the most constraints (m) its kernels are written for
 
     kind: str = "gpi"
     model: str = "true"
@@ -75,10 +77,13 @@ class ObserverConfig(KindConfig):
         return {"kind": self.kind, **{name: getattr(self, name) for name in names},
                 "model": self.model, **extra}
 
-    def bundle(self, robot, control_period, q0, p_model):
+    def bundle(self, robot, control_period, q0, p_model, constraints=1):
         """`build`, wrapped with the identification for model "identified" (p_model: the
-        believed model it starts from)."""
-        inner = self.build(robot, control_period, q0)
+        believed model it starts from); `constraints` (m) is passed to a kind's build if
+        it takes it (a kind whose state holds one value per constraint)."""
+        takes = "constraints" in inspect.signature(self.build).parameters
+        inner = self.build(robot, control_period, q0,
+                           **({"constraints": constraints} if takes else {}))
         if self.model != "identified":
             return inner
         from .identified import wrap

@@ -158,6 +158,7 @@ class GPIConfig(DisturbanceObserverConfig):
 
     LABEL = "GPI observer (eqs. 15-17, 25)"
     DISTURBANCE_TORQUE = True  # H_m z_hat is the lumped disturbance torque (eq. 10)
+    CONSTRAINTS = 2  # eq. (25) for m constraints (surfaces_groove)
 
     kind: str = "gpi"
     order: int = 2

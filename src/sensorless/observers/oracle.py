@@ -6,7 +6,8 @@ applied until t_k (what a force sensor would read), and the lumped disturbance
 z1 = H^-1 J_phi^T lam (eq. 10) an ideal GPI observer's z1_hat would be. The loop hands it
 the truth through `observers.read_truth`, a no-op for every other observer.
 
-State layout: state[0:n] = qd, state[n:2n] = z1, state[2n] = lam, written by read_truth.
+State layout: state[0:n] = qd, state[n:2n] = z1, state[2n:2n + m] = lam (m constraints),
+written by read_truth.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import numpy as np
 from dataclasses import dataclass
 
 from ..kinds import implement, register, work_of
+from ..per_constraint import component, count
+from ..surfaces import gather
 from ..robots import interface as rb
 from . import ObserverConfig, advance, estimate, read_truth
 
@@ -38,18 +41,19 @@ class OracleConfig(ObserverConfig):
 
     LABEL = LABEL
     READS_TRUTH = True
+    CONSTRAINTS = 2
 
     kind: str = "oracle"
 
     def design_label(self) -> str:
         return LABEL
 
-    def build(self, robot, control_period, q0) -> "OracleObserver":
-        return build(self, robot, control_period, q0)
+    def build(self, robot, control_period, q0, constraints=1) -> "OracleObserver":
+        return build(self, robot, control_period, q0, constraints)
 
 
-def build(config, robot, control_period, q0) -> OracleObserver:
-    return OracleObserver(np.zeros(2 * robot.n + 1), np.zeros(work_size(robot.n, *rb.task_sizes(robot))))
+def build(config, robot, control_period, q0, constraints=1) -> OracleObserver:
+    return OracleObserver(np.zeros(2 * robot.n + constraints), np.zeros(work_size(robot.n, *rb.task_sizes(robot))))
 
 
 @implement(read_truth, OracleObserver,
@@ -65,7 +69,8 @@ def _read_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     lam = rb.contact_acceleration(robot, surface, kin, q, qd, tau_applied, p, plant_params,
                                   observer.work[n:], qdd)
     rb.lumped_disturbance(robot, surface, kin, q, p, lam, observer.work[n:], state[n:2 * n])
-    state[2 * n] = lam
+    for r in range(count(lam)):
+        state[2 * n + r] = component(lam, r)
 
 
 @implement(estimate, OracleObserver)
@@ -74,7 +79,7 @@ def _estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     for j in range(n):
         qd_hat[j] = observer.state[j]
         z_hat[j] = observer.state[n + j]
-    return observer.state[2 * n]
+    return gather(surface, observer.state, 2 * n)
 
 
 @implement(advance, OracleObserver)

@@ -46,7 +46,7 @@ from . import controllers, observers
 from .atomic import write_text
 from .errors import ConfigError
 from .kinds import with_kind
-from .metrics import COMPARISON_FIGURES, comparison_metrics
+from .metrics import COMPARISON_FIGURES, constraint_sums, comparison_metrics
 from .plots import save_figure
 
 STARTUP = 0.5  # s: the observers' start-up transient (spec §9, first window)
@@ -365,7 +365,7 @@ def row_metrics(result, start, end=math.inf) -> dict:
     if m["samples"]:
         t = np.asarray(result.t)
         mask = (t >= start) & (t < end)
-        m["mean_force_estimation_N"] = float(np.mean((result.lam_hat - result.lam)[mask]))
+        m["mean_force_estimation_N"] = float(np.mean(constraint_sums((result.lam_hat - result.lam)[mask])))
         m["chattering_Nm"] = chattering(result, start, end)
     return m
 

@@ -40,6 +40,10 @@ LEAF_FACTS = {
     "surface.radius": ("m", "> 0, at most 100"),
     "surface.side": ("—", "'outside' or 'inside' (where the tool is)"),
     "surface.direction": ("—", "three numbers, not all zero (normalised)"),
+    "surface.normal1": ("—", "three numbers, not all zero (normalised); groove: a plane's normal"),
+    "surface.normal2": ("—", "three numbers, more than 5.7 deg from normal1 (normalised)"),
+    "force.scale": ("—", "one number per constraint, -1000 to 1000 (lam_des of constraint r = "
+                         "scale[r] x the profile); unset: 1 each"),
     "task": ("—", "a [task] table for a spatial robot (kinds: tasks_spatial; docs/spatial.md)"),
     "offset": ("m", "any"),
     "s_start": ("m", "the path must stay reachable"),

@@ -35,18 +35,32 @@ def errors(result):
     }
 
 
+def _squares(v):
+    """Per-sample squares; for m > 1 constraints (v (K, m)) the squared Euclidean norm of
+    the per-constraint vector, as the loop streams it (loop.accumulate)."""
+    return v ** 2 if np.ndim(v) == 1 else np.sum(v ** 2, axis=1)
+
+
+def constraint_sums(v):
+    """Per-sample values; for m > 1 constraints their sum over the constraints."""
+    return v if np.ndim(v) == 1 else np.sum(v, axis=1)
+
+
 def _mask(t, start, end, last):
     # the last window includes its end point (t = duration)
     return (t >= start) & ((t < end) | (last & (t <= end)))
 
 
 def window_metrics(result, start, end, *, last=False) -> dict:
-    """Maxima and RMS of the errors for start <= t < end (end included if `last`)."""
+    """Maxima and RMS of the errors for start <= t < end (end included if `last`).
+
+    m > 1 constraints: force maxima over the constraints too, RMS of the Euclidean norm of
+    the per-constraint error vector and the mean of its sum (the loop's streamed form)."""
     m = _mask(result.t, start, end, last)
     if not np.any(m):
         return {"start": start, "end": end, "samples": 0}
     e = errors(result)
-    rms = lambda v: float(np.sqrt(np.mean(v[m] ** 2)))  # noqa: E731
+    rms = lambda v: float(np.sqrt(np.mean(_squares(v[m]))))  # noqa: E731
     return {
         "start": start,
         "end": end,
@@ -55,7 +69,7 @@ def window_metrics(result, start, end, *, last=False) -> dict:
         "rms_force_tracking_N": rms(e["force_tracking"]),
         "max_abs_force_estimation_N": float(np.max(np.abs(e["force_estimation"][m]))),
         "rms_force_estimation_N": rms(e["force_estimation"]),
-        "mean_force_estimation_N": float(np.mean(e["force_estimation"][m])),
+        "mean_force_estimation_N": float(np.mean(constraint_sums(e["force_estimation"][m]))),
         "max_tip_position_error_mm": 1e3 * float(np.max(e["tip_position"][m])),
         "max_abs_orientation_error_deg": float(np.degrees(np.max(np.abs(e["orientation"][m])))),
         "rms_velocity_estimation_rad_s": rms(e["velocity_estimation"]),
@@ -250,7 +264,7 @@ def comparison_metrics(result, start, end=np.inf) -> dict:
     if not np.any(m):
         return {"start": start, "end": end, "samples": 0}
     e = errors(result)
-    rms = lambda v: float(np.sqrt(np.mean(v[m] ** 2)))  # noqa: E731
+    rms = lambda v: float(np.sqrt(np.mean(_squares(v[m]))))  # noqa: E731
     tau = np.asarray(result.tau)
     return {
         "start": start,

@@ -4,6 +4,8 @@
     tool    (a) the tool point's path seen from above the surface normal's main axis with
             the desired one; (b) |p - p_des| (mm) and the orientation error (deg); (c) the
             constraint value phi (m): the drift of the rigid contact
+With m > 1 constraints (a groove) every force and constraint value is drawn per
+constraint (subscripts 1..m; the first in the colours of m = 1).
 """
 
 from __future__ import annotations
@@ -19,20 +21,42 @@ def _describe(r):
             f"controller {sc.controller.kind}")
 
 
+def _columns(v, K):
+    """A per-constraint series as (K, m) columns (m = 1 for a 1-D one)."""
+    return np.reshape(v, (K, -1))
+
+
+# (true, estimate) colours per constraint, and the desired value's line style
+COLOURS = (("C0", "C3"), ("C2", "C1"), ("C4", "C5"))
+DASHES = ("k--", "k:", "k-.")
+
+
 def force_figure(r) -> Figure:
     fig = Figure(figsize=(8.0, 5.6), layout="constrained")
     a, b = fig.subplots(2, 1, sharex=True)
-    a.plot(r.t, r.lam_des, "k--", lw=1.0, label=r"$\lambda_d$")
-    a.plot(r.t, r.lam, color="C0", lw=1.2, label=r"$\lambda$ (true)")
-    a.plot(r.t, r.lam_hat, color="C3", lw=0.9, alpha=0.8, label=r"$\hat\lambda$ (GPI, joint angles)")
+    K = len(r.t)
+    lam, lam_hat, lam_des = (_columns(v, K) for v in (r.lam, r.lam_hat, r.lam_des))
+    m = lam.shape[1]
+    sub = (lambda i: "") if m == 1 else (lambda i: f"_{i + 1}")
+    for i in range(m):
+        true, estimate = COLOURS[i % len(COLOURS)]
+        a.plot(r.t, lam_des[:, i], DASHES[i % len(DASHES)], lw=1.0, label=rf"$\lambda{sub(i)}^d$"
+               if m > 1 else r"$\lambda_d$")
+        a.plot(r.t, lam[:, i], color=true, lw=1.2, label=rf"$\lambda{sub(i)}$ (true)")
+        a.plot(r.t, lam_hat[:, i], color=estimate, lw=0.9, alpha=0.8,
+               label=rf"$\hat\lambda{sub(i)}$ (GPI, joint angles)")
     a.set_ylabel("force [N]")
     a.set_title("(a) contact force, desired and estimated", loc="left", fontsize=10)
     lo, hi = np.percentile(r.lam_des, [0, 100])
     a.set_ylim(lo - 0.5 * max(hi - lo, 4.0), hi + 0.5 * max(hi - lo, 4.0))
     a.legend(fontsize=8, ncols=3, loc="lower right")
     b.axhline(0.0, color="0.6", lw=0.6)
-    b.plot(r.t, r.lam - r.lam_des, color="C0", lw=1.0, label=r"$\lambda-\lambda_d$")
-    b.plot(r.t, r.lam_hat - r.lam, color="C3", lw=0.8, alpha=0.8, label=r"$\hat\lambda-\lambda$")
+    for i in range(m):
+        true, estimate = COLOURS[i % len(COLOURS)]
+        b.plot(r.t, lam[:, i] - lam_des[:, i], color=true, lw=1.0,
+               label=rf"$\lambda{sub(i)}-\lambda{sub(i)}^d$" if m > 1 else r"$\lambda-\lambda_d$")
+        b.plot(r.t, lam_hat[:, i] - lam[:, i], color=estimate, lw=0.8, alpha=0.8,
+               label=rf"$\hat\lambda{sub(i)}-\lambda{sub(i)}$")
     late = r.t >= 0.5
     if np.any(late):
         span = max(np.max(np.abs(r.lam - r.lam_des)[late]), np.max(np.abs(r.lam_hat - r.lam)[late]))
@@ -75,7 +99,12 @@ def tool_figure(r) -> Figure:
     err2.set_yscale("log")
     err.set_title("(c) tool point error (log) and orientation error (angle of "
                   r"$R_d^T R$, log)", loc="left", fontsize=10)
-    drift.plot(r.t, r.phi, color="C1", lw=0.9)
+    phi = _columns(r.phi, len(r.t))
+    for i in range(phi.shape[1]):
+        drift.plot(r.t, phi[:, i], color=("C1", "C2", "C4")[i % 3], lw=0.9,
+                   label=rf"$\phi_{i + 1}$")
+    if phi.shape[1] > 1:
+        drift.legend(fontsize=8, ncols=phi.shape[1])
     drift.set_ylabel(r"$\phi(q)$ [m]")
     drift.set_xlabel("t [s]")
     drift.set_title(f"(d) constraint value (max |phi| = {np.max(np.abs(r.phi)):.2g} m)",

@@ -176,7 +176,8 @@ def test_panda_groove_bounds(groove_run):
     assert start["min_lam_N"] > 5.0  # neither flank lifts off while the observer starts
     assert np.max(np.abs(r.phi)) <= 1e-9  # both planes' drift (Baumgarte, RK4), m
     # it slid 10 cm along the groove's line (x), both planes kept
-    assert np.ptp(r.x) == pytest.approx(0.1, abs=1e-5)
+    assert np.ptp(r.x_des) == pytest.approx(0.1, abs=1e-9)
+    assert r.x[0] == pytest.approx(0.4, abs=1e-9) and r.x[-1] == pytest.approx(0.5, abs=1e-5)
     assert np.max(np.abs(r.y)) < 1e-8 and np.max(np.abs(r.z - 0.2)) < 1e-8
 
 
@@ -184,13 +185,16 @@ def test_streamed_statistics_agree_with_the_logs(groove_run):
     """The loop's per-window statistics over m = 2 (max over the constraints, the RMS of
     the error vector's norm) equal those computed from the logs, to round-off."""
     r = groove_run
-    streamed = metrics.from_streamed(r.streamed, ((0.5, 4.5),), end_time=float(r.t[-1]))[0]
-    logged = metrics.window_metrics(r, 0.5, 4.5)
-    for key in ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "min_lam_N"):
-        assert streamed[key] == logged[key]
-    for key in ("rms_force_tracking_N", "rms_force_estimation_N", "mean_force_estimation_N"):
-        assert streamed[key] == pytest.approx(logged[key], rel=1e-9, abs=1e-15)
-    assert streamed["max_abs_constraint_m"] == np.max(np.abs(r.phi[(r.t >= 0.5) & (r.t < 4.5)]))
+    streamed = metrics.from_streamed(r.streamed, end_time=float(r.t[-1]))
+    logged = metrics.window_table(r)
+    assert len(streamed) == len(logged) >= 3
+    for s_row, l_row in zip(streamed, logged):
+        for key in ("max_abs_force_tracking_N", "max_abs_force_estimation_N", "min_lam_N"):
+            assert s_row[key] == l_row[key]
+        for key in ("rms_force_tracking_N", "rms_force_estimation_N", "mean_force_estimation_N"):
+            # sums in another order: equal to round-off
+            assert s_row[key] == pytest.approx(l_row[key], rel=1e-9, abs=1e-12)
+    assert max(row["max_abs_constraint_m"] for row in streamed) == np.max(np.abs(r.phi))
 
 
 def test_groove_csv_has_two_constraint_columns(groove_run, tmp_path):

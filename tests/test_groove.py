@@ -134,6 +134,12 @@ def test_what_two_constraints_cannot_run_is_refused_in_one_line(override, field)
     assert message.startswith(field) and "\n" not in message
 
 
+def test_the_per_step_api_refuses_two_constraints():
+    from sensorless.realtime import RealtimeController
+    with pytest.raises(ConfigError, match="^surface.kind"):
+        RealtimeController(scenarios.load("panda-groove", ["duration=0.01"]))
+
+
 def test_a_scale_needs_one_number_per_constraint_on_one_constraint_too():
     with pytest.raises(ConfigError, match="force.scale"):
         prepare(scenarios.load("panda-table-circle", ["force.scale=[1.0, 2.0]", "duration=0.01"]))

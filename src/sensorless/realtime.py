@@ -61,7 +61,7 @@ from numba import njit, types
 from . import observers
 from .actuation import actuate
 from .borrow import borrowed
-from .errors import ConfigError, DivergenceError, SensorlessError
+from .errors import ConfigError, DivergenceError, IncompatibleError, SensorlessError
 from .kinds import NO_NRT
 from .loop import Estimates, control_step, observer_model
 from .native import Record, entry_point, load
@@ -353,6 +353,10 @@ class RealtimeController:
         if not (isinstance(q_margin, (int, float)) and math.isfinite(q_margin) and q_margin >= 0):
             raise ConfigError("q_margin", q_margin, "allowed: a finite number of rad >= 0")
         prep = prepare(scenario)
+        if getattr(prep.surface, "constraints", 1) != 1:
+            raise IncompatibleError("surface.kind", scenario.surface.kind,
+                                    "the per-step API has one force (m = 1); allowed: a surface "
+                                    "kind with one constraint")
         args = loop_arguments(prep, keep=False)
         plant, observer, controller = args.plant, args.observer, args.controller
         q_des, qd_des, qdd_des, lam_des, x_des = args.references

@@ -4,8 +4,9 @@ A sensorless controller cannot see intermittent contact in lam_hat: the observer
 estimate is a low-pass view (its poles, 50 rad/s in the paper) of a force that chatters at
 the contact's own frequency. What the encoders do see is the tool bouncing normal to the
 surface. The indicator: the normal coordinate of the tool from the measured angles,
-phi_k = phi(FK(y_k)) (eq. 45), its second difference a_k = (phi_{k+1} - 2 phi_k +
-phi_{k-1}) / T^2 (the estimated normal acceleration, known one sample late), and its RMS
+phi_k = phi(FK(y_k)) (eq. 45; on a URDF arm phi of the 3-D surface at the tool point), its
+second difference a_k = (phi_{k+1} - 2 phi_k + phi_{k-1}) / T^2 (the estimated normal
+acceleration, known one sample late), and its RMS
 over the trailing `window` samples; contact is flagged as intermittent where the RMS
 exceeds `threshold` (m/s^2). On a tool that stays on the surface a_k is the surface's
 curvature seen by the path (zero on a line) plus integration noise.
@@ -29,7 +30,10 @@ THRESHOLD = 0.01  # m/s^2 RMS normal acceleration
 
 def normal_acceleration(robot, surface, y, control_period) -> np.ndarray:
     """a_k from the measured angles y (K, n); a_0 = 0 and a_{K-1} = 0 (not yet known)."""
-    phi = np.array([surface.phi(*robot.fk(q)[:2]) for q in np.asarray(y, float)])
+    if getattr(robot, "spatial", False):  # a URDF arm on a 3-D surface: phi of the tool point
+        phi = np.array([surface.phi(robot.tool_pose(q)[:3]) for q in np.asarray(y, float)])
+    else:
+        phi = np.array([surface.phi(*robot.fk(q)[:2]) for q in np.asarray(y, float)])
     a = np.zeros(len(phi))
     a[1:-1] = (phi[2:] - 2.0 * phi[1:-1] + phi[:-2]) / control_period**2
     return a

@@ -121,20 +121,36 @@ def test_identification_monte_carlo_random_model_errors():
 
 def test_realistic_identified():
     """paper-realistic's targets (3 N max over 3.5-6 s, 1 N RMS over 0.5-10 s) are NOT met
-    (docs §6.2: surface friction pushes along J_t, which Q does not remove, and Coulomb
-    friction at the stop and reversals is the standstill ambiguity of §5). Asserted: the
-    achieved 6.96 N / 2.95 N (nominal observer: 16.4 / 7.05 N) as regression bounds; and
+    (docs §6.2: surface friction pushes along J_t, which Q does not remove, and at rest,
+    from 5.83 s, plants whose forces differ by several N give the same measurements, §6.2.3).
+    Asserted: the achieved 6.85 N / 2.98 N (nominal observer: 16.4 / 7.05 N) as regression
+    bounds; and
     with both frictions off the full targets (noise, quantisation, delay, compliance and
     the 5 % model error remain)."""
     r = simulate(scenarios.load("paper-realistic-identified"))
     assert r.complete
-    # measured 6.96 N and 2.95 N; + ~7 % for rounding of the noisy closed loop
+    # measured 6.85 N and 2.98 N; + ~7 % for rounding of the noisy closed loop
     assert max_abs_tracking(r, 3.5, 6.0) <= 7.5
     assert rms_tracking(r, 0.5, 10.0) <= 3.2
     frictionless = simulate(scenarios.load("paper-realistic-identified", [
         "plant.joint_coulomb=[0.0, 0.0, 0.0]", "plant.contact.friction_coefficient=0.0"]))
     assert max_abs_tracking(frictionless, 3.5, 6.0) <= 3.0  # issue 13 target (measured 0.19 N)
     assert rms_tracking(frictionless, 0.5, 10.0) <= 1.0  # issue 13 target (measured 0.27 N)
+
+
+def test_surface_friction_column():
+    """(I-11): with the surface's Coulomb friction the only friction the model lacks (joint
+    Coulomb off in the plant), a column J_t^T |lam_hat| tanh(v_t / v_ts) brings
+    paper-realistic's 3.5-6 s tracking under issue 13's 3 N (measured 5.63 -> 2.79 N; mu is
+    learnt only in part, 0.03 of 0.10, the Coulomb columns taking the rest; docs §6.2.1:
+    with joint Coulomb friction in the plant too it fails, so the option is off)."""
+    over = ["plant.joint_coulomb=[0.0, 0.0, 0.0]"]
+    without = simulate(scenarios.load("paper-realistic-identified", over))
+    with_column = simulate(scenarios.load(
+        "paper-realistic-identified", over + ["observer.identification.surface_friction=true"]))
+    assert max_abs_tracking(with_column, 3.5, 6.0) <= 3.0  # issue 13's target
+    # the column's effect, not chance: 1.5x (measured 2.0x)
+    assert max_abs_tracking(without, 3.5, 6.0) > 1.5 * max_abs_tracking(with_column, 3.5, 6.0)
 
 
 def test_fig2_3_windows_with_identification():

@@ -15,6 +15,7 @@ identity.
 
 from __future__ import annotations
 
+from numba import config as numba_config
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, overload
@@ -54,3 +55,69 @@ def _borrowed(typingctx, value):
 @overload(borrowed, jit_options={"cache": True})
 def _borrowed_overload(value):
     return lambda value: _borrowed(value)
+
+
+def _matrix_python(flat, rows, cols):
+    return flat[:rows * cols].reshape((rows, cols))
+
+
+def _flat_python(array):
+    return array.reshape(array.size)
+
+
+def _view(context, builder, src_ty, src, out_ty, shape):
+    """A borrowed C-contiguous view of the array `src` with `shape` (LLVM ints)."""
+    source = context.make_array(src_ty)(context, builder, value=src)
+    view = context.make_array(out_ty)(context, builder)
+    itemsize = context.get_constant(types.intp, context.get_abi_sizeof(
+        context.get_data_type(out_ty.dtype)))
+    strides, stride = [], itemsize
+    for extent in reversed(shape):
+        strides.insert(0, stride)
+        stride = builder.mul(stride, extent)
+    context.populate_array(view, data=source.data, shape=shape, strides=strides,
+                           itemsize=itemsize, meminfo=None)
+    return view._getvalue()
+
+
+@intrinsic
+def _matrix(typingctx, flat, rows, cols):
+    if not (isinstance(flat, types.Array) and flat.ndim == 1 and flat.layout == "C"
+            and isinstance(rows, types.Integer) and isinstance(cols, types.Integer)):
+        return None
+    out = types.Array(flat.dtype, 2, "C")
+
+    def codegen(context, builder, signature, args):
+        shape = [context.cast(builder, args[i], signature.args[i], types.intp) for i in (1, 2)]
+        return _view(context, builder, flat, args[0], out, shape)
+
+    return out(flat, rows, cols), codegen
+
+
+@intrinsic
+def _flat(typingctx, array):
+    if not (isinstance(array, types.Array) and array.layout == "C"):
+        return None
+    out = types.Array(array.dtype, 1, "C")
+
+    def codegen(context, builder, signature, args):
+        source = context.make_array(array)(context, builder, value=args[0])
+        return _view(context, builder, array, args[0], out, [source.nitems])
+
+    return out(array), codegen
+
+
+# Intrinsics rather than overloads: an overload returning an array view would be a
+# function returning an array it was not given, which numba refuses without NRT.
+matrix = _matrix_python if numba_config.DISABLE_JIT else _matrix
+matrix.__doc__ = """matrix(flat, rows, cols): the first rows * cols items of the contiguous
+1-D array `flat` as a borrowed C-contiguous (rows, cols) view (rule of use above).
+
+Compiled, this is pointer arithmetic; numba's own `reshape` calls an external C helper
+(numba_attempt_nocopy_reshape) per view, which is also an optimisation barrier: the
+floats a kernel holds in registers are spilled around it. In the adaptive hybrid law
+(three views per step) that was 50 ns of its 200 (issue 11, benchmarks/README.md).
+Sizes are not checked (the kernels' scratch declarations are, at prepare)."""
+flat = _flat_python if numba_config.DISABLE_JIT else _flat
+flat.__doc__ = """flat(array): the C-contiguous `array` (any dimensions) as a borrowed 1-D
+view of all its items, without numba's reshape (see `matrix`)."""

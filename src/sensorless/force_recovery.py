@@ -39,6 +39,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .borrow import matrix
 from .kinds import generic, implement, work_of
 from .linalg import cholesky_in_place, cholesky_solve
 from .robots import interface as rb
@@ -98,7 +99,7 @@ def _least_squares_torque(recovery, robot, surface, kin, q, p, w, z):
     work = recovery.work
     td = rb.task_dim(robot, q)
     o = td * n
-    J = work[0:o].reshape((td, n))
+    J = matrix(work, td, n)
     J_phi = work[o:o + n]; o += n
     x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
     rb.jacobian(robot, kin, q, J)
@@ -118,10 +119,10 @@ def _least_squares_acceleration(recovery, robot, surface, kin, q, p, z):
     work = recovery.work
     td = rb.task_dim(robot, q)
     o = td * n
-    J = work[0:o].reshape((td, n))
+    J = matrix(work, td, n)
     J_phi = work[o:o + n]; o += n
     x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
-    H = work[o:o + n * n].reshape((n, n))
+    H = matrix(work[o:], n, n)
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)
     constraint_jacobian(surface, x, J, J_phi)
@@ -144,10 +145,10 @@ def _h_weighted(recovery, robot, surface, kin, q, p, z):
     work = recovery.work
     td = rb.task_dim(robot, q)
     o = td * n
-    J = work[0:o].reshape((td, n))
+    J = matrix(work, td, n)
     J_phi = work[o:o + n]; o += n
     x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
-    H = work[o:o + n * n].reshape((n, n)); o += n * n
+    H = matrix(work[o:], n, n); o += n * n
     v = work[o:o + n]
     rb.jacobian(robot, kin, q, J)
     rb.tool_pose(robot, kin, q, x)

@@ -24,7 +24,7 @@ from collections import namedtuple
 
 from numba import config as numba_config
 from numba import types
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 from .errors import ConfigError
 
@@ -45,6 +45,30 @@ WorkContext = namedtuple("WorkContext", "n n_params task_dim pose_size robot sur
 # not allocate (numba refuses to compile one that does) and never returns an array it was
 # given or a view of one unless it is `borrow.borrowed` (no reference to count).
 NO_NRT = {"cache": True, "error_model": "numpy", "_nrt": False}
+
+
+@intrinsic
+def _inline_into_callers(typingctx):
+    """Called first in a compiled function: mark that function `alwaysinline` for LLVM.
+
+    An implementation of a generic kernel is compiled apart (numba's IR inlining of
+    overloads loses stores, see `generic`) and LLVM inlines it into the loop only if its
+    cost model says so; a large one (the A465's RK4 step, the adaptive hybrid law, the GPI
+    update) stays a call whose ~90 scalar arguments and status check hide the caller's
+    values from the optimiser: 65 ns per step for the A465's RK4 step alone, 440 against
+    377 ns called directly (issue 11, benchmarks/README.md).
+    """
+    def codegen(context, builder, signature, args):
+        function = builder.function
+        function.attributes.discard("noinline")
+        function.attributes.add("alwaysinline")
+        return context.get_dummy_value()
+
+    return types.none(), codegen
+
+
+# plain Python (NUMBA_DISABLE_JIT=1) has nothing to inline
+inline_into_callers = (lambda: None) if numba_config.DISABLE_JIT else _inline_into_callers
 _IMPLEMENTATIONS: dict[tuple[str, object], object] = {}
 
 

@@ -37,6 +37,7 @@ import numpy as np
 from numba import njit
 
 from .errors import nonnegative_per_joint
+from .borrow import matrix
 from .kinds import implement, work_of
 from .linalg import cholesky_in_place, cholesky_solve
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
@@ -80,8 +81,8 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     td = rb.task_dim(robot, q)
     ps = rb.pose_size(robot, q)
     o = 0
-    H = work[o:o + n * n].reshape((n, n)); o += n * n
-    J = work[o:o + td * n].reshape((td, n)); o += td * n
+    H = matrix(work[o:], n, n); o += n * n
+    J = matrix(work[o:], td, n); o += td * n
     a = work[o:o + n]; o += n
     b = work[o:o + n]; o += n
     J_phi = work[o:o + n]; o += n
@@ -200,8 +201,8 @@ def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_
 def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
     n = q.shape[0]
     td = rb.task_dim(robot, q)
-    H = work[0:n * n].reshape((n, n))
-    J = work[n * n:n * n + td * n].reshape((td, n))
+    H = matrix(work, n, n)
+    J = matrix(work[n * n:], td, n)
     x = work[n * n + td * n:n * n + td * n + rb.pose_size(robot, q)]
     rb.inertia(robot, kin, q, p, H)
     rb.jacobian(robot, kin, q, J)

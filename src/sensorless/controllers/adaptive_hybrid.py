@@ -26,7 +26,8 @@ from numba import njit
 
 from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement, register
+from ..borrow import matrix
+from ..kinds import implement, inline_into_callers, register
 from ..robots import interface as rb
 from ..surfaces import normal
 from . import ControllerConfig, control
@@ -164,8 +165,8 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     dF = state[n_p]
     td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + td * n].reshape((td, n)); o += td * n
-    Jd = work[o:o + td * n].reshape((td, n)); o += td * n
+    J = matrix(work[o:], td, n); o += td * n
+    Jd = matrix(work[o:], td, n); o += td * n
     J_phi = work[o:o + n]; o += n
     J_phi_dot = work[o:o + n]; o += n
     ref = work[o:o + n]; o += n
@@ -178,7 +179,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     qdd_r = work[o:o + n]; o += n
     ps = rb.pose_size(robot, y)
     x = work[o:o + ps]; o += ps
-    Y = work[o:o + n * n_p].reshape((n, n_p))
+    Y = matrix(work[o:], n, n_p)
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
@@ -223,6 +224,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
                                                                 c.pose_size))
 def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
              qdd_des, lam_des, control_period, tau):
+    inline_into_callers()
     adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,
                             surface, kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
                             lam_des, control_period, tau)

@@ -38,6 +38,7 @@ import numpy as np
 
 from dataclasses import dataclass
 
+from ..borrow import matrix
 from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian
@@ -84,8 +85,8 @@ def gpi_rejection_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z
     p_hat = state[0:n_p]
     td = rb.task_dim(robot, y)
     o = 0
-    H = own[o:o + n * n].reshape((n, n)); o += n * n
-    J = own[o:o + td * n].reshape((td, n)); o += td * n
+    H = matrix(own[o:], n, n); o += n * n
+    J = matrix(own[o:], td, n); o += td * n
     J_phi = own[o:o + n]; o += n
     d = own[o:o + n]; o += n
     x = own[o:o + rb.pose_size(robot, y)]

@@ -33,6 +33,7 @@ from ..errors import ConfigError, nonnegative_per_joint
 from dataclasses import dataclass
 
 from .. import validate
+from ..borrow import matrix
 from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
@@ -96,9 +97,9 @@ def sliding_variable(params, state, robot, surface, kin, y, qd_hat, q_des, qd_de
     dF = state[n_p]
     td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + td * n].reshape((td, n)); o += td * n
-    P = work[o:o + n * n].reshape((n, n)); o += n * n
-    Q = work[o:o + n * n].reshape((n, n)); o += n * n
+    J = matrix(work[o:], td, n); o += td * n
+    P = matrix(work[o:], n, n); o += n * n
+    Q = matrix(work[o:], n, n); o += n * n
     J_phi = work[o:o + n]; o += n
     v = work[o:o + n]; o += n
     x = work[o:o + rb.pose_size(robot, y)]

@@ -39,7 +39,7 @@ from numba import njit
 
 from ..errors import ConfigError
 from .. import validate
-from ..kinds import implement, register, work_of
+from ..kinds import implement, inline_into_callers, register, work_of
 from ..robots import interface as rb
 from .. import force_recovery
 from . import DisturbanceObserverConfig, advance, estimate
@@ -211,6 +211,7 @@ def build(config, robot, control_period, q0) -> GPIObserver:
 def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     """Current estimates at q = y: qd_hat = x2_hat, z_hat = z1_hat, lam_hat from z1_hat by the
     run's force recovery (eq. (25) by default)."""
+    inline_into_callers()
     n = rb.n_joints(robot, y)
     state = observer.state
     for j in range(n):
@@ -241,6 +242,7 @@ def _advance_joint(params, state, n, j, innovation, x2, f, control_period):
            work=lambda c: 2 * c.n + work_of(rb.free_acceleration, c, c.robot))
 def gpi_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of eqs. (15)-(17) with the held torque tau and sample y."""
+    inline_into_callers()
     n = rb.n_joints(robot, y)
     state = observer.state
     work = observer.work

@@ -41,6 +41,7 @@ import numpy as np
 
 from .. import validate
 from ..errors import ConfigError
+from ..borrow import matrix
 from ..kinds import implement, register, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
@@ -140,7 +141,7 @@ def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     """One forward-Euler step of the high-gain observer with the held torque tau and sample y."""
     n = y.shape[0]
     params, state, work = observer.params, observer.state, observer.work
-    H = work[0:n * n].reshape((n, n))
+    H = matrix(work, n, n)
     o = n * n
     N = work[o:o + n]
     f = work[o + n:o + 2 * n]

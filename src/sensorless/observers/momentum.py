@@ -48,6 +48,7 @@ from numba import njit
 
 from .. import validate
 from ..errors import ConfigError
+from ..borrow import matrix
 from ..kinds import implement, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
@@ -143,7 +144,7 @@ def momentum_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     n = y.shape[0]
     params, state, work = observer.params, observer.state, observer.work
     td = rb.task_dim(robot, y)
-    H = work[0:n * n].reshape((n, n))
+    H = matrix(work, n, n)
     r = work[n * n + td * n + n:n * n + td * n + 2 * n]
     _filtered_velocity(params, state, y, qd_hat)
     _residual(params, state, robot, kin, y, qd_hat, p_model, H, r)
@@ -157,8 +158,8 @@ def momentum_advance(observer, robot, kin, y, tau, p_model, control_period):
     """Advance the filter and the momentum integral over [t_k, t_k+1) with tau_k held."""
     n = y.shape[0]
     params, state, work = observer.params, observer.state, observer.work
-    H = work[0:n * n].reshape((n, n))
-    C = work[n * n:2 * n * n].reshape((n, n))
+    H = matrix(work, n, n)
+    C = matrix(work[n * n:], n, n)
     o = 2 * n * n
     qd_f = work[o:o + n]
     r = work[o + n:o + 2 * n]

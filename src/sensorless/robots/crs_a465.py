@@ -25,7 +25,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from ..kinds import implement
+from ..borrow import flat
+from ..kinds import implement, inline_into_callers
 from ..linalg import cramer3, spd_inverse3, symmetric_matvec3
 from ..surfaces import LineSurface
 from . import interface as rb
@@ -415,7 +416,7 @@ def _nonlinear_forces(robot, kin, q, qd, p, N):
 
 @implement(rb.regressor, CRSA465Bundle)
 def _regressor(robot, kin, q, qd, v, a, Y):
-    regressor_from_trig(kin, qd, v, a, Y.reshape(45))
+    regressor_from_trig(kin, qd, v, a, flat(Y))
 
 
 @implement(rb.tool_pose, CRSA465Bundle)
@@ -442,6 +443,7 @@ def _jacobian_dot_qd(robot, kin, q, qd, a):
 @implement(rb.free_acceleration, CRSA465Bundle)
 def _free_acceleration(robot, kin, q, qd, tau, p, work, out):
     """H^-1 (tau - N) by the cofactor inverse, on floats (as the observer always did)."""
+    inline_into_callers()
     H_inv, _ = spd_inverse3(inertia_from_trig(kin, p))
     N = nonlinear_forces_from_trig(kin, (qd[0], qd[1], qd[2]), p)
     out[0], out[1], out[2] = symmetric_matvec3(H_inv, (tau[0] - N[0], tau[1] - N[1],
@@ -451,6 +453,7 @@ def _free_acceleration(robot, kin, q, qd, tau, p, work, out):
 @implement(rb.force_from_disturbance, CRSA465Bundle, LineSurface)
 def _force_from_disturbance(robot, surface, kin, q, p, z, work):
     """lam_hat = J_phi_x J^-T(q) H(q) z, eq. (25), on floats."""
+    inline_into_callers()
     J11, J12, J13, J21, J22, J23 = jacobian_from_trig(kin)
     w = symmetric_matvec3(inertia_from_trig(kin, p), (z[0], z[1], z[2]))
     # solve J^T u = H z, then project on the surface normal

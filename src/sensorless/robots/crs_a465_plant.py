@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..kinds import implement
+from ..kinds import implement, inline_into_callers
 from ..linalg import spd_inverse3, symmetric_matvec3
 from ..plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                            FRICTION_VELOCITY, JOINT_COULOMB, STIFFNESS, VISCOUS, friction_speed)
@@ -196,6 +196,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
 
 @implement(rb.plant_step, CRSA465Bundle, LineSurface)
 def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    inline_into_callers()
     return rk4_step_at(kin, q, qd, tau, p, surface.params, params, h, q_next, qd_next)
 
 

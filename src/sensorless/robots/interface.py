@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..borrow import borrowed
+from ..borrow import borrowed, matrix
 from ..kinds import generic, generic_on, implement, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
@@ -179,7 +179,7 @@ def force_from_disturbance(robot, surface, kin, q, p, z, work):
 @implement(free_acceleration, work=lambda c: c.n * c.n + c.n)
 def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
     n = q.shape[0]
-    H = work[0:n * n].reshape((n, n))
+    H = matrix(work, n, n)
     N = work[n * n:n * n + n]
     inertia(robot, kin, q, p, H)
     nonlinear_forces(robot, kin, q, qd, p, N)
@@ -204,12 +204,12 @@ def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
     n = q.shape[0]
     td = task_dim(robot, q)
     m = task_rows(n, td)
-    H = work[0:n * n].reshape((n, n))
-    J = work[n * n:n * n + td * n].reshape((td, n))
+    H = matrix(work, n, n)
+    J = matrix(work[n * n:], td, n)
     o = n * n + td * n
     w = work[o:o + n]; o += n
     x = work[o:o + pose_size(robot, q)]; o += pose_size(robot, q)
-    A = work[o:o + td * td].reshape((td, td)); o += td * td
+    A = matrix(work[o:], td, td); o += td * td
     b = work[o:o + td]
     inertia(robot, kin, q, p, H)
     jacobian(robot, kin, q, J)

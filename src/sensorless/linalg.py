@@ -9,6 +9,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .kinds import inline_into_callers
+
 
 @njit(cache=True, error_model="numpy")
 def cholesky_in_place(A):
@@ -16,6 +18,7 @@ def cholesky_in_place(A):
 
     Returns False if A is not positive definite (a non-positive pivot).
     """
+    inline_into_callers()
     n = A.shape[0]
     for j in range(n):
         d = A[j, j]
@@ -36,6 +39,7 @@ def cholesky_in_place(A):
 @njit(cache=True, error_model="numpy")
 def cholesky_solve(L, b, x):
     """Solve (L L^T) x = b with L from `cholesky_in_place`; x may alias b."""
+    inline_into_callers()
     n = L.shape[0]
     for i in range(n):
         s = b[i]

@@ -38,7 +38,7 @@ from numba import njit
 
 from .errors import nonnegative_per_joint
 from .borrow import matrix
-from .kinds import implement, work_of
+from .kinds import implement, inline_into_callers, work_of
 from .linalg import cholesky_in_place, cholesky_solve
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
@@ -77,6 +77,7 @@ def _joint_friction(f_c, qd, w_s):
 @implement(rb.contact_acceleration, work=lambda c: (c.n * c.n + c.task_dim * c.n + 4 * c.n
                                                     + c.pose_size + c.task_dim + 3))
 def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
+    inline_into_callers()
     n = q.shape[0]
     td = rb.task_dim(robot, q)
     ps = rb.pose_size(robot, q)
@@ -164,6 +165,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
 @implement(rb.plant_step, work=lambda c: 8 * c.n + work_of(rb.contact_acceleration, c,
                                                                c.robot, c.surface))
 def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    inline_into_callers()
     n = q.shape[0]
     o = 0
     a1 = work[o:o + n]; o += n

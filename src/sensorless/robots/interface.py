@@ -46,7 +46,7 @@ from __future__ import annotations
 from numba import njit
 
 from ..borrow import borrowed, matrix
-from ..kinds import generic, generic_on, implement, work_of
+from ..kinds import generic, generic_on, implement, inline_into_callers, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
 
@@ -178,6 +178,7 @@ def force_from_disturbance(robot, surface, kin, q, p, z, work):
 
 @implement(free_acceleration, work=lambda c: c.n * c.n + c.n)
 def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
+    inline_into_callers()
     n = q.shape[0]
     H = matrix(work, n, n)
     N = work[n * n:n * n + n]
@@ -201,6 +202,7 @@ def task_rows(n, rows=3):
 @implement(force_from_disturbance, work=lambda c: (c.n * c.n + c.task_dim * c.n + c.n + c.pose_size
                                                   + c.task_dim * c.task_dim + c.task_dim))
 def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
+    inline_into_callers()
     n = q.shape[0]
     td = task_dim(robot, q)
     m = task_rows(n, td)

@@ -69,6 +69,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ..errors import ConfigError
+from ..kinds import inline_into_callers
 from .base import RobotModel
 
 N_MIN, N_MAX = 2, 8
@@ -163,6 +164,7 @@ def _inertia_from_trig(constants, n, w, p, H):
 @njit(cache=True, error_model="numpy")
 def inertia(constants, q, p, H):
     """Inertia matrix H(q) (n, n) of eq. (1), kg m^2: S^T M(theta) S (module docstring)."""
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
     _absolute_trig(q, n, w)
@@ -246,6 +248,7 @@ def _nonlinear_forces_from_trig(constants, n, w, qd, p, N):
 @njit(cache=True, error_model="numpy")
 def nonlinear_forces(constants, q, qd, p, N):
     """N(q, qd) = C(q, qd) qd + D qd + g(q) (n,), eq. (11), N m."""
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
     _absolute_trig(q, n, w)
@@ -257,6 +260,7 @@ def regressor(constants, q, qd, v, a, Y):
     """Slotine-Li regressor Y(q, qd, v, a) (n, 5 n), eq. (30):
     Y p = H(q) a + C(q, qd) v + D qd + g(q), columns in the order of p (module docstring).
     """
+    inline_into_callers()
     n = q.shape[0]
     g0 = constants[C_G0]
     w = _scratch()
@@ -309,6 +313,7 @@ def regressor(constants, q, qd, v, a, Y):
 @njit(cache=True, error_model="numpy")
 def tool_pose(constants, q, x):
     """Tool pose (x, y, phi) (3,), m, m, rad; phi = q_1 + ... + q_n."""
+    inline_into_callers()
     n = q.shape[0]
     theta = 0.0
     px = constants[C_BASE_X]
@@ -328,6 +333,7 @@ def tool_pose(constants, q, x):
 @njit(cache=True, error_model="numpy")
 def jacobian(constants, q, J):
     """Task Jacobian J(q) = d(x, y, phi)/dq (3, n)."""
+    inline_into_callers()
     n = q.shape[0]
     c, s = 1.0, 0.0
     for i in range(n):
@@ -344,6 +350,7 @@ def jacobian(constants, q, J):
 @njit(cache=True, error_model="numpy")
 def jacobian_dot(constants, q, qd, Jdot):
     """dJ/dt along qd (3, n); the phi row is zero."""
+    inline_into_callers()
     n = q.shape[0]
     c, s = 1.0, 0.0
     omega = 0.0
@@ -362,6 +369,7 @@ def jacobian_dot(constants, q, qd, Jdot):
 @njit(cache=True, error_model="numpy")
 def jacobian_dot_qd(constants, q, qd, out):
     """Velocity-product acceleration Jdot(q, qd) qd (3,) of the tool; out[2] = 0."""
+    inline_into_callers()
     n = q.shape[0]
     c, s = 1.0, 0.0
     omega = 0.0
@@ -386,6 +394,7 @@ def contact_terms(constants, q, qd, p, x, H, N, J, a):
     the same numbers bit for bit), with the link trigonometry evaluated once instead of
     five times: what the plant's constrained dynamics needs at every RK4 stage.
     """
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
     _absolute_trig(q, n, w)

@@ -307,8 +307,8 @@ def main(argv=None):
     for name, scenario in planar.SCENARIOS.items():
         arm = planar.PlanarArm(planar.PlanarArmConfig.from_table(scenario["robot"]))
         traj = scenario["trajectory"]
-        move = QuinticMove(traj["s_start"], traj["length"], traj["duration"],
-                           traj.get("phi_tool_deg", -22.0))
+        move = QuinticMove(s_start=traj["s_start"], length=traj["length"],
+                           duration=traj["duration"], phi_tool_deg=traj.get("phi_tool_deg", -22.0))
         m = traj["task_dims"]
         x, xd, xdd = planar.line_path(InclinedLine(), move, t, m)
         q_c = 0.5 * (arm.q_min + arm.q_max)

@@ -12,14 +12,15 @@ import pytest
 
 from sensorless import ConfigError, kinds
 from sensorless.actuation import ActuationConfig
-from sensorless.config import (ContactConfig, ForceConfig, ModelErrorConfig, ParameterChange,
-                               PlantConfig, Scenario, SurfaceConfig, TrajectoryConfig)
+from sensorless.config import (ContactConfig, ModelErrorConfig, ParameterChange, PlantConfig,
+                               Scenario, SurfaceConfig)
 from sensorless.configio import scenario_from_dict
 from sensorless.controllers import ControllerConfig
 from sensorless.observers import ObserverConfig
 from sensorless.sensing import SensingConfig
 
-SECTIONS = [*kinds.CONFIGS["surface"].values(), TrajectoryConfig, ForceConfig, ParameterChange,
+SECTIONS = [*kinds.CONFIGS["surface"].values(), *kinds.CONFIGS["trajectory"].values(),
+            *kinds.CONFIGS["force"].values(), ParameterChange,
             ContactConfig, PlantConfig, ModelErrorConfig, SensingConfig, ActuationConfig,
             *kinds.CONFIGS["observer"].values(), *kinds.CONFIGS["controller"].values()]
 

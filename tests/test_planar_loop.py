@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sensorless import controllers, observers, scenarios
+from sensorless import controllers, forces, moves, observers, scenarios
 from sensorless.kinds import with_kind
 from sensorless.metrics import window_table
 from sensorless.robots.planar import crs_a465_config
@@ -89,3 +89,22 @@ def test_every_registered_kind_runs_through_the_loop(robot, observer, controller
     assert np.all(result.lam[late] > 0.0)
     assert np.max(np.abs(result.lam[late] - result.lam_des[late])) <= 10.0
     assert np.max(np.abs(result.phi)) <= 1e-6  # the rigid surface holds (Baumgarte)
+
+
+@pytest.mark.parametrize("section, kind", [
+    *[("force", kind) for kind in forces.REGISTRY],
+    *[("trajectory", kind) for kind in moves.REGISTRY],
+])
+def test_every_registered_profile_runs_through_the_loop(section, kind):
+    """Conformance: every force and trajectory profile kind, with its defaults, drives the
+    paper's observer and controller on the A465: the tool presses on the surface within
+    10 N of the profile's lam_des(t) after the observer's start-up, as in the test above."""
+    sc = scenarios.load("paper-fig2-3", ["duration=0.3"])
+    sc = dataclasses.replace(sc, **{section: with_kind(getattr(sc, section), kind)})
+    result = simulate(sc)
+    assert result.complete, result.status
+    np.testing.assert_array_equal(result.lam_des, sc.force(result.t))  # its profile, as given
+    late = result.t >= 0.1
+    assert np.all(result.lam[late] > 0.0)
+    assert np.max(np.abs(result.lam[late] - result.lam_des[late])) <= 10.0
+    assert np.max(np.abs(result.phi)) <= 1e-6

@@ -448,8 +448,8 @@ def test_proposed_scenario_paths_stay_inside_the_limits_with_a_margin(name):
     arm = PlanarArm(PlanarArmConfig.from_table(scenario["robot"]))
     traj = scenario["trajectory"]
     surface = InclinedLine(scenario["surface"]["angle_deg"], scenario["surface"]["offset"])
-    move = QuinticMove(traj["s_start"], traj["length"], traj["duration"],
-                       traj.get("phi_tool_deg", -22.0))
+    move = QuinticMove(s_start=traj["s_start"], length=traj["length"],
+                       duration=traj["duration"], phi_tool_deg=traj.get("phi_tool_deg", -22.0))
     t = np.arange(10001) * 1e-3
     x_des, q_des, _, _ = planar.line_references(arm, surface, move, t,
                                                 task_dims=traj["task_dims"])

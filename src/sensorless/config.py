@@ -6,8 +6,9 @@ own fields in `__post_init__` (`validate`), so the library and the file loader r
 same values with the same one-line ConfigError; checks that need physics or several
 sections (the control period against the observer's poles, the plant step against the
 contact stiffness, the path against the workspace) are made by `simulate.prepare`.
-The observer and controller sections have kinds: their classes live with their kernels
-(`observers.gpi.GPIConfig`, ...), and `ObserverConfig(kind=...)` picks one.
+The observer, controller, surface, trajectory and force sections have kinds: their classes
+live with their kernels or evaluation (`observers.gpi.GPIConfig`, `forces.paper_eq47`,
+...), and `ObserverConfig(kind=...)` picks one.
 """
 
 from __future__ import annotations
@@ -20,11 +21,12 @@ from . import validate
 from .actuation import ActuationConfig
 from .controllers import ControllerConfig
 from .errors import ConfigError
+from .forces import ForceConfig
+from .moves import TrajectoryConfig
 from .observers import ObserverConfig
 from .sensing import SensingConfig
 from .surfaces import SurfaceConfig
 from . import surfaces_spatial  # noqa: F401  (registers the 3-D surface kinds)
-from .trajectories import PaperForceProfile, QuinticMove
 
 CONTACT_MODELS = ("rigid", "compliant")
 MAX_NAME_CHARS = 100
@@ -38,32 +40,6 @@ MAX_LENGTH = 100.0  # m: surface offset, path start and length (the A465 reaches
 MAX_TORQUE = 1e6  # N m: joint friction
 MAX_FORCE = 1e6  # N: the values of the force profile
 ENGINES = ("builtin", "mujoco")
-
-
-@dataclass(frozen=True)
-class TrajectoryConfig(QuinticMove):
-    """The 0.4 m quintic move along the surface (spec §5) and the IK branch."""
-
-    SECTION = "trajectory"
-
-    elbow: str = "up"
-
-    def __post_init__(self):
-        super().__post_init__()
-        validate.string(self, "elbow", choices=("up", "down"))
-
-
-@dataclass(frozen=True)
-class ForceConfig(PaperForceProfile):
-    """lam_des of eq. (47), N."""
-
-    SECTION = "force"
-
-    kind: str = "paper-eq47"
-
-    def __post_init__(self):
-        super().__post_init__()
-        validate.string(self, "kind", choices=("paper-eq47",))
 
 
 @dataclass(frozen=True)

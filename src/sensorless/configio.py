@@ -304,9 +304,9 @@ def apply_overrides(scenario: Scenario, overrides) -> Scenario:
                     raise ConfigError(".".join(keys[:i + 1]), sub, "is a value, not a section")
             table = table[part]
         table[keys[-1]] = value
-    for section in ("observer", "controller"):  # a new kind drops the old kind's settings
+    for section in kinds.CONFIGS:  # a new kind drops the old kind's settings
         table = data.get(section)
-        if f"{section}.kind" in given and isinstance(table, dict):
+        if section != "robot" and f"{section}.kind" in given and isinstance(table, dict):
             try:
                 cls = kinds.config_class(section, table.get("kind"))
             except ConfigError:

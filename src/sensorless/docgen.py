@@ -53,6 +53,7 @@ LEAF_FACTS = {
     "period": ("s", "> 0"),
     "t_switch": ("s", ">= 0"),
     "final": ("N", "any"),
+    "force.value": ("N", "from -1e6 to 1e6"),
     "substeps": ("—", "integer >= 1"),
     "engine": ("—", "'builtin' (the compiled plant) or 'mujoco'"),
     "integrator": ("—", "a MuJoCo integrator name (mujoco_plant.INTEGRATORS)"),

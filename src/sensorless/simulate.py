@@ -203,9 +203,7 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     robot = _reuse(shared, ("robot", scenario.robot), lambda: get_robot(scenario.robot))
     _check_per_joint(scenario, robot)
     traj = scenario.trajectory
-    if not scenario.control_period <= traj.duration:
-        raise ConfigError("trajectory.duration", traj.duration,
-                          f"allowed: from one control period ({scenario.control_period:g} s) to 1e9 s")
+    traj.check_timing(scenario.control_period)
     obs, ctrl = scenario.observer, scenario.controller
     _check_gpi_speed(scenario)
     if obs.model == "adaptive" and not ctrl.ADAPTS:

@@ -1,7 +1,8 @@
-"""Desired motion along the surface, its inverse kinematics, and the force profile (spec §5).
+"""Desired motion along the surface by inverse kinematics, with the force profile (spec §5).
 
 Everything here is evaluated once, vectorised over the control instants, before the
-compiled loop starts: the references are inputs of the loop, not computed per step.
+compiled loop starts: the references are inputs of the loop, not computed per step. The
+motion and the force profile are registered kinds (`moves`, `forces`).
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from . import validate
 from .errors import ConfigError
+from .forces.paper_eq47 import PaperForceProfile  # noqa: F401  (re-exported)
+from .moves.quintic_line import QuinticMove  # noqa: F401  (re-exported)
 from .linalg import solve3
 from .robots import interface as rb
 
@@ -47,65 +49,6 @@ def poses(robot, q, out):
 
 
 @dataclass(frozen=True)
-class QuinticMove:
-    """Arc length s(t) = s_start + length * (10 u^3 - 15 u^4 + 6 u^5), u = t / duration,
-    then held at s_start + length (spec §5). Units: m, s; tool orientation in degrees."""
-
-    s_start: float = 0.25
-    length: float = 0.4
-    duration: float = 5.0
-    phi_tool_deg: float = -22.0
-
-    def __post_init__(self):
-        for name in ("s_start", "length"):
-            validate.number(self, name, minimum=-100.0, maximum=100.0,
-                            allowed="allowed: from -100 to 100 m")
-        validate.number(self, "duration", minimum=0.0, maximum=1e9, strict=True,
-                        allowed="allowed: a positive number of seconds, at most 1e9")
-        validate.number(self, "phi_tool_deg")
-
-    def arc_length(self, t):
-        """(s, sdot, sddot) at times t."""
-        u = np.clip(np.asarray(t, float) / self.duration, 0.0, 1.0)
-        moving = (np.asarray(t) <= self.duration)
-        s = self.s_start + self.length * (10 * u**3 - 15 * u**4 + 6 * u**5)
-        sd = self.length / self.duration * (30 * u**2 - 60 * u**3 + 30 * u**4) * moving
-        sdd = self.length / self.duration**2 * (60 * u - 180 * u**2 + 120 * u**3) * moving
-        return s, sd, sdd
-
-
-@dataclass(frozen=True)
-class PaperForceProfile:
-    """lam_des of eq. (47): 12 + 50 (1 - exp(-t/2)) + 15 sin(pi t / 2) up to 6 s, then 60 N.
-
-    The defaults are the paper's; eq. (47) is discontinuous at t_switch (59.51 -> 60 N).
-    """
-
-    base: float = 12.0
-    rise: float = 50.0
-    rise_time: float = 2.0
-    amplitude: float = 15.0
-    period: float = 4.0
-    t_switch: float = 6.0
-    final: float = 60.0
-
-    def __post_init__(self):
-        for name in ("base", "rise", "amplitude", "final"):
-            validate.number(self, name, minimum=-1e6, maximum=1e6,
-                            allowed="allowed: from -1e+06 to 1e+06 N")
-        validate.number(self, "t_switch")
-        for name in ("rise_time", "period"):
-            validate.number(self, name, minimum=1e-9, maximum=1e9,
-                            allowed="allowed: from 1e-09 to 1e+09 s")
-
-    def __call__(self, t):
-        t = np.asarray(t, float)
-        shaped = (self.base + self.rise * (1.0 - np.exp(-t / self.rise_time))
-                  + self.amplitude * np.sin(2.0 * math.pi * t / self.period))
-        return np.where(t <= self.t_switch, shaped, self.final)
-
-
-@dataclass(frozen=True)
 class References:
     """Desired values at the control instants t_k (arrays with a leading time axis)."""
 
@@ -117,7 +60,7 @@ class References:
     lam_des: np.ndarray
 
 
-def build_references(robot, surface, move: QuinticMove, force, t, *, elbow="up",
+def build_references(robot, surface, move, force, t, *, elbow="up",
                      min_manipulability=1e-3) -> References:
     """Joint references by inverse kinematics along the surface (spec §5).
 

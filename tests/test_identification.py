@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from sensorless import scenarios, simulate
+from sensorless import force_recovery, scenarios, simulate
 from sensorless.errors import ConfigError
 from sensorless.identification import IdentificationConfig, normal_force_bound
 from sensorless.loop import closed_loop
@@ -63,6 +63,17 @@ def test_fig4_identified_tracking(fig4):
     """Issue 13's 1 N over 3.5-10 s after Fig. 4's abrupt change (nominal observer 4.78 N;
     measured 0.74 N with the friction gate: without it 1.65 N, docs §6.1)."""
     assert max_abs_tracking(fig4, 3.5, 10.0) <= 1.0
+
+
+def test_update_rate_does_not_change_the_fit(fig4):
+    """Each update weighs the M T seconds of data it stands for (I-6), so that fitting every
+    5 periods instead of the default 10 gives the same result (unweighted, 10 gave 0.97 N
+    against 5's 0.74 N: the prior weighed twice as much against the data)."""
+    five = simulate(scenarios.load("paper-fig4-identified",
+                                   ["observer.identification.update_every=5"]))
+    # 0.05 N: 7 % of the 0.74 N, the difference the sampling of the correction may make
+    assert abs(max_abs_tracking(five, 3.5, 10.0) - max_abs_tracking(fig4, 3.5, 10.0)) < 0.05
+    assert abs(mean_abs_estimation(five) - mean_abs_estimation(fig4)) < 0.05
 
 
 def test_gravity_error_is_identified():
@@ -194,6 +205,36 @@ def test_standstill_bound_matches_the_jacobian():
     # a static torque along J_phi^T is invisible to Q (eq. 5): it cannot be identified away
     Q = surface.Q(robot, q)
     assert np.max(np.abs(Q @ J_phi)) < 1e-12
+
+
+@pytest.mark.parametrize("scenario", ["paper-fig4-identified", "planar-2link-line"])
+def test_correction_uses_the_runs_force_recovery(scenario, rng):
+    """The correction of (I-7) is the bundle of observer.force_recovery applied to the
+    torque Phi theta: for each recovery it equals force_recovery's kernels on the same
+    (q, v, z = H^-1 v), and the row a of that recovery built here with numpy from H, J and
+    the normal (a . J_phi^T = 1); the rows differ, so a correction through the wrong
+    recovery (or the wrong H, z or model) fails here."""
+    from test_force_recovery import _rows  # the numpy rows of the three recoveries
+    for name in force_recovery.RECOVERIES:
+        prep = prepare(scenarios.load(scenario, ["observer.model=identified",
+                                                 f"observer.force_recovery={name}"]))
+        args = loop_arguments(prep)
+        robot, surface = prep.robot, prep.surface
+        q = prep.references.q_des[len(prep.t) // 3]  # a pose on the surface, mid-path
+        p = prep.p_believed
+        J_phi, H, rows = _rows(robot, surface, q, p)
+        reference = force_recovery.build(name, robot.n)
+        for trial in range(3):
+            v = rng.normal(size=robot.n) * 5.0  # N m, a correction of the paper's order
+            d = identified.recover_torque(args.observer, args.robot, args.surface, q, p, v)
+            lam_a, lam_w = force_recovery.recover(reference, args.robot, args.surface, q, p,
+                                                  v, np.linalg.solve(H, v))
+            # round-off of n x n solves on O(10) numbers
+            assert d == pytest.approx(lam_w, abs=1e-9)
+            assert d == pytest.approx(lam_a, abs=1e-9)
+            assert d == pytest.approx(rows[name] @ v, abs=1e-9)
+        others = [a for key, a in rows.items() if key != name]
+        assert all(np.linalg.norm(rows[name] - a) > 1e-3 * np.linalg.norm(a) for a in others)
 
 
 def test_identification_reads_no_truth():

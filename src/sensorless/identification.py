@@ -31,6 +31,11 @@ def _boolean(obj, name):
     object.__setattr__(obj, name, bool(value))
 
 
+# The data time one residual_level (sigma_e) refers to: 5 ms, the update period of the
+# first design (update_every 5 at 1 kHz), whose prior and data balance it keeps (I-6).
+RESIDUAL_PERIOD = 0.005
+
+
 @dataclass(frozen=True)
 class IdentificationConfig:
     """The estimator of `observer.model = "identified"` (docs/identification.md §2):
@@ -38,24 +43,32 @@ class IdentificationConfig:
     `horizon`, a least-squares update every `update_every` periods from `start` (I-6);
     Coulomb columns tanh(qd_hat / `coulomb_speed`) if `coulomb` (I-3); the prior
     R0 = (`residual_level` / sigma)^2 with sigma = `prior_relative` abs(p_i) or
-    `prior_coulomb`; optional `significance` test (kappa standard deviations) and
-    `friction_gate` (a joint slower than this does not update its Coulomb column)."""
+    `prior_coulomb`; `friction_gate` (a joint slower than this does not update its Coulomb
+    column); the measured options `surface_friction` (I-11) and `static_weighting` (I-12)."""
 
     SECTION = "observer.identification"
 
     filter_rate: float = field(default=5.0, metadata={"unit": "1/s", "range": "> 0, filter_rate T < 1"})
     horizon: float = field(default=2.0, metadata={"unit": "s", "range": "> update_every T"})
-    update_every: int = field(default=5, metadata={"unit": "control periods", "range": "integer 1 to 100000"})
+    update_every: int = field(default=10, metadata={"unit": "control periods", "range": "integer 1 to 100000"})
     start: float = field(default=0.3, metadata={"unit": "s", "range": ">= 0"})
     coulomb: bool = field(default=True, metadata={"unit": "—", "range": "true or false"})
     coulomb_speed: float = field(default=0.02, metadata={"unit": "rad/s", "range": "> 0"})
     prior_relative: float = field(default=0.2, metadata={"unit": "— (of abs(p_i))", "range": "> 0"})
     prior_coulomb: float = field(default=3.0, metadata={"unit": "N m", "range": "> 0"})
     residual_level: float = field(default=0.5, metadata={"unit": "N m", "range": "> 0"})
-    significance: float = field(default=0.0, metadata={"unit": "standard deviations", "range": "0 (off) to 100"})
     # 3 coulomb_speed: below it tanh(qd / v_c) < 0.995, the sign of the friction is not
     # defined by the estimated velocity (docs/identification.md §5)
     friction_gate: float = field(default=0.06, metadata={"unit": "rad/s", "range": ">= 0 (0 = off)"})
+    # (I-11): one column J_t^T |lam_hat| tanh(v_t / surface_speed) for the surface's
+    # Coulomb friction coefficient mu (prior sigma prior_surface); gated below
+    # 3 surface_speed when friction_gate > 0
+    surface_friction: bool = field(default=False, metadata={"unit": "—", "range": "true or false"})
+    surface_speed: float = field(default=0.005, metadata={"unit": "m/s", "range": "> 0"})
+    prior_surface: float = field(default=0.3, metadata={"unit": "—", "range": "> 0"})
+    # (I-12): weight an update by sigma_e^2 / (sigma_e^2 + s^2), s the static friction
+    # the identified levels allow at the current speeds (docs/identification.md §5)
+    static_weighting: bool = field(default=False, metadata={"unit": "—", "range": "true or false"})
 
     def __post_init__(self):
         validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")
@@ -66,9 +79,11 @@ class IdentificationConfig:
         _boolean(self, "coulomb")
         validate.positive(self, "coulomb_speed", allowed="allowed: a positive number of rad/s")
         validate.positive(self, "prior_relative", "prior_coulomb", "residual_level")
-        validate.number(self, "significance", minimum=0.0, maximum=100.0,
-                        allowed="allowed: a number of standard deviations from 0 (off) to 100")
         validate.number(self, "friction_gate", minimum=0.0, allowed="allowed: a speed >= 0 rad/s (0: off)")
+        _boolean(self, "surface_friction")
+        _boolean(self, "static_weighting")
+        validate.positive(self, "surface_speed", allowed="allowed: a positive number of m/s")
+        validate.positive(self, "prior_surface")
 
     def forgetting(self, control_period) -> float:
         """rho of (I-6); ConfigError if the horizon is not longer than one update."""
@@ -82,6 +97,12 @@ class IdentificationConfig:
                               "(needs filter_rate x T < 1)")
         return 1.0 - step / self.horizon
 
+    def update_weight(self, control_period) -> float:
+        """gamma of (I-6): an update stands for the M T seconds of data since the last, in
+        units of RESIDUAL_PERIOD (the time residual_level refers to), so that the balance of
+        data and prior R0 does not depend on how often the fit is updated."""
+        return self.update_every * control_period / RESIDUAL_PERIOD
+
     def prior_information(self, p_model, n) -> np.ndarray:
         """Diagonal of R0 (I-6): (sigma_e / sigma_theta)^2 per entry of theta = (Delta_p, f_c).
 
@@ -90,7 +111,8 @@ class IdentificationConfig:
         scale = np.abs(np.asarray(p_model, float))
         floor = 1e-3 * float(np.max(scale)) if np.max(scale) > 0 else 1.0
         sigma = np.concatenate([self.prior_relative * np.maximum(scale, floor),
-                                np.full(n, self.prior_coulomb)])
+                                np.full(n, self.prior_coulomb),
+                                [self.prior_surface] if self.surface_friction else []])
         return (self.residual_level / sigma) ** 2
 
 

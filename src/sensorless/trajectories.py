@@ -71,7 +71,7 @@ def build_references(robot, surface, move, force, t, *, elbow="up",
     if hasattr(robot, "line_references"):  # the robot's own path IK (e.g. redundant arms)
         x_des, q_des, qd_des, qdd_des = robot.line_references(surface, move, t, elbow=elbow)
         return References(t=t, q_des=q_des, qd_des=qd_des, qdd_des=qdd_des, x_des=x_des,
-                          lam_des=force(t))
+                          lam_des=force.values(t))
     s, sd, sdd = move.arc_length(t)
     px, py = surface.point(s)
     direction = surface.tangent
@@ -105,4 +105,4 @@ def build_references(robot, surface, move, force, t, *, elbow="up",
                           f"|det J| = {abs(det[k]):.2e} m^2 is below {min_manipulability:g}: "
                           "a path through a singular configuration")
     return References(t=t, q_des=q_des, qd_des=qd_des, qdd_des=qdd_des, x_des=x_des,
-                      lam_des=force(t))
+                      lam_des=force.values(t))

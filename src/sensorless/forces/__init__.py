@@ -14,7 +14,10 @@ import importlib
 import pkgutil
 from dataclasses import dataclass
 
+import numpy as np
+
 from .. import validate
+from ..errors import ConfigError
 from ..kinds import CONFIGS, KindConfig
 
 
@@ -26,13 +29,28 @@ class ForceConfig(KindConfig):
     DEFAULT_KIND = "paper-eq47"
 
     kind: str = "paper-eq47"
+    # m > 1 constraints: lam_des of constraint r is scale[r] times the profile (one
+    # number per constraint, checked against the surface at prepare); None: 1 each
+    scale: tuple | None = None
 
     def __post_init__(self):
         validate.string(self, "kind")
+        scale = validate.numbers_list(self, "scale", optional=True)
+        if scale is not None and max(abs(x) for x in scale) > 1e3:
+            raise ConfigError("force.scale", list(scale),
+                              "allowed: numbers from -1000 to 1000, one per constraint")
 
     def __call__(self, t):  # pragma: no cover - interface
-        """lam_des at the times t (s, an array), N, as an array of the same shape."""
+        """The profile at the times t (s, an array), N, as an array of the same shape."""
         raise NotImplementedError
+
+    def values(self, t, m=1):
+        """lam_des at the instants t: (K,) for m = 1, (K, m) for m constraints."""
+        lam = self(t)
+        if m == 1:
+            return lam if self.scale is None else lam * float(self.scale[0])
+        scale = np.ones(m) if self.scale is None else np.asarray(self.scale, float)
+        return lam[:, None] * scale[None, :]
 
 
 # Every module of this package is a kind that registers itself on import (the paper's

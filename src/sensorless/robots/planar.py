@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numba
@@ -116,14 +117,39 @@ def _rotate(c, s, angle):
     return c * ca - s * sa, s * ca + c * sa
 
 
+# cos, sin of the absolute link angles theta_1 .. theta_N_MAX, padded with (1, 0) beyond n:
+# what every kernel at one configuration shares (`link_trig`, robots.interface.at), as
+# values (tuples), so that it is thread-safe and costs no memory to pass.
+LinkTrig = namedtuple("LinkTrig", "c s")
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def _absolute_trig(q, n, w):
-    """cos, sin of theta_i = q_1 + ... + q_i into w[_COS + i], w[_SIN + i]."""
-    c, s = 1.0, 0.0
-    for i in range(n):
-        c, s = _rotate(c, s, q[i])
-        w[_COS + i] = c
-        w[_SIN + i] = s
+def _next_trig(c, s, q, i, n):
+    return _rotate(c, s, q[i]) if i < n else (1.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def link_trig(q):
+    """The LinkTrig of q: theta_i's cos and sin by rotating theta_(i-1)'s by q_i (so each
+    libm call sees a small relative angle), computed once per configuration."""
+    n = q.shape[0]
+    c0, s0 = _next_trig(1.0, 0.0, q, 0, n)
+    c1, s1 = _next_trig(c0, s0, q, 1, n)
+    c2, s2 = _next_trig(c1, s1, q, 2, n)
+    c3, s3 = _next_trig(c2, s2, q, 3, n)
+    c4, s4 = _next_trig(c3, s3, q, 4, n)
+    c5, s5 = _next_trig(c4, s4, q, 5, n)
+    c6, s6 = _next_trig(c5, s5, q, 6, n)
+    c7, s7 = _next_trig(c6, s6, q, 7, n)
+    return LinkTrig((c0, c1, c2, c3, c4, c5, c6, c7), (s0, s1, s2, s3, s4, s5, s6, s7))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _fill_trig(t, w):
+    """The LinkTrig t into w[_COS + i], w[_SIN + i] (all N_MAX: a constant trip count)."""
+    for i in range(N_MAX):
+        w[_COS + i] = t.c[i]
+        w[_SIN + i] = t.s[i]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -165,18 +191,33 @@ def _inertia_from_trig(constants, n, w, p, H):
 def inertia(constants, q, p, H):
     """Inertia matrix H(q) (n, n) of eq. (1), kg m^2: S^T M(theta) S (module docstring)."""
     inline_into_callers()
+    inertia_at(constants, link_trig(q), q, p, H)
+
+
+@njit(cache=True, error_model="numpy")
+def inertia_at(constants, t, q, p, H):
+    """`inertia` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     _inertia_from_trig(constants, n, w, p, H)
 
 
 @njit(cache=True, error_model="numpy")
 def coriolis(constants, q, qd, p, C):
     """Coriolis/centrifugal matrix C(q, qd) (n, n) in Christoffel form (Hdot - 2C skew)."""
+    inline_into_callers()
+    coriolis_at(constants, link_trig(q), q, qd, p, C)
+
+
+@njit(cache=True, error_model="numpy")
+def coriolis_at(constants, t, q, qd, p, C):
+    """`coriolis` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     omega = 0.0
     for i in range(n):
         omega += qd[i]
@@ -201,10 +242,18 @@ def coriolis(constants, q, qd, p, C):
 @njit(cache=True, error_model="numpy")
 def gravity(constants, q, p, g):
     """Gravity torque g(q) (n,) of eq. (1), N m: S^T dU/dtheta."""
+    inline_into_callers()
+    gravity_at(constants, link_trig(q), q, p, g)
+
+
+@njit(cache=True, error_model="numpy")
+def gravity_at(constants, t, q, p, g):
+    """`gravity` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     g0 = constants[C_G0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     beyond = 0.0
     acc = 0.0
     for b in range(n - 1, -1, -1):
@@ -249,9 +298,16 @@ def _nonlinear_forces_from_trig(constants, n, w, qd, p, N):
 def nonlinear_forces(constants, q, qd, p, N):
     """N(q, qd) = C(q, qd) qd + D qd + g(q) (n,), eq. (11), N m."""
     inline_into_callers()
+    nonlinear_forces_at(constants, link_trig(q), q, qd, p, N)
+
+
+@njit(cache=True, error_model="numpy")
+def nonlinear_forces_at(constants, t, q, qd, p, N):
+    """`nonlinear_forces` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     _nonlinear_forces_from_trig(constants, n, w, qd, p, N)
 
 
@@ -261,10 +317,17 @@ def regressor(constants, q, qd, v, a, Y):
     Y p = H(q) a + C(q, qd) v + D qd + g(q), columns in the order of p (module docstring).
     """
     inline_into_callers()
+    regressor_at(constants, link_trig(q), q, qd, v, a, Y)
+
+
+@njit(cache=True, error_model="numpy")
+def regressor_at(constants, t, q, qd, v, a, Y):
+    """`regressor` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     g0 = constants[C_G0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     om = 0.0
     nu = 0.0
     al = 0.0
@@ -314,14 +377,22 @@ def regressor(constants, q, qd, v, a, Y):
 def tool_pose(constants, q, x):
     """Tool pose (x, y, phi) (3,), m, m, rad; phi = q_1 + ... + q_n."""
     inline_into_callers()
+    tool_pose_at(constants, link_trig(q), q, x)
+
+
+@njit(cache=True, error_model="numpy")
+def tool_pose_at(constants, t, q, x):
+    """`tool_pose` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     theta = 0.0
     px = constants[C_BASE_X]
     py = constants[C_BASE_Y]
-    c, s = 1.0, 0.0
+    w = _scratch()
+    _fill_trig(t, w)
     for i in range(n):
         theta += q[i]
-        c, s = _rotate(c, s, q[i])
+        c, s = w[_COS + i], w[_SIN + i]
         li = constants[C_LENGTHS + i]
         px += li * c
         py += li * s
@@ -334,10 +405,18 @@ def tool_pose(constants, q, x):
 def jacobian(constants, q, J):
     """Task Jacobian J(q) = d(x, y, phi)/dq (3, n)."""
     inline_into_callers()
+    jacobian_at(constants, link_trig(q), q, J)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_at(constants, t, q, J):
+    """`jacobian` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
-    c, s = 1.0, 0.0
+    w = _scratch()
+    _fill_trig(t, w)
     for i in range(n):
-        c, s = _rotate(c, s, q[i])
+        c, s = w[_COS + i], w[_SIN + i]
         li = constants[C_LENGTHS + i]
         J[0, i] = -li * s
         J[1, i] = li * c
@@ -351,11 +430,19 @@ def jacobian(constants, q, J):
 def jacobian_dot(constants, q, qd, Jdot):
     """dJ/dt along qd (3, n); the phi row is zero."""
     inline_into_callers()
+    jacobian_dot_at(constants, link_trig(q), q, qd, Jdot)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_dot_at(constants, t, q, qd, Jdot):
+    """`jacobian_dot` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
-    c, s = 1.0, 0.0
+    w = _scratch()
+    _fill_trig(t, w)
     omega = 0.0
     for i in range(n):
-        c, s = _rotate(c, s, q[i])
+        c, s = w[_COS + i], w[_SIN + i]
         omega += qd[i]
         li = constants[C_LENGTHS + i]
         Jdot[0, i] = -li * c * omega
@@ -370,13 +457,21 @@ def jacobian_dot(constants, q, qd, Jdot):
 def jacobian_dot_qd(constants, q, qd, out):
     """Velocity-product acceleration Jdot(q, qd) qd (3,) of the tool; out[2] = 0."""
     inline_into_callers()
+    jacobian_dot_qd_at(constants, link_trig(q), q, qd, out)
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_dot_qd_at(constants, t, q, qd, out):
+    """`jacobian_dot_qd` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
-    c, s = 1.0, 0.0
+    w = _scratch()
+    _fill_trig(t, w)
     omega = 0.0
     ax = 0.0
     ay = 0.0
     for i in range(n):
-        c, s = _rotate(c, s, q[i])
+        c, s = w[_COS + i], w[_SIN + i]
         omega += qd[i]
         li = constants[C_LENGTHS + i] * omega * omega
         ax -= li * c
@@ -395,9 +490,16 @@ def contact_terms(constants, q, qd, p, x, H, N, J, a):
     five times: what the plant's constrained dynamics needs at every RK4 stage.
     """
     inline_into_callers()
+    contact_terms_at(constants, link_trig(q), q, qd, p, x, H, N, J, a)
+
+
+@njit(cache=True, error_model="numpy")
+def contact_terms_at(constants, t, q, qd, p, x, H, N, J, a):
+    """`contact_terms` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     _inertia_from_trig(constants, n, w, p, H)
     _nonlinear_forces_from_trig(constants, n, w, qd, p, N)
     theta = 0.0
@@ -436,10 +538,18 @@ def plant_terms(constants, q, qd, p, x, H, N, J, a):
     constrained-dynamics evaluation (spec §6) needs, with the link trigonometry computed
     once instead of four times (an optional fast path; same numbers as the single kernels).
     """
+    inline_into_callers()
+    plant_terms_at(constants, link_trig(q), q, qd, p, x, H, N, J, a)
+
+
+@njit(cache=True, error_model="numpy")
+def plant_terms_at(constants, t, q, qd, p, x, H, N, J, a):
+    """`plant_terms` given t = link_trig(q) (the kin of robots.interface.at)."""
+    inline_into_callers()
     n = q.shape[0]
     g0 = constants[C_G0]
     w = _scratch()
-    _absolute_trig(q, n, w)
+    _fill_trig(t, w)
     omega = 0.0
     for i in range(n):
         omega += qd[i]

@@ -1,7 +1,8 @@
 """The planar n-link arm (`robots.planar`) as a kind of the compiled loop.
 
 Its bundle holds the kernels' `constants` ([n, base x, base y, g0, lengths...]); the
-generic robot kernels (`robots.interface`) call the planar kernels with them. The plant,
+generic robot kernels (`robots.interface`) call the planar kernels with them and with
+kin = `planar.link_trig(q)`, the link trigonometry computed once per configuration. The plant,
 eq. (25) and H^-1 (tau - N) use the n-joint defaults (arrays, Cholesky).
 Scenario: a [robot] table with kind = "planar" (`planar.PlanarArmConfig`).
 """
@@ -36,51 +37,56 @@ planar.PlanarArmConfig.build = lambda self: planar.PlanarArm(self)
 REGISTRY["planar"] = planar.PlanarArm
 
 
+@implement(rb.at, PlanarBundle)
+def _at(robot, q):
+    return planar.link_trig(q)  # shared by every kernel at q (kin)
+
+
 @implement(rb.inertia, PlanarBundle)
 def _inertia(robot, kin, q, p, H):
-    planar.inertia(robot.constants, q, p, H)
+    planar.inertia_at(robot.constants, kin, q, p, H)
 
 
 @implement(rb.coriolis, PlanarBundle)
 def _coriolis(robot, kin, q, qd, p, C):
-    planar.coriolis(robot.constants, q, qd, p, C)
+    planar.coriolis_at(robot.constants, kin, q, qd, p, C)
 
 
 @implement(rb.gravity, PlanarBundle)
 def _gravity(robot, kin, q, p, g):
-    planar.gravity(robot.constants, q, p, g)
+    planar.gravity_at(robot.constants, kin, q, p, g)
 
 
 @implement(rb.nonlinear_forces, PlanarBundle)
 def _nonlinear_forces(robot, kin, q, qd, p, N):
-    planar.nonlinear_forces(robot.constants, q, qd, p, N)
+    planar.nonlinear_forces_at(robot.constants, kin, q, qd, p, N)
 
 
 @implement(rb.regressor, PlanarBundle)
 def _regressor(robot, kin, q, qd, v, a, Y):
-    planar.regressor(robot.constants, q, qd, v, a, Y)
+    planar.regressor_at(robot.constants, kin, q, qd, v, a, Y)
 
 
 @implement(rb.tool_pose, PlanarBundle)
 def _tool_pose(robot, kin, q, x):
-    planar.tool_pose(robot.constants, q, x)
+    planar.tool_pose_at(robot.constants, kin, q, x)
 
 
 @implement(rb.jacobian, PlanarBundle)
 def _jacobian(robot, kin, q, J):
-    planar.jacobian(robot.constants, q, J)
+    planar.jacobian_at(robot.constants, kin, q, J)
 
 
 @implement(rb.jacobian_dot, PlanarBundle)
 def _jacobian_dot(robot, kin, q, qd, Jd):
-    planar.jacobian_dot(robot.constants, q, qd, Jd)
+    planar.jacobian_dot_at(robot.constants, kin, q, qd, Jd)
 
 
 @implement(rb.contact_terms, PlanarBundle)
 def _contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd):
-    planar.contact_terms(robot.constants, q, qd, p, x, H, N, J, jdqd)
+    planar.contact_terms_at(robot.constants, kin, q, qd, p, x, H, N, J, jdqd)
 
 
 @implement(rb.jacobian_dot_qd, PlanarBundle)
 def _jacobian_dot_qd(robot, kin, q, qd, a):
-    planar.jacobian_dot_qd(robot.constants, q, qd, a)
+    planar.jacobian_dot_qd_at(robot.constants, kin, q, qd, a)

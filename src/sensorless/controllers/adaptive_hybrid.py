@@ -31,7 +31,8 @@ from numba import njit
 
 from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement, register
+from ..borrow import matrix
+from ..kinds import implement, inline_into_callers, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..per_constraint import component
 from ..robots import interface as rb
@@ -210,8 +211,8 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     G = 2 * n + 2  # params[G + c] = Gamma^-1 of parameter c
     td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + td * n].reshape((td, n)); o += td * n
-    Jd = work[o:o + td * n].reshape((td, n)); o += td * n
+    J = matrix(work[o:], td, n); o += td * n
+    Jd = matrix(work[o:], td, n); o += td * n
     J_phi = work[o:o + m * n]; o += m * n  # row r at r n
     J_phi_dot = work[o:o + m * n]; o += m * n
     ref = work[o:o + n]; o += n
@@ -224,7 +225,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     qdd_r = work[o:o + n]; o += n
     ps = rb.pose_size(robot, y)
     x = work[o:o + ps]; o += ps
-    Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
+    Y = matrix(work[o:], n, n_p); o += n * n_p
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
@@ -244,7 +245,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
         _tangent_projection(J_phi, norm2, v, v, n)  # Q (edot + L e)
         _tangent_projection(J_phi, norm2, w, w, n)  # Q (qdd_des - L edot)
     else:
-        Gram = work[o:o + m * m].reshape((m, m)); o += m * m
+        Gram = matrix(work[o:], m, m); o += m * m
         c = work[o:o + m]; o += m
         d = u[0:m]  # free until u is written below
         for r in range(m):
@@ -292,6 +293,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     c.n, c.n_params, c.task_dim, c.pose_size, constraint_count(c.surface)))
 def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
              qdd_des, lam_des, control_period, tau):
+    inline_into_callers()
     adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,
                             surface, kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
                             lam_des, control_period, tau)

@@ -101,6 +101,7 @@ def profile(name, repeats):
     result = simulate(scenario)
     prep = prepare(scenario)
     n = prep.robot.n
+    pose_size = rb.task_sizes(prep.robot)[1]
     steps = len(result.t)
     T = float(scenario.control_period)
     h = T / scenario.plant.substeps
@@ -109,7 +110,7 @@ def profile(name, repeats):
 
     def at():
         a = loop_arguments(prep)
-        _at(a.robot, a.surface, result.q, np.zeros(3))
+        _at(a.robot, a.surface, result.q, np.zeros(pose_size))  # 12 for a spatial arm
 
     def observer():
         a = loop_arguments(prep)

@@ -348,6 +348,37 @@ def test_inertia_cache_follows_the_parameters(arm):
     assert np.allclose(H2, 2.0 * H1, rtol=1e-14, atol=0.0) and np.abs(H1).max() > 0
 
 
+def test_contact_terms_and_the_inertia_cache_give_the_kernels_numbers(arm):
+    """The fused contact_terms (one pass for the plant's stage) gives exactly the five
+    kernels' numbers, whatever kin held before: H kept in kin for (q, p) is reused only for
+    that p (here after N for other parameters p2 replaced kin's inertias, and at a second
+    q), so every H is the fresh one bit for bit (and that one matches Pinocchio above)."""
+    rng = np.random.default_rng(14)
+    n = arm.n
+    q1, q2 = rng.uniform(arm.q_min, arm.q_max), rng.uniform(arm.q_min, arm.q_max)
+    qd = rng.normal(0.0, 1.5, n)
+    p1, p2 = arm.p_nominal, arm.p_nominal * rng.uniform(0.8, 1.2, arm.n_params)
+    H = np.empty((5, n, n))
+    x, N, J, jd = np.empty(12), np.empty(n), np.empty((6, n)), np.empty(6)
+    _cache_sequence(arm.bundle(), q1, q2, qd, p1, p2, H, x, N, J, jd)
+    for k, (q, p) in enumerate([(q1, p1), (q1, p1), (q1, p1), (q1, p2), (q2, p1)]):
+        assert np.array_equal(H[k], arm.H(q, p)), k
+    assert np.array_equal(N, arm.N(q2, qd, p1)) and np.array_equal(x, arm.tool_pose(q2))
+    assert np.array_equal(J, arm.jacobian(q2)) and np.array_equal(jd, arm.jacobian_dot_qd(q2, qd))
+    assert np.abs(jd).max() > 0 and not np.array_equal(H[0], H[3])
+
+
+@njit(cache=True)
+def _cache_sequence(robot, q1, q2, qd, p1, p2, H, x, N, J, jd):
+    kin = rb.at(robot, q1)
+    rb.inertia(robot, kin, q1, p1, H[0])  # computed, kept in kin
+    rb.inertia(robot, kin, q1, p1, H[1])  # kin's
+    rb.nonlinear_forces(robot, kin, q1, qd, p2, N)  # kin's inertias now for p2
+    rb.inertia(robot, kin, q1, p1, H[2])  # so recomputed for p1
+    rb.contact_terms(robot, kin, q1, qd, p2, x, H[3], N, J, jd)
+    rb.contact_terms(robot, rb.at(robot, q2), q2, qd, p1, x, H[4], N, J, jd)
+
+
 def test_strided_arrays_give_the_same_results(arm):
     """Kernels on strided inputs (copied to the stack) and strided outputs (written through
     their strides) agree exactly with the contiguous calls."""

@@ -369,6 +369,11 @@ def _regressor(robot, kin, q, qd, v, a, Y):
     uk.regressor(robot.constants, kin, q, qd, v, a, Y)
 
 
+@implement(rb.contact_terms, UrdfBundle)
+def _contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd):
+    uk.contact_terms(robot.constants, kin, q, qd, p, x, H, N, J, jdqd)
+
+
 @implement(rb.tool_pose, UrdfBundle)
 def _tool_pose(robot, kin, q, x):
     uk.tool_pose(robot.constants, kin, q, x)

@@ -31,7 +31,9 @@ d_1, ..., d_n), the d_i viscous friction of joint i (D = diag(d)).
 `kin` is a row of the bundle's per-thread slots (see `robots.urdf`): the joint angles it
 was computed for, then the world pose of every joint frame, its motion subspace and the
 tool frame. `_ensure` recomputes it when q differs, so a kernel is right whatever kin it is
-given; sharing one kin across the kernels at one q saves the forward pass.
+given; sharing one kin across the kernels at one q saves the forward pass, and the world
+link inertias and H(q) it keeps for the last parameters (the observer asks for H twice at
+one sample, eq. (25) and eq. (16)) save their recomputation.
 """
 
 from __future__ import annotations
@@ -68,7 +70,9 @@ K_R, K_O, K_SA, K_SL = 0, 9, 12, 15
 K_P = K_JOINTS + K_STRIDE * N_MAX  # the inertial parameters (10 n) the next block is for
 K_IW = K_P + 10 * N_MAX            # the links' world inertias at O (10 n, see _world_inertias)
 K_IW_VALID = K_IW + 10 * N_MAX     # 1.0 when K_IW holds them for this q and K_P
-SLOT = K_IW_VALID + 1
+K_H = K_IW_VALID + 1               # H(q) for this q and K_P (n x n row-major, see inertia)
+K_H_VALID = K_H + N_MAX * N_MAX    # 1.0 when K_H holds it (implies K_IW_VALID)
+SLOT = K_H_VALID + 1
 
 
 def constants_size(n: int) -> int:
@@ -378,7 +382,7 @@ def _world_inertias(c, kin, p, n, w):
 @njit(cache=True, error_model="numpy", inline="always")
 def _link_inertias(c, kin, p, n, w):
     """_world_inertias, reused from kin when it holds them for these parameters (H and N
-    at one q and p, as the plant's RK4 stages ask for them)."""
+    at one q and p, as the plant's RK4 stages ask for them); True if reused."""
     m = 10 * n
     ok = kin[K_IW_VALID] == 1.0
     if ok:
@@ -395,6 +399,8 @@ def _link_inertias(c, kin, p, n, w):
             kin[K_P + e] = p[e]
             kin[K_IW + e] = w[_I + e]
         kin[K_IW_VALID] = 1.0
+        kin[K_H_VALID] = 0.0  # H was for other parameters
+    return ok
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -435,10 +441,14 @@ def jacobian(c_, kin_, q_, J):
     LOCAL_WORLD_ALIGNED at the tool point); columns after the tool's joint are zero."""
     w = _scratch()
     c, kin, q = _data(c_), _data(kin_), _vec(q_, w, _IN_Q)
-    Jp = _data(J)
     Jr, Jc = _strides(J)
     _ensure(c, kin, q)
-    n = int(c[C_N])
+    _jacobian_into(c, kin, int(c[C_N]), _data(J), Jr, Jc)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _jacobian_into(c, kin, n, Jp, Jr, Jc):
+    """The tool Jacobian (see jacobian) into Jp with strides (Jr, Jc)."""
     k = int(c[C_TOOL_JOINT])
     px, py, pz = kin[K_TOOL_P], kin[K_TOOL_P + 1], kin[K_TOOL_P + 2]
     for j in range(n):
@@ -458,12 +468,14 @@ def jacobian(c_, kin_, q_, J):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _jacobian_dot_columns(c, kin, qd, n, w, Jdp, Jdr, Jdc, want_matrix):
+def _jacobian_dot_columns(c, kin, qd, n, w, Jdp, Jdr, Jdc, want_matrix, have_velocities=False):
     """dJ/dt column by column (into Jd if want_matrix); returns Jdot qd (6 floats):
     dS_j/dt = V_j x S_j; column j of J at the point p is (s_l + s_a x p, s_a), so its
-    derivative is (ds_l + ds_a x p + s_a x pdot, ds_a), pdot = v_k + w_k x p."""
+    derivative is (ds_l + ds_a x p + s_a x pdot, ds_a), pdot = v_k + w_k x p.
+    have_velocities: w[_V] already holds the link velocities along qd."""
     k = int(c[C_TOOL_JOINT])
-    _velocities(kin, qd, n, w, _V)
+    if not have_velocities:
+        _velocities(kin, qd, n, w, _V)
     px, py, pz = kin[K_TOOL_P], kin[K_TOOL_P + 1], kin[K_TOOL_P + 2]
     vk = _V + 6 * k
     e0, e1, e2 = _cross(w[vk], w[vk + 1], w[vk + 2], px, py, pz)
@@ -529,7 +541,18 @@ def inertia(c_, kin_, q_, p_, H):
     Hr, Hc = _strides(H)
     _ensure(c, kin, q)
     n = int(c[C_N])
-    _link_inertias(c, kin, p, n, w)
+    _crba(kin, n, w, _link_inertias(c, kin, p, n, w), Hp, Hr, Hc)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _crba(kin, n, w, reused, Hp, Hr, Hc):
+    """H into Hp (strides Hr, Hc) from the link inertias in w[_I] (made composite there),
+    or copied from kin when it holds H for them (`reused`: _link_inertias found them)."""
+    if reused and kin[K_H_VALID] == 1.0:
+        for i in range(n):
+            for j in range(n):
+                Hp[i * Hr + j * Hc] = kin[K_H + i * n + j]
+        return
     for j in range(n - 2, -1, -1):  # composite inertias, in place
         for e in range(10):
             w[_I + 10 * j + e] += w[_I + 10 * (j + 1) + e]
@@ -543,13 +566,19 @@ def inertia(c_, kin_, q_, p_, H):
                  + kin[ki + 3] * f3 + kin[ki + 4] * f4 + kin[ki + 5] * f5)
             Hp[i * Hr + j * Hc] = h
             Hp[j * Hr + i * Hc] = h
+            kin[K_H + i * n + j] = h
+            kin[K_H + j * n + i] = h
+    kin[K_H_VALID] = 1.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rnea(c, kin, qd, p, n, w, tau, with_velocity):
-    """tau = C(q, qd) qd + g(q) (with_velocity) or g(q), by Newton-Euler at qdd = 0."""
+def _rnea(c, kin, qd, p, n, w, tau, with_velocity, have_inertias=False):
+    """tau = C(q, qd) qd + g(q) (with_velocity) or g(q), by Newton-Euler at qdd = 0;
+    the link velocities along qd are left in w[_V]. have_inertias: w[_I] holds the link
+    inertias already."""
     g0, g1, g2 = c[C_GRAVITY], c[C_GRAVITY + 1], c[C_GRAVITY + 2]
-    _link_inertias(c, kin, p, n, w)
+    if not have_inertias:
+        _link_inertias(c, kin, p, n, w)
     a0 = a1 = a2 = 0.0
     a3, a4, a5 = -g0, -g1, -g2  # the base accelerates upwards: gravity
     if with_velocity:
@@ -603,6 +632,34 @@ def nonlinear_forces(c_, kin_, q_, qd_, p_, N):
     _rnea(c, kin, qd, p, n, w, N, True)
     for j in range(n):
         N[j] += p[10 * n + j] * qd[j]
+
+
+@njit(cache=True, error_model="numpy")
+def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
+    """tool_pose into x, inertia into H, nonlinear_forces into N, jacobian into J and
+    jacobian_dot_qd into jdqd at (q, qd), in one pass (robots.interface.contact_terms):
+    the link inertias once, the link velocities once for Newton-Euler and Jdot qd. The same
+    numbers as the five kernels."""
+    w = _scratch()
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    p = _vec(p_, w, _IN_P)
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    for a in range(3):
+        x[a] = kin[K_TOOL_P + a]
+    for a in range(9):
+        x[3 + a] = kin[K_TOOL_R + a]
+    Jr, Jc = _strides(J)
+    _jacobian_into(c, kin, n, _data(J), Jr, Jc)
+    reused = _link_inertias(c, kin, p, n, w)
+    Np = _data(N)
+    _rnea(c, kin, qd, p, n, w, Np, True, True)  # before _crba makes w[_I] composite
+    for j in range(n):
+        Np[j] += p[10 * n + j] * qd[j]
+    jdqd[0], jdqd[1], jdqd[2], jdqd[3], jdqd[4], jdqd[5] = _jacobian_dot_columns(
+        c, kin, qd, n, w, w, 0, 0, False, True)
+    Hr, Hc = _strides(H)
+    _crba(kin, n, w, reused, _data(H), Hr, Hc)
 
 
 @njit(cache=True, error_model="numpy")

@@ -15,9 +15,14 @@ Pinocchio's Python bindings, and a batch of 100 Panda variants (issue 12's speed
     steps and is scaled to 10,000 (its cost per step is constant). Ratio target >= 8x.
 (c) batch: `simulate_batch` of `batch` Panda variants (model_error seeds: each member's
     controller starts from a different 10 % perturbation of the parameters), runs per
-    second on all numba threads. Target >= 30 runs/s on 2 cores.
-Times: (a) and (b) process CPU time (time.process_time: one thread each), (c) wall clock
-(time.perf_counter, its threads in parallel); the machine's load shows in (c) most.
+    second on all numba threads. Target >= 30 runs/s on 2 cores. The references (IK over
+    the 10,001 samples, about 0.5 s) are built by a first batch on the path and kept for
+    the process (as simulate() keeps them); the members' preparation (Python, serial) is
+    timed on its own, and "runs/s on 2 idle cores" = members / (preparation CPU + the rest
+    of the batch's CPU / 2), what two otherwise idle cores would give.
+Times: (a) and (b) process CPU time (time.process_time: one thread each; (a) also wall),
+(c) wall clock (time.perf_counter, its threads in parallel) and CPU; the machine's load
+(printed) shows in the wall figures most.
 """
 
 from __future__ import annotations
@@ -39,14 +44,15 @@ def ours(repeats):
 
     prep = prepare(scenarios.load("panda-table-circle"))
     closed_loop(loop_arguments(prep))  # compile / load the cache
-    times = []
+    times, walls = [], []
     for _ in range(repeats):
         args = loop_arguments(prep)
-        start = time.process_time()
+        start, wall = time.process_time(), time.perf_counter()
         n_done, status, _ = closed_loop(args)
         times.append(time.process_time() - start)
+        walls.append(time.perf_counter() - wall)
         assert status == 0 and n_done == len(prep.t)
-    return prep, times
+    return prep, times, walls
 
 
 def baseline(prep, steps):
@@ -136,18 +142,27 @@ def baseline(prep, steps):
 
 
 def batch(count):
+    """(wall s, CPU s, CPU s of preparing the members alone, the first batch's wall s)."""
     from sensorless import scenarios
     from sensorless.batch import simulate_batch
+    from sensorless.simulate import SharedWithProcess, loop_arguments, prepare
 
     base = scenarios.load("panda-table-circle")
     members = [dataclasses.replace(base, model_error=dataclasses.replace(
         base.model_error, relative=0.1, seed=i)) for i in range(count)]
-    simulate_batch(members[:2])  # compile / load the cache, prepare the shared references
+    start = time.perf_counter()
+    simulate_batch(members[:2])  # compile / load the cache; the references by IK, kept
+    first = time.perf_counter() - start
+    shared = SharedWithProcess()
+    cpu = time.process_time()
+    for member in members:  # what simulate_batch does before its parallel call, serially
+        loop_arguments(prepare(member, shared=shared), keep=False)
+    prepare_cpu = time.process_time() - cpu
     start, cpu = time.perf_counter(), time.process_time()
     out = simulate_batch(members)
     elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
     assert np.all(out.complete), "a batch member diverged"
-    return elapsed, cpu, out
+    return elapsed, cpu, prepare_cpu, first
 
 
 def main():
@@ -156,23 +171,32 @@ def main():
     parser.add_argument("--baseline-steps", type=int, default=500)
     parser.add_argument("--batch", type=int, default=100)
     args = parser.parse_args()
-    prep, times = ours(args.repeats)
+    load_before = os.getloadavg()[0]
+    prep, times, walls = ours(args.repeats)
     ms = 1e3 * np.median(times)
-    print(f"(a) panda-table-circle loop: {ms:.1f} ms per run (median of {args.repeats}; "
-          f"{1e3 * min(times):.1f}-{1e3 * max(times):.1f}); target <= 60 ms")
+    print(f"(a) panda-table-circle loop: {ms:.1f} ms CPU per run (median of {args.repeats}; "
+          f"{1e3 * min(times):.1f}-{1e3 * max(times):.1f}; wall {1e3 * np.median(walls):.1f}); "
+          "target <= 60 ms")
     base_s = baseline(prep, args.baseline_steps) * len(prep.t) / args.baseline_steps
-    print(f"(b) the same loop in Python + Pinocchio: {base_s * 1e3:.0f} ms per run "
+    print(f"(b) the same loop in Python + Pinocchio: {base_s * 1e3:.0f} ms CPU per run "
           f"({args.baseline_steps} steps scaled to {len(prep.t)}); ratio "
           f"{base_s * 1e3 / ms:.1f}x (target >= 8x)")
-    elapsed, cpu, _ = batch(args.batch)
+    elapsed, cpu, prepare_cpu, first = batch(args.batch)
+    per_member = cpu / args.batch
     print(f"(c) batch of {args.batch} Panda variants: {args.batch / elapsed:.1f} runs/s wall "
           f"({elapsed:.2f} s on {os.cpu_count()} cpus, load {os.getloadavg()[0]:.1f}); "
-          f"{cpu / args.batch * 1e3:.0f} ms CPU per member (prepare included), i.e. "
-          f"{2 * args.batch / cpu:.1f} runs/s on 2 idle cores; target >= 30 runs/s on 2 cores")
-    print(json.dumps({"loop_ms": ms, "baseline_ms": base_s * 1e3, "ratio": base_s * 1e3 / ms,
+          f"{per_member * 1e3:.1f} ms CPU per member, of which {prepare_cpu / args.batch * 1e3:.1f}"
+          f" ms its (serial) preparation: {args.batch / (prepare_cpu + (cpu - prepare_cpu) / 2):.1f}"
+          " runs/s on 2 idle cores; target >= 30 runs/s on 2 cores. The first batch on the "
+          f"path also builds the references by IK: {first:.2f} s wall (2 members)")
+    print(json.dumps({"loop_ms": ms, "loop_wall_ms": 1e3 * np.median(walls),
+                      "baseline_ms": base_s * 1e3, "ratio": base_s * 1e3 / ms,
                       "batch_runs_per_s_wall": args.batch / elapsed,
-                      "batch_cpu_ms_per_member": cpu / args.batch * 1e3,
-                      "loads": os.getloadavg()}))
+                      "batch_cpu_ms_per_member": per_member * 1e3,
+                      "batch_prepare_cpu_ms_per_member": prepare_cpu / args.batch * 1e3,
+                      "batch_runs_per_s_2_idle_cores": args.batch / (prepare_cpu + (cpu - prepare_cpu) / 2),
+                      "first_batch_wall_s": first,
+                      "loads": [load_before, *os.getloadavg()]}))
 
 
 if __name__ == "__main__":

@@ -111,6 +111,25 @@ def test_members_on_one_path_share_their_references():
         assert np.array_equal(getattr(a.references, field), getattr(alone.references, field))
 
 
+def test_a_second_batch_on_the_same_path_reuses_its_references(monkeypatch):
+    """Variants that differ only in their parameters (a model error) share the references
+    of their path within a batch and with the next batch: the trajectory is built once."""
+    import sensorless.simulate as sim
+
+    calls = []
+    build = sim.build_references
+    monkeypatch.setattr(sim, "build_references", lambda *a, **k: calls.append(1) or build(*a, **k))
+    path = dataclasses.replace(BASE, duration=0.05, name="reused-path")
+    members = [dataclasses.replace(path, model_error=dataclasses.replace(
+        path.model_error, relative=0.05, seed=seed)) for seed in (1, 2)]
+    first = simulate_batch(members, keep="all")
+    second = simulate_batch(members[::-1], keep="all")
+    assert len(calls) == 1
+    assert_same(first[0], second[1])
+    assert_same(first[1], second[0])
+    assert not np.array_equal(first[0].tau, first[1].tau)  # the variants do differ
+
+
 def test_keep_all_results_do_not_share_memory():
     first, second = simulate_batch([BASE, BASE], keep="all")
     assert not np.shares_memory(first.q_des, second.q_des)

@@ -7,9 +7,11 @@ Each member runs the same compiled `loop.closed_loop` as `simulate`, on its own 
 log arrays, so its numbers are identical to running it alone; threads only decide which
 member runs where (numba's prange, dynamically scheduled). Members that follow the same
 path (robot, surface, trajectory, force profile, timing) share one set of reference
-arrays, which the loop only reads. With keep="metrics" the loop keeps no time series, only
-its streamed per-window statistics (`loop.STAT_*`), and members are prepared and run in
-chunks, so that memory grows with the number of scenarios, not with their length.
+arrays, which the loop only reads, and which the process keeps for its next batch or
+simulate() on the same path (`simulate.SharedWithProcess`). With keep="metrics" the loop
+keeps no time series, only its streamed per-window statistics (`loop.STAT_*`), and members
+are prepared and run in chunks, so that memory grows with the number of scenarios, not
+with their length.
 A member that diverges stops at once and is reported as such; the others are unaffected.
 """
 
@@ -27,7 +29,7 @@ from numba.typed import List
 from .errors import ConfigError
 from .loop import N_STATS, OK, closed_loop
 from .metrics import SPEC_WINDOWS, from_streamed
-from .simulate import DIVERGENCE, _pack, loop_arguments, prepare
+from .simulate import DIVERGENCE, SharedWithProcess, _pack, loop_arguments, prepare
 
 KEEP = ("metrics", "all")
 CHUNK = 256  # members prepared and run together with keep="metrics"
@@ -163,9 +165,10 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
     if keep not in KEEP:
         raise ConfigError("keep", keep, f"allowed: {', '.join(repr(k) for k in KEEP)}")
     all_logs = keep == "all"
-    shared = {}
+    shared = SharedWithProcess()
     # validate (and prepare) every member before running any; a Prepared is small, the
-    # references it holds are shared
+    # references it holds are shared, and kept for the process (a later batch of variants
+    # on the same paths skips their inverse kinematics)
     preps = [prepare(scenario, shared=shared) for scenario in scenarios]
     for prep in preps:
         if prep.scenario.plant.engine != "builtin":

@@ -50,6 +50,32 @@ def cholesky_solve(L, b, x):
 
 
 @njit(cache=True, error_model="numpy")
+def cholesky_solve2(L, b, x, c, y):
+    """`cholesky_solve` for two right-hand sides at once: (L L^T) x = b and (L L^T) y = c
+    (x may alias b, y may alias c), each with cholesky_solve's operations in its order, so
+    the same numbers; one pass interleaves the two chains of divisions, which a single
+    solve waits on (about 40 % less time than two solves for n = 7,
+    benchmarks/spatial.py)."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        u = c[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+            u -= L[i, k] * y[k]
+        x[i] = s / L[i, i]
+        y[i] = u / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        u = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+            u -= L[k, i] * y[k]
+        x[i] = s / L[i, i]
+        y[i] = u / L[i, i]
+
+
+@njit(cache=True, error_model="numpy")
 def spd_inverse3(m):
     """Inverse of a symmetric positive-definite 3x3 matrix by its cofactors.
 

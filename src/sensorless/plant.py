@@ -38,7 +38,7 @@ from numba import njit
 
 from .errors import nonnegative_per_joint
 from .kinds import implement, work_of
-from .linalg import cholesky_in_place, cholesky_solve
+from .linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
                           friction_speed)
@@ -129,13 +129,11 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
         J_phi_dot_qd = (n_x * jdqd[0] + n_y * jdqd[1] + n_z * jdqd[2]
                         + dn_x * xd[0] + dn_y * xd[1] + dn_z * xd[2])
         friction = b_t * v_t
-        for j in range(n):
-            a[j] -= J_t[j] * friction
-        cholesky_solve(H, a, a)
         pull = mu * slip
         for j in range(n):
+            a[j] -= J_t[j] * friction
             b[j] = J_phi[j] - pull * J_t[j]
-        cholesky_solve(H, b, b)
+        cholesky_solve2(H, a, a, b, b)  # H^-1 of both in one pass
         rhs = -(J_phi_dot_qd + 2.0 * alpha * phi_dot + alpha * alpha * phi)
         num = rhs
         den = 0.0

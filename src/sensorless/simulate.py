@@ -283,6 +283,31 @@ def _read_only(value):
     return value
 
 
+def _remember(key, value):
+    """Keep `value` for `key` in the process's cache, dropping the oldest beyond its size."""
+    _PROCESS_CACHE[key] = value
+    _PROCESS_CACHE.move_to_end(key)
+    while len(_PROCESS_CACHE) > _PROCESS_CACHE_SIZE:
+        _PROCESS_CACHE.popitem(last=False)
+
+
+class SharedWithProcess(dict):
+    """A `shared` dict for `prepare` that also reads and feeds the process's cache of recent
+    paths: what a batch's members share is kept for the next batch (or simulate()) on the
+    same path, e.g. variants that differ only in their parameters skip the inverse
+    kinematics of their references (`batch.simulate_batch`)."""
+
+    def __missing__(self, key):
+        value = _PROCESS_CACHE[key]  # KeyError: not known; _reuse computes it
+        _PROCESS_CACHE.move_to_end(key)
+        dict.__setitem__(self, key, value)
+        return value
+
+    def __setitem__(self, key, value):
+        dict.__setitem__(self, key, value)
+        _remember(key, value)
+
+
 def _reuse(shared, key, compute):
     """compute(), or what it gave for `key` before: in `shared` (a dict), or, if None, in
     the process's small cache of recent paths."""
@@ -293,9 +318,11 @@ def _reuse(shared, key, compute):
             cache.move_to_end(key)
         return value
     except KeyError:
-        value = cache[key] = _read_only(compute())
-        if shared is None and len(cache) > _PROCESS_CACHE_SIZE:
-            cache.popitem(last=False)
+        value = _read_only(compute())
+        if shared is None:
+            _remember(key, value)
+        else:
+            shared[key] = value
         return value
     except TypeError:  # an unhashable field (a list from hand-made config): no reuse
         return compute()

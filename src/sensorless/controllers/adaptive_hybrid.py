@@ -205,17 +205,21 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
         qdd_r[j] = w[j] - du[j] + eta * (J_phi_dot[j] * dF + J_phi[j] * dlam)
     rb.regressor(robot, kin, y, qd_hat, qd_r, qdd_r, Y)
     force = lam_des - mu * dF
-    for i in range(n):  # (31)
-        acc = -params[i] * s[i] - J_phi[i] * force
-        for c in range(n_p):
-            acc += Y[i, c] * state[c]
-        tau[i] = acc
+    for i in range(n):
+        tau[i] = -params[i] * s[i] - J_phi[i] * force
     T = control_period
-    for c in range(n_p):  # (32), p_hat = state[0:n_p]
+    # (31) and (32) in one pass over Y's columns: tau_i = ... + sum_c Y_ic p_hat_c summed in
+    # the order of c as a row-by-row loop would, but the n sums advance together instead
+    # of one long chain of additions each (p_hat = state[0:n_p]; p_hat_c is read before
+    # its own update, and every later one still holds its old value)
+    for c in range(n_p):
+        p_c = state[c]
         acc = 0.0
         for i in range(n):
-            acc += Y[i, c] * s[i]
-        state[c] -= T * params[G + c] * acc
+            y_ic = Y[i, c]
+            tau[i] += y_ic * p_c
+            acc += y_ic * s[i]
+        state[c] = p_c - T * params[G + c] * acc
     state[n_p] = dF + T * dlam
 
 

@@ -235,7 +235,7 @@ def task_space_force(J, m, n_x, n_y, n_z, w, A, b):
         for j in range(n):
             acc += J[r, j] * w[j]
         b[r] = acc
-        for c in range(m):
+        for c in range(r + 1):  # the lower triangle: all cholesky_in_place reads
             acc = 0.0
             for j in range(n):
                 acc += J[r, j] * J[c, j]

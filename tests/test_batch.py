@@ -114,8 +114,9 @@ def test_members_on_one_path_share_their_references():
 def test_a_second_batch_on_the_same_path_reuses_its_references(monkeypatch):
     """Variants that differ only in their parameters (a model error) share the references
     of their path within a batch and with the next batch: the trajectory is built once."""
-    import sensorless.simulate as sim
+    import importlib
 
+    sim = importlib.import_module("sensorless.simulate")  # the package's `simulate` is the function
     calls = []
     build = sim.build_references
     monkeypatch.setattr(sim, "build_references", lambda *a, **k: calls.append(1) or build(*a, **k))

@@ -379,6 +379,29 @@ def _cache_sequence(robot, q1, q2, qd, p1, p2, H, x, N, J, jd):
     rb.contact_terms(robot, rb.at(robot, q2), q2, qd, p1, x, H[4], N, J, jd)
 
 
+def test_regressor_products_equal_the_explicit_products(arm):
+    """regressor_products (the adaptive law's Y p and Y^T s without forming Y) against the
+    products of the explicit regressor (which matches Pinocchio above), on random states,
+    parameters and s: to 1e-12 of their scale (the same sums in another association; the
+    recursions' round-off is ~1e-15 relative)."""
+    rng = np.random.default_rng(15)
+    n, n_p = arm.n, arm.n_params
+    for q, qd, v, a in list(_states(arm, seed=16))[:20]:
+        p = np.append(arm.p_nominal * rng.uniform(0.5, 1.5, n_p), 7.0)  # the controller's dF after
+        s = rng.normal(0.0, 1.0, n)
+        tau0 = rng.normal(0.0, 1.0, n)
+        tau, grad = tau0.copy(), np.empty(n_p)
+        _products(arm.bundle(), q, qd, v, a, p, s, np.empty((n, n_p)), tau, grad)
+        Y = arm.Y(q, qd, v, a)
+        for ours, theirs in ((tau - tau0, Y @ p[:n_p]), (grad, Y.T @ s)):
+            assert np.abs(ours - theirs).max() <= 1e-12 * np.abs(theirs).max()
+
+
+@njit(cache=True)
+def _products(robot, q, qd, v, a, p, s, Y, tau, grad):
+    rb.regressor_products(robot, rb.at(robot, q), q, qd, v, a, p, s, Y, tau, grad)
+
+
 def test_strided_arrays_give_the_same_results(arm):
     """Kernels on strided inputs (copied to the stack) and strided outputs (written through
     their strides) agree exactly with the contiguous calls."""

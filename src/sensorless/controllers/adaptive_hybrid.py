@@ -38,7 +38,7 @@ AdaptiveHybrid = namedtuple("AdaptiveHybrid", "params state work")
 
 def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch the kernel needs for n joints and n_params parameters."""
-    return 2 * task_dim * n + 10 * n + n * n_params + pose_size
+    return 2 * task_dim * n + 10 * n + n * n_params + n_params + pose_size
 
 
 @register("controller", "adaptive-hybrid")
@@ -178,7 +178,8 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     qdd_r = work[o:o + n]; o += n
     ps = rb.pose_size(robot, y)
     x = work[o:o + ps]; o += ps
-    Y = work[o:o + n * n_p].reshape((n, n_p))
+    Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
+    grad = work[o:o + n_p]
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
@@ -203,23 +204,14 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
         qd_r[j] = u[j] + eta * J_phi[j] * dF  # (28)
         s[j] = v[j] - eta * J_phi[j] * dF  # (29)
         qdd_r[j] = w[j] - du[j] + eta * (J_phi_dot[j] * dF + J_phi[j] * dlam)
-    rb.regressor(robot, kin, y, qd_hat, qd_r, qdd_r, Y)
     force = lam_des - mu * dF
     for i in range(n):
         tau[i] = -params[i] * s[i] - J_phi[i] * force
+    # (31): tau += Y p_hat; (32): grad = Y^T s (p_hat = state[0:n_p])
+    rb.regressor_products(robot, kin, y, qd_hat, qd_r, qdd_r, state, s, Y, tau, grad)
     T = control_period
-    # (31) and (32) in one pass over Y's columns: tau_i = ... + sum_c Y_ic p_hat_c summed in
-    # the order of c as a row-by-row loop would, but the n sums advance together instead
-    # of one long chain of additions each (p_hat = state[0:n_p]; p_hat_c is read before
-    # its own update, and every later one still holds its old value)
     for c in range(n_p):
-        p_c = state[c]
-        acc = 0.0
-        for i in range(n):
-            y_ic = Y[i, c]
-            tau[i] += y_ic * p_c
-            acc += y_ic * s[i]
-        state[c] = p_c - T * params[G + c] * acc
+        state[c] -= T * params[G + c] * grad[c]
     state[n_p] = dF + T * dlam
 
 

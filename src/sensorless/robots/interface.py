@@ -11,6 +11,8 @@ default q itself) and q, and writes into its last argument (no allocation):
     gravity(robot, kin, q, p, g)                 g(q) (n,)
     nonlinear_forces(robot, kin, q, qd, p, N)    N = C qd + D qd + g (eq. 11)
     regressor(robot, kin, q, qd, v, a, Y)        Y (n, n_params): Y p = H a + C v + D qd + g
+    regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad)
+                                                 tau += Y p, grad = Y^T s (Y: scratch)
     tool_pose(robot, kin, q, x)                  x (pose_size,): (x, y, orientation) for a
                                                  planar arm; p (3,) then R (3x3 row-major)
     jacobian(robot, kin, q, J)                   J (task_dim, n): planar d tool_pose / dq;
@@ -127,6 +129,29 @@ def nonlinear_forces(robot, kin, q, qd, p, N):
 @generic
 def regressor(robot, kin, q, qd, v, a, Y):
     """Y(q, qd, v, a) (n, n_params) into Y."""
+
+
+@generic
+def regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
+    """tau += Y(q, qd, v, a) p[0:n_params] (n,) and grad = Y^T s (n_params,): the products
+    the adaptive law takes of the regressor (eqs. 31, 32). Y (n, n_params) is scratch: the
+    default fills it with `regressor`; a robot may compute the two without it."""
+
+
+@implement(regressor_products)
+def _regressor_products_default(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
+    regressor(robot, kin, q, qd, v, a, Y)
+    n, n_p = Y.shape
+    # one pass over Y's columns: each tau_i summed in the order of c as a row-by-row loop
+    # would, but the n sums advance together instead of one long chain of additions each
+    for c in range(n_p):
+        p_c = p[c]
+        acc = 0.0
+        for i in range(n):
+            y_ic = Y[i, c]
+            tau[i] += y_ic * p_c
+            acc += y_ic * s[i]
+        grad[c] = acc
 
 
 @generic

@@ -369,6 +369,11 @@ def _regressor(robot, kin, q, qd, v, a, Y):
     uk.regressor(robot.constants, kin, q, qd, v, a, Y)
 
 
+@implement(rb.regressor_products, UrdfBundle)
+def _regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
+    uk.regressor_products(robot.constants, kin, q, qd, v, a, p, s, tau, grad)
+
+
 @implement(rb.contact_terms, UrdfBundle)
 def _contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd):
     uk.contact_terms(robot.constants, kin, q, qd, p, x, H, N, J, jdqd)

@@ -72,7 +72,9 @@ K_IW = K_P + 10 * N_MAX            # the links' world inertias at O (10 n, see _
 K_IW_VALID = K_IW + 10 * N_MAX     # 1.0 when K_IW holds them for this q and K_P
 K_H = K_IW_VALID + 1               # H(q) for this q and K_P (n x n row-major, see inertia)
 K_H_VALID = K_H + N_MAX * N_MAX    # 1.0 when K_H holds it (implies K_IW_VALID)
-SLOT = K_H_VALID + 1
+# a whole number of 64-byte lines with one spare: the slots of two threads (rows of one
+# array, robots.urdf.new_slots) never share a cache line, which both would write
+SLOT = (K_H_VALID + 1 + 8 + 7) // 8 * 8
 
 
 def constants_size(n: int) -> int:
@@ -723,6 +725,67 @@ def _to_link(kin, kk, w0, w1, w2, v0, v1, v2):
             kin[kk + 2] * u0 + kin[kk + 5] * u1 + kin[kk + 8] * u2)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _link_terms(kin, kk, k, w, qd, v, a, A0, A1, A2, A3, A4, A5):
+    """What link k's 6 x 10 regressor block needs (see regressor), with A (the polarised
+    acceleration of link k-1 at O, world) advanced to link k: returns A_k and, in the link
+    frame, l, alpha, P (00, 11, 22, 01, 02, 12) and w . w_W."""
+    s0, s1, s2 = kin[kk + K_SA], kin[kk + K_SA + 1], kin[kk + K_SA + 2]
+    s3, s4, s5 = kin[kk + K_SL], kin[kk + K_SL + 1], kin[kk + K_SL + 2]
+    o = _V + 6 * k
+    V0, V1, V2, V3, V4, V5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
+    o = _W + 6 * k
+    W0, W1, W2, W3, W4, W5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
+    d0, d1, d2, d3, d4, d5 = _motion_cross(V0, V1, V2, V3, V4, V5, s0, s1, s2, s3, s4, s5)
+    e0, e1, e2, e3, e4, e5 = _motion_cross(W0, W1, W2, W3, W4, W5, s0, s1, s2, s3, s4, s5)
+    hv, hq, ak = 0.5 * v[k], 0.5 * qd[k], a[k]
+    A0 += s0 * ak + d0 * hv + e0 * hq
+    A1 += s1 * ak + d1 * hv + e1 * hq
+    A2 += s2 * ak + d2 * hv + e2 * hq
+    A3 += s3 * ak + d3 * hv + e3 * hq
+    A4 += s4 * ak + d4 * hv + e4 * hq
+    A5 += s5 * ak + d5 * hv + e5 * hq
+    al0, al1, al2, x3, x4, x5 = _to_link(kin, kk, A0, A1, A2, A3, A4, A5)
+    w0, w1, w2, v3, v4, v5 = _to_link(kin, kk, V0, V1, V2, V3, V4, V5)
+    u0, u1, u2, u3, u4, u5 = _to_link(kin, kk, W0, W1, W2, W3, W4, W5)
+    # The link's 6 x 10 block in closed form (w, v: V; u: W; alpha, x: A, link frame):
+    # m:    (0, l),  l = x + 1/2 (w x v_W + w_W x v)
+    # h:    moment -[l]x, force [alpha]x - (w . w_W) 1 + P,  P = sym(w w_W^T)
+    # Ibar: moment B_e(alpha) + 1/2 (w x B_e(w_W) + w_W x B_e(w)), force 0
+    # (B_e(x): the column of Ibar x for the entry e), projected on a joint axis by _block_row.
+    c0, c1, c2 = _cross(w0, w1, w2, u3, u4, u5)
+    e0, e1, e2 = _cross(u0, u1, u2, v3, v4, v5)
+    l0, l1, l2 = x3 + 0.5 * (c0 + e0), x4 + 0.5 * (c1 + e1), x5 + 0.5 * (c2 + e2)
+    P00, P11, P22 = w0 * u0, w1 * u1, w2 * u2
+    P01 = 0.5 * (w0 * u1 + u0 * w1)
+    P02 = 0.5 * (w0 * u2 + u0 * w2)
+    P12 = 0.5 * (w1 * u2 + u1 * w2)
+    ww = P00 + P11 + P22
+    return (A0, A1, A2, A3, A4, A5, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01, P02, P12,
+            ww)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _block_row(ta0, ta1, ta2, tl0, tl1, tl2, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01,
+               P02, P12, ww):
+    """The 10 entries t . B_col of a link's regressor block (_link_terms) for the motion
+    t = (t_a, t_l) in the link frame (a joint axis, or a sum of them)."""
+    # h: l x t_a + t_l x alpha - (w . w_W) t_l + P t_l
+    f0, f1, f2 = _cross(l0, l1, l2, ta0, ta1, ta2)
+    g0, g1, g2 = _cross(tl0, tl1, tl2, al0, al1, al2)
+    # Ibar (xx, xy, yy, xz, yz, zz): t_a . moment column
+    return (tl0 * l0 + tl1 * l1 + tl2 * l2,
+            f0 + g0 - ww * tl0 + P00 * tl0 + P01 * tl1 + P02 * tl2,
+            f1 + g1 - ww * tl1 + P01 * tl0 + P11 * tl1 + P12 * tl2,
+            f2 + g2 - ww * tl2 + P02 * tl0 + P12 * tl1 + P22 * tl2,
+            ta0 * al0 + ta1 * P02 - ta2 * P01,
+            ta0 * (al1 - P02) + ta1 * (al0 + P12) + ta2 * (P00 - P11),
+            -ta0 * P12 + ta1 * al1 + ta2 * P01,
+            ta0 * (al2 + P01) + ta1 * (P22 - P00) + ta2 * (al0 - P12),
+            ta0 * (P11 - P22) + ta1 * (al2 - P01) + ta2 * (al1 + P02),
+            ta0 * P12 - ta1 * P02 + ta2 * al2)
+
+
 @njit(cache=True, error_model="numpy")
 def regressor(c_, kin_, q_, qd_, v_, a_, Y):
     """Slotine-Li regressor Y(q, qd, v, a) (n, 11 n), eq. (30):
@@ -740,67 +803,107 @@ def regressor(c_, kin_, q_, qd_, v_, a_, Y):
     A3, A4, A5 = -c[C_GRAVITY], -c[C_GRAVITY + 1], -c[C_GRAVITY + 2]
     for k in range(n):
         kk = K_JOINTS + K_STRIDE * k
-        s0, s1, s2 = kin[kk + K_SA], kin[kk + K_SA + 1], kin[kk + K_SA + 2]
-        s3, s4, s5 = kin[kk + K_SL], kin[kk + K_SL + 1], kin[kk + K_SL + 2]
-        o = _V + 6 * k
-        V0, V1, V2, V3, V4, V5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
-        o = _W + 6 * k
-        W0, W1, W2, W3, W4, W5 = w[o], w[o + 1], w[o + 2], w[o + 3], w[o + 4], w[o + 5]
-        d0, d1, d2, d3, d4, d5 = _motion_cross(V0, V1, V2, V3, V4, V5, s0, s1, s2, s3, s4, s5)
-        e0, e1, e2, e3, e4, e5 = _motion_cross(W0, W1, W2, W3, W4, W5, s0, s1, s2, s3, s4, s5)
-        hv, hq, ak = 0.5 * v[k], 0.5 * qd[k], a[k]
-        A0 += s0 * ak + d0 * hv + e0 * hq
-        A1 += s1 * ak + d1 * hv + e1 * hq
-        A2 += s2 * ak + d2 * hv + e2 * hq
-        A3 += s3 * ak + d3 * hv + e3 * hq
-        A4 += s4 * ak + d4 * hv + e4 * hq
-        A5 += s5 * ak + d5 * hv + e5 * hq
-        al0, al1, al2, x3, x4, x5 = _to_link(kin, kk, A0, A1, A2, A3, A4, A5)
-        w0, w1, w2, v3, v4, v5 = _to_link(kin, kk, V0, V1, V2, V3, V4, V5)
-        u0, u1, u2, u3, u4, u5 = _to_link(kin, kk, W0, W1, W2, W3, W4, W5)
-        # The link's 6 x 10 block in closed form (w, v: V; u: W; alpha, x: A, link frame):
-        # m:    (0, l),  l = x + 1/2 (w x v_W + w_W x v)
-        # h:    moment -[l]x, force [alpha]x - (w . w_W) 1 + P,  P = sym(w w_W^T)
-        # Ibar: moment B_e(alpha) + 1/2 (w x B_e(w_W) + w_W x B_e(w)), force 0
-        # (B_e(x): the column of Ibar x for the entry e), projected on the joint axes below.
-        c0, c1, c2 = _cross(w0, w1, w2, u3, u4, u5)
-        e0, e1, e2 = _cross(u0, u1, u2, v3, v4, v5)
-        l0, l1, l2 = x3 + 0.5 * (c0 + e0), x4 + 0.5 * (c1 + e1), x5 + 0.5 * (c2 + e2)
-        P00, P11, P22 = w0 * u0, w1 * u1, w2 * u2
-        P01 = 0.5 * (w0 * u1 + u0 * w1)
-        P02 = 0.5 * (w0 * u2 + u0 * w2)
-        P12 = 0.5 * (w1 * u2 + u1 * w2)
-        ww = P00 + P11 + P22
+        (A0, A1, A2, A3, A4, A5, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01, P02, P12,
+         ww) = _link_terms(kin, kk, k, w, qd, v, a, A0, A1, A2, A3, A4, A5)
         for i in range(k + 1):
             ki = K_JOINTS + K_STRIDE * i
             ta0, ta1, ta2, tl0, tl1, tl2 = _to_link(kin, kk, kin[ki + K_SA], kin[ki + K_SA + 1],
                                                     kin[ki + K_SA + 2], kin[ki + K_SL],
                                                     kin[ki + K_SL + 1], kin[ki + K_SL + 2])
-            row = i * Yr
-            col = 10 * k
-            Yp[row + col * Yc] = tl0 * l0 + tl1 * l1 + tl2 * l2
-            # h: l x t_a + t_l x alpha - (w . w_W) t_l + P t_l
-            f0, f1, f2 = _cross(l0, l1, l2, ta0, ta1, ta2)
-            g0, g1, g2 = _cross(tl0, tl1, tl2, al0, al1, al2)
-            Yp[row + (col + 1) * Yc] = f0 + g0 - ww * tl0 + P00 * tl0 + P01 * tl1 + P02 * tl2
-            Yp[row + (col + 2) * Yc] = f1 + g1 - ww * tl1 + P01 * tl0 + P11 * tl1 + P12 * tl2
-            Yp[row + (col + 3) * Yc] = f2 + g2 - ww * tl2 + P02 * tl0 + P12 * tl1 + P22 * tl2
-            # Ibar (xx, xy, yy, xz, yz, zz): t_a . moment column
-            Yp[row + (col + 4) * Yc] = ta0 * al0 + ta1 * P02 - ta2 * P01
-            Yp[row + (col + 5) * Yc] = (ta0 * (al1 - P02) + ta1 * (al0 + P12)
-                                         + ta2 * (P00 - P11))
-            Yp[row + (col + 6) * Yc] = -ta0 * P12 + ta1 * al1 + ta2 * P01
-            Yp[row + (col + 7) * Yc] = (ta0 * (al2 + P01) + ta1 * (P22 - P00)
-                                         + ta2 * (al0 - P12))
-            Yp[row + (col + 8) * Yc] = (ta0 * (P11 - P22) + ta1 * (al2 - P01)
-                                         + ta2 * (al1 + P02))
-            Yp[row + (col + 9) * Yc] = ta0 * P12 - ta1 * P02 + ta2 * al2
+            y0, y1, y2, y3, y4, y5, y6, y7, y8, y9 = _block_row(
+                ta0, ta1, ta2, tl0, tl1, tl2, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01,
+                P02, P12, ww)
+            o = i * Yr + 10 * k * Yc
+            Yp[o], Yp[o + Yc], Yp[o + 2 * Yc], Yp[o + 3 * Yc], Yp[o + 4 * Yc] = y0, y1, y2, y3, y4
+            Yp[o + 5 * Yc], Yp[o + 6 * Yc], Yp[o + 7 * Yc] = y5, y6, y7
+            Yp[o + 8 * Yc], Yp[o + 9 * Yc] = y8, y9
         for i in range(k + 1, n):
             for col in range(10):
                 Yp[i * Yr + (10 * k + col) * Yc] = 0.0
     for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
         for j in range(n):
             Yp[i * Yr + (10 * n + j) * Yc] = qd[i] if i == j else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
+    """tau += Y(q, qd, v, a) p (n,) and grad = Y^T s (11 n,), without forming Y: what eqs.
+    (31) and (32) need of it (robots.interface.regressor_products). Per link k, with its
+    block B_k (_link_terms, link frame): grad's block is B_k^T u_k for the motion
+    u_k = sum_(i <= k) s_i S_i (Y's rows i <= k are the joint axes S_i . B_k), and Y p's
+    share is the link's wrench B_k pi_k, taken to the world at O and summed from the tip
+    as in Newton-Euler: tau_i += S_i . sum_(k >= i) X_k* B_k pi_k. The same sums as the
+    explicit products to round-off (other association), in about half their time."""
+    w = _scratch()
+    c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
+    v, a = _vec(v_, w, _IN_V), _vec(a_, w, _IN_A)
+    p, s = _vec(p_, w, _IN_P), _vec(s_, w, _Y)
+    taup, gp = _data(tau), _data(grad)
+    _ensure(c, kin, q)
+    n = int(c[C_N])
+    _velocities(kin, qd, n, w, _V)
+    _velocities(kin, v, n, w, _W)
+    A0, A1, A2 = 0.0, 0.0, 0.0
+    A3, A4, A5 = -c[C_GRAVITY], -c[C_GRAVITY + 1], -c[C_GRAVITY + 2]
+    U0 = U1 = U2 = U3 = U4 = U5 = 0.0
+    for k in range(n):
+        kk = K_JOINTS + K_STRIDE * k
+        (A0, A1, A2, A3, A4, A5, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01, P02, P12,
+         ww) = _link_terms(kin, kk, k, w, qd, v, a, A0, A1, A2, A3, A4, A5)
+        sk = s[k]
+        U0 += kin[kk + K_SA] * sk
+        U1 += kin[kk + K_SA + 1] * sk
+        U2 += kin[kk + K_SA + 2] * sk
+        U3 += kin[kk + K_SL] * sk
+        U4 += kin[kk + K_SL + 1] * sk
+        U5 += kin[kk + K_SL + 2] * sk
+        ta0, ta1, ta2, tl0, tl1, tl2 = _to_link(kin, kk, U0, U1, U2, U3, U4, U5)
+        pk = 10 * k
+        (gp[pk], gp[pk + 1], gp[pk + 2], gp[pk + 3], gp[pk + 4], gp[pk + 5], gp[pk + 6],
+         gp[pk + 7], gp[pk + 8], gp[pk + 9]) = _block_row(
+            ta0, ta1, ta2, tl0, tl1, tl2, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01, P02,
+            P12, ww)
+        # the link's wrench B_k pi_k (moment about o_k, force; link frame), by the columns
+        m = p[pk]
+        h0, h1, h2 = p[pk + 1], p[pk + 2], p[pk + 3]
+        ixx, ixy, iyy, ixz, iyz, izz = (p[pk + 4], p[pk + 5], p[pk + 6], p[pk + 7], p[pk + 8],
+                                        p[pk + 9])
+        n0, n1, n2 = _cross(h0, h1, h2, l0, l1, l2)
+        n0 += (ixx * al0 + ixy * (al1 - P02) - iyy * P12 + ixz * (al2 + P01)
+               + iyz * (P11 - P22) + izz * P12)
+        n1 += (ixx * P02 + ixy * (al0 + P12) + iyy * al1 + ixz * (P22 - P00)
+               + iyz * (al2 - P01) - izz * P02)
+        n2 += (-ixx * P01 + ixy * (P00 - P11) + iyy * P01 + ixz * (al0 - P12)
+               + iyz * (al1 + P02) + izz * al2)
+        g0, g1, g2 = _cross(al0, al1, al2, h0, h1, h2)
+        f0 = m * l0 + g0 - ww * h0 + P00 * h0 + P01 * h1 + P02 * h2
+        f1 = m * l1 + g1 - ww * h1 + P01 * h0 + P11 * h1 + P12 * h2
+        f2 = m * l2 + g2 - ww * h2 + P02 * h0 + P12 * h1 + P22 * h2
+        # to world axes at O: f_w = R f, n_O = R n + o x f_w
+        F0 = kin[kk] * f0 + kin[kk + 1] * f1 + kin[kk + 2] * f2
+        F1 = kin[kk + 3] * f0 + kin[kk + 4] * f1 + kin[kk + 5] * f2
+        F2 = kin[kk + 6] * f0 + kin[kk + 7] * f1 + kin[kk + 8] * f2
+        x0, x1, x2 = _cross(kin[kk + K_O], kin[kk + K_O + 1], kin[kk + K_O + 2], F0, F1, F2)
+        o = _F + 6 * k
+        w[o] = kin[kk] * n0 + kin[kk + 1] * n1 + kin[kk + 2] * n2 + x0
+        w[o + 1] = kin[kk + 3] * n0 + kin[kk + 4] * n1 + kin[kk + 5] * n2 + x1
+        w[o + 2] = kin[kk + 6] * n0 + kin[kk + 7] * n1 + kin[kk + 8] * n2 + x2
+        w[o + 3], w[o + 4], w[o + 5] = F0, F1, F2
+    F0 = F1 = F2 = F3 = F4 = F5 = 0.0
+    for j in range(n - 1, -1, -1):
+        o = _F + 6 * j
+        F0 += w[o]
+        F1 += w[o + 1]
+        F2 += w[o + 2]
+        F3 += w[o + 3]
+        F4 += w[o + 4]
+        F5 += w[o + 5]
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        taup[j] += (kin[kj] * F0 + kin[kj + 1] * F1 + kin[kj + 2] * F2
+                    + kin[kj + 3] * F3 + kin[kj + 4] * F4 + kin[kj + 5] * F5)
+    for j in range(n):  # viscous friction, D qd: Y's diagonal block qd_j
+        taup[j] += p[10 * n + j] * qd[j]
+        gp[10 * n + j] = qd[j] * s[j]
 
 
 @njit(cache=True, error_model="numpy")

@@ -45,10 +45,10 @@ def _inertial(rng):
             f'iyy="{I[1, 1]:.6f}" iyz="{I[1, 2]:.6f}" izz="{I[2, 2]:.6f}"/></inertial>')
 
 
-def random_chain_urdf(path, seed=7):
+def random_chain_urdf(path, seed=7, rpy=None):
     """A serial chain: j1 z, j2 unaligned revolute, j3 x, j4 prismatic (unaligned),
     j5 y, 'lockme' revolute (locked at 0.4 rad), j6 unaligned; a fixed joint to the tool
-    link."""
+    link. rpy: the joints' origin rotations (strings), else random."""
     rng = np.random.default_rng(seed)
     axes = [("j1", "revolute", "0 0 1"), ("j2", "revolute", "0.3 -0.5 0.8"),
             ("j3", "revolute", "1 0 0"), ("j4", "prismatic", "0.6 0.0 -0.8"),
@@ -60,7 +60,8 @@ def random_chain_urdf(path, seed=7):
         child = f"link{i + 1}"
         parts.append(f'<link name="{child}">{_inertial(rng)}</link>')
         parts.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
-                     f'<child link="{child}"/><origin xyz="{_xyz(rng, 0.3)}" rpy="{_rpy(rng)}"/>'
+                     f'<child link="{child}"/><origin xyz="{_xyz(rng, 0.3)}" '
+                     f'rpy="{_rpy(rng) if rpy is None else rpy[i]}"/>'
                      f'<axis xyz="{axis}"/><limit lower="-1.5" upper="1.5" effort="100" '
                      f'velocity="3"/><dynamics damping="0.{i + 1}"/></joint>')
         parent = child
@@ -133,6 +134,21 @@ def test_kinematics_match_pinocchio(arm):
         _close(arm.jacobian_dot(q, qd),
                pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED),
                "dJ/dt")
+
+
+def test_placements_about_one_axis_match_pinocchio(tmp_path):
+    """Joint origins turned about one coordinate axis (or not at all), which the forward
+    pass multiplies without their exact zeros (urdf_kernels.PLACE_*): kinematics and
+    dynamics still equal Pinocchio's, and every kind of placement is in the chain."""
+    from sensorless.robots import urdf_kernels as uk
+
+    rpy = ["0 0 0", "0.7 0 0", "0 -1.1 0", "0 0 2.3", "0 0 0", "0.3 0 0", "0.2 0.4 -0.5"]
+    config = chain_config(random_chain_urdf(tmp_path / "axes.urdf", seed=8, rpy=rpy))
+    arm = UrdfRobotConfig(**config).build()
+    kinds = {arm.constants[uk.C_JOINTS + uk.C_STRIDE * j + uk.J_PLACE] for j in range(arm.n)}
+    assert kinds == {uk.PLACE_IDENTITY, uk.PLACE_X, uk.PLACE_Y, uk.PLACE_Z, uk.PLACE_GENERAL}
+    test_kinematics_match_pinocchio(arm)
+    test_dynamics_match_pinocchio(arm)
 
 
 def test_dynamics_match_pinocchio(arm):

@@ -302,7 +302,21 @@ def chain_constants(pin, model, tool, tool_offset) -> np.ndarray:
             axis = np.where(np.abs(axis) == 1.0, axis, 0.0)  # exactly +-e_k
         c[o + uk.J_AXIS:o + uk.J_AXIS + 3] = axis
         c[o + uk.J_TYPE] = typ
+        c[o + uk.J_PLACE] = _placement_kind(np.asarray(M.rotation))
     return c
+
+
+def _placement_kind(R) -> float:
+    """urdf_kernels.PLACE_*: which entries of a joint placement's rotation are exactly 0
+    and 1 (a rotation about one coordinate axis, or none), so that the forward pass skips
+    the products that are exactly 0."""
+    if np.array_equal(R, np.eye(3)):
+        return uk.PLACE_IDENTITY
+    for k, kind in enumerate((uk.PLACE_X, uk.PLACE_Y, uk.PLACE_Z)):
+        off = [i for i in range(3) if i != k]
+        if R[k, k] == 1.0 and not np.any(R[k, off]) and not np.any(R[off, k]):
+            return kind
+    return uk.PLACE_GENERAL
 
 
 # --- the bundle and its per-thread kinematics slots ----------------------------------------

@@ -55,10 +55,14 @@ C_GRAVITY = 2    # gravity vector (3,), m/s^2, world (Pinocchio's model.gravity.
 C_TOOL_R = 5     # tool frame rotation in its joint's frame (3x3 row-major)
 C_TOOL_T = 14    # tool POINT in its joint's frame (frame origin + R_frame tool_offset), m
 C_JOINTS = 17    # per joint, stride C_STRIDE:
-C_STRIDE = 16    # [0:9] placement rotation, [9:12] placement translation, [12:15] axis,
-J_ROT, J_POS, J_AXIS, J_TYPE = 0, 9, 12, 15  # [15] type
+C_STRIDE = 17    # [0:9] placement rotation, [9:12] placement translation, [12:15] axis,
+J_ROT, J_POS, J_AXIS, J_TYPE, J_PLACE = 0, 9, 12, 15, 16  # [15] type, [16] placement kind
 REVOLUTE, PRISMATIC = 0.0, 1.0  # about / along any unit axis
 REVOLUTE_X, REVOLUTE_Y, REVOLUTE_Z = 2.0, 3.0, 4.0  # about +-x, +-y, +-z (cheaper rotation)
+# placement rotations whose entries off one axis are exactly 0 and 1 on it (a rotation
+# about that coordinate axis, as URDF origins' rpy of one angle give): the product with
+# the parent's rotation skips the terms that are exactly 0, and so gives the same numbers
+PLACE_GENERAL, PLACE_IDENTITY, PLACE_X, PLACE_Y, PLACE_Z = 0.0, 1.0, 2.0, 3.0, 4.0
 
 # --- kin layout ------------------------------------------------------------------------
 K_Q = 0                  # the q it was computed for (NaN: none yet)
@@ -240,25 +244,60 @@ def _fk(c, q, kin):
             po0, po1, po2 = kin[kp + K_O], kin[kp + K_O + 1], kin[kp + K_O + 2]
         # Rt = P Rp, ot = o_p + P tp
         r = cj + J_ROT
-        a00 = p00 * c[r] + p01 * c[r + 3] + p02 * c[r + 6]
-        a01 = p00 * c[r + 1] + p01 * c[r + 4] + p02 * c[r + 7]
-        a02 = p00 * c[r + 2] + p01 * c[r + 5] + p02 * c[r + 8]
-        a10 = p10 * c[r] + p11 * c[r + 3] + p12 * c[r + 6]
-        a11 = p10 * c[r + 1] + p11 * c[r + 4] + p12 * c[r + 7]
-        a12 = p10 * c[r + 2] + p11 * c[r + 5] + p12 * c[r + 8]
-        a20 = p20 * c[r] + p21 * c[r + 3] + p22 * c[r + 6]
-        a21 = p20 * c[r + 1] + p21 * c[r + 4] + p22 * c[r + 7]
-        a22 = p20 * c[r + 2] + p21 * c[r + 5] + p22 * c[r + 8]
+        place = c[cj + J_PLACE]
+        if place == PLACE_X:  # Rp = [[1, 0, 0], [0, r11, r12], [0, r21, r22]]
+            a00, a10, a20 = p00, p10, p20
+            a01 = p01 * c[r + 4] + p02 * c[r + 7]
+            a11 = p11 * c[r + 4] + p12 * c[r + 7]
+            a21 = p21 * c[r + 4] + p22 * c[r + 7]
+            a02 = p01 * c[r + 5] + p02 * c[r + 8]
+            a12 = p11 * c[r + 5] + p12 * c[r + 8]
+            a22 = p21 * c[r + 5] + p22 * c[r + 8]
+        elif place == PLACE_Y:  # [[r00, 0, r02], [0, 1, 0], [r20, 0, r22]]
+            a01, a11, a21 = p01, p11, p21
+            a00 = p00 * c[r] + p02 * c[r + 6]
+            a10 = p10 * c[r] + p12 * c[r + 6]
+            a20 = p20 * c[r] + p22 * c[r + 6]
+            a02 = p00 * c[r + 2] + p02 * c[r + 8]
+            a12 = p10 * c[r + 2] + p12 * c[r + 8]
+            a22 = p20 * c[r + 2] + p22 * c[r + 8]
+        elif place == PLACE_Z:  # [[r00, r01, 0], [r10, r11, 0], [0, 0, 1]]
+            a02, a12, a22 = p02, p12, p22
+            a00 = p00 * c[r] + p01 * c[r + 3]
+            a10 = p10 * c[r] + p11 * c[r + 3]
+            a20 = p20 * c[r] + p21 * c[r + 3]
+            a01 = p00 * c[r + 1] + p01 * c[r + 4]
+            a11 = p10 * c[r + 1] + p11 * c[r + 4]
+            a21 = p20 * c[r + 1] + p21 * c[r + 4]
+        elif place == PLACE_IDENTITY:
+            a00, a01, a02, a10, a11, a12, a20, a21, a22 = p00, p01, p02, p10, p11, p12, p20, p21, p22
+        else:
+            a00 = p00 * c[r] + p01 * c[r + 3] + p02 * c[r + 6]
+            a01 = p00 * c[r + 1] + p01 * c[r + 4] + p02 * c[r + 7]
+            a02 = p00 * c[r + 2] + p01 * c[r + 5] + p02 * c[r + 8]
+            a10 = p10 * c[r] + p11 * c[r + 3] + p12 * c[r + 6]
+            a11 = p10 * c[r + 1] + p11 * c[r + 4] + p12 * c[r + 7]
+            a12 = p10 * c[r + 2] + p11 * c[r + 5] + p12 * c[r + 8]
+            a20 = p20 * c[r] + p21 * c[r + 3] + p22 * c[r + 6]
+            a21 = p20 * c[r + 1] + p21 * c[r + 4] + p22 * c[r + 7]
+            a22 = p20 * c[r + 2] + p21 * c[r + 5] + p22 * c[r + 8]
         t0, t1, t2 = c[cj + J_POS], c[cj + J_POS + 1], c[cj + J_POS + 2]
         o0 = po0 + p00 * t0 + p01 * t1 + p02 * t2
         o1 = po1 + p10 * t0 + p11 * t1 + p12 * t2
         o2 = po2 + p20 * t0 + p21 * t1 + p22 * t2
         ax, ay, az = c[cj + J_AXIS], c[cj + J_AXIS + 1], c[cj + J_AXIS + 2]
-        z0 = a00 * ax + a01 * ay + a02 * az
-        z1 = a10 * ax + a11 * ay + a12 * az
-        z2 = a20 * ax + a21 * ay + a22 * az
-        qj = q[j]
         typ = c[cj + J_TYPE]
+        if typ == REVOLUTE_Z:  # the axis is exactly +-e_z: its other products are 0
+            z0, z1, z2 = a02 * az, a12 * az, a22 * az
+        elif typ == REVOLUTE_X:
+            z0, z1, z2 = a00 * ax, a10 * ax, a20 * ax
+        elif typ == REVOLUTE_Y:
+            z0, z1, z2 = a01 * ay, a11 * ay, a21 * ay
+        else:
+            z0 = a00 * ax + a01 * ay + a02 * az
+            z1 = a10 * ax + a11 * ay + a12 * az
+            z2 = a20 * ax + a21 * ay + a22 * az
+        qj = q[j]
         if typ != PRISMATIC:
             cq, sq = math.cos(qj), math.sin(qj)
             if typ == REVOLUTE:

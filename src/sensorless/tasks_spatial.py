@@ -158,12 +158,12 @@ class TaskConfig(KindConfig):
     def poses(self, surface, t):
         """(p_des (K, 3), R_des (K, 3, 3)) at the instants t."""
         p = self.points(surface, quintic(t, self.duration))
-        n = np.array([surface.gradient(x) for x in p])
-        R0 = facing(n[0])
-        if self.orientation == "held":
+        n0 = surface.gradient(p[0])
+        R0 = facing(n0)
+        if self.orientation == "held":  # the normal at the start only (not per sample)
             R = np.broadcast_to(R0, (len(p), 3, 3)).copy()
         else:
-            R = np.array([_align(-n[0], -nk) @ R0 for nk in n])
+            R = np.array([_align(-n0, -surface.gradient(x)) @ R0 for x in p])
         return p, R
 
 

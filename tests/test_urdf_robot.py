@@ -45,10 +45,10 @@ def _inertial(rng):
             f'iyy="{I[1, 1]:.6f}" iyz="{I[1, 2]:.6f}" izz="{I[2, 2]:.6f}"/></inertial>')
 
 
-def random_chain_urdf(path, seed=7):
+def random_chain_urdf(path, seed=7, rpy=None):
     """A serial chain: j1 z, j2 unaligned revolute, j3 x, j4 prismatic (unaligned),
     j5 y, 'lockme' revolute (locked at 0.4 rad), j6 unaligned; a fixed joint to the tool
-    link."""
+    link. rpy: the joints' origin rotations (strings), else random."""
     rng = np.random.default_rng(seed)
     axes = [("j1", "revolute", "0 0 1"), ("j2", "revolute", "0.3 -0.5 0.8"),
             ("j3", "revolute", "1 0 0"), ("j4", "prismatic", "0.6 0.0 -0.8"),
@@ -60,7 +60,8 @@ def random_chain_urdf(path, seed=7):
         child = f"link{i + 1}"
         parts.append(f'<link name="{child}">{_inertial(rng)}</link>')
         parts.append(f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
-                     f'<child link="{child}"/><origin xyz="{_xyz(rng, 0.3)}" rpy="{_rpy(rng)}"/>'
+                     f'<child link="{child}"/><origin xyz="{_xyz(rng, 0.3)}" '
+                     f'rpy="{_rpy(rng) if rpy is None else rpy[i]}"/>'
                      f'<axis xyz="{axis}"/><limit lower="-1.5" upper="1.5" effort="100" '
                      f'velocity="3"/><dynamics damping="0.{i + 1}"/></joint>')
         parent = child
@@ -133,6 +134,21 @@ def test_kinematics_match_pinocchio(arm):
         _close(arm.jacobian_dot(q, qd),
                pin.getFrameJacobianTimeVariation(model, data, fid, pin.LOCAL_WORLD_ALIGNED),
                "dJ/dt")
+
+
+def test_placements_about_one_axis_match_pinocchio(tmp_path):
+    """Joint origins turned about one coordinate axis (or not at all), which the forward
+    pass multiplies without their exact zeros (urdf_kernels.PLACE_*): kinematics and
+    dynamics still equal Pinocchio's, and every kind of placement is in the chain."""
+    from sensorless.robots import urdf_kernels as uk
+
+    rpy = ["0 0 0", "0.7 0 0", "0 -1.1 0", "0 0 2.3", "0 0 0", "0.3 0 0", "0.2 0.4 -0.5"]
+    config = chain_config(random_chain_urdf(tmp_path / "axes.urdf", seed=8, rpy=rpy))
+    arm = UrdfRobotConfig(**config).build()
+    kinds = {arm.constants[uk.C_JOINTS + uk.C_STRIDE * j + uk.J_PLACE] for j in range(arm.n)}
+    assert kinds == {uk.PLACE_IDENTITY, uk.PLACE_X, uk.PLACE_Y, uk.PLACE_Z, uk.PLACE_GENERAL}
+    test_kinematics_match_pinocchio(arm)
+    test_dynamics_match_pinocchio(arm)
 
 
 def test_dynamics_match_pinocchio(arm):
@@ -346,6 +362,60 @@ def test_inertia_cache_follows_the_parameters(arm):
     H1, H2 = _twice(arm.bundle(), q, arm.p_nominal, 2.0 * arm.p_nominal,
                     np.empty((arm.n, arm.n)), np.empty((arm.n, arm.n)))
     assert np.allclose(H2, 2.0 * H1, rtol=1e-14, atol=0.0) and np.abs(H1).max() > 0
+
+
+def test_contact_terms_and_the_inertia_cache_give_the_kernels_numbers(arm):
+    """The fused contact_terms (one pass for the plant's stage) gives exactly the five
+    kernels' numbers, whatever kin held before: H kept in kin for (q, p) is reused only for
+    that p (here after N for other parameters p2 replaced kin's inertias, and at a second
+    q), so every H is the fresh one bit for bit (and that one matches Pinocchio above)."""
+    rng = np.random.default_rng(14)
+    n = arm.n
+    q1, q2 = rng.uniform(arm.q_min, arm.q_max), rng.uniform(arm.q_min, arm.q_max)
+    qd = rng.normal(0.0, 1.5, n)
+    p1, p2 = arm.p_nominal, arm.p_nominal * rng.uniform(0.8, 1.2, arm.n_params)
+    H = np.empty((5, n, n))
+    x, N, J, jd = np.empty(12), np.empty(n), np.empty((6, n)), np.empty(6)
+    _cache_sequence(arm.bundle(), q1, q2, qd, p1, p2, H, x, N, J, jd)
+    for k, (q, p) in enumerate([(q1, p1), (q1, p1), (q1, p1), (q1, p2), (q2, p1)]):
+        assert np.array_equal(H[k], arm.H(q, p)), k
+    assert np.array_equal(N, arm.N(q2, qd, p1)) and np.array_equal(x, arm.tool_pose(q2))
+    assert np.array_equal(J, arm.jacobian(q2)) and np.array_equal(jd, arm.jacobian_dot_qd(q2, qd))
+    assert np.abs(jd).max() > 0 and not np.array_equal(H[0], H[3])
+
+
+@njit(cache=True)
+def _cache_sequence(robot, q1, q2, qd, p1, p2, H, x, N, J, jd):
+    kin = rb.at(robot, q1)
+    rb.inertia(robot, kin, q1, p1, H[0])  # computed, kept in kin
+    rb.inertia(robot, kin, q1, p1, H[1])  # kin's
+    rb.nonlinear_forces(robot, kin, q1, qd, p2, N)  # kin's inertias now for p2
+    rb.inertia(robot, kin, q1, p1, H[2])  # so recomputed for p1
+    rb.contact_terms(robot, kin, q1, qd, p2, x, H[3], N, J, jd)
+    rb.contact_terms(robot, rb.at(robot, q2), q2, qd, p1, x, H[4], N, J, jd)
+
+
+def test_regressor_products_equal_the_explicit_products(arm):
+    """regressor_products (the adaptive law's Y p and Y^T s without forming Y) against the
+    products of the explicit regressor (which matches Pinocchio above), on random states,
+    parameters and s: to 1e-12 of their scale (the same sums in another association; the
+    recursions' round-off is ~1e-15 relative)."""
+    rng = np.random.default_rng(15)
+    n, n_p = arm.n, arm.n_params
+    for q, qd, v, a in list(_states(arm, seed=16))[:20]:
+        p = np.append(arm.p_nominal * rng.uniform(0.5, 1.5, n_p), 7.0)  # the controller's dF after
+        s = rng.normal(0.0, 1.0, n)
+        tau0 = rng.normal(0.0, 1.0, n)
+        tau, grad = tau0.copy(), np.empty(n_p)
+        _products(arm.bundle(), q, qd, v, a, p, s, np.empty((n, n_p)), tau, grad)
+        Y = arm.Y(q, qd, v, a)
+        for ours, theirs in ((tau - tau0, Y @ p[:n_p]), (grad, Y.T @ s)):
+            assert np.abs(ours - theirs).max() <= 1e-12 * np.abs(theirs).max()
+
+
+@njit(cache=True)
+def _products(robot, q, qd, v, a, p, s, Y, tau, grad):
+    rb.regressor_products(robot, rb.at(robot, q), q, qd, v, a, p, s, Y, tau, grad)
 
 
 def test_strided_arrays_give_the_same_results(arm):

@@ -46,7 +46,7 @@ AdaptiveHybrid = namedtuple("AdaptiveHybrid", "params state work")
 
 def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3, m: int = 1) -> int:
     """Floats of scratch the kernel needs for n joints, n_params parameters, m constraints."""
-    return 2 * task_dim * n + (10 + 2 * (m - 1)) * n + n * n_params + pose_size + (
+    return 2 * task_dim * n + (10 + 2 * (m - 1)) * n + n * n_params + n_params + pose_size + (
         m * m + m if m > 1 else 0)
 
 
@@ -226,6 +226,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     ps = rb.pose_size(robot, y)
     x = work[o:o + ps]; o += ps
     Y = matrix(work[o:], n, n_p); o += n * n_p
+    grad = work[o:o + n_p]; o += n_p
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
@@ -267,24 +268,17 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
             qd_r[j] += eta * J_phi[r * n + j] * dF  # (28)
             s[j] -= eta * J_phi[r * n + j] * dF  # (29)
             qdd_r[j] += eta * (J_phi_dot[r * n + j] * dF + J_phi[r * n + j] * dlam)
-    rb.regressor(robot, kin, y, qd_hat, qd_r, qdd_r, Y)
     for i in range(n):  # (31)
         tau[i] = -params[i] * s[i]
     for r in range(m):
         force = component(lam_des, r) - mu * state[n_p + r]
         for i in range(n):
             tau[i] -= J_phi[r * n + i] * force
-    for i in range(n):
-        acc = tau[i]
-        for c_ in range(n_p):
-            acc += Y[i, c_] * state[c_]
-        tau[i] = acc
+    # (31): tau += Y p_hat; (32): grad = Y^T s (p_hat = state[0:n_p])
+    rb.regressor_products(robot, kin, y, qd_hat, qd_r, qdd_r, state, s, Y, tau, grad)
     T = control_period
-    for c_ in range(n_p):  # (32), p_hat = state[0:n_p]
-        acc = 0.0
-        for i in range(n):
-            acc += Y[i, c_] * s[i]
-        state[c_] -= T * params[G + c_] * acc
+    for c_ in range(n_p):
+        state[c_] -= T * params[G + c_] * grad[c_]
     for r in range(m):
         state[n_p + r] += T * (component(lam_hat, r) - component(lam_des, r))
 

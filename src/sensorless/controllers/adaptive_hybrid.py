@@ -31,7 +31,8 @@ from numba import njit
 
 from .. import validate
 from ..errors import ConfigError
-from ..kinds import implement, register
+from ..borrow import matrix
+from ..kinds import implement, inline_into_callers, register
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..per_constraint import component
 from ..robots import interface as rb
@@ -45,7 +46,7 @@ AdaptiveHybrid = namedtuple("AdaptiveHybrid", "params state work")
 
 def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3, m: int = 1) -> int:
     """Floats of scratch the kernel needs for n joints, n_params parameters, m constraints."""
-    return 2 * task_dim * n + (10 + 2 * (m - 1)) * n + n * n_params + pose_size + (
+    return 2 * task_dim * n + (10 + 2 * (m - 1)) * n + n * n_params + n_params + pose_size + (
         m * m + m if m > 1 else 0)
 
 
@@ -210,8 +211,8 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     G = 2 * n + 2  # params[G + c] = Gamma^-1 of parameter c
     td = rb.task_dim(robot, y)
     o = 0
-    J = work[o:o + td * n].reshape((td, n)); o += td * n
-    Jd = work[o:o + td * n].reshape((td, n)); o += td * n
+    J = matrix(work[o:], td, n); o += td * n
+    Jd = matrix(work[o:], td, n); o += td * n
     J_phi = work[o:o + m * n]; o += m * n  # row r at r n
     J_phi_dot = work[o:o + m * n]; o += m * n
     ref = work[o:o + n]; o += n
@@ -224,7 +225,8 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     qdd_r = work[o:o + n]; o += n
     ps = rb.pose_size(robot, y)
     x = work[o:o + ps]; o += ps
-    Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
+    Y = matrix(work[o:], n, n_p); o += n * n_p
+    grad = work[o:o + n_p]; o += n_p
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
@@ -244,7 +246,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
         _tangent_projection(J_phi, norm2, v, v, n)  # Q (edot + L e)
         _tangent_projection(J_phi, norm2, w, w, n)  # Q (qdd_des - L edot)
     else:
-        Gram = work[o:o + m * m].reshape((m, m)); o += m * m
+        Gram = matrix(work[o:], m, m); o += m * m
         c = work[o:o + m]; o += m
         d = u[0:m]  # free until u is written below
         for r in range(m):
@@ -266,24 +268,17 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
             qd_r[j] += eta * J_phi[r * n + j] * dF  # (28)
             s[j] -= eta * J_phi[r * n + j] * dF  # (29)
             qdd_r[j] += eta * (J_phi_dot[r * n + j] * dF + J_phi[r * n + j] * dlam)
-    rb.regressor(robot, kin, y, qd_hat, qd_r, qdd_r, Y)
     for i in range(n):  # (31)
         tau[i] = -params[i] * s[i]
     for r in range(m):
         force = component(lam_des, r) - mu * state[n_p + r]
         for i in range(n):
             tau[i] -= J_phi[r * n + i] * force
-    for i in range(n):
-        acc = tau[i]
-        for c_ in range(n_p):
-            acc += Y[i, c_] * state[c_]
-        tau[i] = acc
+    # (31): tau += Y p_hat; (32): grad = Y^T s (p_hat = state[0:n_p])
+    rb.regressor_products(robot, kin, y, qd_hat, qd_r, qdd_r, state, s, Y, tau, grad)
     T = control_period
-    for c_ in range(n_p):  # (32), p_hat = state[0:n_p]
-        acc = 0.0
-        for i in range(n):
-            acc += Y[i, c_] * s[i]
-        state[c_] -= T * params[G + c_] * acc
+    for c_ in range(n_p):
+        state[c_] -= T * params[G + c_] * grad[c_]
     for r in range(m):
         state[n_p + r] += T * (component(lam_hat, r) - component(lam_des, r))
 
@@ -292,6 +287,7 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     c.n, c.n_params, c.task_dim, c.pose_size, constraint_count(c.surface)))
 def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
              qdd_des, lam_des, control_period, tau):
+    inline_into_callers()
     adaptive_hybrid_control(controller.params, controller.state, controller.work, robot,
                             surface, kin, y, qd_hat, lam_hat, q_des, qd_des, qdd_des,
                             lam_des, control_period, tau)

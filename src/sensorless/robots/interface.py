@@ -11,6 +11,8 @@ default q itself) and q, and writes into its last argument (no allocation):
     gravity(robot, kin, q, p, g)                 g(q) (n,)
     nonlinear_forces(robot, kin, q, qd, p, N)    N = C qd + D qd + g (eq. 11)
     regressor(robot, kin, q, qd, v, a, Y)        Y (n, n_params): Y p = H a + C v + D qd + g
+    regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad)
+                                                 tau += Y p, grad = Y^T s (Y: scratch)
     tool_pose(robot, kin, q, x)                  x (pose_size,): (x, y, orientation) for a
                                                  planar arm; p (3,) then R (3x3 row-major)
     jacobian(robot, kin, q, J)                   J (task_dim, n): planar d tool_pose / dq;
@@ -45,8 +47,8 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..borrow import borrowed
-from ..kinds import generic, generic_on, implement, work_of
+from ..borrow import borrowed, matrix
+from ..kinds import generic, generic_on, implement, inline_into_callers, work_of
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
 
@@ -130,6 +132,29 @@ def regressor(robot, kin, q, qd, v, a, Y):
 
 
 @generic
+def regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
+    """tau += Y(q, qd, v, a) p[0:n_params] (n,) and grad = Y^T s (n_params,): the products
+    the adaptive law takes of the regressor (eqs. 31, 32). Y (n, n_params) is scratch: the
+    default fills it with `regressor`; a robot may compute the two without it."""
+
+
+@implement(regressor_products)
+def _regressor_products_default(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
+    regressor(robot, kin, q, qd, v, a, Y)
+    n, n_p = Y.shape
+    # one pass over Y's columns: each tau_i summed in the order of c as a row-by-row loop
+    # would, but the n sums advance together instead of one long chain of additions each
+    for c in range(n_p):
+        p_c = p[c]
+        acc = 0.0
+        for i in range(n):
+            y_ic = Y[i, c]
+            tau[i] += y_ic * p_c
+            acc += y_ic * s[i]
+        grad[c] = acc
+
+
+@generic
 def tool_pose(robot, kin, q, x):
     """(x, y, orientation) into x."""
 
@@ -178,8 +203,9 @@ def force_from_disturbance(robot, surface, kin, q, p, z, work):
 
 @implement(free_acceleration, work=lambda c: c.n * c.n + c.n)
 def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
+    inline_into_callers()
     n = q.shape[0]
-    H = work[0:n * n].reshape((n, n))
+    H = matrix(work, n, n)
     N = work[n * n:n * n + n]
     inertia(robot, kin, q, p, H)
     nonlinear_forces(robot, kin, q, qd, p, N)
@@ -201,15 +227,16 @@ def task_rows(n, rows=3):
 @implement(force_from_disturbance, work=lambda c: (c.n * c.n + c.task_dim * c.n + c.n + c.pose_size
                                                   + c.task_dim * c.task_dim + c.task_dim))
 def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
+    inline_into_callers()
     n = q.shape[0]
     td = task_dim(robot, q)
     m = task_rows(n, td)
-    H = work[0:n * n].reshape((n, n))
-    J = work[n * n:n * n + td * n].reshape((td, n))
+    H = matrix(work, n, n)
+    J = matrix(work[n * n:], td, n)
     o = n * n + td * n
     w = work[o:o + n]; o += n
     x = work[o:o + pose_size(robot, q)]; o += pose_size(robot, q)
-    A = work[o:o + td * td].reshape((td, td)); o += td * td
+    A = matrix(work[o:], td, td); o += td * td
     b = work[o:o + td]
     inertia(robot, kin, q, p, H)
     jacobian(robot, kin, q, J)
@@ -235,7 +262,7 @@ def task_space_force(J, m, n_x, n_y, n_z, w, A, b):
         for j in range(n):
             acc += J[r, j] * w[j]
         b[r] = acc
-        for c in range(m):
+        for c in range(r + 1):  # the lower triangle: all cholesky_in_place reads
             acc = 0.0
             for j in range(n):
                 acc += J[r, j] * J[c, j]

@@ -20,7 +20,7 @@ from .controllers import control
 from .errors import ConfigError
 from .kinds import NO_NRT, WorkContext, work_of
 from .observers import advance, estimate, read_truth
-from .per_constraint import component, count, store, zero_like
+from .per_constraint import finite, force_errors, max_abs, store, zero_like
 from .robots import interface as rb
 from .sensing import measure
 from .surfaces import constraint_value
@@ -111,27 +111,24 @@ def accumulate(stats, windows, t, lam, lam_des, lam_hat, tip_error, orientation_
             continue
         row = stats[w]
         row[STAT_COUNT] += 1.0
-        for r in range(count(lam)):
-            lam_r = component(lam, r)
-            e = abs(lam_r - component(lam_des, r))
-            row[STAT_MAX_FORCE_TRACKING] = max(row[STAT_MAX_FORCE_TRACKING], e)
-            row[STAT_SSQ_FORCE_TRACKING] += e * e
-            e = component(lam_hat, r) - lam_r
-            row[STAT_MAX_FORCE_ESTIMATION] = max(row[STAT_MAX_FORCE_ESTIMATION], abs(e))
-            row[STAT_SSQ_FORCE_ESTIMATION] += e * e
-            row[STAT_SUM_FORCE_ESTIMATION] += e
-            row[STAT_MIN_LAM] = min(row[STAT_MIN_LAM], lam_r)
+        track_max, track_ssq, est_max, est_ssq, est_sum, lam_min = force_errors(
+            lam, lam_des, lam_hat)
+        row[STAT_MAX_FORCE_TRACKING] = max(row[STAT_MAX_FORCE_TRACKING], track_max)
+        row[STAT_SSQ_FORCE_TRACKING] += track_ssq
+        row[STAT_MAX_FORCE_ESTIMATION] = max(row[STAT_MAX_FORCE_ESTIMATION], est_max)
+        row[STAT_SSQ_FORCE_ESTIMATION] += est_ssq
+        row[STAT_SUM_FORCE_ESTIMATION] += est_sum
         row[STAT_MAX_TIP] = max(row[STAT_MAX_TIP], tip_error)
         row[STAT_SSQ_TIP] += tip_error * tip_error
         row[STAT_MAX_ORIENTATION] = max(row[STAT_MAX_ORIENTATION], abs(orientation_error))
         row[STAT_SSQ_VELOCITY] += velocity_error_sq
+        row[STAT_MIN_LAM] = min(row[STAT_MIN_LAM], lam_min)
         ssq = 0.0
         for j in range(tau.shape[0]):
             row[STAT_MAX_TORQUE] = max(row[STAT_MAX_TORQUE], abs(tau[j]))
             ssq += tau[j] * tau[j]
         row[STAT_SSQ_TORQUE] += ssq
-        for r in range(count(phi)):
-            row[STAT_MAX_CONSTRAINT] = max(row[STAT_MAX_CONSTRAINT], abs(component(phi, r)))
+        row[STAT_MAX_CONSTRAINT] = max(row[STAT_MAX_CONSTRAINT], max_abs(phi))
         if saturated > 0:
             row[STAT_SATURATED] += 1.0
 
@@ -310,9 +307,8 @@ def _closed_loop(args, scratch):
         tip, orientation_error = pose_errors(x, x_des[k])
         accumulate(window_stats, windows, t, lam, lam_des[k], lam_hat, tip,
                    orientation_error, vel_err_sq, tau, phi, saturated)
-        for r in range(count(lam)):
-            if not (math.isfinite(component(lam, r)) and math.isfinite(component(lam_hat, r))):
-                return k + 1, NON_FINITE, -1
-            if abs(component(lam, r)) > plant.max_force:
-                return k + 1, CONTACT_FORCE, -1
+        if not (finite(lam) and finite(lam_hat)):
+            return k + 1, NON_FINITE, -1
+        if max_abs(lam) > plant.max_force:
+            return k + 1, CONTACT_FORCE, -1
     return n_steps, OK, -1

@@ -13,11 +13,19 @@ compiles, and inlines them (for a float, `count` is the constant 1):
     component(v, r)     v_r
     store(out, k, v)    out[k] = v (1-D out), out[k, r] = v_r (2-D out)
     zero_like(v)        0.0, or a tuple of m zeros
+    max_abs(v)          max_r |v_r|
+    finite(v)           every v_r finite
+    force_errors(lam, lam_des, lam_hat)   the loop's per-sample force statistics
+
+For a float the last three are the float code the loop always had (no loop over r), so
+the m = 1 loop compiles to what it was.
 """
 
 from __future__ import annotations
 
-from numba import types
+import math
+
+from numba import njit, types
 from numba.extending import overload
 
 
@@ -43,6 +51,27 @@ def store(out, k, v):
 def zero_like(v):
     """0.0 or a tuple of zeros, of v's form."""
     return 0.0 if isinstance(v, float) else (0.0,) * len(v)
+
+
+def max_abs(v):
+    """max_r |v_r|."""
+    return abs(v) if isinstance(v, float) else max(abs(x) for x in v)
+
+
+def finite(v):
+    """Whether every entry is finite."""
+    return math.isfinite(v) if isinstance(v, float) else all(math.isfinite(x) for x in v)
+
+
+def force_errors(lam, lam_des, lam_hat):
+    """(max_r |lam_r - lam_des_r|, sum_r of its squares, max_r |lam_hat_r - lam_r|, sum_r of
+    its squares, sum_r (lam_hat_r - lam_r), min_r lam_r) of one sample."""
+    lam, lam_des, lam_hat = (([v] if isinstance(v, float) else list(v))
+                             for v in (lam, lam_des, lam_hat))
+    track = [abs(a - b) for a, b in zip(lam, lam_des)]
+    est = [h - a for h, a in zip(lam_hat, lam)]
+    return (max(track), sum(e * e for e in track), max(abs(e) for e in est),
+            sum(e * e for e in est), sum(est), min(lam))
 
 
 _OPTIONS = {"inline": "always", "jit_options": {"cache": True, "error_model": "numpy"}}
@@ -99,3 +128,64 @@ def _zero_like(v):
 # zero tuples by m (written out: numba caches only functions defined in a file)
 _ZEROS = {2: lambda v: (0.0, 0.0), 3: lambda v: (0.0, 0.0, 0.0),
           4: lambda v: (0.0, 0.0, 0.0, 0.0)}
+
+
+@overload(max_abs, **_OPTIONS)
+def _max_abs(v):
+    if _scalar(v):
+        return lambda v: abs(v)
+    if isinstance(v, types.UniTuple):
+        return lambda v: _tuple_max_abs(v)
+    return None
+
+
+@njit(cache=True, error_model="numpy")
+def _tuple_max_abs(v):  # not inlined: numba's inliner loses a loop-carried local
+    out = 0.0
+    for r in range(len(v)):
+        out = max(out, abs(v[r]))
+    return out
+
+
+@overload(finite, **_OPTIONS)
+def _finite(v):
+    if _scalar(v):
+        return lambda v: math.isfinite(v)
+    if isinstance(v, types.UniTuple):
+        def impl(v):
+            for r in range(len(v)):
+                if not math.isfinite(v[r]):
+                    return False
+            return True
+        return impl
+    return None
+
+
+@overload(force_errors, **_OPTIONS)
+def _force_errors(lam, lam_des, lam_hat):
+    if _scalar(lam):
+        def impl(lam, lam_des, lam_hat):
+            e = abs(lam - lam_des)
+            f = lam_hat - lam
+            return e, e * e, abs(f), f * f, f, lam
+        return impl
+    if isinstance(lam, types.UniTuple):
+        def impl(lam, lam_des, lam_hat):
+            track_max = 0.0
+            track_ssq = 0.0
+            est_max = 0.0
+            est_ssq = 0.0
+            est_sum = 0.0
+            lam_min = math.inf
+            for r in range(len(lam)):
+                e = abs(lam[r] - lam_des[r])
+                f = lam_hat[r] - lam[r]
+                track_max = max(track_max, e)
+                track_ssq += e * e
+                est_max = max(est_max, abs(f))
+                est_ssq += f * f
+                est_sum += f
+                lam_min = min(lam_min, lam[r])
+            return track_max, track_ssq, est_max, est_ssq, est_sum, lam_min
+        return impl
+    return None

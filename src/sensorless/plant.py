@@ -37,7 +37,8 @@ import numpy as np
 from numba import njit
 
 from .errors import nonnegative_per_joint
-from .kinds import implement, work_of
+from .borrow import matrix
+from .kinds import implement, inline_into_callers, work_of
 from .linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
@@ -76,12 +77,13 @@ def _joint_friction(f_c, qd, w_s):
 @implement(rb.contact_acceleration, work=lambda c: (c.n * c.n + c.task_dim * c.n + 4 * c.n
                                                     + c.pose_size + c.task_dim + 3))
 def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
+    inline_into_callers()
     n = q.shape[0]
     td = rb.task_dim(robot, q)
     ps = rb.pose_size(robot, q)
     o = 0
-    H = work[o:o + n * n].reshape((n, n)); o += n * n
-    J = work[o:o + td * n].reshape((td, n)); o += td * n
+    H = matrix(work[o:], n, n); o += n * n
+    J = matrix(work[o:], td, n); o += td * n
     a = work[o:o + n]; o += n
     b = work[o:o + n]; o += n
     J_phi = work[o:o + n]; o += n
@@ -161,6 +163,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
 @implement(rb.plant_step, work=lambda c: 8 * c.n + work_of(rb.contact_acceleration, c,
                                                                c.robot, c.surface))
 def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    inline_into_callers()
     n = q.shape[0]
     o = 0
     a1 = work[o:o + n]; o += n
@@ -198,8 +201,8 @@ def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_
 def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
     n = q.shape[0]
     td = rb.task_dim(robot, q)
-    H = work[0:n * n].reshape((n, n))
-    J = work[n * n:n * n + td * n].reshape((td, n))
+    H = matrix(work, n, n)
+    J = matrix(work[n * n:], td, n)
     x = work[n * n + td * n:n * n + td * n + rb.pose_size(robot, q)]
     rb.inertia(robot, kin, q, p, H)
     rb.jacobian(robot, kin, q, J)

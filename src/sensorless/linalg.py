@@ -60,6 +60,7 @@ def cholesky_solve2(L, b, x, c, y):
     the same numbers; one pass interleaves the two chains of divisions, which a single
     solve waits on (about 40 % less time than two solves for n = 7,
     benchmarks/spatial.py)."""
+    inline_into_callers()
     n = L.shape[0]
     for i in range(n):
         s = b[i]

@@ -184,21 +184,7 @@ def _groove_force_from_disturbance(robot, surface, kin, q, p, z, work):
         for j in range(n):
             acc += H[i, j] * z[j]
         w[i] = acc
-    # u = (J J^T)^-1 J w over the controlled rows: the tool wrench whose J^T is w
-    for r in range(m):
-        acc = 0.0
-        for j in range(n):
-            acc += J[r, j] * w[j]
-        b[r] = acc
-        for c in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += J[r, j] * J[c, j]
-            A[r, c] = acc
-    Am = A[0:m, 0:m]
-    cholesky_in_place(Am)
-    u = b[0:m]
-    cholesky_solve(Am, u, u)
+    u = rb.task_space_wrench(J, m, w, A, b)  # the tool wrench whose J^T is w
     # lam = (N N^T)^-1 N u_v (2 x 2, Cramer)
     sp = surface.params
     g11 = sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]

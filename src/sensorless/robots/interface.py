@@ -251,11 +251,10 @@ def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def task_space_force(J, m, n_x, n_y, n_z, w, A, b):
-    """lam for a joint torque w = J_phi^T lam (eq. 25 generalised): u = (J J^T)^-1 J w over
-    the first m task rows of J, lam = (n_x, n_y, n_z) . u (n_z only where m > 2: a planar
-    arm's third row is its orientation, whose normal component is 0). A (>= m x m) and
-    b (>= m) are scratch."""
+def task_space_wrench(J, m, w, A, b):
+    """u = (J J^T)^-1 J w over the first m task rows of J: the tool wrench whose J^T is the
+    joint torque w (eq. 25 before the projection on the normal). A (>= m x m) and b (>= m)
+    are scratch; returns u, a view of b[0:m]."""
     n = J.shape[1]
     for r in range(m):  # (J J^T) u = J w over the controlled rows
         acc = 0.0
@@ -271,6 +270,15 @@ def task_space_force(J, m, n_x, n_y, n_z, w, A, b):
     cholesky_in_place(Am)
     u = b[0:m]
     cholesky_solve(Am, u, u)
+    return u
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def task_space_force(J, m, n_x, n_y, n_z, w, A, b):
+    """lam for a joint torque w = J_phi^T lam (eq. 25 generalised): u of task_space_wrench,
+    lam = (n_x, n_y, n_z) . u (n_z only where m > 2: a planar arm's third row is its
+    orientation, whose normal component is 0)."""
+    u = task_space_wrench(J, m, w, A, b)
     return n_x * u[0] + n_y * u[1] + n_z * u[2] if m > 2 else n_x * u[0] + n_y * u[1]
 
 

@@ -359,6 +359,13 @@ def main(argv=None) -> int:
     import signal
     import threading
 
+    # The parser imports matplotlib; its C extensions are initialised before the handler
+    # exists: a SIGTERM raised inside an extension's initialisation breaks the interpreter
+    # (ImportError, then a fatal error at exit) instead of cleaning up. Until here SIGTERM
+    # has its default action, which leaves nothing behind either.
+    import matplotlib  # noqa: F401
+    import numpy  # noqa: F401
+
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     else:

@@ -613,6 +613,28 @@ def _crba(kin, n, w, reused, Hp, Hr, Hc):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _backward(kin, w, n, tau, add):
+    """Newton-Euler's backward pass: tau_j = S_j . sum_(k >= j) F_k (or tau_j += it, `add`)
+    for the link wrenches F_k at O, world axes, in w[_F + 6 k]."""
+    f0 = f1 = f2 = f3 = f4 = f5 = 0.0
+    for j in range(n - 1, -1, -1):
+        f = _F + 6 * j
+        f0 += w[f]
+        f1 += w[f + 1]
+        f2 += w[f + 2]
+        f3 += w[f + 3]
+        f4 += w[f + 4]
+        f5 += w[f + 5]
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        t = (kin[kj] * f0 + kin[kj + 1] * f1 + kin[kj + 2] * f2
+             + kin[kj + 3] * f3 + kin[kj + 4] * f4 + kin[kj + 5] * f5)
+        if add:
+            tau[j] += t
+        else:
+            tau[j] = t
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _rnea(c, kin, qd, p, n, w, tau, with_velocity, have_inertias=False):
     """tau = C(q, qd) qd + g(q) (with_velocity) or g(q), by Newton-Euler at qdd = 0;
     the link velocities along qd are left in w[_V]. have_inertias: w[_I] holds the link
@@ -648,18 +670,7 @@ def _rnea(c, kin, qd, p, n, w, tau, with_velocity, have_inertias=False):
         e0, e1, e2, e3, e4, e5 = _apply_inertia(w, i, a0, a1, a2, a3, a4, a5)
         w[f], w[f + 1], w[f + 2] = e0 + x0, e1 + x1, e2 + x2
         w[f + 3], w[f + 4], w[f + 5] = e3 + x3, e4 + x4, e5 + x5
-    f0 = f1 = f2 = f3 = f4 = f5 = 0.0
-    for j in range(n - 1, -1, -1):
-        f = _F + 6 * j
-        f0 += w[f]
-        f1 += w[f + 1]
-        f2 += w[f + 2]
-        f3 += w[f + 3]
-        f4 += w[f + 4]
-        f5 += w[f + 5]
-        kj = K_JOINTS + K_STRIDE * j + K_SA
-        tau[j] = (kin[kj] * f0 + kin[kj + 1] * f1 + kin[kj + 2] * f2
-                  + kin[kj + 3] * f3 + kin[kj + 4] * f4 + kin[kj + 5] * f5)
+    _backward(kin, w, n, tau, False)
 
 
 @njit(cache=True, error_model="numpy")
@@ -928,18 +939,7 @@ def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
         w[o + 1] = kin[kk + 3] * n0 + kin[kk + 4] * n1 + kin[kk + 5] * n2 + x1
         w[o + 2] = kin[kk + 6] * n0 + kin[kk + 7] * n1 + kin[kk + 8] * n2 + x2
         w[o + 3], w[o + 4], w[o + 5] = F0, F1, F2
-    F0 = F1 = F2 = F3 = F4 = F5 = 0.0
-    for j in range(n - 1, -1, -1):
-        o = _F + 6 * j
-        F0 += w[o]
-        F1 += w[o + 1]
-        F2 += w[o + 2]
-        F3 += w[o + 3]
-        F4 += w[o + 4]
-        F5 += w[o + 5]
-        kj = K_JOINTS + K_STRIDE * j + K_SA
-        taup[j] += (kin[kj] * F0 + kin[kj + 1] * F1 + kin[kj + 2] * F2
-                    + kin[kj + 3] * F3 + kin[kj + 4] * F4 + kin[kj + 5] * F5)
+    _backward(kin, w, n, taup, True)
     for j in range(n):  # viscous friction, D qd: Y's diagonal block qd_j
         taup[j] += p[10 * n + j] * qd[j]
         gp[10 * n + j] = qd[j] * s[j]

@@ -29,7 +29,8 @@ from numba.typed import List
 from .errors import ConfigError
 from .loop import N_STATS, OK, closed_loop
 from .metrics import SPEC_WINDOWS, from_streamed
-from .simulate import DIVERGENCE, SharedWithProcess, _pack, loop_arguments, prepare
+from .simulate import (DIVERGENCE, SharedWithProcess, _pack, loop_arguments,
+                       prepare_with_arguments)
 
 KEEP = ("metrics", "all")
 CHUNK = 256  # members prepared and run together with keep="metrics"
@@ -169,13 +170,20 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
     # validate (and prepare) every member before running any; a Prepared is small, the
     # references it holds are shared, and kept for the process (a later batch of variants
     # on the same paths skips their inverse kinematics)
-    preps = [prepare(scenario, shared=shared) for scenario in scenarios]
+    chunk = max(1, len(scenarios)) if all_logs else CHUNK  # keep="all": memory grows with length anyway
+    # the arguments without logs that prepare builds to validate a member are what
+    # keep="metrics" runs: kept for the first chunk (memory stays bounded by the chunk)
+    preps, first_args = [], []
+    for scenario in scenarios:
+        prep, args = prepare_with_arguments(scenario, shared=shared)
+        preps.append(prep)
+        if not all_logs and len(first_args) < chunk:
+            first_args.append(args)
     for prep in preps:
         if prep.scenario.plant.engine != "builtin":
             raise ConfigError("plant.engine", prep.scenario.plant.engine,
                               "simulate_batch runs the compiled plant ('builtin') only; "
                               "run other engines one by one with simulate()")
-    chunk = max(1, len(preps)) if all_logs else CHUNK  # keep="all": memory grows with length anyway
     results = []
     n_windows = len(SPEC_WINDOWS) + 1
     stats = np.zeros((len(preps), n_windows, N_STATS))
@@ -183,7 +191,8 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
     with _thread_count(threads):
         for start in range(0, len(preps), chunk):
             group = preps[start:start + chunk]
-            args_list = [loop_arguments(prep, keep=all_logs) for prep in group]
+            args_list = (first_args if start == 0 and first_args else
+                         [loop_arguments(prep, keep=all_logs) for prep in group])
             done = _run(args_list)
             outcome[start:start + len(group)] = done
             for i, (prep, args, (n_done, status, joint)) in enumerate(zip(group, args_list, done)):

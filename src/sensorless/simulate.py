@@ -242,6 +242,14 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     it, as batch runs do; its arrays are read by the loop, never written (read-only).
     None: the process keeps the last few paths (`_PROCESS_CACHE`).
     """
+    return prepare_with_arguments(scenario, shared=shared)[0]
+
+
+def prepare_with_arguments(scenario: Scenario, *,
+                           shared: dict | None = None) -> tuple[Prepared, LoopArguments]:
+    """`prepare`, and the `loop_arguments(prep, keep=False)` it builds to validate the
+    observer and controller: fresh, unused, so a caller that runs it without logs (a batch
+    with keep="metrics") need not build them again."""
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
     # the fields are checked by the config classes themselves (config, validate); here
@@ -300,8 +308,8 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
             scenario, robot, surface, path, p_before, lam_max) or True)
     prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
                     p_believed)
-    loop_arguments(prep, keep=False)  # builds (and so validates) the observer and controller
-    return prep
+    args = loop_arguments(prep, keep=False)  # builds (and so validates) the observer and controller
+    return prep, args
 
 
 def _parameter_schedule(robot, change) -> np.ndarray:

@@ -34,8 +34,12 @@ References = namedtuple("References", "q_des qd_des qdd_des lam_des x_des")
 Logs = namedtuple("Logs", "keep q qd qd_hat tau lam lam_hat p_hat phi tau_applied saturated")
 Stats = namedtuple("Stats", "windows values")
 Estimates = namedtuple("Estimates", "qd_hat z_hat tau")
+# the loop's own per-step arrays: the sample, the estimates and torque, the torque applied
+# (zero before t_0), the true tool pose, the plant's next state
+Scratch = namedtuple("Scratch", "y qd_hat z_hat tau tau_applied x q_next qd_next")
 LoopArguments = namedtuple("LoopArguments", "robot surface plant sensing observer "
-                                            "observer_model controller references logs stats")
+                                            "observer_model controller references logs stats "
+                                            "scratch")
 
 # Status codes of a run; the Python side turns them into messages (simulate.DIVERGENCE).
 OK = 0
@@ -92,6 +96,98 @@ def check_scratch(args: LoopArguments, n_params: int, kinds: dict, task_dim: int
                                   f"its scratch '{field}' holds {size} floats but its kernels "
                                   f"declare {need} for n = {c.n}, {n_params} parameters "
                                   "(the builder must allocate at least that)")
+
+
+# Where the loop's arrays live (see `carve`): a cache line, and the span of address bits a
+# core compares first when it checks a load against the stores in flight (loads and stores
+# whose addresses differ by a multiple of it are taken as dependent: "4K aliasing").
+LINE = 64
+PAGE = 4096
+LOG_STAGGER = 5 * LINE  # log i starts at byte i * LOG_STAGGER of a page (i < 12: all distinct)
+
+
+def carve(specs, stagger: int = 0) -> list:
+    """Zeroed arrays of `specs` [(shape, dtype)] carved out of one page-aligned block.
+
+    Every byte of the block is written here, so every page of it is mapped before the loop
+    runs: numpy's `np.zeros` (calloc) leaves a fresh allocation unmapped, and the loop then
+    took one page fault per 4 KiB of logs it wrote (about 380 for paper-fig2-3, 1 ms of
+    its 8); whether malloc handed out fresh pages or reused ones depended on the process's
+    allocation history, which made the loop's time differ between processes by that much
+    (benchmarks/README.md, issue 11). Each array starts on a cache line; the layout is the
+    same in every process (offsets from a page boundary). stagger > 0: array i starts on a
+    new page at byte (i * stagger) mod PAGE, so that arrays written at the same row in the
+    same step (the logs) never alias modulo PAGE.
+    """
+    offsets, end = [], 0
+    for i, (shape, dtype) in enumerate(specs):
+        if stagger:
+            end = -(-end // PAGE) * PAGE + (i * stagger) % PAGE
+        else:
+            end = -(-end // LINE) * LINE
+        offsets.append(end)
+        end += int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
+    raw = np.empty(end + PAGE, np.uint8)
+    start = -raw.ctypes.data % PAGE
+    block = raw[start:start + end]
+    block.fill(0)
+    return [np.ndarray(shape, dtype, buffer=block, offset=offset)
+            for (shape, dtype), offset in zip(specs, offsets)]
+
+
+def new_logs(keep: bool, n_steps: int, n: int, n_params: int, constraints: int) -> Logs:
+    """The loop's logs for n_steps instants (`carve`d, staggered): q, qd, qd_hat, tau,
+    tau_applied (n_steps, n), p_hat (n_steps, n_params), lam, lam_hat, phi (n_steps,) for
+    one constraint or (n_steps, m), saturated (n_steps,) int64."""
+    per_constraint = (n_steps,) if constraints == 1 else (n_steps, constraints)
+    joints, f8 = ((n_steps, n), np.float64), np.float64
+    (q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated) = carve(
+        [joints, joints, joints, joints, (per_constraint, f8), (per_constraint, f8),
+         ((n_steps, n_params), f8), (per_constraint, f8), joints, ((n_steps,), np.int64)],
+        stagger=LOG_STAGGER)
+    return Logs(keep, q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated)
+
+
+def new_scratch(n: int, pose_size: int) -> Scratch:
+    """The loop's own per-step arrays (`Scratch`), zeroed (to be `gathered`)."""
+    return Scratch(*(np.zeros(size) for size in (n, n, n, n, n, pose_size, n, n)))
+
+
+def gathered(groups: tuple) -> tuple:
+    """`groups` (namedtuples, nested) with every array copied into one `carve`d block.
+
+    For the per-run state, parameters and scratch of the loop, which the kinds' builders
+    allocate one by one wherever malloc puts them: gathered, they sit together, each on a
+    cache line, in the same layout in every process. An array that occurs twice is copied
+    once (it stays shared); one that is not writeable stays so.
+    """
+    arrays = {}
+
+    def collect(value):
+        if isinstance(value, np.ndarray):
+            arrays.setdefault(id(value), value)
+        elif isinstance(value, tuple):
+            for item in value:
+                collect(item)
+
+    collect(groups)
+    if any(a.base is not None and any(np.may_share_memory(a, b) for b in arrays.values()
+                                      if b is not a) for a in arrays.values()):
+        return groups  # views of one another: copying would separate them
+    copies = dict(zip(arrays, carve([(a.shape, a.dtype) for a in arrays.values()])))
+    for key, array in arrays.items():
+        copies[key][...] = array
+        copies[key].flags.writeable = array.flags.writeable
+
+    def rebuilt(value):
+        if isinstance(value, np.ndarray):
+            return copies[id(value)]
+        if isinstance(value, tuple):
+            items = [rebuilt(item) for item in value]
+            return type(value)(*items) if hasattr(value, "_fields") else tuple(items)
+        return value
+
+    return rebuilt(groups)
 
 
 def empty_stats(windows) -> np.ndarray:
@@ -213,24 +309,22 @@ def closed_loop(args):
     `observers.read_truth`, to the oracle observer, which stands for ideal sensors.
 
     args = LoopArguments(robot, surface, plant, sensing, observer, observer_model,
-    controller, references, logs, stats), the named groups above; robot, surface,
+    controller, references, logs, stats, scratch), the named groups above; robot, surface,
     observer and controller are the kinds' bundles, whose types select the kernels
     compiled in. plant.q and plant.qd are updated in place; logs (leading axis time) are
     written only if logs.keep; stats.values is accumulated in place over the half-open
     windows stats.windows (W, 2) in s.
+    scratch (`new_scratch`: tau_applied zero) is the loop's own, overwritten.
     Returns (number of instants done, status, index of the offending joint or -1).
     """
-    n = args.plant.q.shape[0]
-    n_p = args.plant.p_schedule.shape[1]
-    scratch = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.zeros(n),
-               np.empty(rb.pose_size(args.robot, args.plant.q)), np.empty(n), np.empty(n))
-    return _closed_loop(args, scratch)
+    return _closed_loop(args)
 
 
 @njit(**NO_NRT)
-def _closed_loop(args, scratch):
-    """`closed_loop` on borrowed views of its arguments (see `borrow`) and `scratch`."""
-    args, scratch = borrowed((args, scratch))
+def _closed_loop(args):
+    """`closed_loop` on borrowed views of its arguments (see `borrow`)."""
+    args = borrowed(args)
+    scratch = args.scratch
     robot, surface, plant, sensing = args.robot, args.surface, args.plant, args.sensing
     observer, model, controller = args.observer, args.observer_model, args.controller
     refs, logs, stats = args.references, args.logs, args.stats

@@ -18,8 +18,8 @@ from . import controllers, observers
 from .config import Scenario
 from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
-                   LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
-                   check_scratch, closed_loop, empty_stats)
+                   LoopArguments, ObserverModel, Plant, References, Sensing, Stats,
+                   check_scratch, closed_loop, empty_stats, gathered, new_logs, new_scratch)
 from .metrics import SPEC_WINDOWS
 from .plant import plant_params, work_size as plant_work_size
 from .results import Result
@@ -428,23 +428,23 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                   work=np.zeros(plant_work_size(n, *task_sizes(robot))))
     sensing = Sensing(*sc.sensing.build(n, q0))
     m = constraint_count(prep.surface)
-    per_constraint = (n_steps,) if m == 1 else (n_steps, m)  # lam, lam_hat, phi
     observer = sc.observer.bundle(robot, sc.control_period, q0, prep.p_believed, m)
     model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
                           _observer_model_schedule(prep), np.zeros(n_p))
     controller = sc.controller.build(robot, prep.p_believed.copy(),
                                      **({"constraints": m} if m > 1 else {}))
     references = References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
-    logs = Logs(keep, np.zeros((n_steps, n)), np.zeros((n_steps, n)), np.zeros((n_steps, n)),
-                np.zeros((n_steps, n)), np.zeros(per_constraint), np.zeros(per_constraint),
-                np.zeros((n_steps, n_p)), np.zeros(per_constraint), np.zeros((n_steps, n)),
-                np.zeros(n_steps, dtype=np.int64))
+    logs = new_logs(keep, n_steps, n, n_p, m)
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
     windows = np.array([(a, np.inf if b >= end else b) for a, b in windows] + [(0.0, np.inf)])
     stats = Stats(windows, empty_stats(windows))
+    # the per-run arrays the loop reads and writes at every step, in one block (`gathered`)
+    plant, sensing, observer, model, controller, stats, scratch = gathered(
+        (plant, sensing, observer, model, controller, stats,
+         new_scratch(n, task_sizes(robot)[1])))
     args = LoopArguments(robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
-                         model, controller, references, logs, stats)
+                         model, controller, references, logs, stats, scratch)
     check_scratch(args, n_p, {"observer": sc.observer.kind, "controller": sc.controller.kind,
                               "robot": getattr(sc.robot, "KIND", sc.robot)},
                   *task_sizes(robot))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sensorless import docgen
+from sensorless import docgen, scenarios
 from sensorless.config import Scenario
 from sensorless.configio import to_dict
 
@@ -52,7 +52,10 @@ def test_scenario_reference_gives_every_setting_a_unit_and_a_range():
             re.finditer(r"^\| `([^`]+)` \| (.*?) \| (.*?) \| (.*?) \|$", text, flags=re.M)}
     # every key a scenario file can hold (from the resolved default scenario, walked here
     # independently of docgen; optional settings that default to None added by name)
+    # and of every shipped scenario (they hold [robot] and [task] tables of other kinds)
     keys = set(_leaves(to_dict(Scenario()))) | {"observer.poles", "observer.gains"}
+    for name in scenarios.names():
+        keys |= set(_leaves(to_dict(scenarios.load(name))))
     assert keys <= set(rows), f"undocumented: {sorted(keys - set(rows))}"
     missing = [k for k, (unit, allowed) in rows.items() if "?" in (unit, allowed)]
     assert missing == [], f"no unit or range for {missing}: add them to docgen.LEAF_FACTS " \

@@ -44,14 +44,44 @@ LEAF_FACTS = {
     "surface.normal2": ("—", "three numbers, more than 5.7 deg from normal1 (normalised)"),
     "force.scale": ("—", "one number per constraint, -1000 to 1000 (lam_des of constraint r = "
                          "scale[r] x the profile); unset: 1 each"),
-    "task": ("—", "a [task] table for a spatial robot (kinds: tasks_spatial; docs/spatial.md)"),
+    "task": ("—", "a [task] table for a spatial (urdf) robot: its kinds' tables below; "
+                 "docs/spatial.md"),
     "offset": ("m", "any"),
     "s_start": ("m", "the path must stay reachable"),
     "length": ("m", "the path must stay reachable"),
     "phi_tool_deg": ("deg", "any"),
     "elbow": ("—", "'up' or 'down'"),
-    "base": ("N", "any"),
-    "rise": ("N", "any"),
+    "force.base": ("N", "any"),
+    "force.rise": ("N", "any"),
+    # [robot] of kind "planar" (robots/planar.py) and "urdf" (robots/urdf.py)
+    "robot.lengths": ("m per link", "2 to 8 numbers > 0 (n = their count)"),
+    "robot.masses": ("kg per link", "n numbers > 0"),
+    "robot.com": ("m per link", "n pairs [along, across] in the link frame"),
+    "robot.inertias": ("kg m^2 per link", "n numbers > 0, about the centre of mass"),
+    "robot.q_min_deg": ("deg per joint", "n numbers"),
+    "robot.q_max_deg": ("deg per joint", "n numbers, each > q_min_deg's"),
+    "robot.base": ("m", "two numbers (x, y): joint 1's position"),
+    "robot.g0": ("m/s^2", ">= 0 (along -y)"),
+    "robot.urdf": ("—", "a path to a .urdf file or 'example-robot-data/NAME'"),
+    "robot.tool_frame": ("—", "a frame of the URDF"),
+    "robot.tool_offset": ("m", "three numbers: the tool point in tool_frame"),
+    "robot.joints": ("—", "the actuated joints in chain order (revolute or prismatic; unset: "
+                          "every movable joint not locked)"),
+    "robot.locked": ("rad or m", "a table { joint_name = value }; joints in neither list "
+                                     "are locked at 0"),
+    "robot.friction": ("N m s/rad per joint", "n numbers >= 0 (viscous; urdf: unset = the "
+                                              "URDF's damping)"),
+    # [task] kinds (tasks_spatial.py)
+    "task.orientation": ("—", "'held' (the start's) or 'normal' (to the surface)"),
+    "task.q_start_deg": ("deg per joint", "n numbers: inverse kinematics' first guess "
+                                          "(unset: the joint-range centres)"),
+    "task.start": ("m", "three numbers (x, y, z), projected on the surface"),
+    "task.end": ("m", "three numbers (x, y, z), projected on the surface"),
+    "task.centre": ("m", "three numbers (x, y, z), projected on the plane"),
+    "task.radius": ("m", "> 0, at most 100"),
+    "task.turns": ("turns", "-1000 to 1000"),
+    "task.start_angle_deg": ("deg", "any"),
+    "task.rise": ("m", "-100 to 100: along the axis over the helix"),
     "rise_time": ("s", "> 0"),
     "amplitude": ("N", "any"),
     "period": ("s", "> 0"),
@@ -174,12 +204,16 @@ def _facts(f, section):
     allowed = allowed or fallback[1] or "?"
     kinds = registries()
     key = section.split(".")[0] if section else f.name
-    if (f.name == "kind" or (not section and f.name in kinds)) and key in kinds:
-        extra = " (and `oracle`: ideal sensors)" if key == "observer" else ""
-        allowed = ", ".join(f"`{k}`" for k in kinds[key]) + extra
+    if not section and f.name in kinds:
+        allowed = ", ".join(f"`{k}`" for k in kinds[key])
         unit = "—"
     elif f.name == "kind":
-        allowed = f"{_format(_default(f))} (the only kind so far)"
+        # A kind's own table: its value selects the table; the section's other kinds
+        # have theirs.
+        others = [k for k in CONFIGS.get(key, {}) if k != _default(f)]
+        allowed = _format(_default(f)) + (
+            " (this table; other kinds: " + ", ".join(f"`{k}`" for k in others) + ")"
+            if others else " (the only kind)")
         unit = "—"
     return unit, allowed
 
@@ -198,6 +232,10 @@ def sections(cls=Scenario, prefix=""):
         sub = _nested(f)
         (nested if sub is not None else leaves).append((f, sub))
     yield prefix.rstrip("."), cls, [f for f, _ in leaves]
+    for f, _ in leaves:  # a name or a table of some kind (robot, task): each kind's table
+        if not prefix and f.name in CONFIGS and f.name != "kind":
+            for kind_cls in CONFIGS[f.name].values():
+                yield from sections(kind_cls, f"{f.name}.")
     for f, sub in nested:
         if issubclass(sub, KindConfig):  # a section with kinds: each kind's own class
             for kind_cls in CONFIGS.get(sub.SECTION, {}).values():
@@ -219,6 +257,9 @@ def markdown() -> str:
              "one-line message naming the key.", ""]
     for path, cls, fields in sections():
         title = f"`[{path}]`" if path else "Top level"
+        kind = next((k for k, c in CONFIGS.get(path, {}).items() if c is cls), None)
+        if kind is not None:
+            title += f" with kind = {_format(kind)}"
         lines += [f"## {title}", ""]
         doc = _doc(cls)
         if doc:
@@ -226,10 +267,16 @@ def markdown() -> str:
         if not fields:
             continue
         lines += ["| key | default | unit | allowed |", "|---|---|---|---|"]
+        if kind is not None and "kind" not in {f.name for f in fields}:  # a table's selector
+            others = ", ".join(f"`{k}`" for k in CONFIGS[path] if k != kind)
+            lines.append(f"| `{path}.kind` | (required) | — | {_format(kind)} (this table; "
+                         f"other kinds: {others}) |")
         for f in fields:
             unit, allowed = _facts(f, path)
             key = f"{path}.{f.name}" if path else f.name
-            lines.append(f"| `{key}` | {_format(_default(f))} | {unit} | {allowed} |")
+            required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+            default = "(required)" if required else _format(_default(f))
+            lines.append(f"| `{key}` | {default} | {unit} | {allowed} |")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 

@@ -126,8 +126,9 @@ def _names(field, value):
 @register("robot", "urdf")
 @dataclass(frozen=True)
 class UrdfRobotConfig:
-    """A serial arm read from a URDF (module docstring). Validated when built (it needs
-    the file): `build()` raises a ConfigError naming the field."""
+    """A serial arm read from a URDF file by Pinocchio (extra `urdf`): README's "bring your
+    own URDF" and robots/urdf.py's docstring. The file is read when the arm is built;
+    a field it contradicts is refused then, in one line naming the field."""
 
     urdf: str
     tool_frame: str

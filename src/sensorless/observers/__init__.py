@@ -146,6 +146,20 @@ def _no_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     return None
 
 
+@generic
+def injected_disturbance(observer, y, z_hat, out):
+    """The disturbance acceleration the observer applies to its model at t_k, into `out`
+    (the data of the online identification, `observers.identified`): by default its z_hat;
+    the GPI observer adds the innovation term of eq. (16), which makes its lag behind the
+    true disturbance one order of s smaller (docs/identification.md §3.1)."""
+
+
+@implement(injected_disturbance)
+def _z_hat_itself(observer, y, z_hat, out):
+    for j in range(z_hat.shape[0]):
+        out[j] = z_hat[j]
+
+
 # Every module of this package is a kind that registers itself on import: adding one is
 # adding its file (see docs/extending.md).
 _FIRST = ("gpi", "momentum", "high_gain", "oracle")  # the order of the registry (CLI choices, compare)
@@ -161,4 +175,4 @@ GPIDesign = gpi.GPIDesign
 
 __all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "DisturbanceObserverConfig",
            "GPIDesign", "estimate",
-           "advance", "read_truth"]
+           "advance", "read_truth", "injected_disturbance"]

@@ -42,7 +42,7 @@ from .. import validate
 from ..kinds import implement, inline_into_callers, register, work_of
 from ..robots import interface as rb
 from .. import force_recovery
-from . import DisturbanceObserverConfig, advance, estimate
+from . import DisturbanceObserverConfig, advance, estimate, injected_disturbance
 
 # What the compiled kernels read: params and state as laid out above, and scratch.
 GPIObserver = namedtuple("GPIObserver", "params state work recovery")
@@ -220,6 +220,22 @@ def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
         z_hat[j] = state[2 * n + j]
     return force_recovery.from_acceleration(observer.recovery, robot, surface, kin, y, p_model,
                                             z_hat)
+
+
+@implement(injected_disturbance, GPIObserver)
+def gpi_injected_disturbance(observer, y, z_hat, out):
+    """z1_hat + lam_k (y - x1_hat): what eq. (16) adds to the model's acceleration at t_k.
+
+    For a disturbance z, z1_hat = (lam_{k-1} s^(k-1) + ... + lam_0) / p(s) z, so that
+    z - z1_hat = O(s^k) (k = 2: (lam_2 / lam_0) s^2 z); with the innovation term the
+    numerator gains lam_k s^k and the error is O(s^(k+1)) (k = 2: (lam_3 / lam_0) s^3 z,
+    lam_2 / (lam_3 omega) = 75 / omega times smaller for the paper's poles at -50 rad/s)."""
+    n = y.shape[0]
+    params = observer.params
+    k = int(params[0])
+    state = observer.state
+    for j in range(n):
+        out[j] = z_hat[j] + params[1 + j * (k + 2) + k] * (y[j] - state[j])
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -53,7 +53,7 @@ from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, normal
-from . import advance, estimate
+from . import advance, estimate, injected_disturbance
 
 # `state` is the inner observer's state (the same array), so that resetting an observer's
 # state (realtime) re-initialises its estimates and keeps the identified model.
@@ -226,10 +226,13 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
      col) = _work_views(observer.work, n, n_p, nth)
     rb.inertia(robot, kin, y, p_model, H)
+    # the disturbance the observer injects (for GPI z1_hat + lam_k (y - x1_hat), eq. 16):
+    # its lag behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1)
+    injected_disturbance(observer.inner, y, z_hat, qw)
     for i in range(n):  # (I-2)
         acc = 0.0
         for j in range(n):
-            acc += H[i, j] * z_hat[j]
+            acc += H[i, j] * qw[j]
         w[i] = acc
         qd_copy[i] = qd_hat[i]
     rb.jacobian(robot, kin, y, J)

@@ -395,6 +395,37 @@ def _cache_sequence(robot, q1, q2, qd, p1, p2, H, x, N, J, jd):
     rb.contact_terms(robot, rb.at(robot, q2), q2, qd, p1, x, H[4], N, J, jd)
 
 
+def test_contact_terms_leave_the_inertia_cache_as_it_was(arm):
+    """contact_terms (the plant's RK4 stages) reads kin's inertias and H but stores none of
+    its own: after it ran at (q, p2), kin still serves (q, p1) - the observer's model at the
+    sample - and a later request for p2 is computed afresh. Every H bit for bit the fresh
+    one: a cache that kept p2's inertias under p1's key (or the reverse) would differ, since
+    p2 scales each parameter by its own factor."""
+    rng = np.random.default_rng(15)
+    n = arm.n
+    q = rng.uniform(arm.q_min, arm.q_max)
+    qd = rng.normal(0.0, 1.5, n)
+    p1, p2 = arm.p_nominal, arm.p_nominal * rng.uniform(0.8, 1.2, arm.n_params)
+    H = np.empty((5, n, n))
+    x, N, J, jd = np.empty(12), np.empty(n), np.empty((6, n)), np.empty(6)
+    _remember_sequence(arm.bundle(), q, qd, p1, p2, H, x, N, J, jd)
+    for k, p in enumerate([p1, p2, p1, p1, p2]):
+        assert np.array_equal(H[k], arm.H(q, p)), k
+    assert np.array_equal(N, arm.N(q, qd, p2))
+    assert not np.array_equal(H[0], H[1])
+
+
+@njit(cache=True)
+def _remember_sequence(robot, q, qd, p1, p2, H, x, N, J, jd):
+    kin = rb.at(robot, q)
+    rb.inertia(robot, kin, q, p1, H[0])  # computed, kept in kin for p1
+    rb.contact_terms(robot, kin, q, qd, p2, x, H[1], N, J, jd)  # for p2, not kept
+    rb.inertia(robot, kin, q, p1, H[2])  # kin's, still for p1
+    rb.contact_terms(robot, kin, q, qd, p1, x, H[3], N, J, jd)  # kin's
+    rb.inertia(robot, kin, q, p2, H[4])  # computed afresh for p2
+    rb.nonlinear_forces(robot, kin, q, qd, p2, N)
+
+
 def test_regressor_products_equal_the_explicit_products(arm):
     """regressor_products (the adaptive law's Y p and Y^T s without forming Y) against the
     products of the explicit regressor (which matches Pinocchio above), on random states,

@@ -421,9 +421,11 @@ def _world_inertias(c, kin, p, n, w):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _link_inertias(c, kin, p, n, w):
+def _link_inertias(c, kin, p, n, w, remember=True):
     """_world_inertias, reused from kin when it holds them for these parameters (H and N
-    at one q and p, as the plant's RK4 stages ask for them); True if reused."""
+    at one q and p, as the observer asks for them); True if reused. remember=False: what
+    is computed is not stored in kin (a caller whose configuration no later kernel asks
+    for: the plant's RK4 stages), which keeps what kin holds."""
     m = 10 * n
     ok = kin[K_IW_VALID] == 1.0
     if ok:
@@ -436,6 +438,8 @@ def _link_inertias(c, kin, p, n, w):
             w[_I + e] = kin[K_IW + e]
     else:
         _world_inertias(c, kin, p, n, w)
+        if not remember:
+            return ok
         for e in range(m):
             kin[K_P + e] = p[e]
             kin[K_IW + e] = w[_I + e]
@@ -586,9 +590,10 @@ def inertia(c_, kin_, q_, p_, H):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _crba(kin, n, w, reused, Hp, Hr, Hc):
+def _crba(kin, n, w, reused, Hp, Hr, Hc, remember=True):
     """H into Hp (strides Hr, Hc) from the link inertias in w[_I] (made composite there),
-    or copied from kin when it holds H for them (`reused`: _link_inertias found them)."""
+    or copied from kin when it holds H for them (`reused`: _link_inertias found them);
+    remember: also store it in kin (for the parameters _link_inertias stored)."""
     if reused and kin[K_H_VALID] == 1.0:
         for i in range(n):
             for j in range(n):
@@ -607,9 +612,11 @@ def _crba(kin, n, w, reused, Hp, Hr, Hc):
                  + kin[ki + 3] * f3 + kin[ki + 4] * f4 + kin[ki + 5] * f5)
             Hp[i * Hr + j * Hc] = h
             Hp[j * Hr + i * Hc] = h
-            kin[K_H + i * n + j] = h
-            kin[K_H + j * n + i] = h
-    kin[K_H_VALID] = 1.0
+            if remember:
+                kin[K_H + i * n + j] = h
+                kin[K_H + j * n + i] = h
+    if remember:
+        kin[K_H_VALID] = 1.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -703,7 +710,9 @@ def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
         x[3 + a] = kin[K_TOOL_R + a]
     Jr, Jc = _strides(J)
     _jacobian_into(c, kin, n, _data(J), Jr, Jc)
-    reused = _link_inertias(c, kin, p, n, w)
+    # the plant's RK4 stages: stages 2-4 are at configurations nothing else visits, stage 1
+    # reads what the observer left at the sample; so nothing is stored (140 + 98 floats)
+    reused = _link_inertias(c, kin, p, n, w, False)
     Np = _data(N)
     _rnea(c, kin, qd, p, n, w, Np, True, True)  # before _crba makes w[_I] composite
     for j in range(n):
@@ -711,7 +720,7 @@ def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
     jdqd[0], jdqd[1], jdqd[2], jdqd[3], jdqd[4], jdqd[5] = _jacobian_dot_columns(
         c, kin, qd, n, w, w, 0, 0, False, True)
     Hr, Hc = _strides(H)
-    _crba(kin, n, w, reused, _data(H), Hr, Hc)
+    _crba(kin, n, w, reused, _data(H), Hr, Hc, False)
 
 
 @njit(cache=True, error_model="numpy")

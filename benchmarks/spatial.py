@@ -145,7 +145,7 @@ def batch(count):
     """(wall s, CPU s, CPU s of preparing the members alone, the first batch's wall s)."""
     from sensorless import scenarios
     from sensorless.batch import simulate_batch
-    from sensorless.simulate import SharedWithProcess, loop_arguments, prepare
+    from sensorless.simulate import SharedWithProcess, prepare_with_arguments
 
     base = scenarios.load("panda-table-circle")
     members = [dataclasses.replace(base, model_error=dataclasses.replace(
@@ -156,7 +156,7 @@ def batch(count):
     shared = SharedWithProcess()
     cpu = time.process_time()
     for member in members:  # what simulate_batch does before its parallel call, serially
-        loop_arguments(prepare(member, shared=shared), keep=False)
+        prepare_with_arguments(member, shared=shared)
     prepare_cpu = time.process_time() - cpu
     start, cpu = time.perf_counter(), time.process_time()
     out = simulate_batch(members)

@@ -78,7 +78,7 @@ def _joint_friction(f_c, qd, w_s):
                                                     + c.pose_size + c.task_dim + 3))
 def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd):
     inline_into_callers()
-    n = q.shape[0]
+    n = rb.n_joints(robot, q)
     td = rb.task_dim(robot, q)
     ps = rb.pose_size(robot, q)
     o = 0
@@ -164,7 +164,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
                                                                c.robot, c.surface))
 def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
     inline_into_callers()
-    n = q.shape[0]
+    n = rb.n_joints(robot, q)
     o = 0
     a1 = work[o:o + n]; o += n
     a2 = work[o:o + n]; o += n
@@ -199,7 +199,7 @@ def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_
 
 @implement(rb.lumped_disturbance, work=lambda c: c.n * c.n + c.task_dim * c.n + c.pose_size)
 def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
-    n = q.shape[0]
+    n = rb.n_joints(robot, q)
     td = rb.task_dim(robot, q)
     H = matrix(work, n, n)
     J = matrix(work[n * n:], td, n)

@@ -10,6 +10,7 @@ default q itself) and q, and writes into its last argument (no allocation):
     coriolis(robot, kin, q, qd, p, C)            C(q, qd) (n, n), Christoffel form
     gravity(robot, kin, q, p, g)                 g(q) (n,)
     nonlinear_forces(robot, kin, q, qd, p, N)    N = C qd + D qd + g (eq. 11)
+    inertia_and_forces(robot, kin, q, qd, p, H, N)   both at once (same numbers)
     regressor(robot, kin, q, qd, v, a, Y)        Y (n, n_params): Y p = H a + C v + D qd + g
     regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad)
                                                  tau += Y p, grad = Y^T s (Y: scratch)
@@ -127,6 +128,19 @@ def nonlinear_forces(robot, kin, q, qd, p, N):
 
 
 @generic
+def inertia_and_forces(robot, kin, q, qd, p, H, N):
+    """inertia into H and nonlinear_forces into N; a robot may compute them in one pass
+    (the planar arm), with the same numbers."""
+
+
+@implement(inertia_and_forces)
+def _inertia_and_forces_default(robot, kin, q, qd, p, H, N):
+    inline_into_callers()
+    inertia(robot, kin, q, p, H)
+    nonlinear_forces(robot, kin, q, qd, p, N)
+
+
+@generic
 def regressor(robot, kin, q, qd, v, a, Y):
     """Y(q, qd, v, a) (n, n_params) into Y."""
 
@@ -204,11 +218,10 @@ def force_from_disturbance(robot, surface, kin, q, p, z, work):
 @implement(free_acceleration, work=lambda c: c.n * c.n + c.n)
 def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
     inline_into_callers()
-    n = q.shape[0]
+    n = n_joints(robot, q)
     H = matrix(work, n, n)
     N = work[n * n:n * n + n]
-    inertia(robot, kin, q, p, H)
-    nonlinear_forces(robot, kin, q, qd, p, N)
+    inertia_and_forces(robot, kin, q, qd, p, H, N)
     for i in range(n):
         N[i] = tau[i] - N[i]
     cholesky_in_place(H)
@@ -228,7 +241,7 @@ def task_rows(n, rows=3):
                                                   + c.task_dim * c.task_dim + c.task_dim))
 def _force_from_disturbance_default(robot, surface, kin, q, p, z, work):
     inline_into_callers()
-    n = q.shape[0]
+    n = n_joints(robot, q)
     td = task_dim(robot, q)
     m = task_rows(n, td)
     H = matrix(work, n, n)

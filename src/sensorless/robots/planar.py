@@ -16,7 +16,8 @@ no heap allocation, outputs written into the last argument):
     plant_terms(constants, q, qd, p, x, H, N, J, a)   (extra, optional fast path: tool
         pose, H, N, J and Jdot qd with one trigonometry pass, for the plant's RK4 stages)
 
-The kernels take n from q.shape[0] (constants[0] records it); each keeps its n-vectors
+The kernels take n from q.shape[0] (constants[0] records it; the `_at` forms from the
+kin, `LinkTrig.n`, a constant in the compiled loop); each keeps its n-vectors
 in a fixed stack block (no heap, thread-safe under prange) and works when passed to
 another jitted function as an argument. ``crs_a465_config()`` is the A465 as a planar
 arm (same H, C, g as robots/crs_a465.py to 1e-12; its p differs: 15 vs 5 n entries).
@@ -120,7 +121,11 @@ def _rotate(c, s, angle):
 # cos, sin of the absolute link angles theta_1 .. theta_N_MAX, padded with (1, 0) beyond n:
 # what every kernel at one configuration shares (`link_trig`, robots.interface.at), as
 # values (tuples), so that it is thread-safe and costs no memory to pass.
-LinkTrig = namedtuple("LinkTrig", "c s")
+# n: the number of links, which every `_at` kernel takes from here. The loop's planar bundle
+# gives it as a compile-time constant (`planar_loop`: the length of a tuple), so that LLVM
+# sees constant trip counts in every joint loop and unrolls them (issue 11, benchmarks/README.md);
+# `link_trig(q)` gives q.shape[0].
+LinkTrig = namedtuple("LinkTrig", "c s n")
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -132,7 +137,12 @@ def _next_trig(c, s, q, i, n):
 def link_trig(q):
     """The LinkTrig of q: theta_i's cos and sin by rotating theta_(i-1)'s by q_i (so each
     libm call sees a small relative angle), computed once per configuration."""
-    n = q.shape[0]
+    return link_trig_n(q, q.shape[0])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def link_trig_n(q, n):
+    """`link_trig` of the first n joints of q (n: a constant where the caller has one)."""
     c0, s0 = _next_trig(1.0, 0.0, q, 0, n)
     c1, s1 = _next_trig(c0, s0, q, 1, n)
     c2, s2 = _next_trig(c1, s1, q, 2, n)
@@ -141,7 +151,7 @@ def link_trig(q):
     c5, s5 = _next_trig(c4, s4, q, 5, n)
     c6, s6 = _next_trig(c5, s5, q, 6, n)
     c7, s7 = _next_trig(c6, s6, q, 7, n)
-    return LinkTrig((c0, c1, c2, c3, c4, c5, c6, c7), (s0, s1, s2, s3, s4, s5, s6, s7))
+    return LinkTrig((c0, c1, c2, c3, c4, c5, c6, c7), (s0, s1, s2, s3, s4, s5, s6, s7), n)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -198,7 +208,7 @@ def inertia(constants, q, p, H):
 def inertia_at(constants, t, q, p, H):
     """`inertia` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
     _inertia_from_trig(constants, n, w, p, H)
@@ -215,7 +225,7 @@ def coriolis(constants, q, qd, p, C):
 def coriolis_at(constants, t, q, qd, p, C):
     """`coriolis` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
     omega = 0.0
@@ -250,7 +260,7 @@ def gravity(constants, q, p, g):
 def gravity_at(constants, t, q, p, g):
     """`gravity` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     g0 = constants[C_G0]
     w = _scratch()
     _fill_trig(t, w)
@@ -305,7 +315,7 @@ def nonlinear_forces(constants, q, qd, p, N):
 def nonlinear_forces_at(constants, t, q, qd, p, N):
     """`nonlinear_forces` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
     _nonlinear_forces_from_trig(constants, n, w, qd, p, N)
@@ -324,7 +334,7 @@ def regressor(constants, q, qd, v, a, Y):
 def regressor_at(constants, t, q, qd, v, a, Y):
     """`regressor` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     g0 = constants[C_G0]
     w = _scratch()
     _fill_trig(t, w)
@@ -384,7 +394,7 @@ def tool_pose(constants, q, x):
 def tool_pose_at(constants, t, q, x):
     """`tool_pose` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     theta = 0.0
     px = constants[C_BASE_X]
     py = constants[C_BASE_Y]
@@ -412,7 +422,7 @@ def jacobian(constants, q, J):
 def jacobian_at(constants, t, q, J):
     """`jacobian` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
     for i in range(n):
@@ -437,7 +447,7 @@ def jacobian_dot(constants, q, qd, Jdot):
 def jacobian_dot_at(constants, t, q, qd, Jdot):
     """`jacobian_dot` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
     omega = 0.0
@@ -464,7 +474,7 @@ def jacobian_dot_qd(constants, q, qd, out):
 def jacobian_dot_qd_at(constants, t, q, qd, out):
     """`jacobian_dot_qd` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
     omega = 0.0
@@ -482,6 +492,62 @@ def jacobian_dot_qd_at(constants, t, q, qd, out):
 
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _inertia_and_forces_from_trig(constants, n, w, qd, p, H, N):
+    """`_inertia_from_trig` and `_nonlinear_forces_from_trig` in one pass over the link
+    pairs, each value by the same operations in the same order (the same numbers bit for
+    bit): the pair's cos and sin of th_b - th_a are computed once for M_ab and P_ab.
+    Leaves the squared link rates in w[_W:]."""
+    g0 = constants[C_G0]
+    omega = 0.0
+    for i in range(n):
+        omega += qd[i]
+        w[_W + i] = omega * omega
+        N[i] = 0.0
+    # one pass over the link pairs for M_ab (inertia) and P_ab (Christoffel), as in
+    # `inertia` and `nonlinear_forces`
+    beyond = 0.0
+    for b in range(n - 1, -1, -1):
+        lb = constants[C_LENGTHS + b]
+        K = lb * beyond + p[P_PER_LINK * b + P_MX]
+        W = p[P_PER_LINK * b + P_MY]
+        H[b, b] = p[P_PER_LINK * b + P_IZZ] + lb * lb * beyond
+        cb, sb = w[_COS + b], w[_SIN + b]
+        acc = g0 * (K * cb - W * sb)
+        for a_ in range(b):
+            ca, sa = w[_COS + a_], w[_SIN + a_]
+            c = cb * ca + sb * sa
+            s = sb * ca - cb * sa
+            la = constants[C_LENGTHS + a_]
+            m_ab = la * (K * c - W * s)
+            H[a_, b] = m_ab
+            H[b, a_] = m_ab
+            P_ab = la * (K * s + W * c)
+            acc += P_ab * w[_W + a_]
+            N[a_] -= P_ab * w[_W + b]
+        N[b] += acc
+        beyond += p[P_PER_LINK * b + P_MASS]
+    _suffix_rows_cols(H, n)
+    for j in range(n):
+        for k in range(j + 1, n):
+            H[k, j] = H[j, k]
+    acc = 0.0
+    for i in range(n - 1, -1, -1):
+        acc += N[i]
+        N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
+
+
+@njit(cache=True, error_model="numpy")
+def inertia_and_forces_at(constants, t, q, qd, p, H, N):
+    """`inertia_at` and `nonlinear_forces_at` at once (the same numbers, one pass over the
+    link pairs): what H^-1 (tau - N) needs (the GPI observer's eq. 16)."""
+    inline_into_callers()
+    n = t.n
+    w = _scratch()
+    _fill_trig(t, w)
+    _inertia_and_forces_from_trig(constants, n, w, qd, p, H, N)
+
+
 @njit(cache=True, error_model="numpy")
 def contact_terms(constants, q, qd, p, x, H, N, J, a):
     """Tool pose x (3,), H (n, n), N (n,), J (3, n) and Jdot qd a (3,), each computed
@@ -497,11 +563,10 @@ def contact_terms(constants, q, qd, p, x, H, N, J, a):
 def contact_terms_at(constants, t, q, qd, p, x, H, N, J, a):
     """`contact_terms` given t = link_trig(q) (the kin of robots.interface.at)."""
     inline_into_callers()
-    n = q.shape[0]
+    n = t.n
     w = _scratch()
     _fill_trig(t, w)
-    _inertia_from_trig(constants, n, w, p, H)
-    _nonlinear_forces_from_trig(constants, n, w, qd, p, N)
+    _inertia_and_forces_from_trig(constants, n, w, qd, p, H, N)
     theta = 0.0
     px = constants[C_BASE_X]
     py = constants[C_BASE_Y]
@@ -544,73 +609,11 @@ def plant_terms(constants, q, qd, p, x, H, N, J, a):
 
 @njit(cache=True, error_model="numpy")
 def plant_terms_at(constants, t, q, qd, p, x, H, N, J, a):
-    """`plant_terms` given t = link_trig(q) (the kin of robots.interface.at)."""
+    """`plant_terms` given t = link_trig(q): `contact_terms_at` (its former own fused
+    loop is now contact_terms')."""
     inline_into_callers()
-    n = q.shape[0]
-    g0 = constants[C_G0]
-    w = _scratch()
-    _fill_trig(t, w)
-    omega = 0.0
-    for i in range(n):
-        omega += qd[i]
-        w[_W + i] = omega * omega
-        N[i] = 0.0
-    # one pass over the link pairs for M_ab (inertia) and P_ab (Christoffel), as in
-    # `inertia` and `nonlinear_forces`
-    beyond = 0.0
-    for b in range(n - 1, -1, -1):
-        lb = constants[C_LENGTHS + b]
-        K = lb * beyond + p[P_PER_LINK * b + P_MX]
-        W = p[P_PER_LINK * b + P_MY]
-        H[b, b] = p[P_PER_LINK * b + P_IZZ] + lb * lb * beyond
-        cb, sb = w[_COS + b], w[_SIN + b]
-        acc = g0 * (K * cb - W * sb)
-        for a_ in range(b):
-            ca, sa = w[_COS + a_], w[_SIN + a_]
-            c = cb * ca + sb * sa
-            s = sb * ca - cb * sa
-            la = constants[C_LENGTHS + a_]
-            m_ab = la * (K * c - W * s)
-            H[a_, b] = m_ab
-            H[b, a_] = m_ab
-            P_ab = la * (K * s + W * c)
-            acc += P_ab * w[_W + a_]
-            N[a_] -= P_ab * w[_W + b]
-        N[b] += acc
-        beyond += p[P_PER_LINK * b + P_MASS]
-    _suffix_rows_cols(H, n)
-    for j in range(n):
-        for k in range(j + 1, n):
-            H[k, j] = H[j, k]
-    acc = 0.0
-    for i in range(n - 1, -1, -1):
-        acc += N[i]
-        N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
-    px = constants[C_BASE_X]
-    py = constants[C_BASE_Y]
-    ax = 0.0
-    ay = 0.0
-    phi = 0.0
-    for i in range(n):
-        li = constants[C_LENGTHS + i]
-        c, s = w[_COS + i], w[_SIN + i]
-        px += li * c
-        py += li * s
-        ax -= li * w[_W + i] * c
-        ay -= li * w[_W + i] * s
-        J[0, i] = -li * s
-        J[1, i] = li * c
-        J[2, i] = 1.0
-        phi += q[i]
-    for k in range(n - 2, -1, -1):
-        J[0, k] += J[0, k + 1]
-        J[1, k] += J[1, k + 1]
-    x[0] = px
-    x[1] = py
-    x[2] = phi
-    a[0] = ax
-    a[1] = ay
-    a[2] = 0.0
+    contact_terms_at(constants, t, q, qd, p, x, H, N, J, a)
+
 
 # --- configuration -----------------------------------------------------------------------
 

@@ -11,17 +11,21 @@ from __future__ import annotations
 
 from collections import namedtuple
 
-from ..kinds import implement, register
+from ..kinds import implement, inline_into_callers, register
 from . import interface as rb
 from . import planar
 from .base import REGISTRY
 
-PlanarBundle = namedtuple("PlanarBundle", "constants")
+# lengths: the link lengths as a tuple, whose length numba knows when it types the loop, so
+# that n is a compile-time constant of the compiled loop (`rb.n_joints`, the kin's n): LLVM
+# unrolls the joint loops of the kernels, the Cholesky factorisation and the solves; the
+# loop is compiled (and cached) once per n.
+PlanarBundle = namedtuple("PlanarBundle", "constants lengths")
 
 
 def _bundle(self) -> PlanarBundle:
     """What the compiled kernels read (see `robots.interface`)."""
-    return PlanarBundle(self.constants)
+    return PlanarBundle(self.constants, tuple(float(x) for x in self.link_lengths))
 
 
 def _line_references(self, surface, move, t, *, elbow="up"):
@@ -37,56 +41,78 @@ planar.PlanarArmConfig.build = lambda self: planar.PlanarArm(self)
 REGISTRY["planar"] = planar.PlanarArm
 
 
+@implement(rb.n_joints, PlanarBundle)
+def _n_joints(robot, q):
+    return len(robot.lengths)  # a constant
+
+
 @implement(rb.at, PlanarBundle)
 def _at(robot, q):
-    return planar.link_trig(q)  # shared by every kernel at q (kin)
+    inline_into_callers()  # so that the kin's n reaches the kernels as a constant
+    return planar.link_trig_n(q, len(robot.lengths))  # shared by every kernel at q (kin)
 
 
 @implement(rb.inertia, PlanarBundle)
 def _inertia(robot, kin, q, p, H):
+    inline_into_callers()
     planar.inertia_at(robot.constants, kin, q, p, H)
 
 
 @implement(rb.coriolis, PlanarBundle)
 def _coriolis(robot, kin, q, qd, p, C):
+    inline_into_callers()
     planar.coriolis_at(robot.constants, kin, q, qd, p, C)
 
 
 @implement(rb.gravity, PlanarBundle)
 def _gravity(robot, kin, q, p, g):
+    inline_into_callers()
     planar.gravity_at(robot.constants, kin, q, p, g)
 
 
 @implement(rb.nonlinear_forces, PlanarBundle)
 def _nonlinear_forces(robot, kin, q, qd, p, N):
+    inline_into_callers()
     planar.nonlinear_forces_at(robot.constants, kin, q, qd, p, N)
+
+
+@implement(rb.inertia_and_forces, PlanarBundle)
+def _inertia_and_forces(robot, kin, q, qd, p, H, N):
+    inline_into_callers()
+    planar.inertia_and_forces_at(robot.constants, kin, q, qd, p, H, N)
 
 
 @implement(rb.regressor, PlanarBundle)
 def _regressor(robot, kin, q, qd, v, a, Y):
+    inline_into_callers()
     planar.regressor_at(robot.constants, kin, q, qd, v, a, Y)
 
 
 @implement(rb.tool_pose, PlanarBundle)
 def _tool_pose(robot, kin, q, x):
+    inline_into_callers()
     planar.tool_pose_at(robot.constants, kin, q, x)
 
 
 @implement(rb.jacobian, PlanarBundle)
 def _jacobian(robot, kin, q, J):
+    inline_into_callers()
     planar.jacobian_at(robot.constants, kin, q, J)
 
 
 @implement(rb.jacobian_dot, PlanarBundle)
 def _jacobian_dot(robot, kin, q, qd, Jd):
+    inline_into_callers()
     planar.jacobian_dot_at(robot.constants, kin, q, qd, Jd)
 
 
 @implement(rb.contact_terms, PlanarBundle)
 def _contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd):
+    inline_into_callers()
     planar.contact_terms_at(robot.constants, kin, q, qd, p, x, H, N, J, jdqd)
 
 
 @implement(rb.jacobian_dot_qd, PlanarBundle)
 def _jacobian_dot_qd(robot, kin, q, qd, a):
+    inline_into_callers()
     planar.jacobian_dot_qd_at(robot.constants, kin, q, qd, a)

@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from .. import force_recovery as recoveries
+from ..borrow import matrix
 from ..errors import ConfigError
 from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
@@ -70,7 +71,20 @@ I_HEAD = 6
 
 def ident_size(n, n_p, n_s=0):
     nth = n_p + n + n_s
-    return I_HEAD + 3 * nth + 2 * n + nth * nth + n * nth
+    return _ident_layout(n, nth)[-1] + n * nth
+
+
+@njit(cache=True, inline="always")
+def _ident_layout(n, nth):
+    """Offsets in `ident` of th, th_applied, b, qd_f, w_f (vectors), R (nth x nth) and Pf
+    (n x nth, the last)."""
+    th = I_HEAD
+    th_applied = th + nth
+    b = th_applied + nth
+    qd_f = b + nth
+    w_f = qd_f + n
+    R = w_f + n
+    return th, th_applied, b, qd_f, w_f, R, R + nth * nth
 
 
 def work_size(n, n_p, n_s=0):
@@ -102,9 +116,8 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               config.update_weight(control_period)], R0])
     ident = np.zeros(ident_size(n, n_p, n_s))
     nth = n_p + n + n_s
-    R = _ident_views(ident, n, nth)[6]
-    for c in range(nth):
-        R[c, c] = R0[c]
+    R = _ident_layout(n, nth)[5]
+    ident[R:R + nth * nth:nth + 1] = R0  # the diagonal of R
     return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p, n_s)),
                               recoveries.build(force_recovery, n, *rb.task_sizes(robot)))
 
@@ -113,33 +126,32 @@ def theta(observer: IdentifiedObserver) -> np.ndarray:
     """theta = (Delta_p, f_c[, mu]) as identified so far (a copy)."""
     nth = len(observer.params) - P_HEAD
     n = nth - int(observer.params[P_NP]) - int(observer.params[P_NS])
-    return _ident_views(observer.ident, n, nth)[0].copy()
+    th = _ident_layout(n, nth)[0]
+    return observer.ident[th:th + nth].copy()
 
 
+# The matrix views of ident and work are made by pointer arithmetic (`borrow.matrix`:
+# borrowed, no reference count), as the other kernels' are, not by numba's reshape (a call
+# per view); both arrays are the observer's, alive for the whole run.
 @njit(cache=True, error_model="numpy")
 def _ident_views(ident, n, nth):
-    o = I_HEAD
-    th = ident[o:o + nth]; o += nth
-    th_applied = ident[o:o + nth]; o += nth
-    b = ident[o:o + nth]; o += nth
-    qd_f = ident[o:o + n]; o += n
-    w_f = ident[o:o + n]; o += n
-    R = ident[o:o + nth * nth].reshape((nth, nth)); o += nth * nth
-    Pf = ident[o:o + n * nth].reshape((n, nth))
-    return th, th_applied, b, qd_f, w_f, Pf, R
+    o_th, o_applied, o_b, o_qd, o_w, o_R, o_Pf = _ident_layout(n, nth)
+    return (ident[o_th:o_th + nth], ident[o_applied:o_applied + nth], ident[o_b:o_b + nth],
+            ident[o_qd:o_qd + n], ident[o_w:o_w + n], matrix(ident[o_Pf:], n, nth),
+            matrix(ident[o_R:], nth, nth))
 
 
 @njit(cache=True, error_model="numpy")
 def _work_views(work, n, n_p, nth):
     o = 0
-    Y = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
-    Y0 = work[o:o + n * n_p].reshape((n, n_p)); o += n * n_p
-    rows0 = work[o:o + n * nth].reshape((n, nth)); o += n * nth
-    rowsH = work[o:o + n * nth].reshape((n, nth)); o += n * nth
-    QP = work[o:o + n * nth].reshape((n, nth)); o += n * nth
-    L = work[o:o + nth * nth].reshape((nth, nth)); o += nth * nth
-    H = work[o:o + n * n].reshape((n, n)); o += n * n
-    J = work[o:o + 3 * n].reshape((3, n)); o += 3 * n
+    Y = matrix(work[o:], n, n_p); o += n * n_p
+    Y0 = matrix(work[o:], n, n_p); o += n * n_p
+    rows0 = matrix(work[o:], n, nth); o += n * nth
+    rowsH = matrix(work[o:], n, nth); o += n * nth
+    QP = matrix(work[o:], n, nth); o += n * nth
+    L = matrix(work[o:], nth, nth); o += nth * nth
+    H = matrix(work[o:], n, n); o += n * n
+    J = matrix(work[o:], 3, n); o += 3 * n
     J_phi = work[o:o + n]; o += n
     w = work[o:o + n]; o += n
     qdd_f = work[o:o + n]; o += n

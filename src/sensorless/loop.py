@@ -107,17 +107,18 @@ LOG_STAGGER = 5 * LINE  # log i starts at byte i * LOG_STAGGER of a page (i < 12
 
 
 def carve(specs, stagger: int = 0) -> list:
-    """Zeroed arrays of `specs` [(shape, dtype)] carved out of one page-aligned block.
+    """Zeroed arrays of `specs` [(shape, dtype)] carved out of one block, each starting on a
+    cache line, in the same layout in every process.
 
     Every byte of the block is written here, so every page of it is mapped before the loop
     runs: numpy's `np.zeros` (calloc) leaves a fresh allocation unmapped, and the loop then
     took one page fault per 4 KiB of logs it wrote (about 380 for paper-fig2-3, 1 ms of
     its 8); whether malloc handed out fresh pages or reused ones depended on the process's
     allocation history, which made the loop's time differ between processes by that much
-    (benchmarks/README.md, issue 11). Each array starts on a cache line; the layout is the
-    same in every process (offsets from a page boundary). stagger > 0: array i starts on a
-    new page at byte (i * stagger) mod PAGE, so that arrays written at the same row in the
-    same step (the logs) never alias modulo PAGE.
+    (benchmarks/README.md, issue 11). stagger > 0 (for large arrays): the block starts on a
+    page and array i on a new page at byte (i * stagger) mod PAGE, so that arrays written
+    at the same row in the same step (the logs) never alias modulo PAGE; otherwise the
+    block starts on a cache line and the arrays follow each other.
     """
     offsets, end = [], 0
     for i, (shape, dtype) in enumerate(specs):
@@ -127,8 +128,9 @@ def carve(specs, stagger: int = 0) -> list:
             end = -(-end // LINE) * LINE
         offsets.append(end)
         end += int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
-    raw = np.empty(end + PAGE, np.uint8)
-    start = -raw.ctypes.data % PAGE
+    align = PAGE if stagger else LINE
+    raw = np.empty(end + align, np.uint8)
+    start = -raw.ctypes.data % align
     block = raw[start:start + end]
     block.fill(0)
     return [np.ndarray(shape, dtype, buffer=block, offset=offset)
@@ -136,15 +138,15 @@ def carve(specs, stagger: int = 0) -> list:
 
 
 def new_logs(keep: bool, n_steps: int, n: int, n_params: int, constraints: int) -> Logs:
-    """The loop's logs for n_steps instants (`carve`d, staggered): q, qd, qd_hat, tau,
-    tau_applied (n_steps, n), p_hat (n_steps, n_params), lam, lam_hat, phi (n_steps,) for
-    one constraint or (n_steps, m), saturated (n_steps,) int64."""
+    """The loop's logs for n_steps instants (`carve`d; staggered if keep): q, qd, qd_hat,
+    tau, tau_applied (n_steps, n), p_hat (n_steps, n_params), lam, lam_hat, phi (n_steps,)
+    for one constraint or (n_steps, m), saturated (n_steps,) int64."""
     per_constraint = (n_steps,) if constraints == 1 else (n_steps, constraints)
     joints, f8 = ((n_steps, n), np.float64), np.float64
     (q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated) = carve(
         [joints, joints, joints, joints, (per_constraint, f8), (per_constraint, f8),
          ((n_steps, n_params), f8), (per_constraint, f8), joints, ((n_steps,), np.int64)],
-        stagger=LOG_STAGGER)
+        stagger=LOG_STAGGER if keep else 0)
     return Logs(keep, q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated)
 
 

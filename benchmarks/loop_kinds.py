@@ -12,6 +12,7 @@ Each figure: median (min) of N repeats after a warm-up (compilation excluded), i
 CPU time (time.process_time), which the other sessions sharing the host inflate much less
 than wall time (at load 8-10, wall-time medians of the same loop varied 2x between runs,
 CPU-time ones by a few per cent).
+One process each: `loop_spread.py` measures the spread over fresh processes.
 """
 
 from __future__ import annotations
@@ -45,6 +46,14 @@ print(json.dumps(ts))
 """
 
 
+def export(rev, dest: Path) -> Path:
+    """The tree of git `rev` of this repository, written under `dest` (`git archive`)."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev],
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
 def _times(fn, make, repeats):
     fn(make())
     out = []
@@ -73,10 +82,7 @@ def main(argv=None):
 
     results = {"load_average_start": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", opts.old],
-                                 capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        env = dict(os.environ, PYTHONPATH=str(Path(tmp) / "src"))
+        env = dict(os.environ, PYTHONPATH=str(export(opts.old, Path(tmp)) / "src"))
         old = json.loads(subprocess.run([sys.executable, "-c", CHILD, str(opts.repeats)],
                                         env=env, capture_output=True, text=True,
                                         check=True).stdout)

@@ -147,15 +147,15 @@ def _no_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
 
 
 @generic
-def injected_disturbance(observer, y, z_hat, out):
-    """The disturbance acceleration the observer applies to its model at t_k, into `out`
-    (the data of the online identification, `observers.identified`): by default its z_hat;
-    the GPI observer adds the innovation term of eq. (16), which makes its lag behind the
-    true disturbance one order of s smaller (docs/identification.md §3.1)."""
+def injected_disturbance(observer, y, z_hat, control_period, out):
+    """The observer's best estimate of the disturbance acceleration at t_k, into `out` (the
+    data of the online identification, `observers.identified`): by default its z_hat; the
+    GPI observer's is what eq. (16) applies over the period, taken back to t_k
+    (docs/identification.md §3.1)."""
 
 
 @implement(injected_disturbance)
-def _z_hat_itself(observer, y, z_hat, out):
+def _z_hat_itself(observer, y, z_hat, control_period, out):
     for j in range(z_hat.shape[0]):
         out[j] = z_hat[j]
 

@@ -223,19 +223,25 @@ def gpi_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
 
 
 @implement(injected_disturbance, GPIObserver)
-def gpi_injected_disturbance(observer, y, z_hat, out):
-    """z1_hat + lam_k (y - x1_hat): what eq. (16) adds to the model's acceleration at t_k.
+def gpi_injected_disturbance(observer, y, z_hat, control_period, out):
+    """z1_hat + lam_k e - (T / 2) (z2_hat + lam_{k-1} e), e = y - x1_hat: the disturbance
+    eq. (16) applies over [t_k, t_k+1), taken back to t_k.
 
     For a disturbance z, z1_hat = (lam_{k-1} s^(k-1) + ... + lam_0) / p(s) z, so that
-    z - z1_hat = O(s^k) (k = 2: (lam_2 / lam_0) s^2 z); with the innovation term the
-    numerator gains lam_k s^k and the error is O(s^(k+1)) (k = 2: (lam_3 / lam_0) s^3 z,
-    lam_2 / (lam_3 omega) = 75 / omega times smaller for the paper's poles at -50 rad/s)."""
+    z - z1_hat = O(s^k) (k = 2: (lam_2 / lam_0) s^2 z, 2.4 ms^2 for the paper's poles at
+    -50 rad/s); with the innovation term lam_k e the numerator gains lam_k s^k and the error
+    is O(s^(k+1)) ((lam_3 / lam_0) s^3 z, 75 / omega times smaller). The forward-Euler step
+    applies it over the whole period, as the period's mean, z(t_k + T / 2): half a period
+    of its rate z1_hat' = z2_hat + lam_{k-1} e (eq. 17; lam_0 e for k = 1) takes it back."""
     n = y.shape[0]
     params = observer.params
     k = int(params[0])
     state = observer.state
     for j in range(n):
-        out[j] = z_hat[j] + params[1 + j * (k + 2) + k] * (y[j] - state[j])
+        g = 1 + j * (k + 2)
+        e = y[j] - state[j]
+        rate = (state[3 * n + j] if k > 1 else 0.0) + params[g + k - 1] * e
+        out[j] = z_hat[j] + params[g + k] * e - 0.5 * control_period * rate
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -226,9 +226,9 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
      col) = _work_views(observer.work, n, n_p, nth)
     rb.inertia(robot, kin, y, p_model, H)
-    # the disturbance the observer injects (for GPI z1_hat + lam_k (y - x1_hat), eq. 16):
-    # its lag behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1)
-    injected_disturbance(observer.inner, y, z_hat, qw)
+    # the observer's disturbance without its lag (GPI: what eq. 16 applies, at t_k): the
+    # lag of z1_hat behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1)
+    injected_disturbance(observer.inner, y, z_hat, params[P_T], qw)
     for i in range(n):  # (I-2)
         acc = 0.0
         for j in range(n):

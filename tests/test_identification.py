@@ -9,13 +9,16 @@ import dataclasses
 
 import numpy as np
 import pytest
+from numba import njit
 
 from sensorless import force_recovery, scenarios, simulate
 from sensorless.errors import ConfigError
 from sensorless.identification import IdentificationConfig, normal_force_bound
 from sensorless.loop import closed_loop
+from sensorless.observers import advance, estimate, injected_disturbance
 from sensorless.observers import identified
 from sensorless.robots import get_robot
+from sensorless.robots import interface as rb
 from sensorless.simulate import loop_arguments, prepare
 
 
@@ -119,23 +122,43 @@ def test_identification_monte_carlo_random_model_errors():
     assert np.percentile(errors, 95) <= 1.0
 
 
+def _standstill():
+    """docs/identification_standstill.py (the analysis of docs §6.2.3), as a module."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "docs" / "identification_standstill.py"
+    spec = importlib.util.spec_from_file_location("identification_standstill", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_realistic_identified():
-    """paper-realistic's targets (3 N max over 3.5-6 s, 1 N RMS over 0.5-10 s) are NOT met
-    (docs §6.2: surface friction pushes along J_t, which Q does not remove, and at rest,
-    from 5.83 s, plants whose forces differ by several N give the same measurements, §6.2.3).
-    Asserted: the achieved 6.85 N / 2.98 N (nominal observer: 16.4 / 7.05 N) as regression
-    bounds; and
-    with both frictions off the full targets (noise, quantisation, delay, compliance and
-    the 5 % model error remain)."""
-    r = simulate(scenarios.load("paper-realistic-identified"))
+    """paper-realistic's targets (3 N max over 3.5-6 s, 1 N RMS over 0.5-10 s) are NOT met,
+    and cannot be by any estimator on angles and torques: at rest, from 5.83 s, plants
+    whose forces differ by a constant delta give the same measurements, and (I-13) puts a
+    lower bound above each target on the worse of two of them (docs §6.2.3), asserted here
+    from the run's logged truth. Asserted too: the achieved 6.30 N / 2.89 N (nominal
+    observer: 16.4 / 7.05 N) as regression bounds, and with both frictions off the full
+    targets (noise, quantisation, delay, compliance and the 5 % model error remain)."""
+    sc = scenarios.load("paper-realistic-identified")
+    r = simulate(sc)
     assert r.complete
-    # measured 6.85 N and 2.98 N; + ~7 % for rounding of the noisy closed loop
-    assert max_abs_tracking(r, 3.5, 6.0) <= 7.5
-    assert rms_tracking(r, 0.5, 10.0) <= 3.2
+    prep = prepare(sc)
+    bound = _standstill().bounds(r.t, r.q, r.qd, lambda q: prep.surface.J_phi(prep.robot, q),
+                                 np.array(sc.plant.joint_coulomb), sc.plant.joint_friction_speed)
+    # measured 3.60 N and 2.27 N: the targets are out of reach, with 20 % margin at least
+    assert bound["max 3.5-6, constant delta"] > 3.0
+    assert bound["RMS 0.5-10, constant delta"] > 1.0
+    # measured 6.30 N and 2.89 N; + ~7-10 % for rounding of the noisy closed loop
+    assert max_abs_tracking(r, 3.5, 6.0) <= 6.9
+    assert rms_tracking(r, 0.5, 10.0) <= 3.1
+    # in motion the target is met: measured 2.59 N over 3.5-5 s
+    assert max_abs_tracking(r, 3.5, 5.0) <= 3.0
     frictionless = simulate(scenarios.load("paper-realistic-identified", [
         "plant.joint_coulomb=[0.0, 0.0, 0.0]", "plant.contact.friction_coefficient=0.0"]))
-    assert max_abs_tracking(frictionless, 3.5, 6.0) <= 3.0  # issue 13 target (measured 0.19 N)
-    assert rms_tracking(frictionless, 0.5, 10.0) <= 1.0  # issue 13 target (measured 0.27 N)
+    assert max_abs_tracking(frictionless, 3.5, 6.0) <= 3.0  # issue 13 target (measured 0.39 N)
+    assert rms_tracking(frictionless, 0.5, 10.0) <= 1.0  # issue 13 target (measured 0.32 N)
 
 
 def test_surface_friction_column():
@@ -155,17 +178,76 @@ def test_surface_friction_column():
 
 def test_fig2_3_windows_with_identification():
     """paper-fig2-3 (exact model) with the estimator: issue 13 asks no window worse by
-    more than 10 %. Not met in 2.5-6 s (docs §6.3: spurious Coulomb levels from lag at the
-    velocity reversals); asserted: the achieved figures as bounds, and the other windows
-    within the 10 %."""
+    more than 10 %. Met since the fit takes the GPI's injected disturbance (docs §3.1,
+    §6.3; with z1_hat it was 0.109 / 0.115 N in 2.5-3.5 / 3.5-6 s against 0.057 / 0.084)."""
     plain = simulate(scenarios.load("paper-fig2-3"))
     ident = simulate(scenarios.load("paper-fig2-3", ["observer.model=identified"]))
-    for a, b in ((0.0, 0.5), (0.5, 2.5), (6.0, 10.0)):
-        # issue 13's 10 %
+    for a, b in ((0.0, 0.5), (0.5, 2.5), (2.5, 3.5), (3.5, 6.0), (6.0, 10.0)):
+        # issue 13's 10 % (measured 0.116 / 0.062 / 0.091 / 0.395 N against 0.118 / 0.057 /
+        # 0.084 / 0.399 N from 0.5 s on)
         assert max_abs_tracking(ident, a, b) <= 1.1 * max_abs_tracking(plain, a, b)
-    # measured 0.108 / 0.115 N (exact model: 0.057 / 0.084 N); + ~10 %
-    assert max_abs_tracking(ident, 2.5, 3.5) <= 0.12
-    assert max_abs_tracking(ident, 3.5, 6.0) <= 0.13
+
+
+def test_fig2_3_identified_with_random_model_errors():
+    """The fix is not tuned to the exact model: with +-10 % random model errors on
+    paper-fig2-3 (seeds 600-609, unused elsewhere) the identified estimate stays within
+    the figures of docs §7 (seeds 0-99)."""
+    errors = []
+    for seed in range(600, 610):
+        r = simulate(scenarios.load("paper-fig2-3", [
+            "observer.model=identified", "model_error.relative=0.1",
+            f"model_error.seed={seed}"]))
+        assert r.complete
+        errors.append(mean_abs_estimation(r))
+    # docs §7: max 0.09 N over seeds 0-99 (nominal observer: median 3.70 N); + ~30 % for
+    # ten other draws
+    assert max(errors) <= 0.12
+
+
+@njit
+def _replay_gpi(observer, robot, surface, p, ys, taus, T, qd_hat, z1, injected):
+    """The observer's own kernels on a logged run: qd_hat, z1_hat and the injected
+    disturbance at every sample (numba resolves the generic kernels for the bundle, as in
+    the loop)."""
+    for k in range(ys.shape[0]):
+        y = ys[k]
+        kin = rb.at(robot, y)
+        estimate(observer, robot, surface, kin, y, p, qd_hat[k], z1[k])
+        injected_disturbance(observer, y, z1[k], T, injected[k])
+        advance(observer, robot, kin, y, taus[k], p, T)
+
+
+def test_injected_disturbance_removes_the_observer_lag_from_q_w():
+    """On paper-fig2-3's exact model the true disturbance z = H^-1 J_phi^T lam has no part
+    in the unconstrained directions (Q H z = 0): what Q H z_hat shows there is the
+    observer's lag, which the identification used to fit (docs §3.1, §6.3). Its z1_hat
+    lags by (lam_2 / lam_0) z'' (eq. 21 with the gains of eq. 16-17); the injected
+    disturbance of eq. (16), taken back half a period, removes that term."""
+    sc = scenarios.load("paper-fig2-3")
+    prep = prepare(sc)
+    r = simulate(sc)
+    args = loop_arguments(prep)  # a fresh GPI bundle on the same model
+    robot, surface, p = prep.robot, prep.surface, np.asarray(prep.p_believed, float)
+    T = float(r.t[1] - r.t[0])
+    qd_hat, z1, inj = np.zeros_like(r.q), np.zeros_like(r.q), np.zeros_like(r.q)
+    _replay_gpi(args.observer, args.robot, args.surface, p, r.q, r.tau, T, qd_hat, z1, inj)
+    # the replay is the run's observer (no sensor noise on paper-fig2-3: y = q): rounding
+    assert np.max(np.abs(qd_hat - r.qd_hat)) < 1e-9
+    QH = np.array([surface.Q(robot, q) @ robot.H(q, p) for q in r.q])
+    z = np.array([np.linalg.solve(robot.H(q, p), surface.J_phi(robot, q) * lam)
+                  for q, lam in zip(r.q, r.lam)])
+    motion = (r.t >= 0.5) & (r.t < 6.0)
+    leak_z1 = np.einsum("kij,kj->ki", QH, z1)[motion]
+    leak_inj = np.einsum("kij,kj->ki", QH, inj)[motion]
+    # the lag term: lam_2 / lam_0 from the observer's gains, z'' of the truth (finite
+    # differences of a 1 kHz log)
+    gains = args.observer.params[1:1 + 4]  # lam_0 .. lam_3 of joint 1
+    zdd = np.gradient(np.gradient(z, T, axis=0), T, axis=0)
+    predicted = -gains[2] / gains[0] * np.einsum("kij,kj->ki", QH, zdd)[motion]
+    unexplained = np.sum((leak_z1 - predicted) ** 2) / np.sum(leak_z1 ** 2)
+    assert unexplained < 0.1  # measured 0.05: the lag is (lam_2 / lam_0) z''
+    # measured 7.4 -> 0.40 mN m RMS over 0.5-2.5 s; over 0.5-6 s a factor 5 at least
+    assert np.sqrt(np.mean(leak_inj ** 2)) < 0.2 * np.sqrt(np.mean(leak_z1 ** 2))
 
 
 def test_planar_arm_identified():

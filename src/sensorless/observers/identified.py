@@ -9,7 +9,9 @@ combination like any other bundle (it never branches on the model). Equations: (
 docs/identification.md, (n) the paper's.
 
 Every M control periods (an update instant t_k), `estimate` samples into the scratch
-    w      = H_m(y) z_hat                                     disturbance torque      (I-2)
+    w      = H_m(y) z_I                                       disturbance torque      (I-2)
+             z_I = `injected_disturbance` of the inner observer: for GPI the disturbance
+             eq. (16) applies, without z1_hat's lag (I-2a); for momentum its z_hat
     Phi    = [Y(y, qd_hat, qd_hat, qdd_f) | diag tanh(qd_hat / v_c)]   regressor      (I-3)
              (| J_t^T |lam_hat| tanh(v_t / v_ts) if surface_friction: (I-11))
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)

@@ -9,7 +9,9 @@ combination like any other bundle (it never branches on the model). Equations: (
 docs/identification.md, (n) the paper's.
 
 Every M control periods (an update instant t_k), `estimate` samples into the scratch
-    w      = H_m(y) z_hat                                     disturbance torque      (I-2)
+    w      = H_m(y) z_I                                       disturbance torque      (I-2)
+             z_I = `injected_disturbance` of the inner observer: for GPI the disturbance
+             eq. (16) applies, without z1_hat's lag (I-2a); for momentum its z_hat
     Phi    = [Y(y, qd_hat, qd_hat, qdd_f) | diag tanh(qd_hat / v_c)]   regressor      (I-3)
              (| J_t^T |lam_hat| tanh(v_t / v_ts) if surface_friction: (I-11))
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)
@@ -238,9 +240,9 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
      col) = _work_views(observer.work, n, n_p, nth)
     rb.inertia(robot, kin, y, p_model, H)
-    # the disturbance the observer injects (for GPI z1_hat + lam_k (y - x1_hat), eq. 16):
-    # its lag behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1)
-    injected_disturbance(observer.inner, y, z_hat, qw)
+    # the observer's disturbance without its lag (GPI: what eq. 16 applies, at t_k): the
+    # lag of z1_hat behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1)
+    injected_disturbance(observer.inner, y, z_hat, params[P_T], qw)
     for i in range(n):  # (I-2)
         acc = 0.0
         for j in range(n):

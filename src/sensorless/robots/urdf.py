@@ -464,6 +464,23 @@ def _call_jacobian_dot_qd(robot, q, qd, out):
     rb.jacobian_dot_qd(robot, rb.at(robot, q), q, qd, out)
 
 
+@njit(cache=True)
+def joint_origins(c, qs, out):
+    """The points of the arm's drawing for each row of qs (samples, n): the world origin
+    (the root link, where the chain is fixed), the origin of every joint frame (Pinocchio's
+    oMi.translation, i = 1..n) and the tool point, into out (samples, n + 2, 3), m, world
+    axes. One forward-kinematics pass (urdf_kernels.forward_kinematics) per sample."""
+    n = int(c[uk.C_N])
+    kin = np.full(uk.SLOT, np.nan)
+    for k in range(qs.shape[0]):
+        uk.forward_kinematics(c, qs[k], kin)
+        for a in range(3):
+            out[k, 0, a] = 0.0
+            for j in range(n):
+                out[k, j + 1, a] = kin[uk.K_JOINTS + uk.K_STRIDE * j + uk.K_O + a]
+            out[k, n + 1, a] = kin[uk.K_TOOL_P + a]
+
+
 class UrdfArm(RobotModel):
     """A serial arm from a URDF (module docstring): its compiled kernels for interactive
     use, its bundle for the loop, and the reduced Pinocchio model (`pin_model`, oracle)."""
@@ -599,6 +616,15 @@ class UrdfArm(RobotModel):
         out = np.empty(6)
         _call_jacobian_dot_qd(self._bundle, self._a(q), self._a(qd), out)
         return out
+
+    def joint_points(self, q):
+        """The chain for drawing: the base origin, every joint frame's origin, the tool
+        point; (n + 2, 3) for q (n,), (samples, n + 2, 3) for q (samples, n); m, world."""
+        q = np.asarray(q, float)
+        qs = np.ascontiguousarray(q.reshape(-1, self.n))
+        out = np.empty((qs.shape[0], self.n + 2, 3))
+        joint_origins(self.constants, qs, out)
+        return out.reshape(q.shape[:-1] + (self.n + 2, 3))
 
     def _inverse_kinematics(self, x, y, phi, elbow):
         raise ConfigError("robot", "urdf", "planar (x, y, phi) inverse kinematics does not "

@@ -43,7 +43,8 @@ VIDEO_SUFFIXES = (".gif", ".mp4")
 
 def joint_points(robot, q) -> np.ndarray:
     """Points of the arm's drawing for joint angles q (n,) or (samples, n): shape
-    (..., points, 2), from the base up to the tool point (m, task frame).
+    (..., points, 2) for a planar arm, (..., points, 3) for a spatial one (world axes),
+    from the base up to the tool point (m).
 
     Uses `robot.joint_points(q)` when the model has it; for the CRS A465 its constants (base
     plate, shoulder at (0, D1), links L1, L2, L3); otherwise the planar chain of
@@ -149,10 +150,11 @@ def animation_frames(result, *, fps=FPS, speed=SPEED):
 
 
 def animate(result, out, *, fps: int = FPS, speed: float = SPEED, dpi: int = FRAME_DPI) -> Path:
-    """Write an animation of `result` to `out` (.gif, or .mp4 with ffmpeg); atomic."""
-    from matplotlib.animation import FFMpegWriter, PillowWriter
+    """Write an animation of `result` to `out` (.gif, or .mp4 with ffmpeg); atomic.
 
-    from .robots import get_robot
+    A planar run is drawn in its plane (`planar_scene`), a spatial one (issue 12) in 3-D
+    (`animate_spatial.spatial_scene`)."""
+    from matplotlib.animation import FFMpegWriter, PillowWriter
 
     out = Path(out)
     suffix = out.suffix.lower()
@@ -166,52 +168,69 @@ def animate(result, out, *, fps: int = FPS, speed: float = SPEED, dpi: int = FRA
         writer = FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
     else:
         writer = PillowWriter(fps=fps)
+    if getattr(result, "spatial", False):
+        from .animate_spatial import spatial_scene as scene
+    else:
+        scene = planar_scene
+    frames = animation_frames(result, fps=fps, speed=speed)
+    with matplotlib.rc_context(rc):
+        fig, draw = scene(result)  # refuses what it cannot draw before anything is written
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=suffix)
+        os.close(fd)
+        try:
+            with writer.saving(fig, tmp, dpi):
+                for k in frames:
+                    draw(k)
+                    writer.grab_frame()
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, out)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+    return out
+
+
+def planar_scene(result):
+    """(figure, draw) of a planar run: draw(k) shows sample k (arm, trace, force arrows
+    along the surface normal, clock)."""
+    from .robots import get_robot
+
     robot = get_robot(result.scenario.robot)
     points = joint_points(robot, result.q)
     surface = _surface(result)
     normal, tangent = surface.J_phi_x[:2], surface.tangent
-    frames = animation_frames(result, fps=fps, speed=speed)
     lo, hi = _scene_limits(points, surface, result)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=suffix)
-    os.close(fd)
-    try:
-        with matplotlib.rc_context(rc):
-            fig = Figure(figsize=FRAME_SIZE, layout="constrained")
-            ax = fig.add_subplot()
-            _draw_static(ax, result, surface, lo, hi)
-            (arm,) = ax.plot([], [], "-o", color=ARM_COLOR, lw=3.0, ms=4.5, mfc="white",
-                             zorder=4, label="arm")
-            (trace,) = ax.plot([], [], color=TRACE_COLOR, lw=1.4, zorder=3, label="tool trace")
-            clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=8,
-                            family="monospace")
-            ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
-            ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
-            ax.legend(loc="lower right", fontsize=6.5)
-            ax.set_title(f"{result.scenario.name}: {plots.describe_design(result)}"
-                         f"{'' if result.complete else ' - PARTIAL RUN'}", fontsize=7)
-            arrows = []
-            with writer.saving(fig, tmp, dpi):
-                for k in frames:
-                    arm.set_data(points[k, :, 0], points[k, :, 1])
-                    trace.set_data(result.x[:k + 1], result.y[:k + 1])
-                    for a in arrows:
-                        a.remove()
-                    tip = np.array([result.x[k], result.y[k]])
-                    arrows = [_force_arrow(ax, tip, normal, tangent, result.lam[k], -0.012,
-                                           LAM_COLOR, "lam"),
-                              _force_arrow(ax, tip, normal, tangent, result.lam_hat[k], 0.012,
-                                           LAM_HAT_COLOR, "lam_hat")]
-                    clock.set_text(f"t = {result.t[k]:5.2f} s\n"
-                                   f"force    {result.lam[k]:6.1f} N\nestimate {result.lam_hat[k]:6.1f} N")
-                    writer.grab_frame()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return out
+    fig = Figure(figsize=FRAME_SIZE, layout="constrained")
+    ax = fig.add_subplot()
+    _draw_static(ax, result, surface, lo, hi)
+    (arm,) = ax.plot([], [], "-o", color=ARM_COLOR, lw=3.0, ms=4.5, mfc="white",
+                     zorder=4, label="arm")
+    (trace,) = ax.plot([], [], color=TRACE_COLOR, lw=1.4, zorder=3, label="tool trace")
+    clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=8,
+                    family="monospace")
+    ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
+    ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
+    ax.legend(loc="lower right", fontsize=6.5)
+    ax.set_title(f"{result.scenario.name}: {plots.describe_design(result)}"
+                 f"{'' if result.complete else ' - PARTIAL RUN'}", fontsize=7)
+    arrows = []
+
+    def draw(k):
+        arm.set_data(points[k, :, 0], points[k, :, 1])
+        trace.set_data(result.x[:k + 1], result.y[:k + 1])
+        for a in arrows:
+            a.remove()
+        tip = np.array([result.x[k], result.y[k]])
+        arrows[:] = [_force_arrow(ax, tip, normal, tangent, result.lam[k], -0.012,
+                                  LAM_COLOR, "lam"),
+                     _force_arrow(ax, tip, normal, tangent, result.lam_hat[k], 0.012,
+                                  LAM_HAT_COLOR, "lam_hat")]
+        clock.set_text(f"t = {result.t[k]:5.2f} s\n"
+                       f"force    {result.lam[k]:6.1f} N\nestimate {result.lam_hat[k]:6.1f} N")
+
+    return fig, draw
 
 
 def _ffmpeg(out):

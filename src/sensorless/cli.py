@@ -112,9 +112,11 @@ SCENARIO_HELP = ("registered name (see 'sensorless list') or path to a scenario 
                  "(.toml, or .yaml/.yml with PyYAML)")
 METRIC_HELP = textwrap.fill(
     "Figures printed per time window: max|lam-lam_des| and max|lam_hat-lam|: the largest "
-    "absolute force error, N; tip err: the largest Euclidean distance between the tool "
-    "point (x, y) and (x_des, y_des), mm; phi err: the largest abs(phi_tool - "
-    "phi_tool_des), degrees. metrics.json holds these and more (definitions: "
+    "absolute force error, N (with m > 1 constraints, one figure per constraint); tip err: "
+    "the largest Euclidean distance between the tool point and its desired position, "
+    "(x, y) for a planar arm, (x, y, z) for a spatial one, mm; phi err (planar): the "
+    "largest abs(phi_tool - phi_tool_des), orient err (spatial): the largest rotation "
+    "angle of R_des^T R, degrees. metrics.json holds these and more (definitions: "
     "sensorless.metrics.DEFINITIONS).", 79)
 
 

@@ -147,14 +147,53 @@ def summary(result) -> dict:
     }
 
 
+def per_constraint_maxima(result, windows=SPEC_WINDOWS) -> list:
+    """For window_table's rows (same windows, clipping and end points): per constraint r
+    the largest abs(lam_r - lam_des_r) and abs(lam_hat_r - lam_r), N, as (tracking (m,),
+    estimation (m,)); None for a window without samples."""
+    e = errors(result)
+    track = np.reshape(np.abs(e["force_tracking"]), (len(result.t), -1))
+    est = np.reshape(np.abs(e["force_estimation"]), (len(result.t), -1))
+    end_time = float(result.t[-1]) if len(result.t) else 0.0
+    out = []
+    for i, (start, end) in enumerate(windows):
+        if start > end_time:
+            break
+        m = _mask(result.t, start, min(end, end_time),
+                  i == len(windows) - 1 or end >= end_time)
+        out.append((np.max(track[m], axis=0), np.max(est[m], axis=0)) if np.any(m) else None)
+    return out
+
+
+def table_legend(result) -> str:
+    """What format_table's columns are, for this run (planar or spatial, m constraints)."""
+    if not getattr(result, "spatial", False):
+        return ("tip err: Euclidean distance of the tool point (x, y) from (x_des, y_des); "
+                "phi err: phi_tool - phi_tool_des")
+    text = ("tip err: Euclidean distance of the tool point (x, y, z) from (x_des, y_des, "
+            "z_des); orient err: the rotation angle of R_des^T R (tool frame against its "
+            "desired orientation)")
+    m = 1 if np.ndim(result.lam) == 1 else np.shape(result.lam)[1]
+    if m > 1:
+        text += (f"; m = {m} constraints: the force columns give each constraint's "
+                 f"largest error, lam1 / ... / lam{m}")
+    return text
+
+
 def format_table(result, reference=None) -> str:
     """The window table of spec §9 as aligned text; `reference` (window -> 4 figures, like
-    SPEC_REFERENCE) adds the prototype's figures in parentheses beside ours."""
+    SPEC_REFERENCE) adds the prototype's figures in parentheses beside ours. A spatial
+    run's last column is the orientation error's rotation angle, and with m > 1
+    constraints each force column lists the constraints' maxima (table_legend)."""
     reference = reference or {}
-    head = (f"{'window [s]':>11} | {'max|lam-lam_des| N':>19} | {'max|lam_hat-lam| N':>19} | "
-            f"{'max tip err mm':>15} | {'max|phi err| deg':>17}")
+    m = 1 if np.ndim(result.lam) == 1 else np.shape(result.lam)[1]
+    angle = "max orient err deg" if getattr(result, "spatial", False) else "max|phi err| deg"
+    force_width, angle_width = max(19, 8 * m - 3), max(17, len(angle))
+    head = (f"{'window [s]':>11} | {'max|lam-lam_des| N':>{force_width}} | "
+            f"{'max|lam_hat-lam| N':>{force_width}} | "
+            f"{'max tip err mm':>15} | {angle:>{angle_width}}")
     lines = [head, "-" * len(head)]
-    for row in window_table(result):
+    for row, per in zip(window_table(result), per_constraint_maxima(result)):
         if not row["samples"]:
             continue
         ref = reference.get(row["window"])
@@ -162,14 +201,17 @@ def format_table(result, reference=None) -> str:
         def cell(key, i, fmt):
             return f"{row[key]:{fmt}}" + (f" ({ref[i]:g})" if ref else "")
 
+        if m > 1:
+            tracking, estimation = (" / ".join(f"{v:.3f}" for v in values) for values in per)
+        else:
+            tracking = cell("max_abs_force_tracking_N", 0, ".3f")
+            estimation = cell("max_abs_force_estimation_N", 1, ".3f")
         lines.append(
             f"{row['start']:>4.1f}-{row['end']:<6.1f} | "
-            f"{cell('max_abs_force_tracking_N', 0, '.3f'):>19} | "
-            f"{cell('max_abs_force_estimation_N', 1, '.3f'):>19} | "
+            f"{tracking:>{force_width}} | {estimation:>{force_width}} | "
             f"{cell('max_tip_position_error_mm', 2, '.3f'):>15} | "
-            f"{cell('max_abs_orientation_error_deg', 3, '.4f'):>17}")
-    lines.append("tip err: Euclidean distance of the tool point (x, y) from (x_des, y_des); "
-                 "phi err: phi_tool - phi_tool_des")
+            f"{cell('max_abs_orientation_error_deg', 3, '.4f'):>{angle_width}}")
+    lines.append(table_legend(result))
     return "\n".join(lines)
 
 
@@ -182,9 +224,12 @@ def contact_intervals(result) -> list[dict]:
     compliant surface lam == 0 there and max_gap_mm > 0 means the tool left the surface;
     on the rigid bilateral surface lam < 0 means the surface pulls: the tool would lift off.
     The sample at t = 0 is not counted: the compliant contact starts on the surface,
-    unloaded (lam = 0), which is the start-up transient, not a lift-off.
+    unloaded (lam = 0), which is the start-up transient, not a lift-off. With m > 1
+    constraints a sample counts when any lam_r <= 0, and max_gap_mm is over all phi_r.
     """
     lost = np.asarray(result.lam) <= 0.0
+    if lost.ndim > 1:  # m > 1 constraints: a sample loses contact when any of them does
+        lost = np.any(lost, axis=1)
     lost[:1] = False
     if not np.any(lost):
         return []
@@ -214,23 +259,35 @@ def lift_off_report(result, max_listed=5) -> str:
 # One definition per metric key, as printed beside every table that shows it (report,
 # --help, docs). Tip error is the Euclidean distance everywhere in this package.
 DEFINITIONS = {
-    "max_abs_force_tracking_N": "largest abs(lam - lam_des) in the window, N",
-    "rms_force_tracking_N": "root mean square of lam - lam_des over the window, N",
-    "max_abs_force_estimation_N": "largest abs(lam_hat - lam) in the window, N",
-    "rms_force_estimation_N": "root mean square of lam_hat - lam over the window, N",
-    "mean_force_estimation_N": "mean of lam_hat - lam over the window (the estimate's bias), N",
-    "max_tip_position_error_mm": "largest Euclidean distance between the tool point (x, y) "
-                                 "and (x_des, y_des), mm",
-    "rms_tip_position_error_mm": ("root mean square of the Euclidean distance between (x, y) "
-                                  "and (x_des, y_des), mm"),
-    "max_abs_orientation_error_deg": "largest abs(phi_tool - phi_tool_des), degrees",
+    "max_abs_force_tracking_N": "largest abs(lam - lam_des) in the window (m > 1 "
+                                "constraints: of any constraint), N",
+    "rms_force_tracking_N": "root mean square of lam - lam_des over the window (m > 1: of the "
+                            "Euclidean norm of the per-constraint error vector), N",
+    "max_abs_force_estimation_N": "largest abs(lam_hat - lam) in the window (m > 1: of any "
+                                  "constraint), N",
+    "rms_force_estimation_N": "root mean square of lam_hat - lam over the window (m > 1: of "
+                              "the Euclidean norm of the per-constraint error vector), N",
+    "mean_force_estimation_N": "mean of lam_hat - lam over the window (the estimate's bias; "
+                               "m > 1: of its sum over the constraints), N",
+    "max_tip_position_error_mm": "largest Euclidean distance between the tool point and its "
+                                 "desired position: (x, y) from (x_des, y_des) for a planar "
+                                 "arm, (x, y, z) from (x_des, y_des, z_des) for a spatial one, mm",
+    "rms_tip_position_error_mm": ("root mean square of the Euclidean distance between the tool "
+                                  "point and its desired position ((x, y) planar, (x, y, z) "
+                                  "spatial), mm"),
+    "max_abs_orientation_error_deg": "largest abs(phi_tool - phi_tool_des) for a planar arm; "
+                                     "for a spatial one the largest rotation angle of "
+                                     "R_des^T R (the tool frame against its desired "
+                                     "orientation), degrees",
     "rms_velocity_estimation_rad_s": "root mean square of the Euclidean norm of qd_hat - qd, rad/s",
-    "min_lam_N": "smallest true contact force lam (<= 0: contact lost or pulling), N",
+    "min_lam_N": "smallest true contact force lam (m > 1: of any constraint; <= 0: contact "
+                 "lost or pulling), N",
     "max_abs_torque_Nm": "largest abs(tau_j) of any single joint (commanded), N m",
     "rms_torque_Nm": "root mean square of the Euclidean norm of the commanded torque vector "
                      "(can exceed the per-joint maximum), N m",
     "peak_torque_Nm": "largest Euclidean norm of the commanded torque vector, N m",
-    "max_abs_constraint_m": "largest abs(phi(q)), the tool's distance from the surface, m",
+    "max_abs_constraint_m": "largest abs(phi(q)), the tool's distance from the surface (m > 1: "
+                            "from any of the constraints' surfaces), m",
     "saturated_samples": "number of samples in which a drive saturated",
     "samples": "number of samples in the window",
 }

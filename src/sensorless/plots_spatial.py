@@ -1,9 +1,10 @@
 """Figures of a spatial run (issue 12): the force and its estimate, and the tool in space.
 
     force   (a) lam, lam_hat, lam_des (N); (b) lam - lam_des and lam_hat - lam (N)
-    tool    (a) the tool point's path seen from above the surface normal's main axis with
-            the desired one; (b) |p - p_des| (mm) and the orientation error (deg); (c) the
-            constraint value phi (m): the drift of the rigid contact
+    tool    (a) the tool point's path in 3-D with the desired one; (b) from above (x, y);
+            (c) from the side (x, z); (d) |p - p_des| (mm) and the orientation error (deg,
+            the angle of R_des^T R); (e) the constraint value phi (m): the drift of the
+            rigid contact
 With m > 1 constraints (a groove) every force and constraint value is drawn per
 constraint (subscripts 1..m; the first in the colours of m = 1).
 """
@@ -71,10 +72,10 @@ def force_figure(r) -> Figure:
 
 
 def tool_figure(r) -> Figure:
-    fig = Figure(figsize=(8.0, 7.5), layout="constrained")
-    grid = fig.add_gridspec(3, 2, height_ratios=[1.6, 1, 1])
-    top = fig.add_subplot(grid[0, 0])
-    side = fig.add_subplot(grid[0, 1])
+    fig = Figure(figsize=(10.0, 7.5), layout="constrained")
+    grid = fig.add_gridspec(3, 3, height_ratios=[1.6, 1, 1])
+    top = fig.add_subplot(grid[0, 1])
+    side = fig.add_subplot(grid[0, 2])
     err = fig.add_subplot(grid[1, :])
     drift = fig.add_subplot(grid[2, :], sharex=err)
     top.plot(1e3 * r.x_des, 1e3 * r.y_des, "k--", lw=1.0, label="desired")
@@ -82,13 +83,15 @@ def tool_figure(r) -> Figure:
     top.set_aspect("equal", adjustable="datalim")
     top.set_xlabel("x [mm]")
     top.set_ylabel("y [mm]")
-    top.set_title("(a) tool point from above", loc="left", fontsize=10)
+    top.set_title("(b) tool point from above", loc="left", fontsize=10)
     top.legend(fontsize=8)
     side.plot(1e3 * r.x_des, 1e3 * r.z_des, "k--", lw=1.0)
     side.plot(1e3 * r.x, 1e3 * r.z, color="C0", lw=1.0)
+    # equal axes: a flat path looks flat, not its round-off magnified to the axis height
+    side.set_aspect("equal", adjustable="datalim")
     side.set_xlabel("x [mm]")
     side.set_ylabel("z [mm]")
-    side.set_title("(b) from the side", loc="left", fontsize=10)
+    side.set_title("(c) from the side", loc="left", fontsize=10)
     tip = np.sqrt((r.x - r.x_des) ** 2 + (r.y - r.y_des) ** 2 + (r.z - r.z_des) ** 2)
     err.plot(r.t, 1e3 * tip, color="C0", lw=1.0, label=r"$|p-p_d|$ [mm]")
     err2 = err.twinx()
@@ -97,7 +100,7 @@ def tool_figure(r) -> Figure:
     err2.set_ylabel("orientation [deg]", color="C2")
     err.set_yscale("log")
     err2.set_yscale("log")
-    err.set_title("(c) tool point error (log) and orientation error (angle of "
+    err.set_title("(d) tool point error (log) and orientation error (angle of "
                   r"$R_d^T R$, log)", loc="left", fontsize=10)
     phi = _columns(r.phi, len(r.t))
     for i in range(phi.shape[1]):
@@ -107,10 +110,35 @@ def tool_figure(r) -> Figure:
         drift.legend(fontsize=8, ncols=phi.shape[1])
     drift.set_ylabel(r"$\phi(q)$ [m]")
     drift.set_xlabel("t [s]")
-    drift.set_title(f"(d) constraint value (max |phi| = {np.max(np.abs(r.phi)):.2g} m)",
+    drift.set_title(f"(e) constraint value (max |phi| = {np.max(np.abs(r.phi)):.2g} m)",
                     loc="left", fontsize=10)
+    space = fig.add_subplot(grid[0, 0], projection="3d")
+    space.plot(1e3 * r.x_des, 1e3 * r.y_des, 1e3 * r.z_des, "k--", lw=1.0)
+    space.plot(1e3 * r.x, 1e3 * r.y, 1e3 * r.z, color="C0", lw=1.0)
+    path = 1e3 * np.column_stack([r.x_des, r.y_des, r.z_des, r.x, r.y, r.z]).reshape(-1, 3)
+    lo, hi = path.min(axis=0), path.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + 1.0  # mm, equal axes
+    space.set_xlim(centre[0] - half, centre[0] + half)
+    space.set_ylim(centre[1] - half, centre[1] + half)
+    space.set_zlim(centre[2] - half, centre[2] + half)
+    space.set_box_aspect((1.0, 1.0, 1.0))
+    space.set_xlabel("x [mm]", fontsize=8)
+    space.set_ylabel("y [mm]", fontsize=8)
+    space.set_zlabel("z [mm]", fontsize=8)
+    space.tick_params(labelsize=7)
+    space.set_title("(a) in space", loc="left", fontsize=10)
     fig.suptitle(_describe(r), fontsize=9)
     return fig
+
+
+# captions of spatial_figures' figures (report, README)
+CAPTIONS = {
+    "force": "contact force per constraint: true λ, GPI estimate λ̂, desired λ_d and the "
+             "errors λ − λ_d, λ̂ − λ",
+    "tool": "tool point: path from above, from the side and in space with the desired one; "
+            "position error |p − p_d| and orientation error (angle of R_dᵀR); constraint "
+            "drift φ",
+}
 
 
 def spatial_figures(result) -> dict:

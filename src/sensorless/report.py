@@ -66,6 +66,17 @@ WINDOW_COLUMNS = (
     ("min_lam_N", "min λ N", 2),
 )
 
+# A spatial run's headings (its orientation error is the angle of R_d^T R), and those of
+# m > 1 constraints (figures over all constraints; per constraint in a table of their own).
+SPATIAL_HEADINGS = {"max_abs_orientation_error_deg": "max orientation error deg (angle of R_dᵀR)"}
+MULTI_CONSTRAINT_HEADINGS = {
+    "max_abs_force_tracking_N": "max abs(λ − λ_d) N, any constraint",
+    "rms_force_tracking_N": "RMS ‖λ − λ_d‖ N",
+    "max_abs_force_estimation_N": "max abs(λ̂ − λ) N, any constraint",
+    "mean_force_estimation_N": "mean Σ(λ̂ − λ) N",
+    "min_lam_N": "min λ N, any constraint",
+}
+
 
 def _e(text) -> str:
     return html.escape(str(text))
@@ -128,9 +139,14 @@ def _number(value, decimals):
 
 def run_figures(result) -> list[tuple[str, object]]:
     """(caption, Figure) for one run: pose (Fig. 2 style) and forces (Fig. 3, or Fig. 4's
-    layout when the plant's parameters change inside the run)."""
+    layout when the plant's parameters change inside the run); a spatial run's figures
+    (`plots_spatial`: forces per constraint, the tool point in space)."""
     from . import plots
 
+    if getattr(result, "spatial", False):
+        from .plots_spatial import CAPTIONS, spatial_figures
+
+        return [(CAPTIONS[name], fig) for name, fig in spatial_figures(result).items()]
     change = result.scenario.plant.parameter_change.time_s
     force = (plots.figure4(result) if change <= float(result.t[-1])
              else plots.figure3(result))
@@ -138,16 +154,43 @@ def run_figures(result) -> list[tuple[str, object]]:
             ("contact force: true λ, estimate λ̂, desired λ_d and their errors", force)]
 
 
-def _window_table(metrics) -> str:
+def _window_columns(result):
+    """WINDOW_COLUMNS with the headings of this run: a spatial run's orientation error is
+    a rotation angle; with m > 1 constraints the force figures are over all of them."""
+    m = 1 if result.lam.ndim == 1 else result.lam.shape[1]
+    headings = dict(SPATIAL_HEADINGS) if getattr(result, "spatial", False) else {}
+    if m > 1:
+        headings.update(MULTI_CONSTRAINT_HEADINGS)
+    return tuple((k, headings.get(k, h), d) for k, h, d in WINDOW_COLUMNS)
+
+
+def _window_table(metrics, result) -> str:
+    columns = _window_columns(result)
     rows = []
     for w in metrics["windows"]:
         if not w.get("samples"):
             continue
         rows.append([f"{w['start']:g}–{w['end']:g}", w["samples"],
-                     *(_number(w.get(k), d) for k, _, d in WINDOW_COLUMNS)])
-    head = ["window s", "samples", *(h for _, h, _ in WINDOW_COLUMNS)]
-    return _table(head, rows) + _definitions([("samples", "samples"),
-                                              *((h, k) for k, h, _ in WINDOW_COLUMNS)])
+                     *(_number(w.get(k), d) for k, _, d in columns)])
+    head = ["window s", "samples", *(h for _, h, _ in columns)]
+    return (_table(head, rows) + _per_constraint_table(metrics, result)
+            + _definitions([("samples", "samples"), *((h, k) for k, h, _ in columns)]))
+
+
+def _per_constraint_table(metrics, result) -> str:
+    """With m > 1 constraints: each constraint's largest force errors per window."""
+    from .metrics import per_constraint_maxima
+
+    m = 1 if result.lam.ndim == 1 else result.lam.shape[1]
+    if m == 1:
+        return ""
+    rows = [[f"{w['start']:g}–{w['end']:g}", *(_number(v, 3) for v in per[0]),
+             *(_number(v, 3) for v in per[1])]
+            for w, per in zip(metrics["windows"], per_constraint_maxima(result)) if per]
+    head = ["window s", *(f"max abs(λ{r} − λ_d{r}) N" for r in range(1, m + 1)),
+            *(f"max abs(λ̂{r} − λ{r}) N" for r in range(1, m + 1))]
+    return (f"<p>Per constraint (m = {m}; constraint r is the CSV's lam_r, lam_hat_r, "
+            f"lam_des_r):</p>" + _table(head, rows))
 
 
 def _provenance_table(provenance) -> str:
@@ -172,7 +215,7 @@ def run_section(folder: Path, *, figures=True, title=None) -> str:
                  f"</code>; {len(result.t)} samples at T = {sc.control_period:g} s.</p>")
     if figures:
         parts += [_figure(png_data_uri(fig), caption) for caption, fig in run_figures(result)]
-    parts += ["<h3>Errors per time window</h3>", _window_table(metrics)]
+    parts += ["<h3>Errors per time window</h3>", _window_table(metrics, result)]
     lost = contact_intervals(result)
     parts.append(f"<p>Largest constraint value abs(φ): {metrics['max_abs_constraint_m']:.3g} m. "
                  + ("Contact kept throughout (λ > 0)." if not lost else

@@ -48,7 +48,8 @@ UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qd_hat": "rad/s", "tau": "N m", "
          "y_des": "m", "phi_tool_des": "rad", "phi_constraint": "m", "phi": "m",
          "p_hat": "SI (per parameter: kg m^2, N m or N m s/rad)", "q_des": "rad",
          "tau_applied": "N m", "saturated": "joints", "streamed": "see loop.STAT_*",
-         "z": "m", "z_des": "m", "rot": "rad", "rot_des": "rad"}
+         "z": "m", "z_des": "m", "rot": "rad", "rot_des": "rad",
+         **{f"r{axis}{des}": "rad" for axis in "xyz" for des in ("", "_des")}}  # CSV's rx..
 
 # The columns for the paper's 3-joint, 15-parameter arm.
 CSV_COLUMNS = csv_columns(3, 15)

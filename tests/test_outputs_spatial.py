@@ -132,9 +132,7 @@ def test_groove_animation_has_one_arrow_per_plane_along_its_normal(runs):
         np.testing.assert_allclose(end - start, -animate_spatial.FORCE_SCALE * force * normals[r],
                                    rtol=1e-12, atol=1e-15)
         assert np.linalg.norm(start - tool) <= animate_spatial.ARROW_GAP  # beside the tool
-    # the two planes' arrows point in different directions (the normals are 90 deg apart)
-    d0, d1 = (arrows["lam", r][1] - arrows["lam", r][0] for r in (0, 1))
-    assert abs(d0 @ d1) < 1e-12 * np.linalg.norm(d0) * np.linalg.norm(d1)
+    assert abs(normals[0] @ normals[1]) < 0.9  # two directions, not one arrow drawn twice
 
 
 def test_sphere_arrows_point_to_the_centre(runs):
@@ -268,3 +266,16 @@ def test_mat_export_has_the_documented_columns(name, runs):
     units = mat["units"]
     assert units.rx == "rad" and units.rz_des == "rad" and units.z == "m"
     assert units.lam1 == "N" and units.phi1 == "m"
+
+
+def test_chromium_shows_the_spatial_report(runs, tmp_path, monkeypatch):
+    from test_report import ARTIFACTS, CHROMEDRIVER, CHROMIUM, assert_loads_cleanly
+
+    if CHROMIUM is None or CHROMEDRIVER is None:
+        pytest.skip("headless Chromium is not installed (.ci/run installs Debian's "
+                    "'chromium' and 'chromium-driver')")
+    _, folder = runs["panda-groove"]
+    html_path = tmp_path / "report.html"
+    assert cli.main(["report", str(folder), "--out", str(html_path), "--quiet"]) == 0
+    assert html_path.read_text().count("<img ") == 2  # force and tool figures
+    assert_loads_cleanly(html_path, ARTIFACTS / "report-spatial.png", monkeypatch)

@@ -91,20 +91,19 @@ def test_report_of_an_empty_folder_is_a_usage_error(tmp_path, capsys):
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.skipif(CHROMIUM is None or CHROMEDRIVER is None,
-                    reason="headless Chromium is not installed (.ci/run installs Debian's "
-                           "'chromium' and 'chromium-driver')")
-def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_image(folders,
-                                                                                   monkeypatch):
+needs_chromium = pytest.mark.skipif(
+    CHROMIUM is None or CHROMEDRIVER is None,
+    reason="headless Chromium is not installed (.ci/run installs Debian's 'chromium' and "
+           "'chromium-driver')")
+
+
+def load_in_chromium(html_path, screenshot, monkeypatch):
+    """Open html_path in headless Chromium: (per image (complete, naturalWidth), console
+    errors and warnings, every URL requested); a full-page screenshot to `screenshot`."""
     webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is in the test extra")
     from selenium.webdriver.chrome.service import Service
 
     monkeypatch.setenv("SE_AVOID_STATS", "true")  # selenium itself sends nothing either
-
-    assert main(["report", str(folders["paper"]), "--quiet"]) == 0
-    html_path = folders["paper"] / "report.html"
-    expected_images = _refs(html_path.read_text()).images
-    assert expected_images >= 3  # Figs. 2, 3 and 4
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
     profile = tempfile.mkdtemp(prefix="sensorless-chromium-")
@@ -122,19 +121,35 @@ def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_im
         requests = [json.loads(e["message"])["message"] for e in driver.get_log("performance")]
         urls = [m["params"]["request"]["url"] for m in requests
                 if m["method"] == "Network.requestWillBeSent"]
-        ARTIFACTS.mkdir(exist_ok=True)  # the whole page, for a person to look at
+        screenshot.parent.mkdir(exist_ok=True)  # the whole page, for a person to look at
         height = driver.execute_script("return document.documentElement.scrollHeight;")
         driver.set_window_size(1280, min(int(height), 16000))
-        driver.save_screenshot(str(ARTIFACTS / "report.png"))
+        driver.save_screenshot(str(screenshot))
     finally:
         driver.quit()
         shutil.rmtree(profile, ignore_errors=True)
+    return sizes, errors, urls
+
+
+def assert_loads_cleanly(html_path, screenshot, monkeypatch):
+    """No console error, every image decodes, no network request, a rendered page."""
+    expected_images = _refs(html_path.read_text()).images
+    sizes, errors, urls = load_in_chromium(html_path, screenshot, monkeypatch)
     assert errors == []
     assert len(sizes) == expected_images and all(done and width > 0 for done, width in sizes)
     # the browser's own pages (chrome://...) aside, nothing but the file and data: URIs
     network = [u for u in urls if u.split(":", 1)[0] in ("http", "https", "ws", "wss", "ftp")]
     assert network == [] and html_path.as_uri() in urls
-    assert (ARTIFACTS / "report.png").stat().st_size > 10_000  # a rendered page, not blank
+    assert screenshot.stat().st_size > 10_000  # a rendered page, not blank
+
+
+@needs_chromium
+def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_image(folders,
+                                                                                   monkeypatch):
+    assert main(["report", str(folders["paper"]), "--quiet"]) == 0
+    html_path = folders["paper"] / "report.html"
+    assert _refs(html_path.read_text()).images >= 3  # Figs. 2, 3 and 4
+    assert_loads_cleanly(html_path, ARTIFACTS / "report.png", monkeypatch)
 
 
 def test_sweep_folder_gets_a_summary_of_each_parquet_table(tmp_path):

@@ -155,6 +155,7 @@ def _draw_groove(ax, surface, path):
     return np.vstack(corners)
 
 
+# by the geometry's class (the surface kinds plane, sphere, cylinder, groove build them)
 SURFACE_DRAWINGS = {"Plane": _draw_plane, "Sphere": _draw_sphere,
                     "Cylinder": _draw_cylinder, "Groove": _draw_groove}
 
@@ -164,7 +165,8 @@ def draw_surface(ax, result, surface, path) -> np.ndarray:
     drawing = SURFACE_DRAWINGS.get(type(surface).__name__)
     if drawing is None:
         raise ConfigError("surface.kind", getattr(result.scenario.surface, "kind", "?"),
-                          "cannot be drawn in 3-D; allowed: plane, sphere, cylinder, groove")
+                          "cannot be drawn in 3-D; allowed: "
+                          + ", ".join(name.lower() for name in SURFACE_DRAWINGS))
     return drawing(ax, surface, path)
 
 

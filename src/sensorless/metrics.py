@@ -175,8 +175,9 @@ def table_legend(result) -> str:
             "desired orientation)")
     m = 1 if np.ndim(result.lam) == 1 else np.shape(result.lam)[1]
     if m > 1:
+        order = " / ".join(f"lam{r}" for r in range(1, m + 1))
         text += (f"; m = {m} constraints: the force columns give each constraint's "
-                 f"largest error, lam1 / ... / lam{m}")
+                 f"largest error, {order}")
     return text
 
 

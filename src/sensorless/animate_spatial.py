@@ -74,7 +74,7 @@ def force_arrows(result, surface, k, view_dir=None) -> list[tuple[str, int, np.n
     constraint (0-based) and path `arrow_path`'s polyline, whose first two rows are the
     arrow's start and end: end - start = -FORCE_SCALE lam_r n_r (the force on the surface).
     The two arrows of a constraint start ARROW_GAP apart across it."""
-    view_dir = _view_direction() if view_dir is None else view_dir
+    view_dir = _view_direction(*VIEW) if view_dir is None else view_dir
     K = len(result.t)
     p = tool_points(result)[k]
     normals = constraint_normals(surface, p)
@@ -87,8 +87,9 @@ def force_arrows(result, surface, k, view_dir=None) -> list[tuple[str, int, np.n
     return out
 
 
-def _view_direction():
-    elev, azim = np.radians(VIEW)
+def _view_direction(elev_deg, azim_deg):
+    """The unit vector from the scene towards the camera (mplot3d's elevation, azimuth)."""
+    elev, azim = np.radians([elev_deg, azim_deg])
     return np.array([math.cos(elev) * math.cos(azim), math.cos(elev) * math.sin(azim),
                      math.sin(elev)])
 
@@ -150,8 +151,12 @@ def _draw_groove(ax, surface, path):
         w = w if w @ N[1 - r] > 0 else -w  # into the other plane's tool side
         S, T = np.meshgrid(s, np.linspace(0.0, PATCH, 2))
         xyz = a[:, None, None] + u[:, None, None] * S + w[:, None, None] * T
-        ax.plot_surface(*xyz, color=SURFACE_COLOR, alpha=0.3, linewidth=0, shade=False)
+        ax.plot_surface(*xyz, color=("0.45", "0.7")[r], alpha=0.4, linewidth=0, shade=False)
+        edge = xyz.reshape(3, -1).T[[0, 1, 3, 2, 0]]  # the flank's outline
+        ax.plot(*edge.T, color=SURFACE_COLOR, lw=0.8)
         corners.append(xyz.reshape(3, -1).T)
+    # look 20 deg off the groove's line: its V cross-section is seen, not its side
+    ax.view_init(VIEW[0], math.degrees(math.atan2(u[1], u[0])) - 20.0)
     return np.vstack(corners)
 
 
@@ -193,14 +198,14 @@ def spatial_scene(result):
     surface = result.scenario.surface.build()
     tool = tool_points(result)
     desired = np.column_stack([result.x_des, result.y_des, result.z_des])
-    view_dir = _view_direction()
     fig = Figure(figsize=FRAME_SIZE, layout="constrained")
     # drawn in the order added (surface first), not depth-sorted: the arm and the arrows
     # stay visible in front of a translucent surface patch they are under
     ax = fig.add_subplot(projection="3d", computed_zorder=False)
     ax.view_init(*VIEW)
     art = SimpleNamespace()
-    bounds = draw_surface(ax, result, surface, desired)
+    bounds = draw_surface(ax, result, surface, desired)  # may turn the camera
+    view_dir = _view_direction(ax.elev, ax.azim)
     lam_all = np.concatenate([np.ravel(result.lam), np.ravel(result.lam_hat), [0.0]])
     reach = min(FORCE_SCALE * float(np.nanmax(np.abs(lam_all))), 0.3)
     reach = reach if math.isfinite(reach) else 0.3  # a diverged run's force must not

@@ -7,10 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from sensorless.errors import ConfigError
 from sensorless.robots import crs_a465 as a465
+from sensorless.plant import ConstrainedPlant
+from sensorless.robots import interface as rb
 from sensorless.robots import planar
+from sensorless.robots import planar_loop  # noqa: F401  (the planar bundle's kernels)
 from sensorless.robots.planar import PlanarArm, PlanarArmConfig
 from sensorless.surfaces import InclinedLine
 from sensorless.trajectories import PaperForceProfile, QuinticMove, build_references
@@ -188,6 +192,65 @@ def test_constrained_forward_dynamics_on_a_line_matches_pinocchio(pin, n):
             assert close(ours, qdd_pin)
             assert close([ours_lam], [lam_pin])
         assert abs(J_phi @ qdd + gamma) <= 1e-10 * (1 + np.abs(qdd).max())  # on the line
+
+
+@njit(cache=True)
+def _loop_kernels(robot, surface, q, qd, tau, p, z, work, H, N, x, J, jdqd, H2, N2, f):
+    """What the compiled loop runs on the planar bundle, whose n is a compile-time
+    constant (planar_loop): the plant's contact terms, the GPI observer's H^-1 (tau - N)
+    and eq. (25); returns lam_hat of eq. (25)."""
+    kin = rb.at(robot, q)
+    rb.contact_terms(robot, kin, q, qd, p, x, H, N, J, jdqd)
+    rb.inertia_and_forces(robot, kin, q, qd, p, H2, N2)
+    rb.free_acceleration(robot, kin, q, qd, tau, p, work, f)
+    return rb.force_from_disturbance(robot, surface, kin, q, p, z, work)
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_the_loops_constant_n_kernels_match_pinocchio_and_the_array_kernels(pin, n):
+    """The kernels as the compiled loop runs them (n a constant of the bundle's type, loops
+    unrolled, H and N in one pass) against Pinocchio (crba, rnea, aba, forwardDynamics with
+    the line constraint) and, bit for bit, against the kernels that take n from q.shape
+    (the same operations in the same order)."""
+    arm = random_arm(n, 60 + n)
+    model, data, tool = pinocchio_arm(pin, arm)
+    surface = InclinedLine(angle_deg=68.0, offset=0.35)
+    plant = ConstrainedPlant(arm, surface, baumgarte=0.0)  # no stabilisation: gamma = Jdot_phi qd
+    robot, line, p = arm.bundle(), surface.bundle(), arm.p_nominal
+    normal = surface.J_phi_x[:2]
+    D = arm.D()
+    work = np.zeros(rb.work_size(n))
+    rng = np.random.default_rng(700 + n)
+    for q, qd, z, _ in random_states(n, 700 + n, 30):
+        tau = rng.normal(0, 10, n)
+        H, N, H2, N2, f = (np.zeros((n, n)), np.zeros(n), np.zeros((n, n)), np.zeros(n),
+                           np.zeros(n))
+        x, J, jdqd = np.zeros(3), np.zeros((3, n)), np.zeros(3)
+        lam_hat = _loop_kernels(robot, line, q, qd, tau, p, z, work, H, N, x, J, jdqd, H2,
+                                N2, f)
+        for ours, array_kernel in ((H, arm.H(q)), (H2, arm.H(q)), (N, arm.N(q, qd)),
+                                   (N2, arm.N(q, qd)), (x, arm.fk(q)), (J, arm.jacobian(q)),
+                                   (jdqd, arm.jacobian_dot_qd(q, qd))):
+            assert np.array_equal(ours, array_kernel)
+        assert close(H, pin.crba(model, data, q))
+        assert close(N, pin.rnea(model, data, q, qd, np.zeros(n)) + D @ qd)
+        assert close(f, pin.aba(model, data, q, qd, tau - D @ qd))
+        # eq. (25): u = (J J^T)^-1 J H z over the controlled task rows, lam = n . u
+        rows = 3 if n >= 3 else 2
+        Jm = J[:rows]
+        u = np.linalg.solve(Jm @ Jm.T, Jm @ (H @ z))
+        assert close([lam_hat], [normal @ u[:2]])
+        # the plant's constrained dynamics (Schur complement on one Cholesky factor)
+        qdd, lam = plant.dynamics(q, qd, tau)
+        pin.forwardKinematics(model, data, q, qd, np.zeros(n))
+        J_pin = normal @ pin.computeFrameJacobian(model, data, q, tool,
+                                                  pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:2]
+        gamma = normal @ pin.getFrameClassicalAcceleration(
+            model, data, tool, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).linear[:2]
+        qdd_pin = pin.forwardDynamics(model, data, q, qd, tau - D @ qd, J_pin[None, :],
+                                      np.array([gamma]))
+        assert close(qdd, qdd_pin)
+        assert close([lam], [data.lambda_c[0]])
 
 
 # --- physics without an oracle ------------------------------------------------------------
@@ -469,4 +532,4 @@ def test_plant_terms_is_the_single_kernels_at_once(n):
         kernel(arm.constants, q, qd, arm.p_nominal, x, H, N, J, a)
         for fused, single in ((x, arm.fk(q)), (H, arm.H(q)), (N, arm.N(q, qd)),
                               (J, arm.jacobian(q)), (a, arm.jacobian_dot_qd(q, qd))):
-            assert np.max(np.abs(fused - np.asarray(single))) <= 1e-13  # summation order only
+            assert np.array_equal(fused, np.asarray(single))  # the same operations, in order

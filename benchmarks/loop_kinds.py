@@ -6,7 +6,8 @@
 (a) `loop.closed_loop` on paper-fig2-3 (10 s at 1 kHz, RK4), this checkout;
 (a0) the same at git REV (default d33dc3e, before issue 11), exported with `git archive`
      and run in a child process in the same run, as the baseline of the 1.1x target;
-(p) planar-5link-line, 10 s at 1 kHz, RK4 (target <= 15 ms);
+(p) planar-5link-line, 10 s at 1 kHz, RK4 (target <= 15 ms, set where (a0) took 4.4 ms;
+    also reported: (p) / (a0) and 15 ms scaled by (a0) / 4.4 ms);
 (s) simulate() end to end on paper-fig2-3, and its ratio to (a) (target <= 1.25x).
 Each figure: median (min) of N repeats after a warm-up (compilation excluded), in process
 CPU time (time.process_time), which the other sessions sharing the host inflate much less
@@ -97,6 +98,11 @@ def main(argv=None):
     results["s_simulate"] = _summary(_times(simulate, lambda: scenario, opts.repeats))
     results["ratio_new_over_old_median"] = (results["a_paper_loop"]["median_ms"]
                                             / results["a0_old_paper_loop"]["median_ms"])
+    # the 15 ms target was set on a host where (a0) took 4.4 ms: the same target on this
+    # host's scale (the old loop measured in this run) is 15 ms x (a0) / 4.4 ms
+    results["ratio_planar_over_old_median"] = (results["p_planar_5link_loop"]["median_ms"]
+                                               / results["a0_old_paper_loop"]["median_ms"])
+    results["planar_target_scaled_ms"] = 15.0 * results["a0_old_paper_loop"]["median_ms"] / 4.4
     results["ratio_simulate_over_loop_median"] = (results["s_simulate"]["median_ms"]
                                                   / results["a_paper_loop"]["median_ms"])
     results["load_average_end"] = os.getloadavg()[0]

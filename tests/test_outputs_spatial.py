@@ -279,3 +279,25 @@ def test_chromium_shows_the_spatial_report(runs, tmp_path, monkeypatch):
     assert cli.main(["report", str(folder), "--out", str(html_path), "--quiet"]) == 0
     assert html_path.read_text().count("<img ") == 2  # force and tool figures
     assert_loads_cleanly(html_path, ARTIFACTS / "report-spatial.png", monkeypatch)
+
+
+def test_compare_outputs_of_the_groove_draw_and_name_each_constraint(runs, tmp_path):
+    """compare's table and overlays on m = 2 (rows made from the saved run: no simulation)."""
+    from sensorless import compare
+
+    result, _ = runs["panda-groove"]
+    rows = [compare.run_one(result.scenario, compare.Combination(e, compare.PAPER_CONTROLLER),
+                            lambda s: result) for e in ("gpi-k2", "momentum")]
+    compare.write_outputs(rows, result.scenario, tmp_path)
+    text = (tmp_path / "comparison.md").read_text()
+    assert "orientation error deg" in text and "abs(ϕ error)" not in text
+    assert "m = 2 constraints" in text and "(x, y, z)" in text
+    figure = compare.figures(rows, result.scenario)["force_tracking.png"]
+    startup = figure.axes[0]  # the estimators' row, start-up panel: 2 runs x 2 constraints
+    drawn = [line.get_ydata() for line in startup.lines if line.get_gid()]
+    assert len(drawn) == 4
+    for r in range(2):
+        expected = (result.lam - result.lam_des)[:len(drawn[r]), r]
+        np.testing.assert_array_equal(drawn[r], expected)
+    labels = [t.get_text() for ax in figure.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+    assert any(label.endswith("constraint 2") for label in labels)

@@ -488,6 +488,9 @@ MD_COLUMNS = (
     (f"chattering N m<br>RMS ‖τ > {CHATTER_HZ:g} Hz‖", ("chattering_Nm",), 4),
 )
 
+# An arm in 3-D: its orientation error is the rotation angle of R_d^T R
+SPATIAL_MD_HEADINGS = {("max_abs_orientation_error_deg",): "orientation error deg<br>max"}
+
 
 def _md_cells(row, window):
     if row.status == "not run":
@@ -535,6 +538,15 @@ def markdown_text(rows, base, total_runtime=None) -> str:
               "Tip error: the Euclidean distance of the tool point from its desired position. "
               f"Chattering: RMS of the Euclidean norm of the commanded torque's part above "
               f"{CHATTER_HZ:g} Hz (zero-phase 2nd-order Butterworth high-pass)."]
+    spatial = getattr(base.surface.build(), "spatial", False)
+    if spatial:
+        m = getattr(base.surface.build(), "constraints", 1)
+        lines += ["", "Arm in 3-D: the tip error is over (x, y, z) and the orientation error "
+                  "is the rotation angle of R_dᵀR (the tool frame against its desired one)."
+                  + (f" m = {m} constraints: the force figures are the RMS of the Euclidean "
+                     "norm of the per-constraint error vector and the largest error of any "
+                     "constraint; the mean is of the sum over the constraints; the figures "
+                     "draw each constraint." if m > 1 else "")]
     sensing_used = list(dict.fromkeys(r.combination.sensing for r in rows))
     if any(s is not None for s in sensing_used):
         lines += ["", "Sensing conditions: " + "; ".join(
@@ -549,7 +561,8 @@ def markdown_text(rows, base, total_runtime=None) -> str:
         lines += ["", f"## {condition_title(sensing, recovery)}"]
         for window, (a, b) in windows(base).items():
             lines += ["", f"### {window_title(window, a, b)}", ""]
-            head = ["estimator", "controller", "contact"] + [h for h, _, _ in MD_COLUMNS]
+            head = ["estimator", "controller", "contact"] + [
+                SPATIAL_MD_HEADINGS.get(keys, h) if spatial else h for h, keys, _ in MD_COLUMNS]
             lines.append("| " + " | ".join(head) + " |")
             lines.append("|" + "|".join(["---"] * 3 + ["---:"] * len(MD_COLUMNS)) + "|")
             for row in group:
@@ -617,16 +630,24 @@ def figures(rows, base) -> dict:
                 entries = []
                 for i, row in enumerate(group):
                     look = plots.Look(**plots.series_style(i), lw=1.1, zorder=2.0 + 0.01 * i)
-                    y = getattr(row, attr)
-                    panel.plot(row.t, y, look, STARTUP)
                     label = {"estimators": estimator_label(row.combination.estimator),
                              "controllers": row.combination.controller}.get(
                         title.split(",")[0], row.combination.label)
                     if row.status == "diverged":
                         label += f" (diverged at {row.diverged_at:.3f} s)"
-                        ax = panel.main if row.t[-1] >= STARTUP else panel.startup
-                        ax.plot(row.t[-1], y[-1], "x", color=look.color)
-                    entries.append((look, label))
+                    # m > 1 constraints: one line per constraint, the r-th dotted after the
+                    # first (the run's colour), each named in the legend
+                    y_all = np.reshape(getattr(row, attr), (len(row.t), -1))
+                    for r in range(y_all.shape[1]):
+                        y = y_all[:, r]
+                        look_r = look if r == 0 else plots.Look(look.color, (0, (1, 1.5 * r)),
+                                                                look.lw, look.zorder)
+                        panel.plot(row.t, y, look_r, STARTUP)
+                        if row.status == "diverged":
+                            ax = panel.main if row.t[-1] >= STARTUP else panel.startup
+                            ax.plot(row.t[-1], y[-1], "x", color=look.color)
+                        entries.append((look_r, label if y_all.shape[1] == 1
+                                        else f"{label}, constraint {r + 1}"))
                 panel.startup.set_ylabel(ylabel)
                 plots._title(panel, title)
                 event_entries = plots._mark_events([panel], marks, STARTUP)

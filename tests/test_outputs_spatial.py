@@ -293,8 +293,13 @@ def test_compare_outputs_of_the_groove_draw_and_name_each_constraint(runs, tmp_p
     assert "orientation error deg" in text and "abs(ϕ error)" not in text
     assert "m = 2 constraints" in text and "(x, y, z)" in text
     figure = compare.figures(rows, result.scenario)["force_tracking.png"]
-    startup = figure.axes[0]  # the estimators' row, start-up panel: 2 runs x 2 constraints
-    drawn = [line.get_ydata() for line in startup.lines if line.get_gid()]
+    # the estimators' row: 2 runs x 2 constraints, each series' first part from t = 0
+    first = {}
+    for ax in figure.axes:
+        for line in ax.lines:
+            if (line.get_gid() or "").startswith("row0/"):
+                first.setdefault(line.get_gid(), line.get_ydata())
+    drawn = [first[gid] for gid in sorted(first)]
     assert len(drawn) == 4
     for r in range(2):
         expected = (result.lam - result.lam_des)[:len(drawn[r]), r]

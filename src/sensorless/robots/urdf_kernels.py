@@ -2,9 +2,9 @@
 
 The kernels of the `urdf` robot kind (`robots.urdf` parses the URDF with Pinocchio and
 fills `constants`; Pinocchio is never called here). All are @njit(cache=True,
-error_model="numpy"), write into their last argument, allocate nothing on the heap (their
-n-vectors live in a fixed block on the stack, as in `robots.planar`) and take n from
-`constants`.
+error_model="numpy", fastmath=_FAST), write into their last argument, allocate nothing on
+the heap (their n-vectors live in a fixed block on the stack, as in `robots.planar`) and
+take n from `constants`.
 
 Convention (SPATIAL_INTERFACE.md): every spatial quantity is in WORLD axes, and spatial
 vectors are taken at the WORLD ORIGIN O (Featherstone's "absolute" coordinates): a motion
@@ -47,6 +47,12 @@ from numba.core import cgutils
 from numba.extending import intrinsic, overload
 
 N_MAX = 12  # joints a chain may have (the stack blocks are sized for it)
+# Multiply-adds contracted to FMA instructions: about 4 % of a panda-table-circle run
+# (benchmarks/README.md). It changes round-off only: the kernels still agree with
+# Pinocchio to 1e-10 relative (tests/test_urdf_robot.py), and the three URDF scenarios'
+# runs stay within 7.8e-13 rad in q and 1.5e-7 N in the contact force of the uncontracted
+# kernels' (measured 2026-12-23). Results depend on the host having FMA.
+_FAST = {"contract"}
 
 # --- constants layout ------------------------------------------------------------------
 C_N = 0          # number of joints n
@@ -177,12 +183,12 @@ def _vec_impl(arr, w, off):
 
 # --- small vector algebra on tuples --------------------------------------------------------
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _motion_cross(w0, w1, w2, v0, v1, v2, a0, a1, a2, l0, l1, l2):
     """(w, v) x (a, l) = (w x a, w x l + v x a): derivative of a motion fixed in a body
     moving with (w, v)."""
@@ -192,7 +198,7 @@ def _motion_cross(w0, w1, w2, v0, v1, v2, a0, a1, a2, l0, l1, l2):
     return c0, c1, c2, d0 + e0, d1 + e1, d2 + e2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _force_cross(w0, w1, w2, v0, v1, v2, n0, n1, n2, f0, f1, f2):
     """(w, v) x* (n, f) = (w x n + v x f, w x f)."""
     c0, c1, c2 = _cross(w0, w1, w2, n0, n1, n2)
@@ -201,7 +207,7 @@ def _force_cross(w0, w1, w2, v0, v1, v2, n0, n1, n2, f0, f1, f2):
     return c0 + d0, c1 + d1, c2 + d2, e0, e1, e2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _apply_inertia(I, o, w0, w1, w2, v0, v1, v2):
     """I (w, v) = (Ibar w + h x v, m v - h x w) for the 10 numbers at I[o:o+10]:
     m, h (3), Ibar (xx, xy, yy, xz, yz, zz)."""
@@ -218,7 +224,7 @@ def _apply_inertia(I, o, w0, w1, w2, v0, v1, v2):
 
 # --- forward kinematics ---------------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def forward_kinematics(c, q, kin):
     """World pose of every joint frame, their motion subspaces and the tool frame, into
     kin (arrays; the kernels call `_fk` on pointers)."""
@@ -226,7 +232,7 @@ def forward_kinematics(c, q, kin):
     _fk(_data(c), _vec(q, w, _IN_Q), _data(kin))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def _fk(c, q, kin):
     """forward_kinematics on pointers."""
     n = int(c[C_N])
@@ -356,14 +362,14 @@ def _fk(c, q, kin):
         kin[K_Q + j] = q[j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def forward_kinematics_if_new(c_, kin_, q_):
     """forward_kinematics unless kin holds it for q already (arrays)."""
     w = _scratch()
     _ensure(_data(c_), _data(kin_), _vec(q_, w, _IN_Q))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _ensure(c, kin, q):
     """kin computed for this q (recomputed if it holds another configuration)."""
     n = int(c[C_N])
@@ -375,7 +381,7 @@ def _ensure(c, kin, q):
 
 # --- world link inertias ------------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _world_inertias(c, kin, p, n, w):
     """Each link's inertia at O in world axes (m, h, Ibar) into w[_I + 10 j], from its
     dynamic parameters in its joint frame: h' = R h_l, Ibar_o = R Ibar_l R^T, then the
@@ -420,7 +426,7 @@ def _world_inertias(c, kin, p, n, w):
         w[i + 9] = t20 * r20 + t21 * r21 + t22 * r22 + d - m * o2 * o2 - 2.0 * h2 * o2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _link_inertias(c, kin, p, n, w, remember=True):
     """_world_inertias, reused from kin when it holds them for these parameters (H and N
     at one q and p, as the observer asks for them); True if reused. remember=False: what
@@ -448,7 +454,7 @@ def _link_inertias(c, kin, p, n, w, remember=True):
     return ok
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _velocities(kin, qd, n, w, off):
     """V_j = V_(j-1) + S_j qd_j into w[off + 6 j : off + 6 j + 6]."""
     v0 = v1 = v2 = v3 = v4 = v5 = 0.0
@@ -467,7 +473,7 @@ def _velocities(kin, qd, n, w, off):
 
 # --- the kernels --------------------------------------------------------------------------
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def tool_pose(c_, kin_, q_, x):
     """x (12,): the tool point p (world, m), then the tool frame's rotation R (row-major,
     tool frame -> world)."""
@@ -480,7 +486,7 @@ def tool_pose(c_, kin_, q_, x):
         x[3 + a] = kin[K_TOOL_R + a]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def jacobian(c_, kin_, q_, J):
     """J (6, n): (v, w) of the tool point = J qd, world axes (Pinocchio's frame Jacobian
     LOCAL_WORLD_ALIGNED at the tool point); columns after the tool's joint are zero."""
@@ -491,7 +497,7 @@ def jacobian(c_, kin_, q_, J):
     _jacobian_into(c, kin, int(c[C_N]), _data(J), Jr, Jc)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _jacobian_into(c, kin, n, Jp, Jr, Jc):
     """The tool Jacobian (see jacobian) into Jp with strides (Jr, Jc)."""
     k = int(c[C_TOOL_JOINT])
@@ -512,7 +518,7 @@ def _jacobian_into(c, kin, n, Jp, Jr, Jc):
         Jp[5 * Jr + j * Jc] = a2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _jacobian_dot_columns(c, kin, qd, n, w, Jdp, Jdr, Jdc, want_matrix, have_velocities=False):
     """dJ/dt column by column (into Jd if want_matrix); returns Jdot qd (6 floats):
     dS_j/dt = V_j x S_j; column j of J at the point p is (s_l + s_a x p, s_a), so its
@@ -554,7 +560,7 @@ def _jacobian_dot_columns(c, kin, qd, n, w, Jdp, Jdr, Jdc, want_matrix, have_vel
     return a0, a1, a2, a3, a4, a5
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def jacobian_dot(c_, kin_, q_, qd_, Jd):
     """dJ/dt (6, n) along qd."""
     w = _scratch()
@@ -565,7 +571,7 @@ def jacobian_dot(c_, kin_, q_, qd_, Jd):
     _jacobian_dot_columns(c, kin, qd, int(c[C_N]), w, Jdp, Jdr, Jdc, True)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def jacobian_dot_qd(c_, kin_, q_, qd_, a):
     """Jdot qd (6,): the tool point's classical acceleration (and the angular one) at
     qdd = 0."""
@@ -576,7 +582,7 @@ def jacobian_dot_qd(c_, kin_, q_, qd_, a):
                                                                w, 0, 0, False)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def inertia(c_, kin_, q_, p_, H):
     """H(q) (n, n) by the composite-rigid-body algorithm: H_ij = S_i . (I^c_j S_j) for
     i <= j, I^c_j = sum_(k >= j) I_k (world coordinates at O)."""
@@ -589,7 +595,7 @@ def inertia(c_, kin_, q_, p_, H):
     _crba(kin, n, w, _link_inertias(c, kin, p, n, w), Hp, Hr, Hc)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _crba(kin, n, w, reused, Hp, Hr, Hc, remember=True):
     """H into Hp (strides Hr, Hc) from the link inertias in w[_I] (made composite there),
     or copied from kin when it holds H for them (`reused`: _link_inertias found them);
@@ -619,7 +625,7 @@ def _crba(kin, n, w, reused, Hp, Hr, Hc, remember=True):
         kin[K_H_VALID] = 1.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _backward(kin, w, n, tau, add):
     """Newton-Euler's backward pass: tau_j = S_j . sum_(k >= j) F_k (or tau_j += it, `add`)
     for the link wrenches F_k at O, world axes, in w[_F + 6 k]."""
@@ -641,7 +647,7 @@ def _backward(kin, w, n, tau, add):
             tau[j] = t
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _rnea(c, kin, qd, p, n, w, tau, with_velocity, have_inertias=False):
     """tau = C(q, qd) qd + g(q) (with_velocity) or g(q), by Newton-Euler at qdd = 0;
     the link velocities along qd are left in w[_V]. have_inertias: w[_I] holds the link
@@ -680,7 +686,7 @@ def _rnea(c, kin, qd, p, n, w, tau, with_velocity, have_inertias=False):
     _backward(kin, w, n, tau, False)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def nonlinear_forces(c_, kin_, q_, qd_, p_, N):
     """N = C(q, qd) qd + D qd + g(q) (n,), eq. (11), by Newton-Euler at qdd = 0."""
     w = _scratch()
@@ -693,7 +699,7 @@ def nonlinear_forces(c_, kin_, q_, qd_, p_, N):
         N[j] += p[10 * n + j] * qd[j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
     """tool_pose into x, inertia into H, nonlinear_forces into N, jacobian into J and
     jacobian_dot_qd into jdqd at (q, qd), in one pass (robots.interface.contact_terms):
@@ -723,7 +729,7 @@ def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
     _crba(kin, n, w, reused, _data(H), Hr, Hc, False)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def gravity(c_, kin_, q_, p_, g):
     """g(q) (n,)."""
     w = _scratch()
@@ -745,7 +751,7 @@ def gravity(c_, kin_, q_, p_, g):
 # parameters; C's column j is the case v = e_j: W_k = S_j (k >= j), and
 # A_k = V_j x S_j + 1/2 S_j x V_k.
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _yi_column(col, a0, a1, a2, l0, l1, l2):
     """Column `col` of the 6 x 10 matrix Y_I(x) with Y_I(x) pi = I x for the motion
     x = (a, l) in the link frame (pi in Pinocchio's order): (moment, force)."""
@@ -770,7 +776,7 @@ def _yi_column(col, a0, a1, a2, l0, l1, l2):
     return 0.0, 0.0, a2, 0.0, 0.0, 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _to_link(kin, kk, w0, w1, w2, v0, v1, v2):
     """A motion at O in world axes, in joint frame k (at o_k, local axes)."""
     o0, o1, o2 = kin[kk + K_O], kin[kk + K_O + 1], kin[kk + K_O + 2]
@@ -784,7 +790,7 @@ def _to_link(kin, kk, w0, w1, w2, v0, v1, v2):
             kin[kk + 2] * u0 + kin[kk + 5] * u1 + kin[kk + 8] * u2)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _link_terms(kin, kk, k, w, qd, v, a, A0, A1, A2, A3, A4, A5):
     """What link k's 6 x 10 regressor block needs (see regressor), with A (the polarised
     acceleration of link k-1 at O, world) advanced to link k: returns A_k and, in the link
@@ -824,7 +830,7 @@ def _link_terms(kin, kk, k, w, qd, v, a, A0, A1, A2, A3, A4, A5):
             ww)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
 def _block_row(ta0, ta1, ta2, tl0, tl1, tl2, l0, l1, l2, al0, al1, al2, P00, P11, P22, P01,
                P02, P12, ww):
     """The 10 entries t . B_col of a link's regressor block (_link_terms) for the motion
@@ -845,7 +851,7 @@ def _block_row(ta0, ta1, ta2, tl0, tl1, tl2, l0, l1, l2, al0, al1, al2, P00, P11
             ta0 * P12 - ta1 * P02 + ta2 * al2)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def regressor(c_, kin_, q_, qd_, v_, a_, Y):
     """Slotine-Li regressor Y(q, qd, v, a) (n, 11 n), eq. (30):
     Y p = H(q) a + C(q, qd) v + D qd + g(q), columns in the order of p (robots.urdf)."""
@@ -884,7 +890,7 @@ def regressor(c_, kin_, q_, qd_, v_, a_, Y):
             Yp[i * Yr + (10 * n + j) * Yc] = qd[i] if i == j else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
     """tau += Y(q, qd, v, a) p (n,) and grad = Y^T s (11 n,), without forming Y: what eqs.
     (31) and (32) need of it (robots.interface.regressor_products). Per link k, with its
@@ -954,7 +960,7 @@ def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
         gp[10 * n + j] = qd[j] * s[j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FAST)
 def coriolis(c_, kin_, q_, qd_, p_, C):
     """C(q, qd) (n, n) in Christoffel form (Hdot - 2 C skew): column j is the bilinear
     Newton-Euler above with v = e_j."""

@@ -245,5 +245,8 @@ def spatial_scene(result):
         clock.set_text(f"t = {result.t[k]:5.2f} s\n" + "\n".join(
             f"lam{sub(r)} {lam[k, r]:6.1f} N  est. {lam_hat[k, r]:6.1f} N" for r in range(m)))
 
+    draw(0)
+    fig.draw_without_rendering()  # the constrained layout, once: frames only move artists,
+    fig.set_layout_engine("none")  # and re-solving it per frame cost a third of the time
     draw.artists = art
     return fig, draw

@@ -176,7 +176,7 @@ def draw_surface(ax, result, surface, path) -> np.ndarray:
 
 
 def _equal_limits(ax, points):
-    lo, hi = np.min(points, axis=0), np.max(points, axis=0)
+    lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)  # a diverged run's NaN
     centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + 0.05
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
@@ -245,7 +245,8 @@ def spatial_scene(result):
         clock.set_text(f"t = {result.t[k]:5.2f} s\n" + "\n".join(
             f"lam{sub(r)} {lam[k, r]:6.1f} N  est. {lam_hat[k, r]:6.1f} N" for r in range(m)))
 
-    draw(0)
+    if K:
+        draw(0)
     fig.draw_without_rendering()  # the constrained layout, once: frames only move artists,
     fig.set_layout_engine("none")  # and re-solving it per frame cost a third of the time
     draw.artists = art

@@ -1,13 +1,14 @@
 """Issue 11 benchmarks: the kind-parametrised loop against the old 3-joint loop, the planar
 5-link arm, and simulate() against the loop alone - medians of one run.
 
-    python benchmarks/loop_kinds.py [--old REV] [--repeats N]
+    python benchmarks/loop_kinds.py [--old REV] [--old-planar REV] [--repeats N]
 
 (a) `loop.closed_loop` on paper-fig2-3 (10 s at 1 kHz, RK4), this checkout;
 (a0) the same at git REV (default d33dc3e, before issue 11), exported with `git archive`
      and run in a child process in the same run, as the baseline of the 1.1x target;
 (p) planar-5link-line, 10 s at 1 kHz, RK4 (target <= 15 ms, set where (a0) took 4.4 ms;
     also reported: (p) / (a0) and 15 ms scaled by (a0) / 4.4 ms);
+(p0) with --old-planar REV: planar-5link-line at git REV (a child process, as (a0));
 (s) simulate() end to end on paper-fig2-3, and its ratio to (a) (target <= 1.25x).
 Each figure: median (min) of N repeats after a warm-up (compilation excluded), in process
 CPU time (time.process_time), which the other sessions sharing the host inflate much less
@@ -35,7 +36,7 @@ import numpy as np
 from sensorless import scenarios
 from sensorless.loop import closed_loop
 from sensorless.simulate import loop_arguments, prepare
-prep = prepare(scenarios.load("paper-fig2-3"))
+prep = prepare(scenarios.load(sys.argv[2] if len(sys.argv) > 2 else "paper-fig2-3"))
 args = loop_arguments(prep)
 call = (lambda a: closed_loop(*a)) if isinstance(args, tuple) and len(args) == 7 else closed_loop
 call(args)
@@ -74,6 +75,8 @@ def _summary(ts):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--old", default="d33dc3e")
+    parser.add_argument("--old-planar", default="",
+                        help="also time planar-5link-line at this git revision (p0)")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "loop_kinds.json"))
     opts = parser.parse_args(argv)
@@ -82,12 +85,18 @@ def main(argv=None):
     from sensorless.simulate import loop_arguments, prepare, simulate
 
     results = {"load_average_start": os.getloadavg()[0]}
-    with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, PYTHONPATH=str(export(opts.old, Path(tmp)) / "src"))
-        old = json.loads(subprocess.run([sys.executable, "-c", CHILD, str(opts.repeats)],
-                                        env=env, capture_output=True, text=True,
-                                        check=True).stdout)
-    results["a0_old_paper_loop"] = {"rev": opts.old, **_summary(old)}
+    def old_loop(rev, name):
+        with tempfile.TemporaryDirectory() as tmp:
+            env = dict(os.environ, PYTHONPATH=str(export(rev, Path(tmp)) / "src"))
+            return json.loads(subprocess.run(
+                [sys.executable, "-c", CHILD, str(opts.repeats), name], env=env,
+                capture_output=True, text=True, check=True).stdout)
+
+    results["a0_old_paper_loop"] = {"rev": opts.old, **_summary(old_loop(opts.old,
+                                                                         "paper-fig2-3"))}
+    if opts.old_planar:
+        results["p0_old_planar_5link_loop"] = {
+            "rev": opts.old_planar, **_summary(old_loop(opts.old_planar, "planar-5link-line"))}
     prep = prepare(scenarios.load("paper-fig2-3"))
     results["a_paper_loop"] = _summary(_times(closed_loop, lambda: loop_arguments(prep),
                                               opts.repeats))
@@ -102,6 +111,10 @@ def main(argv=None):
     # host's scale (the old loop measured in this run) is 15 ms x (a0) / 4.4 ms
     results["ratio_planar_over_old_median"] = (results["p_planar_5link_loop"]["median_ms"]
                                                / results["a0_old_paper_loop"]["median_ms"])
+    if opts.old_planar:
+        results["ratio_planar_over_old_planar_median"] = (
+            results["p_planar_5link_loop"]["median_ms"]
+            / results["p0_old_planar_5link_loop"]["median_ms"])
     results["planar_target_scaled_ms"] = 15.0 * results["a0_old_paper_loop"]["median_ms"] / 4.4
     results["ratio_simulate_over_loop_median"] = (results["s_simulate"]["median_ms"]
                                                   / results["a_paper_loop"]["median_ms"])

@@ -5,10 +5,10 @@ the loop before issue 11, processes interleaved - median and range over processe
                                      [--old-tree DIR]
 
 Each process (a fresh `python`, numba cache warm) prepares paper-fig2-3, runs the loop
-once (warm-up), then `repeats` times alternately: "as made", fresh `loop_arguments` as
-simulate() makes them, and "touched", fresh arguments whose every writeable array was
-written first (values unchanged), so that the timed call takes no page fault on memory it
-is the first to write. Each call is timed in process CPU time, with the minor page faults
+once (warm-up), then calls it `repeats` times: the first half "as made", on fresh
+`loop_arguments` as simulate() makes them (the harness of loop_kinds.py), the second half
+"touched", on fresh arguments whose every writeable array was written first (values
+unchanged), so that the timed call takes no page fault on memory it is the first to write. Each call is timed in process CPU time, with the minor page faults
 it took (getrusage). Per process: the median of each kind of call. Old (git REV, default
 d33dc3e, exported with `git archive`; --old-tree: an exported tree whose numba cache is
 already warm) and new processes alternate, old first in even rounds, so that a change of
@@ -70,7 +70,7 @@ def page_offsets(args):  # where a few hot arrays start, bytes mod 4096
 
 runs = {"as_made": [], "touched": []}
 for r in range(int(sys.argv[1])):
-    kind = "as_made" if r % 2 == 0 else "touched"
+    kind = "as_made" if 2 * r < int(sys.argv[1]) else "touched"
     args = loop_arguments(prep)
     if kind == "touched":
         touch(args)
@@ -94,6 +94,8 @@ def _process_summary(result):
     summary = {}
     for kind, runs in result["runs"].items():
         summary[kind] = {"median_ms": 1e3 * statistics.median(t for t, _ in runs),
+                         "min_ms": 1e3 * min(t for t, _ in runs),
+                         "ms": [round(1e3 * t, 3) for t, _ in runs],
                          "page_faults": [f for _, f in runs]}
     summary["page_offsets"] = result["page_offsets"]
     return summary
@@ -101,8 +103,11 @@ def _process_summary(result):
 
 def _over_processes(processes, kind):
     medians = [p[kind]["median_ms"] for p in processes]
+    floors = [p[kind]["min_ms"] for p in processes]
     return {"median_ms": statistics.median(medians), "min_ms": min(medians),
-            "max_ms": max(medians), "per_process_ms": [round(m, 3) for m in medians]}
+            "max_ms": max(medians), "per_process_ms": [round(m, 3) for m in medians],
+            "fastest_call_ms": [min(floors), max(floors)],
+            "page_faults_per_call": max(max(p[kind]["page_faults"]) for p in processes)}
 
 
 def main(argv=None):
@@ -132,8 +137,12 @@ def main(argv=None):
         results[which]["processes"] = processes[which]
     for kind in ("as_made", "touched"):
         old, new = results["old"][kind], results["new"][kind]
+        # each new process against the old one run next to it (the same round): a slow
+        # spell of the host that lasts longer than a process slows both
+        paired = sorted(n / o for n, o in zip(new["per_process_ms"], old["per_process_ms"]))
         results[f"ratio_{kind}"] = {
             "of_medians": new["median_ms"] / old["median_ms"],
+            "paired_median": statistics.median(paired), "paired_range": [paired[0], paired[-1]],
             "slowest_new_over_median_old": new["max_ms"] / old["median_ms"],
             "processes_over_1.1x": sum(m > 1.1 * old["median_ms"]
                                        for m in new["per_process_ms"])}
@@ -141,14 +150,18 @@ def main(argv=None):
     Path(opts.out).write_text(json.dumps(results, indent=2) + "\n")
     print(f"load average {results['load_average_start']:.1f} -> "
           f"{results['load_average_end']:.1f}; {opts.processes} processes each, "
-          f"median of {opts.repeats // 2}-{(opts.repeats + 1) // 2} calls per process")
+          f"medians of {(opts.repeats + 1) // 2} and {opts.repeats // 2} calls per process")
     for kind in ("as_made", "touched"):
         for which in ("old", "new"):
             r = results[which][kind]
             print(f"{kind:8s} {which}: median {r['median_ms']:.2f} ms, range "
-                  f"{r['min_ms']:.2f}-{r['max_ms']:.2f} over processes")
+                  f"{r['min_ms']:.2f}-{r['max_ms']:.2f} over processes; a process's "
+                  f"fastest call {r['fastest_call_ms'][0]:.2f}-{r['fastest_call_ms'][1]:.2f}"
+                  f" ms; at most {r['page_faults_per_call']} page faults in a call")
         ratio = results[f"ratio_{kind}"]
-        print(f"{kind:8s} new/old {ratio['of_medians']:.3f} (slowest new process "
+        print(f"{kind:8s} new/old {ratio['of_medians']:.3f}; paired by round "
+              f"{ratio['paired_median']:.3f} ({ratio['paired_range'][0]:.3f}-"
+              f"{ratio['paired_range'][1]:.3f}) (slowest new process "
               f"{ratio['slowest_new_over_median_old']:.3f}; "
               f"{ratio['processes_over_1.1x']} over 1.1x)")
 

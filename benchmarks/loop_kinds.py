@@ -73,6 +73,8 @@ def _summary(ts):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--old", default="d33dc3e")
+    parser.add_argument("--old-tree", default=None,
+                        help="an exported tree of --old with a warm numba cache")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "loop_kinds.json"))
     opts = parser.parse_args(argv)
@@ -82,7 +84,8 @@ def main(argv=None):
 
     results = {"load_average_start": os.getloadavg()[0]}
     with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, PYTHONPATH=str(export(opts.old, Path(tmp)) / "src"))
+        tree = Path(opts.old_tree) if opts.old_tree else export(opts.old, Path(tmp))
+        env = dict(os.environ, PYTHONPATH=str(tree / "src"))
         old = json.loads(subprocess.run([sys.executable, "-c", CHILD, str(opts.repeats)],
                                         env=env, capture_output=True, text=True,
                                         check=True).stdout)

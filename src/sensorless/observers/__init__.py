@@ -146,6 +146,20 @@ def _no_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     return None
 
 
+@generic
+def injected_disturbance(observer, y, z_hat, control_period, out):
+    """The observer's best estimate of the disturbance acceleration at t_k, into `out` (the
+    data of the online identification, `observers.identified`): by default its z_hat; the
+    GPI observer's is what eq. (16) applies over the period, taken back to t_k
+    (docs/identification.md §3.1)."""
+
+
+@implement(injected_disturbance)
+def _z_hat_itself(observer, y, z_hat, control_period, out):
+    for j in range(z_hat.shape[0]):
+        out[j] = z_hat[j]
+
+
 # Every module of this package is a kind that registers itself on import: adding one is
 # adding its file (see docs/extending.md).
 _FIRST = ("gpi", "momentum", "high_gain", "oracle")  # the order of the registry (CLI choices, compare)
@@ -161,4 +175,4 @@ GPIDesign = gpi.GPIDesign
 
 __all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "DisturbanceObserverConfig",
            "GPIDesign", "estimate",
-           "advance", "read_truth"]
+           "advance", "read_truth", "injected_disturbance"]

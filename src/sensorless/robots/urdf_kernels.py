@@ -421,9 +421,11 @@ def _world_inertias(c, kin, p, n, w):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _link_inertias(c, kin, p, n, w):
+def _link_inertias(c, kin, p, n, w, remember=True):
     """_world_inertias, reused from kin when it holds them for these parameters (H and N
-    at one q and p, as the plant's RK4 stages ask for them); True if reused."""
+    at one q and p, as the observer asks for them); True if reused. remember=False: what
+    is computed is not stored in kin (a caller whose configuration no later kernel asks
+    for: the plant's RK4 stages), which keeps what kin holds."""
     m = 10 * n
     ok = kin[K_IW_VALID] == 1.0
     if ok:
@@ -436,6 +438,8 @@ def _link_inertias(c, kin, p, n, w):
             w[_I + e] = kin[K_IW + e]
     else:
         _world_inertias(c, kin, p, n, w)
+        if not remember:
+            return ok
         for e in range(m):
             kin[K_P + e] = p[e]
             kin[K_IW + e] = w[_I + e]
@@ -586,9 +590,10 @@ def inertia(c_, kin_, q_, p_, H):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _crba(kin, n, w, reused, Hp, Hr, Hc):
+def _crba(kin, n, w, reused, Hp, Hr, Hc, remember=True):
     """H into Hp (strides Hr, Hc) from the link inertias in w[_I] (made composite there),
-    or copied from kin when it holds H for them (`reused`: _link_inertias found them)."""
+    or copied from kin when it holds H for them (`reused`: _link_inertias found them);
+    remember: also store it in kin (for the parameters _link_inertias stored)."""
     if reused and kin[K_H_VALID] == 1.0:
         for i in range(n):
             for j in range(n):
@@ -607,9 +612,33 @@ def _crba(kin, n, w, reused, Hp, Hr, Hc):
                  + kin[ki + 3] * f3 + kin[ki + 4] * f4 + kin[ki + 5] * f5)
             Hp[i * Hr + j * Hc] = h
             Hp[j * Hr + i * Hc] = h
-            kin[K_H + i * n + j] = h
-            kin[K_H + j * n + i] = h
-    kin[K_H_VALID] = 1.0
+            if remember:
+                kin[K_H + i * n + j] = h
+                kin[K_H + j * n + i] = h
+    if remember:
+        kin[K_H_VALID] = 1.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _backward(kin, w, n, tau, add):
+    """Newton-Euler's backward pass: tau_j = S_j . sum_(k >= j) F_k (or tau_j += it, `add`)
+    for the link wrenches F_k at O, world axes, in w[_F + 6 k]."""
+    f0 = f1 = f2 = f3 = f4 = f5 = 0.0
+    for j in range(n - 1, -1, -1):
+        f = _F + 6 * j
+        f0 += w[f]
+        f1 += w[f + 1]
+        f2 += w[f + 2]
+        f3 += w[f + 3]
+        f4 += w[f + 4]
+        f5 += w[f + 5]
+        kj = K_JOINTS + K_STRIDE * j + K_SA
+        t = (kin[kj] * f0 + kin[kj + 1] * f1 + kin[kj + 2] * f2
+             + kin[kj + 3] * f3 + kin[kj + 4] * f4 + kin[kj + 5] * f5)
+        if add:
+            tau[j] += t
+        else:
+            tau[j] = t
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -648,18 +677,7 @@ def _rnea(c, kin, qd, p, n, w, tau, with_velocity, have_inertias=False):
         e0, e1, e2, e3, e4, e5 = _apply_inertia(w, i, a0, a1, a2, a3, a4, a5)
         w[f], w[f + 1], w[f + 2] = e0 + x0, e1 + x1, e2 + x2
         w[f + 3], w[f + 4], w[f + 5] = e3 + x3, e4 + x4, e5 + x5
-    f0 = f1 = f2 = f3 = f4 = f5 = 0.0
-    for j in range(n - 1, -1, -1):
-        f = _F + 6 * j
-        f0 += w[f]
-        f1 += w[f + 1]
-        f2 += w[f + 2]
-        f3 += w[f + 3]
-        f4 += w[f + 4]
-        f5 += w[f + 5]
-        kj = K_JOINTS + K_STRIDE * j + K_SA
-        tau[j] = (kin[kj] * f0 + kin[kj + 1] * f1 + kin[kj + 2] * f2
-                  + kin[kj + 3] * f3 + kin[kj + 4] * f4 + kin[kj + 5] * f5)
+    _backward(kin, w, n, tau, False)
 
 
 @njit(cache=True, error_model="numpy")
@@ -692,7 +710,9 @@ def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
         x[3 + a] = kin[K_TOOL_R + a]
     Jr, Jc = _strides(J)
     _jacobian_into(c, kin, n, _data(J), Jr, Jc)
-    reused = _link_inertias(c, kin, p, n, w)
+    # the plant's RK4 stages: stages 2-4 are at configurations nothing else visits, stage 1
+    # reads what the observer left at the sample; so nothing is stored (140 + 98 floats)
+    reused = _link_inertias(c, kin, p, n, w, False)
     Np = _data(N)
     _rnea(c, kin, qd, p, n, w, Np, True, True)  # before _crba makes w[_I] composite
     for j in range(n):
@@ -700,7 +720,7 @@ def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
     jdqd[0], jdqd[1], jdqd[2], jdqd[3], jdqd[4], jdqd[5] = _jacobian_dot_columns(
         c, kin, qd, n, w, w, 0, 0, False, True)
     Hr, Hc = _strides(H)
-    _crba(kin, n, w, reused, _data(H), Hr, Hc)
+    _crba(kin, n, w, reused, _data(H), Hr, Hc, False)
 
 
 @njit(cache=True, error_model="numpy")
@@ -928,18 +948,7 @@ def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
         w[o + 1] = kin[kk + 3] * n0 + kin[kk + 4] * n1 + kin[kk + 5] * n2 + x1
         w[o + 2] = kin[kk + 6] * n0 + kin[kk + 7] * n1 + kin[kk + 8] * n2 + x2
         w[o + 3], w[o + 4], w[o + 5] = F0, F1, F2
-    F0 = F1 = F2 = F3 = F4 = F5 = 0.0
-    for j in range(n - 1, -1, -1):
-        o = _F + 6 * j
-        F0 += w[o]
-        F1 += w[o + 1]
-        F2 += w[o + 2]
-        F3 += w[o + 3]
-        F4 += w[o + 4]
-        F5 += w[o + 5]
-        kj = K_JOINTS + K_STRIDE * j + K_SA
-        taup[j] += (kin[kj] * F0 + kin[kj + 1] * F1 + kin[kj + 2] * F2
-                    + kin[kj + 3] * F3 + kin[kj + 4] * F4 + kin[kj + 5] * F5)
+    _backward(kin, w, n, taup, True)
     for j in range(n):  # viscous friction, D qd: Y's diagonal block qd_j
         taup[j] += p[10 * n + j] * qd[j]
         gp[10 * n + j] = qd[j] * s[j]

@@ -1,7 +1,7 @@
 """Issue 11 benchmarks: the kind-parametrised loop against the old 3-joint loop, the planar
 5-link arm, and simulate() against the loop alone - medians of one run.
 
-    python benchmarks/loop_kinds.py [--old REV] [--old-planar REV] [--repeats N]
+    python benchmarks/loop_kinds.py [--old REV] [--old-tree DIR] [--old-planar REV] [--repeats N]
 
 (a) `loop.closed_loop` on paper-fig2-3 (10 s at 1 kHz, RK4), this checkout;
 (a0) the same at git REV (default d33dc3e, before issue 11), exported with `git archive`
@@ -77,6 +77,8 @@ def main(argv=None):
     parser.add_argument("--old", default="d33dc3e")
     parser.add_argument("--old-planar", default="",
                         help="also time planar-5link-line at this git revision (p0)")
+    parser.add_argument("--old-tree", default=None,
+                        help="an exported tree of --old with a warm numba cache")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "loop_kinds.json"))
     opts = parser.parse_args(argv)
@@ -85,15 +87,16 @@ def main(argv=None):
     from sensorless.simulate import loop_arguments, prepare, simulate
 
     results = {"load_average_start": os.getloadavg()[0]}
-    def old_loop(rev, name):
+    def old_loop(rev, name, tree=None):
         with tempfile.TemporaryDirectory() as tmp:
-            env = dict(os.environ, PYTHONPATH=str(export(rev, Path(tmp)) / "src"))
+            tree = Path(tree) if tree else export(rev, Path(tmp))
+            env = dict(os.environ, PYTHONPATH=str(tree / "src"))
             return json.loads(subprocess.run(
                 [sys.executable, "-c", CHILD, str(opts.repeats), name], env=env,
                 capture_output=True, text=True, check=True).stdout)
 
-    results["a0_old_paper_loop"] = {"rev": opts.old, **_summary(old_loop(opts.old,
-                                                                         "paper-fig2-3"))}
+    results["a0_old_paper_loop"] = {"rev": opts.old, **_summary(old_loop(
+        opts.old, "paper-fig2-3", opts.old_tree))}
     if opts.old_planar:
         results["p0_old_planar_5link_loop"] = {
             "rev": opts.old_planar, **_summary(old_loop(opts.old_planar, "planar-5link-line"))}

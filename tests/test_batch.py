@@ -117,6 +117,10 @@ def test_a_second_batch_on_the_same_path_reuses_its_references(monkeypatch):
     import importlib
 
     sim = importlib.import_module("sensorless.simulate")  # the package's `simulate` is the function
+    # Start from an empty process cache: an earlier test in this process (test_scratch runs
+    # the same 0.05 s paper path) may hold these references already, and then no batch
+    # would build them (0 calls instead of the 1 this test is about).
+    monkeypatch.setattr(sim, "_PROCESS_CACHE", type(sim._PROCESS_CACHE)())
     calls = []
     build = sim.build_references
     monkeypatch.setattr(sim, "build_references", lambda *a, **k: calls.append(1) or build(*a, **k))

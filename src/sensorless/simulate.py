@@ -245,11 +245,11 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
     return prepare_with_arguments(scenario, shared=shared)[0]
 
 
-def prepare_with_arguments(scenario: Scenario, *,
-                           shared: dict | None = None) -> tuple[Prepared, LoopArguments]:
-    """`prepare`, and the `loop_arguments(prep, keep=False)` it builds to validate the
-    observer and controller: fresh, unused, so a caller that runs it without logs (a batch
-    with keep="metrics") need not build them again."""
+def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
+                           keep: bool = False) -> tuple[Prepared, LoopArguments]:
+    """`prepare`, and the `loop_arguments(prep, keep)` it builds to validate the observer
+    and controller: fresh, unused, so its caller need not build them again (simulate with
+    the logs, keep=True; a batch with keep="metrics" without them)."""
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
     # the fields are checked by the config classes themselves (config, validate); here
@@ -308,7 +308,7 @@ def prepare_with_arguments(scenario: Scenario, *,
             scenario, robot, surface, path, p_before, lam_max) or True)
     prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
                     p_believed)
-    args = loop_arguments(prep, keep=False)  # builds (and so validates) the observer and controller
+    args = loop_arguments(prep, keep=keep)  # builds (and so validates) the observer and controller
     return prep, args
 
 
@@ -489,12 +489,11 @@ def simulate(scenario: Scenario) -> Result:
     A run that diverges stops at once; the Result then holds what was computed up to that
     instant, with complete=False and a status naming the time, quantity and value.
     """
-    prep = prepare(scenario)
-    if scenario.plant.engine == "mujoco":  # loaded only when asked for
+    if isinstance(scenario, Scenario) and scenario.plant.engine == "mujoco":  # loaded only when asked for
         from .mujoco_plant import simulate_mujoco
 
-        return simulate_mujoco(prep)[0]
-    args = loop_arguments(prep)
+        return simulate_mujoco(prepare(scenario))[0]
+    prep, args = prepare_with_arguments(scenario, keep=True)  # the arguments built once
     n_done, status, joint = closed_loop(args)
     return _pack(prep, args.logs, args.stats, n_done, status, joint)
 

@@ -108,17 +108,24 @@ def test_identification_off_is_the_observer():
     assert np.array_equal(off.q, plain.q)  # the loop itself is untouched by the wrapper
 
 
+def _identified_with_model_errors(name, seeds):
+    """mean abs(lam_hat - lam) over 4.5-10 s of `name` with identification and a +-10 %
+    random model error per seed (each run complete)."""
+    errors = []
+    for seed in seeds:
+        r = simulate(scenarios.load(name, ["observer.model=identified",
+                                           "model_error.relative=0.1",
+                                           f"model_error.seed={seed}"]))
+        assert r.complete
+        errors.append(mean_abs_estimation(r))
+    return errors
+
+
 def test_identification_monte_carlo_random_model_errors():
     """+-10 % random model errors on top of Fig. 4's change (seeds 500-519, unused
     elsewhere): the 95th percentile of mean abs(lam_hat - lam) over 4.5-10 s is <= 1 N
     (issue 13; measured over seeds 0-99 and 100-199: see docs/identification.md §7)."""
-    errors = []
-    for seed in range(500, 520):
-        r = simulate(scenarios.load("paper-fig4-nominal-observer", [
-            "observer.model=identified", "model_error.relative=0.1",
-            f"model_error.seed={seed}"]))
-        assert r.complete
-        errors.append(mean_abs_estimation(r))
+    errors = _identified_with_model_errors("paper-fig4-nominal-observer", range(500, 520))
     assert np.percentile(errors, 95) <= 1.0
 
 
@@ -192,13 +199,7 @@ def test_fig2_3_identified_with_random_model_errors():
     """The fix is not tuned to the exact model: with +-10 % random model errors on
     paper-fig2-3 (seeds 600-609, unused elsewhere) the identified estimate stays within
     the figures of docs §7 (seeds 0-99)."""
-    errors = []
-    for seed in range(600, 610):
-        r = simulate(scenarios.load("paper-fig2-3", [
-            "observer.model=identified", "model_error.relative=0.1",
-            f"model_error.seed={seed}"]))
-        assert r.complete
-        errors.append(mean_abs_estimation(r))
+    errors = _identified_with_model_errors("paper-fig2-3", range(600, 610))
     # docs §7: max 0.09 N over seeds 0-99 (nominal observer: median 3.70 N); + ~30 % for
     # ten other draws
     assert max(errors) <= 0.12

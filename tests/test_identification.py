@@ -15,7 +15,7 @@ from sensorless import force_recovery, scenarios, simulate
 from sensorless.errors import ConfigError
 from sensorless.identification import IdentificationConfig, normal_force_bound
 from sensorless.loop import closed_loop
-from sensorless.observers import advance, estimate, injected_disturbance
+from sensorless.observers import advance, disturbance_lag, estimate, injected_disturbance
 from sensorless.observers import identified
 from sensorless.robots import get_robot
 from sensorless.robots import interface as rb
@@ -206,16 +206,30 @@ def test_fig2_3_identified_with_random_model_errors():
 
 
 @njit
-def _replay_gpi(observer, robot, surface, p, ys, taus, T, qd_hat, z1, injected):
-    """The observer's own kernels on a logged run: qd_hat, z1_hat and the injected
-    disturbance at every sample (numba resolves the generic kernels for the bundle, as in
-    the loop)."""
+def _replay_gpi(observer, robot, surface, p, ys, taus, T, qd_hat, z1, injected, lag):
+    """The observer's own kernels on a logged run: qd_hat, z1_hat, the injected
+    disturbance (I-2a) and the lag potential c of (I-2b) at every sample (numba resolves
+    the generic kernels for the bundle, as in the loop)."""
     for k in range(ys.shape[0]):
         y = ys[k]
         kin = rb.at(robot, y)
         estimate(observer, robot, surface, kin, y, p, qd_hat[k], z1[k])
         injected_disturbance(observer, y, z1[k], T, injected[k])
+        disturbance_lag(observer, z1[k], T, lag[k])
         advance(observer, robot, kin, y, taus[k], p, T)
+
+
+def _replay(prep, run, ys, order=2):
+    """(qd_hat, z1_hat, z_I, c) of a fresh GPI of `order` replayed on the run's torques and
+    the samples ys."""
+    sc = dataclasses.replace(prep.scenario, observer=dataclasses.replace(
+        prep.scenario.observer, order=order))
+    args = loop_arguments(prepare(sc))
+    out = [np.zeros_like(run.q) for _ in range(4)]
+    T = float(run.t[1] - run.t[0])
+    _replay_gpi(args.observer, args.robot, args.surface, np.asarray(prep.p_believed, float),
+                np.ascontiguousarray(ys), run.tau, T, *out)
+    return args, out
 
 
 def test_injected_disturbance_removes_the_observer_lag_from_q_w():
@@ -227,11 +241,9 @@ def test_injected_disturbance_removes_the_observer_lag_from_q_w():
     sc = scenarios.load("paper-fig2-3")
     prep = prepare(sc)
     r = simulate(sc)
-    args = loop_arguments(prep)  # a fresh GPI bundle on the same model
     robot, surface, p = prep.robot, prep.surface, np.asarray(prep.p_believed, float)
     T = float(r.t[1] - r.t[0])
-    qd_hat, z1, inj = np.zeros_like(r.q), np.zeros_like(r.q), np.zeros_like(r.q)
-    _replay_gpi(args.observer, args.robot, args.surface, p, r.q, r.tau, T, qd_hat, z1, inj)
+    args, (qd_hat, z1, inj, _) = _replay(prep, r, r.q)  # a fresh GPI bundle on the same model
     # the replay is the run's observer (no sensor noise on paper-fig2-3: y = q): rounding
     assert np.max(np.abs(qd_hat - r.qd_hat)) < 1e-9
     QH = np.array([surface.Q(robot, q) @ robot.H(q, p) for q in r.q])
@@ -249,6 +261,63 @@ def test_injected_disturbance_removes_the_observer_lag_from_q_w():
     assert unexplained < 0.1  # measured 0.05: the lag is (lam_2 / lam_0) z''
     # measured 7.4 -> 0.40 mN m RMS over 0.5-2.5 s; over 0.5-6 s a factor 5 at least
     assert np.sqrt(np.mean(leak_inj ** 2)) < 0.2 * np.sqrt(np.mean(leak_z1 ** 2))
+
+
+def _identifier_data(QH, z1, inj, lag, T, M=10, a=5.0):
+    """The data the fit takes at its updates (every M periods), as `observers.identified`
+    forms them, filtered by F = a / (s + a) (forward Euler, step M T): (I-2a) F[Q H z_I]
+    and (I-2b) F[Q H (z1_hat + (c - c_prev) / (M T))], c_prev = c at the last update."""
+    step = M * T * a
+    w_a, w_b, c_prev = QH[0] @ inj[0], QH[0] @ z1[0], lag[0]
+    applied, corrected = [], []
+    for k in range(0, len(z1), M):
+        applied.append(w_a.copy())
+        corrected.append(w_b.copy())
+        w_a += step * (QH[k] @ inj[k] - w_a)
+        w_b += step * (QH[k] @ (z1[k] + (lag[k] - c_prev) / (M * T)) - w_b)
+        c_prev = lag[k]
+    return np.array(applied), np.array(corrected)
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_lag_corrected_data_removes_the_lag_without_the_innovation_noise(order, rng):
+    """(I-2b), docs §3.1: c = (lam_k / lam_0) zk_hat - (T / 2) z1_hat of `disturbance_lag`
+    changes over one period by exactly (I-2a)'s innovation terms (eq. 17: zk_hat' = lam_0 e),
+    so z1_hat + dc/dt is (I-2a)'s data for every order k; the identifier differentiates c in
+    its filter F, i.e. it sees the innovation averaged over the M periods between updates
+    instead of its value at one sample. On paper-fig2-3's exact model (where Q H z = 0, so
+    that all of the filtered Q w is lag or noise) the two data remove the same lag, and with
+    paper-realistic's encoder noise and quantisation (2-sigma of a count's 1.6e-5 rad and
+    of 0.001 deg) (I-2a) aliases the innovation's noise into the fit and (I-2b) does not."""
+    sc = scenarios.load("paper-fig2-3")
+    prep = prepare(sc)
+    r = simulate(sc)
+    robot, surface, p = prep.robot, prep.surface, np.asarray(prep.p_believed, float)
+    T = float(r.t[1] - r.t[0])
+    args, (_, z1, inj, lag) = _replay(prep, r, r.q, order)
+    # the identity, per period: (c(t+T) - c(t)) / T = z_I - z1_hat; rounding of the
+    # differences of c (O(1e-2) numbers) over T = 1 ms
+    assert np.max(np.abs(np.diff(lag, axis=0) / T - (inj - z1)[:-1])) < 1e-8 * (1 + np.max(np.abs(z1)))
+    QH = np.array([surface.Q(robot, q) @ robot.H(q, p) for q in r.q])
+    quantum = 2 * np.pi / 400_000
+    noisy = quantum * np.round((r.q + rng.normal(scale=np.deg2rad(0.001), size=r.q.shape))
+                               / quantum)
+    _, (_, z1_n, inj_n, lag_n) = _replay(prep, r, noisy, order)
+    clean_a, clean_b = _identifier_data(QH, z1, inj, lag, T)
+    _, raw = _identifier_data(QH, z1, z1, np.zeros_like(lag), T)  # z1_hat, uncorrected
+    noisy_a, noisy_b = _identifier_data(QH, z1_n, inj_n, lag_n, T)
+    t = r.t[::10]
+    motion = (t >= 0.5) & (t < 6.0)
+
+    def rms(x):
+        return float(np.sqrt(np.mean(x[motion] ** 2)))
+    # the lag: both data remove most of z1_hat's filtered leak (measured 5.1-11x over the
+    # four orders; docs §3.1), by as much as each other (the ratio measured 0.98-1.02)
+    assert rms(clean_a) < 0.3 * rms(raw) and rms(clean_b) < 0.3 * rms(raw)
+    assert rms(clean_b) < 1.2 * rms(clean_a)
+    # the noise: (I-2a)'s sampled innovation passes it, (I-2b)'s averaged one does not
+    # (measured 6.9x (k = 4) to 10.3x (k = 1) less noise in the fit's data; docs §3.1)
+    assert rms(noisy_b - clean_b) < rms(noisy_a - clean_a) / 4.0
 
 
 def test_planar_arm_identified():
@@ -281,6 +350,8 @@ def test_identification_settings_are_checked():
         prepare(scenarios.load("paper-fig4-identified", ["observer.identification.horizon=0.001"]))
     with pytest.raises(ConfigError, match="observer.identification.coulomb"):
         scenarios.load("paper-fig4-identified", ["observer.identification.coulomb=1"])
+    with pytest.raises(ConfigError, match="observer.identification.disturbance_data.*'applied', 'lag-corrected'"):
+        scenarios.load("paper-fig4-identified", ["observer.identification.disturbance_data=lagged"])
 
 
 def test_standstill_bound_matches_the_jacobian():

@@ -35,6 +35,9 @@ def _boolean(obj, name):
 # first design (update_every 5 at 1 kHz), whose prior and data balance it keeps (I-6).
 RESIDUAL_PERIOD = 0.005
 
+# The identification's data (I-2a) / (I-2b), docs/identification.md §3.1.
+DISTURBANCE_DATA = ("applied", "lag-corrected")
+
 
 @dataclass(frozen=True)
 class IdentificationConfig:
@@ -69,6 +72,11 @@ class IdentificationConfig:
     # (I-12): weight an update by sigma_e^2 / (sigma_e^2 + s^2), s the static friction
     # the identified levels allow at the current speeds (docs/identification.md §5)
     static_weighting: bool = field(default=False, metadata={"unit": "—", "range": "true or false"})
+    # the data w = H_m z: "applied" (I-2a), the disturbance the observer applies (its
+    # innovation passes sensor noise); "lag-corrected" (I-2b), z_hat with its lag removed
+    # in the filtered domain from the observer's smooth states (docs/identification.md §3.1)
+    disturbance_data: str = field(default="applied", metadata={
+        "unit": "—", "range": "`applied` (I-2a) or `lag-corrected` (I-2b); docs/identification.md §3.1"})
 
     def __post_init__(self):
         validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")
@@ -84,6 +92,7 @@ class IdentificationConfig:
         _boolean(self, "static_weighting")
         validate.positive(self, "surface_speed", allowed="allowed: a positive number of m/s")
         validate.positive(self, "prior_surface")
+        validate.string(self, "disturbance_data", choices=DISTURBANCE_DATA)
 
     def forgetting(self, control_period) -> float:
         """rho of (I-6); ConfigError if the horizon is not longer than one update."""

@@ -93,15 +93,16 @@ def write_comparison(out_dir, run):
 
 def monte_carlo(seeds, relative=0.1, base="paper-fig4-nominal-observer",
                 models=("nominal", "identified"),
-                threads=None):
+                threads=None, overrides=()):
     """Mean abs(lam_hat - lam) over 4.5-10 s for random model errors of +-relative
-    (`model_error`, one seed each), per observer model: {model: array}, run as one batch."""
+    (`model_error`, one seed each), per observer model: {model: array}, run as one batch;
+    `overrides` ("key=value", as `--set`) apply to every run."""
     from .batch import simulate_batch
 
     out = {}
     for model in models:
         variants = [scenarios.load(base, [f"observer.model={model}", f"model_error.relative={relative}",
-                                          f"model_error.seed={seed}"]) for seed in seeds]
+                                          f"model_error.seed={seed}", *overrides]) for seed in seeds]
         results = simulate_batch(variants, keep="all", threads=threads)
         out[model] = np.array([np.mean(np.abs((r.lam_hat - r.lam)[_mask(r, ESTIMATION_WINDOW)]))
                                if r.complete else np.inf for r in results])
@@ -133,20 +134,24 @@ def monte_carlo_figure(errors, title) -> Figure:
 
 
 def main(argv=None) -> int:
-    """python -m sensorless.identification_figures OUT_DIR [FIRST_SEED N [BASE]]: the Monte
-    Carlo figure and its numbers (JSON) for seeds FIRST_SEED .. FIRST_SEED + N - 1 (default
-    0, 100) on BASE (default paper-fig4-nominal-observer: the model error and Fig. 4's
-    +-5 % change at 2.5 s), observer models nominal and identified."""
+    """python -m sensorless.identification_figures OUT_DIR [FIRST_SEED N [BASE]]
+    [--set KEY=VALUE ...]: the Monte Carlo figure and its numbers (JSON) for seeds
+    FIRST_SEED .. FIRST_SEED + N - 1 (default 0, 100) on BASE (default
+    paper-fig4-nominal-observer: the model error and Fig. 4's +-5 % change at 2.5 s),
+    observer models nominal and identified; each --set applies to every run (e.g.
+    observer.identification.disturbance_data=applied)."""
     import json
     import sys
     from pathlib import Path
 
     args = list(sys.argv[1:] if argv is None else argv)
+    overrides = [args[i + 1] for i, a in enumerate(args[:-1]) if a == "--set"]
+    args = [a for i, a in enumerate(args) if a != "--set" and (i == 0 or args[i - 1] != "--set")]
     out = Path(args[0] if args else ".")
     first, count = (int(args[1]), int(args[2])) if len(args) >= 3 else (0, 100)
     base = args[3] if len(args) >= 4 else "paper-fig4-nominal-observer"
     seeds = range(first, first + count)
-    errors = monte_carlo(seeds, base=base)
+    errors = monte_carlo(seeds, base=base, overrides=overrides)
     stats = {model: {"p95_N": float(np.percentile(e, 95)), "median_N": float(np.median(e)),
                      "max_N": float(np.max(e)), "diverged": int(np.sum(~np.isfinite(e)))}
              for model, e in errors.items()}
@@ -156,7 +161,7 @@ def main(argv=None) -> int:
     path = plots.save_figure(monte_carlo_figure(errors, title),
                              out / f"identification-monte-carlo-{base}-{first}-{first + count - 1}.png")
     print(json.dumps({"base": base, "seeds": [first, first + count - 1], "figure": str(path),
-                      **stats}, indent=2))
+                      "overrides": overrides, **stats}, indent=2))
     return 0
 
 

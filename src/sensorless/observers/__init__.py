@@ -160,6 +160,21 @@ def _z_hat_itself(observer, y, z_hat, control_period, out):
         out[j] = z_hat[j]
 
 
+@generic
+def disturbance_lag(observer, z_hat, control_period, out):
+    """c such that z_hat + dc/dt is the disturbance at t_k without the observer's lag, into
+    `out`, from the observer's smooth states only (the low-noise data (I-2b) of the online
+    identification, which differentiates c in its own low-pass filter): by default 0 (z_hat
+    taken as it is); the GPI observer's is (lam_k / lam_0) zk_hat - (T / 2) z1_hat
+    (docs/identification.md §3.1)."""
+
+
+@implement(disturbance_lag)
+def _no_lag(observer, z_hat, control_period, out):
+    for j in range(z_hat.shape[0]):
+        out[j] = 0.0
+
+
 # Every module of this package is a kind that registers itself on import: adding one is
 # adding its file (see docs/extending.md).
 _FIRST = ("gpi", "momentum", "high_gain", "oracle")  # the order of the registry (CLI choices, compare)
@@ -175,4 +190,4 @@ GPIDesign = gpi.GPIDesign
 
 __all__ = ["MODELS", "ORACLE_LABEL", "REGISTRY", "ObserverConfig", "DisturbanceObserverConfig",
            "GPIDesign", "estimate",
-           "advance", "read_truth", "injected_disturbance"]
+           "advance", "read_truth", "injected_disturbance", "disturbance_lag"]

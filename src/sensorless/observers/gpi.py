@@ -42,7 +42,8 @@ from .. import validate
 from ..kinds import implement, inline_into_callers, register, work_of
 from ..robots import interface as rb
 from .. import force_recovery
-from . import DisturbanceObserverConfig, advance, estimate, injected_disturbance
+from . import (DisturbanceObserverConfig, advance, disturbance_lag, estimate,
+               injected_disturbance)
 
 # What the compiled kernels read: params and state as laid out above, and scratch.
 GPIObserver = namedtuple("GPIObserver", "params state work recovery")
@@ -242,6 +243,23 @@ def gpi_injected_disturbance(observer, y, z_hat, control_period, out):
         e = y[j] - state[j]
         rate = (state[3 * n + j] if k > 1 else 0.0) + params[g + k - 1] * e
         out[j] = z_hat[j] + params[g + k] * e - 0.5 * control_period * rate
+
+
+@implement(disturbance_lag, GPIObserver)
+def gpi_disturbance_lag(observer, z_hat, control_period, out):
+    """c = (lam_k / lam_0) zk_hat - (T / 2) z1_hat: z_hat + dc/dt is (I-2a)'s disturbance
+    with its innovation terms integrated. Eq. (17) gives zk_hat' = lam_0 e, so
+    (lam_k / lam_0) zk_hat' = lam_k e, and z1_hat' is the rate (I-2a) takes half a period
+    of; for k = 1, zk_hat is z1_hat. Exactly so in the discrete observer: each period adds
+    T lam_0 e to zk_hat, so differences of c between samples are the innovation's mean
+    over them, not its value at one sample."""
+    n = z_hat.shape[0]
+    params = observer.params
+    k = int(params[0])
+    state = observer.state
+    for j in range(n):
+        g = 1 + j * (k + 2)
+        out[j] = params[g + k] / params[g] * state[(k + 1) * n + j] - 0.5 * control_period * z_hat[j]
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -10,8 +10,11 @@ docs/identification.md, (n) the paper's.
 
 Every M control periods (an update instant t_k), `estimate` samples into the scratch
     w      = H_m(y) z_I                                       disturbance torque      (I-2)
-             z_I = `injected_disturbance` of the inner observer: for GPI the disturbance
-             eq. (16) applies, without z1_hat's lag (I-2a); for momentum its z_hat
+             z_I, by `disturbance_data`: "applied" (I-2a), `injected_disturbance` of the
+             inner observer (for GPI the disturbance eq. 16 applies, without z1_hat's lag;
+             for momentum its z_hat); "lag-corrected" (I-2b), z_hat + (c - c_prev) / (M T),
+             c = `disturbance_lag` of the inner observer at this and the last update (GPI:
+             the same terms with the innovation averaged over the M periods; 0 for momentum)
     Phi    = [Y(y, qd_hat, qd_hat, qdd_f) | diag tanh(qd_hat / v_c)]   regressor      (I-3)
              (| J_t^T |lam_hat| tanh(v_t / v_ts) if surface_friction: (I-11))
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)
@@ -35,10 +38,11 @@ only y, the observer's own qd_hat, z_hat and lam_hat, and its model p_model.
 Layouts (n joints, n_p model parameters, n_s = 1 with surface_friction else 0,
 n_theta = n_p + n + n_s):
 params = (T, a, rho, M, v_c, start step, coulomb 0/1, n_p, friction gate, n_s, v_ts,
-          tangential gate, sigma_e^2, static weighting 0/1, M T / T_e), then R0 (n_theta)
+          tangential gate, sigma_e^2, static weighting 0/1, M T / T_e,
+          lag-corrected 0/1), then R0 (n_theta)
 ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2), theta (n_theta),
-         theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), R (n_theta^2),
-         Phi_f (n n_theta)
+         theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), c_prev (n),
+         R (n_theta^2), Phi_f (n n_theta)
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ from ..kinds import implement
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, normal
-from . import advance, estimate, injected_disturbance
+from . import advance, disturbance_lag, estimate, injected_disturbance
 
 # `state` is the inner observer's state (the same array), so that resetting an observer's
 # state (realtime) re-initialises its estimates and keeps the identified model.
@@ -65,8 +69,8 @@ from . import advance, estimate, injected_disturbance
 IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
 (P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_NP, P_GATE, P_NS, P_VT, P_TGATE,
- P_SE2, P_STATIC, P_DW) = range(15)
-P_HEAD = 15
+ P_SE2, P_STATIC, P_DW, P_LAG) = range(16)
+P_HEAD = 16
 I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2 = range(6)
 I_HEAD = 6
 
@@ -78,20 +82,21 @@ def ident_size(n, n_p, n_s=0):
 
 @njit(cache=True, inline="always")
 def _ident_layout(n, nth):
-    """Offsets in `ident` of th, th_applied, b, qd_f, w_f (vectors), R (nth x nth) and Pf
-    (n x nth, the last)."""
+    """Offsets in `ident` of th, th_applied, b, qd_f, w_f, c_prev (vectors), R (nth x nth)
+    and Pf (n x nth, the last)."""
     th = I_HEAD
     th_applied = th + nth
     b = th_applied + nth
     qd_f = b + nth
     w_f = qd_f + n
-    R = w_f + n
-    return th, th_applied, b, qd_f, w_f, R, R + nth * nth
+    c_prev = w_f + n
+    R = c_prev + n
+    return th, th_applied, b, qd_f, w_f, c_prev, R, R + nth * nth
 
 
 def work_size(n, n_p, n_s=0):
     nth = n_p + n + n_s
-    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 6 * n + 3 + nth
+    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + nth
 
 
 def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -> IdentifiedObserver:
@@ -115,10 +120,11 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               3.0 * config.surface_speed if config.friction_gate > 0 else 0.0,
                               config.residual_level ** 2,
                               1.0 if config.static_weighting else 0.0,
-                              config.update_weight(control_period)], R0])
+                              config.update_weight(control_period),
+                              1.0 if config.disturbance_data == "lag-corrected" else 0.0], R0])
     ident = np.zeros(ident_size(n, n_p, n_s))
     nth = n_p + n + n_s
-    R = _ident_layout(n, nth)[5]
+    R = _ident_layout(n, nth)[6]
     ident[R:R + nth * nth:nth + 1] = R0  # the diagonal of R
     return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p, n_s)),
                               recoveries.build(force_recovery, n, *rb.task_sizes(robot)))
@@ -137,10 +143,10 @@ def theta(observer: IdentifiedObserver) -> np.ndarray:
 # per view); both arrays are the observer's, alive for the whole run.
 @njit(cache=True, error_model="numpy")
 def _ident_views(ident, n, nth):
-    o_th, o_applied, o_b, o_qd, o_w, o_R, o_Pf = _ident_layout(n, nth)
+    o_th, o_applied, o_b, o_qd, o_w, o_c, o_R, o_Pf = _ident_layout(n, nth)
     return (ident[o_th:o_th + nth], ident[o_applied:o_applied + nth], ident[o_b:o_b + nth],
-            ident[o_qd:o_qd + n], ident[o_w:o_w + n], matrix(ident[o_Pf:], n, nth),
-            matrix(ident[o_R:], nth, nth))
+            ident[o_qd:o_qd + n], ident[o_w:o_w + n], ident[o_c:o_c + n],
+            matrix(ident[o_Pf:], n, nth), matrix(ident[o_R:], nth, nth))
 
 
 @njit(cache=True, error_model="numpy")
@@ -160,9 +166,10 @@ def _work_views(work, n, n_p, nth):
     qw = work[o:o + n]; o += n
     qd_copy = work[o:o + n]; o += n
     zero = work[o:o + n]; o += n
+    lag = work[o:o + n]; o += n
     x = work[o:o + 3]; o += 3
     col = work[o:o + nth]
-    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x, col
+    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x, col
 
 
 @njit(cache=True, error_model="numpy")
@@ -236,13 +243,23 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     params = observer.params
     n_p = int(params[P_NP])
     nth = len(params) - P_HEAD
-    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(observer.ident, n, nth)
-    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
+    th, th_applied, b, qd_f, w_f, c_prev, Pf, R = _ident_views(observer.ident, n, nth)
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x,
      col) = _work_views(observer.work, n, n_p, nth)
     rb.inertia(robot, kin, y, p_model, H)
-    # the observer's disturbance without its lag (GPI: what eq. 16 applies, at t_k): the
-    # lag of z1_hat behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1)
-    injected_disturbance(observer.inner, y, z_hat, params[P_T], qw)
+    # the lag of z1_hat behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1):
+    # removed by what eq. (16) applies at t_k (I-2a), or by the same with its innovation
+    # terms averaged over the M periods since the last update (I-2b): z_hat plus the
+    # difference quotient of the observer's c (`disturbance_lag`), which sensor noise at
+    # one sample does not reach
+    started = observer.ident[I_STARTED] > 0.0
+    if params[P_LAG] > 0.0:
+        disturbance_lag(observer.inner, z_hat, params[P_T], lag)
+        span = params[P_M] * params[P_T]
+        for j in range(n):
+            qw[j] = z_hat[j] + ((lag[j] - c_prev[j]) / span if started else 0.0)
+    else:
+        injected_disturbance(observer.inner, y, z_hat, params[P_T], qw)
     for i in range(n):  # (I-2)
         acc = 0.0
         for j in range(n):
@@ -253,7 +270,6 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     rb.tool_pose(robot, kin, y, x)
     constraint_jacobian(surface, x, J, J_phi)
     a = params[P_A]
-    started = observer.ident[I_STARTED] > 0.0
     for j in range(n):  # (I-5): no acceleration estimate, the filtered derivative of qd_hat
         qdd_f[j] = a * (qd_hat[j] - qd_f[j]) if started else 0.0
     rb.regressor(robot, kin, y, qd_hat, qd_hat, zero, Y0)  # Phi(y, qd_hat, 0)
@@ -294,13 +310,14 @@ def _learn(observer, robot, surface, kin, y, p_model):
     ident = observer.ident
     n_p = int(params[P_NP])
     nth = len(params) - P_HEAD
-    th, th_applied, b, qd_f, w_f, Pf, R = _ident_views(ident, n, nth)
-    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, x,
+    th, th_applied, b, qd_f, w_f, c_prev, Pf, R = _ident_views(ident, n, nth)
+    (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x,
      col) = _work_views(observer.work, n, n_p, nth)
     if ident[I_STARTED] == 0.0:  # the filters start on the current values
         ident[I_STARTED] = 1.0
         for j in range(n):
             qd_f[j] = qd_copy[j]
+            c_prev[j] = lag[j]
         _project_vector(J_phi, w, w_f)
         _project(J_phi, rows0, Pf)
     rho = params[P_RHO]
@@ -363,6 +380,7 @@ def _learn(observer, robot, surface, kin, y, p_model):
     for j in range(n):
         qd_f[j] += step * (qd_copy[j] - qd_f[j])
         w_f[j] += step * (qw[j] - w_f[j])
+        c_prev[j] = lag[j]
     for i in range(n):
         for c in range(nth):
             Pf[i, c] += step * (QP[i, c] - Pf[i, c])

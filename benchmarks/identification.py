@@ -8,7 +8,8 @@ without it, measured in the same run (target: ratio <= 2).
 (i) the same with `observer.model = "identified"` (paper-fig4-identified), the defaults;
 (p) planar-5link-line without / with identification (and a 10 % model error, so that
     there is something to identify);
-(m) the paper loop with `update_every = 5` instead of the default 10.
+(m) the paper loop with `update_every = 5` instead of the default 10;
+(l) the paper loop with `disturbance_data = "applied"` (I-2a) instead of the default (I-2b).
 Each figure: median (min) of N repeats of process CPU time after a warm-up (compilation
 excluded); the two loops of a pair are timed alternately, so that a change of the machine's
 load hits both.
@@ -64,6 +65,8 @@ def main(argv=None):
     }
     pairs["paper_update_every_5"] = (pairs["paper"][0], scenarios.load(
         "paper-fig4-identified", ["observer.identification.update_every=5"]))
+    pairs["paper_applied"] = (pairs["paper"][0], scenarios.load(
+        "paper-fig4-identified", ["observer.identification.disturbance_data=applied"]))
     for name, (plain, identified) in pairs.items():
         prep_a, prep_b = prepare(plain), prepare(identified)
         ta, tb = _alternate(lambda: loop_arguments(prep_a), lambda: loop_arguments(prep_b),

@@ -57,14 +57,15 @@ def fig4():
 
 
 def test_fig4_identified_force_estimate(fig4):
-    # issue 13 target 0.5 N (nominal observer: 4.36 N); measured 0.29 N
+    # issue 13 target 0.5 N (nominal observer: 4.36 N); measured 0.288 N ((I-2a): 0.296)
     assert fig4.complete
     assert mean_abs_estimation(fig4) <= 0.5
 
 
 def test_fig4_identified_tracking(fig4):
     """Issue 13's 1 N over 3.5-10 s after Fig. 4's abrupt change (nominal observer 4.78 N;
-    measured 0.74 N with the friction gate: without it 1.65 N, docs §6.1)."""
+    measured 0.69 N with the friction gate ((I-2a) data: 0.71 N); without it 1.65 N,
+    docs §6.1)."""
     assert max_abs_tracking(fig4, 3.5, 10.0) <= 1.0
 
 
@@ -145,7 +146,7 @@ def test_realistic_identified():
     and cannot be by any estimator on angles and torques: at rest, from 5.83 s, plants
     whose forces differ by a constant delta give the same measurements, and (I-13) puts a
     lower bound above each target on the worse of two of them (docs §6.2.3), asserted here
-    from the run's logged truth. Asserted too: the achieved 6.30 N / 2.89 N (nominal
+    from the run's logged truth. Asserted too: the achieved 6.01 N / 2.94 N (nominal
     observer: 16.4 / 7.05 N) as regression bounds, and with both frictions off the full
     targets (noise, quantisation, delay, compliance and the 5 % model error remain)."""
     sc = scenarios.load("paper-realistic-identified")
@@ -154,18 +155,19 @@ def test_realistic_identified():
     prep = prepare(sc)
     bound = _standstill().bounds(r.t, r.q, r.qd, lambda q: prep.surface.J_phi(prep.robot, q),
                                  np.array(sc.plant.joint_coulomb), sc.plant.joint_friction_speed)
-    # measured 3.60 N and 2.27 N: the targets are out of reach, with 20 % margin at least
+    # measured 3.62 N and 2.29 N: the targets are out of reach, with 20 % margin at least
     assert bound["max 3.5-6, constant delta"] > 3.0
     assert bound["RMS 0.5-10, constant delta"] > 1.0
-    # measured 6.30 N and 2.89 N; + ~7-10 % for rounding of the noisy closed loop
+    # measured 6.01 N and 2.94 N ((I-2a) data: 6.30 / 2.89 N); + ~5-15 % for the noisy
+    # closed loop's sensitivity to the fit's data
     assert max_abs_tracking(r, 3.5, 6.0) <= 6.9
     assert rms_tracking(r, 0.5, 10.0) <= 3.1
-    # in motion the target is met: measured 2.59 N over 3.5-5 s
+    # in motion the target is met: measured 2.44 N over 3.5-5 s ((I-2a) data: 2.59 N)
     assert max_abs_tracking(r, 3.5, 5.0) <= 3.0
     frictionless = simulate(scenarios.load("paper-realistic-identified", [
         "plant.joint_coulomb=[0.0, 0.0, 0.0]", "plant.contact.friction_coefficient=0.0"]))
-    assert max_abs_tracking(frictionless, 3.5, 6.0) <= 3.0  # issue 13 target (measured 0.39 N)
-    assert rms_tracking(frictionless, 0.5, 10.0) <= 1.0  # issue 13 target (measured 0.32 N)
+    assert max_abs_tracking(frictionless, 3.5, 6.0) <= 3.0  # issue 13 target (measured 0.31 N)
+    assert rms_tracking(frictionless, 0.5, 10.0) <= 1.0  # issue 13 target (measured 0.25 N)
 
 
 def test_surface_friction_column():
@@ -185,14 +187,34 @@ def test_surface_friction_column():
 
 def test_fig2_3_windows_with_identification():
     """paper-fig2-3 (exact model) with the estimator: issue 13 asks no window worse by
-    more than 10 %. Met since the fit takes the GPI's injected disturbance (docs §3.1,
-    §6.3; with z1_hat it was 0.109 / 0.115 N in 2.5-3.5 / 3.5-6 s against 0.057 / 0.084)."""
+    more than 10 %. Met since the fit's data is free of the GPI's lag (docs §3.1, §6.3;
+    with z1_hat it was 0.109 / 0.115 N in 2.5-3.5 / 3.5-6 s against 0.057 / 0.084)."""
     plain = simulate(scenarios.load("paper-fig2-3"))
     ident = simulate(scenarios.load("paper-fig2-3", ["observer.model=identified"]))
     for a, b in ((0.0, 0.5), (0.5, 2.5), (2.5, 3.5), (3.5, 6.0), (6.0, 10.0)):
-        # issue 13's 10 % (measured 0.116 / 0.062 / 0.091 / 0.395 N against 0.118 / 0.057 /
-        # 0.084 / 0.399 N from 0.5 s on)
+        # issue 13's 10 % (measured 0.119 / 0.061 / 0.091 / 0.395 N against 0.118 / 0.057 /
+        # 0.084 / 0.399 N from 0.5 s on; (I-2a) data 0.116 / 0.062 / 0.091 / 0.395)
         assert max_abs_tracking(ident, a, b) <= 1.1 * max_abs_tracking(plain, a, b)
+
+
+def test_fig2_3_identified_under_sensor_noise():
+    """paper-fig2-3 with paper-realistic's encoders (as `sensorless compare` builds the
+    realistic column): the lag-corrected data (I-2b, the default) keeps the identified run
+    near the plain observer, where the sampled innovation of (I-2a) passed the noise into
+    the fit (docs §6.3)."""
+    from sensorless import compare
+    base = scenarios.load("paper-fig2-3")
+    sensing = compare.sensing_for(base, "paper-realistic")
+
+    def rms(data):
+        sc = scenarios.load("paper-fig2-3", ["observer.model=identified",
+                                             f"observer.identification.disturbance_data={data}"])
+        return rms_tracking(simulate(dataclasses.replace(sc, sensing=sensing)), 0.5, 10.0)
+    lag_corrected, applied = rms("lag-corrected"), rms("applied")
+    # measured 0.104 N (noise seeds 1-5: 0.077-0.167 N; plain GPI 0.065 N)
+    assert lag_corrected <= 0.2
+    # (I-2a): 0.361 N (seeds 1-5: 0.48-0.88 N), 3.5x to 6.7x the lag-corrected
+    assert applied > 2.0 * lag_corrected
 
 
 def test_fig2_3_identified_with_random_model_errors():
@@ -266,17 +288,22 @@ def test_injected_disturbance_removes_the_observer_lag_from_q_w():
 def _identifier_data(QH, z1, inj, lag, T, M=10, a=5.0):
     """The data the fit takes at its updates (every M periods), as `observers.identified`
     forms them, filtered by F = a / (s + a) (forward Euler, step M T): (I-2a) F[Q H z_I]
-    and (I-2b) F[Q H (z1_hat + (c - c_prev) / (M T))], c_prev = c at the last update."""
+    and (I-2b) F[Q H (z1_hat + (c - c_prev) / (M T))], c_prev = c at the last update (the
+    first update only records c; each filter starts on its first value)."""
     step = M * T * a
-    w_a, w_b, c_prev = QH[0] @ inj[0], QH[0] @ z1[0], lag[0]
     applied, corrected = [], []
+    w_a = QH[0] @ inj[0]
     for k in range(0, len(z1), M):
         applied.append(w_a.copy())
-        corrected.append(w_b.copy())
         w_a += step * (QH[k] @ inj[k] - w_a)
-        w_b += step * (QH[k] @ (z1[k] + (lag[k] - c_prev) / (M * T)) - w_b)
+    c_prev, w_b = lag[0], None
+    for k in range(M, len(z1), M):
+        u = QH[k] @ (z1[k] + (lag[k] - c_prev) / (M * T))
         c_prev = lag[k]
-    return np.array(applied), np.array(corrected)
+        w_b = u.copy() if w_b is None else w_b
+        corrected.append(w_b.copy())
+        w_b += step * (u - w_b)
+    return np.array(applied), np.array(corrected[:1] + corrected)  # aligned with applied
 
 
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
@@ -311,12 +338,12 @@ def test_lag_corrected_data_removes_the_lag_without_the_innovation_noise(order, 
 
     def rms(x):
         return float(np.sqrt(np.mean(x[motion] ** 2)))
-    # the lag: both data remove most of z1_hat's filtered leak (measured 5.1-11x over the
-    # four orders; docs §3.1), by as much as each other (the ratio measured 0.98-1.02)
+    # the lag: both data remove most of z1_hat's filtered leak (measured 5.2-11x over the
+    # four orders; docs §3.1), by as much as each other (the ratio measured 0.99-1.02)
     assert rms(clean_a) < 0.3 * rms(raw) and rms(clean_b) < 0.3 * rms(raw)
     assert rms(clean_b) < 1.2 * rms(clean_a)
     # the noise: (I-2a)'s sampled innovation passes it, (I-2b)'s averaged one does not
-    # (measured 6.9x (k = 4) to 10.3x (k = 1) less noise in the fit's data; docs §3.1)
+    # (measured 7.1x (k = 4) to 10.2x (k = 1) less noise in the fit's data; docs §3.1)
     assert rms(noisy_b - clean_b) < rms(noisy_a - clean_a) / 4.0
 
 
@@ -339,6 +366,18 @@ def test_momentum_observer_identified():
     assert mean_abs_estimation(r) <= 0.5  # measured 0.16 N
 
 
+def test_disturbance_data_changes_only_kinds_with_a_lag_model():
+    """`disturbance_data` picks between the two lag-free data of the GPI observer (I-2a /
+    I-2b); the momentum observer has no `disturbance_lag` of its own, so both give its
+    z_hat and the same run, bit for bit (no priming update delays its fit: docs §3.1)."""
+    for kind, same in (("momentum", True), ("gpi", False)):
+        runs = [simulate(scenarios.load("paper-fig4-identified", [
+            f"observer.kind={kind}", "duration=1.0",
+            f"observer.identification.disturbance_data={data}"]))
+            for data in ("applied", "lag-corrected")]
+        assert np.array_equal(runs[0].lam_hat, runs[1].lam_hat) == same, kind
+
+
 @pytest.mark.parametrize("kind", ["oracle", "high-gain"])
 def test_identified_refused_for_other_kinds(kind):
     with pytest.raises(ConfigError, match="observer.model.*identified.*'gpi', 'momentum'"):
@@ -350,7 +389,7 @@ def test_identification_settings_are_checked():
         prepare(scenarios.load("paper-fig4-identified", ["observer.identification.horizon=0.001"]))
     with pytest.raises(ConfigError, match="observer.identification.coulomb"):
         scenarios.load("paper-fig4-identified", ["observer.identification.coulomb=1"])
-    with pytest.raises(ConfigError, match="observer.identification.disturbance_data.*'applied', 'lag-corrected'"):
+    with pytest.raises(ConfigError, match="observer.identification.disturbance_data.*'lag-corrected', 'applied'"):
         scenarios.load("paper-fig4-identified", ["observer.identification.disturbance_data=lagged"])
 
 

@@ -36,7 +36,7 @@ def _boolean(obj, name):
 RESIDUAL_PERIOD = 0.005
 
 # The identification's data (I-2a) / (I-2b), docs/identification.md §3.1.
-DISTURBANCE_DATA = ("applied", "lag-corrected")
+DISTURBANCE_DATA = ("lag-corrected", "applied")
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,8 @@ class IdentificationConfig:
     Coulomb columns tanh(qd_hat / `coulomb_speed`) if `coulomb` (I-3); the prior
     R0 = (`residual_level` / sigma)^2 with sigma = `prior_relative` abs(p_i) or
     `prior_coulomb`; `friction_gate` (a joint slower than this does not update its Coulomb
-    column); the measured options `surface_friction` (I-11) and `static_weighting` (I-12)."""
+    column); the measured options `surface_friction` (I-11) and `static_weighting` (I-12);
+    the fit's data `disturbance_data` (I-2b) or (I-2a)."""
 
     SECTION = "observer.identification"
 
@@ -72,11 +73,12 @@ class IdentificationConfig:
     # (I-12): weight an update by sigma_e^2 / (sigma_e^2 + s^2), s the static friction
     # the identified levels allow at the current speeds (docs/identification.md §5)
     static_weighting: bool = field(default=False, metadata={"unit": "—", "range": "true or false"})
-    # the data w = H_m z: "applied" (I-2a), the disturbance the observer applies (its
-    # innovation passes sensor noise); "lag-corrected" (I-2b), z_hat with its lag removed
-    # in the filtered domain from the observer's smooth states (docs/identification.md §3.1)
-    disturbance_data: str = field(default="applied", metadata={
-        "unit": "—", "range": "`applied` (I-2a) or `lag-corrected` (I-2b); docs/identification.md §3.1"})
+    # the data w = H_m z: "lag-corrected" (I-2b), z_hat plus the observer's innovation
+    # terms averaged over the update interval; "applied" (I-2a), the disturbance the
+    # observer applies, innovation sampled at the update (passes sensor noise);
+    # docs/identification.md §3.1, §6.3
+    disturbance_data: str = field(default="lag-corrected", metadata={
+        "unit": "—", "range": "`lag-corrected` (I-2b) or `applied` (I-2a); docs/identification.md §3.1"})
 
     def __post_init__(self):
         validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")

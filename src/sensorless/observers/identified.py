@@ -40,7 +40,7 @@ n_theta = n_p + n + n_s):
 params = (T, a, rho, M, v_c, start step, coulomb 0/1, n_p, friction gate, n_s, v_ts,
           tangential gate, sigma_e^2, static weighting 0/1, M T / T_e,
           lag-corrected 0/1), then R0 (n_theta)
-ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2), theta (n_theta),
+ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2, c_prev recorded), theta (n_theta),
          theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), c_prev (n),
          R (n_theta^2), Phi_f (n n_theta)
 """
@@ -56,7 +56,7 @@ from numba import njit
 from .. import force_recovery as recoveries
 from ..borrow import matrix
 from ..errors import ConfigError
-from ..kinds import implement
+from ..kinds import implement, implementation
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, normal
@@ -71,8 +71,8 @@ IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident 
 (P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_NP, P_GATE, P_NS, P_VT, P_TGATE,
  P_SE2, P_STATIC, P_DW, P_LAG) = range(16)
 P_HEAD = 16
-I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2 = range(6)
-I_HEAD = 6
+I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2, I_PRIMED = range(7)
+I_HEAD = 7
 
 
 def ident_size(n, n_p, n_s=0):
@@ -114,6 +114,10 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
     rho = config.forgetting(control_period)
     R0 = config.prior_information(p_model, n)
     start = int(math.ceil(config.start / control_period - 1e-9))
+    # (I-2b) for a kind with a lag model of its own; without one (momentum: c = 0) both
+    # data are its z_hat, and the priming update of (I-2b) would only delay the fit
+    lag_corrected = (config.disturbance_data == "lag-corrected"
+                     and implementation(disturbance_lag, type(inner)) is not None)
     params = np.concatenate([[control_period, config.filter_rate, rho, float(config.update_every),
                               config.coulomb_speed, float(start), 1.0 if config.coulomb else 0.0,
                               float(n_p), config.friction_gate, float(n_s), config.surface_speed,
@@ -121,7 +125,7 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               config.residual_level ** 2,
                               1.0 if config.static_weighting else 0.0,
                               config.update_weight(control_period),
-                              1.0 if config.disturbance_data == "lag-corrected" else 0.0], R0])
+                              1.0 if lag_corrected else 0.0], R0])
     ident = np.zeros(ident_size(n, n_p, n_s))
     nth = n_p + n + n_s
     R = _ident_layout(n, nth)[6]
@@ -230,9 +234,24 @@ def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_ha
     k = ident[I_K]
     params = observer.params
     if k >= params[P_START] and int(k - params[P_START]) % int(params[P_M]) == 0:
-        _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat)
-        _learn(observer, robot, surface, kin, y, p_model)
+        if params[P_LAG] > 0.0 and ident[I_PRIMED] == 0.0:
+            _prime(observer, z_hat)  # (I-2b): the first update only records c
+        else:
+            _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat)
+            _learn(observer, robot, surface, kin, y, p_model)
     return lam_hat
+
+
+@njit(cache=True, error_model="numpy")
+def _prime(observer, z_hat):
+    """(I-2b): c at the first update instant, so that every update's data has the interval
+    behind it; the fit starts at the next (M periods later)."""
+    params = observer.params
+    n = z_hat.shape[0]
+    nth = len(params) - P_HEAD
+    c_prev = _ident_views(observer.ident, n, nth)[5]
+    disturbance_lag(observer.inner, z_hat, params[P_T], c_prev)
+    observer.ident[I_PRIMED] = 1.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -251,13 +270,13 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     # removed by what eq. (16) applies at t_k (I-2a), or by the same with its innovation
     # terms averaged over the M periods since the last update (I-2b): z_hat plus the
     # difference quotient of the observer's c (`disturbance_lag`), which sensor noise at
-    # one sample does not reach
+    # one sample does not reach (c_prev: `_prime` or the last update)
     started = observer.ident[I_STARTED] > 0.0
     if params[P_LAG] > 0.0:
         disturbance_lag(observer.inner, z_hat, params[P_T], lag)
         span = params[P_M] * params[P_T]
         for j in range(n):
-            qw[j] = z_hat[j] + ((lag[j] - c_prev[j]) / span if started else 0.0)
+            qw[j] = z_hat[j] + (lag[j] - c_prev[j]) / span
     else:
         injected_disturbance(observer.inner, y, z_hat, params[P_T], qw)
     for i in range(n):  # (I-2)
@@ -317,7 +336,6 @@ def _learn(observer, robot, surface, kin, y, p_model):
         ident[I_STARTED] = 1.0
         for j in range(n):
             qd_f[j] = qd_copy[j]
-            c_prev[j] = lag[j]
         _project_vector(J_phi, w, w_f)
         _project(J_phi, rows0, Pf)
     rho = params[P_RHO]

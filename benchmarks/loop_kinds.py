@@ -2,6 +2,7 @@
 5-link arm, and simulate() against the loop alone - medians of one run.
 
     python benchmarks/loop_kinds.py [--old REV] [--old-tree DIR] [--old-planar REV] [--repeats N]
+                                    [--out FILE]
 
 (a) `loop.closed_loop` on paper-fig2-3 (10 s at 1 kHz, RK4), this checkout;
 (a0) the same at git REV (default d33dc3e, before issue 11), exported with `git archive`
@@ -13,7 +14,11 @@
 Each figure: median (min) of N repeats after a warm-up (compilation excluded), in process
 CPU time (time.process_time), which the other sessions sharing the host inflate much less
 than wall time (at load 8-10, wall-time medians of the same loop varied 2x between runs,
-CPU-time ones by a few per cent).
+CPU-time ones by a few per cent). The measurements are interleaved: each round times one
+call of each (the old loops in their child processes, which stay up and time a call when
+asked), in reverse order every other round, so that a slow spell of the host hits all of
+them; also reported, the ratios (a)/(a0) and (s)/(a) of the calls of the same round
+(median and range: `paired_ratio_*`).
 One process each: `loop_spread.py` measures the spread over fresh processes.
 """
 
@@ -30,22 +35,54 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# A child process that serves timed calls of the loop at another revision, one per line it
+# reads (so that the parent interleaves them with its own): it prepares the scenario, runs
+# the loop once (compilation, warm-up), prints "ready", then for each line of stdin builds
+# fresh arguments, times one call and prints its process CPU time.
 CHILD = r"""
 import json, sys, time
 import numpy as np
 from sensorless import scenarios
 from sensorless.loop import closed_loop
 from sensorless.simulate import loop_arguments, prepare
-prep = prepare(scenarios.load(sys.argv[2] if len(sys.argv) > 2 else "paper-fig2-3"))
+prep = prepare(scenarios.load(sys.argv[1] if len(sys.argv) > 1 else "paper-fig2-3"))
 args = loop_arguments(prep)
 call = (lambda a: closed_loop(*a)) if isinstance(args, tuple) and len(args) == 7 else closed_loop
 call(args)
-ts = []
-for _ in range(int(sys.argv[1])):
+print("ready", flush=True)
+for line in sys.stdin:
     args = loop_arguments(prep)
-    t = time.process_time(); call(args); ts.append(time.process_time() - t)
-print(json.dumps(ts))
+    t = time.process_time(); call(args); t = time.process_time() - t
+    print(json.dumps(t), flush=True)
 """
+
+
+class OldLoop:
+    """The loop of git `rev` (or the exported tree `tree`) on scenario `name`, in a child
+    process (`CHILD`) that times one call each time `time()` is called."""
+
+    def __init__(self, rev, name, tree=None):
+        self._tmp = None
+        if tree is None:
+            self._tmp = tempfile.TemporaryDirectory()
+            tree = export(rev, Path(self._tmp.name))
+        env = dict(os.environ, PYTHONPATH=str(Path(tree) / "src"))
+        self._child = subprocess.Popen([sys.executable, "-c", CHILD, name], env=env,
+                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                       text=True)
+        if self._child.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"the loop at {rev} did not start (exit {self._child.wait()})")
+
+    def time(self) -> float:
+        self._child.stdin.write("\n")
+        self._child.stdin.flush()
+        return json.loads(self._child.stdout.readline())
+
+    def close(self):
+        self._child.stdin.close()
+        self._child.wait()
+        if self._tmp is not None:
+            self._tmp.cleanup()
 
 
 def export(rev, dest: Path) -> Path:
@@ -56,20 +93,27 @@ def export(rev, dest: Path) -> Path:
     return dest
 
 
-def _times(fn, make, repeats):
-    fn(make())
-    out = []
-    for _ in range(repeats):
+def _timed(fn, make):
+    """One call fn(make()), timed in process CPU time (make excluded)."""
+    def run():
         args = make()
         start = time.process_time()
         fn(args)
-        out.append(time.process_time() - start)
-    return out
+        return time.process_time() - start
+    return run
 
 
 def _summary(ts):
     import numpy as np
     return {"median_ms": 1e3 * float(np.median(ts)), "min_ms": 1e3 * float(np.min(ts))}
+
+
+def _paired(num, den):
+    """Median and range of num[r] / den[r], the two timed in the same round r."""
+    import numpy as np
+    ratios = np.asarray(num) / np.asarray(den)
+    return {"median": float(np.median(ratios)), "min": float(np.min(ratios)),
+            "max": float(np.max(ratios))}
 
 
 def main(argv=None):
@@ -86,28 +130,39 @@ def main(argv=None):
     from sensorless.loop import closed_loop
     from sensorless.simulate import loop_arguments, prepare, simulate
 
-    results = {"load_average_start": os.getloadavg()[0]}
-    def old_loop(rev, name, tree=None):
-        with tempfile.TemporaryDirectory() as tmp:
-            tree = Path(tree) if tree else export(rev, Path(tmp))
-            env = dict(os.environ, PYTHONPATH=str(tree / "src"))
-            return json.loads(subprocess.run(
-                [sys.executable, "-c", CHILD, str(opts.repeats), name], env=env,
-                capture_output=True, text=True, check=True).stdout)
-
-    results["a0_old_paper_loop"] = {"rev": opts.old, **_summary(old_loop(
-        opts.old, "paper-fig2-3", opts.old_tree))}
-    if opts.old_planar:
-        results["p0_old_planar_5link_loop"] = {
-            "rev": opts.old_planar, **_summary(old_loop(opts.old_planar, "planar-5link-line"))}
+    results = {"load_average_start": os.getloadavg()[0], "repeats": opts.repeats,
+               "interleaved": "one call of each measurement per round, the order reversed "
+                              "every other round"}
     prep = prepare(scenarios.load("paper-fig2-3"))
-    results["a_paper_loop"] = _summary(_times(closed_loop, lambda: loop_arguments(prep),
-                                              opts.repeats))
     planar = prepare(scenarios.load("planar-5link-line"))
-    results["p_planar_5link_loop"] = _summary(_times(closed_loop, lambda: loop_arguments(planar),
-                                                     opts.repeats))
     scenario = scenarios.load("paper-fig2-3")
-    results["s_simulate"] = _summary(_times(simulate, lambda: scenario, opts.repeats))
+    old = {"a0_old_paper_loop": OldLoop(opts.old, "paper-fig2-3", opts.old_tree)}
+    if opts.old_planar:
+        old["p0_old_planar_5link_loop"] = OldLoop(opts.old_planar, "planar-5link-line")
+    calls = {name: loop.time for name, loop in old.items()}
+    calls["a_paper_loop"] = _timed(closed_loop, lambda: loop_arguments(prep))
+    calls["p_planar_5link_loop"] = _timed(closed_loop, lambda: loop_arguments(planar))
+    calls["s_simulate"] = _timed(simulate, lambda: scenario)
+    for name in ("a_paper_loop", "p_planar_5link_loop", "s_simulate"):
+        calls[name]()  # warm-up: compilation, caches (the children warmed up at start)
+    times = {name: [] for name in calls}
+    try:
+        for r in range(opts.repeats):
+            for name in (list(calls) if r % 2 == 0 else list(calls)[::-1]):
+                times[name].append(calls[name]())
+    finally:
+        for loop in old.values():
+            loop.close()
+    for name, ts in times.items():
+        results[name] = _summary(ts)
+    results["a0_old_paper_loop"]["rev"] = opts.old
+    if opts.old_planar:
+        results["p0_old_planar_5link_loop"]["rev"] = opts.old_planar
+    # ratios of the calls timed in the same round (a slow spell of the host hits both)
+    results["paired_ratio_new_over_old"] = _paired(times["a_paper_loop"],
+                                                   times["a0_old_paper_loop"])
+    results["paired_ratio_simulate_over_loop"] = _paired(times["s_simulate"],
+                                                         times["a_paper_loop"])
     results["ratio_new_over_old_median"] = (results["a_paper_loop"]["median_ms"]
                                             / results["a0_old_paper_loop"]["median_ms"])
     # the 15 ms target was set on a host where (a0) took 4.4 ms: the same target on this

@@ -198,7 +198,8 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
             for i, (prep, args, (n_done, status, joint)) in enumerate(zip(group, args_list, done)):
                 if all_logs:
                     results.append(_independent(_pack(prep, args.logs, args.stats, int(n_done),
-                                                      int(status), int(joint))))
+                                                      int(status), int(joint),
+                                                      pose_logged=True)))
                 else:
                     stats[start + i] = args.stats.values
     if all_logs:

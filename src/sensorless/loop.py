@@ -8,7 +8,9 @@ scenarios rather than their length; `metrics.py` computes the same figures from 
 from __future__ import annotations
 
 import math
-from collections import namedtuple
+import sys
+import threading
+from collections import OrderedDict, namedtuple
 
 import numpy as np
 from numba import njit
@@ -31,7 +33,8 @@ Plant = namedtuple("Plant", "q qd p_schedule change_step params actuation contro
 Sensing = namedtuple("Sensing", "params buffer")
 ObserverModel = namedtuple("ObserverModel", "code schedule p_adaptive")
 References = namedtuple("References", "q_des qd_des qdd_des lam_des x_des")
-Logs = namedtuple("Logs", "keep q qd qd_hat tau lam lam_hat p_hat phi tau_applied saturated")
+Logs = namedtuple("Logs", "keep q qd qd_hat tau lam lam_hat p_hat phi tau_applied saturated "
+                          "pose")
 Stats = namedtuple("Stats", "windows values")
 Estimates = namedtuple("Estimates", "qd_hat z_hat tau")
 # the loop's own per-step arrays: the sample, the estimates and torque, the torque applied
@@ -106,7 +109,32 @@ PAGE = 4096
 LOG_STAGGER = 5 * LINE  # log i starts at byte i * LOG_STAGGER of a page (i < 12: all distinct)
 
 
-def carve(specs, stagger: int = 0) -> list:
+def _layout(specs, stagger: int = 0) -> tuple:
+    """(offsets in bytes, total bytes, alignment of the block) of `carve`'s layout."""
+    offsets, end = [], 0
+    for i, (shape, dtype) in enumerate(specs):
+        if stagger:
+            end = -(-end // PAGE) * PAGE + (i * stagger) % PAGE
+        else:
+            end = -(-end // LINE) * LINE
+        offsets.append(end)
+        end += math.prod(shape) * np.dtype(dtype).itemsize
+    return offsets, end, PAGE if stagger else LINE
+
+
+def _block(nbytes: int, align: int) -> tuple:
+    """(raw, start): uninitialised memory, raw[start:start + nbytes] starting on a multiple
+    of `align`. Arrays carved from it are views whose base is raw (numpy collapses bases)."""
+    raw = np.empty(nbytes + align, np.uint8)
+    return raw, -raw.ctypes.data % align
+
+
+def _views(raw, start, specs, offsets) -> list:
+    return [np.ndarray(shape, dtype, buffer=raw, offset=start + offset)
+            for (shape, dtype), offset in zip(specs, offsets)]
+
+
+def carve(specs, stagger: int = 0, recycle: bool = False) -> list:
     """Zeroed arrays of `specs` [(shape, dtype)] carved out of one block, each starting on a
     cache line, in the same layout in every process.
 
@@ -119,35 +147,61 @@ def carve(specs, stagger: int = 0) -> list:
     page and array i on a new page at byte (i * stagger) mod PAGE, so that arrays written
     at the same row in the same step (the logs) never alias modulo PAGE; otherwise the
     block starts on a cache line and the arrays follow each other.
+    recycle: the block is one of `_recycled`'s (the logs): mapped already if reused.
     """
-    offsets, end = [], 0
-    for i, (shape, dtype) in enumerate(specs):
-        if stagger:
-            end = -(-end // PAGE) * PAGE + (i * stagger) % PAGE
-        else:
-            end = -(-end // LINE) * LINE
-        offsets.append(end)
-        end += int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
-    align = PAGE if stagger else LINE
-    raw = np.empty(end + align, np.uint8)
-    start = -raw.ctypes.data % align
-    block = raw[start:start + end]
-    block.fill(0)
-    return [np.ndarray(shape, dtype, buffer=block, offset=offset)
-            for (shape, dtype), offset in zip(specs, offsets)]
+    offsets, end, align = _layout(specs, stagger)
+    raw, start = _recycled(end, align) if recycle else _block(end, align)
+    raw[start:start + end].fill(0)
+    return _views(raw, start, specs, offsets)
 
 
-def new_logs(keep: bool, n_steps: int, n: int, n_params: int, constraints: int) -> Logs:
+# The blocks of the last few logs of each size, kept so that a later run's logs reuse one
+# whose arrays are all gone (its pages stay mapped: writing it takes no page fault) rather
+# than whatever malloc hands out; fresh pages cost about 1.5 ms per 1.6 MB here (page
+# faults), mapped ones 0.04 ms. A block is free when the pool holds the only reference to
+# it: every array carved from it (a Result's too) refers to it as its base.
+_RECYCLED: OrderedDict = OrderedDict()  # (bytes, alignment) -> [raw block, ...], oldest first
+RECYCLED_PER_SIZE = 4
+RECYCLED_SIZES = 8  # sizes kept, the most recently used
+_RECYCLED_LOCK = threading.Lock()
+_FREE_REFERENCES = 3  # sys.getrefcount of a free block: the list, the loop variable, the call
+
+
+def _recycled(nbytes: int, align: int) -> tuple:
+    """`_block(nbytes, align)`, reusing a pooled block no array refers to any more. A new
+    block joins the pool, whose oldest beyond RECYCLED_PER_SIZE (and sizes beyond
+    RECYCLED_SIZES) are dropped: freed with their last array."""
+    with _RECYCLED_LOCK:
+        blocks = _RECYCLED.setdefault((nbytes, align), [])
+        _RECYCLED.move_to_end((nbytes, align))
+        if len(_RECYCLED) > RECYCLED_SIZES:
+            _RECYCLED.popitem(last=False)
+        for raw in blocks:
+            if sys.getrefcount(raw) == _FREE_REFERENCES:
+                return raw, -raw.ctypes.data % align
+        raw, start = _block(nbytes, align)
+        blocks.append(raw)
+        if len(blocks) > RECYCLED_PER_SIZE:
+            blocks.pop(0)
+        return raw, start
+
+
+def new_logs(keep: bool, n_steps: int, n: int, n_params: int, constraints: int,
+             pose_size: int = 3) -> Logs:
     """The loop's logs for n_steps instants (`carve`d; staggered if keep): q, qd, qd_hat,
     tau, tau_applied (n_steps, n), p_hat (n_steps, n_params), lam, lam_hat, phi (n_steps,)
-    for one constraint or (n_steps, m), saturated (n_steps,) int64."""
+    for one constraint or (n_steps, m), saturated (n_steps,) int64, pose (n_steps,
+    pose_size): the true tool pose (`robots.interface.tool_pose`), which the loop computes
+    at every instant anyway (for phi and the statistics)."""
     per_constraint = (n_steps,) if constraints == 1 else (n_steps, constraints)
     joints, f8 = ((n_steps, n), np.float64), np.float64
-    (q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated) = carve(
+    (q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated, pose) = carve(
         [joints, joints, joints, joints, (per_constraint, f8), (per_constraint, f8),
-         ((n_steps, n_params), f8), (per_constraint, f8), joints, ((n_steps,), np.int64)],
-        stagger=LOG_STAGGER if keep else 0)
-    return Logs(keep, q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated)
+         ((n_steps, n_params), f8), (per_constraint, f8), joints, ((n_steps,), np.int64),
+         ((n_steps, pose_size), f8)],
+        stagger=LOG_STAGGER if keep else 0, recycle=keep)
+    return Logs(keep, q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated,
+                pose)
 
 
 def new_scratch(n: int, pose_size: int) -> Scratch:
@@ -155,41 +209,112 @@ def new_scratch(n: int, pose_size: int) -> Scratch:
     return Scratch(*(np.zeros(size) for size in (n, n, n, n, n, pose_size, n, n)))
 
 
-def gathered(groups: tuple) -> tuple:
-    """`groups` (namedtuples, nested) with every array copied into one `carve`d block.
+class Gathered:
+    """`groups` (namedtuples, nested) with every array copied into one `carve`d block
+    (`.groups`), and fresh copies of them as they were then (`fresh()`).
 
     For the per-run state, parameters and scratch of the loop, which the kinds' builders
     allocate one by one wherever malloc puts them: gathered, they sit together, each on a
     cache line, in the same layout in every process. An array that occurs twice is copied
-    once (it stays shared); one that is not writeable stays so.
+    once (it stays shared); one that is not writeable stays so. Arrays that are views of
+    one another are left as they are (copying would separate them; `fresh` then is None).
+
+    `fresh()`: the groups again with their arrays in a new block holding the values they
+    had when gathered (one copy of the block, every page of it written), for a run of the
+    same scenario that need not call the builders again (`simulate`).
     """
-    arrays = {}
 
-    def collect(value):
-        if isinstance(value, np.ndarray):
-            arrays.setdefault(id(value), value)
-        elif isinstance(value, tuple):
-            for item in value:
-                collect(item)
+    def __init__(self, groups: tuple):
+        arrays = {}
 
-    collect(groups)
-    if any(a.base is not None and any(np.may_share_memory(a, b) for b in arrays.values()
-                                      if b is not a) for a in arrays.values()):
-        return groups  # views of one another: copying would separate them
-    copies = dict(zip(arrays, carve([(a.shape, a.dtype) for a in arrays.values()])))
-    for key, array in arrays.items():
-        copies[key][...] = array
-        copies[key].flags.writeable = array.flags.writeable
+        def collect(value):
+            if isinstance(value, np.ndarray):
+                arrays.setdefault(id(value), value)
+            elif isinstance(value, tuple):
+                for item in value:
+                    collect(item)
 
-    def rebuilt(value):
-        if isinstance(value, np.ndarray):
-            return copies[id(value)]
-        if isinstance(value, tuple):
-            items = [rebuilt(item) for item in value]
-            return type(value)(*items) if hasattr(value, "_fields") else tuple(items)
-        return value
+        collect(groups)
+        if _overlapping(arrays.values()):
+            self.groups, self._pristine = groups, None
+            return
+        index = {key: i for i, key in enumerate(arrays)}
 
-    return rebuilt(groups)
+        def plan(value):  # the groups' tree with each array replaced by its index
+            if isinstance(value, np.ndarray):
+                return index[id(value)]
+            if isinstance(value, tuple):
+                return (type(value), tuple(plan(item) for item in value))
+            return _Constant(value)
+
+        self._plan = plan(groups)
+        self._specs = [(a.shape, a.dtype) for a in arrays.values()]
+        self._writeable = [a.flags.writeable for a in arrays.values()]
+        self._offsets, end, self._align = _layout(self._specs)
+        raw, start = _block(end, self._align)
+        block = raw[start:start + end]
+        block.fill(0)  # the padding between the arrays too
+        copies = _views(raw, start, self._specs, self._offsets)
+        for copy, array in zip(copies, arrays.values()):
+            copy[...] = array
+        self._pristine = block.copy()  # what `fresh` starts from (never given to a loop)
+        self.groups = self._rebuilt(copies)
+
+    def _rebuilt(self, copies):
+        for copy, writeable in zip(copies, self._writeable):
+            copy.flags.writeable = writeable
+
+        def rebuilt(node):
+            if isinstance(node, int):
+                return copies[node]
+            if isinstance(node, _Constant):
+                return node.value
+            kind, items = node
+            items = [rebuilt(item) for item in items]
+            return kind(*items) if hasattr(kind, "_fields") else kind(items)
+
+        return rebuilt(self._plan)
+
+    @property
+    def reusable(self) -> bool:
+        return self._pristine is not None
+
+    def fresh(self) -> tuple:
+        raw, start = _block(self._pristine.size, self._align)
+        raw[start:start + self._pristine.size] = self._pristine
+        return self._rebuilt(_views(raw, start, self._specs, self._offsets))
+
+
+class _Constant:
+    """A value in a gathered tree that is not an array (kept as it is)."""
+
+    __slots__ = ("value",)
+
+    def __init__(self, value):
+        self.value = value
+
+
+def _overlapping(arrays) -> bool:
+    """Whether any two of `arrays` have overlapping memory bounds (np.may_share_memory's
+    test), sorting their bounds instead of comparing every pair."""
+    reach = -1  # the highest end of the bounds seen so far, in order of their start
+    for low, high in sorted(_byte_bounds(a) for a in arrays if a.nbytes):
+        if low < reach:
+            return True
+        reach = max(reach, high)
+    return False
+
+
+def _byte_bounds(a):
+    if a.flags.c_contiguous:
+        start = a.__array_interface__["data"][0]
+        return start, start + a.nbytes
+    return np.lib.array_utils.byte_bounds(a)
+
+
+def gathered(groups: tuple) -> tuple:
+    """`Gathered(groups).groups`: the arrays of `groups` copied into one `carve`d block."""
+    return Gathered(groups).groups
 
 
 def empty_stats(windows) -> np.ndarray:
@@ -343,7 +468,7 @@ def _closed_loop(args):
     # every array the loop writes is taken out of its group once, here: numba (0.68) loses
     # stores made through `group.field[i] = v` on borrowed namedtuples inside a loop
     (keep, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
-     log_tau_applied, log_saturated) = logs
+     log_tau_applied, log_saturated, log_pose) = logs
     q_des, qd_des, qdd_des, lam_des, x_des = refs
     windows, window_stats = stats.windows, stats.values
     plant_params, plant_work, actuation = plant.params, plant.work, plant.actuation
@@ -381,6 +506,8 @@ def _closed_loop(args):
                 log_qd_hat[k, j] = qd_hat[j]
                 log_tau[k, j] = tau[j]
                 log_tau_applied[k, j] = tau_applied[j]
+            for i in range(x.shape[0]):
+                log_pose[k, i] = x[i]
         for j in range(n):  # divergence checks on the state at t_k and what it produced
             if not (math.isfinite(q[j]) and math.isfinite(qd[j]) and math.isfinite(tau[j])
                     and math.isfinite(qd_hat[j])):

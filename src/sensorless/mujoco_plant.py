@@ -434,7 +434,7 @@ def simulate_mujoco(prep):
         pose, phi_of = lambda q: np.array(robot.fk(q)), lambda x: float(surface.phi(x[0], x[1]))
     ctrl.start(plant.q.copy())  # the observer starts where the settled arm is
     (_, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
-     log_tau_applied, log_saturated) = logs
+     log_tau_applied, log_saturated, _) = logs  # the pose: _pack computes it from log_q
     windows, window_stats = stats.windows, stats.values
     q_des, qd_des, qdd_des, lam_des, x_des = references
     sensing_params, sensing_buffer = sensing.params, sensing.buffer

@@ -18,8 +18,8 @@ from . import controllers, observers
 from .config import Scenario
 from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
-                   LoopArguments, ObserverModel, Plant, References, Sensing, Stats,
-                   check_scratch, closed_loop, empty_stats, gathered, new_logs, new_scratch)
+                   LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
+                   Gathered, check_scratch, closed_loop, empty_stats, new_logs, new_scratch)
 from .metrics import SPEC_WINDOWS
 from .plant import plant_params, work_size as plant_work_size
 from .results import Result
@@ -246,10 +246,11 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 
 
 def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
-                           keep: bool = False) -> tuple[Prepared, LoopArguments]:
+                           keep: bool = False, with_state: bool = False) -> tuple:
     """`prepare`, and the `loop_arguments(prep, keep)` it builds to validate the observer
     and controller: fresh, unused, so its caller need not build them again (simulate with
-    the logs, keep=True; a batch with keep="metrics" without them)."""
+    the logs, keep=True; a batch with keep="metrics" without them). with_state: (prep,
+    args, their `loop.Gathered` state)."""
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
     # the fields are checked by the config classes themselves (config, validate); here
@@ -308,8 +309,9 @@ def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
             scenario, robot, surface, path, p_before, lam_max) or True)
     prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
                     p_believed)
-    args = loop_arguments(prep, keep=keep)  # builds (and so validates) the observer and controller
-    return prep, args
+    # builds (and so validates) the observer and controller
+    built = loop_arguments(prep, keep=keep, with_state=with_state)
+    return (prep, *built) if with_state else (prep, built)
 
 
 def _parameter_schedule(robot, change) -> np.ndarray:
@@ -412,13 +414,15 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
                          elbow=prep.scenario.trajectory.elbow)
 
 
-def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArguments:
-    """The named groups `closed_loop` takes, with fresh state and log arrays."""
+def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
+                   with_state: bool = False) -> LoopArguments:
+    """The named groups `closed_loop` takes, with fresh state and log arrays.
+
+    with_state: (the arguments, their `loop.Gathered` state), from which `simulate` makes
+    fresh arguments for another run of the same scenario without the builders."""
     sc = prep.scenario
     robot = prep.robot
     n, n_p = robot.n, len(robot.p_nominal)
-    n_steps = len(prep.t) if keep else 1
-    refs = prep.references
     contact = sc.plant.contact
     q0 = initial_configuration(prep)
     params = plant_params(n, contact=contact.model, baumgarte=float(sc.plant.baumgarte),
@@ -441,21 +445,20 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS) -> LoopArgum
                           _observer_model_schedule(prep), np.zeros(n_p))
     controller = sc.controller.build(robot, prep.p_believed.copy(),
                                      **({"constraints": m} if m > 1 else {}))
-    references = References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des, refs.x_des)
-    logs = new_logs(keep, n_steps, n, n_p, m)
+    logs = _new_logs(prep, keep)
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
     windows = np.array([(a, np.inf if b >= end else b) for a, b in windows] + [(0.0, np.inf)])
     stats = Stats(windows, empty_stats(windows))
-    # the per-run arrays the loop reads and writes at every step, in one block (`gathered`)
-    plant, sensing, observer, model, controller, stats, scratch = gathered(
-        (plant, sensing, observer, model, controller, stats,
-         new_scratch(n, task_sizes(robot)[1])))
-    args = LoopArguments(robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
-                         model, controller, references, logs, stats, scratch)
+    # the per-run arrays the loop reads and writes at every step, in one block (`Gathered`)
+    state = Gathered((plant, sensing, observer, model, controller, stats,
+                      new_scratch(n, task_sizes(robot)[1])))
+    args = _assembled(prep, state.groups, logs)
     check_scratch(args, n_p, {"observer": sc.observer.kind, "controller": sc.controller.kind,
                               "robot": getattr(sc.robot, "KIND", sc.robot)},
                   *task_sizes(robot))
+    if with_state:
+        return args, state
     return args
 
 
@@ -493,18 +496,67 @@ def simulate(scenario: Scenario) -> Result:
         from .mujoco_plant import simulate_mujoco
 
         return simulate_mujoco(prepare(scenario))[0]
-    prep, args = prepare_with_arguments(scenario, keep=True)  # the arguments built once
+    prep, args = _run_arguments(scenario)
     n_done, status, joint = closed_loop(args)
-    return _pack(prep, args.logs, args.stats, n_done, status, joint)
+    return _pack(prep, args.logs, args.stats, n_done, status, joint, pose_logged=True)
 
 
-def _pack(prep, logs, stats, n_done, status, joint) -> Result:
+# The last few scenarios simulate() ran: their Prepared and the loop's state as the builders
+# made it (`loop.Gathered`), so that running the same scenario again (a frozen, hashable
+# value: the same validation, references and builders' output) copies that state into a
+# fresh block instead of validating and building it again (issue 11: simulate() end to end
+# near the loop alone). Logs are new for every run.
+_RUNS: OrderedDict = OrderedDict()
+_RUNS_SIZE = 8
+
+
+def _run_arguments(scenario) -> tuple[Prepared, LoopArguments]:
+    """(prep, fresh loop arguments with logs) for one run of `scenario` (`_RUNS`)."""
+    try:
+        prep, state = _RUNS[scenario]
+    except TypeError:  # an unhashable field (a list from hand-made config): no reuse
+        return prepare_with_arguments(scenario, keep=True)
+    except KeyError:
+        prep, args, state = prepare_with_arguments(scenario, keep=True, with_state=True)
+        if state.reusable:
+            _RUNS[scenario] = prep, state
+            while len(_RUNS) > _RUNS_SIZE:
+                _RUNS.popitem(last=False)
+        return prep, args
+    _RUNS.move_to_end(scenario)
+    return prep, _assembled(prep, state.fresh(), _new_logs(prep, True))
+
+
+def _new_logs(prep, keep) -> Logs:
+    """The loop's logs for a run of prep: every control instant if keep, else one row."""
+    robot = prep.robot
+    return new_logs(keep, len(prep.t) if keep else 1, robot.n, len(robot.p_nominal),
+                    constraint_count(prep.surface), task_sizes(robot)[1])
+
+
+def _assembled(prep, groups, logs) -> LoopArguments:
+    """The loop's arguments from the gathered groups (plant, sensing, observer, observer
+    model, controller, stats, scratch), the logs, and prep's bundles and references."""
+    plant, sensing, observer, model, controller, stats, scratch = groups
+    refs = prep.references
+    return LoopArguments(prep.robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
+                         model, controller,
+                         References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des,
+                                    refs.x_des),
+                         logs, stats, scratch)
+
+
+def _pack(prep, logs, stats, n_done, status, joint, pose_logged=False) -> Result:
+    """The Result of a run whose first n_done instants are in `logs`. pose_logged: the
+    loop wrote logs.pose (`closed_loop`); otherwise (a plant outside the loop, MuJoCo) the
+    tool pose is computed here from the logged q (`trajectories.poses`, the same kernel)."""
     (_, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
-     log_tau_applied, log_saturated) = (a[:n_done] if isinstance(a, np.ndarray) else a for a in logs)
+     log_tau_applied, log_saturated, pose) = (a[:n_done] if isinstance(a, np.ndarray) else a
+                                              for a in logs)
     t = prep.t[:n_done]
     refs = prep.references
-    pose = np.zeros((n_done, task_sizes(prep.robot)[1]))
-    poses(prep.robot.bundle(), log_q, pose)
+    if not pose_logged:
+        poses(prep.robot.bundle(), log_q, pose)
     complete = status == OK
     spatial = {}
     x_des = refs.x_des[:n_done]

@@ -322,7 +322,11 @@ def _placement_kind(R) -> float:
 
 # --- the bundle and its per-thread kinematics slots ----------------------------------------
 
-UrdfBundle = namedtuple("UrdfBundle", "constants slots")
+# joints: a tuple of n zeros, whose length numba knows when it types the loop, so that n is
+# a compile-time constant of the compiled loop (`rb.n_joints`), as for the planar arm: the
+# default plant's, H^-1 (tau - N)'s and eq. (25)'s views have constant shapes and LLVM
+# unrolls their Cholesky factorisations and solves; the loop is compiled once per n.
+UrdfBundle = namedtuple("UrdfBundle", "constants slots joints")
 
 _threads_launched = False
 
@@ -340,6 +344,11 @@ def _launch_threads():
 def new_slots() -> np.ndarray:
     """One kinematics slot per numba thread (prange), NaN = holds no configuration."""
     return np.full((numba.config.NUMBA_NUM_THREADS, uk.SLOT), np.nan)
+
+
+@implement(rb.n_joints, UrdfBundle)
+def _n_joints(robot, q):
+    return len(robot.joints)  # a constant
 
 
 @implement(rb.at, UrdfBundle)
@@ -518,7 +527,7 @@ class UrdfArm(RobotModel):
         self._continuous = cont
         self.g0 = float(np.linalg.norm(model.gravity.linear))
         _launch_threads()
-        self._bundle = UrdfBundle(self.constants, new_slots())
+        self._bundle = UrdfBundle(self.constants, new_slots(), (0.0,) * n)
 
     @staticmethod
     def _angle_limits(model, n):

@@ -520,3 +520,34 @@ def test_urdf_by_name_alone_is_refused():
     with pytest.raises(ConfigError) as err:
         get_robot("urdf")
     assert str(err.value).startswith("robot:") and "[robot] table" in str(err.value)
+
+
+from sensorless.robots.urdf_kernels import cos_sin  # noqa: E402
+
+
+@njit(cache=True)
+def _cos_sin_of(x, c, s):
+    for i in range(x.shape[0]):
+        c[i], s[i] = cos_sin(x[i])
+
+
+def test_table_cos_sin_agrees_with_libm():
+    """The forward pass's cos and sin (urdf_kernels.cos_sin: angle addition on a table of
+    libm's values at k / 32 and Taylor series of the remainder) against numpy's: random
+    angles over the table's range (|x| <= 12.56), the grid points and the midpoints between
+    them (the largest remainder, 1/64), tiny angles, and angles beyond the table (libm).
+    Bound 2^-52 absolute: each table value is within half an ulp of the true cos / sin, the
+    Taylor truncation is below 1e-19 and the two-term sum adds at most another half ulp of
+    a value <= 1; a rotation's entries need absolute, not relative, accuracy."""
+    rng = np.random.default_rng(31)
+    grid = np.arange(-402, 403) / 32.0
+    x = np.concatenate([rng.uniform(-12.6, 12.6, 100_000), grid, grid[:-1] + 1 / 64,
+                        np.nextafter(grid[:-1] + 1 / 64, -np.inf), rng.uniform(-1e-3, 1e-3, 100),
+                        [1e-300, 0.0, -0.0, np.pi, -np.pi, 2 * np.pi, 13.0, -40.0, 1e6]])
+    c, s = np.empty_like(x), np.empty_like(x)
+    _cos_sin_of(x, c, s)
+    assert np.max(np.abs(c - np.cos(x))) <= 2.0 ** -52
+    assert np.max(np.abs(s - np.sin(x))) <= 2.0 ** -52
+    c1, s1 = np.empty(1), np.empty(1)
+    _cos_sin_of(np.array([np.nan]), c1, s1)
+    assert np.isnan(c1[0]) and np.isnan(s1[0])

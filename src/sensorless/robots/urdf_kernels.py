@@ -181,6 +181,41 @@ def _vec_impl(arr, w, off):
     return copy
 
 
+# --- cos and sin of a joint angle ---------------------------------------------------------
+# The forward pass's sin/cos pairs were about 45 % of its time (libm's sincos: 105 of 240 ns
+# for the Panda's 7 joints, benchmarks/README.md), and it runs 5 times per control step.
+# Angle addition on a table of libm's own values, all joints' before the chain of frames
+# (so that their latencies overlap), takes about half that (fk 240 -> 180 ns): x = k / 32 + d with
+# |d| <= 1/64 (d exact: Sterbenz), cos x = C_k + (C_k (cos d - 1) - S_k sin d), sin x =
+# S_k + (S_k (cos d - 1) + C_k sin d), with C_k, S_k = math.cos, math.sin of k / 32 and
+# the Taylor series of sin d and cos d - 1 to d^7 and d^8 (truncation below 1e-19). Each
+# result is within 2^-52 (one ulp of 1) of math.cos / math.sin in absolute terms
+# (tests/test_urdf_robot.py; measured 1.1e-16), which is what a rotation's entries need, so
+# the kernels change by round-off only. |x| > 4 pi (rare: a continuous joint wound twice) and
+# NaN take math.cos / math.sin.
+_TRIG_K = 402  # grid points k = -402 .. 402: |x| <= 402 / 32 = 12.56 > 4 pi
+_TRIG = np.empty(2 * (2 * _TRIG_K + 1))
+_TRIG[0::2] = np.cos(np.arange(-_TRIG_K, _TRIG_K + 1) / 32.0)
+_TRIG[1::2] = np.sin(np.arange(-_TRIG_K, _TRIG_K + 1) / 32.0)
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
+def cos_sin(x):
+    """(cos x, sin x) by angle addition on a table (see above), within 2^-52 of libm's."""
+    t = x * 32.0
+    if not abs(t) < _TRIG_K:  # also NaN
+        return math.cos(x), math.sin(x)
+    k = math.floor(t + 0.5)
+    d = x - k * 0.03125  # exact
+    d2 = d * d
+    sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0))))
+    cm = -0.5 * d2 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0)
+                                                  * (1.0 - d2 * (1.0 / 56.0))))
+    i = 2 * (int(k) + _TRIG_K)
+    ck, sk = _TRIG[i], _TRIG[i + 1]
+    return ck + (ck * cm - sk * sd), sk + (sk * cm + ck * sd)
+
+
 # --- small vector algebra on tuples --------------------------------------------------------
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
@@ -236,6 +271,9 @@ def forward_kinematics(c, q, kin):
 def _fk(c, q, kin):
     """forward_kinematics on pointers."""
     n = int(c[C_N])
+    w = _scratch()
+    for j in range(n):  # independent of the chain below: their latencies overlap
+        w[2 * j], w[2 * j + 1] = cos_sin(q[j])
     for j in range(n):
         cj = C_JOINTS + C_STRIDE * j
         kj = K_JOINTS + K_STRIDE * j
@@ -305,7 +343,7 @@ def _fk(c, q, kin):
             z2 = a20 * ax + a21 * ay + a22 * az
         qj = q[j]
         if typ != PRISMATIC:
-            cq, sq = math.cos(qj), math.sin(qj)
+            cq, sq = w[2 * j], w[2 * j + 1]
             if typ == REVOLUTE:
                 # R = Rt Rot(a, q) = cos Rt + sin [z]x Rt + (1 - cos) z a^T, column by column
                 u = 1.0 - cq

@@ -136,6 +136,38 @@ def test_regressor_identity_against_pinocchio(pin, n):
         assert np.array_equal(Y[:, 4 * n:], np.diag(qd))  # D qd on the joint velocity
 
 
+@njit(cache=True)
+def _regressor_products(robot, q, qd, v, a, p, s, Y, tau, grad):
+    rb.regressor_products(robot, rb.at(robot, q), q, qd, v, a, p, s, Y, tau, grad)
+
+
+@pytest.mark.parametrize("n", SIZES)
+def test_regressor_products_are_the_explicit_regressors_products(pin, n):
+    """The adaptive law's Y p (eq. 31) and Y^T s (eq. 32) as the loop computes them on the
+    planar bundle (O(n), without forming Y) equal the products of the explicit regressor
+    (which matches Pinocchio above) and, for v = qd, Pinocchio's rnea + D qd. The same sums
+    in another association (world-frame prefix and suffix sums in place of the pair terms):
+    measured <= 1.4e-15 of the products' scale; 1e-12 leaves a wide margin for round-off
+    and still catches any wrong term (O(1e-2) or more of the scale)."""
+    arm = random_arm(n, 40 + n)
+    model, data, _ = pinocchio_arm(pin, arm)
+    n_p = arm.n_params
+    robot = arm.bundle()
+    rng = np.random.default_rng(500 + n)
+    for q, qd, v, a in random_states(n, 500 + n, 50):
+        p = np.append(arm.p_nominal * rng.uniform(0.5, 1.5, n_p), 7.0)  # the law's dF after p
+        s = rng.normal(0.0, 1.0, n)
+        tau0 = rng.normal(0.0, 1.0, n)
+        tau, grad = tau0.copy(), np.empty(n_p)
+        _regressor_products(robot, q, qd, v, a, p, s, np.empty((n, n_p)), tau, grad)
+        Y = arm.Y(q, qd, v, a)
+        assert close(tau - tau0, Y @ p[:n_p], 1e-12)
+        assert close(grad, Y.T @ s, 1e-12)
+        tau = np.zeros(n)
+        _regressor_products(robot, q, qd, qd, a, arm.p_nominal, s, np.empty((n, n_p)), tau, grad)
+        assert close(tau, pin.rnea(model, data, q, qd, a) + arm.D() @ qd)
+
+
 @pytest.mark.parametrize("n", SIZES)
 def test_tool_pose_jacobian_and_jdot_qd_match_pinocchio(pin, n):
     arm = random_arm(n, 30 + n)

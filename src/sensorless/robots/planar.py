@@ -15,6 +15,8 @@ no heap allocation, outputs written into the last argument):
     jacobian_dot(constants, q, qd, Jdot)    (extra; "forward_kinematics" = tool_pose)
     plant_terms(constants, q, qd, p, x, H, N, J, a)   (extra, optional fast path: tool
         pose, H, N, J and Jdot qd with one trigonometry pass, for the plant's RK4 stages)
+    regressor_products(constants, q, qd, v, a, p, s, tau, grad)   (extra: tau += Y p and
+        grad = Y^T s in O(n) without forming Y, the adaptive law's eqs. 31 and 32)
 
 The kernels take n from q.shape[0] (constants[0] records it; the `_at` forms from the
 kin, `LinkTrig.n`, a constant in the compiled loop); each keeps its n-vectors
@@ -381,6 +383,103 @@ def regressor_at(constants, t, q, qd, v, a, Y):
             Y[r, col] += Y[r + 1, col]
     for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
         Y[i, P_PER_LINK * n + i] = qd[i]
+
+
+@njit(cache=True, error_model="numpy")
+def regressor_products(constants, q, qd, v, a, p, s, tau, grad):
+    """tau += Y(q, qd, v, a) p (n,) and grad = Y^T s (5 n,) without forming Y: the two
+    products the adaptive law takes of the regressor (eqs. 31, 32), O(n) (see the _at form)."""
+    inline_into_callers()
+    regressor_products_at(constants, link_trig(q), q, qd, v, a, p, s, tau, grad)
+
+
+@njit(cache=True, error_model="numpy")
+def regressor_products_at(constants, t, q, qd, v, a, p, s, tau, grad):
+    """`regressor_products` given t = link_trig(q) (the kin of robots.interface.at).
+
+    In link coordinates (module docstring; alpha = S a, z_b = omega_b nu_b with omega = S qd,
+    nu = S v) the regressor's row b has, for link b's own lumped parameters, the columns
+    k_b = g0 c_b + c_b X_b + s_b Y_b (K_b) and w_b = -g0 s_b + c_b Y_b - s_b X_b (W_b), with
+    (X_b, Y_b) = sum_(r<b) l_r (c_r alpha_r - s_r z_r, s_r alpha_r + c_r z_r) the world-frame
+    sums of `regressor`'s pair terms (cos and sin of th_b - th_r expanded), and alpha_b (J_b);
+    a row r < b has l_r (c_rb alpha_b - s_rb z_b) (K_b) and -l_r (s_rb alpha_b + c_rb z_b) (W_b).
+    So, O(n) instead of forming the n x 5 n matrix:
+      Y p:   tau_th[b] = J_b alpha_b + K_b k_b + W_b w_b + l_b (c_b Fx_(>b) + s_b Fy_(>b)),
+             F_c = R(th_c) (K_c alpha_c - W_c z_c, K_c z_c + W_c alpha_c) summed beyond b;
+             tau = S^T tau_th + D qd;
+      Y^T s: with sigma = S s (prefix sums: s^T S^T = sigma^T) and (U_b, V_b) =
+             sum_(r<b) sigma_r l_r (c_r, s_r): dK_b = sigma_b k_b + alpha_b (c_b U_b + s_b V_b)
+             - z_b (s_b U_b - c_b V_b), dW_b = sigma_b w_b - alpha_b (s_b U_b - c_b V_b)
+             - z_b (c_b U_b + s_b V_b), dJ_b = sigma_b alpha_b; the columns of p by the chain
+             rule through K_b = l_b m_(>b) + m_b c_x,b, W_b = m_b c_y,b, J_b = I_zz,b +
+             l_b^2 m_(>b) (so m_i's is the sum over b < i of l_b dK_b + l_b^2 dJ_b), and
+             D_i's s_i qd_i.
+    The same sums as `regressor` then the two products, in another association: they agree
+    to round-off (tests/test_robot_planar.py).
+    """
+    inline_into_callers()
+    n = t.n
+    g0 = constants[C_G0]
+    w = _scratch()
+    _fill_trig(t, w)
+    om = 0.0
+    nu = 0.0
+    al = 0.0
+    sig = 0.0
+    X = 0.0  # sum_(r<b) l_r (c_r alpha_r - s_r z_r)
+    Yw = 0.0  # sum_(r<b) l_r (s_r alpha_r + c_r z_r)
+    U = 0.0  # sum_(r<b) sigma_r l_r c_r
+    V = 0.0  # sum_(r<b) sigma_r l_r s_r
+    d_mass = 0.0  # the gradient's column m_b: sum_(r<b) l_r dK_r + l_r^2 dJ_r
+    for b in range(n):
+        om += qd[b]
+        nu += v[b]
+        al += a[b]
+        sig += s[b]
+        z = om * nu
+        cb, sb = w[_COS + b], w[_SIN + b]
+        kb = g0 * cb + cb * X + sb * Yw
+        wb = -g0 * sb + cb * Yw - sb * X
+        cu = cb * U + sb * V  # sum_(r<b) sigma_r l_r cos(th_b - th_r)
+        su = sb * U - cb * V  # sum_(r<b) sigma_r l_r sin(th_b - th_r)
+        d_k = sig * kb + al * cu - z * su
+        d_w = sig * wb - al * su - z * cu
+        d_j = sig * al
+        o = P_PER_LINK * b
+        grad[o + P_MASS] = d_mass
+        grad[o + P_MX] = d_k
+        grad[o + P_MY] = d_w
+        grad[o + P_IZZ] = d_j
+        grad[P_PER_LINK * n + b] = s[b] * qd[b]
+        lb = constants[C_LENGTHS + b]
+        d_mass += lb * d_k + lb * lb * d_j
+        X += lb * (cb * al - sb * z)
+        Yw += lb * (sb * al + cb * z)
+        U += sig * lb * cb
+        V += sig * lb * sb
+        w[_W + b] = kb
+        w[_V + b] = wb
+        w[_A + b] = al
+        w[_Z + b] = z
+    beyond = 0.0  # mass of the links after b
+    fx = 0.0  # sum_(c>b) of F_c
+    fy = 0.0
+    acc = 0.0  # S^T: joint torque b is the sum of tau_th over links >= b
+    for b in range(n - 1, -1, -1):
+        o = P_PER_LINK * b
+        lb = constants[C_LENGTHS + b]
+        K = lb * beyond + p[o + P_MX]
+        W = p[o + P_MY]
+        Jb = p[o + P_IZZ] + lb * lb * beyond
+        cb, sb = w[_COS + b], w[_SIN + b]
+        al, z = w[_A + b], w[_Z + b]
+        acc += Jb * al + K * w[_W + b] + W * w[_V + b] + lb * (cb * fx + sb * fy)
+        tau[b] += acc + p[P_PER_LINK * n + b] * qd[b]
+        f_along = K * al - W * z
+        f_across = K * z + W * al
+        fx += cb * f_along - sb * f_across
+        fy += sb * f_along + cb * f_across
+        beyond += p[o + P_MASS]
 
 
 @njit(cache=True, error_model="numpy")

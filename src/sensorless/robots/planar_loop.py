@@ -88,6 +88,12 @@ def _regressor(robot, kin, q, qd, v, a, Y):
     planar.regressor_at(robot.constants, kin, q, qd, v, a, Y)
 
 
+@implement(rb.regressor_products, PlanarBundle)
+def _regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
+    inline_into_callers()
+    planar.regressor_products_at(robot.constants, kin, q, qd, v, a, p, s, tau, grad)  # no Y
+
+
 @implement(rb.tool_pose, PlanarBundle)
 def _tool_pose(robot, kin, q, x):
     inline_into_callers()

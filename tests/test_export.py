@@ -145,3 +145,25 @@ def test_export_of_a_folder_without_runs_is_a_usage_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("sensorless: error: RUN_DIR: got ") and "no saved run" in err
     assert err.count("\n") == 1 and not list(tmp_path.iterdir())
+
+
+def test_h5_is_the_hdf5_format_as_users_type_the_extension(saved, tmp_path, capsys):
+    h5py = pytest.importorskip("h5py", reason="h5py is the optional 'hdf5' extra")
+    _, folder = saved
+    out = tmp_path / "typed.h5"
+    assert main(["export", str(folder), "--format", "h5", "--out", str(out)]) == 0
+    assert str(out) in capsys.readouterr().out
+    (reference,) = export(folder, "hdf5", tmp_path / "reference.h5")
+    with h5py.File(out, "r") as typed, h5py.File(reference, "r") as h5:
+        assert sorted(typed["timeseries"]) == sorted(h5["timeseries"])
+        for name in h5["timeseries"]:
+            np.testing.assert_array_equal(typed["timeseries"][name][()],
+                                          h5["timeseries"][name][()], err_msg=name)
+        assert typed.attrs["scenario_toml"] == h5.attrs["scenario_toml"]
+
+
+def test_export_help_names_h5(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["export", "--help"])
+    assert exit_info.value.code == 0
+    assert "h5 is the same format" in " ".join(capsys.readouterr().out.split())

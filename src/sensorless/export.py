@@ -1,4 +1,4 @@
-"""`sensorless export RUN_DIR --format mat|hdf5`: a saved run for MATLAB/Octave or HDF5 tools.
+"""`sensorless export RUN_DIR --format mat|hdf5|h5`: a saved run for MATLAB/Octave or HDF5 tools.
 
 Reads only what `Result.save` wrote (nothing is simulated).
 
@@ -36,6 +36,7 @@ from .errors import ConfigError
 from .results import UNITS, Result
 
 FORMATS = {"mat": ".mat", "hdf5": ".h5"}
+ALIASES = {"h5": "hdf5"}  # users type the file's extension
 RUN_FILES = ("result.npz", "run.json", "scenario.toml")
 
 
@@ -165,9 +166,11 @@ WRITERS = {"mat": write_mat, "hdf5": write_hdf5}
 
 
 def export(run_dir, fmt="mat", out=None) -> list[Path]:
-    """Export every run of `run_dir` (see run_folders); `out` (a file) only for one run."""
+    """Export every run of `run_dir` (see run_folders); `out` (a file) only for one run.
+    `fmt`: a key of FORMATS or ALIASES (h5 is hdf5)."""
+    fmt = ALIASES.get(fmt, fmt)
     if fmt not in FORMATS:
-        raise ConfigError("--format", fmt, f"allowed: {', '.join(FORMATS)}")
+        raise ConfigError("--format", fmt, f"allowed: {', '.join((*FORMATS, *ALIASES))}")
     runs = run_folders(run_dir)
     if out is not None and len(runs) > 1:
         raise ConfigError("--out", str(out), f"{run_dir} holds {len(runs)} runs; --out names "
@@ -205,8 +208,8 @@ def register(sub, parser_class=None):
                     "provenance as structs, units) or .h5 (HDF5, with units and provenance "
                     "as attributes; needs h5py).")
     parser.add_argument("run_dir", metavar="RUN_DIR", help="folder written by run or reproduce")
-    parser.add_argument("--format", choices=tuple(FORMATS), default="mat",
-                        help="mat (default) or hdf5")
+    parser.add_argument("--format", choices=(*FORMATS, *ALIASES), default="mat",
+                        help="mat (default), or hdf5 (h5 is the same format)")
     parser.add_argument("--out", default=None,
                         help="output file (default: RUN_DIR/run.mat or run.h5; one per run)")
     parser.add_argument("--quiet", "-q", action="store_true", help="print nothing on stdout")

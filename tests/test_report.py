@@ -167,3 +167,50 @@ def test_sweep_folder_gets_a_summary_of_each_parquet_table(tmp_path):
     assert ("<td class=\"l\">rms_force_tracking_N</td><td class=\"l\">double</td>"
             "<td>0.1000</td><td>1.5000</td>") in text
     assert "<td>50.0000</td>" in text and "<td>complete</td>" in text
+
+
+def _compare_folder(folder, name, value_of):
+    """A compare folder as `compare` writes it (its scenario.toml, comparison.csv with one
+    row), without running anything: value_of(key) is the row's figure."""
+    from sensorless.compare import FIGURES, csv_text
+    from sensorless.configio import dumps_scenario
+
+    base = scenarios.load(name)
+    folder.mkdir()
+    (folder / "scenario.toml").write_text(dumps_scenario(base))
+    header = csv_text([], base).strip().split(",")
+    keys = {key for key, _, _ in FIGURES}
+    row = {h: repr(value_of(h.split(".", 1)[1])) if "." in h and h.split(".", 1)[1] in keys
+           else "" for h in header}
+    row.update(scenario=name, estimator="gpi-k2", controller="adaptive-hybrid",
+               observer_model="nominal", status="complete")
+    (folder / "comparison.csv").write_text(",".join(header) + "\n"
+                                           + ",".join(row[h] for h in header) + "\n")
+
+
+def _headings_and_cells(html):
+    head = re.findall(r"<th[^>]*>([^<]*)</th>", html)
+    cells = re.findall(r"<td[^>]*>([^<]*)</td>", html)
+    return head, dict(zip(head, cells))
+
+
+@pytest.mark.parametrize("name, spatial, m", [("paper-fig2-3", False, 1),
+                                              ("panda-table-circle", True, 1),
+                                              ("panda-groove", True, 2)])
+def test_compare_report_names_the_figures_of_the_scenarios_geometry(name, spatial, m, tmp_path):
+    from sensorless.report import compare_section
+
+    orientation = 2.3456e-4  # deg: a 3-D arm's orientation error, far below 1e-3
+    _compare_folder(tmp_path / "cmp", name,
+                    lambda key: orientation if key == "max_abs_orientation_error_deg" else 1.0)
+    head, cells = _headings_and_cells(compare_section(tmp_path / "cmp"))
+    column = [h for h in head if "orientation" in h or "phi_tool" in h]
+    assert len(column) == 1
+    if spatial:  # the rotation angle of R_d^T R, not a planar arm's phi_tool
+        assert column == ["max orientation error (angle of R_d^T R) deg"]
+        assert "max tip error (x, y, z) mm" in head
+        assert not any("phi" in h for h in head)
+    else:
+        assert column == ["max |phi_tool error| deg"]
+    assert cells[column[0]] == "0.0002"  # as many decimals as comparison.md: not 0.000
+    assert any("any constraint" in h for h in head) == (m > 1)

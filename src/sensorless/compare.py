@@ -341,6 +341,33 @@ EXTRA_FIGURES = (
 )
 FIGURES = tuple(COMPARISON_FIGURES) + EXTRA_FIGURES
 
+# What a figure is on an arm in 3-D (the tool point's error over (x, y, z), the orientation
+# error the rotation angle of R_d^T R, not a planar phi_tool) and with m > 1 constraints
+# (the force figures over all of them: metrics.DEFINITIONS): key -> heading
+SPATIAL_HEADINGS = {
+    "rms_tip_position_error_mm": "RMS tip error (x, y, z)",
+    "max_tip_position_error_mm": "max tip error (x, y, z)",
+    "max_abs_orientation_error_deg": "max orientation error (angle of R_d^T R)",
+}
+MULTI_CONSTRAINT_HEADINGS = {
+    "rms_force_tracking_N": "RMS ||lam - lam_des|| (all constraints)",
+    "max_abs_force_tracking_N": "max |lam - lam_des| (any constraint)",
+    "rms_force_estimation_N": "RMS ||lam_hat - lam|| (all constraints)",
+    "max_abs_force_estimation_N": "max |lam_hat - lam| (any constraint)",
+    "mean_force_estimation_N": "mean sum(lam_hat - lam) over the constraints",
+    "min_lam_N": "min lam (any constraint)",
+}
+
+
+def figure_headings(scenario, figures=FIGURES) -> tuple:
+    """`figures` ((key, heading, unit), ...) with the headings they have on `scenario`'s
+    surface: SPATIAL_HEADINGS on an arm in 3-D, MULTI_CONSTRAINT_HEADINGS with m > 1."""
+    surface = scenario.surface.build()
+    headings = dict(SPATIAL_HEADINGS) if getattr(surface, "spatial", False) else {}
+    if getattr(surface, "constraints", 1) > 1:
+        headings.update(MULTI_CONSTRAINT_HEADINGS)
+    return tuple((key, headings.get(key, heading), unit) for key, heading, unit in figures)
+
 
 def chattering(result, start, end=math.inf, cutoff_hz=CHATTER_HZ) -> float:
     """RMS over start <= t < end of the Euclidean norm of the commanded torque's part above

@@ -252,9 +252,17 @@ def reproduce_section(folder: Path, runs: list[Path]) -> str:
 
 
 def compare_section(folder: Path) -> str:
-    """comparison.csv as one table per metric window, and the comparison's figures."""
+    """comparison.csv as one table per metric window, and the comparison's figures; the
+    headings are those of the compared scenario's geometry (compare.figure_headings: an
+    arm in 3-D, m > 1 constraints) when its scenario.toml is there."""
+    from .compare import MD_COLUMNS, figure_headings
+    from .configio import load_scenario_file
     from .metrics import COMPARISON_FIGURES
 
+    decimals = {key: d for _, keys, d in MD_COLUMNS for key in keys}  # as comparison.md
+    scenario_file = folder / "scenario.toml"
+    figures = (figure_headings(load_scenario_file(scenario_file), COMPARISON_FIGURES)
+               if scenario_file.is_file() else COMPARISON_FIGURES)
     with open(folder / "comparison.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     if not rows:
@@ -264,17 +272,17 @@ def compare_section(folder: Path) -> str:
              f"<p>Observer parameter model: <code>{_e(rows[0]['observer_model'])}</code>.</p>"]
     for window in windows:
         head = ["estimator", "controller", "sensing", "force recovery", "status",
-                *(f"{h} {u}" for _, h, u in COMPARISON_FIGURES)]
+                *(f"{h} {u}" for _, h, u in figures)]
         body = []
         for row in rows:
             cells = [row["estimator"], row["controller"], row.get("sensing", ""),
                      row.get("force_recovery", ""), row["status"]]
-            for key, _, _ in COMPARISON_FIGURES:
+            for key, _, _ in figures:
                 raw = row.get(f"{window}.{key}", "")
-                cells.append(_number(float(raw), 3) if raw else "—")
+                cells.append(_number(float(raw), decimals.get(key, 3)) if raw else "—")
             body.append(cells)
         parts += [f"<h3>window: {_e(window.replace('_', ' '))}</h3>", _table(head, body, left=5)]
-    parts.append(_definitions([(h, k) for k, h, _ in COMPARISON_FIGURES]))
+    parts.append(_definitions([(h, k) for k, h, _ in figures]))
     parts += [_figure(_file_data_uri(p), p.stem.replace("_", " "))
               for p in sorted(folder.glob("*.png"))]
     return "\n".join(parts)

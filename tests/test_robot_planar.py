@@ -169,6 +169,20 @@ def test_regressor_products_are_the_explicit_regressors_products(pin, n):
 
 
 @pytest.mark.parametrize("n", SIZES)
+def test_inertia_times_a_vector_is_pinocchios_inertia_times_it(pin, n):
+    """H z in O(n) without forming H (eq. 25 on the planar bundle) against Pinocchio's crba
+    times z: measured <= 2e-15 of the scale, bound 1e-12 (round-off of another association;
+    a wrong term is O(1e-2) or more)."""
+    arm = random_arm(n, 45 + n)
+    model, data, _ = pinocchio_arm(pin, arm)
+    for q, _, z, _ in random_states(n, 550 + n, 50):
+        out = np.zeros(n)
+        planar.inertia_times_at(arm.constants, planar.link_trig(q), q, arm.p_nominal, z, out)
+        H_pin = pin.crba(model, data, q)
+        assert close(out, (np.triu(H_pin) + np.triu(H_pin, 1).T) @ z, 1e-12)
+
+
+@pytest.mark.parametrize("n", SIZES)
 def test_tool_pose_jacobian_and_jdot_qd_match_pinocchio(pin, n):
     arm = random_arm(n, 30 + n)
     model, data, tool = pinocchio_arm(pin, arm)

@@ -17,6 +17,7 @@ no heap allocation, outputs written into the last argument):
         pose, H, N, J and Jdot qd with one trigonometry pass, for the plant's RK4 stages)
     regressor_products(constants, q, qd, v, a, p, s, tau, grad)   (extra: tau += Y p and
         grad = Y^T s in O(n) without forming Y, the adaptive law's eqs. 31 and 32)
+    inertia_times_at(constants, t, q, p, z, out)   (extra: H z in O(n), for eq. 25)
 
 The kernels take n from q.shape[0] (constants[0] records it; the `_at` forms from the
 kin, `LinkTrig.n`, a constant in the compiled loop); each keeps its n-vectors
@@ -477,6 +478,48 @@ def regressor_products_at(constants, t, q, qd, v, a, p, s, tau, grad):
         tau[b] += acc + p[P_PER_LINK * n + b] * qd[b]
         f_along = K * al - W * z
         f_across = K * z + W * al
+        fx += cb * f_along - sb * f_across
+        fy += sb * f_along + cb * f_across
+        beyond += p[o + P_MASS]
+
+
+@njit(cache=True, error_model="numpy")
+def inertia_times_at(constants, t, q, p, z, out):
+    """H(q) z into out (n,), O(n) without forming H: the inertial part of
+    `regressor_products_at`'s Y p (zero velocities, no gravity, no friction), the same
+    prefix and suffix sums (see there). What eq. (25) takes of H (GPI's lam_hat)."""
+    inline_into_callers()
+    n = t.n
+    w = _scratch()
+    _fill_trig(t, w)
+    al = 0.0
+    X = 0.0  # sum_(r<b) l_r c_r alpha_r
+    Yw = 0.0  # sum_(r<b) l_r s_r alpha_r
+    for b in range(n):
+        al += z[b]
+        cb, sb = w[_COS + b], w[_SIN + b]
+        w[_W + b] = cb * X + sb * Yw  # k_b
+        w[_V + b] = cb * Yw - sb * X  # w_b
+        w[_A + b] = al
+        lb = constants[C_LENGTHS + b]
+        X += lb * cb * al
+        Yw += lb * sb * al
+    beyond = 0.0
+    fx = 0.0
+    fy = 0.0
+    acc = 0.0
+    for b in range(n - 1, -1, -1):
+        o = P_PER_LINK * b
+        lb = constants[C_LENGTHS + b]
+        K = lb * beyond + p[o + P_MX]
+        W = p[o + P_MY]
+        Jb = p[o + P_IZZ] + lb * lb * beyond
+        cb, sb = w[_COS + b], w[_SIN + b]
+        al = w[_A + b]
+        acc += Jb * al + K * w[_W + b] + W * w[_V + b] + lb * (cb * fx + sb * fy)
+        out[b] = acc
+        f_along = K * al
+        f_across = W * al
         fx += cb * f_along - sb * f_across
         fy += sb * f_along + cb * f_across
         beyond += p[o + P_MASS]

@@ -11,10 +11,14 @@ from __future__ import annotations
 
 from collections import namedtuple
 
+from ..borrow import matrix
 from ..kinds import implement, inline_into_callers, register
+from ..surfaces import normal
 from . import interface as rb
 from . import planar
 from .base import REGISTRY
+
+_TD = 3  # task_dim and pose_size of a planar arm: (x, y, orientation)
 
 # lengths: the link lengths as a tuple, whose length numba knows when it types the loop, so
 # that n is a compile-time constant of the compiled loop (`rb.n_joints`, the kin's n): LLVM
@@ -92,6 +96,26 @@ def _regressor(robot, kin, q, qd, v, a, Y):
 def _regressor_products(robot, kin, q, qd, v, a, p, s, Y, tau, grad):
     inline_into_callers()
     planar.regressor_products_at(robot.constants, kin, q, qd, v, a, p, s, tau, grad)  # no Y
+
+
+@implement(rb.force_from_disturbance, PlanarBundle,
+           work=lambda c: _TD * c.n + c.n + _TD + _TD * _TD + _TD)
+def _force_from_disturbance(robot, surface, kin, q, p, z, work):
+    """Eq. (25) as the n-joint default computes it (robots.interface), with H z in O(n)
+    (planar.inertia_times_at) in place of forming H and multiplying."""
+    inline_into_callers()
+    n = len(robot.lengths)
+    J = matrix(work, _TD, n)
+    o = _TD * n
+    w = work[o:o + n]; o += n
+    x = work[o:o + _TD]; o += _TD
+    A = matrix(work[o:], _TD, _TD); o += _TD * _TD
+    b = work[o:o + _TD]
+    planar.jacobian_at(robot.constants, kin, q, J)
+    planar.tool_pose_at(robot.constants, kin, q, x)
+    planar.inertia_times_at(robot.constants, kin, q, p, z, w)
+    n_x, n_y, n_z = normal(surface, x)
+    return rb.task_space_force(J, rb.task_rows(n, _TD), n_x, n_y, n_z, w, A, b)
 
 
 @implement(rb.tool_pose, PlanarBundle)

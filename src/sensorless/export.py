@@ -209,7 +209,8 @@ def register(sub, parser_class=None):
                     "as attributes; needs h5py).")
     parser.add_argument("run_dir", metavar="RUN_DIR", help="folder written by run or reproduce")
     parser.add_argument("--format", choices=(*FORMATS, *ALIASES), default="mat",
-                        help="mat (default), or hdf5 (h5 is the same format)")
+                        help="mat (default), or hdf5 (h5 is the same format); the CSV is "
+                             "RUN_DIR/timeseries.csv already")
     parser.add_argument("--out", default=None,
                         help="output file (default: RUN_DIR/run.mat or run.h5; one per run)")
     parser.add_argument("--quiet", "-q", action="store_true", help="print nothing on stdout")

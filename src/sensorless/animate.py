@@ -213,8 +213,7 @@ def planar_scene(result):
     ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
     ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
     ax.legend(loc="lower right", fontsize=6.5)
-    ax.set_title(f"{result.scenario.name}: {plots.describe_design(result)}"
-                 f"{'' if result.complete else ' - PARTIAL RUN'}", fontsize=7)
+    ax.set_title(plots.describe_run(result, brief=True), fontsize=7)
     arrows = []
 
     def draw(k):

@@ -221,13 +221,12 @@ def spatial_scene(result):
                  for which, r, _ in force_arrows(result, surface, 0, view_dir)]
     ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
     ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
-    ax.legend(loc="lower right", fontsize=6)
+    fig.legend(loc="outside lower center", ncols=3, fontsize=6)
     ax.set_xlabel("x [m]", fontsize=7)
     ax.set_ylabel("y [m]", fontsize=7)
     ax.set_zlabel("z [m]", fontsize=7)
     ax.tick_params(labelsize=6)
-    ax.set_title(f"{result.scenario.name}: {plots.describe_design(result)}"
-                 f"{'' if result.complete else ' - PARTIAL RUN'}", fontsize=7)
+    fig.suptitle(plots.describe_run(result, brief=True), fontsize=7)
     clock = ax.text2D(0.02, 0.98, "", transform=ax.transAxes, va="top", fontsize=7,
                       family="monospace")
     K = len(result.t)
@@ -247,7 +246,8 @@ def spatial_scene(result):
 
     if K:
         draw(0)
-    fig.draw_without_rendering()  # the constrained layout, once: frames only move artists,
-    fig.set_layout_engine("none")  # and re-solving it per frame cost a third of the time
+    # the layout, once, then frozen: frames only move artists, and re-solving the
+    # constrained layout per frame cost a third of the time
+    plots.fit_3d_axis_labels(fig)
     draw.artists = art
     return fig, draw

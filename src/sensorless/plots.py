@@ -24,8 +24,10 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.transforms import Bbox
 
 from .atomic import atomic_write
 
@@ -118,9 +120,16 @@ def describe_observer(result) -> str:
     return f"{describe_design(result)}, model: {OBSERVER_MODEL_LABELS.get(model, model)}"
 
 
-def describe_run(result) -> str:
-    """Scenario name and observer of a run, plus a warning if the run stopped early."""
-    return f"scenario: {result.scenario.name}\n{describe_observer(result)}" + _partial(result)
+def describe_setup(result) -> str:
+    """describe_observer plus the controller: what produced the run's numbers."""
+    return f"{describe_observer(result)}; controller {result.scenario.controller.kind}"
+
+
+def describe_run(result, brief=False) -> str:
+    """Scenario name, observer and controller of a run, plus a warning if the run stopped
+    early (with its status; `brief`: without, for a small animation frame)."""
+    partial = "\nPARTIAL RUN" if brief and not result.complete else "" if brief else _partial(result)
+    return f"scenario: {result.scenario.name}\n{describe_setup(result)}" + partial
 
 
 def describe_comparison(runs) -> str:
@@ -453,6 +462,43 @@ def figure_force_overlay(result, other, *, startup_window: float = STARTUP_WINDO
 
 def _t_end(result, window):
     return float(result.t[-1]) if len(result.t) else window
+
+
+def fit_3d_axis_labels(fig: Figure, rounds: int = 4) -> None:
+    """Lay `fig` out (its constrained layout, once) with the axis labels of its 3-D axes
+    inside the space the layout gave each of them, so that they stay in the figure and off
+    their neighbours (a legend, the next panel's labels); the layout is then frozen.
+
+    The constrained layout leaves mplot3d's axis labels out of the boxes it fits
+    (Axis3D.get_tightbbox for layout), so each 3-D axes is scaled down about its centre and
+    moved until its axes, tick labels and axis labels fit in that box (its title, centred
+    above it, stays where the layout put it); the labels' offsets are
+    in points, not in axes units, hence a few rounds."""
+    if not hasattr(fig.canvas, "get_renderer"):
+        FigureCanvasAgg(fig)  # a bare Figure's canvas has no renderer to measure with
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
+    renderer = fig.canvas.get_renderer()
+    spaces = {ax: ax.get_tightbbox(renderer, for_layout_only=True)
+              for ax in fig.axes if hasattr(ax, "zaxis")}
+    width, height = fig.bbox.width, fig.bbox.height
+    for _ in range(rounds):
+        moved = False
+        for ax, space in spaces.items():
+            pos = ax.get_position()
+            full = Bbox.union([ax.get_window_extent(renderer)] + [
+                axis.get_tightbbox(renderer) for axis in (ax.xaxis, ax.yaxis, ax.zaxis)])
+            if (full.x0 >= space.x0 and full.y0 >= space.y0 and full.x1 <= space.x1
+                    and full.y1 <= space.y1):
+                continue
+            scale = min(space.width / full.width, space.height / full.height, 1.0)
+            x = pos.x0 + 0.5 * pos.width * (1 - scale) + (space.x0 + space.x1 - full.x0 - full.x1) / (2 * width)
+            y = pos.y0 + 0.5 * pos.height * (1 - scale) + (space.y0 + space.y1 - full.y0 - full.y1) / (2 * height)
+            ax.set_position([x, y, scale * pos.width, scale * pos.height])
+            moved = True
+        if not moved:
+            break
+        fig.draw_without_rendering()
 
 
 def save_figure(fig: Figure, path) -> Path:

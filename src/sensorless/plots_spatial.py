@@ -14,12 +14,9 @@ from __future__ import annotations
 import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
-
-def _describe(r):
-    sc = r.scenario
-    return (f"{sc.name}: {sc.observer.design_label()}, model '{sc.observer.model}'; "
-            f"controller {sc.controller.kind}")
+from . import plots
 
 
 def _columns(v, K):
@@ -45,12 +42,13 @@ def force_figure(r) -> Figure:
                if m > 1 else r"$\lambda_d$")
         a.plot(r.t, lam[:, i], color=true, lw=1.2, label=rf"$\lambda{sub(i)}$ (true)")
         a.plot(r.t, lam_hat[:, i], color=estimate, lw=0.9, alpha=0.8,
-               label=rf"$\hat\lambda{sub(i)}$ (GPI, joint angles)")
+               label=rf"$\hat\lambda{sub(i)}$ (estimate)")
     a.set_ylabel("force [N]")
     a.set_title("(a) contact force, desired and estimated", loc="left", fontsize=10)
     lo, hi = np.percentile(r.lam_des, [0, 100])
     a.set_ylim(lo - 0.5 * max(hi - lo, 4.0), hi + 0.5 * max(hi - lo, 4.0))
-    a.legend(fontsize=8, ncols=3, loc="lower right")
+    # one column per constraint (its desired, true and estimated force), placed off the lines
+    a.legend(fontsize=8, ncols=3 if m == 1 else m, loc="lower right" if m == 1 else "best")
     b.axhline(0.0, color="0.6", lw=0.6)
     for i in range(m):
         true, estimate = COLOURS[i % len(COLOURS)]
@@ -67,13 +65,13 @@ def force_figure(r) -> Figure:
     b.set_title("(b) tracking and estimation errors (after the 0.5 s observer start-up: "
                 "the axis is scaled to t >= 0.5 s)", loc="left", fontsize=10)
     b.legend(fontsize=8, ncols=2, loc="upper right")
-    fig.suptitle(_describe(r), fontsize=9)
+    fig.suptitle(plots.describe_run(r), fontsize=9)
     return fig
 
 
 def tool_figure(r) -> Figure:
     fig = Figure(figsize=(10.0, 7.5), layout="constrained")
-    grid = fig.add_gridspec(3, 3, height_ratios=[1.6, 1, 1])
+    grid = fig.add_gridspec(3, 3, height_ratios=[1.6, 1, 1], width_ratios=[1.2, 1, 1])
     top = fig.add_subplot(grid[0, 1])
     side = fig.add_subplot(grid[0, 2])
     err = fig.add_subplot(grid[1, :])
@@ -96,7 +94,7 @@ def tool_figure(r) -> Figure:
     err.plot(r.t, 1e3 * tip, color="C0", lw=1.0, label=r"$|p-p_d|$ [mm]")
     err2 = err.twinx()
     err2.plot(r.t, np.degrees(r.phi_tool), color="C2", lw=0.9, label="orientation error [deg]")
-    err.set_ylabel(r"$|p-p_d|$ [mm]")
+    err.set_ylabel(r"$|p-p_d|$ [mm]", color="C0")  # the axes of each line in its colour
     err2.set_ylabel("orientation [deg]", color="C2")
     err.set_yscale("log")
     err2.set_yscale("log")
@@ -122,18 +120,21 @@ def tool_figure(r) -> Figure:
     space.set_ylim(centre[1] - half, centre[1] + half)
     space.set_zlim(centre[2] - half, centre[2] + half)
     space.set_box_aspect((1.0, 1.0, 1.0))
+    for axis in (space.xaxis, space.yaxis, space.zaxis):  # 3 ticks: their labels apart
+        axis.set_major_locator(MaxNLocator(3))
     space.set_xlabel("x [mm]", fontsize=8)
-    space.set_ylabel("y [mm]", fontsize=8)
+    space.set_ylabel("y [mm]", fontsize=8, labelpad=8)  # its slant box off the tick labels
     space.set_zlabel("z [mm]", fontsize=8)
     space.tick_params(labelsize=7)
     space.set_title("(a) in space", loc="left", fontsize=10)
-    fig.suptitle(_describe(r), fontsize=9)
+    fig.suptitle(plots.describe_run(r), fontsize=9)
+    plots.fit_3d_axis_labels(fig)  # (a)'s z label off (b)'s y label
     return fig
 
 
 # captions of spatial_figures' figures (report, README)
 CAPTIONS = {
-    "force": "contact force per constraint: true λ, GPI estimate λ̂, desired λ_d and the "
+    "force": "contact force per constraint: true λ, the estimate λ̂, desired λ_d and the "
              "errors λ − λ_d, λ̂ − λ",
     "tool": "tool point: path from above, from the side and in space with the desired one; "
             "position error |p − p_d| and orientation error (angle of R_dᵀR); constraint "

@@ -14,7 +14,9 @@ Every M control periods (an update instant t_k), `estimate` samples into the scr
              inner observer (for GPI the disturbance eq. 16 applies, without z1_hat's lag;
              for momentum its z_hat); "lag-corrected" (I-2b), z_hat + (c - c_prev) / (M T),
              c = `disturbance_lag` of the inner observer at this and the last update (GPI:
-             the same terms with the innovation averaged over the M periods; 0 for momentum)
+             the same terms with the innovation averaged over the M periods); the first
+             update instant only records c. A kind without its own `disturbance_lag`
+             (momentum) runs as "applied": both data are its z_hat
     Phi    = [Y(y, qd_hat, qd_hat, qdd_f) | diag tanh(qd_hat / v_c)]   regressor      (I-3)
              (| J_t^T |lam_hat| tanh(v_t / v_ts) if surface_friction: (I-11))
     qdd_f  = a (qd_hat - F[qd_hat])       filtered derivative of the velocity estimate (I-5)

@@ -10,7 +10,10 @@
 (p) planar-5link-line, 10 s at 1 kHz, RK4 (target <= 15 ms, set where (a0) took 4.4 ms;
     also reported: (p) / (a0) and 15 ms scaled by (a0) / 4.4 ms);
 (p0) with --old-planar REV: planar-5link-line at git REV (a child process, as (a0));
-(s) simulate() end to end on paper-fig2-3, and its ratio to (a) (target <= 1.25x).
+(s) simulate() end to end on paper-fig2-3, and its ratio to (a) (target <= 1.25x): a
+    repeated scenario, whose checked and built loop state simulate() keeps (simulate._RUNS);
+(s1) simulate() of a scenario not run before on a known path (paper-fig2-3 with a 1 %
+    model error of a new seed each call: validated and built anew, references kept).
 Each figure: median (min) of N repeats after a warm-up (compilation excluded), in process
 CPU time (time.process_time), which the other sessions sharing the host inflate much less
 than wall time (at load 8-10, wall-time medians of the same loop varied 2x between runs,
@@ -25,6 +28,7 @@ One process each: `loop_spread.py` measures the spread over fresh processes.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -143,7 +147,11 @@ def main(argv=None):
     calls["a_paper_loop"] = _timed(closed_loop, lambda: loop_arguments(prep))
     calls["p_planar_5link_loop"] = _timed(closed_loop, lambda: loop_arguments(planar))
     calls["s_simulate"] = _timed(simulate, lambda: scenario)
-    for name in ("a_paper_loop", "p_planar_5link_loop", "s_simulate"):
+    seeds = iter(range(1, 1 << 30))
+    calls["s1_simulate_new_scenario"] = _timed(simulate, lambda: dataclasses.replace(
+        scenario, model_error=dataclasses.replace(scenario.model_error, relative=0.01,
+                                                  seed=next(seeds))))
+    for name in ("a_paper_loop", "p_planar_5link_loop", "s_simulate", "s1_simulate_new_scenario"):
         calls[name]()  # warm-up: compilation, caches (the children warmed up at start)
     times = {name: [] for name in calls}
     try:
@@ -163,6 +171,8 @@ def main(argv=None):
                                                    times["a0_old_paper_loop"])
     results["paired_ratio_simulate_over_loop"] = _paired(times["s_simulate"],
                                                          times["a_paper_loop"])
+    results["paired_ratio_new_scenario_over_loop"] = _paired(times["s1_simulate_new_scenario"],
+                                                             times["a_paper_loop"])
     results["ratio_new_over_old_median"] = (results["a_paper_loop"]["median_ms"]
                                             / results["a0_old_paper_loop"]["median_ms"])
     # the 15 ms target was set on a host where (a0) took 4.4 ms: the same target on this
@@ -176,6 +186,8 @@ def main(argv=None):
     results["planar_target_scaled_ms"] = 15.0 * results["a0_old_paper_loop"]["median_ms"] / 4.4
     results["ratio_simulate_over_loop_median"] = (results["s_simulate"]["median_ms"]
                                                   / results["a_paper_loop"]["median_ms"])
+    results["ratio_new_scenario_over_loop_median"] = (
+        results["s1_simulate_new_scenario"]["median_ms"] / results["a_paper_loop"]["median_ms"])
     results["load_average_end"] = os.getloadavg()[0]
     Path(opts.out).write_text(json.dumps(results, indent=2) + "\n")
     for key, value in results.items():

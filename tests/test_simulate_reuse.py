@@ -120,3 +120,27 @@ def test_the_logs_of_a_dropped_result_are_reused_and_those_of_a_kept_one_are_not
     again = sim.simulate(scenario)
     assert address(again) == where  # the first block, free again, was reused
     assert again.q.tobytes() == q.tobytes()
+
+
+def test_a_diverging_run_in_a_reused_unzeroed_log_block_is_the_fresh_run(monkeypatch):
+    """A reused run's logs are not zeroed (the loop writes every row it reports): a run
+    that stops early, in a block a complete run filled, gives the run of a fresh process,
+    down to the contact force of its last instant (the plant step it did not take: 0)."""
+    loop = importlib.import_module("sensorless.loop")
+    monkeypatch.setattr(sim, "_RUNS", type(sim._RUNS)())
+    monkeypatch.setattr(loop, "_RECYCLED", type(loop._RECYCLED)())  # one block, below
+    base = SHORT["paper-fig2-3"]
+    # K_d T / H ~ 1e6 * 1e-3 / 0.02: violently unstable, stopped by plant.max_joint_speed
+    diverging = dataclasses.replace(base, controller=dataclasses.replace(
+        base.controller, K_d=(1e6, 1e6, 1e6)))
+    first = sim.simulate(diverging)  # prepared: zeroed logs
+    assert not first.complete and "qd" in first.status
+    where, kept = first.q.__array_interface__["data"][0], _arrays(first)
+    del first
+    filled = sim.simulate(base)  # prepared too; complete: it writes every row of the block
+    assert filled.complete and filled.q.__array_interface__["data"][0] == where
+    del filled
+    again = sim.simulate(diverging)  # reused state, reused block holding the complete run
+    assert again.q.__array_interface__["data"][0] == where
+    for name in ARRAYS:
+        assert kept[name].tobytes() == getattr(again, name).tobytes(), name

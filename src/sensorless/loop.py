@@ -134,7 +134,7 @@ def _views(raw, start, specs, offsets) -> list:
             for (shape, dtype), offset in zip(specs, offsets)]
 
 
-def carve(specs, stagger: int = 0, recycle: bool = False) -> list:
+def carve(specs, stagger: int = 0, recycle: bool = False, zeroed: bool = True) -> list:
     """Zeroed arrays of `specs` [(shape, dtype)] carved out of one block, each starting on a
     cache line, in the same layout in every process.
 
@@ -147,11 +147,14 @@ def carve(specs, stagger: int = 0, recycle: bool = False) -> list:
     page and array i on a new page at byte (i * stagger) mod PAGE, so that arrays written
     at the same row in the same step (the logs) never alias modulo PAGE; otherwise the
     block starts on a cache line and the arrays follow each other.
-    recycle: the block is one of `_recycled`'s (the logs): mapped already if reused.
+    recycle: the block is one of `_recycled`'s (the logs): mapped already if reused; and
+    with zeroed=False a reused block is not written again (its arrays hold an earlier
+    run's values: for logs the loop overwrites, in every row it reports).
     """
     offsets, end, align = _layout(specs, stagger)
-    raw, start = _recycled(end, align) if recycle else _block(end, align)
-    raw[start:start + end].fill(0)
+    raw, start, reused = _recycled(end, align) if recycle else (*_block(end, align), False)
+    if zeroed or not reused:
+        raw[start:start + end].fill(0)
     return _views(raw, start, specs, offsets)
 
 
@@ -168,7 +171,8 @@ _FREE_REFERENCES = 3  # sys.getrefcount of a free block: the list, the loop vari
 
 
 def _recycled(nbytes: int, align: int) -> tuple:
-    """`_block(nbytes, align)`, reusing a pooled block no array refers to any more. A new
+    """(raw, start, reused): `_block(nbytes, align)`, or a pooled block no array refers to
+    any more (reused=True). A new
     block joins the pool, whose oldest beyond RECYCLED_PER_SIZE (and sizes beyond
     RECYCLED_SIZES) are dropped: freed with their last array."""
     with _RECYCLED_LOCK:
@@ -178,28 +182,30 @@ def _recycled(nbytes: int, align: int) -> tuple:
             _RECYCLED.popitem(last=False)
         for raw in blocks:
             if sys.getrefcount(raw) == _FREE_REFERENCES:
-                return raw, -raw.ctypes.data % align
+                return raw, -raw.ctypes.data % align, True
         raw, start = _block(nbytes, align)
         blocks.append(raw)
         if len(blocks) > RECYCLED_PER_SIZE:
             blocks.pop(0)
-        return raw, start
+        return raw, start, False
 
 
 def new_logs(keep: bool, n_steps: int, n: int, n_params: int, constraints: int,
-             pose_size: int = 3) -> Logs:
+             pose_size: int = 3, zeroed: bool = True) -> Logs:
     """The loop's logs for n_steps instants (`carve`d; staggered if keep): q, qd, qd_hat,
     tau, tau_applied (n_steps, n), p_hat (n_steps, n_params), lam, lam_hat, phi (n_steps,)
     for one constraint or (n_steps, m), saturated (n_steps,) int64, pose (n_steps,
     pose_size): the true tool pose (`robots.interface.tool_pose`), which the loop computes
-    at every instant anyway (for phi and the statistics)."""
+    at every instant anyway (for phi and the statistics).
+    zeroed=False: logs for `closed_loop` alone, which writes every row it reports; in a
+    reused block (`carve`, recycle) the rows after those hold an earlier run's values."""
     per_constraint = (n_steps,) if constraints == 1 else (n_steps, constraints)
     joints, f8 = ((n_steps, n), np.float64), np.float64
     (q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated, pose) = carve(
         [joints, joints, joints, joints, (per_constraint, f8), (per_constraint, f8),
          ((n_steps, n_params), f8), (per_constraint, f8), joints, ((n_steps,), np.int64),
          ((n_steps, pose_size), f8)],
-        stagger=LOG_STAGGER if keep else 0, recycle=keep)
+        stagger=LOG_STAGGER if keep else 0, recycle=keep, zeroed=zeroed)
     return Logs(keep, q, qd, qd_hat, tau, lam, lam_hat, p_hat, phi, tau_applied, saturated,
                 pose)
 
@@ -508,6 +514,9 @@ def _closed_loop(args):
                 log_tau_applied[k, j] = tau_applied[j]
             for i in range(x.shape[0]):
                 log_pose[k, i] = x[i]
+            # lam_k, known after the plant step: 0 if the run stops before it, so that
+            # every row the loop reports is written by it (`new_logs`, zeroed=False)
+            store(log_lam, k, zero_like(phi))
         for j in range(n):  # divergence checks on the state at t_k and what it produced
             if not (math.isfinite(q[j]) and math.isfinite(qd[j]) and math.isfinite(tau[j])
                     and math.isfinite(qd_hat[j])):

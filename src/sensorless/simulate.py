@@ -524,14 +524,15 @@ def _run_arguments(scenario) -> tuple[Prepared, LoopArguments]:
                 _RUNS.popitem(last=False)
         return prep, args
     _RUNS.move_to_end(scenario)
-    return prep, _assembled(prep, state.fresh(), _new_logs(prep, True))
+    # the loop writes every row it reports: a reused log block need not be zeroed
+    return prep, _assembled(prep, state.fresh(), _new_logs(prep, True, zeroed=False))
 
 
-def _new_logs(prep, keep) -> Logs:
+def _new_logs(prep, keep, zeroed=True) -> Logs:
     """The loop's logs for a run of prep: every control instant if keep, else one row."""
     robot = prep.robot
     return new_logs(keep, len(prep.t) if keep else 1, robot.n, len(robot.p_nominal),
-                    constraint_count(prep.surface), task_sizes(robot)[1])
+                    constraint_count(prep.surface), task_sizes(robot)[1], zeroed=zeroed)
 
 
 def _assembled(prep, groups, logs) -> LoopArguments:

@@ -81,6 +81,76 @@ def cholesky_solve2(L, b, x, c, y):
 
 
 @njit(cache=True, error_model="numpy")
+def ldlt_in_place(A):
+    """LDL^T factors of the SPD matrix A over A's lower triangle: D on the diagonal, the
+    unit lower L below it. No square roots on the dependency chain, the same divisions as
+    `cholesky_in_place` (about 15 % less time with `ldlt_solve2` than cholesky_in_place +
+    cholesky_solve2 for n = 7, benchmarks/README.md). Returns False if A is not positive
+    definite (a non-positive pivot)."""
+    inline_into_callers()
+    n = A.shape[0]
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * (A[j, k] * A[k, k])
+        if not d > 0.0:
+            return False
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * (A[j, k] * A[k, k])
+            A[i, j] = s / d
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def ldlt_solve(F, b, x):
+    """Solve (L D L^T) x = b with F from `ldlt_in_place`; x may alias b."""
+    inline_into_callers()
+    n = F.shape[0]
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= F[i, k] * x[k]
+        x[i] = s
+    for i in range(n):
+        x[i] /= F[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= F[k, i] * x[k]
+        x[i] = s
+
+
+@njit(cache=True, error_model="numpy")
+def ldlt_solve2(F, b, x, c, y):
+    """`ldlt_solve` for two right-hand sides in one pass (as `cholesky_solve2`); x may alias
+    b, y may alias c."""
+    inline_into_callers()
+    n = F.shape[0]
+    for i in range(n):
+        s = b[i]
+        u = c[i]
+        for k in range(i):
+            s -= F[i, k] * x[k]
+            u -= F[i, k] * y[k]
+        x[i] = s
+        y[i] = u
+    for i in range(n):
+        x[i] /= F[i, i]
+        y[i] /= F[i, i]
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        u = y[i]
+        for k in range(i + 1, n):
+            s -= F[k, i] * x[k]
+            u -= F[k, i] * y[k]
+        x[i] = s
+        y[i] = u
+
+
+@njit(cache=True, error_model="numpy")
 def spd_inverse3(m):
     """Inverse of a symmetric positive-definite 3x3 matrix by its cofactors.
 

@@ -28,11 +28,12 @@ def cholesky_in_place(A):
             return False
         d = math.sqrt(d)
         A[j, j] = d
+        r = 1.0 / d  # one division per column, multiplications below
         for i in range(j + 1, n):
             s = A[i, j]
             for k in range(j):
                 s -= A[i, k] * A[j, k]
-            A[i, j] = s / d
+            A[i, j] = s * r
     return True
 
 
@@ -45,12 +46,12 @@ def cholesky_solve(L, b, x):
         s = b[i]
         for k in range(i):
             s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
+        x[i] = s * (1.0 / L[i, i])  # the division off the chain of substitutions
     for i in range(n - 1, -1, -1):
         s = x[i]
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+        x[i] = s * (1.0 / L[i, i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -68,16 +69,18 @@ def cholesky_solve2(L, b, x, c, y):
         for k in range(i):
             s -= L[i, k] * x[k]
             u -= L[i, k] * y[k]
-        x[i] = s / L[i, i]
-        y[i] = u / L[i, i]
+        r = 1.0 / L[i, i]  # off the chains of substitutions
+        x[i] = s * r
+        y[i] = u * r
     for i in range(n - 1, -1, -1):
         s = x[i]
         u = y[i]
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
             u -= L[k, i] * y[k]
-        x[i] = s / L[i, i]
-        y[i] = u / L[i, i]
+        r = 1.0 / L[i, i]  # off the chains of substitutions
+        x[i] = s * r
+        y[i] = u * r
 
 
 @njit(cache=True, error_model="numpy")

@@ -159,3 +159,18 @@ def test_ik_out_of_reach_is_one_clear_line(panda):
     text = str(err.value)
     assert text.startswith("task: got 'sample 0, t=0.000 s, pose (x=1.5500")
     assert "\n" not in text and ("workspace" in text or "limits" in text or "singular" in text)
+
+
+def test_the_singularity_check_compares_sqrt_det_j_jt(panda):
+    """min_manipulability is a bound on sqrt det(J J^T) (Yoshikawa's measure, 6 x n J):
+    a path whose smallest value is m passes with the bound 0.9 m and is refused with
+    1.1 m (the check once took a second square root, det^(1/4), about 5x larger here)."""
+    plane = Plane((0.0, 0.0, 0.2), (0.0, 0.0, 1.0))
+    task = PlaneCircle(centre=(0.45, 0.0, 0.2), radius=0.05, duration=1.0)
+    t = np.arange(101) * 1e-3
+    _, q_des, _, _ = spatial_references(panda, plane, task, t)
+    measure = min(math.sqrt(np.linalg.det(panda.jacobian(q) @ panda.jacobian(q).T))
+                  for q in q_des)
+    spatial_references(panda, plane, task, t, min_manipulability=0.9 * measure)
+    with pytest.raises(ConfigError, match=r"singular configuration: manipulability"):
+        spatial_references(panda, plane, task, t, min_manipulability=1.1 * measure)

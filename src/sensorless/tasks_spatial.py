@@ -408,7 +408,7 @@ def solve_spatial_path(robot, p_des, R_des, q_start, q_centre, weight, damping2,
                 q[j] = 2.0 * q_des[k - 1, j] - q_des[k - 2, j]
         ok, m = _ik_iterate(robot, p_des[k], R_des[k], q, q_centre, winv, damping2,
                             _IK_COLD_MAX if k == 0 else _IK_MAX, x, J, G, e, y, null)
-        manip[k] = math.sqrt(max(m, 0.0)) if m > 0.0 else 0.0
+        manip[k] = m  # _manipulability: sqrt det(J J^T) already (0 if singular)
         for j in range(n):
             q_des[k, j] = q[j]
         if not ok:

@@ -246,11 +246,12 @@ def prepare(scenario: Scenario, *, shared: dict | None = None) -> Prepared:
 
 
 def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
-                           keep: bool = False, with_state: bool = False) -> tuple:
+                           keep: bool = False, with_state: bool = False,
+                           zeroed: bool = True) -> tuple:
     """`prepare`, and the `loop_arguments(prep, keep)` it builds to validate the observer
     and controller: fresh, unused, so its caller need not build them again (simulate with
     the logs, keep=True; a batch with keep="metrics" without them). with_state: (prep,
-    args, their `loop.Gathered` state)."""
+    args, their `loop.Gathered` state); zeroed: as `loop_arguments`."""
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", type(scenario).__name__, "expected a sensorless.Scenario")
     # the fields are checked by the config classes themselves (config, validate); here
@@ -310,7 +311,7 @@ def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
     prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
                     p_believed)
     # builds (and so validates) the observer and controller
-    built = loop_arguments(prep, keep=keep, with_state=with_state)
+    built = loop_arguments(prep, keep=keep, with_state=with_state, zeroed=zeroed)
     return (prep, *built) if with_state else (prep, built)
 
 
@@ -415,11 +416,13 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
 
 
 def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
-                   with_state: bool = False) -> LoopArguments:
+                   with_state: bool = False, zeroed: bool = True) -> LoopArguments:
     """The named groups `closed_loop` takes, with fresh state and log arrays.
 
     with_state: (the arguments, their `loop.Gathered` state), from which `simulate` makes
-    fresh arguments for another run of the same scenario without the builders."""
+    fresh arguments for another run of the same scenario without the builders.
+    zeroed=False: logs for `closed_loop` alone, not zeroed if their block is reused
+    (`loop.new_logs`)."""
     sc = prep.scenario
     robot = prep.robot
     n, n_p = robot.n, len(robot.p_nominal)
@@ -445,7 +448,7 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
                           _observer_model_schedule(prep), np.zeros(n_p))
     controller = sc.controller.build(robot, prep.p_believed.copy(),
                                      **({"constraints": m} if m > 1 else {}))
-    logs = _new_logs(prep, keep)
+    logs = _new_logs(prep, keep, zeroed)
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
     windows = np.array([(a, np.inf if b >= end else b) for a, b in windows] + [(0.0, np.inf)])
@@ -515,9 +518,10 @@ def _run_arguments(scenario) -> tuple[Prepared, LoopArguments]:
     try:
         prep, state = _RUNS[scenario]
     except TypeError:  # an unhashable field (a list from hand-made config): no reuse
-        return prepare_with_arguments(scenario, keep=True)
+        return prepare_with_arguments(scenario, keep=True, zeroed=False)
     except KeyError:
-        prep, args, state = prepare_with_arguments(scenario, keep=True, with_state=True)
+        prep, args, state = prepare_with_arguments(scenario, keep=True, with_state=True,
+                                                   zeroed=False)  # for closed_loop alone
         if state.reusable:
             _RUNS[scenario] = prep, state
             while len(_RUNS) > _RUNS_SIZE:

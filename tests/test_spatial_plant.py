@@ -81,31 +81,6 @@ def test_constrained_dynamics_match_pinocchio(panda, side):
         assert abs(lam - lam_pin) / max(1.0, abs(lam_pin)) < 1e-9
 
 
-def test_ldlt_of_the_panda_inertia_solves_like_pinocchio(panda):
-    """The URDF arms factor H as LDL^T (robots.urdf: factor_inertia): on random Panda
-    states its one- and two-right-hand-side solves equal H^-1 b from Pinocchio's crba
-    and numpy's LU, and an indefinite matrix is refused (False), as the Cholesky default."""
-    from sensorless.linalg import ldlt_in_place, ldlt_solve, ldlt_solve2
-    model = panda.pin_model
-    data = model.createData()
-    rng = np.random.default_rng(7)
-    for _ in range(30):
-        q = Q_READY + rng.uniform(-1.0, 1.0, 7)
-        H = pin.crba(model, data, q)
-        H = np.triu(H) + np.triu(H, 1).T  # crba fills the upper triangle
-        b, c = rng.normal(size=7), rng.normal(size=7)
-        expect_b, expect_c = np.linalg.solve(H, b), np.linalg.solve(H, c)
-        F = H.copy()
-        assert ldlt_in_place(F)
-        x, y = np.empty(7), c.copy()
-        ldlt_solve(F, b, x)
-        ldlt_solve2(F, b, b, y, y)  # aliased, as the plant calls it
-        # cond(H) <= ~1e4 here: the two factorisations agree to ~1e-12 relative
-        for got, want in ((x, expect_b), (b, expect_b), (y, expect_c)):
-            assert np.abs(got - want).max() / np.abs(want).max() < 1e-10
-    assert not ldlt_in_place(np.array([[1.0, 2.0], [2.0, 1.0]]))  # eigenvalues 3, -1
-
-
 @pytest.mark.parametrize("surface_kind", ["plane", "cylinder"])
 def test_constraint_drift_stays_below_a_nanometre(panda, surface_kind):
     """2 s at 1 kHz (RK4, Baumgarte 50 1/s) under a torque that presses and slides: the

@@ -23,8 +23,8 @@ rigid surface means the tool would lift off, and the plant reports it rather tha
 
 The parameter array's layout is `plantlayout` (named offsets). The kernels here are the
 n-joint defaults of the generic plant kernels `robots.interface.contact_acceleration` and
-`plant_step`, written on the robot's and the surface's generic kernels (arrays, a solve
-with the robot's factor of H: `robots.interface.factor_inertia`); a robot may specialise them (the A465 does, on floats: `robots.crs_a465_plant`).
+`plant_step`, written on the robot's and the surface's generic kernels (arrays, a Cholesky
+solve); a robot may specialise them (the A465 does, on floats: `robots.crs_a465_plant`).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ from numba import njit
 from .errors import nonnegative_per_joint
 from .borrow import matrix
 from .kinds import implement, inline_into_callers, work_of
+from .linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
                           friction_speed)
@@ -109,7 +110,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     mu = params[FRICTION_COEFFICIENT]
     b_t = params[VISCOUS]
     slip = math.tanh(v_t / params[FRICTION_VELOCITY]) if mu > 0.0 else 0.0
-    inertia_ok = rb.factor_inertia(robot, H)
+    inertia_ok = cholesky_in_place(H)
     if params[CONTACT] == COMPLIANT:
         lam = params[STIFFNESS] * -phi - params[DAMPING] * phi_dot if phi < 0.0 else 0.0
         if lam < 0.0:
@@ -117,7 +118,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
         f_t = -mu * lam * slip - (b_t * v_t if lam > 0.0 else 0.0)
         for j in range(n):
             a[j] += J_phi[j] * lam + J_t[j] * f_t
-        rb.inertia_solve(robot, H, a, qdd)
+        cholesky_solve(H, a, qdd)
     else:
         alpha = params[BAUMGARTE]
         for r in range(3):  # the tool point's velocity (planar: x, y, orientation rate)
@@ -134,7 +135,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
         for j in range(n):
             a[j] -= J_t[j] * friction
             b[j] = J_phi[j] - pull * J_t[j]
-        rb.inertia_solve2(robot, H, a, a, b, b)  # H^-1 of both in one pass
+        cholesky_solve2(H, a, a, b, b)  # H^-1 of both in one pass
         rhs = -(J_phi_dot_qd + 2.0 * alpha * phi_dot + alpha * alpha * phi)
         num = rhs
         den = 0.0
@@ -145,7 +146,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
         if lam < 0.0 and mu > 0.0:  # pulling: friction grows with |lam|, so flip its sign
             for j in range(n):
                 b[j] = J_phi[j] + pull * J_t[j]
-            rb.inertia_solve(robot, H, b, b)
+            cholesky_solve(H, b, b)
             den = 0.0
             for j in range(n):
                 den += J_phi[j] * b[j]
@@ -209,8 +210,8 @@ def _lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
     n_x, n_y, n_z = normal(surface, x)
     for j in range(n):
         z[j] = (n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]) * lam
-    rb.factor_inertia(robot, H)
-    rb.inertia_solve(robot, H, z, z)
+    cholesky_in_place(H)
+    cholesky_solve(H, z, z)
 
 
 @njit(cache=True)

@@ -117,10 +117,10 @@ def _groove_contact_acceleration(robot, surface, kin, q, qd, tau, p, params, wor
         # flat planes: Jdot_phi qd = n_r . (Jdot qd)_v
         rhs[r] = -(n_x * jdqd[0] + n_y * jdqd[1] + n_z * jdqd[2] + 2.0 * alpha * phi_dot
                    + alpha * alpha * phi[r])
-    inertia_ok = rb.factor_inertia(robot, H)
-    rb.inertia_solve(robot, H, a, a)  # a = H^-1 (tau - N - tau_f)
+    inertia_ok = cholesky_in_place(H)
+    cholesky_solve(H, a, a)  # a = H^-1 (tau - N - tau_f)
     for r in range(M):
-        rb.inertia_solve(robot, H, J_phi[r * n:(r + 1) * n], B[r * n:(r + 1) * n])
+        cholesky_solve(H, J_phi[r * n:(r + 1) * n], B[r * n:(r + 1) * n])
     for r in range(M):
         acc = rhs[r]
         for j in range(n):
@@ -160,8 +160,8 @@ def _groove_lumped_disturbance(robot, surface, kin, q, p, lam, work, z):
         f_y = sp[1] * lam[0] + sp[5] * lam[1]
         f_z = sp[2] * lam[0] + sp[6] * lam[1]
         z[j] = f_x * J[0, j] + f_y * J[1, j] + f_z * J[2, j]
-    rb.factor_inertia(robot, H)
-    rb.inertia_solve(robot, H, z, z)
+    cholesky_in_place(H)
+    cholesky_solve(H, z, z)
 
 
 @implement(rb.force_from_disturbance, None, GrooveSurface,

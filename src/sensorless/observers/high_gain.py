@@ -43,6 +43,7 @@ from .. import validate
 from ..errors import ConfigError
 from ..borrow import matrix
 from ..kinds import implement, register, work_of
+from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
 from .. import force_recovery
 from . import DisturbanceObserverConfig, advance, estimate
@@ -151,8 +152,8 @@ def high_gain_advance(observer, robot, kin, y, tau, p_model, control_period):
     rb.nonlinear_forces(robot, kin, y, x2, p_model, N)
     for j in range(n):
         f[j] = tau[j] - N[j]
-    rb.factor_inertia(robot, H)
-    rb.inertia_solve(robot, H, f, f)
+    cholesky_in_place(H)
+    cholesky_solve(H, f, f)
     T = control_period
     for j in range(n):
         innovation = y[j] - state[j]

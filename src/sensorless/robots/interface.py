@@ -26,14 +26,6 @@ of J: 3 planar / A465, 6 spatial) and `pose_size(robot, q)` (3 / 12), constants;
 the attributes `task_dim`, `pose_size` and `spatial` of its model (`task_sizes(robot)`).
 Consumers size their Jacobian scratch task_dim * n and their pose scratch pose_size.
 
-H's factorisation, for the kernels that solve with H(q) (the plant, the composite kernels
-below, the observers); by default Cholesky (`linalg.cholesky_in_place`), a robot may use
-another (the URDF arms: LDL^T, no square roots):
-
-    factor_inertia(robot, H) -> ok               H's factor over H; False if not SPD
-    inertia_solve(robot, F, b, x)                x = H^-1 b with F from factor_inertia
-    inertia_solve2(robot, F, b, x, c, y)         x = H^-1 b and y = H^-1 c in one pass
-
 and two composite kernels with n-joint defaults built from those, which a closed-form
 robot may specialise (the A465 does, on floats):
 
@@ -58,7 +50,7 @@ from numba import njit
 
 from ..borrow import borrowed, matrix
 from ..kinds import generic, generic_on, implement, inline_into_callers, work_of
-from ..linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
+from ..linalg import cholesky_in_place, cholesky_solve
 from ..surfaces import normal
 
 
@@ -214,39 +206,6 @@ def _contact_terms_default(robot, kin, q, qd, p, x, H, N, J, jdqd):
 
 
 @generic
-def factor_inertia(robot, H):
-    """H's factor over H (x may alias b in the solves); False if H is not SPD."""
-
-
-@generic
-def inertia_solve(robot, F, b, x):
-    """x = H^-1 b with F from factor_inertia."""
-
-
-@generic
-def inertia_solve2(robot, F, b, x, c, y):
-    """x = H^-1 b and y = H^-1 c with F from factor_inertia."""
-
-
-@implement(factor_inertia)
-def _factor_inertia_default(robot, H):
-    inline_into_callers()
-    return cholesky_in_place(H)
-
-
-@implement(inertia_solve)
-def _inertia_solve_default(robot, F, b, x):
-    inline_into_callers()
-    cholesky_solve(F, b, x)
-
-
-@implement(inertia_solve2)
-def _inertia_solve2_default(robot, F, b, x, c, y):
-    inline_into_callers()
-    cholesky_solve2(F, b, x, c, y)
-
-
-@generic
 def free_acceleration(robot, kin, q, qd, tau, p, work, out):
     """H^-1 (tau - N(q, qd)) into out."""
 
@@ -265,8 +224,8 @@ def _free_acceleration_default(robot, kin, q, qd, tau, p, work, out):
     inertia_and_forces(robot, kin, q, qd, p, H, N)
     for i in range(n):
         N[i] = tau[i] - N[i]
-    factor_inertia(robot, H)
-    inertia_solve(robot, H, N, out)
+    cholesky_in_place(H)
+    cholesky_solve(H, N, out)
 
 
 @njit(cache=True)

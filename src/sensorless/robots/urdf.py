@@ -54,8 +54,7 @@ from numba import njit
 
 from ..borrow import borrowed
 from ..errors import ConfigError
-from ..kinds import implement, inline_into_callers, register
-from ..linalg import ldlt_in_place, ldlt_solve, ldlt_solve2
+from ..kinds import implement, register
 from . import interface as rb
 from . import urdf_kernels as uk
 from .base import REGISTRY, RobotModel
@@ -372,26 +371,6 @@ def _pose_size(robot, q):
 @implement(rb.inertia, UrdfBundle)
 def _inertia(robot, kin, q, p, H):
     uk.inertia(robot.constants, kin, q, p, H)
-
-
-@implement(rb.factor_inertia, UrdfBundle)
-def _factor_inertia(robot, H):
-    # LDL^T, not the default Cholesky: no square root on the plant step's latency chain
-    # (4 factorisations per RK4 step, one per observer step; benchmarks/README.md)
-    inline_into_callers()
-    return ldlt_in_place(H)
-
-
-@implement(rb.inertia_solve, UrdfBundle)
-def _inertia_solve(robot, F, b, x):
-    inline_into_callers()
-    ldlt_solve(F, b, x)
-
-
-@implement(rb.inertia_solve2, UrdfBundle)
-def _inertia_solve2(robot, F, b, x, c, y):
-    inline_into_callers()
-    ldlt_solve2(F, b, x, c, y)
 
 
 @implement(rb.gravity, UrdfBundle)

@@ -144,3 +144,32 @@ def test_a_diverging_run_in_a_reused_unzeroed_log_block_is_the_fresh_run(monkeyp
     assert again.q.__array_interface__["data"][0] == where
     for name in ARRAYS:
         assert kept[name].tobytes() == getattr(again, name).tobytes(), name
+
+
+def test_threads_running_more_scenarios_than_the_cache_holds_get_the_serial_runs():
+    """simulate() from several threads at once (the loop releases the GIL), over more
+    scenarios than `_RUNS` keeps, so that entries are evicted while other threads look them
+    up: every run equals the serial run of its scenario bit for bit, and none raises."""
+    import threading
+
+    variants = [dataclasses.replace(scenarios.load(
+        "paper-fig2-3", ["model_error.relative=0.01", f"model_error.seed={i}"]), duration=0.3)
+        for i in range(sim._RUNS_SIZE + 4)]
+    serial = [sim.simulate(v).lam_hat.copy() for v in variants]
+    failures = []
+
+    def work(k):
+        try:
+            for r in range(2 * len(variants)):
+                i = (5 * k + r) % len(variants)
+                if not np.array_equal(sim.simulate(variants[i]).lam_hat, serial[i]):
+                    failures.append(f"thread {k}, variant {i}: differs")
+        except Exception as error:  # noqa: BLE001 - any exception is the failure reported
+            failures.append(f"thread {k}: {error!r}")
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert failures == []

@@ -315,7 +315,11 @@ def _byte_bounds(a):
     if a.flags.c_contiguous:
         start = a.__array_interface__["data"][0]
         return start, start + a.nbytes
-    return np.lib.array_utils.byte_bounds(a)
+    return _BYTE_BOUNDS(a)
+
+
+# numpy >= 2 moved byte_bounds to numpy.lib.array_utils; 1.26 (our minimum) has np.byte_bounds
+_BYTE_BOUNDS = getattr(getattr(np.lib, "array_utils", np), "byte_bounds")
 
 
 def gathered(groups: tuple) -> tuple:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -511,23 +512,26 @@ def simulate(scenario: Scenario) -> Result:
 # near the loop alone). Logs are new for every run.
 _RUNS: OrderedDict = OrderedDict()
 _RUNS_SIZE = 8
+_RUNS_LOCK = threading.Lock()  # simulate() may run in several threads (the loop is nogil)
 
 
 def _run_arguments(scenario) -> tuple[Prepared, LoopArguments]:
     """(prep, fresh loop arguments with logs) for one run of `scenario` (`_RUNS`)."""
     try:
-        prep, state = _RUNS[scenario]
+        with _RUNS_LOCK:
+            prep, state = _RUNS[scenario]
+            _RUNS.move_to_end(scenario)
     except TypeError:  # an unhashable field (a list from hand-made config): no reuse
         return prepare_with_arguments(scenario, keep=True, zeroed=False)
     except KeyError:
         prep, args, state = prepare_with_arguments(scenario, keep=True, with_state=True,
                                                    zeroed=False)  # for closed_loop alone
         if state.reusable:
-            _RUNS[scenario] = prep, state
-            while len(_RUNS) > _RUNS_SIZE:
-                _RUNS.popitem(last=False)
+            with _RUNS_LOCK:
+                _RUNS[scenario] = prep, state
+                while len(_RUNS) > _RUNS_SIZE:
+                    _RUNS.popitem(last=False)
         return prep, args
-    _RUNS.move_to_end(scenario)
     # the loop writes every row it reports: a reused log block need not be zeroed
     return prep, _assembled(prep, state.fresh(), _new_logs(prep, True, zeroed=False))
 

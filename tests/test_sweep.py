@@ -364,12 +364,14 @@ def test_a_folder_holding_another_study_is_refused(tmp_path):
     from sensorless import ConfigError
     from sensorless.sweep.store import Store
 
-    Store(tmp_path / "out").open(load_study(write(tmp_path, GRID), validate=False))
+    Store(tmp_path / "out").open(load_study(write(tmp_path, GRID), validate=False)).close()
     other = load_study(write(tmp_path, GRID.replace('"max_tip_position_error_mm"', '"min_lam_N"')),
                        validate=False)
     with pytest.raises(ConfigError, match="holds the results of another study"):
         Store(tmp_path / "out").open(other)
-    # more values on an axis is the same study, grown: its stored members would be kept
+    # more values on an axis is the same study, grown: the members whose index and hash
+    # are unchanged are kept, the others run again
     grown = load_study(write(tmp_path, GRID.replace("200.0]", "200.0, 300.0]")), validate=False)
     assert len(grown.points) == 15
-    Store(tmp_path / "out").open(grown)
+    with Store(tmp_path / "out").open(grown):
+        pass

@@ -328,6 +328,9 @@ def animate_command(args) -> int:
     out = Path(args.out) if args.out else folder / "arm.gif"
     if out.suffix.lower() not in VIDEO_SUFFIXES:
         raise ConfigError("--out", str(out), f"allowed suffixes: {', '.join(VIDEO_SUFFIXES)}")
+    from .outdir import check_output_file
+
+    check_output_file(out)
     result = Result.load(folder)
     path = animate(result, out, fps=args.fps, speed=args.speed)
     print(f"wrote {path} ({len(animation_frames(result, fps=args.fps, speed=args.speed))} "

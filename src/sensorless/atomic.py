@@ -14,6 +14,7 @@ def atomic_write(path):
     renamed over `path` only when the block completes; on any exception (Ctrl-C included)
     the temporary file is removed and `path` is left as it was."""
     path = Path(path)
+    _refuse_special(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     try:
         with os.fdopen(fd, "wb") as fh:
@@ -23,6 +24,18 @@ def atomic_write(path):
     except BaseException:
         os.unlink(tmp)
         raise
+
+
+def _refuse_special(path: Path) -> None:
+    """A rename over a device node (as root: /dev/null) would replace the node by a
+    regular file; a FIFO or socket would be lost the same way. Refuse them, and symlinks
+    to them, before anything is written."""
+    from .errors import ConfigError
+    from .outdir import special_file
+
+    kind = special_file(path)
+    if kind:
+        raise ConfigError("--out", str(path), f"cannot be written (it is {kind}, not a regular file)")
 
 
 def write_text(path, text: str) -> Path:

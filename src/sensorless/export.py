@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
+from .atomic import _refuse_special, atomic_write
 from .configio import to_dict
 from .errors import ConfigError
 from .results import UNITS, Result
@@ -130,6 +130,7 @@ def write_hdf5(result, path) -> Path:
     from .provenance import scenario_sha256
 
     path = Path(path)
+    _refuse_special(path)
     toml_text = dumps_scenario(result.scenario)
     provenance = {**result.provenance, "scenario_sha256": scenario_sha256(toml_text)}
     with _atomic_path(path) as tmp, h5py.File(tmp, "w") as h5:
@@ -180,8 +181,10 @@ def export(run_dir, fmt="mat", out=None) -> list[Path]:
             import h5py  # noqa: F401  (checked before anything is written)
         except ImportError:
             raise ConfigError("--format", fmt, "needs h5py: pip install \"sensorless[hdf5]\"") from None
-    if out is not None and not Path(out).parent.is_dir():
-        raise ConfigError("--out", str(out), f"cannot be written ('{Path(out).parent}' is not a folder)")
+    if out is not None:
+        from .outdir import check_output_file
+
+        check_output_file(out)
     paths = []
     for folder in runs:
         result = Result.load(folder)

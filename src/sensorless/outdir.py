@@ -88,15 +88,20 @@ def open_for_writing(path, mode="wb"):
         raise
 
 
-def check_location(path) -> Path:
-    """`path` as an absolute Path if an output folder can be made there, else ConfigError
-    naming --out. Creates nothing."""
+def _location(path, field):
+    """The checks every output path gets, whatever it will hold: (absolute path, its
+    deepest existing ancestor, refuse). Refuses a NUL character, the root folder, a path
+    through a file, names and paths too long for the file system, a folder without write
+    permission, and an existing path that is a device, a FIFO or a socket (or a symlink to
+    one): `/dev/null` stays a device node. Creates nothing."""
     if "\0" in str(path):
-        raise ConfigError("--out", str(path), "not a usable path (a NUL character)")
+        raise ConfigError(field, str(path), "not a usable path (a NUL character)")
+    if str(path) == "":
+        raise ConfigError(field, str(path), "not a usable path (empty)")
     path = Path(os.path.abspath(os.fspath(path)))
 
     def refuse(why):
-        raise ConfigError("--out", str(path), f"cannot be written ({why})")
+        raise ConfigError(field, str(path), f"cannot be written ({why})")
 
     if path == path.parent:
         refuse("it is the root folder")
@@ -113,22 +118,58 @@ def check_location(path) -> Path:
             if existing == existing.parent:
                 refuse(_reason(exc))
             existing = existing.parent
-    if not existing.is_dir():
+    if existing == path:
+        kind = special_file(path)
+        if kind:
+            refuse(f"it is {kind}, not a regular file or folder")
+    elif not existing.is_dir():
         refuse(f"'{existing}' is not a folder")
+    folder = existing if existing.is_dir() else existing.parent
     try:
-        name_max = os.pathconf(existing, "PC_NAME_MAX")
-        path_max = os.pathconf(existing, "PC_PATH_MAX")
+        name_max = os.pathconf(folder, "PC_NAME_MAX")
+        path_max = os.pathconf(folder, "PC_PATH_MAX")
     except (OSError, ValueError):
         name_max, path_max = 255, 4096
-    spare = len(f"..{_TMP}0000000-xxxxxxxx")  # the temporary sibling's name is longer
     for part in path.relative_to(existing).parts:
         if len(os.fsencode(part)) > name_max:
             refuse(f"a name longer than the file system's {name_max} bytes")
+    if len(os.fsencode(str(path))) + 64 >= path_max:
+        refuse(f"a path longer than the file system's {path_max} bytes")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        refuse(f"no permission in '{folder}'")
+    return path, existing, refuse, name_max
+
+
+def special_file(path) -> str:
+    """'a device' (and so on) if `path`, or what a symlink at `path` points to, exists and
+    is neither a regular file nor a folder; '' otherwise (missing paths included)."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:  # missing, or a dangling symlink (replaced, like a missing file)
+        return ""
+    if stat.S_ISREG(mode) or stat.S_ISDIR(mode):
+        return ""
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        what = "a device"
+    elif stat.S_ISFIFO(mode):
+        what = "a FIFO"
+    elif stat.S_ISSOCK(mode):
+        what = "a socket"
+    else:
+        what = "a special file"
+    return what + (" (through a symbolic link)" if os.path.islink(path) else "")
+
+
+def check_location(path, field="--out") -> Path:
+    """`path` as an absolute Path if an output folder can be made there (written as a unit
+    by `output_folder`), else ConfigError naming --out. Creates nothing."""
+    path, existing, refuse, name_max = _location(path, field)
+    spare = len(f"..{_TMP}0000000-xxxxxxxx")  # the temporary sibling's name is longer
     if len(os.fsencode(path.name)) + spare > name_max:
         refuse(f"a folder name longer than {name_max - spare} bytes (the file system allows "
                f"{name_max}; the temporary folder beside it needs the rest)")
-    if len(os.fsencode(str(path))) + 64 >= path_max:
-        refuse(f"a path longer than the file system's {path_max} bytes")
     if existing == path:
         if not path.is_dir():
             refuse("it exists and is not a folder")
@@ -142,8 +183,30 @@ def check_location(path) -> Path:
         if entries and not any(mark in entries for mark in _MARKS):
             refuse("it is a folder of other files, not an earlier output folder; "
                    "choose a new or empty folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        refuse(f"no permission in '{existing}'")
+    return path
+
+
+def check_output_file(path, field="--out") -> Path:
+    """`path` as an absolute Path if one file can be written there (`atomic.atomic_write`:
+    a temporary beside it, renamed over it): its folder exists and is writable, and the
+    path is new or a regular file, never a folder, a device or a symlink to one. Creates
+    nothing. Every command that writes one file (report, export, animate) calls it first."""
+    path, existing, refuse, _ = _location(path, field)
+    if existing == path and not os.path.isfile(path):
+        refuse("it is a folder, not a file" if os.path.isdir(path) else "it is not a regular file")
+    if existing not in (path, path.parent):
+        refuse(f"'{path.parent}' is not a folder")
+    return path
+
+
+def check_output_dir(path, field="--out") -> Path:
+    """`path` as an absolute Path if files can be added to a folder there (an existing
+    folder, kept with what it holds, or a new one: `plot --out`, a sweep's folder that
+    grows chunk by chunk). Refuses what `_location` refuses and an existing non-folder.
+    Creates nothing."""
+    path, existing, refuse, _ = _location(path, field)
+    if existing == path and not path.is_dir():
+        refuse("it exists and is not a folder")
     return path
 
 

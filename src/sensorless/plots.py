@@ -617,8 +617,13 @@ def folder_figures(folder) -> dict:
 
 def write_folder_figures(folder, formats=("png",), out=None) -> list[Path]:
     """Draw `folder`'s figures (folder_figures) into `out` (default: the folder itself)."""
+    from .outdir import check_output_dir
+
+    if out is not None:
+        check_output_dir(out)  # before drawing: a device or a path through a file is refused
     figures = folder_figures(folder)
     out = Path(out) if out is not None else Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
     return [save_figure(fig, out / f"{name}.{fmt}") for name, fig in figures.items()
             for fmt in formats]
 

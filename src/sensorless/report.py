@@ -9,8 +9,9 @@ page's Content-Security-Policy forbids every network request. What a folder gets
   provenance;
 - a `reproduce` folder: Figs. 2-4 drawn from its runs, then every run as above;
 - a `compare` folder: comparison.csv as tables (one per metric window) and its figures;
-- a sweep folder (results/*.parquet): each table's columns summarised and its first rows
-  (needs pyarrow);
+- a sweep folder (results/*.parquet): one summary table over all its chunks, the study's
+  figures and the members that diverged; a damaged chunk is left out and named (needs
+  pyarrow and pandas);
 - a folder of any of these: each of them, in name order.
 """
 
@@ -91,7 +92,8 @@ def _is_compare(folder: Path) -> bool:
 
 
 def _is_sweep(folder: Path) -> bool:
-    return (folder / "results").is_dir() and any((folder / "results").glob("*.parquet"))
+    return ((folder / "study.json").is_file() and (folder / "results").is_dir()
+            and any((folder / "results").glob("*.parquet")))
 
 
 def png_data_uri(fig) -> str:
@@ -288,30 +290,79 @@ def compare_section(folder: Path) -> str:
     return "\n".join(parts)
 
 
-def sweep_section(folder: Path) -> str:
-    """Each results/*.parquet table: its columns (min, max) and its first rows."""
+def sweep_section(folder: Path, damaged=None) -> str:
+    """A sweep folder as one section: the members' counts, one summary table over all
+    its chunks (each stored metric and window: members with a value, min, 5 %, median,
+    95 %, max over the members that ran to the end), the study's figures
+    (`sweep.plot.sweep_figures`, drawn from the chunks), and the members that diverged.
+    Damaged chunks (`sweep.store.scan`) are left out and named; `damaged` collects them
+    for the command's one line each."""
     parts = [f"<h2>Sweep: {_e(folder.name)}</h2>"]
     try:
-        import pyarrow.parquet as pq
+        import pyarrow  # noqa: F401
+        import pandas  # noqa: F401
     except ImportError:
-        return parts[0] + "<p>Reading the sweep's Parquet tables needs pyarrow " \
-                          "(pip install pyarrow); they are not shown.</p>"
-    for path in sorted((folder / "results").glob("*.parquet")):
-        table = pq.read_table(path)
-        data = table.to_pydict()
-        parts.append(f"<h3>{_e(path.name)}: {table.num_rows} rows</h3>")
-        summary_rows = []
-        for name, values in data.items():
-            numbers = [v for v in values if isinstance(v, (int, float)) and not isinstance(v, bool)]
-            summary_rows.append([name, str(table.schema.field(name).type),
-                                 _number(min(numbers), 4) if numbers else "—",
-                                 _number(max(numbers), 4) if numbers else "—"])
-        parts.append(_table(["column", "type", "min", "max"], summary_rows, left=2))
-        shown = min(table.num_rows, MAX_SWEEP_ROWS)
-        body = [[_cell(data[name][i]) for name in data] for i in range(shown)]
-        parts.append(_table(list(data), body, left=0))
-        if table.num_rows > shown:
-            parts.append(f"<p>(first {shown} of {table.num_rows} rows)</p>")
+        return parts[0] + "<p>Reading the sweep's Parquet tables needs pyarrow and pandas " \
+                          "(pip install 'sensorless[sweep]'); they are not shown.</p>"
+    import numpy as np
+
+    from .sweep.plot import _manifest, sweep_figures
+    from .sweep.store import read, scan
+
+    manifest = _manifest(folder)
+    valid, bad = scan(folder)
+    if damaged is not None:
+        damaged.extend(bad)
+    if manifest.get("description"):
+        parts.append(f"<p>{_e(manifest['description'])}</p>")
+    if bad:
+        parts.append('<p class="partial">Damaged chunks, left out (a rerun of the sweep moves '
+                     "them to damaged/ and runs their members again): "
+                     + "; ".join(f"{_e(p.name)} ({_e(why)})" for p, why in bad) + "</p>")
+    if not valid:
+        return "\n".join(parts + ["<p>No readable chunk.</p>"])
+    frame = read(folder)
+    ok = frame["status"] == "ok"
+    axes = [a["setting"] for a in manifest.get("axes", [])]
+    total = manifest.get("members")
+    parts.append(f"<p>{len(frame)} members stored"
+                 + (f" of the study's {total}" if isinstance(total, int) else "")
+                 + f" in {len(valid)} chunks: {int(ok.sum())} ran to the end, "
+                 f"{int((~ok).sum())} diverged. Axes: "
+                 + ", ".join(f"<code>{_e(a)}</code>" for a in axes) + ".</p>")
+    metric_columns = [c for c in frame.columns if "@" in c]
+    rows = []
+    for column in metric_columns:
+        values = frame.loc[ok, column].to_numpy(float)
+        values = values[np.isfinite(values)]
+        if len(values):
+            q = np.percentile(values, [0, 5, 50, 95, 100])
+            rows.append([column, len(values), *(f"{v:.4g}" for v in q)])
+        else:
+            rows.append([column, 0, *("—",) * 5])
+    parts += ["<h3>Summary over all members</h3>",
+              _table(["metric@window s", "members", "min", "5 %", "median", "95 %", "max"], rows),
+              _definitions([(c, c.split("@")[0]) for c in metric_columns
+                            if c.endswith("@run")])]
+    import matplotlib.pyplot as plt
+
+    figures = sweep_figures(folder, frame=frame)
+    parts.append("<h3>Figures</h3>")
+    for metric, fig in figures.items():
+        parts.append(_figure(png_data_uri(fig), metric))
+        plt.close(fig)
+    failed = frame[~ok]
+    parts.append(f"<h3>Members that diverged ({len(failed)})</h3>")
+    if len(failed):
+        shown = failed.head(MAX_SWEEP_ROWS)
+        body = [[int(r["member"]), *(_cell(r[a]) for a in axes), _cell(r["diverged_at_s"]),
+                 r["divergence"]] for _, r in shown.iterrows()]
+        parts.append(_table(["member", *axes, "diverged at s", "quantity"], body, left=0))
+        if len(failed) > len(shown):
+            parts.append(f"<p>(first {len(shown)} of {len(failed)}; every row is in "
+                         "results/*.parquet)</p>")
+    else:
+        parts.append("<p>None.</p>")
     return "\n".join(parts)
 
 
@@ -321,30 +372,31 @@ def _cell(value):
 
 # ---- the page --------------------------------------------------------------------------
 
-def sections(folder: Path, depth=0) -> list[str]:
-    """The HTML sections for `folder` (see the module docstring)."""
+def sections(folder: Path, depth=0, damaged=None) -> list[str]:
+    """The HTML sections for `folder` (see the module docstring); `damaged` collects the
+    sweep chunks that could not be read."""
     if _is_run(folder):
         return [run_section(folder)]
     out = []
     if _is_compare(folder):
         out.append(compare_section(folder))
     if _is_sweep(folder):
-        out.append(sweep_section(folder))
+        out.append(sweep_section(folder, damaged))
     runs = sorted(p for p in folder.iterdir() if p.is_dir() and _is_run(p))
     if runs:
         out.append(reproduce_section(folder, runs))
         out += [run_section(p, figures=False, title=f"{p.name}") for p in runs]
     if depth == 0 and not out:
         for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
-            out += sections(sub, depth + 1)
+            out += sections(sub, depth + 1, damaged)
     return [s for s in out if s]
 
 
-def page(folder) -> str:
+def page(folder, damaged=None) -> str:
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError("RUN_DIR", str(folder), "no such folder")
-    body = sections(folder)
+    body = sections(folder, damaged=damaged)
     if not body:
         raise ConfigError("RUN_DIR", str(folder), "holds no saved run, comparison or sweep "
                                                   "(nothing to report)")
@@ -357,16 +409,25 @@ def page(folder) -> str:
             + "\n".join(body) + "</body></html>\n")
 
 
-def write_report(folder, out=None) -> Path:
+def write_report(folder, out=None, damaged=None) -> Path:
+    """Write the page (`page`) to `out` (default RUN_DIR/report.html), atomically;
+    `damaged` (a list) collects the sweep chunks left out as unreadable."""
     folder = Path(folder)
     target = Path(out) if out is not None else folder / "report.html"
-    if not target.parent.is_dir():
-        raise ConfigError("--out", str(target), f"cannot be written ('{target.parent}' is not a folder)")
-    return write_text(target, page(folder))
+    from .outdir import check_output_file
+
+    check_output_file(target, "--out" if out is not None else "RUN_DIR")
+    return write_text(target, page(folder, damaged))
 
 
 def command(args) -> int:
-    path = write_report(args.run_dir, args.out)
+    import sys
+
+    damaged = []
+    path = write_report(args.run_dir, args.out, damaged)
+    for chunk, why in damaged:
+        print(f"sensorless: warning: {chunk} is damaged ({why}); left out of the report",
+              file=sys.stderr)
     if getattr(args, "json", False):
         print(json.dumps({"command": "report", "file": str(path)}))
     elif not getattr(args, "quiet", False):

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .configio import dumps_scenario, load_scenario_file
+from .errors import ConfigError
 from .provenance import scenario_sha256
 from .outdir import open_for_writing, output_folder, verify
 
@@ -170,10 +171,84 @@ class Result:
         (ConfigError)."""
         directory = Path(directory)
         verify(directory)
-        with np.load(directory / "result.npz") as arrays:
-            data = {name: arrays[name] for name in ARRAYS}
-            data.update({name: arrays[name] for name in SPATIAL_ARRAYS if name in arrays})
-        meta = json.loads((directory / "run.json").read_text())
+        data = load_arrays(directory / "result.npz")
+        try:
+            meta = json.loads((directory / "run.json").read_text(encoding="utf-8"))
+            provenance, complete, status = meta["provenance"], meta["complete"], meta["status"]
+            if not (isinstance(provenance, dict) and isinstance(complete, bool)
+                    and isinstance(status, str)):
+                raise TypeError
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ConfigError("results", str(directory / "run.json"),
+                              f"not a run.json of sensorless ({exc.__class__.__name__})") from None
         return cls(**data, scenario=load_scenario_file(directory / "scenario.toml"),
-                   provenance=meta["provenance"], complete=meta["complete"],
-                   status=meta["status"])
+                   provenance=provenance, complete=complete, status=status)
+
+
+def load_arrays(path) -> dict:
+    """The arrays of a result.npz, checked to be what `Result.write_files` writes: exactly
+    its names (the spatial four together or not at all), numbers only (no pickled
+    objects), time-major shapes that agree with each other, finite increasing times and
+    finite first samples. A file that matches its manifest but was made or edited by hand
+    (wrong shapes, types or names, NaN only, truncated) is refused with a ConfigError
+    naming the first problem, before a reader indexes into it."""
+    import zipfile
+
+    def refuse(why):
+        raise ConfigError("results", str(path), f"not a result.npz of sensorless: {why}")
+
+    try:
+        with np.load(path, allow_pickle=False) as arrays:
+            names = set(arrays.files)
+            missing = [n for n in ARRAYS if n not in names]
+            unknown = sorted(names - set(ARRAYS) - set(SPATIAL_ARRAYS))
+            if missing or unknown:
+                refuse(f"missing {missing[0]!r}" if missing else f"unknown array {unknown[0]!r}")
+            spatial = [n for n in SPATIAL_ARRAYS if n in names]
+            if spatial and len(spatial) != len(SPATIAL_ARRAYS):
+                refuse("a spatial run needs all of " + ", ".join(SPATIAL_ARRAYS))
+            data = {name: arrays[name] for name in (*ARRAYS, *spatial)}
+    except ConfigError:
+        raise
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        refuse(f"cannot be read ({exc.__class__.__name__})")
+    for name, value in data.items():
+        kind = "iub" if name == "saturated" else "f"
+        if value.dtype.kind not in kind:
+            refuse(f"{name} has dtype {value.dtype}, expected "
+                   + ("integers" if name == "saturated" else "floating-point numbers"))
+    t = data["t"]
+    if t.ndim != 1 or len(t) < 1:
+        refuse(f"t has shape {t.shape}, expected (samples,) with at least one sample")
+    samples = len(t)
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        refuse("t is not a finite, increasing time axis")
+    n = data["q"].shape[1] if data["q"].ndim == 2 else -1
+    lam = data["lam"]
+    m_tail = lam.shape[1:]
+    from .metrics import SPEC_WINDOWS
+    from .loop import N_STATS
+
+    expected = {"q": (samples, n), "qd": (samples, n), "qd_hat": (samples, n),
+                "tau": (samples, n), "q_des": (samples, n), "tau_applied": (samples, n),
+                "lam": (samples, *m_tail), "lam_hat": (samples, *m_tail),
+                "lam_des": (samples, *m_tail), "phi": (samples, *m_tail),
+                "p_hat": (samples, data["p_hat"].shape[-1] if data["p_hat"].ndim == 2 else -1),
+                "saturated": (samples,), "streamed": (len(SPEC_WINDOWS) + 1, N_STATS),
+                **{name: (samples,) for name in ("x", "y", "phi_tool", "x_des", "y_des",
+                                                  "phi_tool_des", "z", "z_des")},
+                "rot": (samples, 3), "rot_des": (samples, 3)}
+    if n < 1:
+        refuse(f"q has shape {data['q'].shape}, expected (samples, joints)")
+    if len(m_tail) > 1 or (m_tail and m_tail[0] < 1):
+        refuse(f"lam has shape {lam.shape}, expected (samples,) or (samples, constraints)")
+    for name, value in data.items():
+        if name != "t" and value.shape != expected[name]:
+            shape = "(" + ", ".join(str(d) for d in expected[name]) + ")"
+            refuse(f"{name} has shape {value.shape}, expected {shape} for {samples} samples")
+    if data["p_hat"].shape[1] < 1:
+        refuse("p_hat has no parameters")
+    for name in ("q", "x", "y"):
+        if not np.all(np.isfinite(data[name][0])):
+            refuse(f"{name} has no finite first sample")
+    return data

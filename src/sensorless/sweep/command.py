@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
+
+# plain numbers, so that building the parser imports neither numpy nor Dask
+TIMEOUT_S = 30.0  # = run.TIMEOUT_S
+MAX_MEMBERS = 1_000_000  # = study.MAX_MEMBERS
 
 
 def register(sub) -> dict:
@@ -15,7 +18,8 @@ def register(sub) -> dict:
                     "with simulate_batch, on all local cores, a local Dask cluster "
                     "(--workers) or an existing one (--scheduler). Results: one Parquet file "
                     "per finished chunk in OUT/results; rerunning into OUT skips the members "
-                    "stored there. Figures: OUT/plots.")
+                    "stored there (same index and scenario hash). One sweep at a time writes "
+                    "into OUT. Figures: OUT/plots.")
     sw.add_argument("study", nargs="?", help="a study file (.toml/.yaml) or a shipped study name")
     sw.add_argument("--list", action="store_true", help="list the shipped studies")
     sw.add_argument("--out", default=None, help="output folder (default: ./sweep-out/STUDY)")
@@ -25,6 +29,11 @@ def register(sub) -> dict:
                     help="use an existing Dask distributed cluster")
     sw.add_argument("--chunk", type=int, default=None, metavar="N",
                     help="members per chunk (default: a few chunks per worker, at most 256)")
+    sw.add_argument("--timeout", type=float, default=TIMEOUT_S, metavar="SECONDS",
+                    help="Dask: time allowed for the cluster to start, the connection and the "
+                         f"scheduler's first answer (default {TIMEOUT_S:g})")
+    sw.add_argument("--max-members", type=int, default=MAX_MEMBERS, metavar="N",
+                    help=f"refuse a study of more members (default {MAX_MEMBERS})")
     sw.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override a setting of the base scenario (repeatable)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -53,23 +62,34 @@ def cmd_sweep(args) -> int:
         return 0
     if not args.study:
         raise ConfigError("study", None, "give a study file or a shipped name (see --list)")
+    from .run import check_options
+
+    # the options first, then the study (its size before its members), then --out:
+    # a mistake in any of them leaves nothing on disk
+    check_options(args.workers, args.scheduler, args.chunk, args.timeout)
     from .plot import sweep_plot
     from .run import sweep
     from .store import read
     from .study import load_study
     from .summary import format_summary
+    from ..outdir import check_output_dir
 
-    study = load_study(args.study, args.overrides)
-    out = _writable(Path(args.out) if args.out else Path("sweep-out") / study.name)
+    if args.out:
+        check_output_dir(args.out)  # a device or a path through a file: before the study
+    study = load_study(args.study, args.overrides, max_members=args.max_members)
+    out = Path(args.out) if args.out else Path("sweep-out") / study.name
+    check_output_dir(out)
     try:
         stats = sweep(study, out, workers=args.workers, scheduler=args.scheduler,
-                      chunk=args.chunk, quiet=args.quiet)
+                      chunk=args.chunk, quiet=args.quiet, timeout=args.timeout)
     except KeyboardInterrupt:
         print(f"sensorless: sweep interrupted; finished chunks are kept in {out}/results "
               "(rerun the same command to continue)", file=sys.stderr)
         return 130
-    frame = read(out)
-    frame = frame[frame["hash"].isin(set(study.hashes))]
+    for name, why, moved in stats["damaged"]:
+        print(f"sensorless: warning: results/{name} is damaged ({why}); moved to {moved}, "
+              "its members were run again", file=sys.stderr)
+    frame = read(out, study)
     print(format_summary(frame, study, stats))
     if not args.no_plot:
         paths = sweep_plot(out, fmt=args.format)
@@ -83,20 +103,3 @@ def cmd_sweep_plot(args) -> int:
     for path in sweep_plot(Path(args.dir), fmt=args.format, metrics=args.metric):
         print(f"wrote {path}")
     return 0
-
-
-def _writable(directory: Path) -> Path:
-    """Check that `directory` can be created and written, without creating anything yet
-    (a study that fails validation leaves no folder behind). A sweep folder is not swapped
-    in as a unit (`outdir.output_folder`): it grows chunk by chunk, each chunk atomic, so
-    that a rerun resumes it."""
-    from ..errors import ConfigError
-
-    existing = directory
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise ConfigError("--out", str(directory), f"cannot be written ('{existing}' is not a folder)")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError("--out", str(directory), f"cannot be written (no permission in '{existing}')")
-    return directory

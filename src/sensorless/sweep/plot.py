@@ -121,18 +121,17 @@ def plot_monte_carlo(axes, values, metric):
         ax.grid(True, alpha=0.3)
 
 
-def sweep_plot(directory, *, fmt="png", metrics=None) -> list[Path]:
-    """Write one figure per kept metric (whole run, or `metrics` NAME@WINDOW) to DIR/plots."""
+def sweep_figures(directory, metrics=None, frame=None) -> dict:
+    """{metric: Figure}, one per kept metric (whole run, or `metrics` NAME@WINDOW), drawn
+    from the stored chunks (`frame`: them as `read` gives them, if already read)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if fmt not in FORMATS:
-        raise ConfigError("--format", fmt, f"allowed: {', '.join(FORMATS)}")
     directory = Path(directory)
     manifest = _manifest(directory)
-    frame = read(directory)
+    frame = read(directory) if frame is None else frame
     keep = manifest["signature"]["keep"]
     metrics = metrics or [f"{name}@run" for name in keep]
     for metric in metrics:
@@ -143,9 +142,7 @@ def sweep_plot(directory, *, fmt="png", metrics=None) -> list[Path]:
     axes_info = manifest["axes"]
     random = any(a["random"] for a in axes_info)
     varied = [a for a in axes_info if not a["random"] and frame[a["setting"]].nunique() > 1]
-    out = directory / "plots"
-    out.mkdir(exist_ok=True)
-    paths = []
+    figures = {}
     for metric in metrics:
         name = manifest.get("name", "sweep")
         if len(varied) >= 2:
@@ -163,11 +160,30 @@ def sweep_plot(directory, *, fmt="png", metrics=None) -> list[Path]:
             plot_monte_carlo(axes, ok[metric].to_numpy(float), metric)
             fig.suptitle(f"{name}: {len(ok)} members ok, {len(frame) - len(ok)} diverged")
         fig.tight_layout()
+        figures[metric] = fig
+    return figures
+
+
+def sweep_plot(directory, *, fmt="png", metrics=None) -> list[Path]:
+    """Write one figure per kept metric (whole run, or `metrics` NAME@WINDOW) to DIR/plots."""
+    import matplotlib.pyplot as plt
+
+    from ..atomic import atomic_write
+
+    if fmt not in FORMATS:
+        raise ConfigError("--format", fmt, f"allowed: {', '.join(FORMATS)}")
+    directory = Path(directory)
+    figures = sweep_figures(directory, metrics)
+    out = directory / "plots"
+    out.mkdir(exist_ok=True)
+    paths = []
+    for metric, fig in figures.items():
         path = out / f"{metric.replace('@', '_at_')}.{fmt}"
-        fig.savefig(path, dpi=120)
+        with atomic_write(path) as fh:
+            fig.savefig(fh, format=fmt, dpi=120)
         plt.close(fig)
         paths.append(path)
     return paths
 
 
-__all__ = ["FORMATS", "sweep_plot"]
+__all__ = ["FORMATS", "sweep_figures", "sweep_plot"]

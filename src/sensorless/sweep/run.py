@@ -19,7 +19,11 @@ from ..batch import simulate_batch
 from ..errors import ConfigError
 from .store import Store
 
-MAX_CHUNK = 256
+MAX_CHUNK = 256  # the default chunk's upper bound (members held in memory at once)
+MAX_CHUNK_OPTION = 100_000  # --chunk's upper bound (~1 kB of metrics per member)
+TIMEOUT_S = 30.0  # default of --timeout: Dask start-up, connection and handshake
+MAX_TIMEOUT_S = 3600.0
+MAX_HANDSHAKE_BYTES = 1 << 20  # a scheduler's first message is ~300 bytes
 
 
 def run_chunk(scenarios, threads=None):
@@ -27,10 +31,104 @@ def run_chunk(scenarios, threads=None):
     return simulate_batch(scenarios, keep="metrics", threads=threads)
 
 
+def max_workers() -> int:
+    """--workers' upper bound: the cores this process may use (each worker is a process
+    of its own, ~250 MB once it has compiled the loop)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def check_options(workers=None, scheduler=None, chunk=None, timeout=TIMEOUT_S):
+    """Refuse bad run options in one line each, before a study is read or a folder made."""
+    if workers is not None and scheduler is not None:
+        raise ConfigError("--workers", workers, "give either --workers or --scheduler, not both")
+    if workers is not None:
+        limit = max_workers()
+        if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= limit:
+            raise ConfigError("--workers", workers, f"allowed: a whole number from 1 to {limit} "
+                                                    "(the cores available here)")
+    if scheduler is not None:
+        parse_scheduler(scheduler)
+    if chunk is not None:
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or not 1 <= chunk <= MAX_CHUNK_OPTION:
+            raise ConfigError("--chunk", chunk, f"allowed: a whole number from 1 to {MAX_CHUNK_OPTION}")
+    if (isinstance(timeout, bool) or not isinstance(timeout, (int, float))
+            or not 0 < timeout <= MAX_TIMEOUT_S):
+        raise ConfigError("--timeout", timeout, f"allowed: seconds, more than 0 and at most {MAX_TIMEOUT_S:g}")
+
+
+def parse_scheduler(address):
+    """(scheme, host, port) of 'tcp://HOST:PORT' (or tls://); ConfigError otherwise."""
+    from urllib.parse import urlsplit
+
+    allowed = "allowed: an address such as tcp://HOST:8786 (scheme, host and port)"
+    if not isinstance(address, str) or len(address) > 300:
+        raise ConfigError("--scheduler", address, allowed)
+    try:
+        parts = urlsplit(address)
+        port = parts.port
+    except ValueError:
+        raise ConfigError("--scheduler", address, allowed + "; the port is not a number "
+                                                            "from 0 to 65535") from None
+    if parts.scheme not in ("tcp", "tls") or not parts.hostname:
+        raise ConfigError("--scheduler", address, allowed)
+    if port is None or port == 0:
+        raise ConfigError("--scheduler", address, allowed + "; the port is missing")
+    if parts.path not in ("", "/") or parts.query or parts.fragment or parts.username:
+        raise ConfigError("--scheduler", address, allowed)
+    return parts.scheme, parts.hostname, port
+
+
+def probe_scheduler(address, timeout=TIMEOUT_S, max_bytes=MAX_HANDSHAKE_BYTES):
+    """Check, within `timeout` seconds, that `address` answers as a Dask scheduler does:
+    on a new connection it sends its handshake first, framed by an 8-byte length
+    (distributed.comm.tcp). A listener that never answers, closes, or announces a frame
+    larger than `max_bytes` (garbage read as a length: Dask would try to allocate it) is
+    refused in one line before Dask connects. tls:// is not probed (TLS talks first)."""
+    import socket
+    import struct
+
+    scheme, host, port = parse_scheduler(address)
+    if scheme != "tcp":
+        return
+    deadline = time.monotonic() + timeout
+
+    def refuse(why):
+        raise ConfigError("--scheduler", address, why)
+
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except TimeoutError:
+        refuse(f"no connection within {timeout:g} s (--timeout)")
+    except OSError as exc:
+        refuse(f"cannot connect ({exc.strerror or exc.__class__.__name__})")
+    with sock:
+        head = b""
+        while len(head) < 8:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                refuse(f"connected, but no answer within {timeout:g} s (--timeout): not a "
+                       "Dask scheduler?")
+            sock.settimeout(left)
+            try:
+                data = sock.recv(8 - len(head))
+            except TimeoutError:
+                continue
+            except OSError as exc:
+                refuse(f"the connection failed ({exc.strerror or exc.__class__.__name__})")
+            if not data:
+                refuse("connected, but the other end closed the connection: not a Dask scheduler?")
+            head += data
+    (length,) = struct.unpack("<Q", head)
+    if not 0 < length <= max_bytes:
+        refuse(f"its first message announces {length} bytes (a Dask scheduler's handshake is "
+               f"< {max_bytes} bytes): not a Dask scheduler")
+
+
 def _chunk_size(todo, parallel, chunk):
     if chunk is not None:
-        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-            raise ConfigError("--chunk", chunk, "allowed: a whole number >= 1")
         return chunk
     # a few chunks per worker and per progress step; at most MAX_CHUNK members in memory
     return max(1, min(MAX_CHUNK, math.ceil(todo / (8 * parallel))))
@@ -54,72 +152,121 @@ def _dask():
     return distributed
 
 
-def local_cluster(workers):
-    """A local Dask cluster of `workers` processes, one thread each, on 127.0.0.1 only."""
+def local_cluster(workers, timeout=TIMEOUT_S, attempts=2):
+    """A local Dask cluster of `workers` processes, one thread each, on 127.0.0.1 only.
+
+    Start-up is bounded by `timeout` seconds per attempt (worker start, connection,
+    death_timeout); a start that fails (a busy host: workers not up in time) is tried
+    again once, then refused in one line."""
+    import logging
+
     distributed = _dask()
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError("--workers", workers, "allowed: a whole number >= 1")
+    check_options(workers=workers, timeout=timeout)
     # numba threads per worker (simulate_batch's threads=): the cores shared out
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    cluster = distributed.LocalCluster(
-        n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address="127.0.0.1:0", silence_logs=40, death_timeout=10)
-    return cluster, threads
+    threads = max(1, max_workers() // workers)
+    last = None
+    for _ in range(attempts):
+        cluster = None
+        try:
+            with _dask_timeouts(timeout):
+                cluster = distributed.LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                    dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
+                    death_timeout=timeout)
+            return cluster, threads
+        except Exception as exc:  # distributed raises AssertionError/TimeoutError/OSError here
+            last = exc
+            if cluster is not None:
+                cluster.close()
+    raise ConfigError("--workers", workers, f"the local Dask cluster did not start in {attempts} "
+                      f"attempts of {timeout:g} s ({last.__class__.__name__}); the host may be "
+                      "busy: raise --timeout, give fewer --workers, or run without them")
 
 
-def sweep(study, out, *, workers=None, scheduler=None, client=None, chunk=None, quiet=False):
+def _dask_timeouts(timeout):
+    import dask
+
+    seconds = f"{timeout:g}s"
+    return dask.config.set({"distributed.comm.timeouts.connect": seconds,
+                            "distributed.comm.timeouts.tcp": seconds,
+                            "distributed.deploy.lost-worker-timeout": seconds})
+
+
+def sweep(study, out, *, workers=None, scheduler=None, client=None, chunk=None, quiet=False,
+          timeout=TIMEOUT_S):
     """Run every member of `study` not yet stored in `out`; return a run summary dict.
 
     Exactly one of: nothing (local, all cores), workers=N (local Dask cluster),
     scheduler="tcp://HOST:PORT" (existing cluster), client (a distributed.Client).
+    `timeout`: seconds for Dask's start-up, connection and the scheduler's first answer.
+    The summary: members, skipped (stored before), ran, chunks, elapsed_s, and damaged
+    [(chunk, reason, where it was moved)]; members == skipped + ran once it returns.
     """
-    if workers is not None and scheduler is not None:
-        raise ConfigError("--workers", workers, "give either --workers or --scheduler, not both")
+    import shutil
+
+    check_options(workers, scheduler, chunk, timeout)
+    if scheduler is not None:
+        _dask()
+        probe_scheduler(scheduler, timeout)
+    created = not os.path.lexists(out)
     store = Store(out).open(study)
-    done = store.stored_hashes()
-    todo = [i for i, h in enumerate(study.hashes) if h not in done]
-    start = time.perf_counter()
-    stats = {"members": len(study.points), "skipped": len(study.points) - len(todo),
-             "ran": 0, "chunks": 0}
-    distributed_run = workers is not None or scheduler is not None or client is not None
-    if not todo:
-        stats["elapsed_s"] = 0.0
-        return stats
-    bar = _progress(len(todo), quiet)
+    wrote = False
     try:
-        if not distributed_run:
-            size = _chunk_size(len(todo), 1, chunk)
-            for s in range(0, len(todo), size):
-                members = todo[s:s + size]
-                batch = run_chunk([study.scenarios[m] for m in members])
-                store.write(study, members, batch)
-                stats["ran"] += len(members)
-                stats["chunks"] += 1
-                bar.update(len(members))
-        else:
-            _on_dask(study, store, todo, stats, bar, workers, scheduler, client, chunk)
+        done = store.stored_members(study)
+        todo = [i for i in range(len(study.points)) if i not in done]
+        start = time.perf_counter()
+        stats = {"members": len(study.points), "skipped": len(study.points) - len(todo),
+                 "ran": 0, "chunks": 0, "damaged": list(store.damaged)}
+        distributed_run = workers is not None or scheduler is not None or client is not None
+        if not todo:
+            stats["elapsed_s"] = 0.0
+            return stats
+        bar = _progress(len(todo), quiet)
+        try:
+            if not distributed_run:
+                size = _chunk_size(len(todo), 1, chunk)
+                for s in range(0, len(todo), size):
+                    members = todo[s:s + size]
+                    batch = run_chunk([study.scenarios[m] for m in members])
+                    store.write(study, members, batch)
+                    wrote = True
+                    stats["ran"] += len(members)
+                    stats["chunks"] += 1
+                    bar.update(len(members))
+            else:
+                def written():
+                    nonlocal wrote
+                    wrote = True
+                _on_dask(study, store, todo, stats, bar, workers, scheduler, client, chunk,
+                         timeout, written)
+        finally:
+            bar.close()
+        stats["elapsed_s"] = time.perf_counter() - start
+        return stats
+    except BaseException:
+        store.close()
+        if created and not wrote:  # nothing stored: leave no folder that looks started
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     finally:
-        bar.close()
-    stats["elapsed_s"] = time.perf_counter() - start
-    return stats
+        store.close()
 
 
-def _on_dask(study, store, todo, stats, bar, workers, scheduler, client, chunk):
+def _on_dask(study, store, todo, stats, bar, workers, scheduler, client, chunk, timeout, written):
     distributed = _dask()
     cluster, own_client, threads = None, None, None
     try:
         if client is None:
             if scheduler is not None:
-                if not isinstance(scheduler, str) or not scheduler.startswith(("tcp://", "tls://")):
-                    raise ConfigError("--scheduler", scheduler, "allowed: an address such as tcp://HOST:8786")
                 try:
-                    own_client = distributed.Client(scheduler, timeout="10s")
+                    with _dask_timeouts(timeout):
+                        own_client = distributed.Client(scheduler, timeout=f"{timeout:g}s")
                 except (OSError, TimeoutError) as exc:
                     raise ConfigError("--scheduler", scheduler,
                                       f"cannot connect ({exc.__class__.__name__})") from None
             else:
-                cluster, threads = local_cluster(workers)
-                own_client = distributed.Client(cluster)
+                cluster, threads = local_cluster(workers, timeout)
+                own_client = distributed.Client(cluster, timeout=f"{timeout:g}s")
             client = own_client
         parallel = max(1, len(client.nthreads()) or (workers or 1))
         size = _chunk_size(len(todo), parallel, chunk)
@@ -134,6 +281,7 @@ def _on_dask(study, store, todo, stats, bar, workers, scheduler, client, chunk):
         for future in distributed.as_completed(futures):
             members = futures.pop(future)
             store.write(study, members, future.result())
+            written()
             future.release()
             stats["ran"] += len(members)
             stats["chunks"] += 1
@@ -145,4 +293,5 @@ def _on_dask(study, store, todo, stats, bar, workers, scheduler, client, chunk):
             cluster.close()
 
 
-__all__ = ["local_cluster", "run_chunk", "sweep"]
+__all__ = ["check_options", "local_cluster", "max_workers", "parse_scheduler",
+           "probe_scheduler", "run_chunk", "sweep"]

@@ -22,6 +22,7 @@ from ..metrics import SPEC_WINDOWS
 from .study import metric_columns, window_label
 
 MANIFEST = "study.json"
+LOCK = ".sweep.lock"  # the writer's lock (hidden: pyarrow's dataset reader skips it too)
 STATUS_COLUMNS = ("member", "hash", "status", "t_end_s", "diverged_at_s", "divergence")
 
 
@@ -98,45 +99,111 @@ def rows(study, members, batch) -> dict:
 
 
 class Store:
-    """DIR/study.json (what the folder holds) and DIR/results/chunk-*.parquet."""
+    """DIR/study.json (what the folder holds) and DIR/results/chunk-*.parquet.
+
+    One writer at a time: `open` takes an exclusive OS lock on DIR/.sweep.lock (fcntl,
+    released by the kernel when the process ends, however it ends) and a second writer
+    is refused in one line; `close` releases it. A member is identified by its index in
+    the study *and* the hash of its resolved scenario: a stored row counts for member i
+    only if it has i's index and i's hash, so members whose scenarios repeat (a random
+    seed drawn twice) are each stored and resumed, and a changed axis value reruns the
+    member. A chunk that cannot be read as this study's table (garbage, truncated,
+    empty, another schema) is moved to DIR/damaged/ (never deleted) and its members
+    run again; `damaged` lists what was moved, for the caller to name.
+    """
 
     def __init__(self, directory):
         self.directory = Path(directory)
         self.results = self.directory / "results"
+        self.damaged: list[tuple[str, str, str]] = []  # (name, reason, moved to) by open
+        self._lock = None
 
     def open(self, study):
-        """Create the folder (or check that it holds this study) and drop stale temporaries."""
+        """Create the folder, take the writer's lock, check that it holds this study, set
+        damaged chunks aside and drop the temporaries a killed writer left."""
+        self.results.mkdir(parents=True, exist_ok=True)
+        self._take_lock()
+        try:
+            self._check_manifest(study)
+            # only the lock holder writes, so every temporary here is a dead writer's
+            for stale in self.results.glob(".chunk-*"):
+                stale.unlink(missing_ok=True)
+            valid, damaged = scan(self.directory, study)
+            for path, why in damaged:
+                self.damaged.append((path.name, why, set_aside(self.directory, path)))
+            self._valid = valid
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _check_manifest(self, study):
         manifest = self.directory / MANIFEST
         signature = study.signature()
         if manifest.exists():
             try:
                 stored = json.loads(manifest.read_text(encoding="utf-8"))["signature"]
-            except (OSError, ValueError, KeyError):
+            except (OSError, ValueError, KeyError, TypeError):
                 stored = None
             if stored != json.loads(json.dumps(signature)):
                 raise ConfigError("--out", str(self.directory),
                                   "holds the results of another study (base, axes, fixed "
                                   "settings or kept metrics differ); use a new folder")
-        self.results.mkdir(parents=True, exist_ok=True)
-        for stale in self.results.glob(".chunk-*"):
-            stale.unlink(missing_ok=True)
-        if not manifest.exists():
-            write_text(manifest, json.dumps(
-                {"signature": signature, "name": study.name, "description": study.description,
-                 "axes": [{"setting": a.setting, "kind": a.kind, "random": a.random}
-                          for a in study.axes],
-                 "members": len(study.points)}, indent=2))
+            return
+        write_text(manifest, json.dumps(
+            {"signature": signature, "name": study.name, "description": study.description,
+             "axes": [{"setting": a.setting, "kind": a.kind, "random": a.random}
+                      for a in study.axes],
+             "keep": list(study.keep), "members": len(study.points)}, indent=2))
+
+    def _take_lock(self):
+        import fcntl
+
+        fd = os.open(self.directory / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            raise ConfigError("--out", str(self.directory),
+                              f"is being written by another sweep"
+                              f"{f' (pid {holder})' if holder.isdigit() else ''}; wait for "
+                              "it to end or choose another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        self._lock = fd
+
+    def close(self):
+        """Release the writer's lock (the lock file stays: removing it would race)."""
+        if self._lock is not None:
+            try:
+                os.ftruncate(self._lock, 0)
+            except OSError:
+                pass
+            os.close(self._lock)  # closing the descriptor releases the flock
+            self._lock = None
+
+    def __enter__(self):
         return self
 
-    def stored_hashes(self) -> set[str]:
-        """Hashes of the members in finished chunks."""
-        pa = _need_pyarrow()
+    def __exit__(self, *exc):
+        self.close()
+
+    def stored_members(self, study) -> set[int]:
+        """Indices of the study's members stored in finished chunks with their own hash."""
         import pyarrow.parquet as pq
 
         done = set()
-        for path in sorted(self.results.glob("chunk-*.parquet")):
-            done.update(pq.read_table(path, columns=["hash"]).column("hash").to_pylist())
-        del pa
+        hashes = study.hashes
+        for path in self._valid:
+            table = pq.read_table(path, columns=["member", "hash"])
+            for member, digest in zip(table.column("member").to_pylist(),
+                                      table.column("hash").to_pylist()):
+                if 0 <= member < len(hashes) and hashes[member] == digest:
+                    done.add(member)
         return done
 
     def write(self, study, members, batch) -> Path:
@@ -144,6 +211,8 @@ class Store:
         pa = _need_pyarrow()
         import pyarrow.parquet as pq
 
+        if self._lock is None:
+            raise RuntimeError("Store.write before Store.open (the writer's lock)")
         table = pa.table(rows(study, members, batch), schema=schema(study))
         name = f"chunk-{members[0]:07d}-{uuid.uuid4().hex[:8]}.parquet"
         final, tmp = self.results / name, self.results / f".{name}.tmp"
@@ -156,19 +225,106 @@ class Store:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
+        self._valid.append(final)
         return final
 
 
-def read(directory):
-    """Every finished chunk of DIR as one pandas DataFrame, sorted by member."""
+REQUIRED = {"member": "int64", "hash": "string", "status": "string"}
+
+
+def scan(directory, study=None):
+    """(readable chunks, [(damaged chunk, reason)]) of DIR/results. A chunk is damaged if
+    Parquet cannot read all of it (garbage, truncated, empty), or if its schema is not
+    this study's (`study` given) or lacks the columns of a sweep or the study.json's
+    signature (`study` None: a reader such as `report`)."""
+    _need_pyarrow()
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    results = Path(directory) / "results"
+    expected = schema(study) if study is not None else None
+    signature = None
+    if study is None:
+        try:
+            signature = json.loads((Path(directory) / MANIFEST).read_text(encoding="utf-8"))["signature"]
+        except (OSError, ValueError, KeyError, TypeError):
+            signature = None
+    valid, damaged = [], []
+    for path in sorted(results.glob("chunk-*.parquet")):
+        try:
+            table = pq.read_table(path)
+        except (pa.ArrowException, OSError, ValueError) as exc:
+            damaged.append((path, f"{exc.__class__.__name__}: {str(exc).splitlines()[0][:120]}"
+                            if str(exc) else exc.__class__.__name__))
+            continue
+        why = _foreign(table.schema, expected, signature)
+        if why:
+            damaged.append((path, why))
+        else:
+            valid.append(path)
+    return valid, damaged
+
+
+def _foreign(found, expected, signature) -> str:
+    """Why a readable chunk is not one of this sweep's ('' if it is)."""
+    if expected is not None:
+        if not found.equals(expected, check_metadata=False):
+            return "its columns are not this study's"
+        return ""
+    for name, kind in REQUIRED.items():
+        if found.get_field_index(name) < 0 or str(found.field(name).type) != kind:
+            return f"no {kind} column {name!r}: not a chunk of a sweep"
+    if signature is not None:
+        meta = (found.metadata or {}).get(b"sensorless.study")
+        try:
+            same = meta is not None and json.loads(meta) == signature
+        except ValueError:
+            same = False
+        if not same:
+            return "written for another study than study.json's"
+    return ""
+
+
+def set_aside(directory, path) -> str:
+    """Move a damaged chunk to DIR/damaged/ (a new name if one is there); its new path,
+    relative to DIR."""
+    target_dir = Path(directory) / "damaged"
+    target_dir.mkdir(exist_ok=True)
+    target = target_dir / path.name
+    k = 1
+    while target.exists():
+        target = target_dir / f"{path.stem}.{k}{path.suffix}"
+        k += 1
+    os.replace(path, target)
+    return str(target.relative_to(directory))
+
+
+def read(directory, study=None):
+    """Every finished, readable chunk of DIR as one pandas DataFrame, sorted by member.
+
+    Damaged chunks are left out (`scan` names them). A row repeated in two chunks (same
+    member and hash) is kept once. With `study`, only the rows of its members (index and
+    hash both match) are kept.
+    """
     try:
-        import pandas as pd
+        import pandas as pd  # noqa: F401
     except ImportError:
         raise ConfigError("sweep", "pandas", "reading results needs pandas: pip install 'sensorless[sweep]'") from None
-    results = Path(directory) / "results"
-    if not any(results.glob("chunk-*.parquet")):
-        raise ConfigError("DIR", str(directory), "holds no finished chunk (results/chunk-*.parquet)")
-    frame = pd.read_parquet(results)
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    valid, _ = scan(directory, study)
+    if not valid:
+        raise ConfigError("DIR", str(directory), "holds no finished, readable chunk "
+                                                 "(results/chunk-*.parquet)")
+    tables = [pq.read_table(path) for path in valid]
+    frame = pa.concat_tables(tables, promote_options="permissive").to_pandas()
+    frame = frame.drop_duplicates(subset=["member", "hash"], keep="first")
+    if study is not None:
+        hashes = study.hashes
+        mine = [0 <= m < len(hashes) and hashes[m] == h
+                for m, h in zip(frame["member"], frame["hash"])]
+        frame = frame[mine]
     return frame.sort_values("member", kind="stable").reset_index(drop=True)
 
 
@@ -176,4 +332,4 @@ def ceil_div(a, b):
     return int(math.ceil(a / b))
 
 
-__all__ = ["MANIFEST", "Store", "read", "rows", "schema"]
+__all__ = ["LOCK", "MANIFEST", "Store", "read", "rows", "scan", "schema", "set_aside"]

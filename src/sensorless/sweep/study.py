@@ -48,7 +48,9 @@ VALUE_KINDS = ("values", "linspace", "logspace")
 RANDOM_KINDS = ("uniform", "normal", "loguniform", "integers")
 COMBINE = ("grid", "zip")
 STUDY_KEYS = ("base", "description", "combine", "samples", "seed", "keep")
-MAX_MEMBERS = 10_000_000
+MAX_MEMBERS = 1_000_000  # default of load_study(max_members=) and `sweep --max-members`
+MAX_STUDY_BYTES = 1 << 20  # a study file is a few lines; a bigger one is refused unread
+MAX_EXPONENT = 308  # logspace: 10**308 is the largest power of ten a float64 holds
 
 
 def metric_names() -> tuple[str, ...]:
@@ -105,6 +107,12 @@ class Axis:
     def random(self) -> bool:
         return self.kind in RANDOM_KINDS
 
+    def count(self) -> int | None:
+        """How many values a value axis gives (without making them); None for a random axis."""
+        if self.random:
+            return None
+        return len(self.spec) if self.kind == "values" else self.spec[2]
+
     def values(self) -> list:
         if self.kind == "values":
             return list(self.spec)
@@ -156,6 +164,10 @@ def parse_axis(setting, raw) -> Axis:
         n = spec[2]
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ConfigError(where, spec, "expected [first, last, count] with a whole count >= 1")
+        if kind == "logspace" and max(abs(a), abs(b)) > MAX_EXPONENT:
+            raise ConfigError(where, spec, f"expected exponents from -{MAX_EXPONENT} to "
+                                           f"{MAX_EXPONENT} (10^first .. 10^last must be "
+                                           "finite, non-zero floats)")
         return Axis(setting, kind, (a, b, n), per_joint)
     names = {"uniform": "[low, high]", "normal": "[mean, std]", "loguniform": "[low, high]",
              "integers": "[low, high]"}
@@ -219,7 +231,12 @@ def member_hash(scenario) -> str:
 
 def _read(path: Path) -> dict:
     try:
+        if path.is_file() and path.stat().st_size > MAX_STUDY_BYTES:
+            raise ConfigError("study", str(path), f"larger than {MAX_STUDY_BYTES} bytes; a "
+                              "study lists its axes as ranges ({linspace = [a, b, n]}), not values")
         text = path.read_text(encoding="utf-8")
+    except ConfigError:
+        raise
     except FileNotFoundError:
         raise ConfigError("study", str(path), "no such file (or a name from 'sensorless sweep --list')") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
@@ -230,7 +247,13 @@ def _read(path: Path) -> dict:
         except ImportError:
             raise ConfigError("study", str(path), "YAML needs PyYAML: pip install pyyaml") from None
         try:
-            data = yaml.safe_load(text)
+            data = yaml.load(text, Loader=_study_yaml_loader(yaml, str(path)))
+        except ConfigError as exc:  # an alias, deep nesting or a repeated key
+            raise ConfigError("study", str(path), exc.allowed) from None
+        except RecursionError:
+            raise ConfigError("study", str(path), "nested too deeply") from None
+        except (ValueError, OverflowError):
+            raise ConfigError("study", str(path), "a value YAML cannot convert (too many digits?)") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f"line {mark.line + 1}" if mark else "unknown line"
@@ -245,6 +268,26 @@ def _read(path: Path) -> dict:
     return data
 
 
+def _study_yaml_loader(yaml, where):
+    """The scenario files' YAML loader (no aliases: a 384-byte alias bomb expands to
+    gigabytes; bounded nesting), refusing a key repeated in one mapping (PyYAML keeps
+    the last one silently: a study with an axis written twice would run the other one)."""
+    from ..configio import _yaml_loader
+
+    class Loader(_yaml_loader(yaml, where)):
+        def construct_mapping(self, node, deep=False):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, (str, int, float, bool)) and key in seen:
+                    raise ConfigError("study", where, f"the key {key!r} appears twice in one "
+                                      f"table (line {key_node.start_mark.line + 1})")
+                seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    return Loader
+
+
 def _member_overrides(study, point):
     out = []
     for axis, value in zip(study.axes, point):
@@ -255,21 +298,39 @@ def _member_overrides(study, point):
     return out
 
 
+def member_count(axes, combine, samples) -> int:
+    """The number of members the axes make, computed from their counts alone (nothing is
+    allocated): grid, the product of the value axes' counts; zip, their common count;
+    times `samples` when there are random axes."""
+    value_axes = [a for a in axes if not a.random]
+    counts = [a.count() for a in value_axes]
+    if combine == "zip" and counts:
+        if len(set(counts)) > 1:
+            raise ConfigError("study.combine", "zip", "needs value axes of equal length; got "
+                              + ", ".join(f"{a.setting}: {n}" for a, n in zip(value_axes, counts)))
+        combos = counts[0]
+    else:
+        combos = math.prod(counts)
+    return combos * (samples if len(value_axes) < len(axes) else 1)
+
+
+def check_member_count(axes, combine, samples, max_members=MAX_MEMBERS) -> int:
+    """member_count, refused in one line above `max_members` (before anything is made)."""
+    count = member_count(axes, combine, samples)
+    if count > max_members:
+        raise ConfigError("axes", f"{count} members",
+                          f"allowed: at most {max_members} (the member limit: raise it with "
+                          "'sweep --max-members N' or load_study(max_members=N))")
+    return count
+
+
 def _points(study, rng):
     value_axes = [a for a in study.axes if not a.random]
     random_axes = [a for a in study.axes if a.random]
-    lists = [a.values() for a in value_axes]
+    lists = [a.values() for a in value_axes]  # sizes checked by check_member_count
     if study.combine == "zip" and lists:
-        lengths = {len(v) for v in lists}
-        if len(lengths) > 1:
-            raise ConfigError("study.combine", "zip", "needs value axes of equal length; got "
-                              + ", ".join(f"{a.setting}: {len(v)}" for a, v in zip(value_axes, lists)))
         combos = list(zip(*lists))
     else:
-        count = math.prod(len(v) for v in lists)
-        if count * max(1, study.samples) > MAX_MEMBERS:
-            raise ConfigError("axes", f"{count * max(1, study.samples)} members",
-                              f"allowed: at most {MAX_MEMBERS}")
         combos = list(itertools.product(*lists))
     if random_axes:
         combos = [c for c in combos for _ in range(study.samples)]
@@ -298,12 +359,16 @@ def _refused(study, index, point, exc):
     return ConfigError(f"axes.{axis}", value, f"member {index} is refused: {exc}")
 
 
-def load_study(source, overrides=(), *, validate=True) -> Study:
+def load_study(source, overrides=(), *, validate=True, max_members=MAX_MEMBERS) -> Study:
     """Read a study (a shipped name or a path), resolve and validate every member.
 
     `overrides`: --set KEY=VALUE applied to the base before the axes. validate=False
     skips the physics check of each member (`simulate.prepare`), e.g. for plotting.
+    The member count is checked against `max_members` from the axes' sizes alone, before
+    any value, member or scenario is made.
     """
+    if isinstance(max_members, bool) or not isinstance(max_members, int) or max_members < 1:
+        raise ConfigError("--max-members", max_members, "allowed: a whole number >= 1")
     from ..studies import REGISTRY
 
     path = REGISTRY.get(str(source), Path(source))
@@ -348,6 +413,7 @@ def load_study(source, overrides=(), *, validate=True) -> Study:
     if not isinstance(raw_axes, dict) or not raw_axes:
         raise ConfigError("axes", raw_axes, "expected a table with at least one axis")
     axes = tuple(parse_axis(k, v) for k, v in raw_axes.items())
+    check_member_count(axes, combine, samples, max_members)
     study = Study(path.stem, base, description, combine, samples, seed, tuple(keep),
                   dict(fixed), axes)
     random_axes = [a.setting for a in axes if a.random]
@@ -360,6 +426,10 @@ def load_study(source, overrides=(), *, validate=True) -> Study:
 
     base_scenario = scenarios.load(base, [*(f"{k}={_toml(v)}" for k, v in fixed.items()
                                             if _flat(k, v)), *overrides])
+    if base_scenario.plant.engine != "builtin" and "plant.engine" not in study.axis_names:
+        raise ConfigError("study.base", base, f"its plant.engine is "
+                          f"'{base_scenario.plant.engine}'; a sweep runs the compiled plant "
+                          "('builtin') only: run other engines one by one with 'sensorless run'")
     study._joints = {}
     for a in axes:
         if a.per_joint:
@@ -373,6 +443,10 @@ def load_study(source, overrides=(), *, validate=True) -> Study:
     for i, point in enumerate(study.points):
         try:
             scenario = apply_overrides(base_scenario, _member_overrides(study, point))
+            if scenario.plant.engine != "builtin":  # what simulate_batch runs, checked now
+                raise ConfigError("plant.engine", scenario.plant.engine,
+                                  "a sweep runs the compiled plant ('builtin') only; run "
+                                  "other engines one by one with 'sensorless run'")
             if validate:
                 prepare(scenario, shared=shared)  # checked, then dropped: a chunk re-prepares
         except ConfigError as exc:

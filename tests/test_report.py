@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sensorless import scenarios
+from sensorless import ConfigError, scenarios
 from sensorless.cli import main
 from sensorless.report import page
 from sensorless.simulate import simulate
@@ -152,21 +152,17 @@ def test_chromium_loads_the_page_without_errors_or_requests_and_decodes_every_im
     assert_loads_cleanly(html_path, ARTIFACTS / "report.png", monkeypatch)
 
 
-def test_sweep_folder_gets_a_summary_of_each_parquet_table(tmp_path):
+def test_parquet_tables_without_a_study_are_not_a_sweep(tmp_path):
+    """A sweep folder is study.json + results/chunk-*.parquet (its combined page:
+    tests/test_sweep_writers.py); Parquet files alone are someone else's tables."""
     pa = pytest.importorskip("pyarrow", reason="sweeps store Parquet; pyarrow is optional")
     import pyarrow.parquet as pq
 
     (tmp_path / "results").mkdir()
-    omega0 = [25.0, 50.0, 75.0]
-    rms = [1.5, 0.2, 0.1]
-    pq.write_table(pa.table({"observer.omega0": omega0, "rms_force_tracking_N": rms,
-                             "status": ["complete"] * 3}), tmp_path / "results" / "part-0.parquet")
-    text = page(tmp_path)
-    assert "part-0.parquet: 3 rows" in text
-    # the column summary gives each numeric column's range
-    assert ("<td class=\"l\">rms_force_tracking_N</td><td class=\"l\">double</td>"
-            "<td>0.1000</td><td>1.5000</td>") in text
-    assert "<td>50.0000</td>" in text and "<td>complete</td>" in text
+    pq.write_table(pa.table({"observer.omega0": [25.0, 50.0], "status": ["ok"] * 2}),
+                   tmp_path / "results" / "part-0.parquet")
+    with pytest.raises(ConfigError, match="nothing to report"):
+        page(tmp_path)
 
 
 def _compare_folder(folder, name, value_of):

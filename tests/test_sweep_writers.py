@@ -365,6 +365,8 @@ HUGE = {
                     '"model_error.seed" = { integers = [0, 9] }\n', "10000000 members"),
     "overflowing logspace": (HEAD + '[axes]\n"observer.omega0" = { logspace = [1.0, 400.0, 3] }\n',
                              "exponents from -308 to 308"),
+    "integers beyond int64": (HEAD + 'samples = 2\n[axes]\n"model_error.seed" = { integers = [0, 100000000000000000000] }\n',
+                              "from -9223372036854775808"),
     "unequal zip": (HEAD + 'combine = "zip"\n[axes]\n"observer.omega0" = [10.0, 20.0]\n'
                     '"controller.eta" = [0.1]\n', "equal length"),
 }

@@ -176,6 +176,8 @@ def parse_axis(setting, raw) -> Axis:
     if kind == "integers":
         if any(isinstance(v, bool) or not isinstance(v, int) for v in spec) or spec[0] > spec[1]:
             raise ConfigError(where, spec, "expected [low, high], whole numbers, low <= high")
+        if not -2**63 <= spec[0] <= spec[1] < 2**63 - 1:  # what numpy draws (int64)
+            raise ConfigError(where, spec, f"expected [low, high] from {-2**63} to {2**63 - 2}")
         return Axis(setting, kind, tuple(spec), per_joint)
     a, b = (_number(where, v) for v in spec)
     if kind == "normal" and b < 0:

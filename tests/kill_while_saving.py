@@ -3,7 +3,7 @@ reader finds each time (run by tests/test_hardening.py in a fresh process; print
 
     python kill_while_saving.py FOLDER KILLS SEED
 
-Each save writes version v: every array filled with v, v + 5 samples, scenario name "vV",
+Each save writes version v: every array filled with v (times from v on), v + 5 samples, scenario name "vV",
 provenance {"v": v}; odd versions are partial runs. The writer is a forked child (so the
 package is imported once) that reports each completed save through a pipe; the parent
 waits for 0-2 of them and SIGKILLs it a random time (up to 1.5 saves) later, then checks
@@ -29,16 +29,26 @@ import numpy as np
 from sensorless import outdir
 from sensorless.config import Scenario
 from sensorless.errors import ConfigError
+from sensorless.loop import N_STATS
+from sensorless.metrics import SPEC_WINDOWS
 from sensorless.results import ARRAYS, PARTIAL, Result
 
 SHAPES = {"q": 3, "qd": 3, "qd_hat": 3, "tau": 3, "p_hat": 15, "q_des": 3, "tau_applied": 3}
+
+
+def times(v: int, n: int) -> np.ndarray:
+    return v + 1e-3 * np.arange(n)
 
 
 def make(v: int) -> Result:
     n = 5 + v % 50
     arrays = {name: np.full((n, SHAPES[name]) if name in SHAPES else (n,), float(v))
               for name in ARRAYS if name != "streamed"}
-    arrays["streamed"] = np.full((2, 4), float(v))
+    # a well-formed run (Result.load checks shapes, types and the time axis): times
+    # v, v + 1 ms, ..., saturated joints as integers, the loop's streamed table
+    arrays["t"] = times(v, n)
+    arrays["saturated"] = np.full(n, v, dtype=np.int64)
+    arrays["streamed"] = np.full((len(SPEC_WINDOWS) + 1, N_STATS), float(v))
     complete = v % 2 == 0
     return Result(**arrays, scenario=Scenario(name=f"v{v}", description=f"version {v}"),
                   provenance={"v": v}, complete=complete,
@@ -67,11 +77,12 @@ def check(folder: Path) -> int | None:
     v = result.provenance["v"]
     assert result.scenario.name == f"v{v}" and result.scenario.description == f"version {v}"
     for name in ARRAYS:
-        assert np.all(getattr(result, name) == v), name
-    assert len(result.t) == 5 + v % 50
+        if name != "t":
+            assert np.all(getattr(result, name) == v), name
+    assert np.array_equal(result.t, times(v, 5 + v % 50))
     assert result.complete == (v % 2 == 0)
     table = np.loadtxt(folder / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert table.shape[0] == 5 + v % 50 and np.all(table[:, 0] == v)
+    assert table.shape[0] == 5 + v % 50 and np.array_equal(table[:, 0], result.t)
     meta = json.loads((folder / "run.json").read_text())
     assert meta["provenance"]["v"] == v and meta["complete"] == result.complete
     assert (folder / PARTIAL).exists() == (not result.complete)

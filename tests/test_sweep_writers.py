@@ -204,6 +204,9 @@ def test_damaged_chunks_are_named_left_out_by_report_and_set_aside_and_rerun(tmp
     html = (tmp_path / "r.html").read_text()
     assert all(name in html for name in damaged)
     assert "25 members stored of the study's 40 in 5 chunks" in html
+    assert main(["sweep-plot", str(out)]) == 0  # the figures too: drawn, the four named
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 4 and all("is damaged" in line for line in err), err
     # resume: set aside (moved, not deleted), named, their members run again
     code = main(["sweep", str(path), "--out", str(out), "--chunk", "5", "--no-plot", "--quiet"])
     captured = capsys.readouterr()

@@ -99,7 +99,12 @@ def cmd_sweep(args) -> int:
 
 def cmd_sweep_plot(args) -> int:
     from .plot import sweep_plot
+    from .store import scan
 
+    if (Path(args.dir) / "results").is_dir():
+        for chunk, why in scan(args.dir)[1]:
+            print(f"sensorless: warning: {chunk} is damaged ({why}); left out of the figures",
+                  file=sys.stderr)
     for path in sweep_plot(Path(args.dir), fmt=args.format, metrics=args.metric):
         print(f"wrote {path}")
     return 0

@@ -3,9 +3,12 @@
 Local (the default): one chunk after the other in this process, on all cores (numba
 threads). `workers=N`: a local Dask cluster of N worker processes bound to 127.0.0.1;
 `scheduler="tcp://HOST:PORT"`: an existing Dask distributed cluster. Either way each
-finished chunk is stored at once (`store.Store.write`); members already stored with the
-same scenario hash are skipped, so a killed sweep resumes where it stopped. A Dask worker
-that dies mid-chunk has its chunk rescheduled on another worker by the scheduler.
+finished chunk is stored at once (`store.Store.write`); members already stored with
+their index and scenario hash are skipped, so a killed sweep resumes where it stopped
+(members whose scenarios repeat included). A Dask worker that dies mid-chunk has its
+chunk rescheduled on another worker by the scheduler. The options are checked first
+(`check_options`), a scheduler is probed before Dask connects (`probe_scheduler`), and
+every wait on Dask is bounded by `timeout` seconds.
 """
 
 from __future__ import annotations

@@ -142,16 +142,6 @@ def test_readme_mujoco_commands_run(tmp_path):
         assert (out / "timeseries.csv").exists()
 
 
-def test_readme_python_block_runs():
-    import re
-    from pathlib import Path
-
-    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = text.split("## Use it in your own loop")[1].split("\n## ")[0]
-    block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
-    exec(compile(block, "README", "exec"), {})
-
-
 def test_mjcf_generator_is_the_planar_arm_of_its_link_data():
     """A 2-link arm (not the A465): MuJoCo's H and gravity equal the textbook planar
     2R formulas written out here from the same link data - the generator takes any

@@ -20,6 +20,9 @@ theme:
   palette:
     primary: indigo
 
+extra_css:
+  - stylesheets/extra.css
+
 exclude_docs: |
   *.py
   _hooks/

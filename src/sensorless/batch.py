@@ -157,11 +157,28 @@ class BatchMetrics(Sequence):
 def simulate_batch(scenarios, *, keep="metrics", threads=None):
     """Run every scenario in the compiled closed loop, in parallel threads.
 
-    keep="all": a list of Result, each identical to `simulate(scenario)`'s.
-    keep="metrics": a BatchMetrics, one dict per scenario (see there).
-    threads: 1 .. NUMBA_NUM_THREADS, None for all.
-    Every scenario is validated before any runs; a ConfigError names the field of the
-    first bad one.
+    Every scenario is validated before any runs; runs are bit-identical to ``simulate``.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        The members, in order.
+    keep : {"metrics", "all"}, optional
+        ``"metrics"`` (default): a BatchMetrics, one dict of window figures per member,
+        O(1) memory per run; ``"all"``: a list of Result, each identical to
+        ``simulate(scenario)``'s.
+    threads : int, optional
+        Threads to run on, 1 to NUMBA_NUM_THREADS; None (default) for all.
+
+    Returns
+    -------
+    BatchMetrics or list of Result
+        One entry per scenario, in order.
+
+    Raises
+    ------
+    ConfigError
+        Names the field of the first bad scenario (nothing has run).
     """
     if keep not in KEEP:
         raise ConfigError("keep", keep, f"allowed: {', '.join(repr(k) for k in KEEP)}")

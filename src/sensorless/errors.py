@@ -52,12 +52,21 @@ class SensorlessError(Exception):
 
 
 class ConfigError(SensorlessError, ValueError):
-    """A user mistake: bad scenario, argument, pose or path.
+    """A user mistake: bad scenario, argument, pose or path (exit status 2 on the command line).
 
     The message is one line naming the field (dotted path), the value given and what is
-    allowed; the CLI prints it without a traceback and exits with status 2. Every part is
-    bounded and printable (see `summarise`): a message is never longer than a few hundred
-    characters and never carries a raw control character.
+    allowed; the CLI prints it without a traceback. Every part is bounded and printable
+    (see ``summarise``): a message is never longer than a few hundred characters and never
+    carries a raw control character.
+
+    Parameters
+    ----------
+    field : str
+        The dotted setting, e.g. ``"controller.eta"``; kept as ``field``.
+    value : object
+        The value given; kept as ``value``.
+    allowed : str
+        What is allowed (or why it is refused); kept as ``allowed``.
     """
 
     def __init__(self, field: str, value, allowed: str):
@@ -77,9 +86,18 @@ class IncompatibleError(ConfigError):
 class DivergenceError(SensorlessError, ArithmeticError):
     """A computed quantity left its bounds (non-finite, or beyond a configured limit).
 
-    The message is one line naming the quantity, its value and the bound; `quantity` and
-    `value` hold them. Raised by the per-step controller (`realtime`) instead of returning
-    a torque a real drive must not receive.
+    The message is one line naming the quantity, its value and the bound. Raised by the
+    per-step controller (``realtime``) instead of returning a torque a real drive must not
+    receive.
+
+    Parameters
+    ----------
+    quantity : str
+        What diverged, e.g. ``"tau"``; kept as ``quantity``.
+    value : object
+        Its value; kept as ``value``.
+    bound : str
+        The bound it broke; kept as ``bound``.
     """
 
     def __init__(self, quantity: str, value, bound: str):

@@ -78,7 +78,22 @@ def window_metrics(result, start, end, *, last=False) -> dict:
 
 
 def window_table(result, windows=SPEC_WINDOWS) -> list[dict]:
-    """window_metrics for each window, clipped to the run's duration."""
+    """The error figures of each time window, clipped to the run's duration.
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+    windows : sequence of (float, float), optional
+        (start, end) in s, start <= t < end (the last window includes its end); default
+        the spec's windows 0-0.5, 0.5-2.5, 2.5-3.5, 3.5-6 and 6-10 s.
+
+    Returns
+    -------
+    list of dict
+        Per window its ``window``, ``start``, ``end``, ``samples`` and the figures of
+        ``metrics.DEFINITIONS`` (N, mm, degrees, rad/s, N m).
+    """
     end_time = float(result.t[-1]) if len(result.t) else 0.0
     rows = []
     for i, (start, end) in enumerate(windows):
@@ -182,10 +197,25 @@ def table_legend(result) -> str:
 
 
 def format_table(result, reference=None) -> str:
-    """The window table of spec §9 as aligned text; `reference` (window -> 4 figures, like
-    SPEC_REFERENCE) adds the prototype's figures in parentheses beside ours. A spatial
-    run's last column is the orientation error's rotation angle, and with m > 1
-    constraints each force column lists the constraints' maxima (table_legend)."""
+    """The window table of spec §9 as aligned text, as ``sensorless run`` prints it.
+
+    Per time window the largest force-tracking error abs(lam - lam_des), force-estimation
+    error abs(lam_hat - lam), tool-point error and orientation error, then a legend of the
+    definitions. A spatial run's last column is the orientation error's rotation angle;
+    with m > 1 constraints each force column lists the constraints' maxima.
+
+    Parameters
+    ----------
+    result : Result
+        A run.
+    reference : dict, optional
+        Window -> 4 figures, like ``SPEC_REFERENCE``: printed in parentheses beside ours.
+
+    Returns
+    -------
+    str
+        The table, one line per window with samples, and the legend.
+    """
     reference = reference or {}
     m = 1 if np.ndim(result.lam) == 1 else np.shape(result.lam)[1]
     angle = "max orient err deg" if getattr(result, "spatial", False) else "max|phi err| deg"

@@ -230,11 +230,24 @@ def rk4_step(robot, surface, q, qd, tau, p, params, h, work, q_next, qd_next):
 
 @dataclass(frozen=True)
 class ConstrainedPlant:
-    """The robot on the surface (spec §6), for interactive use and tests.
+    """The robot on the surface (spec §6): forward dynamics with the contact force.
 
-    The compiled loop calls the plant kernels directly; this wrapper allocates and is not
-    for per-step use in a loop. `options` are `plant_params` keywords (contact model,
-    friction).
+    The rigid constraint is enforced by a Lagrange multiplier with Baumgarte stabilisation
+    (eq. 1 with phi = 0, eq. 2), or, through `options`, a compliant unilateral surface with
+    friction. For interactive use and tests: the compiled loop calls the plant kernels
+    directly; this wrapper allocates and is not for per-step use in a fast loop.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The arm (e.g. ``CRSA465()``).
+    surface : surface geometry
+        The surface (e.g. ``InclinedLine()``).
+    baumgarte : float, optional
+        alpha of the constraint stabilisation phidd + 2 alpha phid + alpha^2 phi = 0, 1/s
+        (default 50).
+    options : tuple, optional
+        ``plant_params`` keywords as (name, value) pairs: contact model, friction.
     """
 
     robot: object
@@ -254,13 +267,55 @@ class ConstrainedPlant:
                 np.asarray(qd, float), np.asarray(tau, float), p, self.params())
 
     def dynamics(self, q, qd, tau, p=None):
-        """(qdd, lam) at state (q, qd) under torque tau."""
+        """Joint accelerations and contact force at a state under a torque.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        qd : array_like, shape (n,)
+            Joint velocities, rad/s.
+        tau : array_like, shape (n,)
+            Joint torque, N m.
+        p : array_like, shape (n_params,), optional
+            The plant's dynamic parameters; default ``robot.p_nominal``.
+
+        Returns
+        -------
+        qdd : ndarray, shape (n,)
+            Joint accelerations, rad/s^2.
+        lam : float
+            Contact force lam of eq. (1), N (> 0: the tool presses on the surface).
+        """
         qdd = np.zeros(self.robot.n)
         lam = contact_dynamics(*self._args(q, qd, tau, p), np.zeros(self.work_size()), qdd)
         return qdd, lam
 
     def step(self, q, qd, tau, h, p=None):
-        """(q_next, qd_next, lam) after one RK4 step of h seconds with tau held."""
+        """One RK4 step of h seconds with the torque held (zero-order hold).
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        qd : array_like, shape (n,)
+            Joint velocities, rad/s.
+        tau : array_like, shape (n,)
+            Joint torque held over the step, N m.
+        h : float
+            Step length, s (e.g. the control period).
+        p : array_like, shape (n_params,), optional
+            The plant's dynamic parameters; default ``robot.p_nominal``.
+
+        Returns
+        -------
+        q_next : ndarray, shape (n,)
+            Joint angles after the step, rad.
+        qd_next : ndarray, shape (n,)
+            Joint velocities after the step, rad/s.
+        lam : float
+            Contact force at the start of the step, N.
+        """
         q_next = np.zeros(self.robot.n)
         qd_next = np.zeros(self.robot.n)
         robot, surface, q, qd, tau, p, params = self._args(q, qd, tau, p)

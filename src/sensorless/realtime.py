@@ -105,8 +105,13 @@ Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5
 
 
 class ImplausibleSample(ConfigError):
-    """A measured sample the controller refuses (non-finite, outside the joint limits plus
-    the margin, or a jump faster than the speed limit); nothing changed."""
+    """A measured sample the controller refuses; nothing changed.
+
+    Raised by `RealtimeController.step` for a sample that is non-finite, outside the joint
+    limits plus the margin, or a jump faster than the speed limit. A ConfigError: its
+    ``field`` is ``"q_measured"``. Declare the instant missed with
+    `RealtimeController.miss` to hold the last torque.
+    """
 
 
 class BudgetOverrun(SensorlessError):
@@ -320,20 +325,38 @@ def _per_joint(field, values, n, default, unit):
 
 
 class RealtimeController:
-    """The observer and controller of `scenario`, one control instant per `step` call.
+    """The observer and controller of a scenario, one control instant per `step` call.
 
     Built from the scenario's observer, controller, surface, trajectory, force profile and
     actuation (validated as `simulate` validates them). Calls come at consecutive control
-    instants t_k = k T, k = 0, 1, ..., n_steps - 1, each either `step` (a sample) or
-    `miss` (no sample). See the module docstring for the checks and the missed-sample
-    policy. Not thread-safe: one object per control loop.
+    instants t_k = k T, k = 0, 1, ..., n_steps - 1, each either `step` (a sample) or `miss`
+    (no sample). Fed with the plant's samples it reproduces `simulate` bit for bit. Not
+    thread-safe: one object per control loop; it cannot be copied or pickled.
 
-    q_margin: rad beyond the robot's joint limits that a sample may lie (default 0.1).
-    max_joint_speed: rad/s a joint may have moved at between two samples (default: the
-    scenario's plant.max_joint_speed). torque_limit: per-joint N m (default: the
-    scenario's actuation.torque_limit; none there = unlimited). saturation: "clip" the
-    returned torque to it, or "refuse" a commanded torque beyond it (DivergenceError).
-    budget: s per step call (None: not timed); on_overrun: "count", "warn" or "raise".
+    Parameters
+    ----------
+    scenario : Scenario
+        Whose observer, controller, references and drive model to run.
+    q_margin : float, optional
+        How far beyond the robot's joint limits a sample may lie, rad (default 0.1).
+    max_joint_speed : float, optional
+        The fastest a joint may have moved between two samples, rad/s (default: the
+        scenario's ``plant.max_joint_speed``).
+    torque_limit : array_like, shape (n,), optional
+        Per-joint limit, N m (default: the scenario's ``actuation.torque_limit``; none there
+        means unlimited).
+    saturation : {"clip", "refuse"}, optional
+        ``"clip"`` (default) the returned torque to the limit, as the drives would, counting
+        the saturated joints; ``"refuse"`` a commanded torque beyond it (DivergenceError).
+    budget : float, optional
+        Time budget of one `step` call, s (None, the default: calls are not timed).
+    on_overrun : {"count", "warn", "raise"}, optional
+        What a call over the budget does besides being counted in ``overruns``.
+
+    Raises
+    ------
+    ConfigError
+        The scenario or an argument is refused (one line: field, value, what is allowed).
     """
 
     def __init__(self, scenario, *, q_margin=Q_MARGIN, max_joint_speed=None, torque_limit=None,
@@ -423,20 +446,34 @@ class RealtimeController:
     # --- the loop ---------------------------------------------------------------------------
 
     def step(self, t, q_measured):
-        """The torque for the drives (N m) at t = t_k from the measured angles q (rad).
+        """The torque for the drives at control instant t from the measured joint angles.
 
-        Returns a read-only view of the controller's torque buffer: the same array on
-        every call, overwritten by the next one (copy it to keep it; a real loop sends it
-        to the drives before the next call, so it allocates nothing per step). It is the
-        commanded torque after the drive model (saturation to `torque_limit`,
-        quantisation): `tau_commanded` holds the controller's own. Raises
-        ImplausibleSample (a ConfigError) for a q that is not n plausible angles,
-        ConfigError for a t that is not the next control instant, DivergenceError for a
-        non-finite torque or estimate or (saturation="refuse") a torque beyond the limit;
-        in every case the controller's state is as before the call.
+        Runs the observer and controller (steps 2-4 of the closed loop) and the drive model in
+        one compiled call. Every refusal leaves the controller's state as before the call, so
+        the instant can be retried or declared missed.
 
-        Fastest with q a float64 numpy array of n angles and t a float: anything else is
-        converted first (a copy into a buffer of the controller).
+        Parameters
+        ----------
+        t : float
+            The control instant t_k = k T, s: the next one after the last call.
+        q_measured : array_like, shape (n,)
+            The measured joint angles, rad (fastest as a float64 numpy array).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The torque, N m, after the drive model (saturation, quantisation); a read-only view
+            of a buffer the next call overwrites: send it, or copy it to keep it.
+            `tau_commanded` is the controller's own torque.
+
+        Raises
+        ------
+        ImplausibleSample
+            q_measured is not n plausible angles (non-finite, beyond the limits, a jump).
+        ConfigError
+            t is not the next control instant.
+        DivergenceError
+            A non-finite torque or estimate, or (``saturation="refuse"``) a torque beyond the limit.
         """
         if self._budget_ns is not None:
             return self._timed_step(t, q_measured)
@@ -471,12 +508,25 @@ class RealtimeController:
         return self._tau
 
     def miss(self, t):
-        """Declare the sample of instant t missed (or refused): hold the last torque.
+        """Declare the sample of instant t missed (or refused): the drives hold the last torque.
 
         The observer is propagated over [t, t + T) with the last good sample and the held
-        commanded torque; the controller's integrators hold. Returns the held torque (the
-        same read-only buffer `step` returns). Refused (ConfigError) before the first
-        sample, since there is no torque to hold.
+        torque; the controller's integrators hold.
+
+        Parameters
+        ----------
+        t : float
+            The control instant, s: the next one after the last call.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The held torque, N m (the same read-only buffer `step` returns).
+
+        Raises
+        ------
+        ConfigError
+            Before the first sample (there is no torque to hold), or t is not the next instant.
         """
         if type(t) is not float:
             t = self._as_time(t)
@@ -500,10 +550,20 @@ class RealtimeController:
         self._step_entry, self._miss_entry = _entries(self._record.type_ref)
 
     def start(self, q_measured):
-        """Reset, and start the observer from the measured angles instead of the
-        scenario's start pose (x1_hat = q_measured, velocity and disturbance zero).
+        """Reset, and start the observer from measured angles instead of the scenario's start pose.
 
-        The next call is then `step(0.0, ...)`. The sample is checked as `step` checks it.
+        The observer's position states become q_measured, its velocity and disturbance states
+        zero. The next call is then ``step(0.0, ...)``.
+
+        Parameters
+        ----------
+        q_measured : array_like, shape (n,)
+            The first measured joint angles, rad (checked as `step` checks a sample).
+
+        Raises
+        ------
+        ImplausibleSample
+            The sample is not n plausible angles.
         """
         q = np.array(self._as_sample(q_measured))
         self.reset()
@@ -527,9 +587,21 @@ class RealtimeController:
         self.worst_call_s = 0.0
 
     def warm_up(self, calls=100):
-        """Compile (if needed) and run the compiled kernels `calls` times on a copy of the
-        state, including a missed sample and a refused one: the first real call is then
-        as fast as the others. The controller's state is not touched."""
+        """Compile (if needed) and exercise the compiled kernels on a copy of the state.
+
+        Runs `calls` steps, including a missed sample and a refused one, so that the first real
+        call is as fast as the others. The controller's own state is not touched.
+
+        Parameters
+        ----------
+        calls : int, optional
+            How many control instants to run (default 100).
+
+        Returns
+        -------
+        RealtimeController
+            This controller, for chaining: ``ctrl = RealtimeController(s).warm_up()``.
+        """
         record = self._scratch_record()
         step, miss = _entries(record.type_ref)  # the controller's own (a test checks)
         self._bind()
@@ -568,19 +640,63 @@ class RealtimeController:
         return int(round(k))
 
     def q_des(self, t) -> np.ndarray:
-        """The desired joint angles q_d(t) at control instant t, rad (a copy)."""
+        """The desired joint angles q_d(t) at a control instant.
+
+        Parameters
+        ----------
+        t : float
+            A control instant, s.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            q_d(t), rad (a copy).
+        """
         return self._references[self._instant(t), :self._n].copy()
 
     def qd_des(self, t) -> np.ndarray:
-        """The desired joint velocities at control instant t, rad/s (a copy)."""
+        """The desired joint velocities at a control instant.
+
+        Parameters
+        ----------
+        t : float
+            A control instant, s.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            qd_d(t), rad/s (a copy).
+        """
         return self._references[self._instant(t), self._n:2 * self._n].copy()
 
     def x_des(self, t) -> np.ndarray:
-        """The desired tool pose (x, y, phi_tool) at control instant t, m, m, rad (a copy)."""
+        """The desired tool pose at a control instant.
+
+        Parameters
+        ----------
+        t : float
+            A control instant, s.
+
+        Returns
+        -------
+        ndarray
+            The desired pose (x, y, phi_tool) in m, m, rad for a planar arm (a copy).
+        """
         return np.array(self._x_des[self._instant(t)])
 
     def lam_des(self, t) -> float:
-        """The desired contact force lam_d(t) of eq. (47) at control instant t, N."""
+        """The desired contact force lam_d(t) (eq. 47 for the paper's profile) at a control instant.
+
+        Parameters
+        ----------
+        t : float
+            A control instant, s.
+
+        Returns
+        -------
+        float
+            lam_d(t), N.
+        """
         return float(self._references[self._instant(t), 3 * self._n])
 
     @property

@@ -62,19 +62,53 @@ SPATIAL_ARRAYS = ("z", "z_des", "rot", "rot_des")  # spatial runs only (None oth
 
 @dataclass(frozen=True)
 class Result:
-    """One closed-loop run. Arrays have time as their leading axis (samples at t_k = k T).
+    """One closed-loop run: every logged signal, the scenario and the provenance.
 
-    q, qd: true joint angles/velocities (rad, rad/s; truth, for metrics only); qd_hat: the
-    observer's velocity estimate; tau: commanded torque (N m), tau_applied: what the drives
-    applied (saturation, quantisation), saturated: saturated joints per sample;
-    lam, lam_hat, lam_des: true,
-    estimated and desired contact force (N); p_hat: the controller's parameter estimate;
-    phi: the constraint value phi(q) (m); x, y, phi_tool and their _des: tool pose (m, rad).
-    Spatial runs (issue 12) also have z, z_des (m) and rot, rot_des (K, 3): the tool's
-    rotation vector (rad, world axes); their phi_tool is the angle of R_des^T R (the
-    orientation error, rad) and phi_tool_des 0, so orientation metrics read the same.
-    `streamed`: the loop's per-window statistics (loop.STAT_*; windows metrics.SPEC_WINDOWS
-    and the whole run). `complete` is False when the run stopped early (see `status`).
+    Arrays have time as their leading axis: K samples at t_k = k T, n joints, P parameters,
+    m constraints (the 1-D arrays of lam and its kin become (K, m) for m > 1). The truth
+    (q, qd, lam) is logged for metrics only: no observer or controller read it.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Sample times, s.
+    q, qd : ndarray, shape (K, n)
+        True joint angles (rad) and velocities (rad/s).
+    qd_hat : ndarray, shape (K, n)
+        The observer's velocity estimate, rad/s.
+    tau : ndarray, shape (K, n)
+        The commanded torque, N m.
+    lam, lam_hat, lam_des : ndarray, shape (K,) or (K, m)
+        True, estimated and desired contact force, N (lam > 0: the tool presses).
+    p_hat : ndarray, shape (K, P)
+        The controller's parameter estimate (eq. 32).
+    phi : ndarray, shape (K,) or (K, m)
+        The constraint value phi(q), m (eq. 2; 0 on the surface).
+    x, y, phi_tool : ndarray, shape (K,)
+        Tool pose: position (m) and, for planar arms, orientation (rad). For spatial runs
+        phi_tool is the rotation angle of R_des^T R (the orientation error).
+    x_des, y_des, phi_tool_des : ndarray, shape (K,)
+        The desired tool pose (phi_tool_des is 0 for spatial runs).
+    q_des : ndarray, shape (K, n)
+        The desired joint angles, rad.
+    tau_applied : ndarray, shape (K, n)
+        The torque the drives applied (after saturation and quantisation), N m.
+    saturated : ndarray, shape (K,)
+        Number of saturated joints per sample.
+    streamed : ndarray
+        The loop's per-window statistics (the spec windows and the whole run).
+    scenario : Scenario
+        The resolved scenario of the run.
+    provenance : dict
+        Command line, versions, platform, git revision (what run.json records).
+    complete : bool
+        False when the run stopped early (diverged); see `status`.
+    status : str
+        ``"complete"`` or the time, quantity and value at which the run stopped.
+    z, z_des : ndarray, shape (K,), or None
+        Spatial runs: the tool point's z and its desired value, m.
+    rot, rot_des : ndarray, shape (K, 3), or None
+        Spatial runs: the tool frame's rotation vector and its desired value, rad (world axes).
     """
 
     t: np.ndarray
@@ -111,7 +145,14 @@ class Result:
         return self.z is not None
 
     def csv_columns(self) -> tuple:
-        """The header of timeseries.csv for this run's number of joints and parameters."""
+        """The header of timeseries.csv for this run's number of joints and parameters.
+
+        Returns
+        -------
+        tuple of str
+            ``t, q1..qn, qd1..qn, qd_hat1..qn, tau1..qn, lam, lam_hat, lam_des, ...``, the
+            columns of the output-files reference.
+        """
         if self.spatial:
             m = 1 if np.ndim(self.lam) == 1 else np.shape(self.lam)[1]
             return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m)
@@ -129,8 +170,27 @@ class Result:
                                 self.p_hat, self.q_des, self.tau_applied])
 
     def save(self, directory) -> Path:
-        """Write the run into `directory` as a unit (see `outdir.output_folder`): a reader
-        of `directory` finds the earlier complete folder or this one, never a mix."""
+        """Write the run into a folder as a unit, as ``sensorless run`` does.
+
+        A reader of the folder finds the earlier complete folder or this one, never a mix
+        (``outdir.output_folder``): timeseries.csv, scenario.toml, result.npz, run.json and
+        manifest.json (and PARTIAL for a partial run).
+
+        Parameters
+        ----------
+        directory : str or path-like
+            The output folder; replaced only if it is empty or an earlier output folder.
+
+        Returns
+        -------
+        pathlib.Path
+            The folder written.
+
+        Raises
+        ------
+        ConfigError
+            The folder holds other files, or cannot be written.
+        """
         with output_folder(directory) as tmp:
             self.write_files(tmp)
         return Path(directory)
@@ -165,9 +225,23 @@ class Result:
 
     @classmethod
     def load(cls, directory) -> "Result":
-        """Read back what `save` wrote (arrays bit for bit), after checking the folder
-        against its manifest: a folder that is incomplete or was modified is refused
-        (ConfigError)."""
+        """Read back what `save` wrote, arrays bit for bit.
+
+        Parameters
+        ----------
+        directory : str or path-like
+            A folder written by `save` or ``sensorless run``.
+
+        Returns
+        -------
+        Result
+            The run, with its scenario and provenance.
+
+        Raises
+        ------
+        ConfigError
+            The folder is incomplete or does not match its manifest (it was modified).
+        """
         directory = Path(directory)
         verify(directory)
         with np.load(directory / "result.npz") as arrays:

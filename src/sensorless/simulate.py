@@ -493,8 +493,27 @@ def divergence_message(status, joint, t, q, qd, lam) -> str:
 def simulate(scenario: Scenario) -> Result:
     """Run one scenario in the compiled closed loop and return its Result.
 
-    A run that diverges stops at once; the Result then holds what was computed up to that
-    instant, with complete=False and a status naming the time, quantity and value.
+    The loop samples the joint angles, runs the observer (eqs. 15-17, 21, 25 for the GPI
+    observer) and the controller (eqs. 28-32 for the adaptive hybrid one), and holds the
+    torque over the control period while the plant integrates (RK4). A run that diverges
+    stops at once; the Result then holds what was computed up to that instant, with
+    ``complete=False`` and a status naming the time, quantity and value.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The resolved scenario, e.g. ``scenarios.load("paper-fig4")``.
+
+    Returns
+    -------
+    Result
+        The run: arrays of K = duration / control_period + 1 samples, time first.
+
+    Raises
+    ------
+    ConfigError
+        The scenario is refused before anything runs (one line: field, value, what is
+        allowed), e.g. a pose out of reach or an observer too fast for the control period.
     """
     if isinstance(scenario, Scenario) and scenario.plant.engine == "mujoco":  # loaded only when asked for
         from .mujoco_plant import simulate_mujoco

@@ -199,8 +199,16 @@ class InclinedLineConfig(SurfaceConfig):
 class InclinedLine:
     """The paper's inclined surface, eq. (45): phi = cos(w) y - sin(w) (x - sigma).
 
-    angle_deg: inclination w of the surface from the horizontal, degrees.
-    offset: sigma, where the surface meets the base plate (y = 0), m.
+    phi > 0 on the robot's side; the unit normal J_phi_x = (-sin w, cos w, 0) in task
+    coordinates (x, y, phi_tool) points to the robot's side, so lam > 0 presses (see the
+    conventions page).
+
+    Parameters
+    ----------
+    angle_deg : float, optional
+        Inclination w of the surface from the horizontal, degrees (default 68, the paper's).
+    offset : float, optional
+        sigma, where the surface meets the base plate (y = 0), m (default 0.35).
     """
 
     angle_deg: float = 68.0
@@ -231,28 +239,104 @@ class InclinedLine:
         return LineSurface(self.kernel_params())
 
     def phi(self, x, y):
-        """Constraint value, m (positive on the robot's side)."""
+        """The constraint value phi of eq. (45) at a tool point.
+
+        Parameters
+        ----------
+        x, y : float or array_like
+            The tool point, m.
+
+        Returns
+        -------
+        float or ndarray
+            phi, m: the distance from the surface, positive on the robot's side.
+        """
         w = self.angle
         return math.cos(w) * np.asarray(y) - math.sin(w) * (np.asarray(x) - self.offset)
 
     def point(self, s):
-        """Point p(s) = (sigma + s cos w, s sin w) at arc length s, m."""
+        """The point of the surface at arc length s from where it meets the base plate.
+
+        Parameters
+        ----------
+        s : float or array_like
+            Arc length along the surface, m.
+
+        Returns
+        -------
+        tuple
+            (sigma + s cos w, s sin w), m.
+        """
         s = np.asarray(s, float)
         return self.offset + s * math.cos(self.angle), s * math.sin(self.angle)
 
     def J_phi(self, robot, q) -> np.ndarray:
-        """Constraint gradient J_phi(q) = J_phi_x J(q), shape (n,)."""
+        """The constraint gradient J_phi(q) = J_phi_x J(q) of eq. (4).
+
+        Parameters
+        ----------
+        robot : RobotModel
+            A planar arm (its `jacobian`).
+        q : array_like, shape (n,)
+            Joint angles, rad.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            J_phi, m/rad.
+        """
         return self.J_phi_x @ robot.jacobian(q)
 
     def J_phi_dot_qd(self, robot, q, qd) -> float:
-        """Jdot_phi qd = J_phi_x Jdot(q, qd) qd."""
+        """The constraint's velocity-product term Jdot_phi qd = J_phi_x Jdot(q, qd) qd.
+
+        Parameters
+        ----------
+        robot : RobotModel
+            A planar arm (its `jacobian_dot_qd`).
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        qd : array_like, shape (n,)
+            Joint velocities, rad/s.
+
+        Returns
+        -------
+        float
+            Jdot_phi qd, m/s^2.
+        """
         return float(self.J_phi_x @ robot.jacobian_dot_qd(q, qd))
 
     def P(self, robot, q) -> np.ndarray:
-        """Projector onto the constraint normal in joint space, eq. (5)."""
+        """The projector onto the constraint normal in joint space, P = J_phi^+ J_phi (eq. 5).
+
+        Parameters
+        ----------
+        robot : RobotModel
+            A planar arm.
+        q : array_like, shape (n,)
+            Joint angles, rad.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+            P, rank 1.
+        """
         J_phi = self.J_phi(robot, q)
         return np.outer(J_phi, J_phi) / (J_phi @ J_phi)
 
     def Q(self, robot, q) -> np.ndarray:
-        """Projector onto the tangent space of the surface, Q = I - P (eq. 5-6)."""
+        """The projector onto the tangent space of the surface, Q = I - P (eqs. 5-6).
+
+        Parameters
+        ----------
+        robot : RobotModel
+            A planar arm.
+        q : array_like, shape (n,)
+            Joint angles, rad.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+            Q, rank n - 1.
+        """
         return np.eye(len(q)) - self.P(robot, q)

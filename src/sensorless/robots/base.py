@@ -26,8 +26,25 @@ def register(name: str):
 
 
 def get_robot(spec) -> "RobotModel":
-    """The robot a scenario names: a registered name ("crs-a465"), or a robot config
-    (e.g. `PlanarArmConfig`, a [robot] table with kind = "planar"), built."""
+    """The robot a scenario names, built.
+
+    Parameters
+    ----------
+    spec : str or robot config
+        A registered name (``"crs-a465"``) or a robot config with ``build()`` (e.g.
+        ``PlanarArmConfig``, ``UrdfRobotConfig``: a ``[robot]`` table).
+
+    Returns
+    -------
+    RobotModel
+        The model: ``H``, ``C``, ``g``, ``Y``, ``fk``, ``jacobian``, ... and the bundle the
+        compiled kernels read.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name (the known ones are listed).
+    """
     if hasattr(spec, "build"):
         return spec.build()
     if not isinstance(spec, str) or spec not in REGISTRY or spec in ("planar", "urdf"):
@@ -68,34 +85,147 @@ class RobotModel:
         return self.p_nominal if p is None else np.asarray(p, float)
 
     def H(self, q, p=None):
-        """Inertia matrix H(q), kg m^2."""
+        """Inertia matrix H(q) of eq. (1).
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad (m for a prismatic joint).
+        p : array_like, shape (n_params,), optional
+            Dynamic parameters (eq. 27); default ``p_nominal``.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+            H(q; p), symmetric positive definite, kg m^2.
+        """
         return self._call("inertia", (self.n, self.n), q, self._p(p))
 
     def C(self, q, qd, p=None):
-        """Coriolis matrix C(q, qd) in Christoffel form."""
+        """Coriolis and centrifugal matrix C(q, qd) of eq. (1), in Christoffel form.
+
+        Hdot - 2 C is skew-symmetric.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        qd : array_like, shape (n,)
+            Joint velocities, rad/s.
+        p : array_like, shape (n_params,), optional
+            Dynamic parameters; default ``p_nominal``.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+            C(q, qd; p), kg m^2/s: the Coriolis torque is C qd, N m.
+        """
         return self._call("coriolis", (self.n, self.n), q, qd, self._p(p))
 
     def g(self, q, p=None):
-        """Gravity torque g(q), N m."""
+        """Gravity torque g(q) of eq. (1).
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        p : array_like, shape (n_params,), optional
+            Dynamic parameters; default ``p_nominal``.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            g(q; p), N m.
+        """
         return self._call("gravity", (self.n,), q, self._p(p))
 
     def D(self, p=None):
-        """Viscous friction matrix."""
+        """Viscous friction matrix D of eq. (1).
+
+        Parameters
+        ----------
+        p : array_like, shape (n_params,), optional
+            Dynamic parameters; default ``p_nominal``.
+
+        Returns
+        -------
+        ndarray, shape (n, n)
+            D = diag of the friction coefficients, N m s/rad.
+        """
         return self.friction(self._p(p))
 
     def N(self, q, qd, p=None):
-        """C(q, qd) qd + D qd + g(q), eq. (11)."""
+        """The nonlinear forces N = C(q, qd) qd + D qd + g(q) of eq. (11).
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        qd : array_like, shape (n,)
+            Joint velocities, rad/s.
+        p : array_like, shape (n_params,), optional
+            Dynamic parameters; default ``p_nominal``.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            N(q, qd; p), N m.
+        """
         return self._call("nonlinear_forces", (self.n,), q, qd, self._p(p))
 
     def Y(self, q, qd, qd_r, qdd_r):
-        """Regressor of eq. (30), n x n_params."""
+        """The Slotine-Li regressor of eq. (30).
+
+        Y(q, qd, qd_r, qdd_r) p = H(q) qdd_r + C(q, qd) qd_r + D qd + g(q) for every p (eq. 27's
+        linearity in the parameters).
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+        qd : array_like, shape (n,)
+            Joint velocities, rad/s.
+        qd_r : array_like, shape (n,)
+            Reference velocity (eq. 29), rad/s.
+        qdd_r : array_like, shape (n,)
+            Reference acceleration, rad/s^2.
+
+        Returns
+        -------
+        ndarray, shape (n, n_params)
+            Y, in the units that make Y p a torque (N m).
+        """
         return self._call("regressor", (self.n, self.n_params), q, qd, qd_r, qdd_r)
 
     def fk(self, q):
-        """Tool pose (x, y, phi)."""
+        """Tool pose of a planar arm.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+
+        Returns
+        -------
+        tuple of float
+            (x, y, phi): the tool point in the task frame (m, m) and its orientation
+            phi = q1 + ... + qn (rad).
+        """
         return tuple(self._call("forward_kinematics", (3,), q))
 
     def jacobian(self, q):
+        """Task Jacobian J(q) of a planar arm: (xd, yd, phid) = J(q) qd.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,)
+            Joint angles, rad.
+
+        Returns
+        -------
+        ndarray, shape (3, n)
+            Rows x (m/rad), y (m/rad) and phi (1).
+        """
         return self._call("jacobian", (3, self.n), q)
 
     def jacobian_dot(self, q, qd):
@@ -109,9 +239,28 @@ class RobotModel:
         return np.all((q >= self.q_min) & (q <= self.q_max), axis=-1)
 
     def ik(self, x, y, phi, elbow="up"):
-        """Joint angles for the pose (x, y, phi) in m, m, rad.
+        """Joint angles for a tool pose (inverse kinematics).
 
-        Raises ConfigError when the pose is out of reach or outside the joint limits.
+        Parameters
+        ----------
+        x : float
+            Tool point x, m.
+        y : float
+            Tool point y, m.
+        phi : float
+            Tool orientation, rad.
+        elbow : {"up", "down"}, optional
+            The branch of the solution (default ``"up"``).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Joint angles, rad.
+
+        Raises
+        ------
+        ConfigError
+            The pose is out of reach or outside the joint limits.
         """
         if elbow not in ("up", "down"):
             raise ConfigError("elbow", elbow, "allowed: 'up' or 'down'")

@@ -463,7 +463,12 @@ def _force_from_disturbance(robot, surface, kin, q, p, z, work):
 
 @register("crs-a465")
 class CRSA465(RobotModel):
-    """CRS A465 joints 2, 3, 5 as a planar 3R arm with 15-parameter dynamics (spec §3)."""
+    """The CRS A465's joints 2, 3, 5 as a planar 3R arm with 15-parameter dynamics (spec §3).
+
+    The paper's robot: n = 3 joints, ``p_nominal`` the 15 parameters of eq. (27) (the last
+    three the viscous frictions), closed-form kernels compiled with numba. The methods take
+    and return numpy arrays in SI units and radians.
+    """
 
     n = 3
     n_params = 15
@@ -490,7 +495,18 @@ class CRSA465(RobotModel):
         return CRSA465Bundle(np.zeros(1))
 
     def friction(self, p):
-        """D = diag(p13, p14, p15), N m s/rad."""
+        """Viscous friction matrix from a parameter vector.
+
+        Parameters
+        ----------
+        p : array_like, shape (15,)
+            Dynamic parameters of eq. (27).
+
+        Returns
+        -------
+        ndarray, shape (3, 3)
+            D = diag(p13, p14, p15), N m s/rad.
+        """
         return np.diag(np.asarray(p, float)[12:15])
 
     def _inverse_kinematics(self, x, y, phi, elbow):

@@ -21,15 +21,55 @@ PAPER = ("paper-fig2-3", "paper-fig4", "paper-fig4-nominal-observer")
 
 
 def names() -> list[str]:
+    """The names of the registered scenarios.
+
+    Returns
+    -------
+    list of str
+        ``paper-fig2-3``, ``paper-fig4``, ... in alphabetical order (``sensorless list``).
+    """
     return list(REGISTRY)
 
 
 def describe(name: str) -> str:
+    """The one-line description of a registered scenario.
+
+    Parameters
+    ----------
+    name : str
+        A registered scenario name (see `names`).
+
+    Returns
+    -------
+    str
+        Its ``description`` setting.
+    """
     return load(name).description
 
 
 def load(name_or_path, overrides=()):
-    """A validated Scenario from a registered name or a TOML/YAML path, with overrides."""
+    """A validated Scenario from a registered name or a TOML/YAML path, with overrides.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A registered name (``"paper-fig4"``, see `names`) or a scenario file (``.toml``, or
+        ``.yaml``/``.yml`` with PyYAML).
+    overrides : sequence of str, optional
+        ``KEY=VALUE`` settings as ``--set`` takes them, e.g. ``["controller.eta=0.05",
+        "duration=2"]``, applied in order; the description then lists them.
+
+    Returns
+    -------
+    Scenario
+        The scenario, every setting checked.
+
+    Raises
+    ------
+    ConfigError
+        An unknown name (with the closest known one), an unreadable file, or a bad
+        setting (one line: field, value, what is allowed).
+    """
     text = str(name_or_path)
     try:
         exists = Path(text).exists()

@@ -68,10 +68,38 @@ def local_cluster(workers):
 
 
 def sweep(study, out, *, workers=None, scheduler=None, client=None, chunk=None, quiet=False):
-    """Run every member of `study` not yet stored in `out`; return a run summary dict.
+    """Run every member of a study not yet stored in its output folder.
 
-    Exactly one of: nothing (local, all cores), workers=N (local Dask cluster),
-    scheduler="tcp://HOST:PORT" (existing cluster), client (a distributed.Client).
+    Members run in chunks through ``simulate_batch``; each finished chunk is one Parquet
+    file in ``OUT/results/``, so a rerun skips what is stored. Give at most one of
+    `workers`, `scheduler` and `client`; none runs locally on all cores.
+
+    Parameters
+    ----------
+    study : Study
+        From `load_study`.
+    out : str or path-like
+        The output folder.
+    workers : int, optional
+        Run on a local Dask cluster of this many worker processes (127.0.0.1 only).
+    scheduler : str, optional
+        Run on an existing Dask cluster, ``"tcp://HOST:PORT"``.
+    client : distributed.Client, optional
+        Run through this Dask client.
+    chunk : int, optional
+        Members per chunk (default: sized to the members and workers).
+    quiet : bool, optional
+        No progress bar on stderr (default False).
+
+    Returns
+    -------
+    dict
+        ``members``, ``ran``, ``skipped``, ``chunks`` and ``elapsed_s`` (s).
+
+    Raises
+    ------
+    ConfigError
+        Both `workers` and `scheduler` given, or Dask missing.
     """
     if workers is not None and scheduler is not None:
         raise ConfigError("--workers", workers, "give either --workers or --scheduler, not both")

@@ -160,7 +160,24 @@ class Store:
 
 
 def read(directory):
-    """Every finished chunk of DIR as one pandas DataFrame, sorted by member."""
+    """Every finished chunk of a sweep's output folder as one pandas DataFrame.
+
+    Parameters
+    ----------
+    directory : str or path-like
+        The sweep's output folder (the ``out`` of `sweep`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per member, sorted by member: a column per axis (its dotted setting),
+        ``member``, ``hash``, ``status`` and ``METRIC@WINDOW`` per kept metric.
+
+    Raises
+    ------
+    ConfigError
+        pandas is missing, or the folder holds no finished chunk.
+    """
     try:
         import pandas as pd
     except ImportError:

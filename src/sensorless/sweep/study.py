@@ -301,8 +301,25 @@ def _refused(study, index, point, exc):
 def load_study(source, overrides=(), *, validate=True) -> Study:
     """Read a study (a shipped name or a path), resolve and validate every member.
 
-    `overrides`: --set KEY=VALUE applied to the base before the axes. validate=False
-    skips the physics check of each member (`simulate.prepare`), e.g. for plotting.
+    Parameters
+    ----------
+    source : str or path-like
+        A shipped study (``sensorless sweep --list``) or a TOML/YAML study file.
+    overrides : sequence of str, optional
+        ``KEY=VALUE`` settings applied to the base scenario before the axes.
+    validate : bool, optional
+        Check each member's physics (``simulate.prepare``) too (default True); False, e.g.
+        for plotting stored results.
+
+    Returns
+    -------
+    Study
+        The resolved members (``points``, ``scenarios``, ``hashes``) and the study's settings.
+
+    Raises
+    ------
+    ConfigError
+        A bad study or member, named by axis and value (nothing has run).
     """
     from ..studies import REGISTRY
 

@@ -15,6 +15,7 @@ theme:
     - navigation.sections
     - navigation.top
     - navigation.footer
+    - toc.integrate        # the page's contents in the left column: wider pages for tables and code
     - content.code.copy
     - search.highlight
   palette:

@@ -210,3 +210,14 @@ def test_pages_render_in_chromium_without_errors_and_with_every_image(served, pa
                and not u.startswith(served)]
     assert outside == [], outside
     assert shot.stat().st_size > 10_000  # a rendered page, not blank
+
+
+def test_python_m_sensorless_docs_finds_the_repository_site(monkeypatch, tmp_path, capsys):
+    from sensorless import docs
+
+    monkeypatch.chdir(ROOT)  # run in the repository, as the docs say
+    assert docs.config_file() == ROOT / "mkdocs.yml"
+    monkeypatch.chdir(tmp_path)
+    if docs.config_file() is None:  # an installed (not editable) package, elsewhere
+        assert docs.main(["build"]) == 2
+        assert capsys.readouterr().err.startswith("sensorless: error: no mkdocs.yml here")

@@ -6,6 +6,7 @@ the signature, and a Returns section where the function returns a value."""
 from __future__ import annotations
 
 import ast
+import dataclasses
 import importlib
 import inspect
 import logging
@@ -96,6 +97,17 @@ def _named(sections, kind):
             for name in item.name.split(",")]
 
 
+def _in_scenario_reference(cls) -> bool:
+    from sensorless import docgen
+
+    text = docgen.markdown()
+    fields = [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
+    # a setting is a row of a table, a section a heading (`## [surface] with kind = ...`)
+    missing = [f for f in fields if not re.search(rf"^\| `([\w.]+\.)?{f}` \||^## `\[{f}\]`",
+                                                  text, flags=re.M)]
+    return missing == []  # else its constructor's parameters need a Parameters section
+
+
 CASES = list(_objects())
 
 
@@ -119,6 +131,10 @@ def test_docstring_is_numpydoc_with_parameters_and_returns(path, owner, member):
     sections, warnings = _parse(text)
     assert warnings == [], f"{path}: {warnings}"
     if inspect.ismodule(func):
+        return
+    if inspect.isclass(func) and dataclasses.is_dataclass(func) and _in_scenario_reference(func):
+        # a scenario section's fields are documented, with unit and range, by the
+        # generated scenario reference (docgen reads the class docstring as its intro)
         return
     if inspect.isclass(func):
         signature_of = func.__init__ if "__init__" in vars(func) else func

@@ -189,47 +189,7 @@ class ModelErrorConfig:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one closed-loop run needs: robot, surface, task, force, observer, controller.
-
-    A frozen dataclass; each section is the config class of its ``kind`` (see the scenario
-    reference for every setting, unit, range and default). Build one with
-    ``scenarios.load`` or ``dataclasses.replace`` of a loaded one; every field is
-    validated on construction.
-
-    Attributes
-    ----------
-    name : str
-        A plain name (letters, digits, ``-_.``); the default output folder.
-    description : str
-        One line saying what the run is.
-    robot : str or robot config
-        A registered robot name (``"crs-a465"``) or a robot config such as
-        ``PlanarArmConfig`` or ``UrdfRobotConfig``.
-    duration : float
-        Length of the run, s (a whole number of control periods).
-    control_period : float
-        T, s (the paper's 1 ms); samples are taken at t_k = k T.
-    surface : SurfaceConfig
-        The constraint surface (the paper's line, eq. 45, or a 3-D surface).
-    trajectory : TrajectoryConfig
-        The motion along the surface of a planar arm (arc length s(t), tool angle).
-    force : ForceConfig
-        The desired contact force lam_d(t) (eq. 47 by default), N.
-    plant : PlantConfig
-        The simulated robot: rigid or compliant contact, friction, engine (ours or MuJoCo).
-    sensing : SensingConfig
-        Encoder quantisation, noise and delay (all off by default).
-    actuation : ActuationConfig
-        Torque limits and quantisation of the drives.
-    model_error : ModelErrorConfig
-        Relative error of the controller's and observer's starting model.
-    observer : ObserverConfig
-        The velocity/force observer (GPI of eqs. 7-25 by default).
-    controller : ControllerConfig
-        The controller (the adaptive hybrid law of eqs. 28-32 by default).
-    task : task config or None
-        The task of a spatial (URDF) arm on a 3-D surface; None for planar arms.
-    """
+    """Everything one closed-loop run needs. Times in s."""
 
     name: str = "custom"
     description: str = ""

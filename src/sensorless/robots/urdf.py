@@ -126,28 +126,9 @@ def _names(field, value):
 @register("robot", "urdf")
 @dataclass(frozen=True)
 class UrdfRobotConfig:
-    """A serial arm read from a URDF file by Pinocchio: a scenario's ``[robot]`` table with kind ``"urdf"``.
-
-    Needs the ``urdf`` extra. The file is read when the arm is built; a field it contradicts
-    is refused then, in one line naming the field. The arm has 11 n parameters: per link
-    Pinocchio's 10 dynamic parameters (about the joint origin, in the joint frame), then
-    the n viscous frictions.
-
-    Parameters
-    ----------
-    urdf : str
-        A path to a .urdf file, or ``"example-robot-data/NAME"`` (panda, ur3, ur5, ur10).
-    tool_frame : str
-        A link or joint frame of the URDF that carries the tool.
-    tool_offset : tuple of float, optional
-        The tool point in that frame, m (default (0, 0, 0)).
-    joints : tuple of str, optional
-        The actuated joints in chain order (default: every movable joint not locked).
-    locked : tuple or dict, optional
-        ``{joint: value}`` (rad or m) of the joints held fixed; a joint in neither list is
-        locked at 0.
-    friction : tuple of float, optional
-        Viscous friction per actuated joint, N m s/rad (default: the URDF's damping).
+    """A serial arm read from a URDF file by Pinocchio (extra `urdf`): the URDF tutorial and
+    robots/urdf.py's docstring. The file is read when the arm is built; a field it
+    contradicts is refused then, in one line naming the field.
     """
 
     urdf: str

@@ -126,9 +126,10 @@ def _names(field, value):
 @register("robot", "urdf")
 @dataclass(frozen=True)
 class UrdfRobotConfig:
-    """A serial arm read from a URDF file by Pinocchio (extra `urdf`): README's "bring your
-    own URDF" and robots/urdf.py's docstring. The file is read when the arm is built;
-    a field it contradicts is refused then, in one line naming the field."""
+    """A serial arm read from a URDF file by Pinocchio (extra `urdf`): the URDF tutorial and
+    robots/urdf.py's docstring. The file is read when the arm is built; a field it
+    contradicts is refused then, in one line naming the field.
+    """
 
     urdf: str
     tool_frame: str
@@ -171,6 +172,20 @@ class UrdfRobotConfig:
             set_("friction", vals)
 
     def build(self) -> "UrdfArm":
+        """Read the URDF and build the arm the compiled kernels use.
+
+        Returns
+        -------
+        UrdfArm
+            The arm: ``H``, ``C``, ``g``, ``Y``, ``fk`` (tool point and rotation), ``jacobian``
+            (6 x n, world axes), ``p_nominal``, ``joint_names`` and the reduced Pinocchio model
+            ``pin_model``.
+
+        Raises
+        ------
+        ConfigError
+            The file, a frame or a joint name is refused (the allowed names are listed).
+        """
         return UrdfArm(self)
 
 

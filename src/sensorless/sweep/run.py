@@ -197,13 +197,48 @@ def _dask_timeouts(timeout):
 
 def sweep(study, out, *, workers=None, scheduler=None, client=None, chunk=None, quiet=False,
           timeout=TIMEOUT_S):
-    """Run every member of `study` not yet stored in `out`; return a run summary dict.
+    """Run every member of a study not yet stored in its output folder.
 
-    Exactly one of: nothing (local, all cores), workers=N (local Dask cluster),
-    scheduler="tcp://HOST:PORT" (existing cluster), client (a distributed.Client).
-    `timeout`: seconds for Dask's start-up, connection and the scheduler's first answer.
-    The summary: members, skipped (stored before), ran, chunks, elapsed_s, and damaged
-    [(chunk, reason, where it was moved)]; members == skipped + ran once it returns.
+    Members run in chunks through ``simulate_batch``; each finished chunk is one Parquet
+    file in ``OUT/results/``, so a rerun skips the members stored with the same index and
+    scenario hash (members whose scenarios repeat are each kept). One sweep at a time
+    writes into a folder (a lock); a damaged chunk is moved to ``OUT/damaged/`` and its
+    members run again. Give at most one of `workers`, `scheduler` and `client`; none runs
+    locally on all cores.
+
+    Parameters
+    ----------
+    study : Study
+        From `load_study`.
+    out : str or path-like
+        The output folder.
+    workers : int, optional
+        Run on a local Dask cluster of this many worker processes (127.0.0.1 only).
+    scheduler : str, optional
+        Run on an existing Dask cluster, ``"tcp://HOST:PORT"``.
+    client : distributed.Client, optional
+        Run through this Dask client.
+    chunk : int, optional
+        Members per chunk (default: sized to the members and workers).
+    quiet : bool, optional
+        No progress bar on stderr (default False).
+    timeout : float, optional
+        Seconds allowed for Dask's start-up, connection and the scheduler's first answer
+        (default ``TIMEOUT_S``, 30 s).
+
+    Returns
+    -------
+    dict
+        ``members``, ``ran``, ``skipped`` (stored before), ``chunks``, ``elapsed_s`` (s) and
+        ``damaged``, a list of (chunk, reason, where it was moved); ``members == skipped +
+        ran``.
+
+    Raises
+    ------
+    ConfigError
+        Bad options (both `workers` and `scheduler`, a bad address, a bound exceeded), Dask
+        missing, a cluster that did not start or a scheduler that did not answer in time,
+        or a folder another sweep is writing.
     """
     import shutil
 

@@ -300,11 +300,28 @@ def set_aside(directory, path) -> str:
 
 
 def read(directory, study=None):
-    """Every finished, readable chunk of DIR as one pandas DataFrame, sorted by member.
+    """Every finished, readable chunk of a sweep's output folder as one pandas DataFrame.
 
     Damaged chunks are left out (`scan` names them). A row repeated in two chunks (same
-    member and hash) is kept once. With `study`, only the rows of its members (index and
-    hash both match) are kept.
+    member and hash) is kept once.
+
+    Parameters
+    ----------
+    directory : str or path-like
+        The sweep's output folder (the ``out`` of `sweep`).
+    study : Study, optional
+        Keep only the rows of this study's members (index and hash both match).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per member, sorted by member: a column per axis (its dotted setting),
+        ``member``, ``hash``, ``status`` and ``METRIC@WINDOW`` per kept metric.
+
+    Raises
+    ------
+    ConfigError
+        pandas is missing, or the folder holds no finished chunk.
     """
     try:
         import pandas as pd  # noqa: F401

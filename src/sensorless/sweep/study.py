@@ -364,10 +364,30 @@ def _refused(study, index, point, exc):
 def load_study(source, overrides=(), *, validate=True, max_members=MAX_MEMBERS) -> Study:
     """Read a study (a shipped name or a path), resolve and validate every member.
 
-    `overrides`: --set KEY=VALUE applied to the base before the axes. validate=False
-    skips the physics check of each member (`simulate.prepare`), e.g. for plotting.
     The member count is checked against `max_members` from the axes' sizes alone, before
     any value, member or scenario is made.
+
+    Parameters
+    ----------
+    source : str or path-like
+        A shipped study (``sensorless sweep --list``) or a TOML/YAML study file.
+    overrides : sequence of str, optional
+        ``KEY=VALUE`` settings applied to the base scenario before the axes.
+    validate : bool, optional
+        Check each member's physics (``simulate.prepare``) too (default True); False, e.g.
+        for plotting stored results.
+    max_members : int, optional
+        Refuse a study of more members (default ``MAX_MEMBERS``, 1,000,000).
+
+    Returns
+    -------
+    Study
+        The resolved members (``points``, ``scenarios``, ``hashes``) and the study's settings.
+
+    Raises
+    ------
+    ConfigError
+        A bad study or member, named by axis and value (nothing has run), or too many members.
     """
     if isinstance(max_members, bool) or not isinstance(max_members, int) or max_members < 1:
         raise ConfigError("--max-members", max_members, "allowed: a whole number >= 1")

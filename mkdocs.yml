@@ -77,6 +77,7 @@ nav:
       - Tune the observer for your encoders: howto/tune-observer.md
       - Compare estimators fairly: howto/compare-estimators.md
       - Read a report: howto/read-a-report.md
+      - Run and resume sweeps: sweeps.md
       - Add an observer, controller, robot or surface: extending.md
   - Explanations:
       - Conventions and the sign of λ: explanations/conventions.md

@@ -22,7 +22,7 @@ import numpy as np
 from . import validate
 from .actuation import ActuationConfig
 from .controllers import ControllerConfig
-from .errors import ConfigError
+from .errors import ConfigError, scalar_or_per_joint
 from .forces import ForceConfig
 from .moves import TrajectoryConfig
 from .observers import ObserverConfig
@@ -126,10 +126,53 @@ class MujocoConfig:
 
 
 @dataclass(frozen=True)
+class UnmodelledConfig:
+    """What the plant's drives have and the controller's and observer's model does not:
+    per joint (one number for every joint, or one per joint) armature a (reflected rotor
+    inertia, kg m^2, added to H's diagonal: H + diag(a)), viscous damping d (N m s/rad,
+    the torque -d qd) and Coulomb friction f_c (N m, added to plant.joint_coulomb: the
+    plant's stiff tanh(qd / joint_friction_speed) friction). For plant.engine = "mujoco"
+    they are the MJCF joints' armature, damping (added to the model's) and frictionloss
+    (MuJoCo's dry-friction constraint). Defaults: none."""
+
+    SECTION = "plant.unmodelled"
+
+    armature: float | tuple = 0.0
+    damping: float | tuple = 0.0
+    coulomb: float | tuple = 0.0
+
+    def __post_init__(self):
+        for name, unit in (("armature", "kg m^2"), ("damping", "N m s/rad"),
+                           ("coulomb", "N m")):
+            validate.number_or_numbers(
+                self, name, minimum=0.0,
+                allowed=f"allowed: a finite number >= 0 ({unit}) for every joint, or a list "
+                        "of them, one per joint")
+            value = getattr(self, name)
+            if any(v > MAX_TORQUE for v in (value if isinstance(value, tuple) else (value,))):
+                raise ConfigError(f"{self.SECTION}.{name}", value,
+                                  f"allowed: at most {MAX_TORQUE:g} ({unit})")
+
+    @property
+    def any(self) -> bool:
+        """Whether the plant has any unmodelled drive effect."""
+        return any(any(v) if isinstance(v, tuple) else v != 0.0
+                   for v in (self.armature, self.damping, self.coulomb))
+
+    def per_joint(self, n: int) -> tuple:
+        """(armature, damping, coulomb), each n floats, for an n-joint arm (ConfigError if a
+        list has another length)."""
+        return tuple(scalar_or_per_joint(f"{self.SECTION}.{name}", getattr(self, name), n, unit)
+                     for name, unit in (("armature", "kg m^2"), ("damping", "N m s/rad"),
+                                        ("coulomb", "N m")))
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """The plant (spec §6): RK4 substeps per control period, Baumgarte rate (1/s), the
     contact model, joint Coulomb friction the controller does not model (N m per joint,
-    smoothed over joint_friction_speed rad/s), and the bounds beyond which a run is
+    smoothed over joint_friction_speed rad/s), the drive effects the model lacks
+    (`unmodelled`), and the bounds beyond which a run is
     declared diverged."""
 
     SECTION = "plant"
@@ -146,6 +189,7 @@ class PlantConfig:
     # contact (`mujoco` below; needs the optional package, pip install sensorless[mujoco])
     engine: str = "builtin"
     mujoco: MujocoConfig = field(default_factory=MujocoConfig)
+    unmodelled: UnmodelledConfig = field(default_factory=UnmodelledConfig)
 
     def __post_init__(self):
         validate.integer(self, "substeps", minimum=1, maximum=10000,
@@ -160,7 +204,7 @@ class PlantConfig:
                               allowed="allowed: finite numbers >= 0 (N m), one per joint")
         validate.string(self, "engine", choices=ENGINES)
         for name, cls in (("parameter_change", ParameterChange), ("contact", ContactConfig),
-                          ("mujoco", MujocoConfig)):
+                          ("mujoco", MujocoConfig), ("unmodelled", UnmodelledConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"plant.{name}", getattr(self, name), "expected a table of settings")
 

@@ -1,6 +1,7 @@
 """The one exception type users see for their mistakes, and the one for diverging runs;
 plus the per-joint check that several config builders share."""
 
+import math
 import reprlib
 
 import numpy as np
@@ -101,4 +102,26 @@ def nonnegative_per_joint(field: str, values, n: int, unit: str) -> np.ndarray:
         return np.zeros(n)
     if array.shape != (n,) or not np.all(np.isfinite(array) & (array >= 0)):
         raise ConfigError(field, list(values), f"allowed: {n} finite numbers >= 0 ({unit})")
+    return array
+
+
+def scalar_or_per_joint(field: str, values, n: int, unit: str) -> np.ndarray:
+    """`values` (one number for every joint, or n numbers) as n finite numbers >= 0 (a float
+    array), or a ConfigError naming `field`."""
+    if np.ndim(values) == 0:
+        try:
+            x = float(values)
+        except (TypeError, ValueError):
+            x = math.nan
+        if not (math.isfinite(x) and x >= 0.0) or isinstance(values, (bool, np.bool_)):
+            raise ConfigError(field, values, f"allowed: a finite number >= 0 ({unit}) or "
+                                             f"{n} of them, one per joint")
+        return np.full(n, x)
+    try:
+        array = np.asarray(values, float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.shape != (n,) or not np.all(np.isfinite(array) & (array >= 0)):
+        raise ConfigError(field, list(values), f"allowed: {n} finite numbers >= 0 ({unit}), "
+                                               "one per joint, or one for every joint")
     return array

@@ -26,7 +26,8 @@ same soft constraint (solref/solimp as limit settings) on the same row n^T J_v, 
 but without friction. A tool inside a cylinder has no exact MuJoCo model and is refused. Contact is MuJoCo's soft contact (solref/solimp of `MujocoConfig`),
 frictionless (condim 1) unless plant.contact.friction_coefficient > 0 (condim 3, pyramidal
 cone). Each control period: the drives' torque is applied (qfrc_applied) and held over
-`substeps` MuJoCo steps; lam logged at t_k is MuJoCo's normal contact force at t_k under
+`substeps` MuJoCo steps; the drives' unmodelled armature, damping and Coulomb friction
+(`plant.unmodelled`) are the MJCF joints' armature, damping and frictionloss; lam logged at t_k is MuJoCo's normal contact force at t_k under
 that torque (after mj_forward), 0 when the tool is not touching. Before t = 0 the contact
 is settled at lam_d(0) (`MujocoPlant.press`), so the run starts in contact at the desired
 force, micrometres deep, like the compliant builtin plant. MuJoCo's contact state is
@@ -94,10 +95,33 @@ def _f(x):
     return repr(float(x))
 
 
-def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.5e-4) -> str:
+def _drive_attributes(drives, j):
+    """MJCF joint attributes of the unmodelled drives (`drives`: (armature, damping,
+    coulomb) per joint, or None) of joint j beyond the model's damping: armature, and
+    frictionloss for the Coulomb friction; '' where they are 0 (MuJoCo's defaults)."""
+    if drives is None:
+        return ""
+    armature, _, coulomb = drives
+    out = ""
+    if armature[j] != 0.0:
+        out += f' armature="{_f(armature[j])}"'
+    if coulomb[j] != 0.0:
+        out += f' frictionloss="{_f(coulomb[j])}"'
+    return out
+
+
+def _joint_damping(model_damping, drives, j):
+    """MuJoCo's joint damping: the model's viscous friction plus the unmodelled drive's."""
+    return model_damping + (drives[1][j] if drives is not None else 0.0)
+
+
+def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.5e-4,
+         drives=None) -> str:
     """The MJCF text of the arm (and, if `surface` (n_x, n_y, c) is given, the surface).
 
-    settings: a config.MujocoConfig (solref, solimp, tool radius, integrator).
+    settings: a config.MujocoConfig (solref, solimp, tool radius, integrator); drives:
+    (armature, damping, coulomb) per joint that the plant has beyond the model
+    (`config.UnmodelledConfig.per_joint`), or None.
     Link frames: x along the link; the inertia about x and y (which no z-joint moves)
     equals the one about z, so that MuJoCo's inertia checks hold.
     """
@@ -126,7 +150,8 @@ def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.
         inertia = _f(links.inertias[i])
         lines += [f'{indent}<body name="link{i + 1}" pos="{_f(pos[0])} {_f(pos[1])} 0">',
                   f'{indent}  <joint name="q{i + 1}" type="hinge" axis="0 0 1" '
-                  f'damping="{_f(links.viscous[i])}"/>',
+                  f'damping="{_f(_joint_damping(links.viscous[i], drives, i))}"'
+                  f'{_drive_attributes(drives, i)}/>',
                   f'{indent}  <inertial pos="{_f(axial)} {_f(lateral)} 0" mass="{_f(links.masses[i])}" '
                   f'diaginertia="{inertia} {inertia} {inertia}"/>',
                   f'{indent}  <geom type="capsule" fromto="0 0 0 {_f(length)} 0 0" size="0.02" '
@@ -143,10 +168,12 @@ def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.
     return "\n".join(lines).replace("{contact}", contact) + "\n"
 
 
-def build_model(links, surface=None, settings=None, friction=0.0, timestep=2.5e-4):
+def build_model(links, surface=None, settings=None, friction=0.0, timestep=2.5e-4,
+                drives=None):
     """(MjModel, MjData) of `mjcf(...)`."""
     mujoco = _mujoco()
-    model = mujoco.MjModel.from_xml_string(mjcf(links, surface, settings, friction, timestep))
+    model = mujoco.MjModel.from_xml_string(mjcf(links, surface, settings, friction, timestep,
+                                                drives))
     return model, mujoco.MjData(model)
 
 
@@ -198,16 +225,18 @@ def _geometry_writers():
     return {Plane: _plane_xml, Sphere: _sphere_xml, Cylinder: _cylinder_xml}
 
 
-def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e-4) -> str:
+def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e-4,
+                 drives=None) -> str:
     """The MJCF text of a URDF arm (`robots.urdf.UrdfArm`), from its reduced Pinocchio
     model (`robot.pin_model`: the URDF with the locked joints folded into their parents):
     one body per joint at the joint's placement in its parent, the joint (hinge or
     slide) along its axis, the link's mass, centre of mass and full inertia about it, the
-    joint's viscous friction p[10 n + j] as MuJoCo damping; gravity the model's; a site
+    joint's viscous friction p[10 n + j] as MuJoCo damping (armature and Coulomb friction,
+    where the robot declares them, as armature and frictionloss); gravity the model's; a site
     "tool" and the massless tool sphere at the tool point (the kernels' tool translation
     in the tool frame's parent joint). With `surface` (a `surfaces_spatial` object) its
     geometry (module docstring). MuJoCo's H(q) and C(q, qd) qd + g(q) are then the
-    robot's kernels' (a test checks 1e-12).
+    robot's kernels' (a test checks 1e-12). drives: as for `mjcf`.
     """
     import pinocchio as pin
 
@@ -219,7 +248,15 @@ def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e
     model = robot.pin_model
     data = model.createData()
     pin.forwardKinematics(model, data, pin.neutral(model))
-    damping = np.asarray(robot.p_nominal, float)[10 * robot.n:]
+    # the model's drives (viscous, and armature / Coulomb where declared) are MuJoCo's joint
+    # damping / armature / frictionloss, with the unmodelled ones added
+    if hasattr(robot, "drive_values"):
+        damping, model_armature, model_coulomb = robot.drive_values()
+    else:
+        damping = np.asarray(robot.p_nominal, float)[10 * robot.n:11 * robot.n]
+        model_armature = model_coulomb = np.zeros(robot.n)
+    unmodelled = drives if drives is not None else (np.zeros(robot.n),) * 3
+    drives = (model_armature + unmodelled[0], unmodelled[1], model_coulomb + unmodelled[2])
     tool_joint = model.frames[robot.tool_frame_id].parentJoint
     tool_point = robot.constants[uk.C_TOOL_T:uk.C_TOOL_T + 3]
     radius = settings.tool_radius
@@ -248,7 +285,8 @@ def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e
                f'quat="{_f(quat.w)} {_f(quat.x)} {_f(quat.y)} {_f(quat.z)}">',
                f'{indent}  <joint name="{model.names[j]}" '
                f'type="{"hinge" if kind == uk.REVOLUTE else "slide"}" '
-               f'axis="{_vec(axis)}" damping="{_f(damping[j - 1])}"/>',
+               f'axis="{_vec(axis)}" damping="{_f(_joint_damping(damping[j - 1], drives, j - 1))}"'
+               f'{_drive_attributes(drives, j - 1)}/>',
                f'{indent}  <inertial pos="{_vec(inertia.lever)}" mass="{_f(inertia.mass)}" '
                f'fullinertia="{_f(I[0, 0])} {_f(I[1, 1])} {_f(I[2, 2])} {_f(I[0, 1])} '
                f'{_f(I[0, 2])} {_f(I[1, 2])}"/>']
@@ -295,7 +333,8 @@ def check(scenario, robot):
                           "not modelled by the MuJoCo plant (only friction_coefficient)")
     if any(v != 0.0 for v in plant.joint_coulomb):
         raise ConfigError("plant.joint_coulomb", list(plant.joint_coulomb),
-                          "not modelled by the MuJoCo plant: use zeros")
+                          "not modelled by the MuJoCo plant: use zeros (or "
+                          "plant.unmodelled.coulomb, MuJoCo's joint frictionloss)")
     if plant.parameter_change.happens:
         raise ConfigError("plant.parameter_change.time", plant.parameter_change.time,
                           'the MuJoCo plant\'s parameters cannot change during a run: use "never"')
@@ -403,9 +442,11 @@ def model_xml(prep, control_period):
     settings, robot = prep.scenario.plant.mujoco, prep.robot
     friction = prep.scenario.plant.contact.friction_coefficient
     timestep = control_period / settings.substeps
+    drives = prep.scenario.plant.unmodelled.per_joint(robot.n)
     if getattr(robot, "spatial", False):
-        return spatial_mjcf(robot, prep.surface, settings, friction, timestep)
-    return mjcf(link_data(robot), prep.surface.kernel_params(), settings, friction, timestep)
+        return spatial_mjcf(robot, prep.surface, settings, friction, timestep, drives)
+    return mjcf(link_data(robot), prep.surface.kernel_params(), settings, friction, timestep,
+                drives)
 
 
 def simulate_mujoco(prep):

@@ -16,7 +16,8 @@ delta = -phi > 0, lam = max(0, k_e delta + b_e deltadot), and lam = 0 off the su
 Surface friction acts along the tangent t of the surface on the tool point with
 f_t = -mu |lam| tanh(v_t / v_s) - b_t v_t (v_t = J_t qd, J_t = t^T J(q)[0:2]); for the rigid
 contact it enters the constraint equation, which stays linear in lam once the sign of
-lam is known. Joint friction: tau_f = f_c tanh(qd / w_s).
+lam is known. Joint friction: tau_f = f_c tanh(qd / w_s). The drives' armature a and viscous damping d
+that the model lacks (`plant.unmodelled`) make H + diag(a) and N + diag(d) qd.
 
 lam is the true contact force (ground truth for logs and metrics only); lam <= 0 on the
 rigid surface means the tool would lift off, and the plant reports it rather than hiding it.
@@ -36,13 +37,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .errors import nonnegative_per_joint
+from . import plantlayout
+from .errors import nonnegative_per_joint, scalar_or_per_joint
 from .borrow import matrix
 from .kinds import implement, inline_into_callers, work_of
 from .linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
-                          friction_speed)
+                          add_unmodelled_drives, friction_speed)
 from .robots import interface as rb
 from .surfaces import constraint_value, normal, normal_rate
 
@@ -51,14 +53,20 @@ __all__ = ["COMPLIANT", "RIGID", "ConstrainedPlant", "plant_params", "work_size"
 
 def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.0,
                  friction_coefficient=0.0, viscous_friction=0.0, friction_velocity=1e-3,
-                 joint_coulomb=None, joint_friction_speed=1e-2) -> np.ndarray:
-    """The plant's parameter array (layout: `plantlayout`)."""
+                 joint_coulomb=None, joint_friction_speed=1e-2, armature=None,
+                 drive_damping=None) -> np.ndarray:
+    """The plant's parameter array (layout: `plantlayout`). armature (kg m^2) and
+    drive_damping (N m s/rad): the unmodelled drives, one number for every joint or n."""
     joint = (np.zeros(n) if joint_coulomb is None else
              nonnegative_per_joint("plant.joint_coulomb", joint_coulomb, n, "N m"))
+    arm = scalar_or_per_joint("plant.unmodelled.armature",
+                              0.0 if armature is None else armature, n, "kg m^2")
+    damp = scalar_or_per_joint("plant.unmodelled.damping",
+                               0.0 if drive_damping is None else drive_damping, n, "N m s/rad")
     head = [RIGID if contact == "rigid" else COMPLIANT, baumgarte, stiffness, damping,
             friction_coefficient, viscous_friction, friction_velocity]
-    out = np.concatenate([head, joint, [joint_friction_speed]]).astype(float)
-    assert out.shape == (friction_speed(n) + 1,)
+    out = np.concatenate([head, joint, [joint_friction_speed], arm, damp]).astype(float)
+    assert out.shape == (plantlayout.size(n),)
     return out
 
 
@@ -107,6 +115,7 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
         phi_dot += J_phi[j] * qd[j]
         v_t += J_t[j] * qd[j]
         a[j] = tau[j] - a[j] - _joint_friction(params[JOINT_COULOMB + j], qd[j], w_s)
+    add_unmodelled_drives(params, n, qd, H, a)
     mu = params[FRICTION_COEFFICIENT]
     b_t = params[VISCOUS]
     slip = math.tanh(v_t / params[FRICTION_VELOCITY]) if mu > 0.0 else 0.0

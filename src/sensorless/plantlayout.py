@@ -3,7 +3,10 @@
 [CONTACT] contact model (RIGID / COMPLIANT), [BAUMGARTE] rate a (1/s), [STIFFNESS] k_e
 (N/m), [DAMPING] b_e (N s/m), [FRICTION_COEFFICIENT] mu, [VISCOUS] b_t (N s/m),
 [FRICTION_VELOCITY] v_s (m/s), [JOINT_COULOMB : JOINT_COULOMB + n] f_c (N m), and
-[JOINT_COULOMB + n] w_s (rad/s), the joint friction's smoothing speed.
+[JOINT_COULOMB + n] w_s (rad/s), the joint friction's smoothing speed, then the drive
+effects the model does not have (`config.UnmodelledConfig`): [armature(n) : + n] the
+armature a (kg m^2, added to H's diagonal) and [drive_damping(n) : + n] the viscous
+damping d (N m s/rad, the torque -d qd).
 """
 
 from numba import njit
@@ -25,3 +28,36 @@ JOINT_COULOMB = 7
 def friction_speed(n):
     """Offset of w_s for an n-joint arm."""
     return JOINT_COULOMB + n
+
+
+@njit(cache=True)
+def armature(n):
+    """Offset of the plant's unmodelled armature (n floats) for an n-joint arm."""
+    return JOINT_COULOMB + n + 1
+
+
+@njit(cache=True)
+def drive_damping(n):
+    """Offset of the plant's unmodelled viscous damping (n floats) for an n-joint arm."""
+    return JOINT_COULOMB + 2 * n + 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def add_unmodelled_drives(params, n, qd, H, a):
+    """The unmodelled drives into the plant's equation H qdd = a: H += diag(armature),
+    a -= damping qd. A zero entry changes nothing (no addition), so that a plant without
+    them gives the same numbers bit for bit."""
+    oa = armature(n)
+    od = drive_damping(n)
+    for j in range(n):
+        arm = params[oa + j]
+        if arm != 0.0:
+            H[j, j] += arm
+        d = params[od + j]
+        if d != 0.0:
+            a[j] -= d * qd[j]
+
+
+def size(n: int) -> int:
+    """Floats of an n-joint plant's parameter array."""
+    return JOINT_COULOMB + 3 * n + 1

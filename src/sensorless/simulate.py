@@ -65,6 +65,34 @@ class Prepared:
     p_believed: np.ndarray  # the observer's and controller's starting model
 
 
+def plant_drive_settings(plant, n) -> dict:
+    """The `plant_params` keywords of the joint friction and the unmodelled drives: the
+    unmodelled Coulomb friction is added to plant.joint_coulomb (one friction model, the
+    plant's tanh of joint_friction_speed); all zero without `plant.unmodelled`, so that a
+    plant without them has the parameter values it always had."""
+    armature, damping, coulomb = plant.unmodelled.per_joint(n)
+    joint = nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, n, "N m")
+    return dict(joint_coulomb=joint + coulomb, joint_friction_speed=plant.joint_friction_speed,
+                armature=armature, drive_damping=damping)
+
+
+def plant_parameters(robot, p_schedule, drives):
+    """(the plant's parameter schedule, its drive settings): a robot that declares Coulomb
+    friction in its model (f tanh(qd / v_s), robots.urdf "drives") has it in the plant as
+    the plant's own stiffer joint friction (plant.joint_coulomb's model, added there), not
+    the controller's smooth one; otherwise both unchanged (the same arrays)."""
+    slices = robot.drive_slices() if hasattr(robot, "drive_slices") else {}
+    if "coulomb" not in slices:
+        return p_schedule, drives
+    cut = slices["coulomb"]
+    if np.any(p_schedule[:, cut] != p_schedule[0, cut]):
+        raise ConfigError("plant.parameter_change", "a change of the Coulomb friction",
+                          "the plant's joint friction cannot change during a run")
+    p_plant = p_schedule.copy()
+    p_plant[:, cut] = 0.0
+    return p_plant, dict(drives, joint_coulomb=drives["joint_coulomb"] + p_schedule[0, cut])
+
+
 def _check_per_joint(scenario, robot):
     """The per-joint settings have one entry per joint of this robot."""
     coulomb = nonnegative_per_joint("plant.joint_coulomb", scenario.plant.joint_coulomb,
@@ -72,6 +100,7 @@ def _check_per_joint(scenario, robot):
     if np.any(coulomb > MAX_TORQUE):
         raise ConfigError("plant.joint_coulomb", list(scenario.plant.joint_coulomb),
                           f"allowed: {robot.n} numbers from 0 to {MAX_TORQUE:g} N m")
+    scenario.plant.unmodelled.per_joint(robot.n)  # one per joint, or one for all
 
 
 # Largest (rate x plant step) the explicit RK4 plant is allowed: oscillatory modes need
@@ -92,7 +121,9 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
     Evaluated at the lightest effective masses along the reference path q_path.
     """
     plant, contact = scenario.plant, scenario.plant.contact
-    H_inv = np.linalg.inv(np.array([robot.H(q, p) for q in q_path]))  # (poses, n, n)
+    armature, drive_damping, unmodelled_coulomb = plant.unmodelled.per_joint(robot.n)
+    H_inv = np.linalg.inv(np.array([robot.H(q, p) + np.diag(armature)
+                                    for q in q_path]))  # (poses, n, n)
     if getattr(surface, "constraints", 1) > 1:  # m rows: the lightest normal direction
         J_phi = np.array([surface.J_phi(robot, q) for q in q_path])  # (poses, m, n)
         A = np.einsum("kri,kij,ksj->krs", J_phi, H_inv, J_phi)
@@ -128,7 +159,16 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
         rates.append((slope / tangent_mass, False, "plant.contact.friction_velocity",
                       f"the surface friction (slope {slope:.3g} N s/m on an effective mass of "
                       f"{tangent_mass:.2f} kg)"))
-    coulomb = np.asarray(plant.joint_coulomb, float) / plant.joint_friction_speed
+    declared = (robot.drive_values(p)[2] if hasattr(robot, "drive_values")
+                else np.zeros(robot.n))  # the model's Coulomb friction: in the plant's model
+    coulomb = ((nonnegative_per_joint("plant.joint_coulomb", plant.joint_coulomb, robot.n, "N m")
+                + unmodelled_coulomb + declared) / plant.joint_friction_speed)
+    if np.any(drive_damping > 0):
+        j = int(np.argmax(drive_damping / joint_inertia))
+        rates.append((float(drive_damping[j] / joint_inertia[j]), False,
+                      "plant.unmodelled.damping",
+                      f"the joint {j + 1} unmodelled damping ({drive_damping[j]:.3g} N m s/rad "
+                      f"on {joint_inertia[j]:.3g} kg m^2)"))
     if np.any(coulomb > 0):
         j = int(np.argmax(coulomb / joint_inertia))
         rates.append((float(coulomb[j] / joint_inertia[j]), False, "plant.joint_friction_speed",
@@ -429,14 +469,13 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
     n, n_p = robot.n, len(robot.p_nominal)
     contact = sc.plant.contact
     q0 = initial_configuration(prep)
+    p_plant, drives = plant_parameters(robot, prep.p_schedule, plant_drive_settings(sc.plant, n))
     params = plant_params(n, contact=contact.model, baumgarte=float(sc.plant.baumgarte),
                           stiffness=contact.stiffness, damping=contact.damping,
                           friction_coefficient=contact.friction_coefficient,
                           viscous_friction=contact.viscous_friction,
-                          friction_velocity=contact.friction_velocity,
-                          joint_coulomb=sc.plant.joint_coulomb,
-                          joint_friction_speed=sc.plant.joint_friction_speed)
-    plant = Plant(q=q0, qd=np.zeros(n), p_schedule=prep.p_schedule, change_step=prep.change_step,
+                          friction_velocity=contact.friction_velocity, **drives)
+    plant = Plant(q=q0, qd=np.zeros(n), p_schedule=p_plant, change_step=prep.change_step,
                   params=params, actuation=sc.actuation.build(n),
                   control_period=float(sc.control_period), substeps=sc.plant.substeps,
                   max_joint_speed=float(sc.plant.max_joint_speed),

@@ -41,7 +41,7 @@ from . import validate
 from .errors import ConfigError
 from .kinds import implement, register
 from .linalg import cholesky_in_place, cholesky_solve
-from .plantlayout import BAUMGARTE, JOINT_COULOMB, friction_speed
+from .plantlayout import BAUMGARTE, JOINT_COULOMB, add_unmodelled_drives, friction_speed
 from .robots import interface as rb
 from .surfaces import (SurfaceConfig, constraint_rows, constraint_value, gather,
                        n_constraints)
@@ -105,6 +105,7 @@ def _groove_contact_acceleration(robot, surface, kin, q, qd, tau, p, params, wor
     for j in range(n):
         f_c = params[JOINT_COULOMB + j]
         a[j] = tau[j] - a[j] - (f_c * math.tanh(qd[j] / w_s) if f_c != 0.0 else 0.0)
+    add_unmodelled_drives(params, n, qd, H, a)
     alpha = params[BAUMGARTE]
     sp = surface.params
     for r in range(M):

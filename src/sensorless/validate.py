@@ -130,6 +130,18 @@ def numbers_list(obj, name, *, optional=False, minimum=None, strict=False, allow
     return tuple(items)
 
 
+def number_or_numbers(obj, name, *, minimum=None, allowed=None):
+    """Field `name`: one finite number (stored as a float: the same for every joint) or a
+    non-empty list of them (stored as a tuple: one per joint, its length checked where the
+    robot is known), each >= minimum."""
+    value = getattr(obj, name)
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return numbers_list(obj, name, minimum=minimum, allowed=allowed)
+    return number(obj, name, minimum=minimum, allowed=allowed)
+
+
 def poles_list(obj, name):
     """Field `name`: None or a non-empty list of real or complex numbers (no NaN)."""
     field = path(obj, name)

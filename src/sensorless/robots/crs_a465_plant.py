@@ -18,7 +18,8 @@ from numba import njit
 from ..kinds import implement, inline_into_callers
 from ..linalg import spd_inverse3, symmetric_matvec3
 from ..plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
-                           FRICTION_VELOCITY, JOINT_COULOMB, STIFFNESS, VISCOUS, friction_speed)
+                           FRICTION_VELOCITY, JOINT_COULOMB, STIFFNESS, VISCOUS, armature,
+                           drive_damping, friction_speed)
 from ..surfaces import LineSurface
 from . import interface as rb
 from .crs_a465 import (
@@ -32,6 +33,24 @@ from .crs_a465 import (
 )
 
 _W_S = friction_speed(3)  # offset of the joint friction's smoothing speed
+_ARMATURE = armature(3)  # offsets of the unmodelled drives' armature and damping
+_DAMPING = drive_damping(3)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _with_armature(H, params):
+    """(H11, ..., H33) of inertia_from_trig with the plant's unmodelled armature on the
+    diagonal (unchanged where it is 0, as `plantlayout.add_unmodelled_drives`)."""
+    a1, a2, a3 = params[_ARMATURE], params[_ARMATURE + 1], params[_ARMATURE + 2]
+    return (H[0] + a1 if a1 != 0.0 else H[0], H[1], H[2],
+            H[3] + a2 if a2 != 0.0 else H[3], H[4],
+            H[5] + a3 if a3 != 0.0 else H[5])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _drive_damping(d, qd):
+    """The unmodelled drive's viscous torque d qd, N m (none when d = 0)."""
+    return d * qd if d != 0.0 else 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -56,7 +75,7 @@ def acceleration_from_trig(t, qd, tau, p, surface, params):
     """`constrained_acceleration` at the q whose trigonometry is t = link_trig(q)."""
     # A non-positive-definite H gives NaNs that run through to qdd; no early return, which
     # would keep numba from pruning the reference counting of the array arguments.
-    H_inv, positive = spd_inverse3(inertia_from_trig(t, p))
+    H_inv, positive = spd_inverse3(_with_armature(inertia_from_trig(t, p), params))
     N = nonlinear_forces_from_trig(t, qd, p)
     J11, J12, J13, J21, J22, J23 = jacobian_from_trig(t)
     n_x, n_y = surface[0], surface[1]
@@ -68,9 +87,12 @@ def acceleration_from_trig(t, qd, tau, p, surface, params):
     phi_dot = J_phi[0] * qd[0] + J_phi[1] * qd[1] + J_phi[2] * qd[2]
     v_t = J_t[0] * qd[0] + J_t[1] * qd[1] + J_t[2] * qd[2]
     w_s = params[_W_S]
-    a = (tau[0] - N[0] - _joint_friction(params[JOINT_COULOMB], qd[0], w_s),
-         tau[1] - N[1] - _joint_friction(params[JOINT_COULOMB + 1], qd[1], w_s),
-         tau[2] - N[2] - _joint_friction(params[JOINT_COULOMB + 2], qd[2], w_s))
+    a = (tau[0] - N[0] - _joint_friction(params[JOINT_COULOMB], qd[0], w_s)
+         - _drive_damping(params[_DAMPING], qd[0]),
+         tau[1] - N[1] - _joint_friction(params[JOINT_COULOMB + 1], qd[1], w_s)
+         - _drive_damping(params[_DAMPING + 1], qd[1]),
+         tau[2] - N[2] - _joint_friction(params[JOINT_COULOMB + 2], qd[2], w_s)
+         - _drive_damping(params[_DAMPING + 2], qd[2]))
     slip = math.tanh(v_t / params[FRICTION_VELOCITY]) if params[FRICTION_COEFFICIENT] > 0.0 else 0.0
     if params[CONTACT] == COMPLIANT:
         qdd, lam = _compliant_contact(H_inv, a, J_phi, J_t, phi, phi_dot, v_t, slip,

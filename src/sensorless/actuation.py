@@ -19,7 +19,9 @@ import numpy as np
 from numba import njit
 
 from . import validate
-from .errors import nonnegative_per_joint
+from .errors import ConfigError, nonnegative_per_joint
+
+TORQUE_LIMITS = ("robot", "none")
 
 
 @njit(cache=True, inline="always")
@@ -49,22 +51,41 @@ def actuate(params, tau_cmd, tau):
 
 @dataclass(frozen=True)
 class ActuationConfig:
-    """Drive model; defaults are ideal actuation (off).
+    """Drive model: the robot's own torque limits (if its file gives them), no quantisation.
 
-    torque_limit: per joint, N m (0 = unlimited); torque_step: quantisation, N m (0 = off).
+    torque_limit: per joint, N m (0 = unlimited); "robot" (the default): the robot's own
+    limits where its file gives them (a URDF's <limit effort>, an MJCF's actuator force
+    range; none for the A465 and the planar arms); "none": unlimited. torque_step:
+    quantisation, N m (0 = off).
     """
 
     SECTION = "actuation"
 
-    torque_limit: tuple = (0.0, 0.0, 0.0)  # zeros of any length: off on every joint
+    torque_limit: tuple | str = "robot"
     torque_step: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        for name in ("torque_limit", "torque_step"):
-            validate.numbers_list(self, name, minimum=0.0,
-                                  allowed="allowed: finite numbers >= 0 per joint (0 = off)")
+        if not (isinstance(self.torque_limit, str) and self.torque_limit in TORQUE_LIMITS):
+            if isinstance(self.torque_limit, str):
+                raise ConfigError("actuation.torque_limit", self.torque_limit,
+                                  f"allowed: {' or '.join(map(repr, TORQUE_LIMITS))}, or finite "
+                                  "numbers >= 0 per joint (0 = off)")
+            validate.numbers_list(self, "torque_limit", minimum=0.0,
+                                  allowed="allowed: finite numbers >= 0 per joint (0 = off), "
+                                          "\"robot\" or \"none\"")
+        validate.numbers_list(self, "torque_step", minimum=0.0,
+                              allowed="allowed: finite numbers >= 0 per joint (0 = off)")
 
-    def build(self, n):
-        limit, step = (nonnegative_per_joint(f"actuation.{name}", getattr(self, name), n, "0 = off")
-                       for name in ("torque_limit", "torque_step"))
-        return np.concatenate([np.where(limit > 0, limit, np.inf), step])
+    def limits(self, n, robot_limits=None) -> np.ndarray:
+        """The per-joint torque limits, N m (inf = none): robot_limits are the robot's own
+        (`torque_limits()` of a URDF or MJCF arm), used for "robot"."""
+        if self.torque_limit == "none" or (self.torque_limit == "robot" and robot_limits is None):
+            return np.full(n, np.inf)
+        if self.torque_limit == "robot":
+            return np.asarray(robot_limits, float).copy()
+        limit = nonnegative_per_joint("actuation.torque_limit", self.torque_limit, n, "0 = off")
+        return np.where(limit > 0, limit, np.inf)
+
+    def build(self, n, robot_limits=None):
+        step = nonnegative_per_joint("actuation.torque_step", self.torque_step, n, "0 = off")
+        return np.concatenate([self.limits(n, robot_limits), step])

@@ -28,6 +28,20 @@ from .config import Scenario
 # leaf name alone is ambiguous ("contact.model"), used where the field has no metadata.
 # "per joint" / "per parameter": a list with one value per joint / model parameter.
 LEAF_FACTS = {
+    # the drives: the model's ([robot] of kind urdf / mjcf) and the plant's unmodelled ones
+    "unmodelled.armature": ("kg m^2, one or per joint", ">= 0 (added to H's diagonal)"),
+    "unmodelled.damping": ("N m s/rad, one or per joint", ">= 0"),
+    "unmodelled.coulomb": ("N m, one or per joint", ">= 0 (added to plant.joint_coulomb)"),
+    "robot.armature": ("kg m^2, one or per joint", ">= 0; unset: the file's (declared: one "
+                                                   "regressor column per joint)"),
+    "robot.damping": ("N m s/rad, one or per joint", ">= 0 (viscous); unset: the file's"),
+    "robot.coulomb": ("N m, one or per joint", ">= 0; unset: the file's (declared: one "
+                                               "regressor column per joint, f tanh(qd / v_s))"),
+    "robot.coulomb_speed": ("rad/s", "> 0: v_s of the model's Coulomb friction"),
+    "robot.mjcf": ("—", "a path to an MJCF (.xml) file"),
+    "task.yaw_deg": ("deg", "-360 to 360: the tool's turn about the surface normal"),
+    "torque_limit": ("N m per joint", "\"robot\" (the file's effort / actuator limits), "
+                                      "\"none\", or numbers >= 0 (0 = unlimited)"),
     "name": ("—", "a folder name (no '/', not empty)"),
     "description": ("—", "free text"),
     "robot": ("—", "a registered robot"),
@@ -114,7 +128,6 @@ LEAF_FACTS = {
     "noise_std_deg": ("deg per joint", ">= 0 (0 = off)"),
     "delay_periods": ("control periods", "integer 0 to 1000"),
     "seed": ("—", "integer >= 0"),
-    "torque_limit": ("N m per joint", ">= 0 (0 = unlimited)"),
     "torque_step": ("N m per joint", ">= 0 (0 = off)"),
     "relative": ("—", "0 <= relative < 1"),
     "order": ("—", "integer 1 to 4 (GPI)"),

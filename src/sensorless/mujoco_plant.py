@@ -250,11 +250,7 @@ def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e
     pin.forwardKinematics(model, data, pin.neutral(model))
     # the model's drives (viscous, and armature / Coulomb where declared) are MuJoCo's joint
     # damping / armature / frictionloss, with the unmodelled ones added
-    if hasattr(robot, "drive_values"):
-        damping, model_armature, model_coulomb = robot.drive_values()
-    else:
-        damping = np.asarray(robot.p_nominal, float)[10 * robot.n:11 * robot.n]
-        model_armature = model_coulomb = np.zeros(robot.n)
+    damping, model_armature, model_coulomb = robot.drive_values()
     unmodelled = drives if drives is not None else (np.zeros(robot.n),) * 3
     drives = (model_armature + unmodelled[0], unmodelled[1], model_coulomb + unmodelled[2])
     tool_joint = model.frames[robot.tool_frame_id].parentJoint
@@ -445,6 +441,9 @@ def model_xml(prep, control_period):
     drives = prep.scenario.plant.unmodelled.per_joint(robot.n)
     if getattr(robot, "spatial", False):
         return spatial_mjcf(robot, prep.surface, settings, friction, timestep, drives)
+    if hasattr(robot, "drive_values"):  # the model's declared armature / Coulomb friction
+        _, armature, coulomb = robot.drive_values()
+        drives = (drives[0] + armature, drives[1], drives[2] + coulomb)
     return mjcf(link_data(robot), prep.surface.kernel_params(), settings, friction, timestep,
                 drives)
 

@@ -30,9 +30,9 @@ def get_robot(spec) -> "RobotModel":
     (e.g. `PlanarArmConfig`, a [robot] table with kind = "planar"), built."""
     if hasattr(spec, "build"):
         return spec.build()
-    if not isinstance(spec, str) or spec not in REGISTRY or spec in ("planar", "urdf"):
+    if not isinstance(spec, str) or spec not in REGISTRY or spec in ("planar", "urdf", "mjcf"):
         raise ConfigError("robot", spec, f"known robots: {', '.join(sorted(REGISTRY))} "
-                                         "('planar' and 'urdf' as a [robot] table with "
+                                         "('planar', 'urdf' and 'mjcf' as a [robot] table with "
                                          "their settings)")
     return REGISTRY[spec]()
 

@@ -26,13 +26,18 @@ another jitted function as an argument. ``crs_a465_config()`` is the A465 as a p
 arm (same H, C, g as robots/crs_a465.py to 1e-12; its p differs: 15 vs 5 n entries).
 
 ``constants`` layout (named offsets below): [0] n, [1] base x, [2] base y, [3] g0,
-[4 : 4 + n] link lengths. Parameter vector p (n_params = 5 n), per link i = 0..n-1:
+[4 : 4 + n] link lengths, then the drives the model declares ([4 + n] armature, [5 + n]
+Coulomb friction: 1.0 if declared; [6 + n] v_s, rad/s). Parameter vector p (n_params =
+5 n, plus n per declared drive effect), per link i = 0..n-1:
 
     p[4 i + 0] = m_i                 mass, kg
     p[4 i + 1] = m_i c_x,i           first moment along the link, kg m
     p[4 i + 2] = m_i c_y,i           first moment across the link (+90 deg), kg m
     p[4 i + 3] = I_zz,i about joint i (= I_com + m_i (c_x^2 + c_y^2)), kg m^2
     p[4 n + i] = viscous friction of joint i, N m s/rad  (D = diag(p[4n:5n]))
+    then, where declared: the armatures a_i (H + diag(a), kg m^2) and the Coulomb
+    frictions f_i (the torque f_i tanh(qd_i / v_s), N m), one regressor column each
+    (robots.urdf "drives" for the rule and the smoothing)
 
 (not base parameters: m_0 has a zero regressor column; the identity Y p = H a + C v +
 D qd + g holds for every p.) References for a path: ``path_references(arm, x_des, xd_des,
@@ -84,6 +89,39 @@ G0 = 9.81  # m/s^2
 C_N, C_BASE_X, C_BASE_Y, C_G0, C_LENGTHS = 0, 1, 2, 3, 4
 # Offsets in the per-link block of p.
 P_MASS, P_MX, P_MY, P_IZZ, P_PER_LINK = 0, 1, 2, 3, 4
+# After the lengths: the declared drives (flags 1.0 = declared) and v_s.
+D_ARMATURE, D_COULOMB, D_SPEED = 0, 1, 2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def drive_layout(constants, n):
+    """(offset of the armatures in p or -1, of the Coulomb frictions or -1, v_s)."""
+    d = C_LENGTHS + n
+    o = 5 * n
+    arm = -1
+    if constants[d + D_ARMATURE] != 0.0:
+        arm = o
+        o += n
+    coulomb = -1
+    if constants[d + D_COULOMB] != 0.0:
+        coulomb = o
+    return arm, coulomb, constants[d + D_SPEED]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_armature(constants, n, p, H):
+    arm, _, _ = drive_layout(constants, n)
+    if arm >= 0:
+        for j in range(n):
+            H[j, j] += p[arm + j]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_coulomb(constants, n, p, qd, N):
+    _, coulomb, speed = drive_layout(constants, n)
+    if coulomb >= 0:
+        for j in range(n):
+            N[j] += p[coulomb + j] * math.tanh(qd[j] / speed)
 
 # --- stack scratch ---------------------------------------------------------------------
 # The kernels need a few n-vectors (cos, sin of the absolute angles, velocities). They get
@@ -215,6 +253,7 @@ def inertia_at(constants, t, q, p, H):
     w = _scratch()
     _fill_trig(t, w)
     _inertia_from_trig(constants, n, w, p, H)
+    _add_armature(constants, n, p, H)
 
 
 @njit(cache=True, error_model="numpy")
@@ -305,6 +344,7 @@ def _nonlinear_forces_from_trig(constants, n, w, qd, p, N):
     for i in range(n - 1, -1, -1):
         acc += N[i]
         N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
+    _add_coulomb(constants, n, p, qd, N)
 
 
 @njit(cache=True, error_model="numpy")
@@ -384,6 +424,16 @@ def regressor_at(constants, t, q, qd, v, a, Y):
             Y[r, col] += Y[r + 1, col]
     for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
         Y[i, P_PER_LINK * n + i] = qd[i]
+    arm, coulomb, speed = drive_layout(constants, n)
+    if arm >= 0:  # the armature's torque a_j a_j: a diagonal block of a
+        for r in range(n):
+            for j in range(n):
+                Y[r, arm + j] = a[r] if r == j else 0.0
+    if coulomb >= 0:  # on the (estimated) velocity, as the viscous friction
+        for r in range(n):
+            tr = math.tanh(qd[r] / speed)
+            for j in range(n):
+                Y[r, coulomb + j] = tr if r == j else 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -481,6 +531,16 @@ def regressor_products_at(constants, t, q, qd, v, a, p, s, tau, grad):
         fx += cb * f_along - sb * f_across
         fy += sb * f_along + cb * f_across
         beyond += p[o + P_MASS]
+    arm, coulomb, speed = drive_layout(constants, n)
+    if arm >= 0:
+        for j in range(n):
+            tau[j] += p[arm + j] * a[j]
+            grad[arm + j] = a[j] * s[j]
+    if coulomb >= 0:
+        for j in range(n):
+            tj = math.tanh(qd[j] / speed)
+            tau[j] += p[coulomb + j] * tj
+            grad[coulomb + j] = tj * s[j]
 
 
 @njit(cache=True, error_model="numpy")
@@ -523,6 +583,10 @@ def inertia_times_at(constants, t, q, p, z, out):
         fx += cb * f_along - sb * f_across
         fy += sb * f_along + cb * f_across
         beyond += p[o + P_MASS]
+    arm, _, _ = drive_layout(constants, n)
+    if arm >= 0:
+        for j in range(n):
+            out[j] += p[arm + j] * z[j]
 
 
 @njit(cache=True, error_model="numpy")
@@ -673,10 +737,12 @@ def _inertia_and_forces_from_trig(constants, n, w, qd, p, H, N):
     for j in range(n):
         for k in range(j + 1, n):
             H[k, j] = H[j, k]
+    _add_armature(constants, n, p, H)
     acc = 0.0
     for i in range(n - 1, -1, -1):
         acc += N[i]
         N[i] = acc + p[P_PER_LINK * n + i] * qd[i]
+    _add_coulomb(constants, n, p, qd, N)
 
 
 @njit(cache=True, error_model="numpy")
@@ -803,9 +869,14 @@ class PlanarArmConfig:
     q_max_deg: tuple
     base: tuple = (0.0, 0.0)
     g0: float = G0
+    # the drives the model declares beyond the viscous friction (robots.urdf "drives"):
+    # None = not declared (no column); one number for every joint or one per joint
+    armature: float | tuple | None = None
+    coulomb: float | tuple | None = None
+    coulomb_speed: float = 0.05
 
     FIELDS = ("base", "lengths", "masses", "com", "inertias", "friction", "q_min_deg",
-              "q_max_deg", "g0")
+              "q_max_deg", "g0", "armature", "coulomb", "coulomb_speed")
 
     def __post_init__(self):
         pre = "robot."
@@ -833,6 +904,15 @@ class PlanarArmConfig:
             if not lo < hi:
                 raise ConfigError(f"{pre}q_max_deg[{i}]", hi,
                                   f"allowed: a number > q_min_deg[{i}] = {lo}")
+        for name, unit in (("armature", "kg m^2"), ("coulomb", "N m")):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, (list, tuple, np.ndarray)):
+                set_(name, _numbers(pre + name, value, n, unit, nonnegative=True))
+            else:
+                set_(name, (_number(pre + name, value, nonnegative=True),) * n)
+        set_("coulomb_speed", _number(pre + "coulomb_speed", self.coulomb_speed, positive=True))
 
     @property
     def n(self) -> int:
@@ -856,8 +936,10 @@ class PlanarArmConfig:
         return cls(**table)
 
     def constants(self) -> np.ndarray:
-        """The kernels' fixed data: [n, base x, base y, g0, lengths...]."""
-        return np.array([self.n, *self.base, self.g0, *self.lengths], float)
+        """The kernels' fixed data: [n, base x, base y, g0, lengths..., drives]."""
+        return np.array([self.n, *self.base, self.g0, *self.lengths,
+                         float(self.armature is not None), float(self.coulomb is not None),
+                         self.coulomb_speed], float)
 
     def parameters(self) -> np.ndarray:
         """p (5 n,) from the physical data: per link m, m c_x, m c_y, I_zz about the joint,
@@ -868,7 +950,8 @@ class PlanarArmConfig:
             cx, cy = self.com[i]
             p[4 * i: 4 * i + 4] = (m, m * cx, m * cy, self.inertias[i] + m * (cx * cx + cy * cy))
         p[4 * self.n:] = self.friction
-        return p
+        return np.concatenate([p] + [np.asarray(x, float) for x in (self.armature, self.coulomb)
+                                     if x is not None])
 
 
 class PlanarArm(RobotModel):
@@ -879,8 +962,8 @@ class PlanarArm(RobotModel):
     def __init__(self, config: PlanarArmConfig):
         self.config = config
         self.n = config.n
-        self.n_params = 5 * config.n
         self.p_nominal = config.parameters()
+        self.n_params = len(self.p_nominal)
         self.q_min = np.radians(np.array(config.q_min_deg))
         self.q_max = np.radians(np.array(config.q_max_deg))
         self.constants = config.constants()
@@ -897,7 +980,28 @@ class PlanarArm(RobotModel):
 
     def friction(self, p):
         """D = diag(p[4n:5n]), N m s/rad."""
-        return np.diag(np.asarray(p, float)[4 * self.n:])
+        return np.diag(np.asarray(p, float)[4 * self.n:5 * self.n])
+
+    def drive_values(self, p=None):
+        """(viscous, armature, Coulomb) per joint in p (zeros where not declared)."""
+        p = self.p_nominal if p is None else np.asarray(p, float)
+        n = self.n
+        out = [p[4 * n:5 * n].copy(), np.zeros(n), np.zeros(n)]
+        o = 5 * n
+        for k, declared in ((1, self.config.armature), (2, self.config.coulomb)):
+            if declared is not None:
+                out[k] = p[o:o + n].copy()
+                o += n
+        return tuple(out)
+
+    def drive_slices(self):
+        """{"armature": slice, "coulomb": slice} of the declared drive columns of p."""
+        out, o = {}, 5 * self.n
+        for name in ("armature", "coulomb"):
+            if getattr(self.config, name) is not None:
+                out[name] = slice(o, o + self.n)
+                o += self.n
+        return out
 
     def link_data(self):
         """The arm's physical link data for a MuJoCo model (`mujoco_plant.LinkData`)."""

@@ -15,7 +15,8 @@ in the compiled loop. "example-robot-data/NAME" names a robot of the `example-ro
 package (same extra): panda, ur3, ur5, ur10, or a path below its robots/ directory.
 Joints not listed in `joints` nor `locked` are locked at 0 (clipped into their limits).
 `joints` defaults to every movable joint not in `locked`, in the URDF's order; `friction`
-to the URDF's <dynamics damping>.
+to the URDF's <dynamics damping>. `armature`, `damping` (= `friction`), `coulomb` and
+`coulomb_speed`: the drives ("drives" below). A continuous joint has no limits.
 
 Conventions (SPATIAL_INTERFACE.md, `robots.urdf_kernels` for the algorithms): world axes
 are the URDF root link's; the base is fixed. task_dim = 6, pose_size = 12, spatial = True:
@@ -32,7 +33,8 @@ Parameter vector p (n_params = 11 n), joint/link i = 1..n in chain order:
         link i in its joint frame: Pinocchio's dynamic parameters (`Inertia.
         toDynamicParameters`), the inertia about the joint frame ORIGIN (not the centre of
         mass); a locked joint's links are included in its parent link;
-    p[10 n + i - 1] = viscous friction of joint i (D = diag(p[10 n:])).
+    p[10 n + i - 1] = viscous friction of joint i (D = diag(p[10 n:11 n]));
+    then, where declared ("drives" below): the armatures (n) and the Coulomb frictions (n).
 
 p_nominal is read from the URDF (and `friction`). The regressor is the Slotine-Li one of
 eq. (30): Y(q, qd, v, a) p = H(q) a + C(q, qd) v + D qd + g(q), C in Christoffel form.
@@ -58,8 +60,11 @@ from ..kinds import implement, register
 from . import interface as rb
 from . import urdf_kernels as uk
 from .base import REGISTRY, RobotModel
+from .erd import files as erd_files
 
 ERD = "example-robot-data/"
+# v_s of the model's Coulomb friction f tanh(qd / v_s), rad/s ("Drives" below)
+COULOMB_SPEED = 0.05
 # robots of example-robot-data by name (the files its own loaders read)
 ERD_ROBOTS = {
     "panda": "panda_description/urdf/panda.urdf",
@@ -136,6 +141,11 @@ class UrdfRobotConfig:
     joints: tuple | None = None
     locked: tuple = ()
     friction: tuple | None = None
+    # the drives (robots.urdf: "Drives"): None = as the file says
+    armature: float | tuple | None = None
+    damping: float | tuple | None = None
+    coulomb: float | tuple | None = None
+    coulomb_speed: float = COULOMB_SPEED
 
     def __post_init__(self):
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -169,12 +179,22 @@ class UrdfRobotConfig:
                 if v < 0:
                     raise ConfigError(f"robot.friction[{i}]", v, "allowed: a number >= 0")
             set_("friction", vals)
+        check_drive_settings(self)
 
     def build(self) -> "UrdfArm":
         return UrdfArm(self)
 
 
 # --- parsing -------------------------------------------------------------------------------
+
+def _read_urdf(pin, config):
+    path = resolve_urdf(config.urdf)
+    try:
+        return pin.buildModelFromUrdf(path)
+    except (RuntimeError, ValueError) as e:
+        raise ConfigError("robot.urdf", config.urdf,
+                          f"not a URDF Pinocchio can read ({str(e).splitlines()[0][:120]})") from None
+
 
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
              "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
@@ -194,15 +214,12 @@ def _joint_axis(pin, model, data, j):
                       "allowed: revolute, continuous or prismatic joints")
 
 
-def load_model(config: UrdfRobotConfig):
-    """(reduced Pinocchio model, tool frame id, actuated joint names) for the config."""
+def load_model(config: UrdfRobotConfig, full=None):
+    """(reduced Pinocchio model, tool frame id, actuated joint names) for the config;
+    `full`: the file's Pinocchio model if read already (an MJCF, robots.mjcf)."""
     pin = _pinocchio()
-    path = resolve_urdf(config.urdf)
-    try:
-        full = pin.buildModelFromUrdf(path)
-    except (RuntimeError, ValueError) as e:
-        raise ConfigError("robot.urdf", config.urdf,
-                          f"not a URDF Pinocchio can read ({str(e).splitlines()[0][:120]})") from None
+    if full is None:
+        full = _read_urdf(pin, config)
     movable = [full.names[j] for j in range(1, full.njoints)]
     mimic = [full.names[j] for j in range(1, full.njoints) if full.joints[j].nv == 0]
     movable = [m for m in movable if m not in mimic]
@@ -500,31 +517,35 @@ class UrdfArm(RobotModel):
     pose_size = 12
     spatial = True
 
-    def __init__(self, config: UrdfRobotConfig):
+    def __init__(self, config: UrdfRobotConfig, full=None):
         pin = _pinocchio()
-        model, tool, names = load_model(config)
+        model, tool, names = load_model(config, full)
         self.config = config
         self.pin_model = model
         self.tool_frame_id = tool
         self.joint_names = names
         n = len(names)
         self.n = n
-        self.n_params = 11 * n
         if config.friction is not None and len(config.friction) != n:
             raise ConfigError("robot.friction", list(config.friction),
                               f"allowed: a list of {n} numbers >= 0, one per actuated joint "
                               f"({', '.join(names)})")
         self.constants = chain_constants(pin, model, tool, np.asarray(config.tool_offset))
+        drives = drive_parameters(config, model, names)
+        set_drive_constants(self.constants, n, drives)
         p = np.empty(11 * n)
         for j in range(1, n + 1):
             p[10 * (j - 1):10 * j] = model.inertias[j].toDynamicParameters()
-        p[10 * n:] = (np.asarray(config.friction) if config.friction is not None
-                      else np.asarray(model.damping)[:n])
-        self.p_nominal = p
+        p[10 * n:] = drives.viscous
+        self.p_nominal = np.concatenate([p] + [x for x in (drives.armature, drives.coulomb)
+                                               if x is not None])
+        self.n_params = len(self.p_nominal)
+        self.drives = drives
         self._nq_pin = model.nq
         cont = [j for j in range(1, n + 1) if model.joints[j].nq == 2]
         self.q_min, self.q_max = self._angle_limits(model, n)
         self._continuous = cont
+        self.continuous = continuous_mask(model, n, self.q_min, self.q_max)
         self.g0 = float(np.linalg.norm(model.gravity.linear))
         _launch_threads()
         self._bundle = UrdfBundle(self.constants, new_slots(), (0.0,) * n)
@@ -534,8 +555,8 @@ class UrdfArm(RobotModel):
         lo, hi = np.empty(n), np.empty(n)
         for j in range(1, n + 1):
             jm = model.joints[j]
-            if jm.nq == 2:  # continuous joint: one turn
-                lo[j - 1], hi[j - 1] = -math.pi, math.pi
+            if jm.nq == 2:  # continuous joint: no limits (its angle compared modulo a turn)
+                lo[j - 1], hi[j - 1] = -math.inf, math.inf
             else:
                 lo[j - 1] = model.lowerPositionLimit[jm.idx_q]
                 hi[j - 1] = model.upperPositionLimit[jm.idx_q]
@@ -561,8 +582,34 @@ class UrdfArm(RobotModel):
         return out
 
     def friction(self, p):
-        """D = diag(p[10 n:]), N m s/rad (N s/m for a prismatic joint)."""
-        return np.diag(np.asarray(p, float)[10 * self.n:])
+        """D = diag(p[10 n:11 n]), N m s/rad (N s/m for a prismatic joint)."""
+        return np.diag(np.asarray(p, float)[10 * self.n:11 * self.n])
+
+    def drive_values(self, p=None):
+        """(viscous, armature, Coulomb) per joint in p (zeros where not declared)."""
+        p = self._p(p)
+        n = self.n
+        out = [p[10 * n:11 * n].copy(), np.zeros(n), np.zeros(n)]
+        o = 11 * n
+        for k, declared in ((1, self.drives.armature), (2, self.drives.coulomb)):
+            if declared is not None:
+                out[k] = p[o:o + n].copy()
+                o += n
+        return tuple(out)
+
+    def drive_slices(self):
+        """{"armature": slice, "coulomb": slice} of the declared drive columns of p."""
+        out, o = {}, 11 * self.n
+        for name in ("armature", "coulomb"):
+            if getattr(self.drives, name) is not None:
+                out[name] = slice(o, o + self.n)
+                o += self.n
+        return out
+
+    def torque_limits(self):
+        """Per joint torque limits from the file (URDF <limit effort>, MJCF actuator force
+        range), N m; inf where it gives none."""
+        return self.drives.effort.copy()
 
     def _a(self, x):
         return np.ascontiguousarray(x, dtype=float)
@@ -642,3 +689,112 @@ class UrdfArm(RobotModel):
 
 
 REGISTRY["urdf"] = UrdfArm  # named in the scenario reference; built from a [robot] table only
+
+
+# --- drives ---------------------------------------------------------------------------------
+# What a geared joint has besides its links: reflected rotor inertia (armature a, H +
+# diag(a)), viscous damping (D qd) and Coulomb friction. In the model the Coulomb torque is
+# f tanh(qd / v_s): smooth (the controller evaluates it on the observer's qd_hat, whose noise
+# a sign(qd) would turn into torque chatter at every zero crossing), odd, bounded by f and
+# linear in f (one regressor column per joint); within |qd| > 2 v_s it is within 4 % of
+# f sign(qd). The plant keeps its stiffer stick-slip model (plant.joint_coulomb's tanh over
+# plant.joint_friction_speed; MuJoCo's frictionloss).
+#
+# Sources, first given wins: [robot] armature / damping (or the older name friction) /
+# coulomb (one number for every joint, or one per actuated joint); the file's values
+# (URDF <dynamics damping friction>, MJCF joint damping / frictionloss / armature, as
+# Pinocchio reads them). Columns of p: viscous always (as before); armature and Coulomb
+# only where declared: set in [robot] (0 included: a column that adaptation or
+# identification can learn from 0) or nonzero in the file, so that an arm whose file
+# declares none has the parameters it always had.
+
+Drives = namedtuple("Drives", "viscous armature coulomb speed effort")
+
+
+def _per_joint_value(field, value, allowed):
+    if isinstance(value, (list, tuple, np.ndarray)):
+        if isinstance(value, (str, bytes)) or not len(value):
+            raise ConfigError(field, value, allowed)
+        out = tuple(_float(f"{field}[{i}]", v, "a finite number >= 0") for i, v in enumerate(value))
+    else:
+        out = _float(field, value, allowed)
+    for v in (out if isinstance(out, tuple) else (out,)):
+        if v < 0:
+            raise ConfigError(field, value, allowed)
+    return out
+
+
+def check_drive_settings(config):
+    """The [robot] drive settings of a URDF or MJCF arm: numbers >= 0, one or per joint."""
+    set_ = lambda name, value: object.__setattr__(config, name, value)  # noqa: E731
+    for name, unit in (("armature", "kg m^2"), ("damping", "N m s/rad"), ("coulomb", "N m")):
+        value = getattr(config, name)
+        if value is not None:
+            set_(name, _per_joint_value(f"robot.{name}", value,
+                                        f"allowed: a number >= 0 ({unit}) for every joint, or "
+                                        "a list of them, one per actuated joint"))
+    if config.damping is not None and getattr(config, "friction", None) is not None:
+        raise ConfigError("robot.friction", list(config.friction),
+                          "robot.damping is also given: set the viscous friction once "
+                          "(damping; friction is its older name)")
+    speed = _float("robot.coulomb_speed", config.coulomb_speed, "a number > 0 (rad/s)")
+    if not speed > 0:
+        raise ConfigError("robot.coulomb_speed", config.coulomb_speed, "allowed: a number > 0 "
+                                                                       "(rad/s)")
+    set_("coulomb_speed", speed)
+
+
+def _joints_values(field, value, n, names):
+    if isinstance(value, tuple):
+        if len(value) != n:
+            raise ConfigError(field, list(value), f"allowed: one number for every joint or "
+                                                  f"{n}, one per actuated joint "
+                                                  f"({', '.join(names)})")
+        return np.asarray(value, float)
+    return np.full(n, float(value))
+
+
+def drive_parameters(config, model, names) -> Drives:
+    """The arm's drives (see "drives" above) from the config and the reduced Pinocchio
+    model (whose damping, friction, armature and effortLimit Pinocchio read from the file);
+    armature / coulomb None where not declared."""
+    n = len(names)
+    viscous = config.damping if config.damping is not None else getattr(config, "friction", None)
+    if viscous is not None:
+        field = "robot.damping" if config.damping is not None else "robot.friction"
+        viscous = _joints_values(field, viscous, n, names)
+    else:
+        viscous = np.asarray(model.damping, float)[:n].copy()
+    out = {}
+    for name, file_values in (("armature", model.armature), ("coulomb", model.friction)):
+        value = getattr(config, name)
+        if value is not None:
+            out[name] = _joints_values(f"robot.{name}", value, n, names)
+        else:
+            from_file = np.asarray(file_values, float)[:n].copy()
+            out[name] = from_file if np.any(from_file != 0.0) else None
+    effort = np.asarray(model.effortLimit, float)[:n].copy()
+    effort[~(effort > 0)] = np.inf  # 0 or NaN: the file gives no limit
+    return Drives(viscous, out["armature"], out["coulomb"], float(config.coulomb_speed), effort)
+
+
+def continuous_mask(model, n, q_min, q_max) -> np.ndarray:
+    """(n,) bool: the continuous joints, revolute without limits (URDF "continuous",
+    Pinocchio's unbounded revolute with (cos, sin); an MJCF hinge without a range)."""
+    out = np.zeros(n, bool)
+    for j in range(1, n + 1):
+        revolute = model.joints[j].shortname() in _REVOLUTE
+        out[j - 1] = revolute and not (np.isfinite(q_min[j - 1]) and np.isfinite(q_max[j - 1]))
+    return out
+
+
+def set_drive_constants(constants, n, drives):
+    """The drive block of the kernels' constants (urdf_kernels.D_*)."""
+    d = uk.drives_offset(n)
+    constants[d + uk.D_ARMATURE] = 1.0 if drives.armature is not None else 0.0
+    constants[d + uk.D_COULOMB] = 1.0 if drives.coulomb is not None else 0.0
+    constants[d + uk.D_SPEED] = drives.speed
+
+
+# the serial arms of example-robot-data by name (robots.erd: `sensorless robots`)
+ERD_ROBOTS.update({name: path for name, path in erd_files().items() if name not in ERD_ROBOTS})

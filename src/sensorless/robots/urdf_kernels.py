@@ -26,7 +26,10 @@ about its local axis a is Rodrigues' formula.
 Per link the 10 inertial parameters are Pinocchio's dynamic parameters in the link's
 joint frame: (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz), the rotational
 inertia about the JOINT FRAME ORIGIN (I_com + m (|c|^2 1 - c c^T)); p = (pi_1, ..., pi_n,
-d_1, ..., d_n), the d_i viscous friction of joint i (D = diag(d)).
+d_1, ..., d_n), the d_i viscous friction of joint i (D = diag(d)), then, where the robot
+declares them (the drive flags after the joints in `constants`, see `drive_layout`), the
+armatures a_1..a_n (H + diag(a)) and the Coulomb frictions f_1..f_n (the torque
+f_j tanh(qd_j / v_s), v_s the constants' smoothing speed), one regressor column each.
 
 `kin` is a row of the bundle's per-thread slots (see `robots.urdf`): the joint angles it
 was computed for, then the world pose of every joint frame, its motion subspace and the
@@ -87,8 +90,18 @@ K_H_VALID = K_H + N_MAX * N_MAX    # 1.0 when K_H holds it (implies K_IW_VALID)
 SLOT = (K_H_VALID + 1 + 8 + 7) // 8 * 8
 
 
-def constants_size(n: int) -> int:
+# after the joints: the drive effects the model declares beyond the viscous friction
+D_ARMATURE, D_COULOMB, D_SPEED = 0, 1, 2  # flags (1.0 = declared) and v_s (rad/s)
+D_SIZE = 3
+
+
+def drives_offset(n: int) -> int:
+    """Offset of the drive block (D_*) in the constants of an n-joint chain."""
     return C_JOINTS + C_STRIDE * n
+
+
+def constants_size(n: int) -> int:
+    return C_JOINTS + C_STRIDE * n + D_SIZE
 
 
 # --- stack scratch (as robots.planar) ----------------------------------------------------
@@ -98,7 +111,7 @@ _W = 28 * N_MAX           # a second motion block
 _Y = 34 * N_MAX           # 60: one link's 6x10 regressor; 60 more: a temporary
 _IN = 34 * N_MAX + 120    # copies of strided inputs: q, qd, v, a (N_MAX each), p (11 N_MAX)
 _IN_Q, _IN_QD, _IN_V, _IN_A, _IN_P = (_IN + k * N_MAX for k in range(5))
-_SCRATCH = _IN + 15 * N_MAX
+_SCRATCH = _IN + 17 * N_MAX  # p: up to 13 per joint (inertial, viscous, armature, Coulomb)
 
 if numba.config.DISABLE_JIT:  # plain Python for debugging
     def _scratch():
@@ -620,6 +633,43 @@ def jacobian_dot_qd(c_, kin_, q_, qd_, a):
                                                                w, 0, 0, False)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def drive_layout(c, n):
+    """(offset of the armatures in p or -1, offset of the Coulomb frictions or -1, v_s):
+    after the 11 n inertial and viscous parameters, armature first, as declared."""
+    d = C_JOINTS + C_STRIDE * n
+    o = 11 * n
+    arm = -1
+    if c[d + D_ARMATURE] != 0.0:
+        arm = o
+        o += n
+    coulomb = -1
+    if c[d + D_COULOMB] != 0.0:
+        coulomb = o
+    return arm, coulomb, c[d + D_SPEED]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_armature(c, n, p, Hp, Hr, Hc):
+    """H += diag(a) where the chain declares armatures (after the CRBA: the H that kin
+    keeps is the links' alone, whatever the armatures)."""
+    arm, _, _ = drive_layout(c, n)
+    if arm >= 0:
+        for j in range(n):
+            Hp[j * Hr + j * Hc] += p[arm + j]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_drive_forces(c, n, p, qd, N):
+    """N += D qd, and f tanh(qd / v_s) where the chain declares Coulomb friction."""
+    for j in range(n):
+        N[j] += p[10 * n + j] * qd[j]
+    _, coulomb, speed = drive_layout(c, n)
+    if coulomb >= 0:
+        for j in range(n):
+            N[j] += p[coulomb + j] * math.tanh(qd[j] / speed)
+
+
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def inertia(c_, kin_, q_, p_, H):
     """H(q) (n, n) by the composite-rigid-body algorithm: H_ij = S_i . (I^c_j S_j) for
@@ -631,6 +681,7 @@ def inertia(c_, kin_, q_, p_, H):
     _ensure(c, kin, q)
     n = int(c[C_N])
     _crba(kin, n, w, _link_inertias(c, kin, p, n, w), Hp, Hr, Hc)
+    _add_armature(c, n, p, Hp, Hr, Hc)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST, inline="always")
@@ -733,8 +784,7 @@ def nonlinear_forces(c_, kin_, q_, qd_, p_, N):
     _ensure(c, kin, q)
     n = int(c[C_N])
     _rnea(c, kin, qd, p, n, w, N, True)
-    for j in range(n):
-        N[j] += p[10 * n + j] * qd[j]
+    _add_drive_forces(c, n, p, qd, N)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -759,12 +809,12 @@ def contact_terms(c_, kin_, q_, qd_, p_, x, H, N, J, jdqd):
     reused = _link_inertias(c, kin, p, n, w, False)
     Np = _data(N)
     _rnea(c, kin, qd, p, n, w, Np, True, True)  # before _crba makes w[_I] composite
-    for j in range(n):
-        Np[j] += p[10 * n + j] * qd[j]
+    _add_drive_forces(c, n, p, qd, Np)
     jdqd[0], jdqd[1], jdqd[2], jdqd[3], jdqd[4], jdqd[5] = _jacobian_dot_columns(
         c, kin, qd, n, w, w, 0, 0, False, True)
     Hr, Hc = _strides(H)
     _crba(kin, n, w, reused, _data(H), Hr, Hc, False)
+    _add_armature(c, n, p, _data(H), Hr, Hc)
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -891,8 +941,9 @@ def _block_row(ta0, ta1, ta2, tl0, tl1, tl2, l0, l1, l2, al0, al1, al2, P00, P11
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def regressor(c_, kin_, q_, qd_, v_, a_, Y):
-    """Slotine-Li regressor Y(q, qd, v, a) (n, 11 n), eq. (30):
-    Y p = H(q) a + C(q, qd) v + D qd + g(q), columns in the order of p (robots.urdf)."""
+    """Slotine-Li regressor Y(q, qd, v, a) (n, n_params), eq. (30):
+    Y p = H(q) a + C(q, qd) v + D qd + g(q) (+ diag(a_arm) a + f tanh(qd / v_s) where
+    declared), columns in the order of p (robots.urdf)."""
     w = _scratch()
     c, kin, q, qd = _data(c_), _data(kin_), _vec(q_, w, _IN_Q), _vec(qd_, w, _IN_QD)
     v, a = _vec(v_, w, _IN_V), _vec(a_, w, _IN_A)
@@ -926,11 +977,21 @@ def regressor(c_, kin_, q_, qd_, v_, a_, Y):
     for i in range(n):  # viscous friction on the (estimated) velocity, D qd as in eq. (30)
         for j in range(n):
             Yp[i * Yr + (10 * n + j) * Yc] = qd[i] if i == j else 0.0
+    arm, coulomb, speed = drive_layout(c, n)
+    if arm >= 0:  # the armature's torque a_j qdd_r,j: a diagonal block of a
+        for i in range(n):
+            for j in range(n):
+                Yp[i * Yr + (arm + j) * Yc] = a[i] if i == j else 0.0
+    if coulomb >= 0:  # Coulomb friction on the (estimated) velocity: tanh(qd_j / v_s)
+        for i in range(n):
+            t = math.tanh(qd[i] / speed)
+            for j in range(n):
+                Yp[i * Yr + (coulomb + j) * Yc] = t if i == j else 0.0
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
 def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
-    """tau += Y(q, qd, v, a) p (n,) and grad = Y^T s (11 n,), without forming Y: what eqs.
+    """tau += Y(q, qd, v, a) p (n,) and grad = Y^T s (n_params,), without forming Y: what eqs.
     (31) and (32) need of it (robots.interface.regressor_products). Per link k, with its
     block B_k (_link_terms, link frame): grad's block is B_k^T u_k for the motion
     u_k = sum_(i <= k) s_i S_i (Y's rows i <= k are the joint axes S_i . B_k), and Y p's
@@ -996,6 +1057,16 @@ def regressor_products(c_, kin_, q_, qd_, v_, a_, p_, s_, tau, grad):
     for j in range(n):  # viscous friction, D qd: Y's diagonal block qd_j
         taup[j] += p[10 * n + j] * qd[j]
         gp[10 * n + j] = qd[j] * s[j]
+    arm, coulomb, speed = drive_layout(c, n)
+    if arm >= 0:
+        for j in range(n):
+            taup[j] += p[arm + j] * a[j]
+            gp[arm + j] = a[j] * s[j]
+    if coulomb >= 0:
+        for j in range(n):
+            t = math.tanh(qd[j] / speed)
+            taup[j] += p[coulomb + j] * t
+            gp[coulomb + j] = t * s[j]
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)

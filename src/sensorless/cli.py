@@ -52,6 +52,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sensorless {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("list", help="list the registered scenarios")
+    sub.add_parser("robots", help="list the example-robot-data arms a [robot] table can name",
+                   description="The serial arms of example-robot-data usable as "
+                               "urdf = \"example-robot-data/NAME\" in a [robot] table of kind "
+                               "\"urdf\", loaded with the tool frame and locked joints shown "
+                               "(needs the optional packages pin and example-robot-data).")
     run = sub.add_parser("run", help="run one scenario and write its time series",
                          description="Run one scenario (a registered name or a TOML/YAML "
                                      "file) and write timeseries.csv, scenario.toml, "
@@ -210,6 +215,30 @@ def cmd_list(args) -> int:
     return 0
 
 
+def cmd_robots(args) -> int:
+    from .robots import erd
+    from .robots.urdf import _pinocchio, erd_robots_dir
+
+    _pinocchio(), erd_robots_dir()  # the optional packages, else one line and exit 2
+    rows = erd.arms()
+    print(f"{'NAME':<8} {'JOINTS':>6}  {'TOOL_FRAME':<24} {'LOCKED':<22} DESCRIPTION")
+    for row in rows:
+        arm = row.arm
+        locked = ", ".join(arm.locked) or "-"
+        if row.problem is not None:
+            print(f"{arm.name:<8} {'-':>6}  {arm.tool_frame:<24} {locked:<22} cannot be loaded: "
+                  f"{row.problem}")
+            continue
+        extra = (f"; continuous: {', '.join(f'q{j + 1}' for j, c in enumerate(row.continuous) if c)}"
+                 if any(row.continuous) else "")
+        print(f"{arm.name:<8} {row.n:>6}  {arm.tool_frame:<24} {locked:<22} {arm.description}"
+              f"{extra}")
+    aliases = ", ".join(f"{a} = {n}" for a, n in erd.ALIASES.items())
+    print(f"\nuse: [robot] kind = \"urdf\", urdf = \"example-robot-data/NAME\", "
+          f"tool_frame = \"TOOL_FRAME\", locked = {{ ... = 0.0 }} as listed ({aliases})")
+    return 0
+
+
 def cmd_run(args) -> int:
     from .metrics import format_table, lift_off_report, summary
     from .simulate import prepare, simulate
@@ -318,7 +347,7 @@ def cmd_compare(args) -> int:
     return command(args)
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "compare": cmd_compare}
+COMMANDS = {"list": cmd_list, "robots": cmd_robots, "run": cmd_run, "reproduce": cmd_reproduce, "compare": cmd_compare}
 
 
 def _register_extra(sub):

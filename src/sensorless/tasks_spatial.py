@@ -11,7 +11,9 @@ quintic sigma(t) = 10 u^3 - 15 u^4 + 6 u^5, u = t / duration (spec §5), then he
     cylinder-helix   from `start` (projected), `turns` around the axis rising `rise` per turn
 
 Orientation: "held" keeps R_des = R_0, the rotation whose tool z axis points into the
-surface at the start (-n(p_0)) with its x axis as close to world x as that allows;
+surface at the start (-n(p_0)) with its x axis as close to world x as that allows, then
+turned by `yaw_deg` about that z axis (the tool's yaw about the surface normal; 0 by
+default);
 "normal" turns it with the surface: R_des(t) = Rot(-n(p_0) -> -n(p(t))) R_0, the smallest
 rotation that keeps the tool z axis along -n.
 
@@ -19,7 +21,8 @@ Joint reference: at every control instant the posture-optimal IK solution
 
     q_des(t) = argmin 1/2 (q - q_c)^T W (q - q_c)  subject to  pose(q) = pose_des(t)
 
-(q_c the joint-range centres, W = diag(1 / range^2)), found by Newton steps from the
+(q_c the joint-range centres, W = diag(1 / range^2); a joint without limits, a continuous
+one, has centre 0 and range one turn, 2 pi), found by Newton steps from the
 previous instant's solution (extrapolated): damped least squares for the pose in the
 metric W (step W^-1 J^T (J W^-1 J^T + d^2 I)^-1 e, e = (p_des - p, the rotation error))
 plus the posture's exact step in the null space of J (the minimiser of the posture cost
@@ -29,7 +32,8 @@ at 1 kHz, the same solutions to 7e-12 rad). The optimum is a smooth function of 
 differences (second order, O(T^2) against the exact derivative); J qd_des equals the
 path's velocity to that order. A sample that leaves the joint limits, does not converge,
 or passes near a singularity is refused with one ConfigError line naming the sample, its
-time, the pose and the joint.
+time, the pose and the joint. A continuous joint has no limits to leave; its reference is
+shifted by whole turns so that it starts within [-180, 180) deg (the same arm).
 """
 
 from __future__ import annotations
@@ -140,6 +144,7 @@ class TaskConfig(KindConfig):
     duration: float = 4.0  # s, of the quintic timing
     orientation: str = "held"
     q_start_deg: tuple | None = None  # IK's first guess (default: the joint-range centres)
+    yaw_deg: float = 0.0  # the tool's turn about the surface normal at the start, deg
 
     def __post_init__(self):
         validate.string(self, "kind")
@@ -147,6 +152,8 @@ class TaskConfig(KindConfig):
                         allowed="allowed: a positive number of seconds, at most 1e9")
         validate.string(self, "orientation", choices=("held", "normal"))
         validate.numbers_list(self, "q_start_deg", optional=True)
+        validate.number(self, "yaw_deg", minimum=-360.0, maximum=360.0,
+                        allowed="allowed: an angle from -360 to 360 deg")
 
     def points(self, surface, sigma) -> np.ndarray:  # pragma: no cover - interface
         """Tool points p(sigma) (K, 3) on the surface."""
@@ -163,6 +170,8 @@ class TaskConfig(KindConfig):
         p = self.points(surface, quintic(t, self.duration))
         n0 = surface.gradient(p[0])
         R0 = facing(n0)
+        if self.yaw_deg != 0.0:  # about the tool's own z axis (its third column)
+            R0 = R0 @ rotation_matrix(np.array([0.0, 0.0, math.radians(self.yaw_deg)]))
         if self.orientation == "held":  # the normal at the start only (not per sample)
             R = np.broadcast_to(R0, (len(p), 3, 3)).copy()
         else:
@@ -416,6 +425,18 @@ def solve_spatial_path(robot, p_des, R_des, q_start, q_centre, weight, damping2,
     return IK_OK, -1
 
 
+def continuous_joints(robot) -> np.ndarray:
+    """(n,) bool: the robot's continuous joints (revolute without limits; `continuous`
+    of a URDF or MJCF arm), whose angles are compared modulo a turn."""
+    mask = getattr(robot, "continuous", None)
+    return np.zeros(robot.n, bool) if mask is None else np.asarray(mask, bool)
+
+
+def wrap_angle(angle):
+    """angle (rad) into [-pi, pi)."""
+    return (np.asarray(angle, float) + math.pi) % (2 * math.pi) - math.pi
+
+
 def differentiate(q, h):
     """(qd, qdd) of samples q (K, n) spaced h: central differences, second-order one-sided
     at the ends."""
@@ -447,8 +468,10 @@ def spatial_references(robot, surface, task: TaskConfig, t, *, damping=1e-3,
         raise ConfigError("duration", float(t[-1]) if len(t) else 0.0,
                           "allowed: at least 4 control periods for a spatial task")
     p_des, R_des = task.poses(surface, t)
-    q_centre = 0.5 * (robot.q_min + robot.q_max)
-    weight = 1.0 / (robot.q_max - robot.q_min) ** 2
+    limited = np.isfinite(robot.q_min) & np.isfinite(robot.q_max)
+    low, high = np.where(limited, robot.q_min, -math.pi), np.where(limited, robot.q_max, math.pi)
+    q_centre = 0.5 * (low + high)  # a joint without limits: centre 0, range one turn
+    weight = 1.0 / (high - low) ** 2
     if task.q_start_deg is not None:
         if len(task.q_start_deg) != robot.n:
             raise ConfigError("task.q_start_deg", list(task.q_start_deg),
@@ -474,6 +497,9 @@ def spatial_references(robot, surface, task: TaskConfig, t, *, damping=1e-3,
         k = int(np.argmax(low))
         fail(k, f"passes a singular configuration: manipulability {manip[k]:.2e} is below "
                 f"{min_manipulability:g} at q={np.degrees(q_des[k]).round(2).tolist()} deg")
+    turns = continuous_joints(robot)
+    if np.any(turns):  # whole turns: q_des(0) of a continuous joint within [-pi, pi)
+        q_des[:, turns] -= 2 * math.pi * np.floor((q_des[0, turns] + math.pi) / (2 * math.pi))
     outside = (q_des < robot.q_min) | (q_des > robot.q_max)
     if np.any(outside):
         k = int(np.argmax(outside.any(axis=1)))

@@ -47,9 +47,9 @@ def get_robot(spec) -> "RobotModel":
     """
     if hasattr(spec, "build"):
         return spec.build()
-    if not isinstance(spec, str) or spec not in REGISTRY or spec in ("planar", "urdf"):
+    if not isinstance(spec, str) or spec not in REGISTRY or spec in ("planar", "urdf", "mjcf"):
         raise ConfigError("robot", spec, f"known robots: {', '.join(sorted(REGISTRY))} "
-                                         "('planar' and 'urdf' as a [robot] table with "
+                                         "('planar', 'urdf' and 'mjcf' as a [robot] table with "
                                          "their settings)")
     return REGISTRY[spec]()
 

@@ -12,8 +12,8 @@ and, for the kernels written for m constraints (the plant, the controllers), two
 defaults on the three above (m = 1):
 
     n_constraints(surface) -> m                  a compile-time constant (1 by default)
-    constraint_rows(surface, x, J, Jd, J_phi, J_phi_dot)   the m rows of J_phi and of
-                                                 J_phi_x Jd, flat (row r at r n)
+    constraint_rows(surface, x, J, Jd, qd, J_phi, J_phi_dot)   the m rows of J_phi and
+                                                 of Jdot_phi along qd, flat (row r at r n)
     gather(surface, a, o)                        a per-constraint value from a[o:o + m]
 
 A kind with m > 1 (`surfaces_groove`) gives phi and lam as tuples of m floats instead of
@@ -90,17 +90,31 @@ def constraint_count(bundle) -> int:
 
 
 @generic
-def constraint_rows(surface, x, J, Jd, J_phi, J_phi_dot):
-    """The m rows of J_phi = J_phi_x J (eq. 24) and of J_phi_x Jd (its rate without the
-    curvature term) at the tool pose x, row r in J_phi[r n:(r + 1) n] (flat, m n floats)."""
+def constraint_rows(surface, x, J, Jd, qd, J_phi, J_phi_dot):
+    """The m rows of J_phi = J_phi_x J (eq. 24) and of its time derivative along the joint
+    velocity qd, Jdot_phi = J_phi_x Jd + ndot^T J (Jd = Jdot along qd; ndot the normal's
+    rate along the tool point's velocity J qd: the curvature term), at the tool pose x, row
+    r in J_phi[r n:(r + 1) n] (flat, m n floats)."""
 
 
 @implement(constraint_rows)
-def _normal_row(surface, x, J, Jd, J_phi, J_phi_dot):
+def _normal_row(surface, x, J, Jd, qd, J_phi, J_phi_dot):
     n_x, n_y, n_z = normal(surface, x)
-    for j in range(J.shape[1]):
+    n = J.shape[1]
+    for j in range(n):
         J_phi[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
         J_phi_dot[j] = n_x * Jd[0, j] + n_y * Jd[1, j] + n_z * Jd[2, j]
+    v_x = 0.0  # the tool point's velocity (planar arms: x, y, orientation rate)
+    v_y = 0.0
+    v_z = 0.0
+    for j in range(n):
+        v_x += J[0, j] * qd[j]
+        v_y += J[1, j] * qd[j]
+        v_z += J[2, j] * qd[j]
+    dn_x, dn_y, dn_z = normal_rate(surface, x, (v_x, v_y, v_z))
+    if dn_x != 0.0 or dn_y != 0.0 or dn_z != 0.0:  # a curved surface (a flat one: constant 0)
+        for j in range(n):
+            J_phi_dot[j] += dn_x * J[0, j] + dn_y * J[1, j] + dn_z * J[2, j]
 
 
 @implement(constraint_value, LineSurface)

@@ -10,7 +10,7 @@ the normals, J_v the tool point's rows of J), P = J_phi^+ J_phi, Q = I - P.
 
 The kind's kernels (per_constraint: phi and lam are 2-tuples):
 
-- `constraint_value` (phi_1, phi_2); `n_constraints` 2; `constraint_rows` N J and N Jd.
+- `constraint_value` (phi_1, phi_2); `n_constraints` 2; `constraint_rows` N J and N Jd (flat: no curvature term).
 - the rigid plant (`robots.interface.contact_acceleration`): the KKT system of eq. (1)
   with m Lagrange multipliers and Baumgarte stabilisation of each row,
       A lam = -(Jdot_phi qd + 2 a phidot + a^2 phi) - J_phi H^-1 (tau - N),
@@ -70,7 +70,7 @@ def _groove_value(surface, x):
 
 
 @implement(constraint_rows, GrooveSurface)
-def _groove_rows(surface, x, J, Jd, J_phi, J_phi_dot):
+def _groove_rows(surface, x, J, Jd, qd, J_phi, J_phi_dot):  # two planes: no curvature term
     p = surface.params
     n = J.shape[1]
     for r in range(2):

@@ -8,7 +8,9 @@
     p_hat' = -Gamma^-1 Y^T(q, qd_hat, qd_r, qdd_r) s                                 (32)
 
 qdd_r is the analytic time derivative of eq. (28) (spec §8), with Qdot and Jdot_phi
-evaluated at the estimated velocity. The controller uses only the sampled angles q, the
+evaluated at the estimated velocity; Jdot_phi = J_phi_x Jdot + ndot^T J_v includes the
+curvature term of a curved surface (`surfaces.constraint_rows`: ndot the normal's rate along
+the tool point's estimated velocity J_v qd_hat; 0 on a line or plane). The controller uses only the sampled angles q, the
 observer's qd_hat and lam_hat, and the references. p_hat and dF are discretised by
 forward Euler at the control period, after tau has been computed from their current values.
 
@@ -230,8 +232,9 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
     rb.jacobian(robot, kin, y, J)
     rb.jacobian_dot(robot, kin, y, qd_hat, Jd)
     rb.tool_pose(robot, kin, y, x)
-    # J_phi = J_phi_x J[0:3], eq. (24); its rate without the curvature term
-    constraint_rows(surface, x, J, Jd, J_phi, J_phi_dot)
+    # J_phi = J_phi_x J[0:3], eq. (24); its rate along qd_hat, with the curvature term
+    # ndot^T J[0:3] on a curved surface
+    constraint_rows(surface, x, J, Jd, qd_hat, J_phi, J_phi_dot)
     for j in range(n):  # e = y - q_des, edot = qd_hat - qd_des
         e = y[j] - q_des[j]
         edot = qd_hat[j] - qd_des[j]
@@ -281,6 +284,26 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
         state[c_] -= T * params[G + c_] * grad[c_]
     for r in range(m):
         state[n_p + r] += T * (component(lam_hat, r) - component(lam_des, r))
+
+
+@njit(cache=True)
+def constraint_rates(robot, surface, q, qd):
+    """(J_phi, Jdot_phi) at q along qd, each (m, n), as the controller computes them (its
+    Jacobian, Jdot and `surfaces.constraint_rows`): a Python entry point for tests and tools."""
+    n = q.shape[0]
+    m = n_constraints(surface)
+    kin = rb.at(robot, q)
+    td = rb.task_dim(robot, q)
+    J = np.zeros((td, n))
+    Jd = np.zeros((td, n))
+    x = np.zeros(rb.pose_size(robot, q))
+    J_phi = np.zeros(m * n)
+    J_phi_dot = np.zeros(m * n)
+    rb.jacobian(robot, kin, q, J)
+    rb.jacobian_dot(robot, kin, q, qd, Jd)
+    rb.tool_pose(robot, kin, q, x)
+    constraint_rows(surface, x, J, Jd, qd, J_phi, J_phi_dot)
+    return J_phi.reshape((m, n)), J_phi_dot.reshape((m, n))
 
 
 @implement(control, AdaptiveHybrid, work=lambda c: work_size(

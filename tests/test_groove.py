@@ -123,7 +123,8 @@ def _lumped(robot, surface, q, p, lam, work, z):
     (["observer.kind=momentum"], "observer.kind"),
     (["controller.kind=pd-pi"], "controller.kind"),
     (["observer.force_recovery=least-squares"], "observer.force_recovery"),
-    (["observer.model=identified"], "observer.model"),
+    (["observer.model=identified", "observer.identification.surface_friction=true"],
+     "observer.identification.surface_friction"),
     (["plant.engine=mujoco"], "plant.engine"),
     (["force.scale=[1.0]"], "force.scale"),
 ])

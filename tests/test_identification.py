@@ -460,11 +460,3 @@ def test_identification_reads_no_truth():
     # params: settings, the prior R0 and nothing else (no copy of the plant's schedule)
     n, n_p = 3, 15
     assert len(bundle.params) == identified.P_HEAD + n_p + n
-
-
-def test_identified_refused_on_a_spatial_arm():
-    """The estimator's scratch and eq. (25) are laid out for planar task rows: on a URDF
-    arm (6 task rows) it must be refused, not run over its scratch."""
-    pytest.importorskip("pinocchio")
-    with pytest.raises(ConfigError, match="observer.model.*identified.*spatial"):
-        prepare(scenarios.load("panda-table-circle", ["observer.model=identified"]))

@@ -48,7 +48,8 @@ class IdentificationConfig:
     R0 = (`residual_level` / sigma)^2 with sigma = `prior_relative` abs(p_i) or
     `prior_coulomb`; `friction_gate` (a joint slower than this does not update its Coulomb
     column); the measured options `surface_friction` (I-11) and `static_weighting` (I-12);
-    the fit's data `disturbance_data` (I-2b) or (I-2a)."""
+    the fit's data `disturbance_data` (I-2b) or (I-2a); per-joint drive columns (I-14)
+    `armature` and `damping` (priors `prior_armature`, `prior_damping`)."""
 
     SECTION = "observer.identification"
 
@@ -79,6 +80,13 @@ class IdentificationConfig:
     # docs/identification.md §3.1, §6.3
     disturbance_data: str = field(default="lag-corrected", metadata={
         "unit": "—", "range": "`lag-corrected` (I-2b) or `applied` (I-2a); docs/identification.md §3.1"})
+    # (I-14): per-joint drive columns, armature a_j qdd_j and viscous damping d_j qd_j;
+    # "auto": on unless the robot model's parameters include its drives (the A465's:
+    # link plus reflected rotor inertia, viscous friction p13-p15)
+    armature: object = field(default="auto", metadata={"unit": "—", "range": "true, false or `auto`"})
+    damping: object = field(default="auto", metadata={"unit": "—", "range": "true, false or `auto`"})
+    prior_armature: float = field(default=0.3, metadata={"unit": "kg m^2", "range": "> 0"})
+    prior_damping: float = field(default=3.0, metadata={"unit": "N m s/rad", "range": "> 0"})
 
     def __post_init__(self):
         validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")
@@ -95,6 +103,19 @@ class IdentificationConfig:
         validate.positive(self, "surface_speed", allowed="allowed: a positive number of m/s")
         validate.positive(self, "prior_surface")
         validate.string(self, "disturbance_data", choices=DISTURBANCE_DATA)
+        for name in ("armature", "damping"):
+            value = getattr(self, name)
+            if not (isinstance(value, (bool, np.bool_)) or value == "auto"):
+                raise ConfigError(validate.path(self, name), value,
+                                  "allowed: true, false or 'auto'")
+        validate.positive(self, "prior_armature", "prior_damping")
+
+    def drive_columns(self, robot) -> tuple:
+        """(armature, damping): whether theta has the drive columns (I-14) on `robot`
+        ("auto": unless the model's own parameters include its drives)."""
+        included = bool(getattr(robot, "drives_in_model", False))
+        return tuple(bool(value) if value != "auto" else not included
+                     for value in (self.armature, self.damping))
 
     def forgetting(self, control_period) -> float:
         """rho of (I-6); ConfigError if the horizon is not longer than one update."""
@@ -114,8 +135,9 @@ class IdentificationConfig:
         data and prior R0 does not depend on how often the fit is updated."""
         return self.update_every * control_period / RESIDUAL_PERIOD
 
-    def prior_information(self, p_model, n) -> np.ndarray:
-        """Diagonal of R0 (I-6): (sigma_e / sigma_theta)^2 per entry of theta = (Delta_p, f_c).
+    def prior_information(self, p_model, n, armature=False, damping=False) -> np.ndarray:
+        """Diagonal of R0 (I-6): (sigma_e / sigma_theta)^2 per entry of theta = (Delta_p,
+        f_c[, mu][, armature][, damping]).
 
         A parameter whose believed value is 0 gets the prior of the largest one scaled by
         1e-3 (a zero entry of p would otherwise get infinite information)."""
@@ -123,7 +145,9 @@ class IdentificationConfig:
         floor = 1e-3 * float(np.max(scale)) if np.max(scale) > 0 else 1.0
         sigma = np.concatenate([self.prior_relative * np.maximum(scale, floor),
                                 np.full(n, self.prior_coulomb),
-                                [self.prior_surface] if self.surface_friction else []])
+                                [self.prior_surface] if self.surface_friction else [],
+                                np.full(n if armature else 0, self.prior_armature),
+                                np.full(n if damping else 0, self.prior_damping)])
         return (self.residual_level / sigma) ** 2
 
 

@@ -247,10 +247,6 @@ def _check_constraints(scenario, surface):
             raise IncompatibleError(f"{section}.kind", config.kind,
                                     f"{what}; allowed: {', '.join(map(repr, able))}")
     obs = scenario.observer
-    if obs.model == "identified":
-        raise IncompatibleError("observer.model", obs.model,
-                                f"{what}; allowed: 'true', 'nominal', 'adaptive' (the "
-                                "identification is written for one constraint)")
     if getattr(obs, "force_recovery", "eq25") != "eq25":
         raise IncompatibleError("observer.force_recovery", obs.force_recovery,
                                 f"{what}; allowed: 'eq25' (eq. 25 for m constraints)")

@@ -88,7 +88,7 @@ class ObserverConfig(KindConfig):
             return inner
         from .identified import wrap
         return wrap(self.identification, inner, robot, control_period, p_model,
-                    getattr(self, "force_recovery", "eq25"))
+                    getattr(self, "force_recovery", "eq25"), constraints=constraints)
 
     def design_label(self) -> str:
         return f"{self.kind} observer"

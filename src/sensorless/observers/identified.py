@@ -8,6 +8,11 @@ Not a kind of its own: `wrap(config, inner, robot, control_period, p_model)` ret
 combination like any other bundle (it never branches on the model). Equations: (I-n) of
 docs/identification.md, (n) the paper's.
 
+The drive columns (I-14) are the torques of a per-joint armature a_j qdd_j (an inertia
+column, in H_Y qdd_f) and viscous damping d_j qd_hat_j, for arms whose model leaves out
+what their drives add (`armature`, `damping`: "auto" = unless the robot model's own
+parameters include the drives, `drives_in_model`, as the A465's do).
+
 Every M control periods (an update instant t_k), `estimate` samples into the scratch
     w      = H_m(y) z_I                                       disturbance torque      (I-2)
              z_I, by `disturbance_data`: "applied" (I-2a), `injected_disturbance` of the
@@ -37,11 +42,12 @@ The update runs in `estimate` (it has the surface the recovery needs) after the 
 observer's estimate; `advance` only counts the periods. Nothing here reads the plant:
 only y, the observer's own qd_hat, z_hat and lam_hat, and its model p_model.
 
-Layouts (n joints, n_p model parameters, n_s = 1 with surface_friction else 0,
-n_theta = n_p + n + n_s):
+Layouts (n joints, n_p model parameters, n_s = 1 with surface_friction else 0, n_a and
+n_d = n with the drive columns armature / damping else 0, n_theta = n_p + n + n_s + n_a +
+n_d; theta = (Delta_p, f_c, [mu], [armature], [damping])):
 params = (T, a, rho, M, v_c, start step, coulomb 0/1, n_p, friction gate, n_s, v_ts,
           tangential gate, sigma_e^2, static weighting 0/1, M T / T_e,
-          lag-corrected 0/1), then R0 (n_theta)
+          lag-corrected 0/1, armature 0/1, damping 0/1), then R0 (n_theta)
 ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2, c_prev recorded), theta (n_theta),
          theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), c_prev (n),
          R (n_theta^2), Phi_f (n n_theta)
@@ -53,7 +59,8 @@ import math
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
 from .. import force_recovery as recoveries
 from ..borrow import matrix
@@ -61,7 +68,7 @@ from ..errors import ConfigError
 from ..kinds import implement, implementation
 from ..linalg import cholesky_in_place, cholesky_solve
 from ..robots import interface as rb
-from ..surfaces import constraint_jacobian, normal
+from ..surfaces import constraint_rows, n_constraints, normal
 from . import advance, disturbance_lag, estimate, injected_disturbance
 
 # `state` is the inner observer's state (the same array), so that resetting an observer's
@@ -71,15 +78,17 @@ from . import advance, disturbance_lag, estimate, injected_disturbance
 IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
 (P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_NP, P_GATE, P_NS, P_VT, P_TGATE,
- P_SE2, P_STATIC, P_DW, P_LAG) = range(16)
-P_HEAD = 16
+ P_SE2, P_STATIC, P_DW, P_LAG, P_ARM, P_DAMP) = range(18)
+P_HEAD = 18
 I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2, I_PRIMED = range(7)
 I_HEAD = 7
 
 
-def ident_size(n, n_p, n_s=0):
+def ident_size(n, n_p, n_s=0, m=1):
+    """Floats of `ident` (n_s: the columns beyond Delta_p and f_c); for m > 1 constraints
+    the m corrections d follow its layout."""
     nth = n_p + n + n_s
-    return _ident_layout(n, nth)[-1] + n * nth
+    return _ident_layout(n, nth)[-1] + n * nth + (m if m > 1 else 0)
 
 
 @njit(cache=True, inline="always")
@@ -96,25 +105,33 @@ def _ident_layout(n, nth):
     return th, th_applied, b, qd_f, w_f, c_prev, R, R + nth * nth
 
 
-def work_size(n, n_p, n_s=0):
+def work_size(n, n_p, n_s=0, task_dim=3, pose_size=3, m=1):
+    """Floats of scratch: the rows J_phi (m n) and their rates (m n); for m > 1 the Cholesky
+    factor of J_phi J_phi^T and m more (`_work_views`)."""
     nth = n_p + n + n_s
-    return 2 * n * n_p + 3 * n * nth + nth * nth + n * n + 3 * n + 7 * n + 3 + nth
+    return (2 * n * n_p + 3 * n * nth + nth * nth + n * n + task_dim * n + 7 * n + pose_size
+            + nth + m * n + (m - 1) * n + (m * m + m if m > 1 else 0))
 
 
-def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -> IdentifiedObserver:
+def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25", *,
+         constraints=1) -> IdentifiedObserver:
     """The bundle of `inner` (an observer kind's) with the estimator of `config`
     (an IdentificationConfig) on the observer's model p_model; the correction of (I-7) goes
     through the observer's own force recovery (`observer.force_recovery`: "eq25",
-    "least-squares" or "h-weighted")."""
-    if getattr(robot, "task_dim", 3) != 3 or getattr(robot, "pose_size", 3) != 3:
-        # its scratch, eq. (25) and (x, y) normal are laid out for planar task rows
-        raise ConfigError("observer.model", "identified",
-                          f"not yet for spatial arms (robot '{robot.name}' has "
-                          f"{robot.task_dim} task rows); allowed on planar arms and the A465")
+    "least-squares" or "h-weighted"); `constraints`: m of the surface."""
+    task_dim, pose_size = rb.task_sizes(robot)
+    m = int(constraints)
+    if config.surface_friction and (task_dim != 3 or m != 1):
+        # (I-11)'s column is the planar tangent (n_y, -n_x), as the builtin plant's friction
+        raise ConfigError("observer.identification.surface_friction", True,
+                          f"allowed: false on a spatial arm (robot '{robot.name}'): the "
+                          "surface-friction column is written for planar arms")
     n, n_p = robot.n, len(robot.p_nominal)
     n_s = 1 if config.surface_friction else 0
+    armature, damping = config.drive_columns(robot)
+    n_x = n_s + (n if armature else 0) + (n if damping else 0)  # beyond Delta_p and f_c
     rho = config.forgetting(control_period)
-    R0 = config.prior_information(p_model, n)
+    R0 = config.prior_information(p_model, n, armature, damping)
     start = int(math.ceil(config.start / control_period - 1e-9))
     # (I-2b) for a kind with a lag model of its own; without one (momentum: c = 0) both
     # data are its z_hat, and the priming update of (I-2b) would only delay the fit
@@ -127,19 +144,23 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25") -
                               config.residual_level ** 2,
                               1.0 if config.static_weighting else 0.0,
                               config.update_weight(control_period),
-                              1.0 if lag_corrected else 0.0], R0])
-    ident = np.zeros(ident_size(n, n_p, n_s))
-    nth = n_p + n + n_s
+                              1.0 if lag_corrected else 0.0, 1.0 if armature else 0.0,
+                              1.0 if damping else 0.0], R0])
+    ident = np.zeros(ident_size(n, n_p, n_x, m))
+    nth = n_p + n + n_x
     R = _ident_layout(n, nth)[6]
     ident[R:R + nth * nth:nth + 1] = R0  # the diagonal of R
-    return IdentifiedObserver(inner, inner.state, params, ident, np.zeros(work_size(n, n_p, n_s)),
+    return IdentifiedObserver(inner, inner.state, params, ident,
+                              np.zeros(work_size(n, n_p, n_x, task_dim, pose_size, m)),
                               recoveries.build(force_recovery, n, *rb.task_sizes(robot)))
 
 
 def theta(observer: IdentifiedObserver) -> np.ndarray:
-    """theta = (Delta_p, f_c[, mu]) as identified so far (a copy)."""
-    nth = len(observer.params) - P_HEAD
-    n = nth - int(observer.params[P_NP]) - int(observer.params[P_NS])
+    """theta = (Delta_p, f_c[, mu][, armature][, damping]) as identified so far (a copy)."""
+    params = observer.params
+    nth = len(params) - P_HEAD
+    drives = int(params[P_ARM] > 0.0) + int(params[P_DAMP] > 0.0)
+    n = (nth - int(params[P_NP]) - int(params[P_NS])) // (1 + drives)
     th = _ident_layout(n, nth)[0]
     return observer.ident[th:th + nth].copy()
 
@@ -156,7 +177,7 @@ def _ident_views(ident, n, nth):
 
 
 @njit(cache=True, error_model="numpy")
-def _work_views(work, n, n_p, nth):
+def _work_views(work, n, n_p, nth, td, ps, m):
     o = 0
     Y = matrix(work[o:], n, n_p); o += n * n_p
     Y0 = matrix(work[o:], n, n_p); o += n * n_p
@@ -165,17 +186,23 @@ def _work_views(work, n, n_p, nth):
     QP = matrix(work[o:], n, nth); o += n * nth
     L = matrix(work[o:], nth, nth); o += nth * nth
     H = matrix(work[o:], n, n); o += n * n
-    J = matrix(work[o:], 3, n); o += 3 * n
-    J_phi = work[o:o + n]; o += n
+    J = matrix(work[o:], td, n); o += td * n
+    J_phi = work[o:o + m * n]; o += m * n  # row r at r n
     w = work[o:o + n]; o += n
     qdd_f = work[o:o + n]; o += n
     qw = work[o:o + n]; o += n
     qd_copy = work[o:o + n]; o += n
     zero = work[o:o + n]; o += n
     lag = work[o:o + n]; o += n
-    x = work[o:o + 3]; o += 3
-    col = work[o:o + nth]
-    return Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x, col
+    x = work[o:o + ps]; o += ps
+    col = work[o:o + nth]; o += nth
+    J_phi_dot = work[o:o + m * n]; o += m * n  # the rows' rates (not used)
+    # m > 1 only (else empty): chol(J_phi J_phi^T), m scratch
+    big = m if m > 1 else 0
+    G = matrix(work[o:], big, big); o += big * big
+    c = work[o:o + big]
+    return (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x, col,
+            J_phi_dot, G, c)
 
 
 @njit(cache=True, error_model="numpy")
@@ -208,6 +235,91 @@ def _project_vector(J_phi, v, out):
 
 
 @njit(cache=True, error_model="numpy")
+def _project_rows(J_phi, G, c, rows, out, m):
+    """out = Q rows for m constraints, Q = I - J_phi^T (J_phi J_phi^T)^-1 J_phi (eq. 5;
+    G = chol(J_phi J_phi^T), c: m scratch); for m = 1 `_project`."""
+    if m == 1:
+        _project(J_phi, rows, out)
+        return
+    n = rows.shape[0]
+    for col in range(rows.shape[1]):
+        for r in range(m):
+            acc = 0.0
+            for i in range(n):
+                acc += J_phi[r * n + i] * rows[i, col]
+            c[r] = acc
+        cholesky_solve(G, c, c)
+        for i in range(n):
+            acc = rows[i, col]
+            for r in range(m):
+                acc -= J_phi[r * n + i] * c[r]
+            out[i, col] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def _project_vector_rows(J_phi, G, c, v, out, m):
+    """out = Q v for m constraints (as `_project_rows`); for m = 1 `_project_vector`."""
+    if m == 1:
+        _project_vector(J_phi, v, out)
+        return
+    n = v.shape[0]
+    for r in range(m):
+        acc = 0.0
+        for i in range(n):
+            acc += J_phi[r * n + i] * v[i]
+        c[r] = acc
+    cholesky_solve(G, c, c)
+    for i in range(n):
+        acc = v[i]
+        for r in range(m):
+            acc -= J_phi[r * n + i] * c[r]
+        out[i] = acc
+
+
+def _plus(lam_hat, ident, o):
+    """lam_hat + d, d the correction held in ident[o:o + m] (per constraint)."""
+
+
+def _put(ident, o, d):
+    """ident[o:o + m] = d (a per-constraint value)."""
+
+
+@overload(_plus, inline="always", jit_options={"cache": True, "error_model": "numpy"})
+def _plus_impl(lam_hat, ident, o):
+    if isinstance(lam_hat, types.Float):
+        return lambda lam_hat, ident, o: lam_hat + ident[o]
+    if isinstance(lam_hat, types.UniTuple):
+        return _PLUS.get(lam_hat.count)
+    return None
+
+
+# written out per m (numba caches only functions defined in a file)
+_PLUS = {2: lambda lam_hat, ident, o: (lam_hat[0] + ident[o], lam_hat[1] + ident[o + 1]),
+         3: lambda lam_hat, ident, o: (lam_hat[0] + ident[o], lam_hat[1] + ident[o + 1],
+                                       lam_hat[2] + ident[o + 2])}
+
+
+@overload(_put, inline="always", jit_options={"cache": True, "error_model": "numpy"})
+def _put_impl(ident, o, d):
+    if isinstance(d, types.Float):
+        def impl(ident, o, d):
+            ident[o] = d
+        return impl
+    if isinstance(d, types.UniTuple):
+        def impl(ident, o, d):
+            for r in range(len(d)):
+                ident[o + r] = d[r]
+        return impl
+    return None
+
+
+@njit(cache=True, inline="always")
+def _correction_offset(n, nth, m):
+    """Where the held correction d is: ident[I_DLAM] for m = 1, after the layout for m > 1."""
+    return I_DLAM if m == 1 else _ident_layout(n, nth)[-1] + n * nth
+
+
+@njit(cache=True, error_model="numpy")
 def _recover_torque(observer, robot, surface, kin, y, p_model, H, v, z):
     """The run's force recovery (force_recovery.from_torque of observer.force_recovery's
     bundle) of the joint torque v, with z = H^-1 v; H (the model inertia at y) is factored
@@ -232,9 +344,11 @@ def recover_torque(observer, robot, surface, q, p, v):
 def _identified_estimate(observer, robot, surface, kin, y, p_model, qd_hat, z_hat):
     ident = observer.ident
     # (I-7): the correction of the last update, held
-    lam_hat = estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat) + ident[I_DLAM]
-    k = ident[I_K]
     params = observer.params
+    nth = len(params) - P_HEAD
+    lam_hat = _plus(estimate(observer.inner, robot, surface, kin, y, p_model, qd_hat, z_hat),
+                    ident, _correction_offset(y.shape[0], nth, n_constraints(surface)))
+    k = ident[I_K]
     if k >= params[P_START] and int(k - params[P_START]) % int(params[P_M]) == 0:
         if params[P_LAG] > 0.0 and ident[I_PRIMED] == 0.0:
             _prime(observer, z_hat)  # (I-2b): the first update only records c
@@ -256,6 +370,39 @@ def _prime(observer, z_hat):
     observer.ident[I_PRIMED] = 1.0
 
 
+def _surface_friction_rows(observer, surface, x, J, qd_hat, lam_hat, rows0, rowsH, qw):
+    """(I-11)'s column J_t^T |lam_hat| tanh(v_t / v_ts) into rows0 (planar, m = 1 only:
+    refused elsewhere by `wrap`; for m > 1, a tuple lam_hat, nothing to compile)."""
+
+
+@overload(_surface_friction_rows, jit_options={"cache": True, "error_model": "numpy"})
+def _surface_friction_rows_impl(observer, surface, x, J, qd_hat, lam_hat, rows0, rowsH, qw):
+    if isinstance(lam_hat, types.UniTuple):
+        return lambda observer, surface, x, J, qd_hat, lam_hat, rows0, rowsH, qw: None
+    return _surface_friction_rows_m1
+
+
+def _surface_friction_rows_m1(observer, surface, x, J, qd_hat, lam_hat, rows0, rowsH, qw):
+    params = observer.params
+    n = qd_hat.shape[0]
+    n_p = int(params[P_NP])
+    n_x, n_y, _ = normal(surface, x)
+    v_t = 0.0
+    for j in range(n):
+        qw[j] = n_y * J[0, j] - n_x * J[1, j]  # J_t, tangent (n_y, -n_x) as the plant's
+        v_t += qw[j] * qd_hat[j]
+    slip = abs(lam_hat) * math.tanh(v_t / params[P_VT])
+    observer.ident[I_VT] = v_t
+    observer.ident[I_LAM] = abs(lam_hat)
+    jt2 = 0.0
+    for j in range(n):
+        jt2 += qw[j] * qw[j]
+    observer.ident[I_JT2] = jt2
+    for i in range(n):
+        rows0[i, n_p + n] = qw[i] * slip
+        rowsH[i, n_p + n] = 0.0
+
+
 @njit(cache=True, error_model="numpy")
 def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     """At an update instant: w (I-2), the regressor rows (I-3) at (y, qd_hat, qdd_f), their
@@ -266,7 +413,8 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
     nth = len(params) - P_HEAD
     th, th_applied, b, qd_f, w_f, c_prev, Pf, R = _ident_views(observer.ident, n, nth)
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x,
-     col) = _work_views(observer.work, n, n_p, nth)
+     col, J_phi_dot, G, cm) = _work_views(observer.work, n, n_p, nth, rb.task_dim(robot, y),
+                                          rb.pose_size(robot, y), n_constraints(surface))
     rb.inertia(robot, kin, y, p_model, H)
     # the lag of z1_hat behind H_m^-1 J_phi^T lam would leak the contact into Q w (§3.1):
     # removed by what eq. (16) applies at t_k (I-2a), or by the same with its innovation
@@ -289,7 +437,17 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
         qd_copy[i] = qd_hat[i]
     rb.jacobian(robot, kin, y, J)
     rb.tool_pose(robot, kin, y, x)
-    constraint_jacobian(surface, x, J, J_phi)
+    m = n_constraints(surface)
+    # the m rows of J_phi (their rates, along a zero velocity, are not used)
+    constraint_rows(surface, x, J, J, zero, J_phi, J_phi_dot)
+    if m > 1:  # the Cholesky factor of J_phi J_phi^T for the projections
+        for r in range(m):
+            for s_ in range(m):
+                acc = 0.0
+                for j in range(n):
+                    acc += J_phi[r * n + j] * J_phi[s_ * n + j]
+                G[r, s_] = acc
+        cholesky_in_place(G)
     a = params[P_A]
     for j in range(n):  # (I-5): no acceleration estimate, the filtered derivative of qd_hat
         qdd_f[j] = a * (qd_hat[j] - qd_f[j]) if started else 0.0
@@ -305,21 +463,19 @@ def _sample(observer, robot, surface, kin, y, p_model, qd_hat, z_hat, lam_hat):
             rows0[i, n_p + j] = math.tanh(qd_hat[j] / v_c) if (coulomb and i == j) else 0.0
             rowsH[i, n_p + j] = 0.0
     if params[P_NS] > 0.0:  # (I-11): surface Coulomb friction, J_t^T |lam_hat| tanh(v_t / v_ts)
-        n_x, n_y, _ = normal(surface, x)
-        v_t = 0.0
-        for j in range(n):
-            qw[j] = n_y * J[0, j] - n_x * J[1, j]  # J_t, tangent (n_y, -n_x) as the plant's
-            v_t += qw[j] * qd_hat[j]
-        slip = abs(lam_hat) * math.tanh(v_t / params[P_VT])
-        observer.ident[I_VT] = v_t
-        observer.ident[I_LAM] = abs(lam_hat)
-        jt2 = 0.0
-        for j in range(n):
-            jt2 += qw[j] * qw[j]
-        observer.ident[I_JT2] = jt2
+        _surface_friction_rows(observer, surface, x, J, qd_hat, lam_hat, rows0, rowsH, qw)
+    o = n_p + n + int(params[P_NS])
+    if params[P_ARM] > 0.0:  # (I-14): armature torque a_j qdd_j, an inertia column
         for i in range(n):
-            rows0[i, n_p + n] = qw[i] * slip
-            rowsH[i, n_p + n] = 0.0
+            for j in range(n):
+                rows0[i, o + j] = 0.0
+                rowsH[i, o + j] = qdd_f[j] if i == j else 0.0
+        o += n
+    if params[P_DAMP] > 0.0:  # (I-14): viscous damping torque d_j qd_j
+        for i in range(n):
+            for j in range(n):
+                rows0[i, o + j] = qd_hat[j] if i == j else 0.0
+                rowsH[i, o + j] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -333,16 +489,18 @@ def _learn(observer, robot, surface, kin, y, p_model):
     nth = len(params) - P_HEAD
     th, th_applied, b, qd_f, w_f, c_prev, Pf, R = _ident_views(ident, n, nth)
     (Y, Y0, rows0, rowsH, QP, L, H, J, J_phi, w, qdd_f, qw, qd_copy, zero, lag, x,
-     col) = _work_views(observer.work, n, n_p, nth)
+     col, J_phi_dot, G, cm) = _work_views(observer.work, n, n_p, nth, rb.task_dim(robot, y),
+                                          rb.pose_size(robot, y), n_constraints(surface))
+    m = n_constraints(surface)
     if ident[I_STARTED] == 0.0:  # the filters start on the current values
         ident[I_STARTED] = 1.0
         for j in range(n):
             qd_f[j] = qd_copy[j]
-        _project_vector(J_phi, w, w_f)
-        _project(J_phi, rows0, Pf)
+        _project_vector_rows(J_phi, G, cm, w, w_f, m)
+        _project_rows(J_phi, G, cm, rows0, Pf, m)
     rho = params[P_RHO]
     R0 = params[P_HEAD:P_HEAD + nth]
-    _project(J_phi, rowsH, QP)  # Phi_f = F[Q Phi] + Q H_Y qdd_f
+    _project_rows(J_phi, G, cm, rowsH, QP, m)  # Phi_f = F[Q Phi] + Q H_Y qdd_f
     for i in range(n):
         for c in range(nth):
             QP[i, c] += Pf[i, c]
@@ -393,10 +551,10 @@ def _learn(observer, robot, surface, kin, y, p_model):
             acc += (rows0[i, c] + rowsH[i, c]) * th[c]
         qw[i] = acc
     d = _recover_torque(observer, robot, surface, kin, y, p_model, H, qw, col[0:n])
-    ident[I_DLAM] = d
+    _put(ident, _correction_offset(n, nth, m), d)
     step = params[P_M] * params[P_T] * params[P_A]
-    _project_vector(J_phi, w, qw)
-    _project(J_phi, rows0, QP)
+    _project_vector_rows(J_phi, G, cm, w, qw, m)
+    _project_rows(J_phi, G, cm, rows0, QP, m)
     for j in range(n):
         qd_f[j] += step * (qd_copy[j] - qd_f[j])
         w_f[j] += step * (qw[j] - w_f[j])

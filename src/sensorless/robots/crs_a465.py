@@ -472,6 +472,9 @@ class CRSA465(RobotModel):
     g0 = G0
     q_min = Q_MIN
     q_max = Q_MAX
+    # its parameters include what the drives add (spec: link plus reflected rotor inertia;
+    # viscous friction p13-p15): identification adds no drive columns by default
+    drives_in_model = True
     p_nominal = P_NOMINAL
     kernels = {
         "inertia": inertia,

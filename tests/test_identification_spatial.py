@@ -1,0 +1,111 @@
+"""Online identification (observer.model = "identified") on arms in 3-D, for m constraints,
+and with the drive columns (I-14) of docs/identification.md §10.
+
+The physics checked: the projection Q(q) removes the contact from the data at each pose,
+so the part of a model error along J_phi^T at a pose is learnt only from the other poses
+of the path; where the path turns the normal (the UR5's arc over a sphere) the estimator
+predicts it, and its correction at rest equals the truth's.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+
+from sensorless import scenarios  # noqa: E402
+from sensorless.errors import ConfigError  # noqa: E402
+from sensorless.loop import closed_loop  # noqa: E402
+from sensorless.observers import identified  # noqa: E402
+from sensorless.simulate import loop_arguments, prepare, simulate  # noqa: E402
+
+UR5_ERROR = ["duration=6.0", "model_error.relative=0.2", "model_error.seed=0"]
+REST = (4.5, 6.0)  # s: the arc (4 s) has ended, the force is still eq. (47)'s varying form
+
+
+def _window(r, start, end):
+    return (r.t >= start) & (r.t <= end + 1e-9)
+
+
+def mean_abs_estimation(r, start, end):
+    m = _window(r, start, end)
+    return float(np.mean(np.abs(np.asarray(r.lam_hat)[m] - np.asarray(r.lam)[m])))
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    """ur5-sphere-arc with a +-20 % model error, plain (nominal) and identified."""
+    runs = {model: simulate(scenarios.load("ur5-sphere-arc", UR5_ERROR + [f"observer.model={model}"]))
+            for model in ("nominal", "identified")}
+    assert all(r.complete for r in runs.values())
+    return runs
+
+
+def test_identification_removes_the_model_error_bias_on_a_spatial_arm(ur5):
+    """Measured at rest (4.5-6 s), mean abs(lam_hat - lam): 2.90 N plain, 0.045 N
+    identified; during the arc's second half (2.5-4.5 s) 2.59 -> 0.036 N."""
+    plain = mean_abs_estimation(ur5["nominal"], *REST)
+    ident = mean_abs_estimation(ur5["identified"], *REST)
+    assert plain > 2.0  # the error the identification is for
+    assert ident < 0.05 * plain  # measured 1.5 %
+    assert mean_abs_estimation(ur5["identified"], 2.5, 4.5) < 0.1  # measured 0.036 N
+
+
+def test_the_plain_bias_is_the_gravity_error_read_as_force(ur5):
+    """Why the plain observer errs, and what the identification had to learn: at the rest
+    pose the model error's torque is gravity's, dg = g(q; p) - g(q; p_m), and the plain
+    lam_hat - lam is minus its recovery (eq. 25's row applied to dg). That component lies
+    along J_phi^T at this pose, which Q removes from the data here: the identified run got
+    it from the arc's other poses, where the sphere's normal pointed elsewhere."""
+    sc = scenarios.load("ur5-sphere-arc", UR5_ERROR + ["observer.model=identified"])
+    prep = prepare(sc)
+    args = loop_arguments(prep)
+    robot = prep.robot
+    r = ur5["nominal"]
+    k = int(np.searchsorted(r.t, 5.5))  # at rest, before eq. (47)'s step at 6 s
+    q = r.q[k]
+    dg = robot.g(q, prep.p_schedule[0]) - robot.g(q, prep.p_believed)
+    bias = -identified.recover_torque(args.observer, args.robot, args.surface, q,
+                                      prep.p_believed, dg)
+    error = float(np.ravel(r.lam_hat)[k] - np.ravel(r.lam)[k])
+    # measured 2.904 against 2.881 N (0.8 %): what is left are the inertia and Coriolis
+    # errors of the small motion the varying force still causes, and the observer's lag
+    assert error == pytest.approx(bias, rel=0.02)
+    assert abs(bias) > 2.0
+
+
+def test_identification_for_two_constraints_keeps_the_contact_out_of_the_fit():
+    """The groove (m = 2) on an exact model: Q of (I-4m) annihilates both rows of J_phi,
+    so the two contact forces (15 N, 10 N) must not leak into the fit. Were one row left
+    in Q w, the fit would explain part of a 10 N force as model error. Measured, mean
+    abs(lam_hat - lam) per flank over 2.5-3 s: plain 2.0 / 0.9 mN, identified 0.6 / 0.7 mN."""
+    plain = simulate(scenarios.load("panda-groove", ["duration=3.0", "observer.model=nominal"]))
+    ident = simulate(scenarios.load("panda-groove", ["duration=3.0", "observer.model=identified"]))
+    assert ident.complete
+    m = _window(ident, 2.5, 3.0)
+    e_plain = np.mean(np.abs(plain.lam_hat[m] - plain.lam[m]), axis=0)
+    e_ident = np.mean(np.abs(ident.lam_hat[m] - ident.lam[m]), axis=0)
+    assert e_ident.shape == (2,)
+    # 0.01 N: 0.1 % of the smaller force (a leaked row would be a fraction of 10 N); the
+    # Panda's table circle on an exact model leaks 0.006 N
+    assert np.all(e_ident < e_plain + 0.01)
+
+
+def test_surface_friction_column_refused_on_a_spatial_arm():
+    """(I-11)'s column is the planar tangent: refused in one line on a URDF arm."""
+    with pytest.raises(ConfigError, match="^observer.identification.surface_friction") as info:
+        prepare(scenarios.load("panda-table-circle", [
+            "observer.model=identified", "observer.identification.surface_friction=true",
+            "duration=0.01"]))
+    assert "\n" not in str(info.value)
+
+
+def test_drive_columns_follow_the_model():
+    """"auto": the drive columns (I-14) on an arm whose model leaves the drives out (URDF,
+    planar), not on the A465, whose parameters include them (its identification runs are
+    the paper's, unchanged); theta has n more entries per column kind."""
+    for name, n, n_p, drives in (("paper-fig4-identified", 3, 15, 0),
+                                 ("planar-2link-line", 2, 10, 2)):
+        sc = scenarios.load(name, ["observer.model=identified", "duration=0.01"])
+        args = loop_arguments(prepare(sc))
+        closed_loop(args)
+        assert len(identified.theta(args.observer)) == n_p + n + drives * n

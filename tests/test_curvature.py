@@ -23,10 +23,19 @@ from sensorless.surfaces_spatial import Cylinder, Plane, Sphere  # noqa: E402
 DURATION = 5.0  # s: the whole arc (4 s) and a second of pressing at rest
 
 
+# the gains the replay below writes out (diagonal K_d), given explicitly so that the
+# scenario's own (designed or listed) gains do not change what is replayed
+GAINS = dict(K_d=(18.0, 43.0, 22.0, 6.4, 6.0, 0.43), L=(20.0,) * 6, eta=0.02, mu=10.0,
+             Gamma_inv=(0.5,) * 66)
+
+
 @pytest.fixture(scope="module")
 def arc():
-    """ur5-sphere-arc shortened to 5 s: its preparation and its logged run."""
-    sc = dataclasses.replace(scenarios.load("ur5-sphere-arc"), duration=DURATION)
+    """ur5-sphere-arc shortened to 5 s, with the gains above: its preparation and its
+    logged run."""
+    sc = scenarios.load("ur5-sphere-arc")
+    sc = dataclasses.replace(sc, duration=DURATION,
+                             controller=dataclasses.replace(sc.controller, **GAINS))
     prep = prepare(sc)
     result = simulate(sc)
     assert result.complete

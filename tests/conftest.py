@@ -4,6 +4,14 @@ the physical link data, not from the 15-parameter closed forms under test."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -95,3 +103,61 @@ def physics():
         H = staticmethod(physical_inertia)
 
     return Physics
+
+
+# ---- warm-up: the closed loops compiled once per run, before any test needs one ---------
+
+def _whole_suite(config) -> bool:
+    """True if pytest runs the tests folder as a whole (README's command, CI, the
+    `-m "not slow"` tier), not a file or a test picked by hand."""
+    here = Path(__file__).resolve().parent
+    return all(Path(arg.split("::")[0]).resolve() == here for arg in config.args)
+
+
+def pytest_sessionstart(session):
+    """Compile every loop of `tests/warm.py` into the on-disk cache, its groups (one robot
+    each) in parallel over the cores pytest-xdist is given (or this host's), before xdist
+    starts its workers (its own sessionstart runs last): the workers then load each loop
+    from the cache instead of compiling it, each of them, on first use. Only in the
+    controlling process, for the whole suite, with numba's JIT on; SENSORLESS_WARM=0 skips."""
+    config = session.config
+    if (hasattr(config, "workerinput") or os.environ.get("SENSORLESS_WARM") == "0"
+            or os.environ.get("NUMBA_DISABLE_JIT") == "1" or not _whole_suite(config)):
+        return
+    here = Path(__file__).resolve().parent
+    sys.path.insert(0, str(here))
+    try:
+        import warm
+    finally:
+        sys.path.remove(str(here))
+    groups = sorted(warm.items().items(), key=lambda kv: -len(kv[1]))
+    workers = getattr(config.option, "numprocesses", None) or os.cpu_count() or 1
+    slots = max(1, min(len(groups), int(workers)))
+    write = config.get_terminal_writer().line
+    start = time.perf_counter()
+    logs = Path(tempfile.mkdtemp(prefix="sensorless-warm-"))
+    pending, running, failed = [name for name, _ in groups], [], []
+    while pending or running:
+        while pending and len(running) < slots:
+            name = pending.pop(0)
+            log = logs / f"{len(running) + len(pending)}.log"
+            with open(log, "w") as out:
+                running.append((name, log, subprocess.Popen(
+                    [sys.executable, str(here / "warm.py"), name], stdout=out,
+                    stderr=subprocess.STDOUT)))
+        time.sleep(0.2)
+        for entry in [r for r in running if r[2].poll() is not None]:
+            running.remove(entry)
+            if entry[2].returncode:
+                failed.append(entry)
+    compiled = [line.strip() for log in sorted(logs.iterdir())
+                for line in log.read_text().splitlines() if " s  " in line]
+    write(f"warm-up: {len(compiled)} closed loops in {time.perf_counter() - start:.0f} s "
+          f"over {slots} processes (tests/warm.py); slowest: "
+          + "; ".join(sorted(compiled, key=lambda l: -float(l.split()[0]))[:3]))
+    for name, log, proc in failed:
+        tail = log.read_text().strip().splitlines()[-1:] or [""]
+        write(f"warm-up of {name} failed (exit {proc.returncode}): {tail[0]}; "
+              "its tests compile their loops on first use")
+    if not failed:
+        shutil.rmtree(logs, ignore_errors=True)

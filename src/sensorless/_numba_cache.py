@@ -1,12 +1,17 @@
-"""Point numba's on-disk cache at a folder named after a hash of this package's sources.
+"""Point numba's on-disk cache at a folder named after a hash of this package's kernel sources.
 
 numba invalidates a cached function only when *its own* file changes, not when a kernel
 it calls from another module does: after an edit to, say, `plant.py`, the cached closed
-loop would go on running the old plant. Keying the whole cache on every source file
-makes any edit (or upgrade) start from a clean cache, and leaves the installed package
-tree untouched. A NUMBA_CACHE_DIR set by the user is honoured as the parent folder.
-This must run before any kernel module is imported (numba reads the folder when a
-function is decorated).
+loop would go on running the old plant. Keying the whole cache on the sources of every
+module that defines compiled code (`kernel_sources`: a jit/overload/intrinsic decorator or
+call, or a kind's `implement`/`generic` registration) makes any edit to a kernel (or an
+upgrade of numba or Python) start from a clean cache, while an edit to a module numba never
+compiles (plots, the CLI, compare, docs helpers) keeps it. A constant that a kernel reads
+from another module is frozen into its compiled code, so kernels read constants only from
+kernel sources (tests/test_numba_cache_key.py checks every compiled function's globals).
+The installed package tree is left untouched. A NUMBA_CACHE_DIR set by the user is
+honoured as the parent folder. This must run before any kernel module is imported (numba
+reads the folder when a function is decorated).
 
 Security: numba unpickles the index files it finds in the cache, so whoever can write the
 folder can run code as the user. A folder is used only if every component this package
@@ -22,6 +27,7 @@ from __future__ import annotations
 import atexit
 import hashlib
 import os
+import re
 import shutil
 import stat
 import sys
@@ -29,11 +35,30 @@ import tempfile
 from pathlib import Path
 
 
-def source_hash() -> str:
-    package = Path(__file__).parent
+# A module defines compiled code if it has a numba decorator (njit, jit, intrinsic,
+# overload..., register_jitable, vectorize, cfunc, stencil) or the kinds registry's
+# (implement, generic, generic_on), or calls one of them (njit(**NO_NRT)(f), generic(stub), ...).
+# A false positive (the word in a comment) only widens the key.
+_COMPILED = re.compile(
+    rb"^\s*@\s*(?:[\w.]+\.)?(?:njit|jit|generated_jit|vectorize|guvectorize|cfunc|intrinsic"
+    rb"|overload\w*|register_jitable|implement|generic(?:_on)?|stencil)\b"
+    rb"|\b(?:njit|jit|generic|implement|overload|intrinsic)\s*\(", re.M)
+
+
+def kernel_sources(package: Path | None = None) -> list[Path]:
+    """The package's .py files that define compiled code (sorted): what the cache is keyed on."""
+    package = Path(__file__).parent if package is None else package
+    return [path for path in sorted(package.rglob("*.py"))
+            if path.name != "_numba_cache.py" and _COMPILED.search(path.read_bytes())]
+
+
+def source_hash(package: Path | None = None) -> str:
+    """16 hex digits of a hash of `kernel_sources` (names and bytes) and the numba and
+    Python versions."""
+    package = Path(__file__).parent if package is None else package
     digest = hashlib.sha256()
-    for path in sorted(package.rglob("*.py")):
-        digest.update(str(path.relative_to(package)).encode())
+    for path in kernel_sources(package):
+        digest.update(str(path.relative_to(package).as_posix()).encode())
         digest.update(path.read_bytes())
     import numba
 
@@ -88,8 +113,40 @@ def _private_folder(base: Path, parts) -> tuple[Path | None, str | None]:
     return folder, None
 
 
+def _serialise_saves() -> None:
+    """Make numba's cache writes one at a time across processes (an exclusive flock on a
+    file next to the index while an entry is saved). numba's `IndexDataCacheFile.save`
+    reads the index, picks the first free data-file name and writes both back: two
+    processes saving new signatures of one function at once (xdist workers, the test
+    suite's warm-up, sweep workers) can both pick `<name>.5.nbc`, so that one index entry
+    points at the other signature's code."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: numba's own behaviour
+        return
+    from numba.core import caching
+
+    original = caching.IndexDataCacheFile.save
+    if getattr(original, "serialised", False):
+        return
+
+    def save(self, key, data):
+        lock = os.open(os.path.join(self._cache_path, ".save.lock"),
+                       os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o600)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            return original(self, key, data)
+        finally:
+            os.close(lock)  # releases the lock
+
+    save.serialised = True
+    caching.IndexDataCacheFile.save = save
+
+
 def configure() -> Path | None:
     from numba.core import config
+
+    _serialise_saves()
 
     key = source_hash()
     user = os.environ.get("NUMBA_CACHE_DIR")

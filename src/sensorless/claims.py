@@ -29,14 +29,18 @@ def _key(row):
     return (c.estimator, c.controller, c.sensing, c.recovery)
 
 
-def measure() -> dict:
+def measure(sensing=None) -> dict:
     """{(estimator, controller, sensing, recovery): {window: metrics}} of the runs the text
-    quotes, and the presets' tuning summary."""
+    quotes, and the presets' tuning summary. sensing: the table's conditions (default
+    compare.DEFAULT_SENSING); the recovery example (ideal sensing) only if "ideal" is one."""
     out = {}
+    sensing = compare.DEFAULT_SENSING if sensing is None else tuple(sensing)
     base = scenarios.load(TABLE_SCENARIO)
-    runs = compare.plan(compare.matrix(), compare.DEFAULT_SENSING, (RECOVERY,))
+    runs = compare.plan(compare.matrix(), sensing, (RECOVERY,))
     for row in compare.run_comparison(base, runs):
         out[(TABLE_SCENARIO, *_key(row))] = row.metrics if row.status == "complete" else None
+    if "ideal" not in sensing:
+        return out
     base = scenarios.load(RECOVERY_SCENARIO)
     runs = compare.plan(compare.matrix([compare.PAPER_ESTIMATOR, "momentum"]), ("ideal",),
                         ("eq25", "least-squares"))

@@ -31,7 +31,9 @@ from .crs_a465 import (
     tool_point_from_trig,
 )
 
-_W_S = friction_speed(3)  # offset of the joint friction's smoothing speed
+# offset of the joint friction's smoothing speed; the Python function (the same integer):
+# calling the compiled one here would load numba's compiler into every import of the package
+_W_S = friction_speed.py_func(3)
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,0 +1,194 @@
+"""The numba cache is keyed on the kernel sources (sensorless._numba_cache).
+
+numba re-validates a cached function against its own file only, so an edit to a kernel it
+calls from another module must change the cache folder. The key is a hash of the modules
+that define compiled code, not of every file: an edit to a plot helper keeps the cache.
+Checked three ways: the key of a copy of the package under edits; an end-to-end run of
+a cached caller whose callee in another module is edited (with the control that the stale
+code would run if the folder were kept); and every compiled function of the package reads
+its globals only from kernel sources (a constant numba freezes into compiled code from an
+unkeyed module would go stale).
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import os
+import pkgutil
+import shutil
+import subprocess
+import sys
+import textwrap
+import types
+from pathlib import Path
+
+import pytest
+
+import sensorless
+from sensorless import _numba_cache
+
+PACKAGE = Path(sensorless.__file__).parent
+
+
+def test_the_key_follows_kernel_sources_only(tmp_path):
+    copy = tmp_path / "sensorless"
+    shutil.copytree(PACKAGE, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    key = _numba_cache.source_hash(copy)
+    assert key == _numba_cache.source_hash(PACKAGE)
+    names = {p.relative_to(copy).as_posix() for p in _numba_cache.kernel_sources(copy)}
+    # the loop, a kind registered through kinds.implement (no numba import) and a robot
+    assert {"loop.py", "controllers/pd_pi.py", "robots/urdf_kernels.py", "linalg.py"} <= names
+    assert not names & {"plots.py", "cli.py", "compare.py", "claims.py", "provenance.py"}
+    for name in ("plots.py", "cli.py", "compare.py"):  # not compiled: the cache is kept
+        (copy / name).write_text((copy / name).read_text() + "\n# an edit\n")
+        assert _numba_cache.source_hash(copy) == key, name
+    for name in ("linalg.py", "controllers/pd_pi.py"):  # compiled into the loop: a new folder
+        edited = (copy / name).read_text()
+        (copy / name).write_text(edited + "\n# an edit\n")
+        assert _numba_cache.source_hash(copy) != key, name
+        (copy / name).write_text(edited)
+    assert _numba_cache.source_hash(copy) == key
+
+
+# A package of its own with the cache module and two kernel modules: `caller.call` (cached)
+# calls `callee.value` from another file, and `plots.py` has no compiled code.
+PROBE_INIT = "from . import _numba_cache\nFOLDER = _numba_cache.configure()\n"
+CALLEE = "from numba import njit\n\n\n@njit(cache=True)\ndef value():\n    return {}\n"
+CALLER = textwrap.dedent("""
+    from numba import njit
+
+    from .callee import value
+
+
+    @njit(cache=True)
+    def call():
+        return value() + 0.5
+""")
+RUN = "import probe, probe.caller; print(probe.FOLDER); print(probe.caller.call())"
+
+
+def _run(root, cache):
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_DISABLE_JIT", "PYTHONPATH")}
+    env.update(PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(cache))
+    out = subprocess.run([sys.executable, "-c", RUN], capture_output=True, text=True, env=env,
+                         timeout=300, check=True).stdout.split()
+    return Path(out[0]), float(out[1])
+
+
+def test_an_edit_to_a_kernel_a_cached_function_calls_is_not_served_stale(tmp_path):
+    probe = tmp_path / "probe"
+    probe.mkdir()
+    shutil.copy(PACKAGE / "_numba_cache.py", probe)
+    (probe / "__init__.py").write_text(PROBE_INIT)
+    (probe / "caller.py").write_text(CALLER)
+    (probe / "callee.py").write_text(CALLEE.format("1.0"))
+    (probe / "plots.py").write_text("def plot():\n    return 1\n")
+    cache = tmp_path / "cache"
+    folder, value = _run(tmp_path, cache)
+    assert value == 1.5 and any(folder.rglob("caller.call-*.nbi"))
+    (probe / "plots.py").write_text("def plot():\n    return 2\n")
+    assert _run(tmp_path, cache) == (folder, 1.5)  # no kernel changed: the same folder
+    (probe / "callee.py").write_text(CALLEE.format("2.0"))
+    new_folder, value = _run(tmp_path, cache)
+    assert new_folder != folder and value == 2.5  # the edit is compiled in
+    # control: numba alone would serve the stale caller (its own file is unchanged)
+    shutil.rmtree(new_folder)
+    shutil.copytree(folder, new_folder)
+    assert _run(tmp_path, cache) == (new_folder, 1.5)
+
+
+def _compiled_functions():
+    """(module, Python function) of every function numba compiles from the package: jitted
+    functions, overload and intrinsic definitions, and the kinds' implementations."""
+    from numba.core.dispatcher import Dispatcher
+    from numba.core.extending import _Intrinsic
+
+    from sensorless import kinds
+
+    for info in pkgutil.walk_packages(sensorless.__path__, "sensorless."):
+        if not info.name.endswith("__main__"):
+            importlib.import_module(info.name)
+    found = {}
+    for name, module in list(sys.modules.items()):
+        if not name.startswith("sensorless"):
+            continue
+        for value in vars(module).values():
+            if isinstance(value, Dispatcher):
+                found[value.py_func] = None
+            elif isinstance(value, _Intrinsic):
+                found[value._defn] = None
+    for impl in kinds._IMPLEMENTATIONS.values():
+        found[getattr(impl, "py_func", impl)] = None
+    return [f for f in found if getattr(f, "__module__", "").startswith("sensorless")]
+
+
+def _top_level_bindings(path):
+    """{name: ('assigned', None) | ('imported', (module, name))} of a module's top level."""
+    tree = ast.parse(path.read_text())
+    out = {}
+    package = ".".join(["sensorless", *path.relative_to(PACKAGE).with_suffix("").parts])
+    if path.name != "__init__.py":
+        package = package.rpartition(".")[0]
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom):
+            base = package
+            for _ in range(node.level - 1):
+                base = base.rpartition(".")[0]
+            source = (f"{base}.{node.module}" if node.module else base) if node.level else node.module
+            for alias in node.names:
+                out[alias.asname or alias.name] = ("imported", (source, alias.name))
+        else:
+            targets = [t for n in ast.walk(node) if isinstance(n, (ast.Assign, ast.AnnAssign, ast.AugAssign))
+                       for t in (n.targets if isinstance(n, ast.Assign) else [n.target])]
+            for target in targets:
+                for leaf in ast.walk(target):
+                    if isinstance(leaf, ast.Name):
+                        out.setdefault(leaf.id, ("assigned", None))
+    return out
+
+
+def _names(code):
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _names(const)
+    return names
+
+
+def test_every_compiled_function_reads_globals_from_kernel_sources_only():
+    keyed = {p.resolve() for p in _numba_cache.kernel_sources()}
+    functions = _compiled_functions()
+    assert len(functions) > 100
+    bindings = {}
+    wrong = []
+    for function in functions:
+        path = Path(inspect.getsourcefile(function)).resolve()
+        if path not in keyed:
+            wrong.append(f"{function.__module__}.{function.__qualname__} is compiled from an unkeyed file")
+            continue
+        for name in _names(function.__code__):
+            if name not in function.__globals__:
+                continue  # an attribute name or a builtin
+            value = function.__globals__[name]
+            if isinstance(value, types.ModuleType):
+                origin = getattr(value, "__file__", None)
+                if value.__name__.startswith("sensorless") and Path(origin).resolve() not in keyed:
+                    wrong.append(f"{function.__qualname__} reads module {value.__name__}")
+                continue
+            # follow the name through `from X import name` to the module that binds it
+            module, attr = function.__module__, name
+            while module.startswith("sensorless"):
+                file = Path(sys.modules[module].__file__).resolve()
+                if file not in keyed:
+                    wrong.append(f"{function.__qualname__} reads {attr} from {module}")
+                    break
+                table = bindings.setdefault(file, _top_level_bindings(file))
+                how, source = table.get(attr, ("assigned", None))
+                if how == "assigned":
+                    break
+                module, attr = source
+                if f"{module}.{attr}" in sys.modules:  # `from . import submodule`
+                    break
+    assert not wrong, "\n".join(wrong)

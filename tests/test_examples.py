@@ -12,6 +12,8 @@ import pytest
 
 from sensorless import Result, scenarios, simulate
 
+pytestmark = pytest.mark.slow  # runs the notebooks and example scripts
+
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 

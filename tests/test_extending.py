@@ -13,6 +13,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # compiles the loop for a user-defined kind in a subprocess
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "extending.md"
 
 

@@ -143,6 +143,7 @@ def test_an_impossible_out_is_refused_before_simulating(tmp_path, monkeypatch, c
     assert (tmp_path / "theirs" / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_the_installed_command_refuses_proc_and_a_long_name(tmp_path):
     for out in (Path("/proc/sensorless-out"), tmp_path / ("n" * 300)):
         code, stdout, err = cli("run", "paper-fig2-3", "--out", out)
@@ -165,6 +166,7 @@ def tiny_disk(tmp_path):
     subprocess.run(["umount", str(mount)], check=True)
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_a_full_disk_while_writing_is_one_line_naming_the_file(tiny_disk):
     # the probe fits, the results (a 0.5 s run: ~200 kB of CSV) do not
     code, out, err = cli("run", "paper-fig2-3", "--set", "duration=0.5", "--out", tiny_disk / "out")
@@ -183,6 +185,7 @@ def test_a_full_disk_while_writing_is_one_line_naming_the_file(tiny_disk):
     assert nothing_in(tiny_disk) == ["out"]
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_a_disk_too_full_for_the_probe_is_refused_before_simulating(tiny_disk):
     (tiny_disk / "filler").write_bytes(b"\0" * (64 * 1024 - 2048))
     start = time.perf_counter()
@@ -192,6 +195,7 @@ def test_a_disk_too_full_for_the_probe_is_refused_before_simulating(tiny_disk):
     assert nothing_in(tiny_disk) == ["filler"]
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 @pytest.mark.parametrize("argv", [["list"], ["run", "paper-fig2-3", "--set", "duration=0.05"]],
                          ids=["list", "run"])
 def test_stdout_on_dev_full_is_one_line(tmp_path, argv):
@@ -204,6 +208,7 @@ def test_stdout_on_dev_full_is_one_line(tmp_path, argv):
         assert Result.load(tmp_path / "o").complete
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 @pytest.mark.parametrize("argv", [["list"], ["run", "paper-fig2-3", "--set", "duration=0.05"],
                                   ["--help"]], ids=["list", "run", "help"])
 def test_a_closed_stdout_pipe_ends_quietly(tmp_path, argv):
@@ -221,6 +226,7 @@ def test_a_closed_stdout_pipe_ends_quietly(tmp_path, argv):
         assert Result.load(tmp_path / "o").complete
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_list_into_head_prints_the_first_line_and_nothing_on_stderr():
     proc = subprocess.run(f"{sys.executable} -m sensorless list | head -1", shell=True,
                           capture_output=True, text=True, timeout=120)
@@ -294,6 +300,7 @@ def test_hostile_overrides_get_one_bounded_line(tmp_path, capsys, override, says
     assert says in err and nothing_in(tmp_path) == []
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_a_huge_scenario_argument_is_summarised(tmp_path):
     code, out, err = cli("run", "x" * 100_000, "--out", tmp_path / "out")  # the real argv
     one_error_line(err, code)
@@ -404,6 +411,7 @@ def test_every_numeric_field_at_extremes_gives_only_config_errors(name):
 
 # --- item 7: output folders as a unit --------------------------------------------------------
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_a_saving_process_killed_at_random_moments_leaves_a_whole_run(tmp_path):
     proc = subprocess.run([sys.executable, str(HERE / "kill_while_saving.py"),
                            str(tmp_path / "out"), "40", "20261215"],
@@ -502,6 +510,7 @@ def test_a_rerun_replaces_an_earlier_run_with_other_files(tmp_path):
     assert not (out / "PARTIAL").exists() and Result.load(out).complete  # no stale marker
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_the_installed_command_gives_one_line_for_each_kind(tmp_path):
     """One case of each kind above through `python -m sensorless` (the real entry point,
     argv and stderr): compare override, hostile document, nested --set, number out of
@@ -588,6 +597,7 @@ def test_out_edge_cases(tmp_path, capsys, monkeypatch):
     assert nothing_in(tmp_path) == ["link", "old"]
 
 
+@pytest.mark.slow  # starts `python -m sensorless` processes (import and loop load each)
 def test_sigterm_at_any_moment_leaves_no_temporary_folder(tmp_path):
     """SIGTERM (e.g. from `timeout`) cleans up as Ctrl-C does: at whatever moment it
     arrives, no hidden temporary folder is left and --out is whole or absent."""

@@ -77,6 +77,7 @@ def _run(root, cache):
     return Path(out[0]), float(out[1])
 
 
+@pytest.mark.slow  # four Python processes, two compiles
 def test_an_edit_to_a_kernel_a_cached_function_calls_is_not_served_stale(tmp_path):
     probe = tmp_path / "probe"
     probe.mkdir()
@@ -157,6 +158,7 @@ def _names(code):
     return names
 
 
+@pytest.mark.slow  # imports every module of the package
 def test_every_compiled_function_reads_globals_from_kernel_sources_only():
     keyed = {p.resolve() for p in _numba_cache.kernel_sources()}
     functions = _compiled_functions()

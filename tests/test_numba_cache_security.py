@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # each case starts fresh Python processes that import the package
+
 UID = os.getuid()
 
 # Index paths of every cached kernel, computed by numba itself for a cache folder.

@@ -10,9 +10,12 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from sensorless import scenarios
 from sensorless.simulate import simulate
+
+pytestmark = pytest.mark.slow  # the loop in plain Python (NUMBA_DISABLE_JIT) in a subprocess
 
 CHILD = """
 import json

@@ -320,6 +320,7 @@ def test_kill_loop_loses_only_chunks_in_flight(tmp_path):
     assert not list((out / "results").glob(".*"))  # stale temporaries were cleared
 
 
+@pytest.mark.slow  # a sweep process started and killed, then resumed
 def test_cli_resumes_after_kill_9(tmp_path):
     path = write(tmp_path, KILLED)
     out = tmp_path / "out"

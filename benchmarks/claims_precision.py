@@ -108,7 +108,7 @@ def run(name, env, cache, seed=None):
 def summarise(raw) -> dict:
     """Per condition: how many figures equal the fresh run's bit for bit, and the largest
     relative difference; over the nudged runs: per class (sensing, RMS/mean or max) the
-    largest relative range and its figure."""
+    largest relative range (and absolute) and its figure."""
     fresh = raw["conditions"]["fresh"]
     out = {"figures": len(fresh), "conditions": {}, "nudged_range": {}}
     for name, values in raw["conditions"].items():
@@ -128,9 +128,10 @@ def summarise(raw) -> dict:
             continue
         values = [d[key] for d in nudged if d.get(key) is not None]
         rel = (max(values) - min(values)) / max(abs(x) for x in values)
-        cls = f"{parts[3]} {'max' if parts[6].startswith('max') else 'rms/mean'}"
+        cls = f"{parts[3]} {parts[6].split('_')[0]}"  # sensing, and rms / max / mean
         if rel >= out["nudged_range"].get(cls, {}).get("relative", -1):
-            out["nudged_range"][cls] = {"relative": rel, "figure": key, "runs": len(values)}
+            out["nudged_range"][cls] = {"relative": rel, "absolute": max(values) - min(values),
+                                        "figure": key, "runs": len(values)}
     return out
 
 

@@ -111,7 +111,7 @@ def _whole_suite(config) -> bool:
     """True if pytest runs the tests folder as a whole (README's command, CI, the
     `-m "not slow"` tier), not a file or a test picked by hand."""
     here = Path(__file__).resolve().parent
-    return all(Path(arg.split("::")[0]).resolve() == here for arg in config.args)
+    return all(Path(arg.split("::")[0]).resolve() in (here, here.parent) for arg in config.args)
 
 
 def pytest_sessionstart(session):
@@ -137,19 +137,24 @@ def pytest_sessionstart(session):
     start = time.perf_counter()
     logs = Path(tempfile.mkdtemp(prefix="sensorless-warm-"))
     pending, running, failed = [name for name, _ in groups], [], []
-    while pending or running:
-        while pending and len(running) < slots:
-            name = pending.pop(0)
-            log = logs / f"{len(running) + len(pending)}.log"
-            with open(log, "w") as out:
-                running.append((name, log, subprocess.Popen(
-                    [sys.executable, str(here / "warm.py"), name], stdout=out,
-                    stderr=subprocess.STDOUT)))
-        time.sleep(0.2)
-        for entry in [r for r in running if r[2].poll() is not None]:
-            running.remove(entry)
-            if entry[2].returncode:
-                failed.append(entry)
+    try:
+        while pending or running:
+            while pending and len(running) < slots:
+                name = pending.pop(0)
+                log = logs / f"{len(running) + len(pending)}.log"
+                with open(log, "w") as out:
+                    running.append((name, log, subprocess.Popen(
+                        [sys.executable, str(here / "warm.py"), name], stdout=out,
+                        stderr=subprocess.STDOUT)))
+            time.sleep(0.2)
+            for entry in [r for r in running if r[2].poll() is not None]:
+                running.remove(entry)
+                if entry[2].returncode:
+                    failed.append(entry)
+    finally:  # interrupted (Ctrl-C): no compiler left running
+        for _, _, proc in running:
+            proc.kill()
+            proc.wait()
     compiled = [line.strip() for log in sorted(logs.iterdir())
                 for line in log.read_text().splitlines() if " s  " in line]
     write(f"warm-up: {len(compiled)} closed loops in {time.perf_counter() - start:.0f} s "

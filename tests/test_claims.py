@@ -2,7 +2,7 @@
 every number in them is re-measured here, so a claim cannot drift from the table.
 
 Each figure is printed with a half unit of its last digit above its round-off range (ideal
-sensing: three decimals, it reproduces to 1e-5 relative; realistic sensing: the range over
+sensing: three decimals, it reproduces to 3e-5 relative; realistic sensing: the range over
 runs nudged in the last bit, `claims.measure`; benchmarks/claims_precision.py measures the
 same across numba caches, optimisation levels, CPU targets and thread counts), so a fresh
 measurement on any machine is within one unit of the last printed digit of the written one,

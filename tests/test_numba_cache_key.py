@@ -194,3 +194,68 @@ def test_every_compiled_function_reads_globals_from_kernel_sources_only():
                 if f"{module}.{attr}" in sys.modules:  # `from . import submodule`
                     break
     assert not wrong, "\n".join(wrong)
+
+
+# Two processes saving new signatures of one cached function at once: numba's save reads the
+# index, picks a free data-file name and writes both back. RACE widens that window (a sleep
+# between reading and writing the index) and starts both compiles together (a barrier).
+RACE = textwrap.dedent("""
+    import os, sys, time
+    from numba.core import caching
+    read = caching.IndexDataCacheFile._load_index
+    def slow_read(self):
+        index = read(self)
+        time.sleep(3.0)  # between reading the index and writing it back
+        return index
+    caching.IndexDataCacheFile._load_index = slow_read
+    import probe
+    if os.environ.get("PROBE_NO_LOCK"):  # control: numba's own save, the same folder
+        from numba.core import config
+        config.CACHE_DIR = os.environ["PROBE_FOLDER"]
+    else:
+        assert str(probe.FOLDER) == os.environ["PROBE_FOLDER"]
+    import probe.kern
+    me, other = sys.argv[1], sys.argv[2]
+    open(os.path.join(os.environ["PROBE_BARRIER"], me), "w").close()
+    while not os.path.exists(os.path.join(os.environ["PROBE_BARRIER"], other)):
+        time.sleep(0.05)
+    probe.kern.f(1 if me == "int" else 1.0)
+""")
+PROBE_INIT_CONTROL = ("import os\nfrom . import _numba_cache\n"
+                      "FOLDER = None if os.environ.get('PROBE_NO_LOCK') else _numba_cache.configure()\n")
+LOADS = ("import os\n"
+         "from numba.core import config\n"
+         "config.CACHE_DIR = os.environ['PROBE_FOLDER']\n"
+         "import probe, probe.kern\n"
+         "print(probe.kern.f(1), probe.kern.f(1.0), len(probe.kern.f.stats.cache_hits))")
+
+
+def _race(tmp_path, lock):
+    root = tmp_path / ("locked" if lock else "unlocked")
+    probe = root / "probe"
+    probe.mkdir(parents=True)
+    shutil.copy(PACKAGE / "_numba_cache.py", probe)
+    (probe / "__init__.py").write_text(PROBE_INIT_CONTROL)
+    (probe / "kern.py").write_text("from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + 1\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_DISABLE_JIT", "PYTHONPATH")}
+    env.update(PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(root / "cache"))
+    folder = subprocess.run([sys.executable, "-c", "import probe, sys; print(probe.FOLDER)"],
+                            env=env, capture_output=True, text=True, check=True, timeout=300)
+    env.update(PROBE_FOLDER=folder.stdout.strip(), PROBE_BARRIER=str(root))
+    if not lock:
+        env["PROBE_NO_LOCK"] = "1"
+    procs = [subprocess.Popen([sys.executable, "-c", RACE, me, other], env=env,
+                              stderr=subprocess.PIPE, text=True)
+             for me, other in (("int", "float"), ("float", "int"))]
+    for proc in procs:
+        assert proc.wait(timeout=300) == 0, proc.stderr.read()
+    out = subprocess.run([sys.executable, "-c", LOADS], env={**env, "PROBE_NO_LOCK": "1"},
+                         capture_output=True, text=True, check=True, timeout=300).stdout.split()
+    return out
+
+
+@pytest.mark.slow  # six Python processes
+def test_concurrent_saves_keep_every_signature(tmp_path):
+    assert _race(tmp_path, lock=True) == ["2", "2.0", "2"]  # both loaded from the cache
+    # control: without the lock one save overwrites the other's index entry (and data file)
+    assert _race(tmp_path, lock=False)[2] != "2"

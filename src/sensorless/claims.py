@@ -93,8 +93,9 @@ def _f(value, digits=3):
     return f"{value:.{digits}f}"
 
 
-# Ideal sensing reproduces to about 1e-5 relative or better (benchmarks/claims_precision.json:
-# the nudged runs and every machine condition): three decimals. Under realistic sensing a
+# Ideal sensing reproduces to 3e-5 relative, 2e-7 absolute, or better
+# (benchmarks/claims_precision.json: the nudged runs and every machine condition): three
+# decimals. Under realistic sensing a
 # figure gets the decimals whose half unit is above its round-off range, at most three;
 # the maxima move by up to several percent (one sample decides a maximum) and are left out.
 IDEAL_DECIMALS = 3

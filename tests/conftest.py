@@ -119,10 +119,12 @@ def pytest_sessionstart(session):
     each) in parallel over the cores pytest-xdist is given (or this host's), before xdist
     starts its workers (its own sessionstart runs last): the workers then load each loop
     from the cache instead of compiling it, each of them, on first use. Only in the
-    controlling process, for the whole suite, with numba's JIT on; SENSORLESS_WARM=0 skips."""
+    controlling process, for the whole suite, with numba's JIT on, not for --collect-only;
+    SENSORLESS_WARM=0 skips."""
     config = session.config
     if (hasattr(config, "workerinput") or os.environ.get("SENSORLESS_WARM") == "0"
-            or os.environ.get("NUMBA_DISABLE_JIT") == "1" or not _whole_suite(config)):
+            or os.environ.get("NUMBA_DISABLE_JIT") == "1" or config.option.collectonly
+            or not _whole_suite(config)):
         return
     here = Path(__file__).resolve().parent
     sys.path.insert(0, str(here))

@@ -15,6 +15,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # compiles the loop for a user-defined kind in a subprocess
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "extending.md"
 BLOCK = re.compile(r'```python(?: title="([\w.]+)")?\n(.*?)```', re.S)
 

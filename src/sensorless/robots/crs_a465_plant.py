@@ -32,9 +32,12 @@ from .crs_a465 import (
     tool_point_from_trig,
 )
 
-_W_S = friction_speed(3)  # offset of the joint friction's smoothing speed
-_ARMATURE = armature(3)  # offsets of the unmodelled drives' armature and damping
-_DAMPING = drive_damping(3)
+# offsets of the joint friction's smoothing speed and of the unmodelled drives' armature and
+# damping; the Python functions (the same integers): calling the compiled ones here would load
+# numba's compiler into every import of the package
+_W_S = friction_speed.py_func(3)
+_ARMATURE = armature.py_func(3)
+_DAMPING = drive_damping.py_func(3)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -42,9 +42,13 @@ m and m c); the identity holds for every p.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import numbers
 import os
+import sys
+import tempfile
+import threading
 from collections import namedtuple
 from dataclasses import dataclass
 
@@ -97,7 +101,14 @@ def resolve_urdf(name: str) -> str:
                                               f"'{ERD}NAME' ({', '.join(ERD_ROBOTS)})")
     if name.startswith(ERD):
         rest = name[len(ERD):]
-        path = os.path.join(erd_robots_dir(), ERD_ROBOTS.get(rest, rest))
+        robots = erd_robots_dir()
+        path = os.path.join(robots, ERD_ROBOTS.get(rest, rest))
+        inside = os.path.realpath(robots) + os.sep
+        if not os.path.realpath(path).startswith(inside):
+            raise ConfigError("robot.urdf", name, "a path that leaves example-robot-data's "
+                                                  f"robots/ directory; allowed: "
+                                                  f"{', '.join(ERD + r for r in ERD_ROBOTS)}"
+                                                  f" or {ERD}<path below its robots/ directory>")
         if not os.path.isfile(path):
             raise ConfigError("robot.urdf", name, f"not a robot of example-robot-data; "
                                                   f"allowed: {', '.join(ERD + r for r in ERD_ROBOTS)}"
@@ -176,6 +187,184 @@ class UrdfRobotConfig:
 
 # --- parsing -------------------------------------------------------------------------------
 
+URDF_MAX_BYTES = 64 * 2 ** 20  # a URDF is text without meshes; larger is not one
+_NOT_URDF = "allowed: a URDF file (XML with a <robot> root element)"
+_PARSER_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def captured_fds():
+    """Redirect file descriptors 1 and 2 to a temporary file for the duration (the C++
+    parser, urdfdom via Pinocchio, writes its errors there, past sys.stdout); yields a
+    list that holds the captured text afterwards. Other threads' output to those
+    descriptors during the block is captured too (and dropped), hence the lock."""
+    text = []
+    with _PARSER_LOCK, tempfile.TemporaryFile() as sink:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (AttributeError, OSError, ValueError):
+                pass
+        saved = [os.dup(1), os.dup(2)]
+        try:
+            os.dup2(sink.fileno(), 1)
+            os.dup2(sink.fileno(), 2)
+            yield text
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            sink.seek(0)
+            text.append(sink.read(1 << 16).decode("utf-8", "replace"))
+
+
+def _parser_errors(output: str) -> list:
+    """The messages of the parser's "Error:" lines (console_bridge's format: "Error:   msg"
+    then "at line N in file.cpp"), in order."""
+    return [line.split(":", 1)[1].strip() for line in output.splitlines()
+            if line.startswith("Error:")]
+
+
+def _finite_floats(text, count):
+    try:
+        values = [float(v) for v in str(text).split()]
+    except ValueError:
+        return None
+    return values if len(values) == count and all(map(math.isfinite, values)) else None
+
+
+def check_urdf_text(path: str, name: str) -> None:
+    """Refuse, in one ConfigError naming robot.urdf, what the C++ parser would reject with
+    several lines or accept and run to a divergence: an empty, binary or malformed file,
+    XML that is not a <robot>, a link or joint defined twice, a non-finite origin or axis,
+    and a link's inertial values that are non-finite, a negative mass or an inertia matrix
+    that is not positive semi-definite (a mass of 0, as example-robot-data's dummy links
+    have, is allowed; a chain that moves no mass is refused by `check_inertia_matrix`)."""
+    import xml.etree.ElementTree as ET
+
+    fail = lambda why: ConfigError("robot.urdf", name, why)  # noqa: E731
+    try:
+        with open(path, "rb") as f:
+            data = f.read(URDF_MAX_BYTES + 1)
+    except OSError as e:
+        raise fail(f"cannot be read ({e.strerror})") from None
+    if not data.strip():
+        raise fail(f"an empty file; {_NOT_URDF}")
+    if len(data) > URDF_MAX_BYTES:
+        raise fail(f"larger than {URDF_MAX_BYTES >> 20} MiB; {_NOT_URDF}")
+    if b"\0" in data:
+        raise fail(f"a binary file, not XML; {_NOT_URDF}")
+    try:
+        root = ET.fromstring(data)
+    except ET.ParseError as e:
+        raise fail(f"malformed XML ({e}); {_NOT_URDF}") from None
+    if root.tag != "robot":
+        raise fail(f"XML whose root element is <{str(root.tag)[:40]}>, not <robot>; {_NOT_URDF}")
+    for kind in ("link", "joint"):
+        seen = set()
+        for element in root.findall(kind):
+            label = element.get("name")
+            if label in seen:
+                raise fail(f"{kind} {label!r} is defined twice; allowed: unique {kind} names")
+            seen.add(label)
+    for joint in root.findall("joint"):
+        label = joint.get("name")
+        for tag, attr in (("origin", "xyz"), ("origin", "rpy"), ("axis", "xyz")):
+            element = joint.find(tag)
+            if element is not None and element.get(attr) is not None \
+                    and _finite_floats(element.get(attr), 3) is None:
+                raise fail(f"joint {label!r} has <{tag} {attr}={element.get(attr)!r}>; "
+                           "allowed: 3 finite numbers")
+    for link in root.findall("link"):
+        _check_inertial(link, fail)
+
+
+def _check_inertial(link, fail):
+    """One link's <inertial> (see check_urdf_text)."""
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    label = link.get("name")
+    origin = inertial.find("origin")
+    for attr in ("xyz", "rpy"):
+        if origin is not None and origin.get(attr) is not None \
+                and _finite_floats(origin.get(attr), 3) is None:
+            raise fail(f"link {label!r} has <inertial><origin {attr}={origin.get(attr)!r}>; "
+                       "allowed: 3 finite numbers")
+    mass = inertial.find("mass")
+    value = None if mass is None else mass.get("value")
+    m = _finite_floats(value, 1)
+    if m is None or m[0] < 0:
+        raise fail(f"link {label!r} has <mass value={value!r}>; allowed: a finite mass >= 0 kg")
+    inertia = inertial.find("inertia")
+    if inertia is None:
+        return
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    values = {k: inertia.get(k, "0") for k in keys}
+    numbers_ = {k: _finite_floats(v, 1) for k, v in values.items()}
+    for k in keys:
+        if numbers_[k] is None:
+            raise fail(f"link {label!r} has <inertia {k}={values[k]!r}>; allowed: finite "
+                       "numbers (kg m^2)")
+    xx, xy, xz, yy, yz, zz = (numbers_[k][0] for k in keys)
+    I = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    # a rotational inertia is positive semi-definite; round-off of a printed one is ~1e-12
+    # of its largest moment
+    if np.linalg.eigvalsh(I)[0] < -1e-9 * max(np.max(np.abs(I)), 1e-300):
+        raise fail(f"link {label!r} has an inertia matrix with a negative principal moment "
+                   f"(ixx={values['ixx']}, iyy={values['iyy']}, izz={values['izz']}, ...); "
+                   "allowed: a positive semi-definite inertia (kg m^2)")
+
+
+def read_urdf(pin, name: str):
+    """The full Pinocchio model of the file `name` names: checked (`check_urdf_text`), then
+    parsed with the C++ parser's output captured; any error it reports is refused in one
+    line with its first message, even when it returns a model (it drops what it cannot
+    parse, e.g. a link's inertia, and the run would diverge)."""
+    path = resolve_urdf(name)
+    check_urdf_text(path, name)
+    failure = None
+    with captured_fds() as output:
+        try:
+            full = pin.buildModelFromUrdf(path)
+        except (RuntimeError, ValueError) as e:
+            failure = str(e).splitlines()[0] if str(e) else type(e).__name__
+    errors = _parser_errors(output[0])
+    if errors or failure is not None:
+        why = errors[0] if errors else failure
+        raise ConfigError("robot.urdf", name, f"not a URDF Pinocchio can read ({why[:160]}); "
+                                              f"{_NOT_URDF}")
+    for j in range(1, full.njoints):
+        M = full.jointPlacements[j]
+        if not (np.all(np.isfinite(M.translation)) and np.all(np.isfinite(M.rotation))):
+            raise ConfigError("robot.urdf", name, f"joint {full.names[j]!r} has a non-finite "
+                                                  "origin; allowed: finite numbers")
+    return full
+
+
+def check_inertia_matrix(pin, model, name):
+    """Refuse a chain whose joint-space inertia H is not positive definite at the neutral
+    configuration (a joint that moves no mass or inertia: the dynamics H^-1 (...) would
+    divide by zero)."""
+    data = model.createData()
+    H = np.array(pin.crba(model, data, pin.neutral(model)))
+    H = np.triu(H) + np.triu(H, 1).T
+    diag = np.diag(H)
+    scale = max(float(np.max(np.abs(diag))), 1e-300)
+    if not np.all(np.isfinite(H)):
+        raise ConfigError("robot.urdf", name, "the arm's inertia matrix is not finite; "
+                                              "allowed: finite inertial values")
+    weakest = int(np.argmin(diag))
+    # a joint moving a real link sees ~1e-6 of the largest inertia at least; below 1e-12
+    # is round-off of nothing
+    if diag[weakest] <= 1e-12 * scale or np.linalg.eigvalsh(H)[0] <= 1e-14 * scale:
+        raise ConfigError("robot.urdf", name, f"joint {model.names[weakest + 1]!r} moves no "
+                                              "mass or inertia (the inertia matrix is "
+                                              "singular); allowed: links with a mass > 0 "
+                                              "beyond every actuated joint")
+
+
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
              "JointModelRUBX", "JointModelRUBY", "JointModelRUBZ",
              "JointModelRevoluteUnboundedUnaligned"}
@@ -197,12 +386,7 @@ def _joint_axis(pin, model, data, j):
 def load_model(config: UrdfRobotConfig):
     """(reduced Pinocchio model, tool frame id, actuated joint names) for the config."""
     pin = _pinocchio()
-    path = resolve_urdf(config.urdf)
-    try:
-        full = pin.buildModelFromUrdf(path)
-    except (RuntimeError, ValueError) as e:
-        raise ConfigError("robot.urdf", config.urdf,
-                          f"not a URDF Pinocchio can read ({str(e).splitlines()[0][:120]})") from None
+    full = read_urdf(pin, config.urdf)
     movable = [full.names[j] for j in range(1, full.njoints)]
     mimic = [full.names[j] for j in range(1, full.njoints) if full.joints[j].nv == 0]
     movable = [m for m in movable if m not in mimic]
@@ -266,6 +450,7 @@ def load_model(config: UrdfRobotConfig):
     if list(joints) != names:
         raise ConfigError("robot.joints", list(joints),
                           f"list the actuated joints in chain order: {', '.join(names)}")
+    check_inertia_matrix(pin, model, config.urdf)
     if not model.existFrame(config.tool_frame):
         frames = [f.name for f in model.frames if f.name != "universe"]
         raise ConfigError("robot.tool_frame", config.tool_frame,

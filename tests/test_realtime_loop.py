@@ -17,6 +17,9 @@ from sensorless import ConfigError, CRSA465, realtime, scenarios, simulate
 from sensorless.actuation import ActuationConfig
 from sensorless.config import PlantConfig, Scenario
 from sensorless.errors import DivergenceError
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
 from sensorless.realtime import Q_MARGIN, BudgetOverrun, ImplausibleSample, RealtimeController
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -138,6 +141,11 @@ def test_refuse_mode_raises_instead_of_clipping():
         ctrl.step(result.t[over], result.q[over])
     assert "torque limit" in str(info.value) and info.value.quantity.startswith("tau")
     assert same_state(before, state(ctrl))
+    # the message carries the refused torque, not the one restored after the rollback
+    j = int(info.value.quantity[3:]) - 1
+    assert info.value.value == result.tau[over, j]
+    assert abs(info.value.value) > LIMITED.actuation.torque_limit[j]
+    assert f"computed {float(result.tau[over, j])!r}" in str(info.value)
 
 
 def test_paper_realistic_never_returns_more_than_its_limits():
@@ -268,3 +276,62 @@ def test_worked_example_runs_at_1khz():
     assert "missed 7 (refused 1)" in line  # 6 dropped (k = 250, ..., 1500) + the glitched read
     error = float(line.split("max |lam - lam_des| after 1 s ")[1].split(" N")[0])
     assert error < 1.0  # N; the method tracks lam_d on this user's wall within ~0.1 N
+
+
+def test_an_observer_overflow_in_a_missed_period_is_a_divergence(run):
+    """miss() propagates the observer with the held torque; when that overflows (here:
+    each observer state entry in turn set to 1e308, of which those the propagation
+    multiplies overflow) the call raises DivergenceError naming the entry and the value it
+    computed, and the state is unchanged (the instant can be stepped); when it does not
+    overflow, the state stays finite."""
+    ctrl = stepped(run, 10)
+    size = len(ctrl._obs_state)
+    overflowed = []
+    for i in range(size):
+        ctrl.reset()
+        for k in range(10):
+            ctrl.step(run.t[k], run.q[k])
+        ctrl._obs_state[i] = 1e308
+        before = state(ctrl)
+        try:
+            ctrl.miss(run.t[10])
+        except DivergenceError as info:
+            assert info.quantity.startswith("observer state[")
+            overflowed.append(int(info.quantity[len("observer state["):-1]))
+            assert not np.isfinite(info.value)  # the overflowed value it computed
+            assert same_state(before, state(ctrl)) and ctrl._obs_state[i] == 1e308
+        else:
+            assert np.all(np.isfinite(ctrl._obs_state))
+    # the entries past the joints' count, where the message's lookup used to fail
+    assert max(overflowed) >= ctrl._n, overflowed
+
+
+@pytest.fixture(scope="module")
+def fuzzed():
+    return RealtimeController(SHORT)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(entry=st.integers(0, 63), magnitude=st.floats(1e150, 1.7e308),
+       negative=st.booleans(), calls=st.lists(st.booleans(), min_size=1, max_size=6))
+def test_fuzzed_step_and_miss_raise_only_documented_errors(fuzzed, run, entry, magnitude,
+                                                          negative, calls):
+    """Random step/miss sequences after a corrupted (huge) observer state entry: every
+    call either returns a finite torque within nothing-changed semantics or raises one of
+    the documented errors (DivergenceError, ConfigError), never IndexError or another
+    exception, and a refused call leaves the state unchanged."""
+    ctrl = fuzzed
+    ctrl.reset()
+    for k in range(3):
+        ctrl.step(run.t[k], run.q[k])
+    ctrl._obs_state[entry % len(ctrl._obs_state)] = -magnitude if negative else magnitude
+    k = 3
+    for is_miss in calls:
+        before = state(ctrl)
+        try:
+            tau = ctrl.miss(run.t[k]) if is_miss else ctrl.step(run.t[k], run.q[k])
+        except (DivergenceError, ConfigError):
+            assert same_state(before, state(ctrl))
+            continue
+        assert np.all(np.isfinite(tau))
+        k += 1

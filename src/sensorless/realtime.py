@@ -91,11 +91,12 @@ _HEADER = 13
 # Parameters, then the mutable state (contiguous, so that one copy backs it up), its
 # backup. The observer's and controller's own state is in their bundles (`Kinds`), backed
 # up alongside.
-_PARAMS = ("period", "q_low", "q_high", "max_step", "actuation", "tau_bound")
+# "refused": the value a refused call computed (the state itself is restored).
+_PARAMS = ("period", "q_low", "q_high", "max_step", "actuation", "tau_bound", "refused")
 _STATE = ("y", "qd_hat", "z_hat", "tau_cmd", "tau", "p_hat", "lam_hat")
 _SEGMENTS = _PARAMS + _STATE + ("backup",)
-(S_PERIOD, S_Q_LOW, S_Q_HIGH, S_MAX_STEP, S_ACTUATION, S_TAU_BOUND, S_Y, S_QD_HAT, S_Z_HAT,
- S_TAU_CMD, S_TAU, S_P_HAT, S_LAM_HAT, S_BACKUP) = range(len(_SEGMENTS))
+(S_PERIOD, S_Q_LOW, S_Q_HIGH, S_MAX_STEP, S_ACTUATION, S_TAU_BOUND, S_REFUSED, S_Y, S_QD_HAT,
+ S_Z_HAT, S_TAU_CMD, S_TAU, S_P_HAT, S_LAM_HAT, S_BACKUP) = range(len(_SEGMENTS))
 
 # The kinds' bundles one step uses, and backups of the observer's and controller's state.
 Kinds = namedtuple("Kinds", "robot surface observer observer_model controller obs_backup "
@@ -226,16 +227,23 @@ def _step(t, q_measured, buffer, index, references, kinds):
     _segment(buffer, index, S_LAM_HAT)[0] = lam_hat
     status = _OK
     bound = _segment(buffer, index, S_TAU_BOUND)
+    refused = _segment(buffer, index, S_REFUSED)
     for j in range(n):
         index[_BAD] = j
         if not math.isfinite(tau_cmd[j]):
             status = _TAU_NON_FINITE
+            refused[0] = tau_cmd[j]
             break
         if not (math.isfinite(qd_hat[j]) and math.isfinite(lam_hat)):
             status = _ESTIMATE_NON_FINITE
+            refused[0] = qd_hat[j]
+            if math.isfinite(qd_hat[j]):
+                index[_BAD] = n  # lam_hat
+                refused[0] = lam_hat
             break
         if index[_REFUSE] and abs(tau_cmd[j]) > bound[j]:
             status = _TAU_LIMIT
+            refused[0] = tau_cmd[j]
             break
     if status != _OK:
         _backup(buffer, index, kinds, True)
@@ -270,6 +278,7 @@ def _realtime_miss(t, address, state):
     for i in range(obs_state.shape[0]):
         if not math.isfinite(obs_state[i]):
             index[_BAD] = i
+            _segment(buffer, index, S_REFUSED)[0] = obs_state[i]
             _backup(buffer, index, kinds, True)
             return _ESTIMATE_NON_FINITE
     index[_LAST_K] = k
@@ -376,6 +385,7 @@ class RealtimeController:
         contents = {
             "period": [T], "q_low": robot.q_min - q_margin, "q_high": robot.q_max + q_margin,
             "max_step": [float(np.min(speed)) * T], "actuation": actuation, "tau_bound": limit,
+            "refused": [0.0],
             "y": np.zeros(n), "qd_hat": np.zeros(n), "z_hat": np.zeros(n),
             "tau_cmd": np.zeros(n), "tau": np.zeros(n), "p_hat": np.zeros(n_p),
             "lam_hat": [0.0],
@@ -678,19 +688,20 @@ class RealtimeController:
             raise ImplausibleSample("q_measured", values,
                                     f"q{j + 1} jumped {q[j] - previous:.4g} rad in {dt:.6g} s, "
                                     f"faster than the limit {step / self.control_period:.4g} rad/s")
+        # the value the refused call computed (the state has been restored since)
+        refused = float(self._segment_view(S_REFUSED)[0])
         if status == _TAU_NON_FINITE:
-            raise DivergenceError(f"tau{j + 1}", float(self._segment_view(S_TAU_CMD)[j]),
+            raise DivergenceError(f"tau{j + 1}", refused,
                                   "a torque must be finite; the controller's state is unchanged")
         if status == _ESTIMATE_NON_FINITE:
-            which = (f"qd_hat{j + 1}", float(self._segment_view(S_QD_HAT)[j]))
-            if q is None:
-                which = (f"observer state[{j}]", float("nan"))
-            elif math.isfinite(which[1]):
-                which = ("lam_hat", float(self._segment_view(S_LAM_HAT)[0]))
-            raise DivergenceError(*which, "estimates must be finite; the controller's state "
-                                          "is unchanged")
+            if q is None:  # miss(): j indexes the observer's state, not the joints
+                which = f"observer state[{j}]"
+            else:
+                which = f"qd_hat{j + 1}" if j < self._n else "lam_hat"
+            raise DivergenceError(which, refused, "estimates must be finite; the controller's "
+                                                  "state is unchanged")
         if status == _TAU_LIMIT:
-            raise DivergenceError(f"tau{j + 1}", float(self._segment_view(S_TAU_CMD)[j]),
+            raise DivergenceError(f"tau{j + 1}", refused,
                                   f"beyond the torque limit {self.torque_limit[j]:g} N m "
                                   "(saturation='refuse'); the controller's state is unchanged")
         if status == _NOTHING_TO_HOLD:

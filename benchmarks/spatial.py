@@ -20,7 +20,14 @@ Pinocchio's Python bindings, and a batch of 100 Panda variants (issue 12's speed
     the process (as simulate() keeps them); the members' preparation (Python, serial) is
     timed on its own, and "runs/s on 2 idle cores" = members / (preparation CPU + the rest
     of the batch's CPU / 2), what two otherwise idle cores would give.
-Times: (a) and (b) process CPU time (time.process_time: one thread each; (a) also wall),
+(d) simulate() of panda-table-circle end to end against its compiled loop alone (target
+    <= 1.25x): `rounds` rounds, each timing one call of the loop (fresh arguments, as (a)),
+    of simulate() of the scenario run before (its loop state kept: simulate._RUNS) and of
+    simulate() of a scenario not run before (a 1 % model error of a new seed each call:
+    validated and built anew, references kept), in reverse order every other round;
+    medians of the per-round ratios (a slow spell of the host hits the three alike).
+    `--only-simulate` runs (d) alone.
+Times: (a), (b) and (d) process CPU time (time.process_time: one thread each; (a) also wall),
 (c) wall clock (time.perf_counter, its threads in parallel) and CPU; the machine's load
 (printed) shows in the wall figures most.
 """
@@ -165,13 +172,65 @@ def batch(count):
     return elapsed, cpu, prepare_cpu, first
 
 
+def simulate_ratio(rounds):
+    """(d): per-round CPU times of the loop, simulate() repeated and simulate() new."""
+    from sensorless import scenarios, simulate
+    from sensorless.loop import closed_loop
+    from sensorless.simulate import loop_arguments, prepare
+
+    scenario = scenarios.load("panda-table-circle")
+    prep = prepare(scenario)
+    seeds = iter(range(1, 1 << 30))
+
+    def new_scenario():
+        return dataclasses.replace(scenario, model_error=dataclasses.replace(
+            scenario.model_error, relative=0.01, seed=next(seeds)))
+
+    def timed(fn, make):
+        arg = make()
+        start = time.process_time()
+        fn(arg)
+        return time.process_time() - start
+
+    calls = {"loop": lambda: timed(closed_loop, lambda: loop_arguments(prep)),
+             "simulate_repeated": lambda: timed(simulate, lambda: scenario),
+             "simulate_new": lambda: timed(simulate, new_scenario)}
+    for call in calls.values():
+        call()  # compile / load the caches, build the references
+    times = {name: [] for name in calls}
+    for r in range(rounds):
+        for name in (list(calls) if r % 2 == 0 else list(calls)[::-1]):
+            times[name].append(calls[name]())
+    loop = np.asarray(times["loop"])
+    out = {f"{name}_ms": 1e3 * float(np.median(ts)) for name, ts in times.items()}
+    for name in ("simulate_repeated", "simulate_new"):
+        ratios = np.asarray(times[name]) / loop
+        out[f"ratio_{name}_over_loop"] = {"median": float(np.median(ratios)),
+                                          "min": float(np.min(ratios)),
+                                          "max": float(np.max(ratios))}
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser()
+    parser.add_argument("--rounds", type=int, default=20, help="rounds of (d)")
+    parser.add_argument("--only-simulate", action="store_true", help="run (d) alone")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--baseline-steps", type=int, default=500)
     parser.add_argument("--batch", type=int, default=100)
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
+    d = simulate_ratio(args.rounds)
+    print(f"(d) simulate() of panda-table-circle / its loop ({d['loop_ms']:.1f} ms CPU): "
+          f"{d['ratio_simulate_repeated_over_loop']['median']:.3f}x repeated, "
+          f"{d['ratio_simulate_new_over_loop']['median']:.3f}x a new scenario (medians of "
+          f"{args.rounds} paired rounds; ranges {d['ratio_simulate_repeated_over_loop']['min']:.2f}-"
+          f"{d['ratio_simulate_repeated_over_loop']['max']:.2f}, "
+          f"{d['ratio_simulate_new_over_loop']['min']:.2f}-"
+          f"{d['ratio_simulate_new_over_loop']['max']:.2f}); target <= 1.25x")
+    if args.only_simulate:
+        print(json.dumps({"simulate": d, "loads": [load_before, *os.getloadavg()]}))
+        return
     prep, times, walls = ours(args.repeats)
     ms = 1e3 * np.median(times)
     print(f"(a) panda-table-circle loop: {ms:.1f} ms CPU per run (median of {args.repeats}; "
@@ -195,7 +254,7 @@ def main():
                       "batch_cpu_ms_per_member": per_member * 1e3,
                       "batch_prepare_cpu_ms_per_member": prepare_cpu / args.batch * 1e3,
                       "batch_runs_per_s_2_idle_cores": args.batch / (prepare_cpu + (cpu - prepare_cpu) / 2),
-                      "first_batch_wall_s": first,
+                      "first_batch_wall_s": first, "simulate": d,
                       "loads": [load_before, *os.getloadavg()]}))
 
 

@@ -56,30 +56,65 @@ _IK_TOL = 1e-12  # largest step (rad) at convergence: the path's error ~ 1e-12 m
 
 # --- rotations ---------------------------------------------------------------------------
 
-def rotation_vector(R) -> np.ndarray:
-    """The rotation vector (axis * angle, rad) of the rotation matrices R (..., 3, 3)."""
-    R = np.asarray(R, float)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    w = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
-                  R[..., 1, 0] - R[..., 0, 1]], axis=-1)
-    s = np.sin(angle)
-    small = s < 1e-9
-    scale = np.where(small, 0.5, angle / (2.0 * np.where(small, 1.0, s)))
-    out = w * scale[..., None]
-    near_pi = small & (angle > 3.0)  # angle ~ pi: from the diagonal
-    if np.any(near_pi):
-        for idx in zip(*np.nonzero(np.atleast_1d(near_pi))):
-            M = R[idx] if R.ndim > 2 else R
-            axis = np.sqrt(np.maximum((np.diag(M) + 1.0) / 2.0, 0.0))
-            k = int(np.argmax(axis))
-            axis[:] = (M[k] + M[:, k]) / (2 * axis[k]) if axis[k] > 0 else axis
-            axis /= np.linalg.norm(axis)
-            if R.ndim > 2:
-                out[idx] = axis * angle[idx]
+@njit(cache=True)
+def rotation_vectors(R, out):
+    """out[i] = the rotation vector (axis * angle, rad, angle in [0, pi]) of the rotation
+    matrix R[i] (N, 3, 3) -> (N, 3): scipy's algorithm (`Rotation.from_matrix(R).
+    as_rotvec()`, against which tests/test_rotation_vectors.py checks it): the unit
+    quaternion by Markley's method from the largest of the trace and the diagonal (no
+    cancellation at any angle, exact at pi), its sign made w >= 0, then angle =
+    2 atan2(|v|, w) and out = v angle / sin(angle / 2) (a series below 1e-3 rad)."""
+    for i in range(R.shape[0]):
+        M = R[i]
+        trace = M[0, 0] + M[1, 1] + M[2, 2]
+        choice = 3
+        best = trace
+        for d in range(3):
+            if M[d, d] > best:
+                best = M[d, d]
+                choice = d
+        if choice == 3:
+            x = M[2, 1] - M[1, 2]
+            y = M[0, 2] - M[2, 0]
+            z = M[1, 0] - M[0, 1]
+            w = 1.0 + trace
+        else:  # q[a] from the largest diagonal entry, a, b, c cyclic
+            a = choice
+            b = (a + 1) % 3
+            c = (b + 1) % 3
+            qa = 1.0 - trace + 2.0 * M[a, a]
+            qb = M[b, a] + M[a, b]
+            qc = M[c, a] + M[a, c]
+            w = M[c, b] - M[b, c]
+            if a == 0:
+                x, y, z = qa, qb, qc
+            elif a == 1:
+                x, y, z = qc, qa, qb
             else:
-                out = axis * angle
-    return out
+                x, y, z = qb, qc, qa
+        norm = math.sqrt(x * x + y * y + z * z + w * w)
+        sign = 1.0 / norm if w >= 0.0 else -1.0 / norm
+        x, y, z, w = x * sign, y * sign, z * sign, w * sign
+        v = math.sqrt(x * x + y * y + z * z)
+        angle = 2.0 * math.atan2(v, w)
+        if angle <= 1e-3:  # angle / sin(angle / 2), Taylor to O(angle^6)
+            angle2 = angle * angle
+            scale = 2.0 + angle2 / 12.0 + 7.0 * angle2 * angle2 / 2880.0
+        else:
+            scale = angle / math.sin(angle / 2.0)
+        out[i, 0] = scale * x
+        out[i, 1] = scale * y
+        out[i, 2] = scale * z
+
+
+def rotation_vector(R) -> np.ndarray:
+    """The rotation vector (axis * angle, rad) of the rotation matrices R (..., 3, 3):
+    `rotation_vectors` compiled, one call for all of them."""
+    R = np.asarray(R, float)
+    flat = np.ascontiguousarray(R.reshape(-1, 3, 3))
+    out = np.empty((flat.shape[0], 3))
+    rotation_vectors(flat, out)
+    return out.reshape(R.shape[:-2] + (3,))
 
 
 def rotation_matrix(w) -> np.ndarray:

@@ -46,6 +46,18 @@ def constraint_sums(v):
     return v if np.ndim(v) == 1 else np.sum(v, axis=1)
 
 
+def _reaches(time, end_time) -> bool:
+    """time >= end_time, the run's last sample time, up to the round-off of k T."""
+    return time >= end_time - 1e-9 * max(1.0, abs(end_time))
+
+
+def _starts_at_the_end(i, start, end_time) -> bool:
+    """Whether window i (not the first) starts at or after the run's last sample: it would
+    hold that one sample only (a 6 s run's 6.0-6.0 window), which the window before it,
+    ending there, already includes; such a window is left out of the tables."""
+    return i > 0 and _reaches(start, end_time)
+
+
 def _mask(t, start, end, last):
     # the last window includes its end point (t = duration)
     return (t >= start) & ((t < end) | (last & (t <= end)))
@@ -82,10 +94,11 @@ def window_table(result, windows=SPEC_WINDOWS) -> list[dict]:
     end_time = float(result.t[-1]) if len(result.t) else 0.0
     rows = []
     for i, (start, end) in enumerate(windows):
-        if start > end_time:
+        if start > end_time or _starts_at_the_end(i, start, end_time):
             break
-        last = i == len(windows) - 1 or end >= end_time
-        row = window_metrics(result, start, min(end, end_time), last=last)
+        last = i == len(windows) - 1 or _reaches(end, end_time)
+        row = window_metrics(result, start, end_time if last and _reaches(end, end_time)
+                             else end, last=last)
         row["window"] = (start, end)
         rows.append(row)
     return rows
@@ -104,7 +117,7 @@ def from_streamed(stats, windows=SPEC_WINDOWS, *, end_time) -> list[dict]:
     """
     rows = []
     for i, (start, end) in enumerate(windows):
-        if start > end_time:
+        if start > end_time or _starts_at_the_end(i, start, end_time):
             break
         s = stats[i]
         count = int(s[loop.STAT_COUNT])
@@ -157,10 +170,10 @@ def per_constraint_maxima(result, windows=SPEC_WINDOWS) -> list:
     end_time = float(result.t[-1]) if len(result.t) else 0.0
     out = []
     for i, (start, end) in enumerate(windows):
-        if start > end_time:
+        if start > end_time or _starts_at_the_end(i, start, end_time):
             break
-        m = _mask(result.t, start, min(end, end_time),
-                  i == len(windows) - 1 or end >= end_time)
+        last = i == len(windows) - 1 or _reaches(end, end_time)
+        m = _mask(result.t, start, end_time if last and _reaches(end, end_time) else end, last)
         out.append((np.max(track[m], axis=0), np.max(est[m], axis=0)) if np.any(m) else None)
     return out
 

@@ -77,6 +77,15 @@ def test_plot_command_redraws_a_saved_run(saved_run, tmp_path, capsys):
     (["plot", "{run}", "--format", "png,jpg"], "--format"),
     (["animate", "{tmp}"], "RUN_DIR"),
     (["animate", "{run}", "--out", "{tmp}/arm.avi"], "--out"),
+    # bounded before anything is drawn or allocated: 5e6 frames, a 146 TiB index array
+    (["animate", "{run}", "--out", "{tmp}/arm.gif", "--fps", "1000000"], "--fps"),
+    (["animate", "{run}", "--out", "{tmp}/arm.gif", "--fps", "0"], "--fps"),
+    (["animate", "{run}", "--out", "{tmp}/arm.gif", "--speed", "1e-12"], "--speed"),
+    (["animate", "{run}", "--out", "{tmp}/arm.gif", "--speed", "nan"], "--speed"),
+    (["animate", "{run}", "--out", "{tmp}/arm.gif", "--speed", "0.0015"], "--speed"),  # 13334 frames
+    # unwritable --out: exit 2 like every other command's (was 4, after drawing)
+    (["animate", "{run}", "--out", "/proc/arm.gif"], "--out"),
+    (["animate", "{run}", "--out", "{tmp}"], "--out"),
 ])
 def test_bad_input_is_one_line_exit_2(argv, field, saved_run, tmp_path, capsys):
     _, folder = saved_run
@@ -85,6 +94,25 @@ def test_bad_input_is_one_line_exit_2(argv, field, saved_run, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"sensorless: error: {field}: ") and err.count("\n") == 1
     assert list(tmp_path.iterdir()) == []  # nothing left behind
+
+
+def test_animate_names_the_range_it_allows(saved_run, tmp_path, capsys):
+    _, folder = saved_run
+    assert cli.main(["animate", str(folder), "--out", str(tmp_path / "a.gif"), "--fps",
+                     "1000000"]) == 2
+    assert "allowed: a whole number of frames per second from 1 to 100" in capsys.readouterr().err
+    assert cli.main(["animate", str(folder), "--out", str(tmp_path / "a.gif"), "--speed",
+                     "1e-12"]) == 2
+    assert "from 0.001 to 10000" in capsys.readouterr().err
+    assert cli.main(["animate", str(folder), "--out", str(tmp_path / "a.gif"), "--speed",
+                     "0.0015"]) == 2
+    err = capsys.readouterr().err
+    assert "13334 frames for this 1 s run at 20 fps" in err and "--speed >= 0.004" in err
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert cli.main(["animate", str(folder), "--out", str(blocker / "a.gif")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
 def test_run_writes_figures_unless_told_not_to(tmp_path):

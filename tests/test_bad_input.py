@@ -368,3 +368,46 @@ def test_interrupted_write_leaves_the_earlier_run_whole(monkeypatch, capsys, tmp
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folder left
     monkeypatch.undo()
     assert Result.load(out).t[-1] == pytest.approx(0.2)
+
+
+# --- small cases of the hardening pass -------------------------------------------------------
+
+
+def test_an_empty_scenario_name_is_named_as_empty(capsys, tmp_path):
+    """`sensorless run ""` reports the empty string (Path("") is "." and was reported as
+    the current folder, `got '.'`)."""
+    msg = check_usage_error(capsys, tmp_path, "", field="scenario",
+                            says=("got ''", "an empty name", "paper-fig2-3"))
+    check_same_in_library(msg, "")
+    msg = check_usage_error(capsys, tmp_path, "  ", field="scenario", says=("an empty name",))
+
+
+def test_a_path_out_of_the_joint_limits_suggests_the_ik_start(capsys, tmp_path):
+    """The Panda's circle moved to x = 0.1 m needs q4 beyond its limit from the default
+    IK start: one line naming the sample, the joints, the whole pose and the setting
+    (task.q_start_deg) that changes the posture."""
+    pytest.importorskip("pinocchio")
+    overrides = ("task.centre=[0.1, 0.0, 0.2]", "duration=0.5")
+    msg = check_usage_error(capsys, tmp_path, "panda-table-circle", overrides, field="task",
+                            says=("got 'sample 0 (t=0.000 s)'", "leaves the joint limits",
+                                  "q4=", "at the pose (x=0.1500, y=0.0000, z=0.2000 m, r=[",
+                                  "set task.q_start_deg"))
+    check_same_in_library(msg, "panda-table-circle", overrides)
+
+
+def test_the_identification_defaults_in_the_docs_are_the_code_defaults():
+    """docs/identification.md §1's [observer.identification] block says "these are the
+    defaults": each value it shows is IdentificationConfig's default (it showed
+    disturbance_data = "applied" after the default became "lag-corrected")."""
+    import dataclasses
+    import tomllib
+
+    from sensorless.identification import IdentificationConfig
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "identification.md").read_text()
+    block = text.split("[observer.identification]", 1)[1].split("```", 1)[0]
+    shown = tomllib.loads(block.split("\n", 1)[1])
+    defaults = {f.name: f.default for f in dataclasses.fields(IdentificationConfig)}
+    assert shown and set(shown) <= set(defaults)
+    for name, value in shown.items():
+        assert value == defaults[name], name

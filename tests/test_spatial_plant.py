@@ -157,7 +157,11 @@ def test_ik_out_of_reach_is_one_clear_line(panda):
     with pytest.raises(ConfigError) as err:
         spatial_references(panda, plane, task, np.arange(101) * 1e-3)
     text = str(err.value)
-    assert text.startswith("task: got 'sample 0, t=0.000 s, pose (x=1.5500")
+    assert text.startswith("task: got 'sample 0 (t=0.000 s)'; the path ")
+    # the whole pose is kept (the value is short, so the cut never drops where it is) and
+    # the first sample's refusal says which setting changes the IK's start
+    assert "at the pose (x=1.5500, y=0.0000, z=0.2000 m, r=[" in text and "] deg)" in text
+    assert "task.q_start_deg" in text
     assert "\n" not in text and ("workspace" in text or "limits" in text or "singular" in text)
 
 

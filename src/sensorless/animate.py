@@ -32,9 +32,12 @@ LAM_COLOR = plots.GREEN
 LAM_HAT_COLOR = plots.ORANGE
 FORCE_SCALE = 0.002  # m of arrow per N (60 N -> 12 cm)
 FRAME_SIZE = (5.0, 4.6)  # in
-FRAME_DPI = 80  # -> 400 x 368 pixels
+FRAME_DPI = 160  # -> 800 x 736 pixels: 7-point text is 15 pixels high
 FPS = 20
 SPEED = 2.0  # simulated seconds per second of video (a 10 s run -> 5 s, 101 frames)
+FPS_RANGE = (1, 100)  # a GIF's frame delay is counted in 1/100 s
+SPEED_RANGE = (1e-3, 1e4)  # simulated seconds per second of video
+MAX_FRAMES = 5000  # 4 minutes at 20 fps; each frame is drawn (~0.1 s) and kept in memory
 VIDEO_SUFFIXES = (".gif", ".mp4")
 
 
@@ -144,6 +147,56 @@ def _sample_frames(t, fps, speed):
     return np.minimum(np.searchsorted(t, times - 1e-12), len(t) - 1)
 
 
+def check_video_settings(result, fps, speed) -> int:
+    """The number of frames of the video, or a ConfigError naming --fps or --speed and its
+    allowed range before anything is drawn or allocated (--speed 1e-12 would ask for 1e13
+    frames)."""
+    low, high = FPS_RANGE
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not low <= fps <= high:
+        raise ConfigError("--fps", fps, f"allowed: a whole number of frames per second from "
+                                        f"{low} to {high}")
+    low, high = SPEED_RANGE
+    if isinstance(speed, bool) or not isinstance(speed, (int, float, np.number)) \
+            or not math.isfinite(speed) or not low <= speed <= high:
+        raise ConfigError("--speed", speed, f"allowed: simulated seconds per second of video "
+                                            f"from {low:g} to {high:g}")
+    t_end = float(result.t[-1]) if len(result.t) else 0.0
+    frames = int(math.floor(t_end / speed * fps + 1e-9)) + 1
+    if frames > MAX_FRAMES:
+        raise ConfigError("--speed", speed, f"{frames} frames for this {t_end:g} s run at "
+                                            f"{fps} fps; allowed: at most {MAX_FRAMES} frames, "
+                                            f"--speed >= {t_end * fps / (MAX_FRAMES - 1):.3g}")
+    return frames
+
+
+def check_output_file(out) -> Path:
+    """ConfigError naming --out unless a file can be written at `out`: the nearest existing
+    folder above it is a folder we can create a file in (tried: a permission check does
+    not stop root, and /proc refuses files whatever the permissions), and `out` itself is
+    not a folder, a device or another non-regular file. Creates only the probe, removed."""
+    out = Path(os.path.abspath(os.fspath(out)))
+
+    def refuse(why):
+        raise ConfigError("--out", str(out), f"cannot be written ({why})")
+
+    if "\0" in str(out):
+        refuse("a NUL character")
+    if os.path.lexists(out) and not out.is_file():
+        refuse("it exists and is not a regular file")
+    folder = out.parent
+    while not os.path.lexists(folder) and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        refuse(f"'{folder}' is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".sensorless-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        refuse(f"no file can be created in '{folder}': {exc.strerror or exc}")
+    return out
+
+
 def animation_frames(result, *, fps=FPS, speed=SPEED):
     """The sample indices animate() draws (see _sample_frames)."""
     return _sample_frames(result.t, fps, speed)
@@ -160,8 +213,8 @@ def animate(result, out, *, fps: int = FPS, speed: float = SPEED, dpi: int = FRA
     suffix = out.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise ConfigError("--out", str(out), f"allowed suffixes: {', '.join(VIDEO_SUFFIXES)}")
-    if not (fps > 0 and speed > 0):
-        raise ConfigError("--fps/--speed", f"{fps}/{speed}", "allowed: numbers > 0")
+    check_video_settings(result, fps, speed)
+    check_output_file(out)
     rc = plots.STYLE | {"axes.grid": False}
     if suffix == ".mp4":
         rc["animation.ffmpeg_path"] = _ffmpeg(out)  # inside rc_context: no global change
@@ -212,7 +265,7 @@ def planar_scene(result):
                     family="monospace")
     ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
     ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
-    ax.legend(loc="lower right", fontsize=6.5)
+    ax.legend(loc="lower right", fontsize=7)
     ax.set_title(plots.describe_run(result, brief=True), fontsize=7)
     arrows = []
 
@@ -328,6 +381,7 @@ def animate_command(args) -> int:
     out = Path(args.out) if args.out else folder / "arm.gif"
     if out.suffix.lower() not in VIDEO_SUFFIXES:
         raise ConfigError("--out", str(out), f"allowed suffixes: {', '.join(VIDEO_SUFFIXES)}")
+    check_output_file(out)
     result = Result.load(folder)
     path = animate(result, out, fps=args.fps, speed=args.speed)
     print(f"wrote {path} ({len(animation_frames(result, fps=args.fps, speed=args.speed))} "

@@ -221,7 +221,7 @@ def spatial_scene(result):
                  for which, r, _ in force_arrows(result, surface, 0, view_dir)]
     ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
     ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
-    fig.legend(loc="outside lower center", ncols=3, fontsize=6)
+    fig.legend(loc="outside lower center", ncols=3, fontsize=7)
     ax.set_xlabel("x [m]", fontsize=7)
     ax.set_ylabel("y [m]", fontsize=7)
     ax.set_zlabel("z [m]", fontsize=7)

@@ -498,12 +498,17 @@ def spatial_references(robot, surface, task: TaskConfig, t, *, damping=1e-3,
     status, k = solve_spatial_path(robot.bundle(), np.ascontiguousarray(p_des), R_flat,
                                    q_start, q_centre, weight, damping**2, q_des, manip)
 
-    def fail(k, why):
-        raise ConfigError("task", f"sample {k}, t={t[k]:.3f} s, pose {_pose_text(p_des[k], R_des[k])}",
-                          f"the path {why}")
+    def fail(k, why, hint=""):
+        # the value is short (the sample), so that the pose, which names where, is never
+        # cut: it goes with the reason
+        raise ConfigError("task", f"sample {k} (t={t[k]:.3f} s)",
+                          f"the path {why} at the pose {_pose_text(p_des[k], R_des[k])}{hint}")
 
+    start_hint = ("; set task.q_start_deg (inverse kinematics' first guess, deg per joint) "
+                  "to start from another posture, or move the path")
     if status == IK_NOT_CONVERGED:
-        fail(k, "leaves the arm's workspace (no inverse kinematics solution converged)")
+        fail(k, "leaves the arm's workspace (no inverse kinematics solution converged)",
+             start_hint if k == 0 else "")
     low = manip < min_manipulability
     if np.any(low):
         k = int(np.argmax(low))
@@ -515,7 +520,7 @@ def spatial_references(robot, surface, task: TaskConfig, t, *, damping=1e-3,
         bad = [f"q{j + 1}={math.degrees(q_des[k, j]):.2f} deg not in "
                f"[{math.degrees(robot.q_min[j]):.1f}, {math.degrees(robot.q_max[j]):.1f}]"
                for j in np.flatnonzero(outside[k])]
-        fail(k, f"leaves the joint limits: {'; '.join(bad)}")
+        fail(k, f"leaves the joint limits ({', '.join(bad)})", start_hint)
     qd_des, qdd_des = differentiate(q_des, t[1] - t[0])
     x_des = np.concatenate([p_des, R_flat], axis=1)
     return x_des, q_des, qd_des, qdd_des

@@ -31,6 +31,9 @@ def describe(name: str) -> str:
 def load(name_or_path, overrides=()):
     """A validated Scenario from a registered name or a TOML/YAML path, with overrides."""
     text = str(name_or_path)
+    if not text.strip():  # Path("") is ".", the current folder
+        raise ConfigError("scenario", text, f"an empty name; allowed: a scenario name "
+                                            f"({', '.join(REGISTRY)}) or a .toml/.yaml path")
     try:
         exists = Path(text).exists()
     except (OSError, ValueError):  # a name too long for the file system, a NUL byte

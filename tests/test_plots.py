@@ -273,6 +273,72 @@ def test_compare_overlays_show_six_lines_and_the_change(run_fig4):
         assert visibility.invisible_series(fig) == []
 
 
+def test_compare_overlays_keep_every_method_readable():
+    """No single method hides the others: with a chattering band of +-1.6 N (sliding-mode
+    at tuned gains) listed last and one series reaching 200 N (high-gain (tuned) under
+    realistic sensing) among five of +-0.3 N, every series is visible (pixels of its own
+    colour disappear when it is hidden), the 200 N one is drawn off the scale and named
+    so in the legend, and the axis after start-up spans the others: the 0.3 N curves use
+    at least a tenth of its height (on a +-200 N axis they would use 0.15 %)."""
+    from sensorless import compare
+
+    base = Scenario(name="paper-fig4", duration=3.0, plant=CHANGE)  # figures only: no run
+    t = np.arange(3001) * 1e-3
+    rows = []
+    names = ["gpi-k1", "gpi-k2", "gpi-k3", "momentum", "oracle", "high-gain", "sliding"]
+    for i, name in enumerate(names):
+        y = 0.3 * np.sin(2 * np.pi * (0.5 + 0.3 * i) * t + i)
+        if name == "high-gain":
+            y = 200.0 * np.sin(2 * np.pi * 3.0 * t)
+        if name == "sliding":
+            y = 1.6 * np.sign(np.sin(2 * np.pi * 250.0 * t + 0.1))  # a band at 1 kHz
+        rows.append(compare.Row(compare.Combination(name, compare.PAPER_CONTROLLER), "complete",
+                                "complete", None, True, 0.0, {}, t, y, y))
+    fig = compare.figures(rows, base)["force_tracking.png"]
+    assert visibility.invisible_series(fig) == []
+    main = fig.axes[1]
+    low, high = main.get_ylim()
+    assert high - low <= 10 * 0.6 and high >= 1.6 and low <= -1.6  # the band stays on it
+    labels = [text.get_text() for ax in fig.axes if ax.get_legend()
+              for text in ax.get_legend().get_texts()]
+    off = [label for label in labels if "off the scale" in label]
+    assert len(off) == 1 and "high-gain" in off[0] and "up to 200 N" in off[0]
+    # without an outlier nothing is off the scale and matplotlib's own limits stay
+    calm = [r for r in rows if r.combination.estimator != "high-gain"]
+    fig = compare.figures(calm, base)["force_tracking.png"]
+    assert not any("off the scale" in text.get_text() for ax in fig.axes if ax.get_legend()
+                   for text in ax.get_legend().get_texts())
+    assert visibility.invisible_series(fig) == []
+
+
+def test_figure4_groups_the_parameters_by_link(run_fig4):
+    """Fig. 4(d): one colour per link of the CRS A465 (spec §3.1: p1, p9, p13 link 1;
+    p2, p4, p10, p14 link 2; the others link 3), a different dash pattern for each
+    parameter of a link, and a legend column per link headed by its name."""
+    from sensorless.robots.crs_a465 import P_NOMINAL
+
+    fig = plots.figure4(run_fig4)
+    rows = _rows(fig)
+    startup = rows[3][0]
+    looks = {}
+    for line in startup.lines:
+        gid = line.get_gid() or ""
+        if gid.startswith("row3/series"):
+            looks[int(gid[len("row3/series"):])] = (line.get_color(), str(line.get_linestyle()),
+                                                    tuple(line.get_dashes()[1] or ()))
+    assert len(looks) == len(P_NOMINAL)
+    links = plots.CRS_PARAMETER_LINKS
+    for link in (1, 2, 3):
+        members = [looks[i] for i in range(15) if links[i] == link]
+        assert len({colour for colour, _, _ in members}) == 1
+        assert len(set(members)) == len(members)  # no two parameters of a link alike
+    assert len({looks[i][0] for i in range(15)}) == 3
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    for link in (1, 2, 3):
+        assert f"link {link}:" in texts
+    assert "$\\hat p_{13}$ (friction)" in texts
+
+
 def test_folder_figures_of_reproduce_and_parameter_change_folders(
         tmp_path, run_fig23, run_fig4, run_fig4_nominal):
     for name, run in (("paper-fig2-3", run_fig23), ("paper-fig4", run_fig4),

@@ -655,13 +655,25 @@ def figures(rows, base) -> dict:
             for panel, (title, group) in zip(panels, groups.items()):
                 panel.hline(0.0)
                 entries = []
+                scales = [_scale(row, attr) for row in group]
+                limits = {part: _robust_limits([sc[part] for sc in scales])
+                          for part in ("startup", "main")}
+                # the widest series underneath, the narrowest on top: a chattering band
+                # or a large error is drawn first, every smaller one stays visible over it
+                order = np.argsort([-sc["main"][2] for sc in scales], kind="stable")
+                rank = {int(i): r for r, i in enumerate(order)}
                 for i, row in enumerate(group):
-                    look = plots.Look(**plots.series_style(i), lw=1.1, zorder=2.0 + 0.01 * i)
+                    look = plots.Look(**plots.series_style(i), lw=1.1,
+                                      zorder=2.0 + 0.01 * rank[i])
                     label = {"estimators": estimator_label(row.combination.estimator),
                              "controllers": row.combination.controller}.get(
                         title.split(",")[0], row.combination.label)
                     if row.status == "diverged":
                         label += f" (diverged at {row.diverged_at:.3f} s)"
+                    off = [scales[i][part][2] for part in ("startup", "main")
+                           if i in limits[part][1]]
+                    if off:
+                        label += f" (off the scale: up to {_num3(max(off))} N)"
                     # m > 1 constraints: one line per constraint, the r-th dotted after the
                     # first (the run's colour), each named in the legend
                     y_all = np.reshape(getattr(row, attr), (len(row.t), -1))
@@ -675,6 +687,9 @@ def figures(rows, base) -> dict:
                             ax.plot(row.t[-1], y[-1], "x", color=look.color)
                         entries.append((look_r, label if y_all.shape[1] == 1
                                         else f"{label}, constraint {r + 1}"))
+                for part, ax in (("startup", panel.startup), ("main", panel.main)):
+                    if limits[part][0] is not None:
+                        ax.set_ylim(*limits[part][0])
                 panel.startup.set_ylabel(ylabel)
                 plots._title(panel, title)
                 event_entries = plots._mark_events([panel], marks, STARTUP)
@@ -686,6 +701,49 @@ def figures(rows, base) -> dict:
                                 f"left: start-up, 0–{STARTUP:g} s")
         out[name] = fig
     return out
+
+
+# A series whose largest excursion is more than OFF_SCALE times the next one's is drawn off
+# the scale (named in the legend) rather than flattening the others: high-gain (tuned)
+# under realistic sensing reaches ~200 N where the others stay within ~10 N. Below that a
+# wide series stays on the scale, drawn underneath (a chattering band cut by the axis
+# would fill the whole panel).
+OFF_SCALE = 10.0
+Y_MARGIN = 1.1  # the axis 10 % beyond the largest series kept on it
+
+
+def _scale(row, attr) -> dict:
+    """{part: (low, high, largest |y|)} of a row's series in the start-up panel and in the
+    rest of the run (finite samples only; a run that stopped early has fewer)."""
+    y = np.reshape(getattr(row, attr), (len(row.t), -1))
+    out = {}
+    for part, keep in (("startup", row.t <= STARTUP), ("main", row.t >= STARTUP)):
+        values = y[keep]
+        values = values[np.isfinite(values)]
+        out[part] = ((float(values.min()), float(values.max()), float(np.abs(values).max()))
+                     if values.size else (0.0, 0.0, 0.0))
+    return out
+
+
+def _robust_limits(scales):
+    """((low, high) or None, {indices off the scale}) for one panel's series scales
+    (low, high, largest): the k largest series are left off the scale for the smallest k
+    (at most half of them) at which the k-th largest excursion exceeds OFF_SCALE times the
+    next one; the axis then spans the others (and 0) with a margin. None: nothing off."""
+    order = sorted(range(len(scales)), key=lambda i: -scales[i][2])
+    largest = [scales[i][2] for i in order]
+    for k in range(1, len(scales) // 2 + 1):
+        if largest[k - 1] > OFF_SCALE * largest[k]:
+            kept = [scales[i] for i in order[k:]]
+            low = min(min(v[0] for v in kept), 0.0)
+            high = max(max(v[1] for v in kept), 0.0)
+            pad = (Y_MARGIN - 1.0) * max(high - low, 1e-12)
+            return (low - pad, high + pad), set(order[:k])
+    return None, set()
+
+
+def _num3(value) -> str:
+    return f"{value:.3g}"
 
 
 @dataclass(frozen=True)

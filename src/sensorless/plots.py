@@ -384,15 +384,22 @@ def figure4(result, overlay=None, *, startup_window: float = STARTUP_WINDOW) -> 
         if overlay is not None:
             runs.append((overlay, RUN_LOOKS[1], _run_name(overlay)))
         _force_rows(rows[:3], runs, w)
-        p_entries = _parameter_row(rows[3], result, w)
+        p_columns = _parameter_row(rows[3], result, w)
         marks = _mark_events(rows, events(result), w)
-        # One legend: a first column for the force curves and events, then the parameters.
+        # One legend: a first column for the force curves and events, then one column of
+        # parameters per link (the plant's change under the last one)
         first = _force_entries(runs) + marks
-        per_column = max(len(first), math.ceil(len(p_entries) / 2))
+        if len(p_columns) > 1 and len(p_columns[-1]) == 1:
+            p_columns = p_columns[:-2] + [p_columns[-2] + p_columns[-1]]
+        per_column = max([len(first)] + [len(c) for c in p_columns])
+        if len(p_columns) == 1:  # no link grouping: the parameters in two columns
+            per_column = max(len(first), math.ceil(len(p_columns[0]) / 2))
         blank = (Look("none", "-", 0.0), " ")
-        first += [blank] * (per_column - len(first))
-        p_entries += [blank] * (-len(p_entries) % per_column)
-        _legend(fig, first + p_entries, ncols=1 + len(p_entries) // per_column)
+        entries = first + [blank] * (per_column - len(first))
+        for column in p_columns:
+            column = column + [blank] * (-len(column) % per_column)
+            entries += column
+        _legend(fig, entries, ncols=len(entries) // per_column)
         heading = describe_run(result) if overlay is None else describe_comparison(
             [r for r, _, _ in runs])
         _heading(fig, heading)
@@ -401,29 +408,79 @@ def figure4(result, overlay=None, *, startup_window: float = STARTUP_WINDOW) -> 
 
 PLANT_CHANGE = Look("0.35", (0, (1, 2.5)), 1.0, 1.5)
 PERCENT_TICKS = (-30, -10, -3, -1, 0, 1, 3, 10, 30)
+# The link each of the CRS A465's 15 parameters belongs to (spec §3.1): the innermost link
+# whose mass or inertia it contains (p4 = l1 (m2 lc2 + m3 l2): link 2), friction p13..p15
+# its joint's.
+CRS_PARAMETER_LINKS = (1, 2, 3, 2, 3, 3, 3, 3, 1, 2, 3, 3, 1, 2, 3)
+# within one link's colour, each parameter its own dash pattern (8 for the CRS's link 3)
+LINK_LINESTYLES = LINESTYLES + ((0, (1.2, 2.8)), (0, (9, 2)), (0, (3, 1, 1, 1, 1, 1, 1, 1)))
+
+
+def parameter_links(robot) -> np.ndarray | None:
+    """The link (1..n) each entry of robot.p_nominal belongs to, friction to its joint's
+    link; None for a layout not known here. The CRS A465: CRS_PARAMETER_LINKS; a planar
+    arm (5 n: 4 per link, then n frictions, robots.planar) and a URDF arm (11 n: 10 per
+    link, then n frictions, robots.urdf) by their documented layouts."""
+    n, size = int(robot.n), len(robot.p_nominal)
+    if getattr(robot, "name", "") == "crs-a465" or type(robot).__name__ == "CRSA465":
+        return np.array(CRS_PARAMETER_LINKS) if size == len(CRS_PARAMETER_LINKS) else None
+    for per_link in (4, 10):
+        if size == (per_link + 1) * n and robot.n_params == size \
+                and {"planar": 4, "urdf": 10}.get(getattr(robot, "name", "")) == per_link:
+            return np.concatenate([np.repeat(np.arange(1, n + 1), per_link),
+                                   np.arange(1, n + 1)])
+    return None
+
+
+def _parameter_looks(links, usable):
+    """(Look, label) per usable parameter: one colour per link, a dash pattern per
+    parameter within it; labels name the parameter (and friction)."""
+    looks = []
+    seen = {}
+    for i in usable:
+        if links is None:
+            looks.append(Look(**series_style(len(looks)), lw=1.0, zorder=2.0))
+            continue
+        link = int(links[i])
+        k = seen.get(link, 0)
+        seen[link] = k + 1
+        looks.append(Look(PALETTE[(link - 1) % len(PALETTE)],
+                          LINK_LINESTYLES[k % len(LINK_LINESTYLES)], 1.0, 2.0))
+    return looks
 
 
 def _parameter_row(row, result, window):
     """p_hat / p_nominal - 1 in %, per parameter, on a symmetric-log scale (linear within
-    +-1 %: some parameters move by 30 %, others by 0.1 %). Returns the legend entries."""
+    +-1 %: some parameters move by 30 %, others by 0.1 %), one colour per link (a dash
+    pattern per parameter within it). Returns the legend's columns: per link its
+    heading and entries, then the plant's change."""
     from matplotlib.ticker import FixedLocator, FuncFormatter
 
     from .robots import get_robot
 
-    p_nominal = get_robot(result.scenario.robot).p_nominal
+    robot = get_robot(result.scenario.robot)
+    p_nominal = robot.p_nominal
     usable = np.flatnonzero(p_nominal != 0.0)  # a zero nominal has no relative change
     relative = 100.0 * (result.p_hat[:, usable] / p_nominal[usable] - 1.0)
-    entries = []
+    links = parameter_links(robot)
+    n_inertial = len(p_nominal) - robot.n  # the last n entries are the joints' friction
+    looks = _parameter_looks(links, usable)
+    groups = {}
     for j, i in enumerate(usable):
-        look = Look(**series_style(j), lw=1.0, zorder=2.0)
-        row.plot(result.t, relative[:, j], look, window)
-        entries.append((look, f"$\\hat p_{{{i + 1}}}$"))
+        row.plot(result.t, relative[:, j], looks[j], window)
+        label = f"$\\hat p_{{{i + 1}}}$" + (" (friction)" if i >= n_inertial else "")
+        groups.setdefault(None if links is None else int(links[i]), []).append((looks[j], label))
+    # the legend's columns: one per link, headed by its name
+    entries = []
+    for link, items in groups.items():
+        entries.append([(Look("none", "-", 0.0), f"link {link}:")] + items
+                       if link is not None else items)
     change = result.scenario.plant.parameter_change
     t_end = _t_end(result, window)
     if change.time_s < t_end:
         for factor in sorted({change.odd_factor, change.even_factor}):
             row.main.hlines(100.0 * (factor - 1.0), change.time, t_end, **PLANT_CHANGE.kw())
-        entries.append((PLANT_CHANGE, "the plant's change"))
+        entries.append([(PLANT_CHANGE, "the plant's change")])
     for ax in row.axes:
         ax.set_yscale("symlog", linthresh=1.0, linscale=0.6)
         ax.yaxis.set_major_locator(FixedLocator(PERCENT_TICKS))

@@ -277,9 +277,9 @@ def test_compare_overlays_keep_every_method_readable():
     """No single method hides the others: with a chattering band of +-1.6 N (sliding-mode
     at tuned gains) listed last and one series reaching 200 N (high-gain (tuned) under
     realistic sensing) among five of +-0.3 N, every series is visible (pixels of its own
-    colour disappear when it is hidden), the 200 N one is drawn off the scale and named
-    so in the legend, and the axis after start-up spans the others: the 0.3 N curves use
-    at least a tenth of its height (on a +-200 N axis they would use 0.15 %)."""
+    colour disappear when it is hidden), the band is drawn as its 50 ms mean and range
+    (its peak named), the 200 N one off the scale (named so), and the axis after start-up
+    spans the 0.3 N curves (on a +-200 N axis they would use 0.15 % of its height)."""
     from sensorless import compare
 
     base = Scenario(name="paper-fig4", duration=3.0, plant=CHANGE)  # figures only: no run
@@ -298,11 +298,13 @@ def test_compare_overlays_keep_every_method_readable():
     assert visibility.invisible_series(fig) == []
     main = fig.axes[1]
     low, high = main.get_ylim()
-    assert high - low <= 10 * 0.6 and high >= 1.6 and low <= -1.6  # the band stays on it
+    assert 0.6 <= high - low <= 1.0
     labels = [text.get_text() for ax in fig.axes if ax.get_legend()
               for text in ax.get_legend().get_texts()]
     off = [label for label in labels if "off the scale" in label]
     assert len(off) == 1 and "high-gain" in off[0] and "up to 200 N" in off[0]
+    band = [label for label in labels if "mean and range" in label]
+    assert len(band) == 1 and band[0].startswith("sliding") and "up to 1.6 N" in band[0]
     # without an outlier nothing is off the scale and matplotlib's own limits stay
     calm = [r for r in rows if r.combination.estimator != "high-gain"]
     fig = compare.figures(calm, base)["force_tracking.png"]

@@ -655,12 +655,20 @@ def figures(rows, base) -> dict:
             for panel, (title, group) in zip(panels, groups.items()):
                 panel.hline(0.0)
                 entries = []
-                scales = [_scale(row, attr) for row in group]
-                limits = {part: _robust_limits([sc[part] for sc in scales])
+                ys = [np.reshape(getattr(row, attr), (len(row.t), -1)) for row in group]
+                noisy = [_is_noisy(row.t, y) for row, y in zip(group, ys)]
+                # what is drawn sets the scale: a noisy series' mean (its band may reach
+                # beyond the axis, translucent)
+                drawn_ys = [_blocks(row.t, y)[2] if noisy_i else y
+                            for row, y, noisy_i in zip(group, ys, noisy)]
+                drawn_ts = [_blocks(row.t, y)[0] if noisy_i else row.t
+                            for row, y, noisy_i in zip(group, ys, noisy)]
+                limits = {part: _robust_limits([_extent(t_i, y_i, part) for t_i, y_i in
+                                                zip(drawn_ts, drawn_ys)])
                           for part in ("startup", "main")}
-                # the widest series underneath, the narrowest on top: a chattering band
-                # or a large error is drawn first, every smaller one stays visible over it
-                order = np.argsort([-sc["main"][2] for sc in scales], kind="stable")
+                # the widest series underneath, the narrowest on top
+                order = np.argsort([-_extent(row.t, y, "main")[2] for row, y in zip(group, ys)],
+                                   kind="stable")
                 rank = {int(i): r for r, i in enumerate(order)}
                 for i, row in enumerate(group):
                     look = plots.Look(**plots.series_style(i), lw=1.1,
@@ -670,26 +678,35 @@ def figures(rows, base) -> dict:
                         title.split(",")[0], row.combination.label)
                     if row.status == "diverged":
                         label += f" (diverged at {row.diverged_at:.3f} s)"
-                    off = [scales[i][part][2] for part in ("startup", "main")
-                           if i in limits[part][1]]
-                    if off:
-                        label += f" (off the scale: up to {_num3(max(off))} N)"
+                    off = [i in limits[part][1] for part in ("startup", "main")]
+                    parts = [p for p, o in zip(("startup", "main"), off) if o] or ["main"]
+                    peak = _num3(max(_extent(row.t, ys[i], p)[3] for p in parts))
+                    if noisy[i]:
+                        label += (f" ({BLOCK_S * 1e3:g} ms mean" + ("" if any(off) else
+                                                                    " and range")
+                                  + f"; up to {peak} N" + ("; off the scale)" if any(off)
+                                                           else ")"))
+                    elif any(off):
+                        label += f" (off the scale: up to {peak} N)"
                     # m > 1 constraints: one line per constraint, the r-th dotted after the
                     # first (the run's colour), each named in the legend
-                    y_all = np.reshape(getattr(row, attr), (len(row.t), -1))
+                    y_all = ys[i]
                     for r in range(y_all.shape[1]):
                         y = y_all[:, r]
                         look_r = look if r == 0 else plots.Look(look.color, (0, (1, 1.5 * r)),
                                                                 look.lw, look.zorder)
-                        panel.plot(row.t, y, look_r, STARTUP)
+                        if noisy[i]:
+                            _draw_band(panel, row.t, y, look_r, shade=not any(off))
+                        else:
+                            panel.plot(row.t, y, look_r, STARTUP)
                         if row.status == "diverged":
                             ax = panel.main if row.t[-1] >= STARTUP else panel.startup
                             ax.plot(row.t[-1], y[-1], "x", color=look.color)
                         entries.append((look_r, label if y_all.shape[1] == 1
                                         else f"{label}, constraint {r + 1}"))
                 for part, ax in (("startup", panel.startup), ("main", panel.main)):
-                    if limits[part][0] is not None:
-                        ax.set_ylim(*limits[part][0])
+                    if limits[part][0] is not None and (limits[part][1] or any(noisy)):
+                        ax.set_ylim(*limits[part][0])  # else matplotlib's own
                 panel.startup.set_ylabel(ylabel)
                 plots._title(panel, title)
                 event_entries = plots._mark_events([panel], marks, STARTUP)
@@ -703,43 +720,85 @@ def figures(rows, base) -> dict:
     return out
 
 
-# A series whose largest excursion is more than OFF_SCALE times the next one's is drawn off
-# the scale (named in the legend) rather than flattening the others: high-gain (tuned)
-# under realistic sensing reaches ~200 N where the others stay within ~10 N. Below that a
-# wide series stays on the scale, drawn underneath (a chattering band cut by the axis
-# would fill the whole panel).
-OFF_SCALE = 10.0
+# Overlays that no single method hides. A noisy series (sensor noise through a high-gain
+# observer, a sliding-mode controller's chattering: a typical sample-to-sample step of
+# more than NOISY_STEP of its range) is drawn as its mean and its min-max range over
+# BLOCK_S blocks (a translucent band under every line, its peak named in the legend)
+# instead of 10^4 segments that paint a solid block. The axis spans what is drawn (a
+# noisy series' mean, not its band); a drawn series whose 99th percentile of |y| exceeds
+# OFF_SCALE times the median of the others' is left off the axis and named so, so that
+# no single one flattens the rest.
+NOISY_STEP = 0.02
+BLOCK_S = 0.05
+OFF_SCALE = 8.0
 Y_MARGIN = 1.1  # the axis 10 % beyond the largest series kept on it
 
 
-def _scale(row, attr) -> dict:
-    """{part: (low, high, largest |y|)} of a row's series in the start-up panel and in the
-    rest of the run (finite samples only; a run that stopped early has fewer)."""
-    y = np.reshape(getattr(row, attr), (len(row.t), -1))
-    out = {}
-    for part, keep in (("startup", row.t <= STARTUP), ("main", row.t >= STARTUP)):
-        values = y[keep]
-        values = values[np.isfinite(values)]
-        out[part] = ((float(values.min()), float(values.max()), float(np.abs(values).max()))
-                     if values.size else (0.0, 0.0, 0.0))
-    return out
+def _part(t, part):
+    return t <= STARTUP if part == "startup" else t >= STARTUP
 
 
-def _robust_limits(scales):
-    """((low, high) or None, {indices off the scale}) for one panel's series scales
-    (low, high, largest): the k largest series are left off the scale for the smallest k
-    (at most half of them) at which the k-th largest excursion exceeds OFF_SCALE times the
-    next one; the axis then spans the others (and 0) with a margin. None: nothing off."""
-    order = sorted(range(len(scales)), key=lambda i: -scales[i][2])
-    largest = [scales[i][2] for i in order]
-    for k in range(1, len(scales) // 2 + 1):
-        if largest[k - 1] > OFF_SCALE * largest[k]:
-            kept = [scales[i] for i in order[k:]]
-            low = min(min(v[0] for v in kept), 0.0)
-            high = max(max(v[1] for v in kept), 0.0)
-            pad = (Y_MARGIN - 1.0) * max(high - low, 1e-12)
-            return (low - pad, high + pad), set(order[:k])
-    return None, set()
+def _extent(t, y, part) -> tuple:
+    """(low, high, 99th percentile of |y|, largest |y|) of a series (K, m) in the start-up
+    panel or the rest of the run, finite samples only."""
+    values = y[_part(t, part)]
+    values = values[np.isfinite(values)]
+    if not values.size:
+        return 0.0, 0.0, 0.0, 0.0
+    return (float(values.min()), float(values.max()), float(np.percentile(np.abs(values), 99)),
+            float(np.max(np.abs(values))))
+
+
+def _is_noisy(t, y) -> bool:
+    """Whether a series (K, m) moves by more than NOISY_STEP of its 99 % range from one
+    sample to the next, typically (median), after the start-up."""
+    values = y[_part(t, "main")]
+    values = values[np.all(np.isfinite(values), axis=1)]
+    if len(values) < 10:
+        return False
+    scale = float(np.percentile(np.abs(values), 99))
+    return scale > 0 and float(np.median(np.abs(np.diff(values, axis=0)))) > NOISY_STEP * scale
+
+
+def _blocks(t, y):
+    """(block centre times, min, mean, max) of y over blocks of BLOCK_S."""
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else BLOCK_S
+    size = max(int(round(BLOCK_S / dt)), 1)
+    count = len(t) // size
+    if count == 0:
+        return t, y, y, y
+    shaped = y[:count * size].reshape(count, size)
+    centres = t[:count * size].reshape(count, size).mean(axis=1)
+    return centres, np.nanmin(shaped, axis=1), np.nanmean(shaped, axis=1), np.nanmax(shaped, axis=1)
+
+
+def _draw_band(panel, t, y, look, shade=True):
+    """A noisy series on a panel pair: its block mean as the line, its block range as a
+    translucent band (left out when the series is off the scale)."""
+    centres, low, mean, high = _blocks(t, y)
+    panel.plot(centres, mean, look, STARTUP)
+    if shade:
+        for part, ax in (("startup", panel.startup), ("main", panel.main)):
+            keep = _part(centres, part)
+            ax.fill_between(centres[keep], low[keep], high[keep], color=look.color, alpha=0.12,
+                            lw=0, zorder=1.5)
+
+
+def _robust_limits(extents):
+    """((low, high) or None, {indices off the scale}) for one panel's series extents
+    (low, high, p99 |y|): off the scale, the series above OFF_SCALE times the median p99
+    (never more than half); the axis spans the others (and 0) with a margin. None: a
+    single series."""
+    if len(extents) < 2:
+        return None, set()
+    typical = float(np.median([e[2] for e in extents]))
+    off = {i for i, e in enumerate(extents) if e[2] > OFF_SCALE * typical}
+    if len(off) > len(extents) // 2:
+        off = set()
+    kept = [e for i, e in enumerate(extents) if i not in off]
+    low, high = min(min(e[0] for e in kept), 0.0), max(max(e[1] for e in kept), 0.0)
+    pad = (Y_MARGIN - 1.0) * max(high - low, 1e-12)
+    return (low - pad, high + pad), off
 
 
 def _num3(value) -> str:

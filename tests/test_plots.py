@@ -326,8 +326,9 @@ def test_figure4_groups_the_parameters_by_link(run_fig4):
     for line in startup.lines:
         gid = line.get_gid() or ""
         if gid.startswith("row3/series"):
-            looks[int(gid[len("row3/series"):])] = (line.get_color(), str(line.get_linestyle()),
-                                                    tuple(line.get_dashes()[1] or ()))
+            offset, dashes = line._unscaled_dash_pattern  # the pattern matplotlib draws
+            looks[int(gid[len("row3/series"):])] = (line.get_color(), offset,
+                                                    tuple(dashes or ()))
     assert len(looks) == len(P_NOMINAL)
     links = plots.CRS_PARAMETER_LINKS
     for link in (1, 2, 3):

@@ -221,11 +221,15 @@ def spatial_scene(result):
                  for which, r, _ in force_arrows(result, surface, 0, view_dir)]
     ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
     ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
-    fig.legend(loc="outside lower center", ncols=3, fontsize=7)
+    fig.legend(loc="outside lower center", ncols=3, fontsize=6)
     ax.set_xlabel("x [m]", fontsize=7)
     ax.set_ylabel("y [m]", fontsize=7)
     ax.set_zlabel("z [m]", fontsize=7)
     ax.tick_params(labelsize=6)
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # at most 5 ticks: no crowded labels
+        axis.set_major_locator(MaxNLocator(5))
     fig.suptitle(plots.describe_run(result, brief=True), fontsize=7)
     clock = ax.text2D(0.02, 0.98, "", transform=ax.transAxes, va="top", fontsize=7,
                       family="monospace")

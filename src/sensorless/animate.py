@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 
 from . import plots
 from .errors import ConfigError
+from .outdir import check_output_file
 
 ARM_COLOR = plots.BLUE
 SURFACE_COLOR = "#555555"
@@ -32,9 +33,12 @@ LAM_COLOR = plots.GREEN
 LAM_HAT_COLOR = plots.ORANGE
 FORCE_SCALE = 0.002  # m of arrow per N (60 N -> 12 cm)
 FRAME_SIZE = (5.0, 4.6)  # in
-FRAME_DPI = 80  # -> 400 x 368 pixels
+FRAME_DPI = 160  # -> 800 x 736 pixels: 7-point text is 15 pixels high
 FPS = 20
 SPEED = 2.0  # simulated seconds per second of video (a 10 s run -> 5 s, 101 frames)
+FPS_RANGE = (1, 100)  # a GIF's frame delay is counted in 1/100 s
+SPEED_RANGE = (1e-3, 1e4)  # simulated seconds per second of video
+MAX_FRAMES = 5000  # 4 minutes at 20 fps; each frame is drawn (~0.1 s) and kept in memory
 VIDEO_SUFFIXES = (".gif", ".mp4")
 
 
@@ -144,6 +148,28 @@ def _sample_frames(t, fps, speed):
     return np.minimum(np.searchsorted(t, times - 1e-12), len(t) - 1)
 
 
+def check_video_settings(result, fps, speed) -> int:
+    """The number of frames of the video, or a ConfigError naming --fps or --speed and its
+    allowed range before anything is drawn or allocated (--speed 1e-12 would ask for 1e13
+    frames)."""
+    low, high = FPS_RANGE
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not low <= fps <= high:
+        raise ConfigError("--fps", fps, f"allowed: a whole number of frames per second from "
+                                        f"{low} to {high}")
+    low, high = SPEED_RANGE
+    if isinstance(speed, bool) or not isinstance(speed, (int, float, np.number)) \
+            or not math.isfinite(speed) or not low <= speed <= high:
+        raise ConfigError("--speed", speed, f"allowed: simulated seconds per second of video "
+                                            f"from {low:g} to {high:g}")
+    t_end = float(result.t[-1]) if len(result.t) else 0.0
+    frames = int(math.floor(t_end / speed * fps + 1e-9)) + 1
+    if frames > MAX_FRAMES:
+        raise ConfigError("--speed", speed, f"{frames} frames for this {t_end:g} s run at "
+                                            f"{fps} fps; allowed: at most {MAX_FRAMES} frames, "
+                                            f"--speed >= {t_end * fps / (MAX_FRAMES - 1):.3g}")
+    return frames
+
+
 def animation_frames(result, *, fps=FPS, speed=SPEED):
     """The sample indices animate() draws (see _sample_frames)."""
     return _sample_frames(result.t, fps, speed)
@@ -160,8 +186,8 @@ def animate(result, out, *, fps: int = FPS, speed: float = SPEED, dpi: int = FRA
     suffix = out.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise ConfigError("--out", str(out), f"allowed suffixes: {', '.join(VIDEO_SUFFIXES)}")
-    if not (fps > 0 and speed > 0):
-        raise ConfigError("--fps/--speed", f"{fps}/{speed}", "allowed: numbers > 0")
+    check_video_settings(result, fps, speed)
+    check_output_file(out)
     rc = plots.STYLE | {"axes.grid": False}
     if suffix == ".mp4":
         rc["animation.ffmpeg_path"] = _ffmpeg(out)  # inside rc_context: no global change
@@ -212,7 +238,7 @@ def planar_scene(result):
                     family="monospace")
     ax.plot([], [], color=LAM_COLOR, lw=1.6, label=r"$\lambda$ (true force)")
     ax.plot([], [], color=LAM_HAT_COLOR, lw=1.6, label=r"$\hat\lambda$ (estimate)")
-    ax.legend(loc="lower right", fontsize=6.5)
+    ax.legend(loc="lower right", fontsize=7)
     ax.set_title(plots.describe_run(result, brief=True), fontsize=7)
     arrows = []
 
@@ -328,8 +354,6 @@ def animate_command(args) -> int:
     out = Path(args.out) if args.out else folder / "arm.gif"
     if out.suffix.lower() not in VIDEO_SUFFIXES:
         raise ConfigError("--out", str(out), f"allowed suffixes: {', '.join(VIDEO_SUFFIXES)}")
-    from .outdir import check_output_file
-
     check_output_file(out)
     result = Result.load(folder)
     path = animate(result, out, fps=args.fps, speed=args.speed)

@@ -190,12 +190,20 @@ def check_output_file(path, field="--out") -> Path:
     """`path` as an absolute Path if one file can be written there (`atomic.atomic_write`:
     a temporary beside it, renamed over it): its folder exists and is writable, and the
     path is new or a regular file, never a folder, a device or a symlink to one. Creates
-    nothing. Every command that writes one file (report, export, animate) calls it first."""
+    only a probe file, removed at once: a permission check does not stop root, and a
+    folder such as /proc refuses files whatever its permissions. Every command that
+    writes one file (report, export, animate) calls it first."""
     path, existing, refuse, _ = _location(path, field)
     if existing == path and not os.path.isfile(path):
         refuse("it is a folder, not a file" if os.path.isdir(path) else "it is not a regular file")
     if existing not in (path, path.parent):
         refuse(f"'{path.parent}' is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=path.parent, prefix=".sensorless-probe.")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        refuse(f"no file can be created in '{path.parent}': {exc.strerror or exc}")
     return path
 
 

@@ -71,6 +71,9 @@ def load(name_or_path, overrides=()):
         setting (one line: field, value, what is allowed).
     """
     text = str(name_or_path)
+    if not text.strip():  # Path("") is ".", the current folder
+        raise ConfigError("scenario", text, f"an empty name; allowed: a scenario name "
+                                            f"({', '.join(REGISTRY)}) or a .toml/.yaml path")
     try:
         exists = Path(text).exists()
     except (OSError, ValueError):  # a name too long for the file system, a NUL byte

@@ -152,11 +152,11 @@ def test_malformed_override(capsys, tmp_path):
     ("[observer]\norder = 2.0\n", "observer.order", "expected an integer"),
     ("duration = { seconds = 3 }\n", "duration", "expected a number"),
     ("duration = true\n", "duration", "expected a number"),
-    ("[controller]\nK_d = 20.0\n", "controller.K_d", "expected a non-empty list"),
+    ('[controller]\nK_d = "twenty"\n', "controller.K_d", "expected one number, a list"),
     ('[controller]\nK_d = [20, "10", 2]\n', "controller.K_d", "list of finite numbers"),
     ("plant = 3\n", "plant", "expected a table"),
     ("[sensing]\nseed = 1.5\n", "sensing.seed", "expected an integer"),
-], ids=["str-for-int", "float-for-int", "table-for-number", "bool-for-number", "number-for-list",
+], ids=["str-for-int", "float-for-int", "table-for-number", "bool-for-number", "str-for-gain",
         "str-in-list", "number-for-section", "float-for-seed"])
 def test_wrong_type(capsys, tmp_path, text, field, says):
     path = write(tmp_path, "types.toml", text)

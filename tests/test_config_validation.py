@@ -69,7 +69,7 @@ def test_numpy_scalars_are_numbers_and_numpy_integers_are_integers():
 
 @pytest.mark.parametrize("build, field", [
     (lambda: ControllerConfig(K_d="abc"), "controller.K_d"),
-    (lambda: ControllerConfig(K_d=5), "controller.K_d"),
+    (lambda: ControllerConfig(K_d=-5), "controller.K_d"),
     (lambda: ControllerConfig(Gamma_inv=[0.5, None]), "controller.Gamma_inv"),
     (lambda: Scenario(plant=3), "plant"),
     (lambda: Scenario(observer={"kind": "gpi"}), "observer"),

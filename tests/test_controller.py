@@ -9,6 +9,7 @@ central differences along the estimated velocity, and Y(q, q̇, v, a) p from H, 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,6 +17,9 @@ import pytest
 
 from sensorless.config import ControllerConfig, Scenario
 from sensorless.controllers.adaptive_hybrid import (
+    PAPER_GAMMA_INV,
+    PAPER_K_D,
+    PAPER_L,
     AdaptiveHybrid,
     AdaptiveHybridGains,
     initial_state,
@@ -87,7 +91,8 @@ def reference_control(robot, surface, gains, p_hat, dF, q, qd_hat, lam_hat, q_de
         qdd_r = (Q_dot @ (qd_des - L * e) + Q @ (qdd_des - L * e_dot)
                  + gains.eta * (J_phi_dot * dF + J_phi * dlam))
     Y = regressor_columns(robot, q, qd_hat, qd_r, qdd_r)
-    tau = -K_d * s + Y @ p_hat - J_phi * (lam_des - gains.mu * dF)
+    damping = K_d @ s if K_d.ndim == 2 else K_d * s  # a matrix K_d, or its diagonal
+    tau = -damping + Y @ p_hat - J_phi * (lam_des - gains.mu * dF)
     p_hat_next = p_hat - T * np.asarray(gains.Gamma_inv) * (Y.T @ s)
     return tau, p_hat_next, dF + T * dlam
 
@@ -157,6 +162,27 @@ def test_torque_and_update_match_spec_formulas(robot, surface, seed):
     assert dF_next == pytest.approx(dF_ref, rel=1e-14)  # one multiply-add
 
 
+def test_a_matrix_damping_gain_matches_the_formula(robot, surface):
+    """K_d as a symmetric positive-definite matrix (the designed gains' form): tau has
+    -K_d s with the off-diagonal terms; a diagonal matrix gives the list's torque bit for
+    bit (the kernel adds the off-diagonal part after the diagonal, exact zeros here)."""
+    rng = np.random.default_rng(11)
+    A = rng.normal(size=(3, 3))
+    K = A @ A.T + 3.0 * np.eye(3)
+    q_des = np.radians([45.83, -106.73, 38.89])
+    case = dict(p_hat=robot.p_nominal.copy(), dF=0.4, q=q_des + 0.01, qd_hat=np.array([0.2, -0.1, 0.3]),
+                lam_hat=30.0, q_des=q_des, qd_des=np.zeros(3), qdd_des=np.zeros(3), lam_des=35.0)
+    matrix = AdaptiveHybridGains(K_d=tuple(map(tuple, K.tolist())), L=(20.0,) * 3,
+                                 Gamma_inv=(0.5,) * 15)
+    tau, _, _ = kernel_control(matrix, surface=surface, **case)
+    tau_ref, _, _ = reference_control(robot, surface, matrix, **case)
+    np.testing.assert_allclose(tau, tau_ref, rtol=1e-9, atol=1e-9)  # as above: FD in Q̇, J̇_φ
+    diagonal = dataclasses.replace(matrix, K_d=tuple(map(tuple, np.diag(np.diag(K)).tolist())))
+    listed = dataclasses.replace(matrix, K_d=tuple(np.diag(K).tolist()))
+    np.testing.assert_array_equal(kernel_control(diagonal, surface=surface, **case)[0],
+                                  kernel_control(listed, surface=surface, **case)[0])
+
+
 def test_torque_terms_can_be_told_apart(robot, surface, random_case):
     """The comparison above is sensitive: dropping Q̇ (a plausible slip) changes tau by far
     more than the tolerance."""
@@ -175,7 +201,7 @@ def test_torque_terms_can_be_told_apart(robot, surface, random_case):
 def test_qdd_r_is_the_time_derivative_of_qd_r(robot, surface, rng):
     """Along a consistent trajectory (qd_hat = dq/dt, dF' = lam_hat - lam_des) the kernel's
     torque equals the one built with q̈_r := d/dt q̇_r(t), differentiated numerically."""
-    gains = AdaptiveHybridGains()
+    gains = AdaptiveHybridGains(K_d=PAPER_K_D, L=PAPER_L, Gamma_inv=PAPER_GAMMA_INV)
     q0 = np.radians([45.83, -106.73, 38.89])
     a_q, w_q = np.array([0.05, 0.08, 0.1]), np.array([1.3, 2.1, 2.9])
     a_d, w_d = np.array([0.04, 0.06, 0.05]), np.array([1.7, 1.1, 2.3])

@@ -2,7 +2,8 @@
 
 Exit status (README's table): 0 success; 1 an internal error (a bug: traceback); 2 a user
 mistake, including an --out that cannot be written (one line on stderr, nothing written);
-3 a run that diverged (what was computed is saved and marked partial); 4 an OS error while
+3 a run that diverged (what was computed is saved and marked partial), or a loop the
+stability check finds unstable (`check`; `run` then writes nothing); 4 an OS error while
 writing results or printing (one line naming the path and the OS's reason); 130
 interrupted (Ctrl-C); 143 terminated (SIGTERM, e.g. by `timeout`: temporary output removed
 as for Ctrl-C); 141 stdout or stderr closed early (`sensorless list | head -1`):
@@ -62,9 +63,24 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
     _output_flags(run)
+    run.add_argument("--no-check", dest="check", action="store_false",
+                     help="run even if the stability check finds the loop unstable (default: "
+                          "refuse it, exit 3, nothing written; see 'sensorless check')")
     run.add_argument("--no-plots", dest="plots", action="store_false",
                      help="skip the figures (default: fig2.png, fig3.png, fig4.png with a "
                           "parameter change)")
+    chk = sub.add_parser("check", help="check the closed loop's stability before running it",
+                         description="Linearise the closed loop as it runs (plant, observer, "
+                                     "controller, sampling, zero-order hold, RK4) at points of "
+                                     "the reference path and print each point's spectral "
+                                     "radius and its slowest and fastest modes. Exit status 0 "
+                                     "stable, 3 unstable.")
+    chk.add_argument("scenario", help=SCENARIO_HELP)
+    chk.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a setting, e.g. --set plant.substeps=2 (repeatable)")
+    chk.add_argument("--points", type=int, default=None, metavar="N",
+                     help="instants along the reference path (default: 5, the first at t = 0)")
+    _output_flags(chk)
     rep = sub.add_parser("reproduce", help="reproduce the paper's Figs. 2-4 with their data",
                          description="Run the paper's scenarios and write fig2-4.png, "
                                      "metrics.json and one folder of data per scenario.")
@@ -219,10 +235,17 @@ def cmd_run(args) -> int:
     check_location(out)
     prepare(scenario)  # every mistake refused before anything is said or created
     announce_compilation(args)
+    if args.check:  # an unstable loop is refused before anything is created
+        from .stability import UnstableError, check
+
+        report = check(scenario)
+        if not report.stable:
+            _say(f"sensorless: error: {UnstableError(report)}")
+            return EXIT_DIVERGED
     start = time.perf_counter()
     written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json", "metrics.json"]
     with output_folder(out) as tmp:  # proves `out` writable, then swaps it in whole
-        result = with_invocation(simulate(scenario), args)
+        result = with_invocation(simulate(scenario, check=False), args)  # checked above
         elapsed = time.perf_counter() - start
         result.write_files(tmp)
         metrics = summary(result)
@@ -270,7 +293,7 @@ def cmd_reproduce(args) -> int:
         for i, (name, scenario) in enumerate(paper.items()):
             progress(args, f"[{i + 1}/{len(paper)}] running {name}")
             start = time.perf_counter()
-            result = with_invocation(simulate(scenario), args)
+            result = with_invocation(simulate(scenario, check=False), args)  # checked above
             result.save(tmp / name)
             if not result.complete:
                 (tmp / "PARTIAL").write_text(f"PARTIAL: {name}: {result.status}; the later "
@@ -318,7 +341,28 @@ def cmd_compare(args) -> int:
     return command(args)
 
 
-COMMANDS = {"list": cmd_list, "run": cmd_run, "reproduce": cmd_reproduce, "compare": cmd_compare}
+def cmd_check(args) -> int:
+    from .stability import POINTS, check
+
+    scenario = scenarios.load(args.scenario, args.overrides)
+    points = POINTS if args.points is None else args.points
+    if not (isinstance(points, int) and 1 <= points <= 1000):
+        raise ConfigError("--points", points, "allowed: a whole number from 1 to 1000")
+    from .simulate import prepare
+
+    prepare(scenario)  # every mistake refused before anything is said
+    announce_compilation(args)
+    report = check(scenario, points)
+    if args.json:
+        print(json.dumps(jsonable(report.as_dict()), indent=2))
+    else:
+        say(args, f"{scenario.name}: the closed loop linearised at rest on the reference path "
+                  f"(rates 1/s, > 0 grows; frequencies Hz)", report.table())
+    return 0 if report.stable else EXIT_DIVERGED
+
+
+COMMANDS = {"list": cmd_list, "run": cmd_run, "check": cmd_check, "reproduce": cmd_reproduce,
+            "compare": cmd_compare}
 
 
 def _register_extra(sub):

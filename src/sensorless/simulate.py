@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import controllers, observers
+from . import controllers, gains, observers
 from .config import Scenario
 from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
@@ -223,8 +223,8 @@ def _check_gpi_speed(scenario):
     """|1 + T p| < 1 (forward Euler, see observers.gpi) needs |p| T < 2 for every pole p:
     refuse faster poles before designing with them (their polynomial would overflow)."""
     obs, T = scenario.observer, scenario.control_period
-    if obs.kind != "gpi" or obs.gains is not None:
-        return
+    if obs.kind != "gpi" or obs.gains is not None or (obs.poles is None and obs.omega0 is None):
+        return  # an omitted omega0 is designed within the bound (gains.py)
     field, given = (("observer.poles", list(obs.poles)) if obs.poles is not None
                     else ("observer.omega0", obs.omega0))
     magnitudes = np.abs(np.asarray(obs.poles if obs.poles is not None else [obs.omega0], float))
@@ -304,6 +304,11 @@ def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
         name = "even_factor" if definite(odd_only) else "odd_factor"
         raise ConfigError(f"plant.parameter_change.{name}", getattr(change, name),
                           "gives an inertia matrix that is not positive definite")
+    # omitted gains designed from the model at the start pose and the period (gains.py);
+    # the prepared scenario states every gain the loop runs with
+    scenario = gains.resolve(scenario, robot, references, p_believed, designed=lambda: _reuse(
+        shared, ("designed gains", path_key, scenario.model_error), lambda: gains.design(
+            robot, references, p_believed, scenario.control_period)))
     path = references.q_des[:: max(1, len(t) // 50)]  # ~50 poses along the path suffice
     lam_max = float(np.max(np.abs(references.lam_des)))
     if scenario.plant.engine == "builtin":  # the RK4 plant's resolution (MuJoCo: its own)
@@ -490,12 +495,20 @@ def divergence_message(status, joint, t, q, qd, lam) -> str:
             f"q = {np.round(q, 4).tolist()} rad, qd = {np.round(qd, 4).tolist()} rad/s")
 
 
-def simulate(scenario: Scenario) -> Result:
+def simulate(scenario: Scenario, *, check: bool = True) -> Result:
     """Run one scenario in the compiled closed loop and return its Result.
 
+    check: first run the stability check (`stability.check`: the loop linearised along
+    the reference path) and refuse a loop it finds unstable with `stability.UnstableError`
+    (one line naming the mode's joints and growth rate); False runs it anyway. The verdict
+    is kept for the scenario, so repeated runs check once.
     A run that diverges stops at once; the Result then holds what was computed up to that
     instant, with complete=False and a status naming the time, quantity and value.
     """
+    if check:
+        from .stability import require_stable
+
+        require_stable(scenario)
     if isinstance(scenario, Scenario) and scenario.plant.engine == "mujoco":  # loaded only when asked for
         from .mujoco_plant import simulate_mujoco
 

@@ -17,12 +17,20 @@ and dF are in R^m, P = J_phi^+ J_phi and Q = I - P (eq. 5): each J_phi^T term is
 over the m rows, and the projections solve with the m x m J_phi J_phi^T (for m = 1 the
 paper's formulas, computed as before).
 
+K_d is a symmetric positive-definite matrix: its diagonal (per-joint gains, the paper's
+form) and, where it couples joints, its off-diagonal part (`gains.design` makes K_d a
+multiple of H(q) at the start, the same rate in every direction of H). Omitted gains are
+designed from the arm's model and the control period when the scenario is prepared
+(`sensorless.gains`).
+
 State layout: state[0:n_params] = p_hat, state[n_params:n_params + m] = dF (N s).
-Parameter layout: K_d (n), L (n), eta, mu, Gamma^-1 (n_params).
+Parameter layout: K_d's diagonal (n), L (n), eta, mu, Gamma^-1 (n_params), K_d's
+off-diagonal part (n x n row-major, zero diagonal; all zeros for a diagonal K_d).
 """
 
 from __future__ import annotations
 
+import math
 from collections import namedtuple
 from dataclasses import dataclass
 
@@ -50,13 +58,24 @@ def work_size(n: int, n_params: int, task_dim: int = 3, pose_size: int = 3, m: i
         m * m + m if m > 1 else 0)
 
 
+# spec §8: the paper's gains for its arm, the A465 (what `params()` uses for omitted gains
+# when no arm is given; an arm's omitted gains are designed, `sensorless.gains`)
+PAPER_K_D = (20.0, 10.0, 2.0)
+PAPER_L = (20.0, 20.0, 20.0)
+PAPER_GAMMA_INV = (0.5,) * 8 + (5.0,) * 4 + (1.0,) * 3
+
+
 @register("controller", "adaptive-hybrid")
 @dataclass(frozen=True)
 class AdaptiveHybridGains(ControllerConfig):
-    """The paper's controller, eqs. (28)-(32); defaults from spec §8 (the A465's).
+    """The paper's controller, eqs. (28)-(32).
 
-    K_d: N m s/rad per joint; L: 1/s per joint; eta: rad/(N s^2) scale of the force
-    integral in qd_r; mu: 1/s; Gamma_inv: adaptation rates per parameter (0 = off).
+    K_d: N m s/rad, per joint (a list, the diagonal), one number for every joint, or a
+    symmetric positive-definite n x n matrix (a list of rows); L: 1/s per joint (or one
+    number); eta: rad/(N s^2) scale of the force integral in qd_r; mu: 1/s; Gamma_inv:
+    adaptation rates per parameter (or one number; 0 = off). K_d, L and Gamma_inv left
+    out (None) are designed from the arm's model at the start pose and the control period
+    when the scenario is prepared (`sensorless.gains`; on the A465 they are spec §8's).
     """
 
     LABEL = "adaptive hybrid position/force (eqs. 28-32)"
@@ -64,21 +83,17 @@ class AdaptiveHybridGains(ControllerConfig):
     CONSTRAINTS = 2  # m its kernel is written for (any; 2 is the most a surface kind has)
 
     kind: str = "adaptive-hybrid"
-    K_d: tuple = (20.0, 10.0, 2.0)
-    L: tuple = (20.0, 20.0, 20.0)
+    K_d: object = None
+    L: object = None
     eta: float = 0.02
     mu: float = 10.0
-    Gamma_inv: tuple = (0.5,) * 8 + (5.0,) * 4 + (1.0,) * 3
+    Gamma_inv: object = None
 
     def __post_init__(self):
         super().__post_init__()
-        for name in ("K_d", "L"):
-            validate.numbers_list(self, name, minimum=0.0, strict=True,
-                                  allowed="allowed: finite positive numbers (a positive-definite "
-                                          "diagonal gain)")
-        validate.numbers_list(self, "Gamma_inv", minimum=0.0,
-                              allowed="allowed: finite non-negative (0 switches adaptation off) "
-                                      "numbers (a positive-definite diagonal gain)")
+        gain_field(self, "K_d", positive=True, matrix=True)
+        gain_field(self, "L", positive=True)
+        gain_field(self, "Gamma_inv", positive=False)
         validate.nonnegative(self, "eta", "mu")
 
     def build(self, robot, p_hat0, constraints=1):
@@ -86,13 +101,24 @@ class AdaptiveHybridGains(ControllerConfig):
 
     def validate(self, n, n_params):
         for name, size in (("K_d", n), ("L", n), ("Gamma_inv", n_params)):
-            values = np.asarray(getattr(self, name), float)
+            given = getattr(self, name)
+            values = np.asarray(given, float)
+            if name == "K_d" and values.ndim == 2:
+                if values.shape != (n, n):
+                    raise ConfigError("controller.K_d", _plain(given),
+                                      f"expected {n} numbers, one number, or a {n} x {n} matrix")
+                if not (np.all(np.isfinite(values)) and np.array_equal(values, values.T)
+                        and np.linalg.eigvalsh(values)[0] > 0):
+                    raise ConfigError("controller.K_d", _plain(given),
+                                      "allowed: a symmetric positive-definite matrix")
+                continue
             if values.shape != (size,):
-                raise ConfigError(f"controller.{name}", list(getattr(self, name)), f"expected {size} numbers")
+                raise ConfigError(f"controller.{name}", _plain(given),
+                                  f"expected {size} numbers (or one number for all)")
             positive = values >= 0 if name == "Gamma_inv" else values > 0
             if not np.all(np.isfinite(values) & positive):
                 allowed = "non-negative (0 switches adaptation off)" if name == "Gamma_inv" else "positive"
-                raise ConfigError(f"controller.{name}", list(getattr(self, name)),
+                raise ConfigError(f"controller.{name}", _plain(given),
                                   f"allowed: finite {allowed} numbers (a positive-definite diagonal gain)")
         for name in ("eta", "mu"):
             value = getattr(self, name)
@@ -100,7 +126,66 @@ class AdaptiveHybridGains(ControllerConfig):
                 raise ConfigError(f"controller.{name}", value, "allowed: a finite number >= 0")
 
     def params(self) -> np.ndarray:
-        return np.concatenate([self.K_d, self.L, [self.eta, self.mu], self.Gamma_inv]).astype(float)
+        """The kernel's parameters (layout above). Omitted gains: the A465's (spec §8);
+        one number: that value on every joint / parameter."""
+        K_d = PAPER_K_D if self.K_d is None else self.K_d
+        L = PAPER_L if self.L is None else self.L
+        Gamma_inv = PAPER_GAMMA_INV if self.Gamma_inv is None else self.Gamma_inv
+        K = np.asarray(K_d, float)
+        n = K.shape[0] if K.ndim else np.asarray(L, float).size
+        if K.ndim == 0:
+            K = np.full(n, float(K))
+        L = np.broadcast_to(np.asarray(L, float), (n,))
+        diagonal = np.diagonal(K).copy() if K.ndim == 2 else K
+        coupling = K - np.diag(diagonal) if K.ndim == 2 else np.zeros((n, n))
+        Gamma_inv = np.atleast_1d(np.asarray(Gamma_inv, float))
+        return np.concatenate([diagonal, L, [self.eta, self.mu], Gamma_inv,
+                               coupling.ravel()]).astype(float)
+
+
+def _plain(value):
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def gain_field(obj, name, *, positive, matrix=False):
+    """A gain field: None (designed), one number, a list of numbers, or (matrix) a list of
+    equally long lists of numbers. Normalised to a float or (nested) tuples of floats."""
+    value = getattr(obj, name)
+    field = validate.path(obj, name)
+    what = ("positive" if positive else "non-negative (0 switches adaptation off)")
+    shape = "one number or a list of finite numbers" + (" or a matrix (a list of rows)" if matrix else "")
+    if value is None:
+        return
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)) and value and all(isinstance(v, (list, tuple, np.ndarray))
+                                                          for v in value) and matrix:
+        rows = [list(v) for v in value]
+        if len({len(r) for r in rows}) != 1 or len(rows) != len(rows[0]):
+            raise ConfigError(field, _plain(value), "expected a square matrix (n lists of n numbers)")
+        numbers = [x for r in rows for x in r]
+    elif isinstance(value, (list, tuple)):
+        rows, numbers = None, list(value)
+    else:
+        rows, numbers = None, [value]
+    if not numbers or not all(validate._is_number(x) and math.isfinite(float(x)) for x in numbers):
+        raise ConfigError(field, _plain(value), f"expected {shape}")
+    floats = [float(x) for x in numbers]
+    if not isinstance(value, (list, tuple)):
+        if not (floats[0] > 0 if positive else floats[0] >= 0):
+            raise ConfigError(field, value, f"allowed: a finite {what} number")
+        validate._set(obj, name, floats[0])
+        return
+    if rows is None:
+        if not all(x > 0 if positive else x >= 0 for x in floats):
+            raise ConfigError(field, _plain(value), f"allowed: finite {what} numbers (a "
+                                                    "positive-definite diagonal gain)")
+        validate._set(obj, name, tuple(floats))
+        return
+    n = len(rows)
+    validate._set(obj, name, tuple(tuple(floats[i * n:(i + 1) * n]) for i in range(n)))
 
 
 def initial_state(p_hat0, constraints=1) -> np.ndarray:
@@ -268,8 +353,14 @@ def adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
             qd_r[j] += eta * J_phi[r * n + j] * dF  # (28)
             s[j] -= eta * J_phi[r * n + j] * dF  # (29)
             qdd_r[j] += eta * (J_phi_dot[r * n + j] * dF + J_phi[r * n + j] * dlam)
-    for i in range(n):  # (31)
+    for i in range(n):  # (31): -K_d s, its diagonal first (the paper's per-joint form)
         tau[i] = -params[i] * s[i]
+    K_off = G + n_p  # K_d's off-diagonal part, row-major (zeros for a diagonal K_d)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += params[K_off + i * n + j] * s[j]
+        tau[i] -= acc
     for r in range(m):
         force = component(lam_des, r) - mu * state[n_p + r]
         for i in range(n):

@@ -35,6 +35,7 @@ from ..kinds import implement, register
 from ..robots import interface as rb
 from ..surfaces import constraint_jacobian, projectors
 from . import ControllerConfig, control
+from . import adaptive_hybrid
 from .adaptive_hybrid import AdaptiveHybridGains, initial_state
 
 PDPI = namedtuple("PDPI", "params state work")
@@ -53,8 +54,8 @@ class PDPIConfig(ControllerConfig):
     LABEL = "orthogonalised PD position / PI force + gravity compensation"
 
     kind: str = "pd-pi"
-    K_d: tuple = AdaptiveHybridGains.K_d
-    L: tuple = AdaptiveHybridGains.L
+    K_d: tuple = adaptive_hybrid.PAPER_K_D
+    L: tuple = adaptive_hybrid.PAPER_L
     mu: float = AdaptiveHybridGains.mu
     # the proportional force loop closes through the observer's lag; with GPI k=2 at
     # 50 rad/s it diverges from force_kp ~ 4 on paper-fig2-3, so 0.5 leaves a margin of 8.

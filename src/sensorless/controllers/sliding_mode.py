@@ -126,7 +126,7 @@ def sliding_mode_control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_
     n = y.shape[0]
     params, state, own = controller.params, controller.state, controller.own
     n_p = state.shape[0] - 1
-    base = 2 * n + 2 + n_p
+    base = 2 * n + 2 + n_p + n * n  # after the paper kernel's parameters (K_d's coupling last)
     K_s = params[base:base + n]
     layer = params[base + n]
     m = own.shape[0]

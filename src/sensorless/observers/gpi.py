@@ -155,7 +155,9 @@ _cached_design_params = lru_cache(maxsize=256)(_design_params)
 @dataclass(frozen=True)
 class GPIConfig(DisturbanceObserverConfig):
     """The GPI observer (spec §7): order k (1-4), poles all at -omega0 (rad/s) unless
-    `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given."""
+    `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given. omega0
+    left out (None) is designed from the control period (`sensorless.gains`: 0.05 / T,
+    50 rad/s at 1 kHz; the A465's is the paper's 50 rad/s)."""
 
     LABEL = "GPI observer (eqs. 15-17, 25)"
     DISTURBANCE_TORQUE = True  # H_m z_hat is the lumped disturbance torque (eq. 10)
@@ -163,7 +165,7 @@ class GPIConfig(DisturbanceObserverConfig):
 
     kind: str = "gpi"
     order: int = 2
-    omega0: float = 50.0
+    omega0: float | None = None
     poles: tuple | None = None
     gains: tuple | None = None
 
@@ -171,7 +173,8 @@ class GPIConfig(DisturbanceObserverConfig):
         super().__post_init__()
         order = validate.integer(self, "order", minimum=1, maximum=4,
                                  allowed="allowed: an integer from 1 to 4")
-        validate.positive(self, "omega0", allowed="allowed: a positive number of rad/s")
+        if self.omega0 is not None:
+            validate.positive(self, "omega0", allowed="allowed: a positive number of rad/s")
         poles = validate.poles_list(self, "poles")
         gains = validate.numbers_list(self, "gains", optional=True)
         if poles is not None and len(poles) != order + 2:
@@ -188,6 +191,8 @@ class GPIConfig(DisturbanceObserverConfig):
             placement = "gains " + ", ".join(f"{g:g}" for g in self.gains)
         elif self.poles is not None:
             placement = "poles " + ", ".join(f"{p:g}" for p in self.poles)
+        elif self.omega0 is None:
+            placement = "ω₀ designed from the period"
         else:
             placement = f"ω₀ = {self.omega0:g} rad/s"
         return f"GPI observer k = {self.order}, {placement}"
@@ -198,7 +203,11 @@ class GPIConfig(DisturbanceObserverConfig):
 
 def build(config, robot, control_period, q0) -> GPIObserver:
     """The observer's bundle from an ObserverConfig (spec §7)."""
-    key = (robot.n, config.order, config.omega0, config.poles, config.gains, control_period)
+    omega0 = config.omega0
+    if omega0 is None:  # not resolved by prepare (a bundle built directly): the designed value
+        from ..gains import default_omega0
+        omega0 = default_omega0(robot, control_period)
+    key = (robot.n, config.order, omega0, config.poles, config.gains, control_period)
     try:
         params = _cached_design_params(*key).copy()
     except TypeError:  # unhashable poles or gains (lists from hand-made config): no reuse

@@ -1,0 +1,82 @@
+"""The stability check (sensorless.stability): its verdict and growth rate against the
+simulation of the same loop, the parameter directions it splits off, the refusal, the CLI."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sensorless import scenarios, stability
+from sensorless.cli import main
+from sensorless.simulate import prepare, simulate
+
+# The A465 of paper-fig2-3 with joint 3's damping gain 30x the paper's: K_d,3 T / H_33
+# beyond the discrete bound 2 of the s-dynamics at the 1 ms period (H_33 = 0.023 kg m^2).
+FAST = (20.0, 10.0, 60.0)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return dataclasses.replace(scenarios.load("paper-fig2-3"), duration=1.0)
+
+
+@pytest.fixture(scope="module")
+def fast(paper):
+    return dataclasses.replace(paper, controller=dataclasses.replace(paper.controller, K_d=FAST))
+
+
+@pytest.fixture(scope="module")
+def fast_report(fast):
+    return stability.check(fast)
+
+
+def test_the_papers_loop_is_stable_with_its_parameter_directions_split_off(paper):
+    """paper-fig2-3: every mode decays; of the 15 parameter estimates, eq. (32) moves only
+    the 3 directions Gamma^-1 Y^T spans (rank <= n), the other 12 are conserved (exact
+    eigenvalue 1, split off and counted as neutral)."""
+    report = stability.check(paper)
+    assert report.stable
+    for point in report.points:
+        assert point.growing.rate < 0.0 and point.settled
+        assert point.neutral >= 12
+        assert point.spectral_radius < 1.0
+
+
+def test_a_gain_beyond_the_discrete_bound_is_predicted_and_diverges(fast, fast_report):
+    """The check names joint 3 and a growth rate; the simulation diverges at once, its
+    joint 3 speed growing at the rate predicted at t = 0 (least-squares slope of log
+    abs(qd_3) over the last two thirds of the samples before the divergence, within 10 %:
+    the start-up transient and the loop's nonlinearity near plant.max_joint_speed)."""
+    assert not fast_report.stable
+    mode = fast_report.points[0].growing
+    assert mode.joints == (2,) and mode.rate > 100.0
+    assert mode.frequency == pytest.approx(500.0)  # a real negative eigenvalue: Nyquist
+    with pytest.raises(stability.UnstableError, match=r"growing at \+.* in joints 3 "):
+        simulate(fast)
+    run = simulate(fast, check=False)
+    assert not run.complete and "qd3" in run.status
+    speed = np.abs(run.qd[:, 2])
+    k = np.arange(len(speed) // 3, len(speed) - 1)
+    slope = np.polyfit(run.t[k], np.log(speed[k]), 1)[0]
+    assert slope == pytest.approx(mode.rate, rel=0.10)
+
+
+def test_the_refusal_is_one_line(fast_report):
+    line = fast_report.refusal()
+    assert "\n" not in line and "--no-check" in line and "joints" in line
+
+
+def test_check_command_exit_status(fast, tmp_path, capsys):
+    """`sensorless check` prints its table and exits 0 (stable) or 3 (unstable); `run`
+    refuses an unstable loop with exit 3 and writes nothing; --no-check runs it."""
+    assert main(["check", "paper-fig2-3", "--set", "duration=1.0", "--points", "2"]) == 0
+    assert "stable" in capsys.readouterr().out
+    override = "controller.K_d=[20.0, 10.0, 60.0]"
+    assert main(["check", "paper-fig2-3", "--set", "duration=1.0", "--set", override]) == 3
+    out = tmp_path / "run"
+    assert main(["run", "paper-fig2-3", "--set", "duration=1.0", "--set", override,
+                 "--out", str(out), "--no-plots", "-q"]) == 3
+    assert "stability check" in capsys.readouterr().err and not out.exists()
+    assert main(["run", "paper-fig2-3", "--set", "duration=1.0", "--set", override,
+                 "--out", str(out), "--no-plots", "-q", "--no-check"]) == 3  # it diverges
+    assert (out / "PARTIAL").exists()

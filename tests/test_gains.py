@@ -27,7 +27,7 @@ def panda():
 
 
 def test_designed_damping_has_one_rate_in_every_direction_of_H(panda):
-    """K_d = kappa H(q_0): the s-dynamics H s' = -K_d s decay at kappa = 0.025 / T in every
+    """K_d = kappa H(q_0): the s-dynamics H s' = -K_d s decay at kappa = 0.05 / T in every
     direction (the generalised eigenvalues of (K_d, H)); the per-joint rule K_d = 25 H_jj
     the Panda shipped with gave 1.6 / T in the nearly coaxial joints 1/3 self-motion."""
     sc, robot = panda.scenario, panda.robot

@@ -9,7 +9,7 @@ a saved run's scenario.toml) states every gain the loop ran with. The rule
     omega0   = OBSERVER_RATE / T          GPI poles, all at -omega0 (50 rad/s at 1 kHz)
     K_d      = (DAMPING_RATE / T) H(q_0)  the s-dynamics H s' = -K_d s decay at the same
                                           rate kappa = DAMPING_RATE / T in every direction
-                                          of H (25 1/s at 1 kHz), a matrix
+                                          of H (50 1/s at 1 kHz), a matrix
     L        = POSITION_RATE / T          per joint (20 1/s at 1 kHz)
     Gamma^-1_c = gamma / |Y_c|^2          per parameter: |Y_c|^2 the mean square of the
                                           regressor's column c along the reference path
@@ -21,8 +21,11 @@ a saved run's scenario.toml) states every gain the loop ran with. The rule
 
 q_0 is the reference's first pose and H the controller's model (its believed parameters).
 The rates are fractions of the forward-Euler bound 2 / T of a first-order loop: omega0 T =
-0.05 (1/40 of it), kappa T = 0.025, L T = 0.02, so the controller's loop is twice as slow
-as the observer that feeds it its velocity. The paper's arm (the A465) keeps the paper's
+kappa T = 0.05 (1/40 of it), L T = 0.02: the controller's s-dynamics are no faster than the
+observer that feeds them their velocity, and the adaptation (rate kappa / 12.5) is slower
+than both. Measured on the Panda's circle with drive armature 0.1 kg m^2 and damping
+1 N m s/rad the model lacks (docs/spatial.md): kappa T = 0.025 tracked the force to 0.55 N
+with the adaptation at 0.08 kappa and to 2.7 N at 0.25 kappa; 0.05 with 0.08 to 0.43 N. The paper's arm (the A465) keeps the paper's
 own gains (spec §8) where a scenario leaves them out.
 
 Scalars: one number wherever a per-joint or per-parameter list is allowed stands for that
@@ -39,9 +42,9 @@ import numpy as np
 from .errors import ConfigError
 
 OBSERVER_RATE = 0.05  # omega0 T
-DAMPING_RATE = 0.025  # kappa T, kappa the rate of the s-dynamics in every direction of H
+DAMPING_RATE = 0.05  # kappa T, kappa the rate of the s-dynamics in every direction of H
 POSITION_RATE = 0.02  # L T
-ADAPTATION_SHARE = 0.25  # sqrt of the adaptation's largest rate^2, as a share of kappa
+ADAPTATION_SHARE = 0.08  # sqrt of the adaptation's largest rate^2, as a share of kappa
 UNEXCITED = 1e-6  # a regressor column below this share of the largest (mean square) is not adapted
 PATH_SAMPLES = 25  # poses of the reference at which the regressor columns are measured
 

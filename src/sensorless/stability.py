@@ -45,6 +45,7 @@ GROWTH_TOL = 0.05  # 1/s: modes growing slower (e-fold in > 20 s) count as not u
 NEUTRAL_TOL = 1e-3  # 1/s: modes this close to abs(mu) = 1 are reported as neutral
 STEP = 1e-6  # relative central-difference step (truncation ~1e-12, round-off ~1e-10)
 CONSERVED_TOL = 1e-9  # singular values of (p_hat rows of A - I) below this: conserved
+DEAD_BEAT = 1e-9  # abs(mu) below this: a state the next period overwrites (not a mode)
 JOINT_SHARE = 0.3  # a joint is named in a mode whose q-component is >= this share of the largest
 
 
@@ -317,7 +318,10 @@ def _analyse(A, period, n, T, t, settled, n_params) -> PointResult:
     neutral = np.abs(rates) < NEUTRAL_TOL
     live = np.flatnonzero(~neutral) if np.any(~neutral) else np.arange(len(mus))
     grow = live[np.argmax(rates[live])]
-    fast = live[np.argmin(rates[live])]
+    # the fastest decaying mode that moves at all (states a period overwrites, such as the
+    # torque applied, have mu = 0 exactly)
+    moving = live[np.abs(mus[live]) > DEAD_BEAT] if np.any(np.abs(mus[live]) > DEAD_BEAT) else live
+    fast = moving[np.argmin(rates[moving])]
     return PointResult(
         t=float(t), spectral_radius=float(np.max(np.abs(mus[live]))),
         growing=_mode(mus[grow], back(vectors[:, [grow]])[:, 0], labels, n, T),

@@ -3,14 +3,18 @@
     python benchmarks/stability_study.py [--members 100] [--seed 24] [--out benchmarks/stability_study.json]
 
 Each member is one arm's scenario (the A465 of paper-fig2-3, the Panda of
-panda-table-circle, the UR5 of ur5-sphere-arc), 5 s, with random gains (the designed or
+panda-table-circle, the UR5 of ur5-table-circle, the Kinova Jaco2 of kinova-table-circle),
+10 s, with random gains (the designed or
 spec gains scaled: K_d x 0.2-100 or the per-joint rule K_d = 25 1/s x H_jj, L x 0.25-8,
 omega0 x 0.3-4, Gamma^-1 x 0.01-100 or off) and a plant with random drive armature
 (0-0.2 kg m^2) and viscous damping (0-2 N m s/rad) per joint that the model does not
-have. The check (`stability.check`) says stable or unstable; the simulation (check=False)
-completes or diverges (non-finite, a joint faster than plant.max_joint_speed, a force
-beyond plant.max_force). The result JSON lists every member and the agreement; the check's
-time per member is its wall time on this host (load printed), not a benchmark.
+have. The check (`stability.check`) says stable or unstable. The simulation (check=False)
+is unstable if it diverges (non-finite, a joint faster than plant.max_joint_speed, a force
+beyond plant.max_force) or if its joint error grows at rest: max abs(q - q_des) over
+9-10 s above 1e-6 rad and more than GROWTH_RATIO times that over 6-7 s (a growth rate
+above ln(GROWTH_RATIO) / 3 s = 0.1 1/s: a mode growing more slowly from the start-up's
+excitation shows in neither within 10 s). The result JSON lists every member and the
+agreement; the check's time per member is its wall time on this host (load printed).
 """
 
 from __future__ import annotations
@@ -28,8 +32,10 @@ import numpy as np
 from sensorless import scenarios, stability
 from sensorless.simulate import prepare, simulate
 
-ARMS = ("paper-fig2-3", "panda-table-circle", "ur5-sphere-arc")
-DURATION = 5.0
+ARMS = ("paper-fig2-3", "panda-table-circle", "ur5-table-circle", "kinova-table-circle")
+DURATION = 10.0
+GROWTH_RATIO = 1.35  # error at 9-10 s over that at 6-7 s: growth rate ln(1.35) / 3 s = 0.1 1/s
+GROWTH_FLOOR = 1e-6  # rad: errors below this are round-off, not a mode
 
 
 def log_uniform(rng, low, high):
@@ -91,22 +97,34 @@ def main(argv=None):
         seconds = time.perf_counter() - start
         run = simulate(sc, check=False)
         worst = report.worst.growing
+        ratio = None
+        if run.complete:
+            error = np.max(np.abs(np.asarray(run.q) - np.asarray(run.q_des)), axis=1)
+            early = error[(run.t >= 6.0) & (run.t < 7.0)].max()
+            late = error[run.t >= 9.0].max()
+            ratio = float(late / early) if early > 0 else float("inf")
+        grows = ratio is not None and ratio > GROWTH_RATIO and late > GROWTH_FLOOR
+        sim_stable = run.complete and not grows
         row = {**settings, "check_stable": report.stable, "growth_rate": worst.rate,
                "frequency_Hz": worst.frequency, "joints": [j + 1 for j in worst.joints],
                "simulation_complete": run.complete, "status": run.status,
-               "check_seconds": seconds, "agree": report.stable == run.complete}
+               "error_growth_ratio": ratio, "simulation_stable": sim_stable,
+               "check_seconds": seconds, "agree": report.stable == sim_stable}
         rows.append(row)
         print(i, settings["arm"], "check", "stable" if report.stable else "UNSTABLE",
-              f"{worst.rate:+.3g}/s", "sim", "complete" if run.complete else run.status[:40],
+              f"{worst.rate:+.3g}/s", "sim", ("complete" if run.complete else run.status[:40]),
+              "" if ratio is None else f"growth x{ratio:.3g}",
               "" if row["agree"] else "DISAGREE", flush=True)
     judged = [r for r in rows if "agree" in r]
-    diverged = [r for r in judged if not r["simulation_complete"]]
+    diverged = [r for r in judged if not r["simulation_stable"]]
     summary = {
         "members": len(rows), "judged": len(judged),
         "agreement": sum(r["agree"] for r in judged) / max(1, len(judged)),
-        "diverging": len(diverged),
-        "diverging_predicted": sum(not r["check_stable"] for r in diverged),
-        "false_alarms": sum((not r["check_stable"]) and r["simulation_complete"] for r in judged),
+        "unstable_in_simulation": len(diverged),
+        "diverging": sum(not r["simulation_complete"] for r in judged),
+        "unstable_predicted": sum(not r["check_stable"] for r in diverged),
+        "diverging_predicted": sum(not r["check_stable"] for r in judged if not r["simulation_complete"]),
+        "false_alarms": sum((not r["check_stable"]) and r["simulation_stable"] for r in judged),
         "check_seconds_median": float(np.median([r["check_seconds"] for r in judged])) if judged else None,
         "load_average": os.getloadavg()[0], "seed": args.seed, "duration_s": DURATION,
         "growth_tolerance": stability.GROWTH_TOL,

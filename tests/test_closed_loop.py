@@ -326,7 +326,7 @@ DIVERGENT = {
 @pytest.mark.parametrize("name", DIVERGENT)
 def test_divergence_is_reported_with_truncated_arrays(name):
     sc, quantity = DIVERGENT[name]
-    result = simulate(sc)
+    result = simulate(sc, check=False)  # the stability check would refuse it before the run
     assert result.complete is False
     assert "diverged at t =" in result.status and quantity in result.status
     n_done = len(result.t)

@@ -48,7 +48,7 @@ def test_designed_adaptation_rate_is_a_share_of_the_damping_rate(panda):
     kappa; parameters whose column the motion does not excite are not adapted."""
     sc, robot = panda.scenario, panda.robot
     G = np.asarray(sc.controller.Gamma_inv)
-    sizes, Ys = gains.column_sizes(robot, panda.references)
+    sizes, Ys = gains.column_sizes(robot, panda.references, gains.motion_time(sc))
     M = np.einsum("kic,c,kjc->ij", Ys, G, Ys) / len(Ys)
     H0 = robot.H(panda.references.q_des[0], panda.p_believed)
     rate = np.sqrt(np.max(np.linalg.eigvals(np.linalg.solve(H0, M)).real))

@@ -80,3 +80,19 @@ def test_check_command_exit_status(fast, tmp_path, capsys):
     assert main(["run", "paper-fig2-3", "--set", "duration=1.0", "--set", override,
                  "--out", str(out), "--no-plots", "-q", "--no-check"]) == 3  # it diverges
     assert (out / "PARTIAL").exists()
+
+
+@pytest.mark.parametrize("K_d3, armature, damping", [
+    (2.0, 0.0, 0.0), (2.0, 0.1, 1.0), (60.0, 0.0, 0.0), (60.0, 0.0, 1.0), (60.0, 0.1, 0.0),
+    (60.0, 0.02, 0.5)])
+def test_the_verdict_agrees_with_the_simulation(paper, K_d3, armature, damping):
+    """A small version of benchmarks/stability_study.py on the A465: joint 3's damping gain
+    at the paper's value or beyond the discrete bound of the model's inertia, on plants with
+    drive armature and damping the model lacks (armature raises the true inertia, and so
+    the bound: K_d,3 = 60 is stable on 0.1 kg m^2 more). Stable <=> the 1 s run completes."""
+    sc = dataclasses.replace(
+        paper, controller=dataclasses.replace(paper.controller, K_d=(20.0, 10.0, K_d3)),
+        plant=dataclasses.replace(paper.plant, unmodelled=dataclasses.replace(
+            paper.plant.unmodelled, armature=armature, damping=damping)))
+    report = stability.check(sc)
+    assert report.stable == simulate(sc, check=False).complete

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from . import scenarios
 from .errors import ConfigError, printable
+from .stability import UnstableError
 from .outdir import OutputError, check_location, output_folder
 
 EXIT_USAGE = 2
@@ -436,6 +437,9 @@ def _main(argv=None) -> int:
     except ConfigError as exc:
         _say(f"sensorless: error: {exc}")
         return EXIT_USAGE
+    except UnstableError as exc:  # the stability check before a run (one line)
+        _say(f"sensorless: error: {exc}")
+        return EXIT_DIVERGED
     except BrokenPipeError:  # `sensorless list | head -1`: stop quietly
         _quiet_stdout()
         return EXIT_PIPE

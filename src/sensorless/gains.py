@@ -73,24 +73,35 @@ def default_omega0(robot, control_period) -> float:
     return 50.0 if is_paper_arm(robot) else OBSERVER_RATE / float(control_period)
 
 
-def path_samples(references, count=PATH_SAMPLES):
-    """Indices of `count` samples spread over the reference (its first and last included)."""
+def path_samples(references, count=PATH_SAMPLES, until=None):
+    """Indices of `count` samples spread over the reference (its first and last included),
+    or over its first `until` seconds (the motion: a run's rest after it adds nothing)."""
     n_steps = len(references.q_des)
+    if until is not None:
+        t = np.asarray(references.t)
+        n_steps = max(1, int(np.searchsorted(t, t[0] + until, side="right")))
     return np.unique(np.linspace(0, n_steps - 1, min(count, n_steps)).round().astype(int))
 
 
-def column_sizes(robot, references) -> np.ndarray:
+def motion_time(scenario):
+    """How long the reference moves (s): the task's or the planar trajectory's duration."""
+    task = scenario.task if scenario.task is not None else scenario.trajectory
+    return getattr(task, "duration", None)
+
+
+def column_sizes(robot, references, until=None) -> np.ndarray:
     """Mean square of each regressor column along the reference path, Y(q_des, qd_des,
     qd_des, qdd_des): the torque per unit of each parameter that the motion asks for."""
-    idx = path_samples(references)
+    idx = path_samples(references, until=until)
     Ys = np.array([robot.Y(references.q_des[k], references.qd_des[k], references.qd_des[k],
                            references.qdd_des[k]) for k in idx])  # (samples, n, n_p)
     return np.mean(Ys ** 2, axis=(0, 1)) * robot.n, Ys
 
 
-def design(robot, references, p_model, control_period) -> Design:
-    """The designed gains of `robot` for the path `references` (q_des[0] the start pose)
-    with model parameters p_model at control period T (rule: module docstring)."""
+def design(robot, references, p_model, control_period, until=None) -> Design:
+    """The designed gains of `robot` for the path `references` (q_des[0] the start pose,
+    moving for its first `until` seconds) with model parameters p_model at control period
+    T (rule: module docstring)."""
     T = float(control_period)
     q0 = references.q_des[0]
     H0 = robot.H(q0, p_model)
@@ -98,7 +109,7 @@ def design(robot, references, p_model, control_period) -> Design:
     K_d = kappa * 0.5 * (H0 + H0.T)
     omega0 = OBSERVER_RATE / T
     L = np.full(robot.n, POSITION_RATE / T)
-    sizes, Ys = column_sizes(robot, references)
+    sizes, Ys = column_sizes(robot, references, until)
     excited = sizes > UNEXCITED * np.max(sizes) if np.max(sizes) > 0 else np.zeros_like(sizes, bool)
     weights = np.where(excited, 1.0 / np.where(excited, sizes, 1.0), 0.0)
     # the adaptation's integral action Y Gamma^-1 Y^T, mean over the path, against H(q0)
@@ -141,7 +152,8 @@ def resolve(scenario, robot, references, p_model, designed=None):
     elif designed is not None:
         made = designed()
     else:
-        made = design(robot, references, p_model, scenario.control_period)
+        made = design(robot, references, p_model, scenario.control_period,
+                      motion_time(scenario))
     if isinstance(obs, GPIConfig) and obs.omega0 is None:
         obs = dataclasses.replace(obs, omega0=default_omega0(robot, scenario.control_period))
     if isinstance(ctrl, AdaptiveHybridGains):

@@ -348,7 +348,7 @@ def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
     # the prepared scenario states every gain the loop runs with
     scenario = gains.resolve(scenario, robot, references, p_believed, designed=lambda: _reuse(
         shared, ("designed gains", path_key, scenario.model_error), lambda: gains.design(
-            robot, references, p_believed, scenario.control_period)))
+            robot, references, p_believed, scenario.control_period, gains.motion_time(scenario))))
     path = references.q_des[:: max(1, len(t) // 50)]  # ~50 poses along the path suffice
     lam_max = float(np.max(np.abs(references.lam_des)))
     if scenario.plant.engine == "builtin":  # the RK4 plant's resolution (MuJoCo: its own)

@@ -10,7 +10,7 @@ compiled loop itself (`loop.closed_loop` run for one period from a state written
 arrays: the kernels of the run, no second derivation, no extra compilation) and
 differentiates it by central differences at `points` instants of the reference path.
 
-At each instant t_k the loop is first settled, for SETTLE_TIME with the reference held
+At each instant t_k the loop is first settled, for SETTLE_TIME (1 s) with the reference held
 at its pose q_des(t_k) (zero velocity, the force lam_des(t_k)), from the state the run's
 builders give at that pose: the linearisation is at the loop's equilibrium at rest on the
 path's pose. A = dx_{k+1}/dx_k there; its eigenvalues mu give each mode's growth rate
@@ -39,7 +39,8 @@ import numpy as np
 
 from .errors import SensorlessError
 
-SETTLE_TIME = 0.15  # s: the GPI's error (triple pole at -50 rad/s) decays to 1e-3 in 0.15 s
+SETTLE_TIME = 1.0  # s: the GPI's error decays in 0.15 s, the force integral and the groove's
+# two contacts take longer (settled 0.15 s, panda-groove showed a spurious +8 1/s mode)
 POINTS = 5  # instants along the reference path
 GROWTH_TOL = 0.05  # 1/s: modes growing slower (e-fold in > 20 s) count as not unstable
 NEUTRAL_TOL = 1e-3  # 1/s: modes this close to abs(mu) = 1 are reported as neutral

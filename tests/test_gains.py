@@ -74,9 +74,8 @@ def test_scalars_stand_for_every_joint_and_parameter(panda):
     ([[1.0, 0.0]], "square matrix"),
 ])
 def test_a_bad_matrix_is_refused_in_one_line(value, message):
-    config = ControllerConfig(K_d=value)
-    with pytest.raises(ConfigError, match=message) as err:
-        config.validate(2, 1)
+    with pytest.raises(ConfigError, match=message) as err:  # at construction or at build
+        ControllerConfig(K_d=value).validate(2, 1)
     assert "\n" not in str(err.value) and str(err.value).startswith("controller.K_d")
 
 

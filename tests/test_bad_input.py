@@ -152,7 +152,7 @@ def test_malformed_override(capsys, tmp_path):
     ("[observer]\norder = 2.0\n", "observer.order", "expected an integer"),
     ("duration = { seconds = 3 }\n", "duration", "expected a number"),
     ("duration = true\n", "duration", "expected a number"),
-    ('[controller]\nK_d = "twenty"\n', "controller.K_d", "expected one number, a list"),
+    ('[controller]\nK_d = "twenty"\n', "controller.K_d", "expected one number or a list"),
     ('[controller]\nK_d = [20, "10", 2]\n', "controller.K_d", "list of finite numbers"),
     ("plant = 3\n", "plant", "expected a table"),
     ("[sensing]\nseed = 1.5\n", "sensing.seed", "expected an integer"),

@@ -162,19 +162,20 @@ def _per_constraint(r, a, b):
 
 
 def test_panda_groove_bounds(groove_run):
-    """Measured at the commit that adds this test (max over the window, per flank):
-    slide 0.5-4.5 s force tracking 0.040 / 0.059 N, estimation 0.051 / 0.019 N, tool point
-    0.0033 mm, orientation 0.007 deg; at rest (4.5-6 s) below 1e-3 N. Bounds about 1.6x
-    the measured (rounding differs across platforms, not the physics)."""
+    """Measured with the designed gains (max over the window, per flank): slide 0.5-4.5 s
+    force tracking 0.037 N (the larger flank), estimation 0.082 / 0.038 N, tool point
+    0.016 mm, orientation 0.006 deg (with the earlier per-joint gains and Gamma_inv = 0.05:
+    0.040 / 0.059, 0.051 / 0.019 N, 0.0033 mm, 0.007 deg); at rest (4.5-6 s) below 1e-3 N.
+    Bounds about 1.6x the measured (rounding differs across platforms, not the physics)."""
     r = groove_run
     assert r.complete
     assert r.lam.shape == r.lam_hat.shape == r.lam_des.shape == r.phi.shape == (len(r.t), 2)
     assert np.all(r.lam_des == [15.0, 10.0])  # force.scale = [1.5, 1.0] on 10 N
     tracking, estimation = _per_constraint(r, 0.5, 4.5)
     assert np.all(tracking < [0.065, 0.095])
-    assert np.all(estimation < [0.085, 0.035])
+    assert np.all(estimation < [0.13, 0.061])
     slide = metrics.window_metrics(r, 0.5, 4.5)
-    assert slide["max_tip_position_error_mm"] < 0.006
+    assert slide["max_tip_position_error_mm"] < 0.026
     assert slide["max_abs_orientation_error_deg"] < 0.012
     tracking, estimation = _per_constraint(r, 4.5, 6.0)
     assert np.all(tracking < 1e-3) and np.all(estimation < 1e-3)

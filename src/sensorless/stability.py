@@ -278,9 +278,12 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
     settle = max(1, int(round(settle_time / T)))
     held = dataclasses.replace(prep, references=_frozen_references(prep.references, k, settle))
     args = loop_arguments(held, keep=False)
+    # the run's bounds on speed and force (plant.max_joint_speed, max_force) are limits a
+    # run is stopped at, not dynamics: lifted here, so that settling is not cut short
     args = args._replace(sensing=_ideal_sensing(args.sensing),
                          plant=args.plant._replace(change_step=0 if k >= prep.change_step
-                                                   else args.plant.change_step + 10 ** 9))
+                                                   else args.plant.change_step + 10 ** 9,
+                                                   max_joint_speed=math.inf, max_force=math.inf))
     period = _PeriodMap(args)
     x0 = period.get()
     _, status = period(x0)  # settle at rest on the pose

@@ -63,6 +63,9 @@ class PDPIConfig(ControllerConfig):
 
     def __post_init__(self):
         super().__post_init__()
+        for name, paper in (("K_d", adaptive_hybrid.PAPER_K_D), ("L", adaptive_hybrid.PAPER_L)):
+            if getattr(self, name) is None:  # carried over from a kind with designed gains
+                validate._set(self, name, paper)
         for name in ("K_d", "L"):
             validate.numbers_list(self, name, minimum=0.0, strict=True,
                                   allowed="allowed: finite positive numbers (a positive-definite "

@@ -100,7 +100,6 @@ def test_readme_links_stay_inside_the_repository():
     assert "docs/model.md" in links and "docs/scenario-reference.md" in links
 
 
-@pytest.mark.xfail(reason="needs designed default gains", strict=False)
 def test_readme_own_arm_scenario_runs_as_written(tmp_path):
     # README's "bring your own arm": four sections, no gains; run as the reader would
     # (shortened to 0.3 s, long enough to pass the observer's first samples)

@@ -211,7 +211,10 @@ def spec_s(robot, surface, config, case):
     Q = np.eye(3) - np.outer(J_phi, J_phi) / (J_phi @ J_phi)
     e = case["q"] - case["q_des"]
     edot = case["qd_hat"] - case["qd_des"]
-    return Q @ (edot + np.asarray(config.L) * e) - config.eta * J_phi * case["dF"]
+    from sensorless.controllers.adaptive_hybrid import PAPER_L
+
+    L = PAPER_L if config.L is None else config.L  # omitted: the paper's (spec §8) on the A465
+    return Q @ (edot + np.asarray(L) * e) - config.eta * J_phi * case["dF"]
 
 
 def paper_tau(robot, surface, config, case):

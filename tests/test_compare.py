@@ -64,7 +64,12 @@ def test_scenario_for_changes_only_the_observer_kind_order_and_the_controller():
     sc = scenario_for(base, Combination("gpi-k3", "pd-pi"))
     assert (sc.observer.kind, sc.observer.order, sc.controller.kind) == ("gpi", 3, "pd-pi")
     assert sc.observer.model == base.observer.model  # the scenario's model, never swapped
-    assert sc.plant == base.plant and sc.controller.K_d == base.controller.K_d
+    # the scenario's gains carried over: omitted (designed / the paper's at prepare) stays
+    # omitted, except that pd-pi reads an omitted K_d as the paper's
+    from sensorless.controllers.adaptive_hybrid import PAPER_K_D
+
+    assert sc.plant == base.plant
+    assert sc.controller.K_d == (base.controller.K_d or tuple(PAPER_K_D))
 
 
 def test_comparison_metrics_on_signals_with_known_values():

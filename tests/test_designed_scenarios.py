@@ -48,7 +48,7 @@ def test_the_old_per_joint_rule_on_real_drives_is_refused_and_diverges():
     mode = report.points[0].growing
     assert 0.5 < mode.rate < 10.0 and 1.0 < mode.frequency < 6.0
     with pytest.raises(stability.UnstableError):
-        simulate(old)
+        simulate(old, check=True)
     assert not simulate(old, check=False).complete
 
 

@@ -12,7 +12,7 @@ import pytest
 
 pytest.importorskip("pinocchio")
 
-from sensorless import scenarios  # noqa: E402
+from sensorless import scenarios, stability  # noqa: E402
 from sensorless.errors import ConfigError  # noqa: E402
 from sensorless.loop import closed_loop  # noqa: E402
 from sensorless.observers import identified  # noqa: E402
@@ -109,3 +109,18 @@ def test_drive_columns_follow_the_model():
         args = loop_arguments(prepare(sc))
         closed_loop(args)
         assert len(identified.theta(args.observer)) == n_p + n + drives * n
+
+
+def test_a_loop_too_large_to_linearise_is_reported_not_checked(ur5):
+    # online identification on an arm in 3-D holds an information matrix of ~1e4 numbers:
+    # the check says so in one line (and how large) instead of an N x N eigenproblem of
+    # hours; simulate() runs it with a warning. The fixture's run proves it runs.
+    sc = scenarios.load("ur5-sphere-arc", UR5_ERROR + ["observer.model=identified"])
+    report = stability.check(sc)
+    assert not report.checked and report.stable
+    size = int(report.not_checked.split("holds ")[1].split()[0])
+    assert size > stability.MAX_STATES
+    assert report.seconds < 5.0  # no linearisation was attempted (measured ~0.01 s)
+    assert report.table().startswith("not checked: ")
+    with pytest.warns(stability.StabilityNotChecked, match="not checked"):
+        stability.require_stable(sc)  # the verdict above, kept for the scenario

@@ -21,9 +21,12 @@ from sensorless.simulate import simulate
 
 def _without_adaptation(sc):
     # the two robots' parameter vectors differ (15 closed-form groups vs 5 n = 15 planar
-    # link parameters), so only with Gamma_inv = 0 do both controllers hold the same model
+    # link parameters), so only with Gamma_inv = 0 do both controllers hold the same model;
+    # K_d and L the paper's (spec §8) on both, which a planar arm would otherwise design
+    from sensorless.controllers.adaptive_hybrid import PAPER_K_D, PAPER_L
+
     return dataclasses.replace(sc, controller=dataclasses.replace(
-        sc.controller, Gamma_inv=(0.0,) * 15))
+        sc.controller, K_d=tuple(PAPER_K_D), L=tuple(PAPER_L), Gamma_inv=(0.0,) * 15))
 
 
 def test_a465_as_planar_arm_reproduces_paper_fig2_3():

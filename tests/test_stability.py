@@ -52,7 +52,7 @@ def test_a_gain_beyond_the_discrete_bound_is_predicted_and_diverges(fast, fast_r
     assert mode.joints == (2,) and mode.rate > 100.0
     assert mode.frequency == pytest.approx(500.0)  # a real negative eigenvalue: Nyquist
     with pytest.raises(stability.UnstableError, match=r"growing at \+.* in joints 3 "):
-        simulate(fast)
+        simulate(fast, check=True)
     run = simulate(fast, check=False)
     assert not run.complete and "qd3" in run.status
     speed = np.abs(run.qd[:, 2])
@@ -75,7 +75,7 @@ def test_check_command_exit_status(fast, tmp_path, capsys):
     assert main(["check", "paper-fig2-3", "--set", "duration=1.0", "--set", override]) == 3
     out = tmp_path / "run"
     assert main(["run", "paper-fig2-3", "--set", "duration=1.0", "--set", override,
-                 "--out", str(out), "--no-plots", "-q"]) == 3
+                 "--out", str(out), "--no-plots", "-q", "--check"]) == 3
     assert "stability check" in capsys.readouterr().err and not out.exists()
     assert main(["run", "paper-fig2-3", "--set", "duration=1.0", "--set", override,
                  "--out", str(out), "--no-plots", "-q", "--no-check"]) == 3  # it diverges

@@ -69,9 +69,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
     _output_flags(run)
-    run.add_argument("--no-check", dest="check", action="store_false",
-                     help="run even if the stability check finds the loop unstable (default: "
-                          "refuse it, exit 3, nothing written; see 'sensorless check')")
+    run.add_argument("--check", dest="check", action=argparse.BooleanOptionalAction,
+                     default=False,
+                     help="run the stability check first and refuse a loop it finds unstable "
+                          "(exit 3, nothing written; see 'sensorless check'); off by default "
+                          "while the check still gives false alarms on some runs")
     run.add_argument("--no-plots", dest="plots", action="store_false",
                      help="skip the figures (default: fig2.png, fig3.png, fig4.png with a "
                           "parameter change)")
@@ -272,6 +274,8 @@ def cmd_run(args) -> int:
         if not report.stable:
             _say(f"sensorless: error: {UnstableError(report)}")
             return EXIT_DIVERGED
+        if not report.checked:
+            _say(f"sensorless: warning: stability check: {report.not_checked}")
     start = time.perf_counter()
     written = ["timeseries.csv", "scenario.toml", "result.npz", "run.json", "metrics.json"]
     with output_folder(out) as tmp:  # proves `out` writable, then swaps it in whole

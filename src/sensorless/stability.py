@@ -23,7 +23,10 @@ What the linearisation leaves out: sensing (the check samples the exact q: quant
 and noise have no derivative, the delay of `sensing.delay_periods` is not modelled),
 drive saturation and quantisation (their slopes at rest), the plant in MuJoCo (the check
 linearises the builtin plant with the same physical settings), and how the loop behaves
-far from rest (large errors, adaptation that drifts over seconds).
+far from rest (large errors, adaptation that drifts over seconds). A loop whose state
+holds more than MAX_STATES numbers (online identification on an arm in 3-D) is not
+linearised: its Report says so (`checked` False, `not_checked` the reason), `simulate()`
+runs it with a one-line warning, and `sensorless check` prints the reason (exit 0).
 """
 
 from __future__ import annotations
@@ -48,7 +51,15 @@ NEUTRAL_TOL = 1e-3  # 1/s: modes this close to abs(mu) = 1 are reported as neutr
 STEP = 1e-6  # relative central-difference step (truncation ~1e-12, round-off ~1e-10)
 CONSERVED_TOL = 1e-9  # singular values of (p_hat rows of A - I) below this: conserved
 DEAD_BEAT = 1e-9  # abs(mu) below this: a state the next period overwrites (not a mode)
+# the largest loop state linearised: 2 N period runs and an N x N eigenproblem (N = 1000:
+# about 1 s); online identification's information matrix on an arm in 3-D holds ~1e4
+# numbers (hours and gigabytes), so such a loop is reported as not checked
+MAX_STATES = 1000
 JOINT_SHARE = 0.3  # a joint is named in a mode whose q-component is >= this share of the largest
+
+
+class StabilityNotChecked(UserWarning):
+    """The loop was too large for the stability check and runs unchecked."""
 
 
 class UnstableError(SensorlessError):
@@ -93,6 +104,11 @@ class Report:
     control_period: float
     points: tuple  # PointResult per instant
     seconds: float  # wall time of the check (linearisation and eigenvalues)
+    not_checked: str = ""  # why the loop was not linearised ("" if it was)
+
+    @property
+    def checked(self) -> bool:
+        return not self.not_checked
 
     @property
     def worst(self) -> PointResult:
@@ -100,6 +116,7 @@ class Report:
 
     @property
     def stable(self) -> bool:
+        """Not found unstable (True too for a loop that was `not_checked`)."""
         return all(p.settled and p.growing.rate <= GROWTH_TOL for p in self.points)
 
     def refusal(self) -> str:
@@ -113,6 +130,8 @@ class Report:
                 f"anyway")
 
     def table(self) -> str:
+        if not self.checked:
+            return f"not checked: {self.not_checked}"
         head = (f"{'t s':>7}  {'radius':>9}  {'growing/slowest mode':<44}  "
                 f"{'fastest mode':<44}  {'neutral':>7}")
         lines = [head]
@@ -128,7 +147,8 @@ class Report:
 
     def as_dict(self) -> dict:
         return {"scenario": self.scenario, "control_period": self.control_period,
-                "stable": self.stable, "growth_tolerance": GROWTH_TOL, "seconds": self.seconds,
+                "stable": self.stable, "checked": self.checked,
+                "not_checked": self.not_checked, "growth_tolerance": GROWTH_TOL, "seconds": self.seconds,
                 "points": [dataclasses.asdict(p) for p in self.points]}
 
 
@@ -286,6 +306,8 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
                                                    else args.plant.change_step + 10 ** 9,
                                                    max_joint_speed=math.inf, max_force=math.inf))
     period = _PeriodMap(args)
+    if period.size > MAX_STATES:
+        raise _TooLarge(period.size)
     x0 = period.get()
     _, status = period(x0)  # settle at rest on the pose
     x_eq = period.get()
@@ -306,6 +328,10 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
         minus, _ = period(x, one)
         A[:, i] = (plus - minus) / (2.0 * steps[i])
     return A, period, settled
+
+
+class _TooLarge(Exception):
+    """The loop's state is larger than MAX_STATES (its size is the argument)."""
 
 
 def _analyse(A, period, n, T, t, settled, n_params) -> PointResult:
@@ -346,7 +372,13 @@ def check_prepared(prep, points=POINTS) -> Report:
     ks = np.unique(np.linspace(0, end, max(1, points)).round().astype(int))
     results = []
     for k in ks:
-        A, period, settled = linearise(prep, int(k))
+        try:
+            A, period, settled = linearise(prep, int(k))
+        except _TooLarge as exc:
+            why = (f"the loop's state holds {exc.args[0]} numbers, more than the {MAX_STATES} "
+                   "the check linearises (online identification on an arm in 3-D); the run "
+                   "is not checked")
+            return Report(prep.scenario.name, T, (), time.perf_counter() - start, why)
         results.append(_analyse(A, period, prep.robot.n, T, prep.t[k], settled,
                                 len(prep.robot.p_nominal)))
     return Report(prep.scenario.name, T, tuple(results), time.perf_counter() - start)
@@ -387,4 +419,9 @@ def require_stable(scenario, points=POINTS) -> Report:
     report = check(scenario, points)
     if not report.stable:
         raise UnstableError(report)
+    if not report.checked:
+        import warnings
+
+        warnings.warn(f"stability check of '{report.scenario}': {report.not_checked}",
+                      StabilityNotChecked, stacklevel=3)
     return report

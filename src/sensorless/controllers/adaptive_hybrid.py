@@ -32,6 +32,7 @@ off-diagonal part (n x n row-major, zero diagonal; all zeros for a diagonal K_d)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import namedtuple
 from dataclasses import dataclass
@@ -196,7 +197,14 @@ def initial_state(p_hat0, constraints=1) -> np.ndarray:
 
 def build(config, robot, p_hat0, constraints=1) -> AdaptiveHybrid:
     """The controller's bundle from a ControllerConfig; p_hat(0) = p_hat0; dF(0) = 0 for
-    each of the `constraints` (m)."""
+    each of the `constraints` (m). Gains left out are the paper's on the A465 (spec §8,
+    as `gains.resolve` gives them); on another arm `simulate.prepare` designs them first."""
+    from ..gains import is_paper_arm
+
+    if is_paper_arm(robot) and any(getattr(config, f, 0) is None for f in ("K_d", "L", "Gamma_inv")):
+        paper = {"K_d": PAPER_K_D, "L": PAPER_L, "Gamma_inv": PAPER_GAMMA_INV}
+        config = dataclasses.replace(config, **{f: tuple(np.ravel(v)) for f, v in paper.items()
+                                                if getattr(config, f) is None})
     config.validate(robot.n, len(robot.p_nominal))
     return AdaptiveHybrid(config.params(), initial_state(p_hat0, constraints),
                           np.zeros(work_size(robot.n, len(robot.p_nominal),

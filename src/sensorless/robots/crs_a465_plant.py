@@ -35,9 +35,9 @@ from .crs_a465 import (
 # offsets of the joint friction's smoothing speed and of the unmodelled drives' armature and
 # damping; the Python functions (the same integers): calling the compiled ones here would load
 # numba's compiler into every import of the package
-_W_S = friction_speed.py_func(3)
-_ARMATURE = armature.py_func(3)
-_DAMPING = drive_damping.py_func(3)
+_W_S = getattr(friction_speed, "py_func", friction_speed)(3)  # plain functions under
+_ARMATURE = getattr(armature, "py_func", armature)(3)           # NUMBA_DISABLE_JIT=1
+_DAMPING = getattr(drive_damping, "py_func", drive_damping)(3)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

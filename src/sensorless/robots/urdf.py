@@ -478,7 +478,7 @@ def load_model(config: UrdfRobotConfig, full=None):
     if list(joints) != names:
         raise ConfigError("robot.joints", list(joints),
                           f"list the actuated joints in chain order: {', '.join(names)}")
-    check_inertia_matrix(pin, model, config.urdf)
+    check_inertia_matrix(pin, model, getattr(config, "urdf", None) or getattr(config, "mjcf", ""))
     if not model.existFrame(config.tool_frame):
         frames = [f.name for f in model.frames if f.name != "universe"]
         raise ConfigError("robot.tool_frame", config.tool_frame,

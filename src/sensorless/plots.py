@@ -218,11 +218,13 @@ def _heading(fig, text):
     fig.suptitle(text, fontsize=NOTE_SIZE, color="0.25")
 
 
-def _legend(fig, entries, ncols=3):
-    """The figure's one legend, below its panels: [(Look, label), ...]."""
+def _legend(fig, entries, ncols=3, compact=False):
+    """The figure's one legend, below its panels: [(Look, label), ...]. `compact`: shorter
+    handles and column gaps, for a legend of many columns that must fit the figure's width."""
     handles = [Line2D([], [], label=label, **look.kw()) for look, label in entries]
     fig.legend(handles=handles, loc="outside lower center", ncols=ncols, frameon=False,
-               handlelength=3.0, fontsize=NOTE_SIZE + 0.5, columnspacing=1.5)
+               handlelength=2.0 if compact else 3.0, fontsize=NOTE_SIZE + 0.5,
+               columnspacing=0.8 if compact else 1.5)
 
 
 # ---- events: lam_des switch of eq. 47, parameter change -------------------------------------
@@ -399,7 +401,7 @@ def figure4(result, overlay=None, *, startup_window: float = STARTUP_WINDOW) -> 
         for column in p_columns:
             column = column + [blank] * (-len(column) % per_column)
             entries += column
-        _legend(fig, entries, ncols=len(entries) // per_column)
+        _legend(fig, entries, ncols=len(entries) // per_column, compact=True)
         heading = describe_run(result) if overlay is None else describe_comparison(
             [r for r, _, _ in runs])
         _heading(fig, heading)

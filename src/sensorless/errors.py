@@ -84,6 +84,14 @@ class IncompatibleError(ConfigError):
     combination as "not run" instead of refusing the whole command."""
 
 
+class TimingError(ConfigError):
+    """A call at the wrong time in the per-step API (`RealtimeController.step` / `miss`):
+    not the next control instant (repeated, backwards, skipped, off the grid), past the
+    end, or a miss before the first sample. A ConfigError (field ``"t"``) for programs
+    that caught that before it had its own type; nothing changed, so the caller may
+    call again with the right instant."""
+
+
 class DivergenceError(SensorlessError, ArithmeticError):
     """A computed quantity left its bounds (non-finite, or beyond a configured limit).
 

@@ -23,6 +23,7 @@ from .errors import ConfigError
 from .kinds import NO_NRT, WorkContext, work_of
 from .observers import advance, estimate, read_truth
 from .per_constraint import finite, force_errors, max_abs, store, zero_like
+from .reference_sources import Precomputed, reference_row, reference_steps, reference_update
 from .robots import interface as rb
 from .sensing import measure
 from .surfaces import constraint_value
@@ -32,7 +33,9 @@ Plant = namedtuple("Plant", "q qd p_schedule change_step params actuation contro
                             "substeps max_joint_speed max_force work")
 Sensing = namedtuple("Sensing", "params buffer")
 ObserverModel = namedtuple("ObserverModel", "code schedule p_adaptive")
-References = namedtuple("References", "q_des qd_des qdd_des lam_des x_des")
+# the references computed before the run: the "precomputed" reference source
+# (`reference_sources`); the loop reads any source's rows through its kernels
+References = Precomputed
 Logs = namedtuple("Logs", "keep q qd qd_hat tau lam lam_hat p_hat phi tau_applied saturated "
                           "pose")
 Stats = namedtuple("Stats", "windows values")
@@ -49,6 +52,7 @@ OK = 0
 NON_FINITE = 1
 JOINT_SPEED = 2
 CONTACT_FORCE = 3
+REFERENCE = 4  # the reference source failed (status of `reference_update` as the joint)
 FOLLOW_SCHEDULE = 0  # observer model codes: the scenario's schedule (true / nominal)
 ADAPTIVE = 1  # the controller's p_hat
 
@@ -431,10 +435,12 @@ def control_step(robot, surface, observer, controller, p_model, y, q_des, qd_des
 
 @njit(cache=True)
 def closed_loop(args):
-    """Run the closed loop for len(args.references.q_des) control instants t_k = k T.
+    """Run the closed loop for reference_steps(args.references) control instants t_k = k T.
 
     At each t_k, in this order:
       1. sample: y_k from the encoders (q(t_k), or quantised / noisy / delayed, `sensing`);
+         the reference source (`reference_sources`: the precomputed path's arrays, or a
+         kind that computes its rows on line) is advanced to t_k and its row read;
       2. observe: qd_hat_k, z_hat_k and lam_hat_k from the observer state and y_k;
       3. control: tau_k from (y_k, qd_hat_k, lam_hat_k, z_hat_k, references at t_k); the
          controller advances its own state (p_hat, dF) over [t_k, t_k+1);
@@ -479,16 +485,19 @@ def _closed_loop(args):
     # stores made through `group.field[i] = v` on borrowed namedtuples inside a loop
     (keep, log_q, log_qd, log_qd_hat, log_tau, log_lam, log_lam_hat, log_p_hat, log_phi,
      log_tau_applied, log_saturated, log_pose) = logs
-    q_des, qd_des, qdd_des, lam_des, x_des = refs
     windows, window_stats = stats.windows, stats.values
     plant_params, plant_work, actuation = plant.params, plant.work, plant.actuation
     sensing_params, sensing_buffer = sensing.params, sensing.buffer
-    n_steps = q_des.shape[0]
+    n_steps = reference_steps(refs)
 
     for k in range(n_steps):
         t = k * T
         after = 1 if k >= plant.change_step else 0
         measure(sensing_params, sensing_buffer, k, q, y)  # 1. sample
+        failed = reference_update(refs, robot, surface, k, T, y)  # the references at t_k
+        if failed:
+            return k + 1, REFERENCE, failed
+        q_des, qd_des, qdd_des, lam_des, x_des = reference_row(refs, k)
         p_model = observer_model(model, after, ctrl_state)
         # ideal sensors read the truth at t_k under the torque applied until t_k
         read_truth(observer, robot, surface, q, qd, tau_applied, p_schedule[after],
@@ -497,7 +506,7 @@ def _closed_loop(args):
             for c in range(n_p):
                 log_p_hat[k, c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
         lam_hat = control_step(robot, surface, observer, controller, p_model, y,
-                               q_des[k], qd_des[k], qdd_des[k], lam_des[k], T,
+                               q_des, qd_des, qdd_des, lam_des, T,
                                out)  # 2.-4. observe, control, update
         saturated = actuate(actuation, tau, tau_applied)  # 5. hold tau_k
         q_kin = rb.at(robot, q)  # the true pose at t_k, for the statistics and RK4's first stage
@@ -540,8 +549,8 @@ def _closed_loop(args):
                 qd[j] = qd_next[j]
         if keep:
             store(log_lam, k, lam)
-        tip, orientation_error = pose_errors(x, x_des[k])
-        accumulate(window_stats, windows, t, lam, lam_des[k], lam_hat, tip,
+        tip, orientation_error = pose_errors(x, x_des)
+        accumulate(window_stats, windows, t, lam, lam_des, lam_hat, tip,
                    orientation_error, vel_err_sq, tau, phi, saturated)
         if not (finite(lam) and finite(lam_hat)):
             return k + 1, NON_FINITE, -1

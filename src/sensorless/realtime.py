@@ -49,6 +49,7 @@ read-only views into the buffer. A controller cannot be copied or pickled.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -61,12 +62,15 @@ from numba import njit, types
 from . import observers
 from .actuation import actuate
 from .borrow import borrowed
-from .errors import ConfigError, DivergenceError, IncompatibleError, SensorlessError
+from .errors import ConfigError, DivergenceError, IncompatibleError, SensorlessError, TimingError
 from .kinds import NO_NRT
 from .loop import Estimates, control_step, observer_model
 from .native import Record, entry_point, load
 from .observers import advance
+from . import reference_online as online
+from .reference_sources import UNBOUNDED, precomputed, reference_row, reference_steps, reference_update
 from .robots import interface as rb
+from .surfaces import constraint_jacobian, constraint_value, normal
 from .simulate import loop_arguments, prepare
 
 # Status codes of the compiled kernels, turned into exceptions by `_reject`.
@@ -83,6 +87,7 @@ _TAU_LIMIT = 9
 _ESTIMATE_NON_FINITE = 10
 _NOTHING_TO_HOLD = 11
 _BAD_SHAPE = 12
+_REFERENCE = 13
 
 # Header of the integer index array; the segment bounds of `buffer` follow it.
 (_OBS_KIND, _OBS_MODEL, _CTRL_KIND, _CHANGE_STEP, _LAST_K, _N_P, _LAST_SAMPLE_K, _REFUSE,
@@ -103,6 +108,48 @@ Kinds = namedtuple("Kinds", "robot surface observer observer_model controller ob
                             "ctrl_backup")
 
 Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5.7 deg)
+
+
+SurfaceTerms = namedtuple("SurfaceTerms", "phi J_phi normal")
+SurfaceTerms.__doc__ = """The surface at a pose (`RealtimeController.surface_at`): phi (m), J_phi (n,), normal (3,)."""
+
+
+@njit(cache=True)
+def _surface_terms(robot, surface, q, x, J, J_phi, n_vec):
+    """phi at q (returned); J_phi = n^T J (eq. 4) and the unit normal into J_phi, n_vec."""
+    kin = rb.at(robot, q)
+    rb.tool_pose(robot, kin, q, x)
+    rb.jacobian(robot, kin, q, J)
+    n_vec[0], n_vec[1], n_vec[2] = normal(surface, x)
+    constraint_jacobian(surface, x, J, J_phi)
+    return constraint_value(surface, x)
+
+
+def _finite_vector(field, value, size, unit):
+    """value as `size` finite floats, or a ConfigError naming the field."""
+    try:
+        array = np.asarray(value, float).reshape(-1)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.size != size or not np.all(np.isfinite(array)):
+        what = "a finite number" if size == 1 else f"{size} finite numbers"
+        raise ConfigError(field, value, f"allowed: {what}, {unit}")
+    return array
+
+
+def _periods(field, duration, rate_field, rate, distance, T):
+    """The periods a move of `distance` takes: by its duration (s) or its mean rate."""
+    if duration is not None and rate is not None:
+        raise ConfigError(rate_field, rate, f"give {field} or {rate_field}, not both")
+    for name, value in ((field, duration), (rate_field, rate)):
+        if value is not None and not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                                      and math.isfinite(value) and value >= 0):
+            raise ConfigError(name, value, "allowed: a finite number >= 0")
+    if rate is not None:
+        if rate == 0:
+            raise ConfigError(rate_field, rate, "allowed: a positive rate")
+        duration = distance / rate
+    return 0 if not duration else max(1, int(math.ceil(duration / T - 1e-9)))
 
 
 class ImplausibleSample(ConfigError):
@@ -176,42 +223,27 @@ def _backup(buffer, index, kinds, restore):
 def _realtime_step(t, q_measured, address, state):
     """`step` in one compiled call: `_step` on the controller's arrays, loaded from its
     `native.Record` at address (state: the record's type); returns a status code."""
-    buffer, index, references, kinds = load(address, state)
-    return _step(t, borrowed(q_measured), buffer, index, references, kinds)
+    buffer, index, source, kinds = load(address, state)
+    return _step(t, borrowed(q_measured), buffer, index, source, kinds)
 
 
 @njit(**NO_NRT)
-def _step(t, q_measured, buffer, index, references, kinds):
+def _step(t, q_measured, buffer, index, source, kinds):
     """One control instant t_k = k T of the per-step API; returns a status code.
 
-    Checks q_measured's length, t (the next control instant) and q_measured (finite,
-    within the widened joint limits, no jump beyond max_step per elapsed period) before
-    anything changes; checks the commanded torque and the estimates after, and restores
-    the state if they fail. references (n_steps, 3 n + 1) = [q_des | qd_des | qdd_des |
-    lam_des] per instant. Compiled without reference counting (`kinds.NO_NRT`): its
-    arrays are borrowed and it allocates nothing.
+    In this order: (1) check the sample and the time (`_check_sample`; nothing changes on
+    a refusal); (2) the references at t_k from the reference source (`reference_sources`:
+    the precomputed path, or streamed targets); (3) observe and control
+    (`loop.control_step`); (4) check the torque and the estimates (`_check_output`),
+    restoring the state if they fail; (5) the drive model. Compiled without reference
+    counting (`kinds.NO_NRT`): its arrays are borrowed and it allocates nothing.
     """
-    y = _segment(buffer, index, S_Y)
-    n = y.shape[0]
-    if q_measured.shape[0] != n:
-        return _BAD_SHAPE
-    status, k = _check_time(t, buffer, index, references.shape[0])
+    status, k = _check_sample(t, q_measured, buffer, index, reference_steps(source))
     if status != _OK:
         return status
+    y = _segment(buffer, index, S_Y)
+    n = y.shape[0]
     T = _segment(buffer, index, S_PERIOD)[0]
-    q_low = _segment(buffer, index, S_Q_LOW)
-    q_high = _segment(buffer, index, S_Q_HIGH)
-    last = index[_LAST_SAMPLE_K]
-    max_step = _segment(buffer, index, S_MAX_STEP)[0] * (k - last)
-    for j in range(n):
-        value = q_measured[j]
-        index[_BAD] = j
-        if not math.isfinite(value):
-            return _NON_FINITE
-        if not q_low[j] <= value <= q_high[j]:
-            return _OUT_OF_LIMITS
-        if last >= 0 and not abs(value - y[j]) <= max_step:
-            return _JUMP
     _backup(buffer, index, kinds, False)
     ctrl_state = kinds.controller.state
     n_p = index[_N_P]
@@ -221,35 +253,19 @@ def _step(t, q_measured, buffer, index, references, kinds):
     p_hat = _segment(buffer, index, S_P_HAT)
     for j in range(n):
         y[j] = q_measured[j]  # ideal sensing in `simulate` copies q(t_k) the same way
+    if reference_update(source, kinds.robot, kinds.surface, k, T, y):
+        _backup(buffer, index, kinds, True)
+        return _REFERENCE
+    q_des, qd_des, qdd_des, lam_des, x_des = reference_row(source, k)
     after = 1 if k >= index[_CHANGE_STEP] else 0
     p_model = observer_model(kinds.observer_model, after, ctrl_state)
     for c in range(n_p):  # the p_hat tau_k is computed with, as simulate logs it
         p_hat[c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
-    row = references[k]
     lam_hat = control_step(kinds.robot, kinds.surface, kinds.observer, kinds.controller,
-                           p_model, y, row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n], T,
+                           p_model, y, q_des, qd_des, qdd_des, lam_des, T,
                            Estimates(qd_hat, z_hat, tau_cmd))
     _segment(buffer, index, S_LAM_HAT)[0] = lam_hat
-    status = _OK
-    bound = _segment(buffer, index, S_TAU_BOUND)
-    refused = _segment(buffer, index, S_REFUSED)
-    for j in range(n):
-        index[_BAD] = j
-        if not math.isfinite(tau_cmd[j]):
-            status = _TAU_NON_FINITE
-            refused[0] = tau_cmd[j]
-            break
-        if not (math.isfinite(qd_hat[j]) and math.isfinite(lam_hat)):
-            status = _ESTIMATE_NON_FINITE
-            refused[0] = qd_hat[j]
-            if math.isfinite(qd_hat[j]):
-                index[_BAD] = n  # lam_hat
-                refused[0] = lam_hat
-            break
-        if index[_REFUSE] and abs(tau_cmd[j]) > bound[j]:
-            status = _TAU_LIMIT
-            refused[0] = tau_cmd[j]
-            break
+    status = _check_output(buffer, index, tau_cmd, qd_hat, lam_hat)
     if status != _OK:
         _backup(buffer, index, kinds, True)
         return status
@@ -260,13 +276,65 @@ def _step(t, q_measured, buffer, index, references, kinds):
     return _OK
 
 
+@njit(cache=True, inline="always")
+def _check_sample(t, q_measured, buffer, index, n_steps):
+    """(status, k): q_measured's length, t (the next control instant) and q_measured
+    (finite, within the widened joint limits, no jump beyond max_step per elapsed period),
+    before anything changes."""
+    y = _segment(buffer, index, S_Y)
+    n = y.shape[0]
+    if q_measured.shape[0] != n:
+        return _BAD_SHAPE, 0
+    status, k = _check_time(t, buffer, index, n_steps)
+    if status != _OK:
+        return status, k
+    q_low = _segment(buffer, index, S_Q_LOW)
+    q_high = _segment(buffer, index, S_Q_HIGH)
+    last = index[_LAST_SAMPLE_K]
+    max_step = _segment(buffer, index, S_MAX_STEP)[0] * (k - last)
+    for j in range(n):
+        value = q_measured[j]
+        index[_BAD] = j
+        if not math.isfinite(value):
+            return _NON_FINITE, k
+        if not q_low[j] <= value <= q_high[j]:
+            return _OUT_OF_LIMITS, k
+        if last >= 0 and not abs(value - y[j]) <= max_step:
+            return _JUMP, k
+    return _OK, k
+
+
+@njit(cache=True, inline="always")
+def _check_output(buffer, index, tau_cmd, qd_hat, lam_hat):
+    """The status of what the control law computed: a finite torque and estimates, and
+    (saturation="refuse") a torque within the bound; the offending value into "refused"."""
+    n = tau_cmd.shape[0]
+    bound = _segment(buffer, index, S_TAU_BOUND)
+    refused = _segment(buffer, index, S_REFUSED)
+    for j in range(n):
+        index[_BAD] = j
+        if not math.isfinite(tau_cmd[j]):
+            refused[0] = tau_cmd[j]
+            return _TAU_NON_FINITE
+        if not (math.isfinite(qd_hat[j]) and math.isfinite(lam_hat)):
+            refused[0] = qd_hat[j]
+            if math.isfinite(qd_hat[j]):
+                index[_BAD] = n  # lam_hat
+                refused[0] = lam_hat
+            return _ESTIMATE_NON_FINITE
+        if index[_REFUSE] and abs(tau_cmd[j]) > bound[j]:
+            refused[0] = tau_cmd[j]
+            return _TAU_LIMIT
+    return _OK
+
+
 @njit(cache=True)
 def _realtime_miss(t, address, state):
     """Declare instant t = k T missed: the observer advances over [t_k, t_k+1) with the last
     good sample and the held commanded torque; the controller holds. Returns a status.
     The controller's arrays are loaded from its record at address, as in `_realtime_step`."""
-    buffer, index, references, kinds = load(address, state)
-    status, k = _check_time(t, buffer, index, references.shape[0])
+    buffer, index, source, kinds = load(address, state)
+    status, k = _check_time(t, buffer, index, reference_steps(source))
     if status != _OK:
         return status
     if index[_LAST_SAMPLE_K] < 0:
@@ -361,6 +429,15 @@ class RealtimeController:
         Time budget of one `step` call, s (None, the default: calls are not timed).
     on_overrun : {"count", "warn", "raise"}, optional
         What a call over the budget does besides being counted in ``overruns``.
+    references : {"precomputed", "online"}, optional
+        Where the references come from (`reference_sources`): ``"precomputed"`` (the
+        default) the scenario's path, computed before the first step; ``"online"``
+        targets given while it runs (`set_target`), starting at rest at the scenario's
+        start pose and force, turned into joint references on line, one period ahead.
+    duration : float, optional
+        How long the controller runs, s. Precomputed: the scenario's duration unless
+        given (its path is computed for it); online: no end unless given (memory does
+        not grow with it).
 
     Raises
     ------
@@ -369,7 +446,8 @@ class RealtimeController:
     """
 
     def __init__(self, scenario, *, q_margin=Q_MARGIN, max_joint_speed=None, torque_limit=None,
-                 saturation="clip", budget=None, on_overrun="count"):
+                 saturation="clip", budget=None, on_overrun="count", references="precomputed",
+                 duration=None):
         if scenario.observer.READS_TRUTH:
             raise ConfigError("observer.kind", scenario.observer.kind,
                               "the per-step API needs an observer that works from joint "
@@ -384,6 +462,15 @@ class RealtimeController:
             raise ConfigError("budget", budget, "allowed: a positive number of seconds, or None")
         if not (isinstance(q_margin, (int, float)) and math.isfinite(q_margin) and q_margin >= 0):
             raise ConfigError("q_margin", q_margin, "allowed: a finite number of rad >= 0")
+        if references not in ("precomputed", "online"):
+            raise ConfigError("references", references, "allowed: 'precomputed' or 'online'")
+        if duration is not None and not (isinstance(duration, (int, float))
+                                         and not isinstance(duration, bool)
+                                         and math.isfinite(duration) and duration > 0):
+            raise ConfigError("duration", duration, "allowed: a positive number of seconds, "
+                                                    "or None")
+        if duration is not None and references == "precomputed":
+            scenario = dataclasses.replace(scenario, duration=float(duration))
         prep = prepare(scenario)
         if getattr(prep.surface, "constraints", 1) != 1:
             raise IncompatibleError("surface.kind", scenario.surface.kind,
@@ -397,7 +484,14 @@ class RealtimeController:
         self.scenario = scenario
         self.robot = robot
         self.control_period = T = float(plant.control_period)
-        self.n_steps = len(q_des)
+        self.references = references
+        if references == "online":
+            steps = UNBOUNDED if duration is None else int(round(duration / T)) + 1
+            self._source = online.online(robot, q_des[0], x_des[0], float(lam_des[0]),
+                                         steps=steps)
+        else:
+            self._source = precomputed(args.references)
+        self.n_steps = steps if references == "online" else len(q_des)
         speed = _per_joint("max_joint_speed", max_joint_speed, 1,
                            scenario.plant.max_joint_speed, "rad/s")
         actuation = np.array(plant.actuation, float)
@@ -421,17 +515,19 @@ class RealtimeController:
         bounds = np.concatenate([[0], np.cumsum(sizes)])
         self._buffer = np.concatenate([np.asarray(contents[name], float) for name in _SEGMENTS])
         self._index = np.zeros(_HEADER + 2 * len(_SEGMENTS), dtype=np.int64)
+        change_step = plant.change_step if plant.change_step < len(q_des) else self.n_steps
         self._index[[_CHANGE_STEP, _LAST_K, _N_P, _LAST_SAMPLE_K, _REFUSE]] = (
-            plant.change_step, -1, n_p, -1, saturation == "refuse")
+            change_step, -1, n_p, -1, saturation == "refuse")
         self._index[[_STATE_START, _STATE_END, _BACKUP_START]] = (
             bounds[S_Y], bounds[S_LAM_HAT + 1], bounds[S_BACKUP])
         self._index[_HEADER::2] = bounds[:-1]
         self._index[_HEADER + 1::2] = bounds[1:]
         self._initial = (self._buffer.copy(), self._index.copy())
-        self._references = np.ascontiguousarray(np.column_stack([q_des, qd_des, qdd_des, lam_des]))
-        self._x_des = _read_only(x_des)
+        # an online source's state, to reset it (a precomputed one is never written)
+        self._initial_source = _copied(self._source) if references == "online" else None
         self._start_pose = _read_only(plant.q.copy())
         self._n = n
+        self._task_dim, self._pose_size = rb.task_sizes(robot)
         view = {name: self._buffer[bounds[i]:bounds[i + 1]] for i, name in enumerate(_SEGMENTS)}
         self._tau = _read_only(view["tau"])
         self._tau_cmd = _read_only(view["tau_cmd"])
@@ -440,7 +536,7 @@ class RealtimeController:
         self._lam_hat = view["lam_hat"]
         self._obs_state = observer.state
         # the arrays every call uses, reached by the kernels from one address (`native`)
-        self._record = Record((self._buffer, self._index, self._references, self._kinds))
+        self._record = Record((self._buffer, self._index, self._source, self._kinds))
         self._address = self._record.address
         self._step_entry, self._miss_entry = self._first_step, self._first_miss
         self._sample = np.zeros(n)
@@ -480,8 +576,10 @@ class RealtimeController:
         ------
         ImplausibleSample
             q_measured is not n plausible angles (non-finite, beyond the limits, a jump).
+        TimingError
+            t is not the next control instant, or past the end (a ConfigError).
         ConfigError
-            t is not the next control instant.
+            Online references: the target's pose is out of reach (the IK did not converge).
         DivergenceError
             A non-finite torque or estimate, or (``saturation="refuse"``) a torque beyond the limit.
         """
@@ -535,7 +633,7 @@ class RealtimeController:
 
         Raises
         ------
-        ConfigError
+        TimingError
             Before the first sample (there is no torque to hold), or t is not the next instant.
         """
         if type(t) is not float:
@@ -592,6 +690,9 @@ class RealtimeController:
         self._index[:] = self._initial[1]
         self._kinds.observer.state[:] = self._initial_kinds[0]
         self._kinds.controller.state[:] = self._initial_kinds[1]
+        if self._initial_source is not None:
+            for now, initial in zip(self._source, self._initial_source):
+                now[...] = initial
         self.overruns = 0
         self.missed = 0
         self.worst_call_s = 0.0
@@ -618,9 +719,9 @@ class RealtimeController:
         T = self.control_period
         start = np.ascontiguousarray(self._start_pose, dtype=float)
         for k in range(min(calls, self.n_steps)):
-            q = np.ascontiguousarray(self._references[k, :self._n])
-            if k == 0:
-                q = start
+            q = start
+            if self.references == "precomputed" and k > 0:
+                q = np.ascontiguousarray(self._source.q_des[k])
             if k == 2:
                 miss(k * T, record.address, None)
             else:
@@ -634,7 +735,8 @@ class RealtimeController:
         kinds = Kinds(*[_copied(item) for item in self._kinds])
         kinds.observer.state[:] = self._initial_kinds[0]
         kinds.controller.state[:] = self._initial_kinds[1]
-        return Record((buffer, index, self._references, kinds))
+        source = self._source if self._initial_source is None else _copied(self._initial_source)
+        return Record((buffer, index, source, kinds))
 
     # --- references and estimates ------------------------------------------------------------
 
@@ -644,10 +746,27 @@ class RealtimeController:
         except (TypeError, ValueError):
             raise ConfigError("t", t, "allowed: a time in s") from None
         k = t / self.control_period
+        if self.references == "online":  # only the last instant's row is kept
+            last = int(self._index[_LAST_K])
+            if not (last >= 0 and math.isfinite(k) and abs(k - last) <= 1e-6):
+                now = "no step yet" if last < 0 else f"t = {last * self.control_period:.6g} s"
+                raise ConfigError("t", t, "allowed: the last instant stepped (online "
+                                          f"references keep only it): {now}")
+            return last
         if not (math.isfinite(k) and abs(k - round(k)) <= 1e-6 and 0 <= round(k) < self.n_steps):
             raise ConfigError("t", t, f"allowed: a control instant k * {self.control_period:g} s, "
                                       f"0 <= k < {self.n_steps}")
         return int(round(k))
+
+    def _row(self, t):
+        """(q_des, qd_des, qdd_des, lam_des, x_des) at instant t (copies)."""
+        k = self._instant(t)
+        src = self._source
+        if self.references == "online":
+            return (src.row_q.copy(), src.row_qd.copy(), src.row_qdd.copy(),
+                    float(src.row_lam[0]), src.poses[k % 3].copy())
+        return (src.q_des[k].copy(), src.qd_des[k].copy(), src.qdd_des[k].copy(),
+                float(src.lam_des[k]), np.array(src.x_des[k]))
 
     def q_des(self, t) -> np.ndarray:
         """The desired joint angles q_d(t) at a control instant.
@@ -655,14 +774,14 @@ class RealtimeController:
         Parameters
         ----------
         t : float
-            A control instant, s.
+            A control instant, s (online references: the last one stepped).
 
         Returns
         -------
         ndarray, shape (n,)
             q_d(t), rad (a copy).
         """
-        return self._references[self._instant(t), :self._n].copy()
+        return self._row(t)[0]
 
     def qd_des(self, t) -> np.ndarray:
         """The desired joint velocities at a control instant.
@@ -670,14 +789,14 @@ class RealtimeController:
         Parameters
         ----------
         t : float
-            A control instant, s.
+            A control instant, s (online references: the last one stepped).
 
         Returns
         -------
         ndarray, shape (n,)
             qd_d(t), rad/s (a copy).
         """
-        return self._references[self._instant(t), self._n:2 * self._n].copy()
+        return self._row(t)[1]
 
     def x_des(self, t) -> np.ndarray:
         """The desired tool pose at a control instant.
@@ -685,14 +804,16 @@ class RealtimeController:
         Parameters
         ----------
         t : float
-            A control instant, s.
+            A control instant, s (online references: the last one stepped).
 
         Returns
         -------
-        ndarray
-            The desired pose (x, y, phi_tool) in m, m, rad for a planar arm (a copy).
+        ndarray, shape (3,) or (12,)
+            A planar arm's (x, y, phi_tool) in m, m, rad; an arm in 3-D the tool point p
+            (m) then its rotation matrix R row-major (12 numbers; R = x_des[3:].reshape(3,
+            3)). A copy.
         """
-        return np.array(self._x_des[self._instant(t)])
+        return self._row(t)[4]
 
     def lam_des(self, t) -> float:
         """The desired contact force lam_d(t) (eq. 47 for the paper's profile) at a control instant.
@@ -700,14 +821,117 @@ class RealtimeController:
         Parameters
         ----------
         t : float
-            A control instant, s.
+            A control instant, s (online references: the last one stepped).
 
         Returns
         -------
         float
             lam_d(t), N.
         """
-        return float(self._references[self._instant(t), 3 * self._n])
+        return self._row(t)[3]
+
+    def set_target(self, position=None, orientation=None, force=None, *, duration=None,
+                   speed=None, force_duration=None, force_rate=None):
+        """Give the tool a new target on the surface and / or a new desired force (online
+        references only).
+
+        Each is reached from its current desired value along a quintic in time (zero
+        velocity and acceleration at both ends) over its duration, or given by its rate;
+        with neither, at the next instant (a streamed sample: stream a smooth path, e.g.
+        a sample per period). A target given before ``step(t_k)`` shapes the references
+        from t_k+1 on (the inverse kinematics runs one period ahead). A new target
+        interrupting a move starts from where that move is (the position is continuous,
+        the velocity may jump). Takes no time in the compiled step: the pose is solved
+        there, once per period, warm-started.
+
+        Parameters
+        ----------
+        position : float or array_like, optional
+            Planar arm: the arc length s along the surface, m (the surface's `point(s)`);
+            arm in 3-D: the tool point (x, y, z), m, projected onto the surface.
+        orientation : float or array_like, optional
+            Planar arm: phi_tool, rad; arm in 3-D: the tool's rotation matrix (3, 3).
+            Default: the current target's.
+        force : float, optional
+            The desired contact force lam_d, N (one constraint).
+        duration : float, optional
+            Time to reach the pose, s.
+        speed : float, optional
+            Mean speed of the tool point towards the position, m/s (the peak of the
+            quintic is 15/8 of it); instead of duration.
+        force_duration : float, optional
+            Time to reach the force, s (default: `duration`).
+        force_rate : float, optional
+            Mean rate of the force change, N/s; instead of force_duration.
+
+        Raises
+        ------
+        ConfigError
+            Precomputed references, or an argument out of range (one line naming it).
+        """
+        if self.references != "online":
+            raise ConfigError("references", self.references,
+                              "set_target needs RealtimeController(..., references='online')")
+        src, T = self._source, self.control_period
+        spatial = src.pose.shape[0] == 12
+        surface = self._prep.surface
+        pose_now = online.current_pose(src, online.next_instant(src))[0]
+        pose = pose_now.copy()
+        if position is not None:
+            if spatial:
+                point = _finite_vector("position", position, 3, "m")
+                pose[:3] = surface.project(point)
+            else:
+                s = _finite_vector("position", position, 1, "m (arc length along the surface)")
+                pose[0], pose[1] = (float(v) for v in surface.point(s[0]))
+        if orientation is not None:
+            if spatial:
+                R = _finite_vector("orientation", orientation, 9, "a rotation matrix (3, 3)")
+                Rm = R.reshape(3, 3)
+                if not (np.allclose(Rm @ Rm.T, np.eye(3), atol=1e-9)
+                        and np.linalg.det(Rm) > 0):
+                    raise ConfigError("orientation", np.asarray(orientation).tolist(),
+                                      "allowed: a rotation matrix (orthonormal, det +1)")
+                pose[3:] = R
+            else:
+                pose[2] = _finite_vector("orientation", orientation, 1, "rad (phi_tool)")[0]
+        if position is not None or orientation is not None:
+            distance = float(np.linalg.norm(pose[:3 if spatial else 2] - pose_now[:3 if spatial else 2]))
+            periods = _periods("duration", duration, "speed", speed, distance, T)
+            online.set_pose_move(src, pose, periods)
+        if force is not None:
+            lam = _finite_vector("force", force, 1, "N")[0]
+            lam_now = online.current_pose(src, online.next_instant(src))[1]
+            if force_duration is None and force_rate is None:
+                force_duration = duration
+            periods = _periods("force_duration", force_duration, "force_rate", force_rate,
+                               abs(lam - lam_now), T)
+            online.set_force_move(src, lam, periods)
+
+    def surface_at(self, q=None):
+        """The surface at a pose: phi, J_phi and the normal, for settling the tool onto it.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,), optional
+            Joint angles, rad (default: the last sample stepped).
+
+        Returns
+        -------
+        SurfaceTerms
+            ``phi`` (m, > 0 on the robot's side), ``J_phi`` (n,) the constraint gradient
+            J_phi(q) = n^T J(q) (eq. 4, m/rad), ``normal`` (3,) the unit normal in task
+            coordinates, pointing to the robot's side (planar: (x, y, phi_tool); in 3-D:
+            world x, y, z).
+        """
+        y = self._segment_view(S_Y) if q is None else self._as_sample(q)
+        y = np.array(y, float)
+        x = np.zeros(self._pose_size)
+        J = np.zeros((self._task_dim, self._n))
+        J_phi = np.zeros(self._n)
+        n_vec = np.zeros(3)
+        phi = _surface_terms(self._kinds.robot, self._kinds.surface, y, x, J, J_phi, n_vec)
+        return SurfaceTerms(float(phi), J_phi, n_vec)
 
     @property
     def start_pose(self) -> np.ndarray:
@@ -820,16 +1044,25 @@ class RealtimeController:
             raise DivergenceError(f"tau{j + 1}", refused,
                                   f"beyond the torque limit {self.torque_limit[j]:g} N m "
                                   "(saturation='refuse'); the controller's state is unchanged")
+        if status == _REFERENCE:
+            src = self._source
+            pose = np.round(src.pose, 4).tolist()
+            raise ConfigError("target", pose,
+                              "the inverse kinematics did not converge for the desired pose at "
+                              f"t = {int(src.index[online.I_FAILED]) * self.control_period:.6g} s "
+                              "(out of reach, or too far in one period): set a reachable target, "
+                              "or a duration or speed to move there; the state is unchanged")
         if status == _NOTHING_TO_HOLD:
-            raise ConfigError("t", t, "no sample has been stepped yet, so there is no torque "
+            raise TimingError("t", t, "no sample has been stepped yet, so there is no torque "
                                       "to hold: call step() first")
         if status == _PAST_END:
-            raise ConfigError("t", t, f"past the scenario's last control instant "
+            raise TimingError("t", t, f"past the scenario's last control instant "
                                       f"t = {(self.n_steps - 1) * self.control_period:.6g} s")
         why = {_BACKWARDS: "time went backwards or repeated",
                _SKIPPED: "control instants were skipped (declare them with miss(t))",
                _OFF_GRID: f"not on the control grid t = k * {self.control_period:g} s"}[status]
-        raise ConfigError("t", t, f"{why}; {expected} (one call per control period)")
+        raise TimingError("t", t, f"{why}; {expected} (one call per control period)")
 
 
-__all__ = ["BudgetOverrun", "ImplausibleSample", "RealtimeController", "Q_MARGIN"]
+__all__ = ["BudgetOverrun", "ImplausibleSample", "RealtimeController", "Q_MARGIN",
+           "SurfaceTerms", "TimingError"]

@@ -19,6 +19,7 @@ from . import controllers, gains, observers
 from .config import Scenario
 from .errors import ConfigError, IncompatibleError, nonnegative_per_joint
 from .loop import (ADAPTIVE, CONTACT_FORCE, FOLLOW_SCHEDULE, JOINT_SPEED, NON_FINITE, OK,
+                   REFERENCE,
                    LoopArguments, Logs, ObserverModel, Plant, References, Sensing, Stats,
                    Gathered, check_scratch, closed_loop, empty_stats, new_logs, new_scratch)
 from .metrics import SPEC_WINDOWS
@@ -519,6 +520,7 @@ DIVERGENCE = {
     NON_FINITE: "a non-finite value",
     JOINT_SPEED: "a joint speed beyond plant.max_joint_speed",
     CONTACT_FORCE: "a contact force beyond plant.max_force",
+    REFERENCE: "a reference its source could not produce",
 }
 
 
@@ -526,7 +528,8 @@ def divergence_message(status, joint, t, q, qd, lam) -> str:
     """One line: when the run diverged, which quantity, its value, and the state."""
     which = {NON_FINITE: "non-finite state, torque or estimate" + (f" (joint {joint + 1})" if joint >= 0 else ""),
              JOINT_SPEED: f"qd{joint + 1} = {qd[joint]:.4g} rad/s" if joint >= 0 else "",
-             CONTACT_FORCE: "lam = " + ", ".join(f"{v:.4g}" for v in np.ravel(lam)) + " N"}[status]
+             CONTACT_FORCE: "lam = " + ", ".join(f"{v:.4g}" for v in np.ravel(lam)) + " N",
+             REFERENCE: f"reference source status {joint}"}[status]
     return (f"diverged at t = {t:.4f} s: {which} ({DIVERGENCE[status]}); "
             f"q = {np.round(q, 4).tolist()} rad, qd = {np.round(qd, 4).tolist()} rad/s")
 

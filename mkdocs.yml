@@ -71,6 +71,7 @@ nav:
       - Reproduce the paper: tutorials/reproduce-the-paper.md
       - Your own arm from a URDF: tutorials/urdf-arm.md
       - The controller in your 1 kHz loop: tutorials/realtime-loop.md
+      - The controller as a robot controller: tutorials/robot-controller.md
       - A sweep on Dask: tutorials/dask-sweep.md
       - Online identification: tutorials/identification.md
   - How-to guides:

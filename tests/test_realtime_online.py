@@ -80,6 +80,51 @@ def test_streaming_the_shipped_path_reproduces_the_precomputed_run(scenario):
     assert lam_pre.max() > 10.0  # in contact and pressing: the comparison means something
 
 
+@pytest.mark.slow
+def test_streaming_on_the_panda_in_mujoco_with_drives_the_model_lacks():
+    """The same on a 7-joint arm in 3-D (the posture-optimal IK of `tasks_spatial` on line)
+    with MuJoCo as the plant and drive armature and damping the model lacks: 1e-6 rad and
+    1e-3 N (measured without the drives: 1.2e-9 rad, 1.5e-8 N). x_des is the 12-number
+    pose, its rotation orthonormal."""
+    pytest.importorskip("mujoco")
+    scenario = scenarios.load("panda-table-circle", [
+        "duration=1.0", "plant.engine=mujoco", "plant.unmodelled.armature=0.05",
+        "plant.unmodelled.damping=0.2"])
+    pre = RealtimeController(scenario)
+    path = pre._source
+    K = len(path.q_des)
+    q_pre, lam_pre = run(scenario, pre, K)
+    on = RealtimeController(scenario, references="online")
+    stream = streamer(on, path)
+    q_on, lam_on = run(scenario, on, K, lambda k: stream(k + 1) if k + 1 < K else None)
+    assert np.abs(q_on - q_pre)[:-1].max() <= 1e-6
+    assert np.abs(lam_on - lam_pre)[:-1].max() <= 1e-3
+    assert lam_pre[100:].min() > 5.0  # pressing on the table throughout
+    x = on.x_des((K - 1) * on.control_period)
+    R = x[3:].reshape(3, 3)
+    assert x.shape == (12,) and np.allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_the_closed_loop_runs_an_online_source_as_the_controller_does():
+    """The reference-source hook in `loop.closed_loop`: the loop with an online source (a
+    move set before the run) gives, bit for bit, the run of the per-step controller with
+    the same target against the same plant: the same kernels in both."""
+    from sensorless.loop import closed_loop
+    from sensorless.simulate import loop_arguments
+
+    ctrl = RealtimeController(PAPER, references="online", duration=PAPER.duration)
+    s0 = arc_length(ctrl._prep.surface, ctrl._source.poses[0])
+    ctrl.set_target(position=s0 + 0.03, duration=0.8, force=15.0, force_duration=0.5)
+    source = type(ctrl._source)(*[a.copy() for a in ctrl._source])  # before any step
+    K = ctrl.n_steps
+    q_ctrl, _ = run(PAPER, ctrl, K)
+    args = loop_arguments(ctrl._prep)._replace(references=source)
+    n_done, status, _ = closed_loop(args)
+    assert (n_done, status) == (K, 0)
+    assert np.array_equal(args.logs.q, q_ctrl)
+
+
 def test_a_pose_target_is_reached_smoothly_and_held():
     """5 cm along the surface in 1 s: the desired tool point follows the quintic (to the
     IK's 1e-9 m), ends exactly on the target at rest, and the real tool, driven by the

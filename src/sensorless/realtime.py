@@ -10,6 +10,17 @@
             tau = ctrl.miss(k * ctrl.control_period)   # hold the last torque over the period
         send_torque(tau)                         # copy it if you keep it: see `step`
 
+Or as a robot controller, with targets given while it runs and no end time:
+
+    ctrl = RealtimeController(scenario, references="online").warm_up()
+    ctrl.set_target(position=0.3, duration=1.0)   # the tool 0.3 m along the surface in 1 s
+    ctrl.set_target(force=20.0, force_rate=50.0)  # press 20 N, changing at 50 N/s
+    tau = ctrl.step(t, read_encoders())           # as above; timing faults raise TimingError
+
+The references come from a reference source (`reference_sources`): the scenario's
+precomputed path, or (`reference_online`) targets turned into joint references on line,
+by the posture-optimal inverse kinematics one period ahead; memory O(1) in run time.
+
 Each call runs steps 2-4 of the closed loop (`loop.control_step`: observe, control, advance
 the observer) on the angles you measured, with the same compiled kernel `simulate` uses,
 and then step 5's drive model (`actuation.actuate`: the scenario's torque limits and
@@ -28,6 +39,9 @@ nothing, so the same instant can be retried or declared missed):
   the saturated joints (`saturated`); `saturation="refuse"` raises DivergenceError for a
   commanded torque beyond a limit instead. A non-finite torque or estimate always raises
   DivergenceError naming the quantity and its value. No NaN ever comes out.
+
+A call at the wrong time (not the next control instant, past the end) raises
+`TimingError` (a ConfigError naming t) and changes nothing.
 
 Missed samples: `miss(t)` declares that the sample of instant t did not arrive (or was
 refused). The drives hold the last torque over [t, t + T) - what they do when a loop
@@ -111,7 +125,17 @@ Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5
 
 
 SurfaceTerms = namedtuple("SurfaceTerms", "phi J_phi normal")
-SurfaceTerms.__doc__ = """The surface at a pose (`RealtimeController.surface_at`): phi (m), J_phi (n,), normal (3,)."""
+SurfaceTerms.__doc__ = """The surface at a pose (`RealtimeController.surface_at`).
+
+Parameters
+----------
+phi : float
+    The constraint value, m (> 0 on the robot's side, 0 on the surface).
+J_phi : ndarray, shape (n,)
+    The constraint gradient J_phi(q) = n^T J(q) (eq. 4), m/rad.
+normal : ndarray, shape (3,)
+    The unit normal in task coordinates, pointing to the robot's side.
+"""
 
 
 @njit(cache=True)
@@ -163,7 +187,17 @@ class ImplausibleSample(ConfigError):
 
 
 class BudgetOverrun(SensorlessError):
-    """A `step` took longer than its budget (on_overrun="raise"); `tau` holds its torque."""
+    """A `step` took longer than its budget (on_overrun="raise"); `tau` holds its torque.
+
+    Parameters
+    ----------
+    elapsed : float
+        How long the call took, s.
+    budget : float
+        The budget, s.
+    tau : ndarray, shape (n,)
+        The torque the call computed, N m (the read-only buffer `step` returns).
+    """
 
     def __init__(self, elapsed, budget, tau):
         self.elapsed, self.budget, self.tau = elapsed, budget, tau

@@ -44,6 +44,12 @@ How another kind plugs in (e.g. task phases: approach, touch, press, leave):
 5. ``SOURCES["name"] = builder`` (a Python function returning the bundle).
 
 The loop's per-step path stays free of Python: the three kernels are compiled into it.
+`simulate` passes the precomputed source (`simulate._assembled`); to run another kind in
+the closed loop, replace the arguments' references by its bundle
+(``args._replace(references=bundle)``, `loop.LoopArguments`); the loop is compiled once per
+bundle type. `Result.q_des`, `lam_des` and the desired pose are packed from the
+precomputed path (`simulate._pack`), so a kind whose rows differ from it logs its own.
+`RealtimeController` takes the source as the third array group of its record.
 """
 
 from __future__ import annotations

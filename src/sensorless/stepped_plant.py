@@ -80,7 +80,18 @@ class ScenarioPlant:
         return (self._mujoco.qd if self._mujoco else self._qd).copy()
 
     def period(self, tau) -> float:
-        """Hold tau (N m) over one control period; the true contact force at its start, N."""
+        """Hold tau over one control period.
+
+        Parameters
+        ----------
+        tau : array_like, shape (n,)
+            The joint torque, N m.
+
+        Returns
+        -------
+        float
+            The true contact force at the start of the period, N (truth, for scoring).
+        """
         tau = np.ascontiguousarray(tau, dtype=float)
         if self._mujoco:
             return float(self._mujoco.period(tau)[0])

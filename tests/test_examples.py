@@ -66,3 +66,20 @@ def test_notebook_executes_and_draws_the_figures(monkeypatch, tmp_path):
     # the realistic reading of README: a bias of a few newtons after the change
     bias = float(text.split("mean lam - lam_des = ")[1].split(" N")[0])
     assert 2.0 < bias < 8.0
+
+
+def test_online_targets_in_mujoco_draw_the_square_and_step_the_force(capsys):
+    """The Panda in MuJoCo (drives the model lacks) with targets given on line: at the end
+    the tool is back at the square's first corner within 1 mm (the steady tracking error
+    is a fraction of that) and the true force is the last step's 5 N within 0.2 N."""
+    pytest.importorskip("mujoco")
+    example = _example("realtime_targets_mujoco")
+    ctrl = example.main(["--duration", "7.0"])
+    out = capsys.readouterr().out
+    assert "step latency median" in out
+    last = [line for line in out.splitlines() if line.startswith("t =  6.50")][0]
+    tool, desired = (tuple(float(v) for v in part.split("(")[1].split(")")[0].split(","))
+                     for part in last.split("desired"))
+    assert np.hypot(tool[0] - desired[0], tool[1] - desired[1]) <= 1e-3
+    true = float(last.split("true")[1].split("N")[0])
+    assert abs(true - 5.0) <= 0.2 and ctrl.lam_des(6.999) == pytest.approx(5.0)

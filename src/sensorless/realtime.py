@@ -531,7 +531,7 @@ class RealtimeController:
         actuation = np.array(plant.actuation, float)
         limit = _per_joint("torque_limit", torque_limit, n, actuation[:n], "N m")
         actuation[:n] = limit
-        self.torque_limit = _read_only(limit)
+        self._torque_limit = _read_only(limit)
         self.saturation = saturation
         contents = {
             "period": [T], "q_low": robot.q_min - q_margin, "q_high": robot.q_max + q_margin,
@@ -966,6 +966,12 @@ class RealtimeController:
         n_vec = np.zeros(3)
         phi = _surface_terms(self._kinds.robot, self._kinds.surface, y, x, J, J_phi, n_vec)
         return SurfaceTerms(float(phi), J_phi, n_vec)
+
+    @property
+    def torque_limit(self) -> np.ndarray:
+        """The torque limits in force, N m per joint (read-only; inf: none): the returned
+        torque is clipped to them (saturation="clip") or refused beyond them ("refuse")."""
+        return self._torque_limit
 
     @property
     def start_pose(self) -> np.ndarray:

@@ -214,7 +214,8 @@ def test_targets_are_checked():
                           (dict(position=(0.1, 0.2)), "position"),
                           (dict(force=10.0, force_duration=1.0, force_rate=5.0), "force_rate"),
                           (dict(position=0.3, duration=-1.0), "duration"),
-                          (dict(position=0.3, speed=0.0), "speed")]:
+                          (dict(position=0.3, speed=0.0), "speed"),
+                          (dict(orientation=0.1, speed=0.1), "speed")]:
         with pytest.raises(ConfigError) as info:
             ctrl.set_target(**kwargs)
         assert info.value.field == field and "\n" not in str(info.value)

@@ -929,6 +929,9 @@ class RealtimeController:
                 pose[3:] = R
             else:
                 pose[2] = _finite_vector("orientation", orientation, 1, "rad (phi_tool)")[0]
+        if speed is not None and position is None:
+            raise ConfigError("speed", speed, "a speed times a move of the position: give "
+                                              "duration for an orientation alone")
         if position is not None or orientation is not None:
             distance = float(np.linalg.norm(pose[:3 if spatial else 2] - pose_now[:3 if spatial else 2]))
             periods = _periods("duration", duration, "speed", speed, distance, T)

@@ -28,6 +28,8 @@ from .moves import TrajectoryConfig
 from .observers import ObserverConfig
 from .sensing import SensingConfig
 from .surfaces import SurfaceConfig
+from .faults import FaultsConfig
+from .supervisor import SupervisorConfig
 from . import surfaces_spatial  # noqa: F401  (registers the 3-D surface kinds)
 from . import surfaces_groove  # noqa: F401  (registers the groove, m = 2, and its task)
 
@@ -249,6 +251,9 @@ class Scenario:
     model_error: ModelErrorConfig = field(default_factory=ModelErrorConfig)
     observer: ObserverConfig = field(default_factory=ObserverConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    # the safety supervisor and the faults injected to test it (modules supervisor, faults)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
     # a spatial robot's task ([task], tasks_spatial.TaskConfig); planar ones use trajectory
     task: object = None
 
@@ -283,7 +288,8 @@ class Scenario:
                           ("force", ForceConfig), ("plant", PlantConfig),
                           ("sensing", SensingConfig), ("actuation", ActuationConfig),
                           ("model_error", ModelErrorConfig), ("observer", ObserverConfig),
-                          ("controller", ControllerConfig)):
+                          ("controller", ControllerConfig), ("supervisor", SupervisorConfig),
+                          ("faults", FaultsConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(name, getattr(self, name), "expected a table of settings")
         from .tasks_spatial import TaskConfig

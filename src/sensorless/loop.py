@@ -20,11 +20,13 @@ from .actuation import actuate
 from .borrow import borrowed
 from .controllers import control
 from .errors import ConfigError
+from .faults import corrupt_sample, plant_fault
 from .kinds import NO_NRT, WorkContext, work_of
 from .observers import advance, estimate, read_truth
 from .per_constraint import finite, force_errors, max_abs, store, zero_like
 from .robots import interface as rb
 from .sensing import measure
+from .supervisor import supervise
 from .surfaces import constraint_value
 
 # The loop's argument groups: every field has a name, defined once here.
@@ -40,9 +42,12 @@ Estimates = namedtuple("Estimates", "qd_hat z_hat tau")
 # the loop's own per-step arrays: the sample, the estimates and torque, the torque applied
 # (zero before t_0), the true tool pose, the plant's next state
 Scratch = namedtuple("Scratch", "y qd_hat z_hat tau tau_applied x q_next qd_next")
+# supervisor, faults: their bundles (`supervisor`, `faults`), None when off (nothing of
+# them is compiled in then)
 LoopArguments = namedtuple("LoopArguments", "robot surface plant sensing observer "
                                             "observer_model controller references logs stats "
-                                            "scratch")
+                                            "scratch supervisor faults",
+                           defaults=(None, None))
 
 # Status codes of a run; the Python side turns them into messages (simulate.DIVERGENCE).
 OK = 0
@@ -409,7 +414,7 @@ def observer_model(model, after, ctrl_state):
 
 @njit(cache=True, inline="always")
 def control_step(robot, surface, observer, controller, p_model, y, q_des, qd_des, qdd_des,
-                 lam_des, T, out):
+                 lam_des, T, out, supervisor=None, k=0):
     """Steps 2-4 of `closed_loop` at one instant t_k; returns lam_hat_k.
 
     2. observe: qd_hat, z_hat and lam_hat from the observer state and the sample y;
@@ -417,7 +422,8 @@ def control_step(robot, surface, observer, controller, p_model, y, q_des, qd_des
        advances its own state (p_hat, dF) over [t_k, t_k+1);
     4. the observer advances over [t_k, t_k+1) with (y, tau).
     observer, controller: the kinds' bundles; p_model the observer's model parameters
-    (`observer_model`); out = Estimates(qd_hat, z_hat, tau), written.
+    (`observer_model`); out = Estimates(qd_hat, z_hat, tau), written; supervisor: its
+    bundle or None, k the instant (for the supervisor's clock).
     `closed_loop` and the per-step API (`realtime`) both call this one kernel, so that
     they agree bit for bit.
     """
@@ -425,6 +431,11 @@ def control_step(robot, surface, observer, controller, p_model, y, q_des, qd_des
     lam_hat = estimate(observer, robot, surface, kin, y, p_model, out.qd_hat, out.z_hat)
     control(controller, robot, surface, kin, y, out.qd_hat, lam_hat, out.z_hat, q_des,
             qd_des, qdd_des, lam_des, T, out.tau)
+    # the safety supervisor after the control law (`supervisor`; None: nothing): tau_k is
+    # the safe action's once it has tripped, and the observer moves on with that
+    supervise(supervisor, robot, surface, y, out.qd_hat, lam_hat, out.tau, q_des, lam_des,
+              p_model, k, T)
+    kin = rb.at(robot, y)  # again: the supervisor may have evaluated the robot elsewhere
     advance(observer, robot, kin, y, out.tau, p_model, T)  # the observer moves on with tau_k
     return lam_hat
 
@@ -484,11 +495,13 @@ def _closed_loop(args):
     plant_params, plant_work, actuation = plant.params, plant.work, plant.actuation
     sensing_params, sensing_buffer = sensing.params, sensing.buffer
     n_steps = q_des.shape[0]
+    supervisor, faults = args.supervisor, args.faults
 
     for k in range(n_steps):
         t = k * T
         after = 1 if k >= plant.change_step else 0
         measure(sensing_params, sensing_buffer, k, q, y)  # 1. sample
+        corrupt_sample(faults, k, y)  # the encoder faults (`faults`; none: nothing)
         p_model = observer_model(model, after, ctrl_state)
         # ideal sensors read the truth at t_k under the torque applied until t_k
         read_truth(observer, robot, surface, q, qd, tau_applied, p_schedule[after],
@@ -498,7 +511,7 @@ def _closed_loop(args):
                 log_p_hat[k, c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
         lam_hat = control_step(robot, surface, observer, controller, p_model, y,
                                q_des[k], qd_des[k], qdd_des[k], lam_des[k], T,
-                               out)  # 2.-4. observe, control, update
+                               out, supervisor, k)  # 2.-4. observe, control (supervised), update
         saturated = actuate(actuation, tau, tau_applied)  # 5. hold tau_k
         q_kin = rb.at(robot, q)  # the true pose at t_k, for the statistics and RK4's first stage
         rb.tool_pose(robot, q_kin, q, x)
@@ -528,6 +541,8 @@ def _closed_loop(args):
             if abs(qd[j]) > plant.max_joint_speed:
                 return k + 1, JOINT_SPEED, j
         p = p_schedule[after]
+        # the plant's faults over [t_k, t_k+1): push, vanishing surface (`faults`)
+        plant_fault(faults, robot, surface, q_kin, q, k, plant_params, tau_applied)
         lam = zero_like(phi)  # per constraint, as phi
         for sub in range(substeps):
             lam_sub = rb.plant_step(robot, surface, q_kin if sub == 0 else rb.at(robot, q), q,

@@ -393,6 +393,15 @@ class MujocoPlant:
         self.data.qvel[:] = 0.0
         self.mujoco.mj_forward(self.model, self.data)
 
+    def remove_surface(self):
+        """The surface vanishes (a fault, `faults`): its geom stops colliding, its tendon
+        limit is lifted."""
+        if self.surface >= 0:
+            self.model.geom_contype[self.surface] = 0
+            self.model.geom_conaffinity[self.surface] = 0
+        if self.tendon >= 0:
+            self.model.tendon_limited[self.tendon] = 0
+
     @property
     def q(self):
         return self.data.qpos
@@ -484,16 +493,26 @@ def simulate_mujoco(prep):
     y = np.zeros(n)
     touching = np.zeros(len(q_des), dtype=bool)
     status, joint, n_done, message = loop.OK, -1, len(q_des), None
+    sample_fault, push, vanish = _faults(args.faults, robot, surface)
+    supervised = ctrl.supervised
     for k in range(len(q_des)):
         q, qd = plant.q.copy(), plant.qd.copy()
         measure(sensing_params, sensing_buffer, k, q, y)
+        sample_fault(k, y)
         try:
             tau_applied = ctrl.step(k * T, y)
-        except (ImplausibleSample, DivergenceError) as exc:
+        except ImplausibleSample as exc:
+            if not supervised:
+                status, n_done, message = loop.NON_FINITE, k, f"stopped at t = {k * T:.4f} s: {exc}"
+                break
+            tau_applied = ctrl.miss(k * T)  # the supervisor has tripped: hold this period
+        except DivergenceError as exc:
             status, n_done, message = loop.NON_FINITE, k, f"stopped at t = {k * T:.4f} s: {exc}"
             break
         log_p_hat[k] = ctrl.p_hat  # the p_hat tau_k was computed with, as simulate logs it
-        lam, touching[k] = plant.period(tau_applied)
+        if vanish(k):
+            plant.remove_surface()
+        lam, touching[k] = plant.period(tau_applied + push(k, q) if push else tau_applied)
         x = pose(q)
         phi = phi_of(x)
         log_q[k], log_qd[k], log_qd_hat[k] = q, qd, ctrl.qd_hat
@@ -513,10 +532,22 @@ def simulate_mujoco(prep):
         if abs(lam) > max_force:
             status, n_done = loop.CONTACT_FORCE, k + 1
             break
-    result = _pack(prep, logs, stats, max(n_done, 1), status, joint)
+    result = _pack(prep, logs, stats, max(n_done, 1), status, joint,
+                   supervisor=ctrl.supervisor_bundle)
     if message is not None:
         result = _with_status(result, message)
     return result, touching[:len(result.t)]
+
+
+def _faults(faults, robot, surface):
+    """(sample fault, push torque or None, vanish(k)) of the scenario's faults for the
+    MuJoCo loop (`faults.python_faults`); no-ops without faults."""
+    from .faults import python_faults, vanished
+
+    if faults is None:
+        return (lambda k, y: None), None, (lambda k: False)
+    sample, push = python_faults(faults, robot, surface)
+    return sample, push, (lambda k: vanished(faults, k))
 
 
 def _with_status(result, message):

@@ -99,8 +99,9 @@ _SEGMENTS = _PARAMS + _STATE + ("backup",)
  S_Z_HAT, S_TAU_CMD, S_TAU, S_P_HAT, S_LAM_HAT, S_BACKUP) = range(len(_SEGMENTS))
 
 # The kinds' bundles one step uses, and backups of the observer's and controller's state.
+# supervisor: the safety supervisor's bundle, None when off (`supervisor`)
 Kinds = namedtuple("Kinds", "robot surface observer observer_model controller obs_backup "
-                            "ctrl_backup")
+                            "ctrl_backup supervisor", defaults=(None,))
 
 Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5.7 deg)
 
@@ -228,7 +229,7 @@ def _step(t, q_measured, buffer, index, references, kinds):
     row = references[k]
     lam_hat = control_step(kinds.robot, kinds.surface, kinds.observer, kinds.controller,
                            p_model, y, row[0:n], row[n:2 * n], row[2 * n:3 * n], row[3 * n], T,
-                           Estimates(qd_hat, z_hat, tau_cmd))
+                           Estimates(qd_hat, z_hat, tau_cmd), kinds.supervisor, k)
     _segment(buffer, index, S_LAM_HAT)[0] = lam_hat
     status = _OK
     bound = _segment(buffer, index, S_TAU_BOUND)
@@ -414,7 +415,8 @@ class RealtimeController:
             "lam_hat": [0.0],
         }
         self._kinds = Kinds(args.robot, args.surface, observer, args.observer_model, controller,
-                            np.zeros(len(observer.state)), np.zeros(len(controller.state)))
+                            np.zeros(len(observer.state)), np.zeros(len(controller.state)),
+                            args.supervisor)
         self._initial_kinds = (observer.state.copy(), controller.state.copy())
         contents["backup"] = np.zeros(sum(len(contents[name]) for name in _STATE))
         sizes = [len(contents[name]) for name in _SEGMENTS]
@@ -716,6 +718,24 @@ class RealtimeController:
         return self._start_pose
 
     @property
+    def supervised(self) -> bool:
+        """Whether the safety supervisor runs (`[supervisor]` enabled)."""
+        return self._kinds.supervisor is not None
+
+    @property
+    def supervisor_bundle(self):
+        """The supervisor's compiled bundle (None when off); its state holds the trip."""
+        return self._kinds.supervisor
+
+    @property
+    def fault(self):
+        """The safety supervisor's trip (`supervisor.Fault`: reason, time, value, joint), or
+        None: it has not tripped, or the scenario runs without it."""
+        from .supervisor import fault_of
+        supervisor = self._kinds.supervisor
+        return None if supervisor is None else fault_of(supervisor.state, self._n)
+
+    @property
     def tau_commanded(self) -> np.ndarray:
         """The controller's torque before the drive model at the last step (read-only)."""
         return self._tau_cmd
@@ -789,6 +809,12 @@ class RealtimeController:
         expected = f"the next control instant is t = {k * self.control_period:.6g} s"
         if status in (_NON_FINITE, _OUT_OF_LIMITS, _JUMP):
             values = np.array(q).tolist()
+            supervisor = self._kinds.supervisor
+            if supervisor is not None:  # a refused sample trips it; the safe action holds
+                from .supervisor import trip  # the last good sample from the next instant on
+                trip(supervisor.state, "implausible sample", k * self.control_period,
+                     float(q[j]) if q is not None else math.nan, j + 1,
+                     self._segment_view(S_Y).copy())
             if status == _NON_FINITE:
                 raise ImplausibleSample("q_measured", values,
                                         f"allowed: finite joint angles in rad (q{j + 1} is not)")

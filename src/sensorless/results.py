@@ -49,6 +49,7 @@ UNITS = {"t": "s", "q": "rad", "qd": "rad/s", "qd_hat": "rad/s", "tau": "N m", "
          "y_des": "m", "phi_tool_des": "rad", "phi_constraint": "m", "phi": "m",
          "p_hat": "SI (per parameter: kg m^2, N m or N m s/rad)", "q_des": "rad",
          "tau_applied": "N m", "saturated": "joints", "streamed": "see loop.STAT_*",
+         "fault": "code (supervisor.REASONS)",
          "z": "m", "z_des": "m", "rot": "rad", "rot_des": "rad",
          **{f"r{axis}{des}": "rad" for axis in "xyz" for des in ("", "_des")}}  # CSV's rx..
 
@@ -110,6 +111,10 @@ class Result:
         Spatial runs: the tool point's z and its desired value, m.
     rot, rot_des : ndarray, shape (K, 3), or None
         Spatial runs: the tool frame's rotation vector and its desired value, rad (world axes).
+    supervised : bool
+        Whether the safety supervisor ran (`[supervisor]` enabled).
+    fault : supervisor.Fault or None
+        The supervisor's trip (reason, time s, value, joint), None if it did not trip.
     """
 
     t: np.ndarray
@@ -140,6 +145,20 @@ class Result:
     z_des: np.ndarray | None = None
     rot: np.ndarray | None = None
     rot_des: np.ndarray | None = None
+    supervised: bool = False
+    fault: object = None
+
+    @property
+    def fault_code(self) -> np.ndarray | None:
+        """Per sample: 0 before the supervisor's trip, the reason's code
+        (`supervisor.REASONS`) from it on; None for a run without the supervisor."""
+        if not self.supervised:
+            return None
+        from .supervisor import REASONS
+        code = np.zeros(len(self.t))
+        if self.fault is not None:
+            code[self.t >= self.fault.time - 1e-12] = REASONS.index(self.fault.reason)
+        return code
 
     @property
     def spatial(self) -> bool:
@@ -154,12 +173,17 @@ class Result:
             ``t, q1..qn, qd1..qn, qd_hat1..qn, tau1..qn, lam, lam_hat, lam_des, ...``, the
             columns of the output-files reference.
         """
+        fault = ("fault",) if self.supervised else ()  # the supervisor's, last
         if self.spatial:
             m = 1 if np.ndim(self.lam) == 1 else np.shape(self.lam)[1]
-            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m)
-        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
+            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m) + fault
+        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1]) + fault
 
     def csv_table(self) -> np.ndarray:
+        table = self._csv_table()
+        return table if not self.supervised else np.column_stack([table, self.fault_code])
+
+    def _csv_table(self) -> np.ndarray:
         if self.spatial:
             return np.column_stack([self.t, self.q, self.qd, self.qd_hat, self.tau, self.lam,
                                     self.lam_hat, self.lam_des, self.x, self.y, self.z,
@@ -220,6 +244,8 @@ class Result:
         # the command line if the CLI added it, and the SHA-256 of the scenario.toml above
         provenance = {**self.provenance, "scenario_sha256": scenario_sha256(toml_text)}
         meta = {"complete": self.complete, "status": self.status, "provenance": provenance}
+        if self.supervised:  # the supervisor's trip, or null
+            meta["fault"] = None if self.fault is None else dict(self.fault._asdict())
         with open_for_writing(directory / "run.json") as fh:
             fh.write(json.dumps(meta, indent=2).encode())
         return directory
@@ -255,8 +281,14 @@ class Result:
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ConfigError("results", str(directory / "run.json"),
                               f"not a run.json of sensorless ({exc.__class__.__name__})") from None
+        extra = {}
+        if "fault" in meta:
+            from .supervisor import Fault
+            fault = meta["fault"]
+            extra = {"supervised": True,
+                     "fault": None if fault is None else Fault(**fault)}
         return cls(**data, scenario=load_scenario_file(directory / "scenario.toml"),
-                   provenance=provenance, complete=complete, status=status)
+                   provenance=provenance, complete=complete, status=status, **extra)
 
 
 def load_arrays(path) -> dict:

@@ -497,7 +497,8 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
     stats = Stats(windows, empty_stats(windows))
     # the per-run arrays the loop reads and writes at every step, in one block (`Gathered`)
     state = Gathered((plant, sensing, observer, model, controller, stats,
-                      new_scratch(n, task_sizes(robot)[1])))
+                      new_scratch(n, task_sizes(robot)[1]),
+                      *safety_bundles(prep, q0, prep.p_believed)))
     args = _assembled(prep, state.groups, logs)
     check_scratch(args, n_p, {"observer": sc.observer.kind, "controller": sc.controller.kind,
                               "robot": getattr(sc.robot, "KIND", sc.robot)},
@@ -505,6 +506,15 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
     if with_state:
         return args, state
     return args
+
+
+def safety_bundles(prep: Prepared, q0, p_model) -> tuple:
+    """(supervisor, faults): their bundles for prep, each None when off (`supervisor`,
+    `faults`)."""
+    from . import faults, supervisor
+
+    return (supervisor.build(prep.scenario.supervisor, prep, q0, p_model),
+            faults.build(prep.scenario.faults, prep))
 
 
 def provenance() -> dict:
@@ -575,7 +585,8 @@ def simulate(scenario: Scenario, *, check: bool = False) -> Result:
         return simulate_mujoco(prepare(scenario))[0]
     prep, args = _run_arguments(scenario)
     n_done, status, joint = closed_loop(args)
-    return _pack(prep, args.logs, args.stats, n_done, status, joint, pose_logged=True)
+    return _pack(prep, args.logs, args.stats, n_done, status, joint, pose_logged=True,
+                 supervisor=args.supervisor)
 
 
 # The last few scenarios simulate() ran: their Prepared and the loop's state as the builders
@@ -619,16 +630,17 @@ def _new_logs(prep, keep, zeroed=True) -> Logs:
 def _assembled(prep, groups, logs) -> LoopArguments:
     """The loop's arguments from the gathered groups (plant, sensing, observer, observer
     model, controller, stats, scratch), the logs, and prep's bundles and references."""
-    plant, sensing, observer, model, controller, stats, scratch = groups
+    plant, sensing, observer, model, controller, stats, scratch, supervisor, faults = groups
     refs = prep.references
     return LoopArguments(prep.robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
                          model, controller,
                          References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des,
                                     refs.x_des),
-                         logs, stats, scratch)
+                         logs, stats, scratch, supervisor, faults)
 
 
-def _pack(prep, logs, stats, n_done, status, joint, pose_logged=False) -> Result:
+def _pack(prep, logs, stats, n_done, status, joint, pose_logged=False,
+          supervisor=None) -> Result:
     """The Result of a run whose first n_done instants are in `logs`. pose_logged: the
     loop wrote logs.pose (`closed_loop`); otherwise (a plant outside the loop, MuJoCo) the
     tool pose is computed here from the logged q (`trajectories.poses`, the same kernel)."""
@@ -662,4 +674,14 @@ def _pack(prep, logs, stats, n_done, status, joint, pose_logged=False) -> Result
         phi_tool_des=x_des[:, 2], q_des=refs.q_des[:n_done],
         tau_applied=log_tau_applied, saturated=log_saturated,
         scenario=prep.scenario, provenance=provenance(), complete=complete, status=message,
-        streamed=stats.values.copy(), **spatial)
+        streamed=stats.values.copy(), **spatial, **_fault_fields(prep, supervisor))
+
+
+def _fault_fields(prep, supervisor) -> dict:
+    """The Result's `fault` (a supervisor.Fault or None) and `supervised` for a run whose
+    supervisor bundle is `supervisor` (None: no supervisor)."""
+    from .supervisor import fault_of
+
+    if supervisor is None:
+        return {}
+    return {"supervised": True, "fault": fault_of(supervisor.state, prep.robot.n)}

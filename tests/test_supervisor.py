@@ -1,0 +1,105 @@
+"""The safety supervisor: no effect while it does not trip (bit for bit), and against the
+faults of the shipped study `supervisor-faults` it trips within 5 ms of the fault becoming
+observable, bounds the true force, never commands a non-finite torque and brings the arm
+to rest."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from sensorless import scenarios
+from sensorless.configio import apply_overrides
+from sensorless.errors import ConfigError
+from sensorless.simulate import simulate
+from sensorless.supervisor import ISO_15066_HAND_TRANSIENT, SupervisorConfig
+from sensorless.sweep.study import load_study
+
+FAULT_TIME = 3.0  # s: when the study's faults happen
+TRIP_WITHIN = 5e-3  # s: the target (issue's): trip within 5 ms of the fault being observable
+FORCE_MARGIN = 1.2  # the target: the true force stays below the limit + 20 %
+REST_SPEED = 0.01  # rad/s, within REST_TIME of the trip (the target)
+REST_TIME = 1.0
+
+
+def _members():
+    study = load_study("supervisor-faults", validate=False)
+    return dict(zip(("vanish", "push", "glitch", "freeze", "model-error", "saturation",
+                     "drives"), study.scenarios))
+
+
+def test_supervisor_off_or_quiet_is_bit_identical():
+    """paper-fig2-3 with the supervisor on (it does not trip there) equals the run without
+    it bit for bit: the supervisor only reads until it trips."""
+    base = scenarios.load("paper-fig2-3")
+    on = simulate(dataclasses.replace(base, supervisor=SupervisorConfig(enabled=True)))
+    off = simulate(base)
+    assert on.fault is None and on.supervised and not off.supervised
+    for name in ("q", "qd", "tau", "lam", "lam_hat", "qd_hat", "p_hat"):
+        assert np.array_equal(getattr(on, name), getattr(off, name)), name
+    assert on.csv_columns()[-1] == "fault" and off.csv_columns()[-1] != "fault"
+
+
+@pytest.mark.parametrize("fault, observable, reason", [
+    # the surface vanishes at 3 s: the tool's measured normal acceleration jumps at once
+    # (the pressing force is gone), so it is observable from the next samples on
+    ("vanish", FAULT_TIME, "contact loss"),
+    # the 50 N push changes the tool's acceleration from its first period
+    ("push", FAULT_TIME, None),
+    # the glitched sample is the fault itself
+    ("glitch", FAULT_TIME, "innovation"),
+])
+def test_fault_trips_bounds_force_and_rests(fault, observable, reason):
+    r = simulate(_members()[fault])
+    assert r.complete, r.status
+    assert r.fault is not None, "no trip"
+    if reason is not None:
+        assert r.fault.reason == reason
+    assert observable - 1e-9 <= r.fault.time <= observable + TRIP_WITHIN
+    assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+    assert np.all(np.isfinite(r.tau)) and np.all(np.isfinite(r.tau_applied))
+    after = r.t >= r.fault.time + REST_TIME
+    assert after.any() and np.max(np.abs(r.qd[after])) <= REST_SPEED
+
+
+def test_no_trip_under_unmodelled_drives_or_model_error():
+    """The drives' armature and damping and a 30 % model error leave the loop stable here:
+    nothing to trip on (these faults are not observable as a danger)."""
+    members = _members()
+    for name in ("drives", "model-error"):
+        r = simulate(members[name])
+        assert r.complete and r.fault is None, (name, r.fault)
+
+
+def test_result_saves_the_fault(tmp_path):
+    from sensorless.results import Result
+
+    r = simulate(_members()["glitch"])
+    r.save(tmp_path / "run")
+    back = Result.load(tmp_path / "run")
+    assert back.fault == r.fault
+    table = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
+    code = table[:, -1]
+    assert np.all(code[r.t < r.fault.time] == 0) and np.all(code[r.t >= r.fault.time] > 0)
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ConfigError, match="supervisor.force_limit"):
+        SupervisorConfig(force_limit=-1.0)
+    with pytest.raises(ConfigError, match="supervisor.enabled"):
+        SupervisorConfig(enabled="yes")
+    # a limit below the task's own force: refused, not a trip at t = 0
+    sc = scenarios.load("paper-fig2-3", ["supervisor.enabled=true", "supervisor.force_limit=1.0"])
+    with pytest.raises(ConfigError, match="supervisor.force_limit"):
+        simulate(sc)
+
+
+@pytest.mark.parametrize("fault", ["vanish", "glitch"])
+def test_fault_on_mujoco(fault):
+    pytest.importorskip("mujoco")
+    sc = apply_overrides(_members()[fault], ['plant.engine="mujoco"', 'plant.contact.model="rigid"'])
+    r = simulate(sc)
+    assert r.fault is not None, r.status
+    assert FAULT_TIME - 1e-9 <= r.fault.time <= FAULT_TIME + TRIP_WITHIN
+    assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+    assert np.all(np.isfinite(r.tau_applied))

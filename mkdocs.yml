@@ -87,6 +87,7 @@ nav:
       - Arms in 3-D: spatial.md
       - Real sensors and contact: explanations/realistic.md
       - MuJoCo as the plant: explanations/mujoco.md
+      - The safety supervisor and faults: explanations/supervisor.md
       - Online identification: identification.md
       - The comparison: comparison.md
       - How the comparison is made fair: comparison-method.md

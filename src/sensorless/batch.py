@@ -114,13 +114,15 @@ class BatchMetrics(Sequence):
     one such row). `column(key, window)` gathers one figure over all members.
     """
 
-    def __init__(self, names, stats, t_end, status, joint):
+    def __init__(self, names, stats, t_end, status, joint, faults=None):
         self.names = tuple(names)
         self.stats = stats  # (members, len(SPEC_WINDOWS) + 1, loop.N_STATS)
         self.t_end = t_end  # (members,) time of the last sample, s
         self.status = status  # (members,) loop status codes (loop.OK, ...)
         self.joint = joint  # (members,) offending joint of a divergence, or -1
         self.complete = status == OK
+        # per member: the safety supervisor's trip as "reason at t = ... s", or ""
+        self.faults = tuple(faults) if faults is not None else ("",) * len(self.names)
 
     def __len__(self):
         return len(self.names)
@@ -139,7 +141,7 @@ class BatchMetrics(Sequence):
             which = f" (joint {joint + 1})" if joint >= 0 else ""
             message = f"diverged at t = {t_end:.4f} s: {DIVERGENCE[status]}{which}"
         return {"scenario": self.names[i], "complete": status == OK, "status": message,
-                "t_end": t_end, "windows": windows, "run": run}
+                "t_end": t_end, "windows": windows, "run": run, "fault": self.faults[i]}
 
     def column(self, key, window=None) -> np.ndarray:
         """One figure of every member: in SPEC_WINDOWS[window], or the whole run if None.
@@ -204,6 +206,7 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
     results = []
     n_windows = len(SPEC_WINDOWS) + 1
     stats = np.zeros((len(preps), n_windows, N_STATS))
+    faults = [""] * len(preps)
     outcome = np.zeros((len(preps), 3), dtype=np.int64)
     with _thread_count(threads):
         for start in range(0, len(preps), chunk):
@@ -216,15 +219,28 @@ def simulate_batch(scenarios, *, keep="metrics", threads=None):
                 if all_logs:
                     results.append(_independent(_pack(prep, args.logs, args.stats, int(n_done),
                                                       int(status), int(joint),
-                                                      pose_logged=True)))
+                                                      pose_logged=True,
+                                                      supervisor=args.supervisor)))
                 else:
                     stats[start + i] = args.stats.values
+                    faults[start + i] = _fault_text(args.supervisor, prep.robot.n)
     if all_logs:
         return results
     t_end = np.array([float(prep.t[max(0, n_done - 1)])
                       for prep, n_done in zip(preps, outcome[:, 0])])
     return BatchMetrics([prep.scenario.name for prep in preps], stats, t_end, outcome[:, 1],
-                        outcome[:, 2])
+                        outcome[:, 2], faults)
+
+
+def _fault_text(supervisor, n) -> str:
+    """A member's supervisor trip as one line ("" if none or no supervisor)."""
+    from .supervisor import fault_of
+
+    fault = None if supervisor is None else fault_of(supervisor.state, n)
+    if fault is None:
+        return ""
+    joint = f" (joint {fault.joint})" if fault.joint else ""
+    return f"supervisor tripped at t = {fault.time:.4f} s: {fault.reason}{joint}, value {fault.value:.4g}"
 
 
 __all__ = ["KEEP", "BatchMetrics", "simulate_batch"]

@@ -99,9 +99,9 @@ _SEGMENTS = _PARAMS + _STATE + ("backup",)
  S_Z_HAT, S_TAU_CMD, S_TAU, S_P_HAT, S_LAM_HAT, S_BACKUP) = range(len(_SEGMENTS))
 
 # The kinds' bundles one step uses, and backups of the observer's and controller's state.
-# supervisor: the safety supervisor's bundle, None when off (`supervisor`)
+# supervisor: the safety supervisor's bundle (`supervisor`; `supervisor.Off` when off)
 Kinds = namedtuple("Kinds", "robot surface observer observer_model controller obs_backup "
-                            "ctrl_backup supervisor", defaults=(None,))
+                            "ctrl_backup supervisor")
 
 Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5.7 deg)
 
@@ -305,6 +305,11 @@ def _entries(state):
     return _ENTRIES[state]
 
 
+def _supervisor_off():
+    from .supervisor import off
+    return off()
+
+
 def _copied(item):
     """A bundle (namedtuple) with copies of its arrays; an array copied; else as is."""
     if isinstance(item, np.ndarray):
@@ -416,8 +421,9 @@ class RealtimeController:
         }
         self._kinds = Kinds(args.robot, args.surface, observer, args.observer_model, controller,
                             np.zeros(len(observer.state)), np.zeros(len(controller.state)),
-                            args.supervisor)
-        self._initial_kinds = (observer.state.copy(), controller.state.copy())
+                            _supervisor_off() if args.supervisor is None else args.supervisor)
+        self._initial_kinds = (observer.state.copy(), controller.state.copy(),
+                               self._kinds.supervisor.state.copy())
         contents["backup"] = np.zeros(sum(len(contents[name]) for name in _STATE))
         sizes = [len(contents[name]) for name in _SEGMENTS]
         bounds = np.concatenate([[0], np.cumsum(sizes)])
@@ -594,6 +600,7 @@ class RealtimeController:
         self._index[:] = self._initial[1]
         self._kinds.observer.state[:] = self._initial_kinds[0]
         self._kinds.controller.state[:] = self._initial_kinds[1]
+        self._kinds.supervisor.state[:] = self._initial_kinds[2]
         self.overruns = 0
         self.missed = 0
         self.worst_call_s = 0.0
@@ -636,6 +643,7 @@ class RealtimeController:
         kinds = Kinds(*[_copied(item) for item in self._kinds])
         kinds.observer.state[:] = self._initial_kinds[0]
         kinds.controller.state[:] = self._initial_kinds[1]
+        kinds.supervisor.state[:] = self._initial_kinds[2]
         return Record((buffer, index, self._references, kinds))
 
     # --- references and estimates ------------------------------------------------------------
@@ -720,20 +728,20 @@ class RealtimeController:
     @property
     def supervised(self) -> bool:
         """Whether the safety supervisor runs (`[supervisor]` enabled)."""
-        return self._kinds.supervisor is not None
+        from .supervisor import Supervisor
+        return isinstance(self._kinds.supervisor, Supervisor)
 
     @property
     def supervisor_bundle(self):
         """The supervisor's compiled bundle (None when off); its state holds the trip."""
-        return self._kinds.supervisor
+        return self._kinds.supervisor if self.supervised else None
 
     @property
     def fault(self):
         """The safety supervisor's trip (`supervisor.Fault`: reason, time, value, joint), or
         None: it has not tripped, or the scenario runs without it."""
         from .supervisor import fault_of
-        supervisor = self._kinds.supervisor
-        return None if supervisor is None else fault_of(supervisor.state, self._n)
+        return fault_of(self.supervisor_bundle.state, self._n) if self.supervised else None
 
     @property
     def tau_commanded(self) -> np.ndarray:
@@ -809,7 +817,7 @@ class RealtimeController:
         expected = f"the next control instant is t = {k * self.control_period:.6g} s"
         if status in (_NON_FINITE, _OUT_OF_LIMITS, _JUMP):
             values = np.array(q).tolist()
-            supervisor = self._kinds.supervisor
+            supervisor = self.supervisor_bundle
             if supervisor is not None:  # a refused sample trips it; the safe action holds
                 from .supervisor import trip  # the last good sample from the next instant on
                 trip(supervisor.state, "implausible sample", k * self.control_period,

@@ -32,7 +32,9 @@ The per-step API also trips on a sample it refuses ("implausible sample").
 On the first exceeded check the supervisor trips for the rest of the run: it records the
 fault (reason, time, value, joint), holds the pose y_k (for "innovation", the pose it
 predicted, y_k-1 + T qd_hat_k-1), and from then on overwrites tau_k with the safe action's
-torque. A torque that is not finite is never commanded: the safe action's own torque is
+torque. A frozen encoder leaves no measurement to act on: the supervisor then holds the
+torque of the last instant before the trip (which held the tool pressed on the surface)
+whatever the action. A torque that is not finite is never commanded: the safe action's own torque is
 replaced by 0 on a joint where it is not finite.
 
 Default limits (`SupervisorConfig`): the force limit after ISO/TS 15066 (Annex A, Table
@@ -82,9 +84,28 @@ P_TORQUE = 10
 S_HEAD = 10  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
 
 Supervisor = namedtuple("Supervisor", "params state work action")
+# No supervisor where a bundle must hold arrays only (the per-step API's `native.Record`):
+# `supervise` does nothing for it, as for None.
+Off = namedtuple("Off", "state")
+
+
+def off() -> Off:
+    """A bundle that stands for no supervisor."""
+    return Off(np.zeros(1))
 Fault = namedtuple("Fault", "reason time value joint")
-Fault.__doc__ = """A supervisor trip: reason (one of `REASONS`), time t_k (s), the value that
-exceeded its limit (in the limit's unit) and the joint (1-based; 0 where none)."""
+Fault.__doc__ = """A supervisor trip, as `Result.fault` and `RealtimeController.fault` give it.
+
+Attributes
+----------
+reason : str
+    One of `REASONS` (the check that was exceeded first).
+time : float
+    The control instant of the trip, s.
+value : float
+    The value that exceeded its limit, in the limit's unit.
+joint : int
+    The joint it concerns, 1-based; 0 where none.
+"""
 
 
 def _limit(obj, name, unit):
@@ -232,7 +253,20 @@ def build(config, prep, q0, p_model):
 
 
 def fault_of(state, n) -> Fault | None:
-    """The Fault recorded in a supervisor's state array (None if it has not tripped)."""
+    """The Fault recorded in a supervisor's state array.
+
+    Parameters
+    ----------
+    state : ndarray or None
+        The supervisor bundle's state (`Supervisor.state`); None: no supervisor.
+    n : int
+        The robot's number of joints.
+
+    Returns
+    -------
+    Fault or None
+        The trip, or None if it has not tripped.
+    """
     if state is None or state[S_TRIPPED] == 0.0:
         return None
     return Fault(REASONS[int(state[S_REASON])], float(state[S_TIME]), float(state[S_VALUE]),
@@ -337,6 +371,8 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
             for j in range(n):  # the pose to hold: the sample, or the one predicted
                 q_hold[j] = (y_prev[j] + T * qd_prev[j] if reason == INNOVATION
                              else y[j])
+                if reason == FROZEN:  # kept there: the last torque before the trip
+                    motion[j] = tau_prev[j]
     if S[S_TRIPPED] == 2.0:  # the safe action starts
         start_action(sup.action, robot, surface, rb.at(robot, q_hold), q_hold, W)
         S[S_TRIPPED] = 1.0
@@ -347,11 +383,9 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
         y_prev[j] = y[j]
         qd_prev[j] = qd_hat[j]
     if S[S_TRIPPED] != 0.0:
-        if S[S_REASON] == FROZEN:  # the samples are stale: the action runs open loop, on
-            for j in range(n):     # the held pose at rest (no feedback from stale data)
-                motion[j] = 0.0
-            safe_torque(sup.action, robot, rb.at(robot, q_hold), q_hold, motion, p, q_hold,
-                        t - S[S_TIME], W, tau)
+        if S[S_REASON] == FROZEN:  # the samples are stale: no feedback from them; the
+            for j in range(n):     # torque of the last instant before the trip is held
+                tau[j] = motion[j]  # (it held the tool pressed on the surface)
         else:
             safe_torque(sup.action, robot, rb.at(robot, y), y, qd_hat, p, q_hold,
                         t - S[S_TIME], W, tau)

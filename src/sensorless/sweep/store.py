@@ -79,7 +79,11 @@ def rows(study, members, batch) -> dict:
     for j in range(n):
         row = batch[j]
         t_end[j] = row["t_end"]
-        if row["complete"]:
+        fault = row.get("fault")  # the safety supervisor's trip (`supervisor`), if any
+        if row["complete"] and fault:
+            status.append("tripped")
+            divergence.append(fault)
+        elif row["complete"]:
             status.append("ok")
             divergence.append("")
         else:

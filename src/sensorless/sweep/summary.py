@@ -28,7 +28,9 @@ def format_summary(frame, study, stats) -> str:
     lines.append(f"{study.name}: {stats['members']} members, {stats['ran']} run "
                  f"({stats['chunks']} chunks, {stats.get('elapsed_s', 0.0):.1f} s, "
                  f"{rate:.3g} members/s), {stats['skipped']} already stored; "
-                 f"{int(ok.sum())} ok, {int((~ok).sum())} diverged")
+                 f"{int(ok.sum())} ok, {int((frame['status'] == 'diverged').sum())} diverged"
+                 + (f", {int(tripped)} tripped the supervisor"
+                    if (tripped := (frame["status"] == "tripped").sum()) else ""))
     head = f"{'metric (whole run)':<34} {'min':>10} {'p5':>10} {'median':>10} {'p95':>10} {'max':>10}"
     lines += [head, "-" * len(head)]
     for name in study.keep:

@@ -103,3 +103,27 @@ def test_fault_on_mujoco(fault):
     assert FAULT_TIME - 1e-9 <= r.fault.time <= FAULT_TIME + TRIP_WITHIN
     assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
     assert np.all(np.isfinite(r.tau_applied))
+    after = r.t >= r.fault.time + REST_TIME
+    assert after.any() and np.max(np.abs(r.qd[after])) <= REST_SPEED
+
+
+def test_realtime_controller_reports_the_fault():
+    """The per-step API trips like simulate: fed the glitch member's samples, its fault is
+    simulate's (the same kernel), and a refused sample trips it too."""
+    from sensorless.realtime import ImplausibleSample, RealtimeController
+
+    sc = _members()["glitch"]
+    r = simulate(sc)
+    ctrl = RealtimeController(sc)
+    assert ctrl.supervised and ctrl.fault is None
+    y = r.q.copy()
+    k_fault = int(round(FAULT_TIME / sc.control_period))
+    y[k_fault, 1] += sc.faults.glitch_offset  # what the encoder gave in simulate
+    ctrl.start(y[0])
+    for k in range(k_fault + 1):
+        try:
+            ctrl.step(k * sc.control_period, y[k])
+        except ImplausibleSample:
+            ctrl.miss(k * sc.control_period)
+    assert ctrl.fault is not None and ctrl.fault.reason in ("innovation", "implausible sample")
+    assert abs(ctrl.fault.time - r.fault.time) < 1e-9

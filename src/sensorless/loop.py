@@ -435,7 +435,6 @@ def control_step(robot, surface, observer, controller, p_model, y, q_des, qd_des
     # the safe action's once it has tripped, and the observer moves on with that
     supervise(supervisor, robot, surface, y, out.qd_hat, lam_hat, out.tau, q_des, lam_des,
               p_model, k, T)
-    kin = rb.at(robot, y)  # again: the supervisor may have evaluated the robot elsewhere
     advance(observer, robot, kin, y, out.tau, p_model, T)  # the observer moves on with tau_k
     return lam_hat
 

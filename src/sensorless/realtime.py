@@ -35,6 +35,11 @@ misses its deadline - and the observer is propagated across the period with that
 and the last good sample held; the controller's own integrators (p_hat, the force
 integral) hold too. Skipping an instant without declaring it is refused.
 
+Safety supervisor: with the scenario's `[supervisor]` enabled, `step` runs it after the
+control law in the same compiled call (`supervisor`): once a limit is exceeded the returned
+torque is the safe action's, and `fault` says why and when. A sample `step` refuses trips it
+too ("implausible sample"); declare that instant missed as usual.
+
 Budget: with `budget` (s) given, each `step` is timed (two clock reads, ~0.2 us) and a call
 longer than the budget is counted (`overruns`, `worst_call_s`) and, by `on_overrun`,
 also warned about ("warn") or raised as an error after its torque is computed ("raise",
@@ -820,9 +825,10 @@ class RealtimeController:
             supervisor = self.supervisor_bundle
             if supervisor is not None:  # a refused sample trips it; the safe action holds
                 from .supervisor import trip  # the last good sample from the next instant on
-                trip(supervisor.state, "implausible sample", k * self.control_period,
-                     float(q[j]) if q is not None else math.nan, j + 1,
-                     self._segment_view(S_Y).copy())
+                last = self._segment_view(S_Y)  # value: the jump, or the sample itself
+                value = float(q[j]) - (float(last[j]) if status == _JUMP else 0.0)
+                trip(supervisor.state, "implausible sample", k * self.control_period, value,
+                     j + 1, last.copy())
             if status == _NON_FINITE:
                 raise ImplausibleSample("q_measured", values,
                                         f"allowed: finite joint angles in rad (q{j + 1} is not)")

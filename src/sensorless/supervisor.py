@@ -376,6 +376,7 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
     if S[S_TRIPPED] == 2.0:  # the safe action starts
         start_action(sup.action, robot, surface, rb.at(robot, q_hold), q_hold, W)
         S[S_TRIPPED] = 1.0
+        kin = rb.at(robot, y)  # at y again, for the safe action and the caller's kernels
     S[S_PHI2] = S[S_PHI1]
     S[S_PHI1] = phi
     S[S_SEEN] = seen + 1
@@ -387,8 +388,8 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
             for j in range(n):     # torque of the last instant before the trip is held
                 tau[j] = motion[j]  # (it held the tool pressed on the surface)
         else:
-            safe_torque(sup.action, robot, rb.at(robot, y), y, qd_hat, p, q_hold,
-                        t - S[S_TIME], W, tau)
+            safe_torque(sup.action, robot, kin, y, qd_hat, p, q_hold, t - S[S_TIME], W,
+                        tau)
         for j in range(n):
             if not math.isfinite(tau[j]):
                 tau[j] = 0.0

@@ -49,6 +49,11 @@ misses its deadline - and the observer is propagated across the period with that
 and the last good sample held; the controller's own integrators (p_hat, the force
 integral) hold too. Skipping an instant without declaring it is refused.
 
+Safety supervisor: with the scenario's `[supervisor]` enabled, `step` runs it after the
+control law in the same compiled call (`supervisor`): once a limit is exceeded the returned
+torque is the safe action's, and `fault` says why and when. A sample `step` refuses trips it
+too ("implausible sample"); declare that instant missed as usual.
+
 Budget: with `budget` (s) given, each `step` is timed (two clock reads, ~0.2 us) and a call
 longer than the budget is counted (`overruns`, `worst_call_s`) and, by `on_overrun`,
 also warned about ("warn") or raised as an error after its torque is computed ("raise",
@@ -118,8 +123,9 @@ _SEGMENTS = _PARAMS + _STATE + ("backup",)
  S_Z_HAT, S_TAU_CMD, S_TAU, S_P_HAT, S_LAM_HAT, S_BACKUP) = range(len(_SEGMENTS))
 
 # The kinds' bundles one step uses, and backups of the observer's and controller's state.
+# supervisor: the safety supervisor's bundle (`supervisor`; `supervisor.Off` when off)
 Kinds = namedtuple("Kinds", "robot surface observer observer_model controller obs_backup "
-                            "ctrl_backup")
+                            "ctrl_backup supervisor")
 
 Q_MARGIN = 0.1  # rad beyond the joint limits before a sample is implausible (~5.7 deg)
 
@@ -297,7 +303,7 @@ def _step(t, q_measured, buffer, index, source, kinds):
         p_hat[c] = ctrl_state[c] if c < ctrl_state.shape[0] else 0.0
     lam_hat = control_step(kinds.robot, kinds.surface, kinds.observer, kinds.controller,
                            p_model, y, q_des, qd_des, qdd_des, lam_des, T,
-                           Estimates(qd_hat, z_hat, tau_cmd))
+                           Estimates(qd_hat, z_hat, tau_cmd), kinds.supervisor, k)
     _segment(buffer, index, S_LAM_HAT)[0] = lam_hat
     status = _check_output(buffer, index, tau_cmd, qd_hat, lam_hat)
     if status != _OK:
@@ -404,6 +410,11 @@ def _entries(state):
         _ENTRIES[state] = (entry_point(_realtime_step, (types.float64, _SAMPLE, types.intp, state)),
                            entry_point(_realtime_miss, (types.float64, types.intp, state)))
     return _ENTRIES[state]
+
+
+def _supervisor_off():
+    from .supervisor import off
+    return off()
 
 
 def _copied(item):
@@ -542,8 +553,10 @@ class RealtimeController:
             "lam_hat": [0.0],
         }
         self._kinds = Kinds(args.robot, args.surface, observer, args.observer_model, controller,
-                            np.zeros(len(observer.state)), np.zeros(len(controller.state)))
-        self._initial_kinds = (observer.state.copy(), controller.state.copy())
+                            np.zeros(len(observer.state)), np.zeros(len(controller.state)),
+                            _supervisor_off() if args.supervisor is None else args.supervisor)
+        self._initial_kinds = (observer.state.copy(), controller.state.copy(),
+                               self._kinds.supervisor.state.copy())
         contents["backup"] = np.zeros(sum(len(contents[name]) for name in _STATE))
         sizes = [len(contents[name]) for name in _SEGMENTS]
         bounds = np.concatenate([[0], np.cumsum(sizes)])
@@ -724,6 +737,7 @@ class RealtimeController:
         self._index[:] = self._initial[1]
         self._kinds.observer.state[:] = self._initial_kinds[0]
         self._kinds.controller.state[:] = self._initial_kinds[1]
+        self._kinds.supervisor.state[:] = self._initial_kinds[2]
         if self._initial_source is not None:
             for now, initial in zip(self._source, self._initial_source):
                 now[...] = initial
@@ -769,6 +783,7 @@ class RealtimeController:
         kinds = Kinds(*[_copied(item) for item in self._kinds])
         kinds.observer.state[:] = self._initial_kinds[0]
         kinds.controller.state[:] = self._initial_kinds[1]
+        kinds.supervisor.state[:] = self._initial_kinds[2]
         source = self._source if self._initial_source is None else _copied(self._initial_source)
         return Record((buffer, index, source, kinds))
 
@@ -983,6 +998,24 @@ class RealtimeController:
         return self._start_pose
 
     @property
+    def supervised(self) -> bool:
+        """Whether the safety supervisor runs (`[supervisor]` enabled)."""
+        from .supervisor import Supervisor
+        return isinstance(self._kinds.supervisor, Supervisor)
+
+    @property
+    def supervisor_bundle(self):
+        """The supervisor's compiled bundle (None when off); its state holds the trip."""
+        return self._kinds.supervisor if self.supervised else None
+
+    @property
+    def fault(self):
+        """The safety supervisor's trip (`supervisor.Fault`: reason, time, value, joint), or
+        None: it has not tripped, or the scenario runs without it."""
+        from .supervisor import fault_of
+        return fault_of(self.supervisor_bundle.state, self._n) if self.supervised else None
+
+    @property
     def tau_commanded(self) -> np.ndarray:
         """The controller's torque before the drive model at the last step (read-only)."""
         return self._tau_cmd
@@ -1056,6 +1089,13 @@ class RealtimeController:
         expected = f"the next control instant is t = {k * self.control_period:.6g} s"
         if status in (_NON_FINITE, _OUT_OF_LIMITS, _JUMP):
             values = np.array(q).tolist()
+            supervisor = self.supervisor_bundle
+            if supervisor is not None:  # a refused sample trips it; the safe action holds
+                from .supervisor import trip  # the last good sample from the next instant on
+                last = self._segment_view(S_Y)  # value: the jump, or the sample itself
+                value = float(q[j]) - (float(last[j]) if status == _JUMP else 0.0)
+                trip(supervisor.state, "implausible sample", k * self.control_period, value,
+                     j + 1, last.copy())
             if status == _NON_FINITE:
                 raise ImplausibleSample("q_measured", values,
                                         f"allowed: finite joint angles in rad (q{j + 1} is not)")

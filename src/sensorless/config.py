@@ -80,7 +80,9 @@ class ContactConfig:
     """Contact model (see `plant`): "rigid" (the paper's bilateral constraint) or
     "compliant" (unilateral spring-damper: stiffness N/m, damping N s/m). Tangential
     surface friction for both: Coulomb coefficient, viscous N s/m, and the sliding speed
-    (m/s) over which the Coulomb force is smoothed (tanh). Defaults: rigid, frictionless."""
+    (m/s) over which the Coulomb force is smoothed (tanh). Defaults: rigid, frictionless.
+    start_gap (m, compliant only): the tool starts at rest this far off the surface along
+    its normal (lam = 0); 0 starts it in contact at the desired force."""
 
     SECTION = "plant.contact"
 
@@ -90,9 +92,12 @@ class ContactConfig:
     friction_coefficient: float = 0.0
     viscous_friction: float = 0.0
     friction_velocity: float = 1.0e-3
+    start_gap: float = 0.0
 
     def __post_init__(self):
         validate.string(self, "model", choices=CONTACT_MODELS)
+        validate.number(self, "start_gap", minimum=0.0, maximum=1.0,
+                        allowed="allowed: from 0 to 1 m")
         validate.positive(self, "stiffness", allowed="allowed: a positive stiffness in N/m")
         validate.nonnegative(self, "damping", "friction_coefficient", "viscous_friction")
         validate.number(self, "friction_velocity", minimum=MIN_SPEED, maximum=1e3,

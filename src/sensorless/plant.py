@@ -40,13 +40,15 @@ from numba import njit
 from . import plantlayout
 from .errors import nonnegative_per_joint, scalar_or_per_joint
 from .borrow import matrix
-from .kinds import implement, inline_into_callers, work_of
+from .kinds import NO_NRT, implement, inline_into_callers, work_of
 from .linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
                           add_unmodelled_drives, friction_speed)
 from .robots import interface as rb
-from .surfaces import constraint_value, normal, normal_rate
+from .contact import friction_force, normal_force
+from .surfaces import constraint_value, n_constraints, normal, normal_rate
+from .per_constraint import component
 
 __all__ = ["COMPLIANT", "RIGID", "ConstrainedPlant", "plant_params", "work_size"]
 
@@ -73,7 +75,7 @@ def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.
 def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch the n-joint default plant needs (RK4 stages included)."""
     return (n * n + (task_dim + 12) * n + pose_size + task_dim + 3 + n * n + n
-            + rb.work_size(n, task_dim, pose_size))
+            + 2 * n + pose_size + rb.work_size(n, task_dim, pose_size))
 
 
 @njit(cache=True, error_model="numpy")
@@ -109,8 +111,8 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     w_s = params[friction_speed(n)]
     for j in range(n):
         J_phi[j] = n_x * J[0, j] + n_y * J[1, j] + n_z * J[2, j]
-        # planar surfaces: tangent (n_y, -n_x), increasing arc length (spatial surfaces
-        # have no surface friction: refused at prepare)
+        # planar surfaces: tangent (n_y, -n_x), increasing arc length (a 3-D surface's
+        # friction: the compliant contact's below; the rigid one's is refused at prepare)
         J_t[j] = n_y * J[0, j] - n_x * J[1, j]
         phi_dot += J_phi[j] * qd[j]
         v_t += J_t[j] * qd[j]
@@ -120,7 +122,19 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     b_t = params[VISCOUS]
     slip = math.tanh(v_t / params[FRICTION_VELOCITY]) if mu > 0.0 else 0.0
     inertia_ok = cholesky_in_place(H)
-    if params[CONTACT] == COMPLIANT:
+    if params[CONTACT] == COMPLIANT and td > 3:  # a 3-D surface: friction in its tangent plane
+        v_x = v_y = v_z = 0.0
+        for j in range(n):
+            v_x += J[0, j] * qd[j]
+            v_y += J[1, j] * qd[j]
+            v_z += J[2, j] * qd[j]
+        lam = normal_force(phi, phi_dot, params[STIFFNESS], params[DAMPING])
+        f_x, f_y, f_z = friction_force(lam, n_x, n_y, n_z, v_x, v_y, v_z, mu, b_t,
+                                       params[FRICTION_VELOCITY])
+        for j in range(n):
+            a[j] += J_phi[j] * lam + J[0, j] * f_x + J[1, j] * f_y + J[2, j] * f_z
+        cholesky_solve(H, a, qdd)
+    elif params[CONTACT] == COMPLIANT:
         lam = params[STIFFNESS] * -phi - params[DAMPING] * phi_dot if phi < 0.0 else 0.0
         if lam < 0.0:
             lam = 0.0  # the surface pushes, never pulls
@@ -169,9 +183,25 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     return lam
 
 
-@implement(rb.plant_step, work=lambda c: 8 * c.n + work_of(rb.contact_acceleration, c,
-                                                               c.robot, c.surface))
-def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+# Event location of the compliant contact (`contact`): the force jumps where the tool
+# reaches the surface moving into it, and an RK4 step across that instant is first order.
+# A step whose start and end lie on different sides of a constraint's zero (phi = 0) is
+# redone: the crossing instant is found by regula falsi (Illinois) on phi after an RK4
+# step of a fraction of h from the start, to EVENT_TOLERANCE m, and the step is
+# completed from there; at most MAX_EVENTS crossings per plant step (a touch and a
+# lift-off), each with at most EVENT_ITERATIONS tries.
+EVENT_TOLERANCE = 1e-10  # m: 1e-5 N of spring force on 1e5 N/m, far below the damper's jump
+EVENT_ITERATIONS = 12
+MAX_EVENTS = 3
+
+
+def _step_work(c):
+    return (10 * c.n + c.pose_size + work_of(rb.contact_acceleration, c, c.robot, c.surface))
+
+
+@njit(**NO_NRT)
+def _rk4(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    """One classical RK4 step of h with tau held; lam at the start (returned)."""
     inline_into_callers()
     n = rb.n_joints(robot, q)
     o = 0
@@ -204,6 +234,91 @@ def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_
         q_next[j] = q_new
         qd_next[j] = qd_new
     return lam
+
+
+@njit(**NO_NRT)
+def _gap(robot, surface, q, x, r):
+    """phi_r at q (constraint r's gap, m)."""
+    rb.tool_pose(robot, rb.at(robot, q), q, x)
+    return component(constraint_value(surface, x), r)
+
+
+@njit(**NO_NRT)
+def _crossing(robot, surface, q0, q1, x):
+    """(r, phi_r(q0), phi_r(q1)) of the first constraint whose gap changes sign from q0 to
+    q1 (a start within EVENT_TOLERANCE of 0 is the event just located: no crossing), or
+    (-1, 0, 0)."""
+    for r in range(n_constraints(surface)):
+        g0 = _gap(robot, surface, q0, x, r)
+        g1 = _gap(robot, surface, q1, x, r)
+        if abs(g0) > EVENT_TOLERANCE and (g0 > 0.0) != (g1 > 0.0):
+            return r, g0, g1
+    return -1, 0.0, 0.0
+
+
+@njit(**NO_NRT)
+def event_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    """One plant step of h with the compliant contact's touch and lift-off located (see
+    EVENT_TOLERANCE); lam at the start (returned). Returns the same numbers as `_rk4`
+    when no gap changes sign during the step."""
+    n = rb.n_joints(robot, q)
+    o = 0
+    qa = work[o:o + n]; o += n  # the start of the part of the step left
+    qda = work[o:o + n]; o += n
+    x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
+    sub = work[o:]
+    for j in range(n):
+        qa[j] = q[j]
+        qda[j] = qd[j]
+    lam = _rk4(robot, surface, kin, qa, qda, tau, p, params, h, sub, q_next, qd_next)
+    left = h
+    for event in range(MAX_EVENTS):
+        r, g_a, g_b = _crossing(robot, surface, qa, q_next, x)
+        if r < 0:
+            return lam
+        s_a, s_b = 0.0, 1.0  # the bracket, as fractions of `left`
+        side = 0
+        s = 0.5
+        for it in range(EVENT_ITERATIONS):
+            s = (s_a * g_b - s_b * g_a) / (g_b - g_a)
+            _rk4(robot, surface, rb.at(robot, qa), qa, qda, tau, p, params, s * left, sub,
+                 q_next, qd_next)
+            g = _gap(robot, surface, q_next, x, r)
+            if abs(g) <= EVENT_TOLERANCE:
+                break
+            if (g > 0.0) == (g_a > 0.0):
+                s_a, g_a = s, g
+                if side == -1:  # Illinois: halve the end kept twice
+                    g_b *= 0.5
+                side = -1
+            else:
+                s_b, g_b = s, g
+                if side == 1:
+                    g_a *= 0.5
+                side = 1
+        for j in range(n):  # restart at the event
+            qa[j] = q_next[j]
+            qda[j] = qd_next[j]
+        left *= 1.0 - s
+        _rk4(robot, surface, rb.at(robot, qa), qa, qda, tau, p, params, left, sub, q_next,
+             qd_next)
+    return lam
+
+
+@implement(rb.plant_step, work=lambda c: _step_work(c))
+def _plant_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
+    inline_into_callers()
+    if params[CONTACT] == COMPLIANT and rb.task_dim(robot, q) > 3:  # an arm in 3-D
+        return event_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next,
+                          qd_next)
+    return _rk4(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next)
+
+
+@njit(cache=True)
+def rk4_only_step(robot, surface, q, qd, tau, p, params, h, work, q_next, qd_next):
+    """One RK4 step without event location (the baseline event_step is measured against)."""
+    return _rk4(robot, surface, rb.at(robot, q), q, qd, tau, p, params, h, work, q_next,
+                qd_next)
 
 
 @implement(rb.lumped_disturbance, work=lambda c: c.n * c.n + c.task_dim * c.n + c.pose_size)

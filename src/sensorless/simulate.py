@@ -115,6 +115,19 @@ from .config import MAX_FORCE, MAX_LENGTH, MAX_SAMPLES, MAX_TORQUE, MIN_SPEED, M
 MAX_DEFLECTION = 0.1  # m: how far a compliant surface may start pressed in, lam_des(0) / k
 
 
+def _spatial_tangent_mass(robot, surface, q_path, H_inv):
+    """The lightest effective mass of the tool point along a 3-D surface's tangent plane
+    on the path: 1 / the largest eigenvalue of T J_v H^-1 J_v^T T (T = 1 - n n^T)."""
+    lightest = math.inf
+    for q, Hi in zip(q_path, H_inv):
+        J_v = robot.jacobian(q)[0:3]
+        normal = surface.gradient(robot.tool_pose(q)[0:3])
+        T = np.eye(3) - np.outer(normal, normal)
+        mobility = float(np.linalg.eigvalsh(T @ J_v @ Hi @ J_v.T @ T)[-1])
+        lightest = min(lightest, 1.0 / mobility) if mobility > 0 else lightest
+    return lightest
+
+
 def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
     """The plant's fastest linearised modes: (rate 1/s, oscillatory?, field, what) tuples.
 
@@ -130,9 +143,9 @@ def _stiff_rates(scenario, robot, surface, q_path, p, lam_max):
         J_phi = None
         normal_mass = float(np.min(1.0 / np.linalg.eigvalsh(A)[:, -1]))
         tangent_mass = math.inf
-    elif getattr(surface, "spatial", False):  # no surface friction on 3-D surfaces (refused)
+    elif getattr(surface, "spatial", False):
         J_phi = np.array([surface.J_phi(robot, q) for q in q_path])
-        tangent_mass = math.inf
+        tangent_mass = _spatial_tangent_mass(robot, surface, q_path, H_inv)
     else:
         J = np.array([robot.jacobian(q) for q in q_path])  # (poses, 3, n)
         J_phi = surface.J_phi_x @ J
@@ -208,12 +221,17 @@ def _check_dimensions(scenario, robot, surface):
     if not spatial_robot and scenario.task is not None:
         raise IncompatibleError("task.kind", scenario.task.kind,
                                 "a [task] is for spatial robots; a planar robot follows [trajectory]")
-    if spatial_robot and contact.model != "rigid":
-        raise IncompatibleError("plant.contact.model", contact.model,
-                                "allowed: 'rigid' on a 3-D surface (the compliant contact is "
-                                "modelled for planar arms only)")
-    if spatial_robot:  # the builtin plant's surface friction acts along a planar tangent only
-        # (MuJoCo's contact has its own friction cone: mujoco_plant)
+    if contact.model == "rigid" and contact.start_gap != 0.0:
+        raise IncompatibleError("plant.contact.start_gap", contact.start_gap,
+                                "allowed: 0 with the rigid (bilateral) contact; a start off "
+                                "the surface needs plant.contact.model = 'compliant'")
+    if not spatial_robot and contact.start_gap != 0.0:
+        raise IncompatibleError("plant.contact.start_gap", contact.start_gap,
+                                "allowed: 0 on a planar arm (a start off the surface is for "
+                                "arms in 3-D)")
+    if spatial_robot and contact.model == "rigid":
+        # the rigid constraint's surface friction acts along a planar tangent only (the
+        # compliant contact's is in the tangent plane, MuJoCo's its own friction cone)
         mujoco = scenario.plant.engine == "mujoco"
         for name in ("viscous_friction",) if mujoco else ("friction_coefficient", "viscous_friction"):
             if getattr(contact, name) != 0.0:
@@ -446,6 +464,8 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
     contact = prep.scenario.plant.contact
     if contact.model != "compliant":
         return q0
+    if getattr(prep.robot, "spatial", False):
+        return spatial_start(prep)
     depth = max(float(prep.references.lam_des[0]), 0.0) / contact.stiffness
     if not depth <= MAX_DEFLECTION:
         raise ConfigError("plant.contact.stiffness", contact.stiffness,
@@ -455,6 +475,42 @@ def initial_configuration(prep: Prepared) -> np.ndarray:
     normal = prep.surface.J_phi_x
     return prep.robot.ik(x - depth * normal[0], y - depth * normal[1], phi_tool,
                          elbow=prep.scenario.trajectory.elbow)
+
+
+def spatial_start(prep: Prepared) -> np.ndarray:
+    """q(0) of an arm in 3-D on the compliant surface: the desired pose moved along the
+    normal(s) so that every constraint's gap is plant.contact.start_gap (the tool at rest
+    off the surface, lam = 0) or, with no gap, minus the static deflection lam_des,r(0) / k
+    (pressed in at the desired force); the orientation kept. The tool point moves by the
+    least-squares solution of N dp = gap (N the normals' rows), exact for independent
+    normals, and the pose is solved by the task's inverse kinematics."""
+    from .tasks_spatial import solve_spatial_path
+
+    contact = prep.scenario.plant.contact
+    robot, surface = prep.robot, prep.surface
+    m = constraint_count(surface)
+    lam0 = np.maximum(np.ravel(prep.references.lam_des[0]) * np.ones(m), 0.0)
+    if contact.start_gap > 0.0:
+        gap = np.full(m, float(contact.start_gap))
+    else:
+        gap = -lam0 / contact.stiffness
+        if not np.all(-gap <= MAX_DEFLECTION):
+            raise ConfigError("plant.contact.stiffness", contact.stiffness,
+                              f"too soft: the surface starts pressed in by lam_des(0) / k = "
+                              f"{float(np.max(-gap)):.3g} m (allowed: at most {MAX_DEFLECTION:g} m)")
+    x = prep.references.x_des[0]
+    q_des0 = prep.references.q_des[0]
+    normals = np.atleast_2d(surface.gradient(x[0:3]))
+    p_start = x[0:3] + np.linalg.lstsq(normals, gap, rcond=None)[0]
+    q0 = np.empty((1, robot.n))
+    status, _ = solve_spatial_path(robot.bundle(), p_start[None, :].copy(),
+                                   np.ascontiguousarray(x[3:12][None, :]), q_des0.copy(),
+                                   q_des0.copy(), np.ones(robot.n), 1e-6, q0, np.empty(1))
+    if status != 0:
+        raise ConfigError("plant.contact.start_gap", contact.start_gap,
+                          "the start pose off the surface is out of the arm's reach (no "
+                          "inverse kinematics solution converged)")
+    return q0[0]
 
 
 def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,

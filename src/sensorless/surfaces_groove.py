@@ -18,6 +18,10 @@ The kind's kernels (per_constraint: phi and lam are 2-tuples):
       qdd = H^-1 (tau - N + J_phi^T lam);
   joint Coulomb friction as the default plant, no surface friction (refused on 3-D
   surfaces). The planes are flat: Jdot_phi qd = N (Jdot qd)_v.
+- the compliant plant (`plant.contact.model = "compliant"`): each plane its own unilateral
+  spring-damper with Coulomb and viscous friction in its own tangent plane (`contact`),
+  lam_r = max(0, k delta_r + b deltadot_r); the generic plant step locates the instants
+  where either gap changes sign.
 - eq. (25) for m constraints (`robots.interface.force_from_disturbance`): u = (J J^T)^-1
   J H z over the task rows, lam = (N N^T)^-1 N u_v: for w = H z = J_phi^T lam exactly
   J^T (N^T lam, 0), so u_v = N^T lam and lam is recovered whatever the angle between the
@@ -25,7 +29,7 @@ The kind's kernels (per_constraint: phi and lam are 2-tuples):
 - the ideal observer's disturbance (`lumped_disturbance`): z = H^-1 J_phi^T lam.
 
 What m = 2 cannot run (the least-squares and H-weighted recoveries, observers and
-controllers written for one constraint, the MuJoCo plant, the compliant contact) is
+controllers written for one constraint, the MuJoCo plant) is
 refused at prepare in one line (`simulate._check_constraints`).
 """
 
@@ -36,12 +40,16 @@ from collections import namedtuple
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import validate
 from .errors import ConfigError
 from .kinds import implement, register
 from .linalg import cholesky_in_place, cholesky_solve
-from .plantlayout import BAUMGARTE, JOINT_COULOMB, add_unmodelled_drives, friction_speed
+from .contact import friction_force, normal_force
+from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
+                          FRICTION_VELOCITY, JOINT_COULOMB, STIFFNESS, VISCOUS,
+                          add_unmodelled_drives, friction_speed)
 from .robots import interface as rb
 from .surfaces import (SurfaceConfig, constraint_rows, constraint_value, gather,
                        n_constraints)
@@ -106,8 +114,10 @@ def _groove_contact_acceleration(robot, surface, kin, q, qd, tau, p, params, wor
         f_c = params[JOINT_COULOMB + j]
         a[j] = tau[j] - a[j] - (f_c * math.tanh(qd[j] / w_s) if f_c != 0.0 else 0.0)
     add_unmodelled_drives(params, n, qd, H, a)
-    alpha = params[BAUMGARTE]
     sp = surface.params
+    if params[CONTACT] == COMPLIANT:  # each plane its own unilateral contact (`contact`)
+        return _compliant_rows(sp, n, J, qd, phi, H, a, params, qdd)
+    alpha = params[BAUMGARTE]
     for r in range(M):
         n_x, n_y, n_z = sp[4 * r], sp[4 * r + 1], sp[4 * r + 2]
         phi_dot = 0.0
@@ -144,6 +154,40 @@ def _groove_contact_acceleration(robot, surface, kin, q, qd, tau, p, params, wor
             qdd[j] = np.nan
         return np.nan, np.nan
     return rhs[0], rhs[1]
+
+
+@njit(cache=True, error_model="numpy")
+def _compliant_rows(sp, n, J, qd, phi, H, a, params, qdd):
+    """qdd = H^-1 (a + sum_r J_phi,r^T lam_r + J_v^T f_t,r) for the compliant contact of
+    each plane r (normal force and friction in its own tangent plane, `contact`);
+    (lam_1, lam_2) returned."""
+    v_x = v_y = v_z = 0.0
+    for j in range(n):
+        v_x += J[0, j] * qd[j]
+        v_y += J[1, j] * qd[j]
+        v_z += J[2, j] * qd[j]
+    lam_1 = lam_2 = 0.0
+    for r in range(M):
+        n_x, n_y, n_z = sp[4 * r], sp[4 * r + 1], sp[4 * r + 2]
+        lam = normal_force(phi[r], n_x * v_x + n_y * v_y + n_z * v_z, params[STIFFNESS],
+                           params[DAMPING])
+        f_x, f_y, f_z = friction_force(lam, n_x, n_y, n_z, v_x, v_y, v_z,
+                                       params[FRICTION_COEFFICIENT], params[VISCOUS],
+                                       params[FRICTION_VELOCITY])
+        for j in range(n):
+            a[j] += ((n_x * lam + f_x) * J[0, j] + (n_y * lam + f_y) * J[1, j]
+                     + (n_z * lam + f_z) * J[2, j])
+        if r == 0:
+            lam_1 = lam
+        else:
+            lam_2 = lam
+    inertia_ok = cholesky_in_place(H)
+    cholesky_solve(H, a, qdd)
+    if not inertia_ok:
+        for j in range(n):
+            qdd[j] = np.nan
+        return np.nan, np.nan
+    return lam_1, lam_2
 
 
 @implement(rb.lumped_disturbance, None, GrooveSurface,

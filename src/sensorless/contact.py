@@ -15,9 +15,9 @@ the smoothed Coulomb force is a stiff viscous one of slope mu lam / v_s (stick a
 The force on the tool is lam n + f_t, whose generalised force is J_phi^T lam + J_v^T f_t.
 
 The force is continuous in the state except where the tool reaches the surface moving
-into it (delta = 0, deltadot > 0: lam jumps from 0 to b deltadot); the plant's step
-(`plant`) locates that instant and restarts the integrator there. Lift-off by the damper
-(k delta + b deltadot reaching 0 with delta > 0) is a kink, not a jump.
+into it (delta = 0, deltadot > 0: lam jumps from 0 to b deltadot); lift-off by the damper
+(k delta + b deltadot reaching 0 with delta > 0) is a kink. The plant's step (`plant`)
+integrates in a fixed mode between these switches, locates them and restarts there.
 """
 
 from __future__ import annotations
@@ -28,8 +28,12 @@ from numba import njit
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def normal_force(phi, phi_dot, k, b):
-    """lam = max(0, k delta + b deltadot) with delta = -phi > 0, else 0, N."""
+def normal_force(phi, phi_dot, k, b, mode=0.0):
+    """lam = max(0, k delta + b deltadot) with delta = -phi > 0, else 0, N. mode (the
+    plant step's, `plantlayout.MODE_*`): 0 this law, 1 the spring-damper unclipped, -1 no
+    force."""
+    if mode != 0.0:
+        return -k * phi - b * phi_dot if mode > 0.0 else 0.0
     if not phi < 0.0:
         return 0.0
     lam = -k * phi - b * phi_dot
@@ -37,10 +41,10 @@ def normal_force(phi, phi_dot, k, b):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def friction_force(lam, n_x, n_y, n_z, v_x, v_y, v_z, mu, b_t, v_s):
+def friction_force(lam, n_x, n_y, n_z, v_x, v_y, v_z, mu, b_t, v_s, mode=0.0):
     """f_t (3 floats, N) on the tool: Coulomb (smoothed) and viscous against v_t; 0 off the
-    surface (lam = 0)."""
-    if not lam > 0.0:
+    surface (lam = 0, or mode -1; mode 1: in contact whatever lam)."""
+    if mode < 0.0 or (mode == 0.0 and not lam > 0.0):
         return 0.0, 0.0, 0.0
     v_n = n_x * v_x + n_y * v_y + n_z * v_z
     t_x, t_y, t_z = v_x - v_n * n_x, v_y - v_n * n_y, v_z - v_n * n_z

@@ -43,11 +43,12 @@ from .borrow import matrix
 from .kinds import NO_NRT, implement, inline_into_callers, work_of
 from .linalg import cholesky_in_place, cholesky_solve, cholesky_solve2
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
-                          FRICTION_VELOCITY, JOINT_COULOMB, RIGID, STIFFNESS, VISCOUS,
-                          add_unmodelled_drives, friction_speed)
+                          FRICTION_VELOCITY, JOINT_COULOMB, MODE_BY_STATE, MODE_OFF, MODE_ON,
+                          RIGID, STIFFNESS, VISCOUS, add_unmodelled_drives, contact_modes,
+                          friction_speed)
 from .robots import interface as rb
 from .contact import friction_force, normal_force
-from .surfaces import constraint_value, n_constraints, normal, normal_rate
+from .surfaces import constraint_rows, constraint_value, n_constraints, normal, normal_rate
 from .per_constraint import component
 
 __all__ = ["COMPLIANT", "RIGID", "ConstrainedPlant", "plant_params", "work_size"]
@@ -67,7 +68,8 @@ def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.
                                0.0 if drive_damping is None else drive_damping, n, "N m s/rad")
     head = [RIGID if contact == "rigid" else COMPLIANT, baumgarte, stiffness, damping,
             friction_coefficient, viscous_friction, friction_velocity]
-    out = np.concatenate([head, joint, [joint_friction_speed], arm, damp]).astype(float)
+    modes = np.full(plantlayout.MAX_CONTACTS, plantlayout.MODE_BY_STATE)
+    out = np.concatenate([head, joint, [joint_friction_speed], arm, damp, modes]).astype(float)
     assert out.shape == (plantlayout.size(n),)
     return out
 
@@ -75,7 +77,7 @@ def plant_params(n, contact="rigid", baumgarte=50.0, stiffness=1e5, damping=500.
 def work_size(n: int, task_dim: int = 3, pose_size: int = 3) -> int:
     """Floats of scratch the n-joint default plant needs (RK4 stages included)."""
     return (n * n + (task_dim + 12) * n + pose_size + task_dim + 3 + n * n + n
-            + 2 * n + pose_size + rb.work_size(n, task_dim, pose_size))
+            + (task_dim + 6) * n + pose_size + rb.work_size(n, task_dim, pose_size))
 
 
 @njit(cache=True, error_model="numpy")
@@ -128,9 +130,10 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
             v_x += J[0, j] * qd[j]
             v_y += J[1, j] * qd[j]
             v_z += J[2, j] * qd[j]
-        lam = normal_force(phi, phi_dot, params[STIFFNESS], params[DAMPING])
+        mode = params[contact_modes(n)]
+        lam = normal_force(phi, phi_dot, params[STIFFNESS], params[DAMPING], mode)
         f_x, f_y, f_z = friction_force(lam, n_x, n_y, n_z, v_x, v_y, v_z, mu, b_t,
-                                       params[FRICTION_VELOCITY])
+                                       params[FRICTION_VELOCITY], mode)
         for j in range(n):
             a[j] += J_phi[j] * lam + J[0, j] * f_x + J[1, j] * f_y + J[2, j] * f_z
         cholesky_solve(H, a, qdd)
@@ -183,20 +186,32 @@ def _contact_acceleration(robot, surface, kin, q, qd, tau, p, params, work, qdd)
     return lam
 
 
-# Event location of the compliant contact (`contact`): the force jumps where the tool
-# reaches the surface moving into it, and an RK4 step across that instant is first order.
-# A step whose start and end lie on different sides of a constraint's zero (phi = 0) is
-# redone: the crossing instant is found by regula falsi (Illinois) on phi after an RK4
-# step of a fraction of h from the start, to EVENT_TOLERANCE m, and the step is
-# completed from there; at most MAX_EVENTS crossings per plant step (a touch and a
-# lift-off), each with at most EVENT_ITERATIONS tries.
-EVENT_TOLERANCE = 1e-10  # m: 1e-5 N of spring force on 1e5 N/m, far below the damper's jump
-EVENT_ITERATIONS = 12
+# Event location of the compliant contact (`contact`). Constraint r's force is on where
+# g_r = k delta_r + b min(0, deltadot_r) > 0 (delta_r = -phi_r: in the surface, and the
+# damper not pulling), a function continuous in the state whose zeros are the contact's
+# switches: touch (delta = 0 moving in, where lam jumps from 0 to b deltadot) and the
+# damper's release (k delta + b deltadot = 0, a kink). RK4 across a switch is first order
+# (a stage that sees the other side's law is weighted over the whole step), so the plant
+# step integrates each constraint in a fixed mode (on: the spring-damper unclipped; off:
+# no force; plantlayout.MODE_*), set from the sign of g_r at the step's start: a smooth
+# right-hand side. Where some g_r has changed sign at the step's end, the switch is found
+# by regula falsi (Illinois) on g_r after an RK4 step of a fraction of the step, to k
+# EVENT_TOLERANCE and past the switch; the mode flips there and the step is completed
+# from that state. At most MAX_EVENTS switches per plant step, each with at most
+# EVENT_ITERATIONS tries. Outside the step the modes are MODE_BY_STATE (the clipped law).
+EVENT_TOLERANCE = 1e-10  # m of spring (1e-5 N on 1e5 N/m), far below the damper's jump
+EVENT_ITERATIONS = 40
 MAX_EVENTS = 3
 
 
+def _switch_work(c):
+    from .surfaces import constraint_count
+
+    return c.pose_size + c.task_dim * c.n + 2 * constraint_count(c.surface) * c.n
+
+
 def _step_work(c):
-    return (10 * c.n + c.pose_size + work_of(rb.contact_acceleration, c, c.robot, c.surface))
+    return (10 * c.n + _switch_work(c) + work_of(rb.contact_acceleration, c, c.robot, c.surface))
 
 
 @njit(**NO_NRT)
@@ -237,56 +252,91 @@ def _rk4(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
 
 
 @njit(**NO_NRT)
-def _gap(robot, surface, q, x, r):
-    """phi_r at q (constraint r's gap, m)."""
-    rb.tool_pose(robot, rb.at(robot, q), q, x)
-    return component(constraint_value(surface, x), r)
+def _switch(robot, surface, q, qd, params, work, r):
+    """g_r = k delta_r + b min(0, deltadot_r) at (q, qd), N: > 0 where constraint r's force
+    is on (see EVENT_TOLERANCE)."""
+    n = rb.n_joints(robot, q)
+    td = rb.task_dim(robot, q)
+    ps = rb.pose_size(robot, q)
+    m = n_constraints(surface)
+    o = 0
+    x = work[o:o + ps]; o += ps
+    J = matrix(work[o:], td, n); o += td * n
+    J_phi = work[o:o + m * n]; o += m * n
+    J_phi_dot = work[o:o + m * n]
+    kin = rb.at(robot, q)
+    rb.tool_pose(robot, kin, q, x)
+    rb.jacobian(robot, kin, q, J)
+    constraint_rows(surface, x, J, J, qd, J_phi, J_phi_dot)  # (J as Jd: its rate unused)
+    phi_dot = 0.0
+    for j in range(n):
+        phi_dot += J_phi[r * n + j] * qd[j]
+    # deltadot = -phi_dot: b min(0, deltadot) = -b max(0, phi_dot)
+    return -params[STIFFNESS] * component(constraint_value(surface, x), r) \
+        - params[DAMPING] * max(0.0, phi_dot)
 
 
 @njit(**NO_NRT)
-def _crossing(robot, surface, q0, q1, x):
-    """(r, phi_r(q0), phi_r(q1)) of the first constraint whose gap changes sign from q0 to
-    q1 (a start within EVENT_TOLERANCE of 0 is the event just located: no crossing), or
-    (-1, 0, 0)."""
+def _set_modes(robot, surface, q, qd, params, work):
+    """Each constraint's mode from the sign of its switch g_r at (q, qd)."""
+    o = contact_modes(rb.n_joints(robot, q))
     for r in range(n_constraints(surface)):
-        g0 = _gap(robot, surface, q0, x, r)
-        g1 = _gap(robot, surface, q1, x, r)
-        if abs(g0) > EVENT_TOLERANCE and (g0 > 0.0) != (g1 > 0.0):
-            return r, g0, g1
-    return -1, 0.0, 0.0
+        params[o + r] = MODE_BY_STATE  # g_r does not depend on the mode
+        g = _switch(robot, surface, q, qd, params, work, r)
+        params[o + r] = MODE_ON if g > 0.0 else MODE_OFF
+
+
+@njit(**NO_NRT)
+def _crossing(robot, surface, q, qd, params, work):
+    """(r, g_r) of the first constraint whose switch g_r at (q, qd) has the other sign
+    than its mode, or (-1, 0)."""
+    o = contact_modes(rb.n_joints(robot, q))
+    for r in range(n_constraints(surface)):
+        g = _switch(robot, surface, q, qd, params, work, r)
+        if (g > 0.0) != (params[o + r] == MODE_ON):
+            return r, g
+    return -1, 0.0
 
 
 @njit(**NO_NRT)
 def event_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_next):
-    """One plant step of h with the compliant contact's touch and lift-off located (see
-    EVENT_TOLERANCE); lam at the start (returned). Returns the same numbers as `_rk4`
-    when no gap changes sign during the step."""
+    """One plant step of h with the compliant contact's switches located (see
+    EVENT_TOLERANCE); lam at the start (returned, by the clipped law of the state)."""
     n = rb.n_joints(robot, q)
     o = 0
     qa = work[o:o + n]; o += n  # the start of the part of the step left
     qda = work[o:o + n]; o += n
-    x = work[o:o + rb.pose_size(robot, q)]; o += rb.pose_size(robot, q)
+    scratch = work[o:]; o += (rb.pose_size(robot, q) + rb.task_dim(robot, q) * n
+                              + 2 * n_constraints(surface) * n)
     sub = work[o:]
     for j in range(n):
         qa[j] = q[j]
         qda[j] = qd[j]
+    modes = contact_modes(n)
+    # the modes of the start; lam there is the same in its mode as by the clipped law (on:
+    # g > 0 implies k delta + b deltadot > 0, off: the clipped law gives 0)
+    _set_modes(robot, surface, qa, qda, params, scratch)
     lam = _rk4(robot, surface, kin, qa, qda, tau, p, params, h, sub, q_next, qd_next)
+    tol = params[STIFFNESS] * EVENT_TOLERANCE
     left = h
     for event in range(MAX_EVENTS):
-        r, g_a, g_b = _crossing(robot, surface, qa, q_next, x)
+        r, g_b = _crossing(robot, surface, q_next, qd_next, params, scratch)
         if r < 0:
-            return lam
+            break
+        on = params[modes + r] == MODE_ON
+        g_a = tol if on else -tol  # the start is on the mode's side (or within tol of it)
         s_a, s_b = 0.0, 1.0  # the bracket, as fractions of `left`
         side = 0
-        s = 0.5
+        s = 1.0
         for it in range(EVENT_ITERATIONS):
             s = (s_a * g_b - s_b * g_a) / (g_b - g_a)
             _rk4(robot, surface, rb.at(robot, qa), qa, qda, tau, p, params, s * left, sub,
                  q_next, qd_next)
-            g = _gap(robot, surface, q_next, x, r)
-            if abs(g) <= EVENT_TOLERANCE:
+            g = _switch(robot, surface, q_next, qd_next, params, scratch, r)
+            past = (g > 0.0) != on
+            if past and abs(g) <= tol:
                 break
-            if (g > 0.0) == (g_a > 0.0):
+            if not past:
                 s_a, g_a = s, g
                 if side == -1:  # Illinois: halve the end kept twice
                     g_b *= 0.5
@@ -296,12 +346,15 @@ def event_step(robot, surface, kin, q, qd, tau, p, params, h, work, q_next, qd_n
                 if side == 1:
                     g_a *= 0.5
                 side = 1
-        for j in range(n):  # restart at the event
+        for j in range(n):  # restart at the switch, in the other mode
             qa[j] = q_next[j]
             qda[j] = qd_next[j]
+        params[modes + r] = MODE_OFF if on else MODE_ON
         left *= 1.0 - s
         _rk4(robot, surface, rb.at(robot, qa), qa, qda, tau, p, params, left, sub, q_next,
              qd_next)
+    for r in range(n_constraints(surface)):
+        params[modes + r] = MODE_BY_STATE
     return lam
 
 

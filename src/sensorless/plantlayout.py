@@ -6,7 +6,10 @@
 [JOINT_COULOMB + n] w_s (rad/s), the joint friction's smoothing speed, then the drive
 effects the model does not have (`config.UnmodelledConfig`): [armature(n) : + n] the
 armature a (kg m^2, added to H's diagonal) and [drive_damping(n) : + n] the viscous
-damping d (N m s/rad, the torque -d qd).
+damping d (N m s/rad, the torque -d qd). Last, [contact_modes(n) : + 2] the compliant
+contact's mode per constraint, written by the plant step only while it integrates across
+a switch (`plant.event_step`): MODE_BY_STATE (0, the force law of the state, outside
+the step), MODE_ON (the spring-damper unclipped) or MODE_OFF (no force).
 """
 
 from numba import njit
@@ -22,6 +25,8 @@ FRICTION_COEFFICIENT = 4
 VISCOUS = 5
 FRICTION_VELOCITY = 6
 JOINT_COULOMB = 7
+MODE_BY_STATE, MODE_ON, MODE_OFF = 0.0, 1.0, -1.0
+MAX_CONTACTS = 2  # constraints with a mode slot (a groove has 2)
 
 
 @njit(cache=True)
@@ -58,6 +63,12 @@ def add_unmodelled_drives(params, n, qd, H, a):
             a[j] -= d * qd[j]
 
 
+@njit(cache=True)
+def contact_modes(n):
+    """Offset of the compliant contact's modes (MAX_CONTACTS floats) for an n-joint arm."""
+    return JOINT_COULOMB + 3 * n + 1
+
+
 def size(n: int) -> int:
     """Floats of an n-joint plant's parameter array."""
-    return JOINT_COULOMB + 3 * n + 1
+    return JOINT_COULOMB + 3 * n + 1 + MAX_CONTACTS

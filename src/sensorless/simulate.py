@@ -500,7 +500,8 @@ def spatial_start(prep: Prepared) -> np.ndarray:
                               f"{float(np.max(-gap)):.3g} m (allowed: at most {MAX_DEFLECTION:g} m)")
     x = prep.references.x_des[0]
     q_des0 = prep.references.q_des[0]
-    normals = np.atleast_2d(surface.gradient(x[0:3]))
+    normals = (surface.normals if m > 1 else  # a groove: its planes' normals
+               np.atleast_2d(surface.gradient(x[0:3])))
     p_start = x[0:3] + np.linalg.lstsq(normals, gap, rcond=None)[0]
     q0 = np.empty((1, robot.n))
     status, _ = solve_spatial_path(robot.bundle(), p_start[None, :].copy(),

@@ -49,7 +49,7 @@ from .linalg import cholesky_in_place, cholesky_solve
 from .contact import friction_force, normal_force
 from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFFICIENT,
                           FRICTION_VELOCITY, JOINT_COULOMB, STIFFNESS, VISCOUS,
-                          add_unmodelled_drives, friction_speed)
+                          add_unmodelled_drives, contact_modes, friction_speed)
 from .robots import interface as rb
 from .surfaces import (SurfaceConfig, constraint_rows, constraint_value, gather,
                        n_constraints)
@@ -169,11 +169,12 @@ def _compliant_rows(sp, n, J, qd, phi, H, a, params, qdd):
     lam_1 = lam_2 = 0.0
     for r in range(M):
         n_x, n_y, n_z = sp[4 * r], sp[4 * r + 1], sp[4 * r + 2]
+        mode = params[contact_modes(n) + r]
         lam = normal_force(phi[r], n_x * v_x + n_y * v_y + n_z * v_z, params[STIFFNESS],
-                           params[DAMPING])
+                           params[DAMPING], mode)
         f_x, f_y, f_z = friction_force(lam, n_x, n_y, n_z, v_x, v_y, v_z,
                                        params[FRICTION_COEFFICIENT], params[VISCOUS],
-                                       params[FRICTION_VELOCITY])
+                                       params[FRICTION_VELOCITY], mode)
         for j in range(n):
             a[j] += ((n_x * lam + f_x) * J[0, j] + (n_y * lam + f_y) * J[1, j]
                      + (n_z * lam + f_z) * J[2, j])

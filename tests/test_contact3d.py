@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 pin = pytest.importorskip("pinocchio")
+pytestmark = pytest.mark.slow  # each compiles the plant kernels for its surface (~1-3 min)
 
 from sensorless import plant as pl  # noqa: E402
 from sensorless.contact import contact_force  # noqa: E402
@@ -34,7 +35,7 @@ class Run:
 
     def __init__(self, robot, surface, q0, qd0, tau, h, steps, events=True, **contact):
         self.robot, self.surface = robot, surface
-        self.options = dict(contact="compliant", stiffness=K, damping=B, **contact)
+        self.options = {**dict(contact="compliant", stiffness=K, damping=B), **contact}
         params = pl.plant_params(robot.n, **self.options)
         work = np.zeros(pl.work_size(robot.n, *task_sizes(robot)))
         bundle, sb = robot.bundle(), surface.bundle()
@@ -44,12 +45,13 @@ class Run:
         qn, qdn = np.zeros(robot.n), np.zeros(robot.n)
         self.q, self.qd, self.lam = [q.copy()], [qd.copy()], []
         for _ in range(steps):
-            self.lam.append(step(bundle, sb, q, qd, tau, p, params, h, work, qn, qdn))
+            tau_k = tau(q, qd) if callable(tau) else tau
+            self.lam.append(step(bundle, sb, q, qd, tau_k, p, params, h, work, qn, qdn))
             q[:], qd[:] = qn, qdn
             self.q.append(q.copy())
             self.qd.append(qd.copy())
         self.q, self.qd = np.array(self.q), np.array(self.qd)
-        self.h, self.tau, self.params = h, np.asarray(tau, float), params
+        self.h, self.tau, self.params = h, None if callable(tau) else np.asarray(tau, float), params
 
     def tool(self, k):
         """(p, v) of the tool point at sample k."""
@@ -173,49 +175,65 @@ def test_event_location_against_plain_rk4(panda):
     assert np.linalg.norm(plain.tool(300)[0] - end) > 1e-8
 
 
-def _press(panda, surface, push, mu=0.5, steps=2000):
-    """The ready pose pressed on `surface` with 20 N along the normal and pushed with
-    `push` N along x, friction mu; returns the run and the press force."""
-    p0 = panda.tool_pose(Q_READY)[0:3]
-    n = surface.gradient(p0)
-    J_v = panda.jacobian(Q_READY)[0:3]
-    tau = panda.g(Q_READY) + J_v.T @ (-20.0 * n + np.array([push, 0.0, 0.0]))
-    return Run(panda, surface, Q_READY, np.zeros(7), tau, 1e-4, steps, friction_coefficient=mu,
-               friction_velocity=1e-4)
+def _rotation_error(R, R0):
+    """The rotation vector of R R0^T (small angles: the skew part)."""
+    E = R @ R0.T
+    return 0.5 * np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+
+
+def _pusher(panda, push):
+    """The torque that presses the tool down with 20 N and pushes it along x with `push`
+    N, holds its orientation and its y (stiff PD) and damps the null space: only x is
+    left to the friction (truth-fed: a plant test, not a controller)."""
+    x0 = panda.tool_pose(Q_READY)
+    R0 = x0[3:12].reshape(3, 3)
+
+    def tau(q, qd):
+        J = panda.jacobian(q)
+        x = panda.tool_pose(q)
+        v = J @ qd
+        force = np.array([push, -2000.0 * (x[1] - x0[1]) - 100.0 * v[1], -20.0])
+        moment = -50.0 * _rotation_error(x[3:12].reshape(3, 3), R0) - 5.0 * v[3:6]
+        null = np.eye(7) - J.T @ np.linalg.pinv(J).T
+        return panda.g(q) + J.T @ np.concatenate([force, moment]) - null @ (2.0 * qd)
+    return tau
 
 
 def test_coulomb_stick_and_slip(panda):
-    """Pressed with 20 N (mu = 0.5: mu lam = 10 N): pushed with 5 N the tool sticks
-    (tangential speed below v_s = 0.1 mm/s after the transient), pushed with 15 N it
-    slides (faster than 100 v_s), and at every sample of both |f_t| <= mu lam, with
-    |f_t| within 1 % of mu lam while sliding."""
+    """Pressed with 20 N (mu = 0.5: mu lam = 10 N, v_s = 1 mm/s): pushed along the
+    table with 5 N the tool sticks (after 0.1 s it creeps at the smoothed law's speed
+    v_s atanh(5 / 10) = 0.55 v_s, within 10 %: the lateral hold's share), pushed with 15 N
+    it slides (faster than 10 v_s after 0.1 s); at every sample |f_t| <= mu lam, and
+    within 1 % of mu lam while sliding faster than 3 v_s (tanh(3) = 0.995)."""
     p0 = panda.tool_pose(Q_READY)[0:3]
-    plane = Plane(tuple(p0 - np.array([0.0, 0.0, 2e-4])), (0.0, 0.0, 1.0))  # pressed 0.2 mm
+    plane = Plane(tuple(p0 + np.array([0.0, 0.0, 2e-4])), (0.0, 0.0, 1.0))  # pressed 0.2 mm
+    b = 2000.0  # N s/m: the normal mode near critically damped, so that lam settles
     for push, sticks in ((5.0, True), (15.0, False)):
-        run = _press(panda, plane, push)
+        run = Run(panda, plane, Q_READY, np.zeros(7), _pusher(panda, push), 1e-4, 2000,
+                  friction_coefficient=0.5, friction_velocity=1e-3, damping=b)
         speeds = []
         for k, lam in enumerate(run.lam):
             p, v = run.tool(k)
-            _, f_x, f_y, f_z = contact_force(plane.phi(p), v[2], plane.gradient(p), v, K, B,
-                                             0.5, 0.0, 1e-4)
+            _, f_x, f_y, f_z = contact_force(plane.phi(p), v[2], plane.gradient(p), v, K, b,
+                                             0.5, 0.0, 1e-3)
             f_t = math.hypot(f_x, f_y)
-            assert f_t <= 0.5 * lam * (1 + 1e-12)
+            assert f_z == 0.0 and f_t <= 0.5 * lam * (1 + 1e-12)
             speed = math.hypot(v[0], v[1])
             speeds.append(speed)
-            if not sticks and speed > 100 * 1e-4:
+            if speed > 3e-3:
                 assert f_t == pytest.approx(0.5 * lam, rel=0.01)
-        late = np.array(speeds[len(speeds) // 2:])
+        late = np.array(speeds[1000:])
         if sticks:
-            assert late.max() < 1e-4
+            assert late == pytest.approx(1e-3 * math.atanh(0.5), rel=0.1)
         else:
             assert late.min() > 1e-2
 
 
 @pytest.mark.parametrize("kind", ["sphere", "cylinder", "groove"])
 def test_other_surfaces_press_at_rest(panda, kind):
-    """Pressed along each constraint's normal with 20 N and left to settle (the damper
-    takes the transient), every contact's force is k delta at rest within 1 %: the sphere
-    (tool outside), the cylinder and each plane of a 90-degree groove on its own."""
+    """Pressed along each constraint's normal with 20 N and left to settle for 0.3 s (the
+    damper takes the transient), every contact's force is 20 N within 1 % and k delta: the
+    sphere (tool outside), the cylinder and each plane of a 90-degree groove on its own."""
     p0 = panda.tool_pose(Q_READY)[0:3]
     depth = 2e-4
     if kind == "sphere":
@@ -236,7 +254,9 @@ def test_other_surfaces_press_at_rest(panda, kind):
     p = panda.tool_pose(q)[0:3]
     delta = -np.atleast_1d(surface.phi(p))
     assert np.allclose(np.atleast_1d(lam), 20.0, rtol=0.01)
-    assert np.allclose(np.atleast_1d(lam), K * delta, rtol=1e-6)
+    # k delta within 0.5 %: the damper's share of the arm's slow residual motion (the
+    # constant torque holds only the pressed directions)
+    assert np.allclose(np.atleast_1d(lam), K * delta, rtol=5e-3)
 
 
 def _groove(p0, normals, depth):

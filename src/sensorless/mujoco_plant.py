@@ -180,13 +180,53 @@ def build_model(links, surface=None, settings=None, friction=0.0, timestep=2.5e-
 _FAR = 1000.0  # m: half-length of a cylinder's capsule (surface points lie within 100 m)
 
 
-def _contact(settings, friction):
+def _contact(settings, friction, soft=None):
     """The contact attributes the tool and the surface both get (MuJoCo combines a
-    pair's condim and friction by max, solref/solimp by mix, so these are the pair's)."""
+    pair's condim and friction by max, solref/solimp by mix, so these are the pair's).
+    soft: (solref, solimp) instead of the settings' (the compliant contact's)."""
     condim = 3 if friction > 0 else 1
+    solref, solimp = soft if soft is not None else (settings.solref, settings.solimp)
     return (f'condim="{condim}" friction="{_f(friction)} 0 0" '
-            f'solref="{" ".join(map(_f, settings.solref))}" '
-            f'solimp="{" ".join(map(_f, settings.solimp))}"')
+            f'solref="{" ".join(map(_f, solref))}" '
+            f'solimp="{" ".join(map(_f, solimp))}"')
+
+
+# The compliant contact in MuJoCo. With solref = (-k', -b') (MuJoCo's direct stiffness
+# and damping) and a constant impedance d (solimp = (d, d, ...)), MuJoCo's contact force
+# is f = (a_ref - a0) / (A + R) with a_ref = -(b' / d) v - (k' / d^2) d r and
+# R = (1 - d) / d A_d (A the true inverse inertia of the contact row, A_d MuJoCo's
+# diagonal approximation of it, the bodies' invweight0): at rest f = k' / ((1 - d) A_d) |r|,
+# and for small d (R >> A) f = (k' |r| - b' v) / ((1 - d) A_d) at every instant, the
+# spring-damper, while a larger d adds (1 - d)^-1 of the contact's effective mass
+# (MuJoCo's impedance blends the unconstrained acceleration in). So k' = k (1 - d) A_d,
+# b' = b (1 - d) A_d with d = COMPLIANT_IMPEDANCE. With friction (condim 3, pyramidal
+# cone) the normal force is carried by 4 edge rows n +- mu t, each with MuJoCo's
+# A_d,edge = 2 mu^2 (1 + mu^2) A_d (measured: R = (1 - d) / d A_d,edge), so k' and b'
+# take A_d,edge / 4 instead of A_d. Measured (tests/test_contact3d_mujoco.py).
+COMPLIANT_IMPEDANCE = 0.01
+
+
+def compliant_soft(contact, invweight):
+    """(solref, solimp) of MuJoCo's contact for the compliant contact's stiffness and damping
+    on a contact whose MuJoCo diagonal approximation is `invweight` (1/kg, the tool body's
+    translational invweight0), frictionless or with contact.friction_coefficient."""
+    d = COMPLIANT_IMPEDANCE
+    mu = contact.friction_coefficient
+    row = invweight if mu == 0.0 else 2.0 * mu * mu * (1.0 + mu * mu) * invweight / 4.0
+    scale = (1.0 - d) * row
+    return ((-contact.stiffness * scale, -contact.damping * scale),
+            (d, d, 0.001, 0.5, 2.0))
+
+
+def _contact_invweight(xml):
+    """MuJoCo's diagonal approximation A_d of the tool's contact row (translational
+    invweight0 of the tool's body; of the tendon for a tool inside a sphere)."""
+    mujoco = _mujoco()
+    model = mujoco.MjModel.from_xml_string(xml)
+    tendon = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TENDON, "surface")
+    if tendon >= 0:
+        return float(model.tendon_invweight0[tendon])
+    return float(model.body_invweight0[model.geom_bodyid[model.geom("tool").id], 0])
 
 
 def _vec(v):
@@ -226,7 +266,7 @@ def _geometry_writers():
 
 
 def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e-4,
-                 drives=None) -> str:
+                 drives=None, compliant=None) -> str:
     """The MJCF text of a URDF arm (`robots.urdf.UrdfArm`), from its reduced Pinocchio
     model (`robot.pin_model`: the URDF with the locked joints folded into their parents):
     one body per joint at the joint's placement in its parent, the joint (hinge or
@@ -236,8 +276,20 @@ def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e
     "tool" and the massless tool sphere at the tool point (the kernels' tool translation
     in the tool frame's parent joint). With `surface` (a `surfaces_spatial` object) its
     geometry (module docstring). MuJoCo's H(q) and C(q, qd) qd + g(q) are then the
-    robot's kernels' (a test checks 1e-12). drives: as for `mjcf`.
+    robot's kernels' (a test checks 1e-12). drives: as for `mjcf`. compliant: a
+    config.ContactConfig whose stiffness and damping MuJoCo's contact is to have
+    (`compliant_soft`), or None for the settings' solref/solimp.
     """
+    if compliant is not None:
+        invweight = _contact_invweight(spatial_mjcf(robot, surface, settings, friction,
+                                                    timestep, drives))
+        return _spatial_mjcf(robot, surface, settings, friction, timestep, drives,
+                             compliant_soft(compliant, invweight))
+    return _spatial_mjcf(robot, surface, settings, friction, timestep, drives, None)
+
+
+def _spatial_mjcf(robot, surface, settings, friction, timestep, drives, soft):
+    """spatial_mjcf with the contact's (solref, solimp) `soft` (None: the settings')."""
     import pinocchio as pin
 
     from .config import MujocoConfig
@@ -256,7 +308,7 @@ def spatial_mjcf(robot, surface=None, settings=None, friction=0.0, timestep=2.5e
     tool_joint = model.frames[robot.tool_frame_id].parentJoint
     tool_point = robot.constants[uk.C_TOOL_T:uk.C_TOOL_T + 3]
     radius = settings.tool_radius
-    contact = _contact(settings, friction)
+    contact = _contact(settings, friction, soft)
     g = model.gravity.linear
     lines = [f'<mujoco model="urdf-{robot.n}-joint">',
              '  <compiler angle="radian" autolimits="true"/>',
@@ -320,10 +372,19 @@ def check(scenario, robot):
                           "allowed: (d0, d_width, width, midpoint, power), 0 < d0, d_width < 1, width > 0")
     if not (math.isfinite(settings.tool_radius) and settings.tool_radius > 0):
         raise ConfigError("plant.mujoco.tool_radius", settings.tool_radius, "allowed: a positive length in m")
-    if plant.contact.model != "rigid":
+    if plant.contact.model != "rigid" and not getattr(robot, "spatial", False):
         raise ConfigError("plant.contact.model", plant.contact.model,
-                          "with plant.engine = 'mujoco' the contact is MuJoCo's soft contact: "
-                          "leave 'rigid' and set plant.mujoco.solref / solimp")
+                          "with plant.engine = 'mujoco' a planar arm's contact is MuJoCo's soft "
+                          "contact: leave 'rigid' and set plant.mujoco.solref / solimp")
+    if plant.contact.model == "compliant":
+        from .config import MujocoConfig
+
+        default = MujocoConfig()
+        for name in ("solref", "solimp"):
+            if tuple(getattr(settings, name)) != tuple(getattr(default, name)):
+                raise ConfigError(f"plant.mujoco.{name}", list(getattr(settings, name)),
+                                  "the compliant contact sets MuJoCo's solref/solimp from "
+                                  "plant.contact.stiffness / damping: leave the default")
     if plant.contact.viscous_friction != 0.0:
         raise ConfigError("plant.contact.viscous_friction", plant.contact.viscous_friction,
                           "not modelled by the MuJoCo plant (only friction_coefficient)")
@@ -440,7 +501,9 @@ def model_xml(prep, control_period):
     timestep = control_period / settings.substeps
     drives = prep.scenario.plant.unmodelled.per_joint(robot.n)
     if getattr(robot, "spatial", False):
-        return spatial_mjcf(robot, prep.surface, settings, friction, timestep, drives)
+        contact = prep.scenario.plant.contact
+        return spatial_mjcf(robot, prep.surface, settings, friction, timestep, drives,
+                            contact if contact.model == "compliant" else None)
     if hasattr(robot, "drive_values"):  # the model's declared armature / Coulomb friction
         _, armature, coulomb = robot.drive_values()
         drives = (drives[0] + armature, drives[1], drives[2] + coulomb)
@@ -465,9 +528,11 @@ def simulate_mujoco(prep):
     robot, surface = prep.robot, prep.surface
     ctrl = RealtimeController(scenario)
     plant = MujocoPlant(model_xml(prep, ctrl.control_period), scenario.plant.mujoco.substeps, q0)
-    # in contact at lam_d(0) (spec §5): the static torque N(q0, 0) - J_phi^T lam_d(0)
-    plant.press(robot.N(q0, np.zeros_like(q0))
-                - surface.J_phi(robot, q0) * max(float(references[3][0]), 0.0))
+    # in contact at lam_d(0) (spec §5): the static torque N(q0, 0) - J_phi^T lam_d(0); a
+    # start off the surface (plant.contact.start_gap) starts at rest where it is
+    if scenario.plant.contact.start_gap == 0.0:
+        plant.press(robot.N(q0, np.zeros_like(q0))
+                    - surface.J_phi(robot, q0) * max(float(references[3][0]), 0.0))
     if getattr(robot, "spatial", False):
         pose, phi_of = robot.tool_pose, lambda x: surface.phi(x[:3])
     else:

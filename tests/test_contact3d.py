@@ -126,8 +126,8 @@ def test_bounce_energy_balance(panda):
     change of the energy (kinetic + potential + the spring's, minus the constant torque's
     work) equals minus the damper's, the friction's and the joints' dissipation, the
     integral of their power over the run (trapezoids on the 1e-5 s samples, split at the
-    touch and lift-off instants). 1 % of the dissipated energy: the quadrature's error on
-    power that changes within 1e-5 s at touch (measured 0.1 %)."""
+    touch and lift-off instants). 1e-4 of the dissipated energy: the trapezoids' error on
+    the power's curvature over 1e-5 s (measured 1.1e-6)."""
     plane, qd0 = _start(panda, 1e-3, (0.05, 0.0, -0.1))
     run = Run(panda, plane, Q_READY, qd0, panda.g(Q_READY), 1e-5, 4000,
               friction_coefficient=0.3, viscous_friction=5.0)
@@ -151,7 +151,7 @@ def test_bounce_energy_balance(panda):
     change = _energy(run, steps, model, data, D) - _energy(run, 0, model, data, D)
     assert dissipated > 1e-3  # J: the bounce dissipates (damper and friction)
     assert np.any(phis < 0) and phis[-1] > 0  # touched and left
-    assert change == pytest.approx(-dissipated, rel=0.01)
+    assert change == pytest.approx(-dissipated, rel=1e-4)
 
 
 def test_event_location_against_plain_rk4(panda):
@@ -262,3 +262,39 @@ def test_other_surfaces_press_at_rest(panda, kind):
 def _groove(p0, normals, depth):
     """A groove whose two (orthogonal) planes each lie `depth` into the tool at p0."""
     return Groove(tuple(p0 - depth * normals.sum(axis=0)), tuple(normals[0]), tuple(normals[1]))
+
+
+def _run(*overrides):
+    from sensorless import scenarios
+    from sensorless.simulate import simulate
+
+    return simulate(scenarios.load("panda-table-circle", list(overrides)))
+
+
+def test_scenario_on_a_compliant_table_tracks_the_force():
+    """panda-table-circle (3 s, the circle's first 3 s) on the compliant table (1e5 N/m,
+    500 N s/m) while the controller still assumes a rigid one: it completes, the force
+    stays within 0.5 N of 20 N after 0.5 s (measured 0.078 N over the full 10 s; the rigid
+    plant's 0.070 N) and the tool never leaves the table."""
+    rigid = _run("duration=3.0")
+    soft = _run("duration=3.0", "plant.contact.model=compliant")
+    for result in (rigid, soft):
+        late = result.t >= 0.5
+        assert result.complete
+        assert np.max(np.abs(result.lam[late] - result.lam_des[late])) < 0.5
+    assert np.all(soft.phi < 0) and np.all(soft.lam > 0)
+
+
+def test_start_off_the_surface():
+    """plant.contact.start_gap = 3 mm: the run starts at rest 3 mm above the table (phi(0)
+    = 3 mm, lam = 0 exactly while the gap is open), the paper's controller (no approach
+    phase: it presses for 20 N from the first sample) reaches the table within 0.1 s and
+    the force settles within 0.5 N of 20 N after 0.5 s."""
+    result = _run("duration=1.0", "plant.contact.model=compliant", "plant.contact.start_gap=0.003")
+    assert result.complete
+    assert result.phi[0] == pytest.approx(0.003, abs=1e-9)
+    assert np.all(result.lam[result.phi > 0] == 0.0)
+    touch = result.t[np.argmax(result.phi < 0)]
+    assert 0 < touch < 0.1
+    late = result.t >= 0.5
+    assert np.max(np.abs(result.lam[late] - 20.0)) < 0.5

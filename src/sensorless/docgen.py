@@ -120,6 +120,7 @@ LEAF_FACTS = {
     "friction_coefficient": ("—", ">= 0"),
     "viscous_friction": ("N s/m", ">= 0"),
     "friction_velocity": ("m/s", "> 0"),
+    "start_gap": ("m", "0 to 1; > 0 needs model compliant and an arm in 3-D"),
     "joint_coulomb": ("N m per joint", ">= 0"),
     "joint_friction_speed": ("rad/s", "> 0"),
     "max_joint_speed": ("rad/s", "> 0"),

@@ -70,3 +70,18 @@ def test_bounce_matches(panda, b):
     message = f"peak force MuJoCo {peak[0]:.3f} ours {peak[1]:.3f} N; rebound {rebound} m/s"
     assert peak[0] == pytest.approx(peak[1], rel=0.03), message
     assert rebound[1] > 0 and rebound[0] == pytest.approx(rebound[1], rel=0.03), message
+
+
+def test_scenario_on_mujocos_compliant_table():
+    """panda-table-circle's first second with MuJoCo as the plant and the compliant contact
+    (1e5 N/m, 500 N s/m): it completes and the force stays within 0.5 N of 20 N after
+    0.5 s (measured over 3 s: 0.078 N, as on our compliant plant; MuJoCo's default stiff
+    contact 0.070 N)."""
+    from sensorless import scenarios
+    from sensorless.simulate import simulate
+
+    result = simulate(scenarios.load("panda-table-circle", [
+        "duration=1.0", "plant.engine=mujoco", "plant.contact.model=compliant"]))
+    late = result.t >= 0.5
+    assert result.complete
+    assert np.max(np.abs(result.lam[late] - 20.0)) < 0.5

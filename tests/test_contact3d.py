@@ -298,3 +298,19 @@ def test_start_off_the_surface():
     assert 0 < touch < 0.1
     late = result.t >= 0.5
     assert np.max(np.abs(result.lam[late] - 20.0)) < 0.5
+
+
+@pytest.mark.parametrize("overrides, field", [
+    (["plant.contact.start_gap=0.003"], "plant.contact.start_gap"),  # rigid: bilateral
+    (["plant.contact.model=compliant", "plant.engine=mujoco", "plant.mujoco.solref=[0.01,1]"],
+     "plant.mujoco.solref"),  # set from k and b, never silently replaced
+    (["plant.contact.model=compliant", "plant.contact.start_gap=2"], "plant.contact.start_gap"),
+])
+def test_what_the_compliant_contact_refuses(overrides, field):
+    from sensorless import scenarios
+    from sensorless.errors import ConfigError
+    from sensorless.simulate import simulate
+
+    with pytest.raises(ConfigError) as info:
+        simulate(scenarios.load("panda-table-circle", ["duration=0.01", *overrides]))
+    assert info.value.field == field and "\n" not in str(info.value)

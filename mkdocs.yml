@@ -86,6 +86,7 @@ nav:
       - Notation: notation.md
       - Planar n-link arms: planar-scenarios.md
       - Arms in 3-D: spatial.md
+      - Compliant contact in 3-D: contact.md
       - Real sensors and contact: explanations/realistic.md
       - MuJoCo as the plant: explanations/mujoco.md
       - The safety supervisor and faults: explanations/supervisor.md

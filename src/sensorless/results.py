@@ -59,6 +59,7 @@ ARRAYS = ("t", "q", "qd", "qd_hat", "tau", "lam", "lam_hat", "lam_des", "p_hat",
           "x", "y", "phi_tool", "x_des", "y_des", "phi_tool_des", "q_des", "tau_applied",
           "saturated", "streamed")
 SPATIAL_ARRAYS = ("z", "z_des", "rot", "rot_des")  # spatial runs only (None otherwise)
+OPTIONAL_ARRAYS = ("phase",)  # runs of a task of phases only (None otherwise)
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,9 @@ class Result:
         Spatial runs: the tool point's z and its desired value, m.
     rot, rot_des : ndarray, shape (K, 3), or None
         Spatial runs: the tool frame's rotation vector and its desired value, rad (world axes).
+    phase : ndarray, shape (K,), or None
+        A task of phases (controller phased-hybrid): the phase code of every sample
+        (`sensorless.phases.NAMES`: 0 approach, 1 touch, 2 press, 3 slide, 4 leave, 5 done).
     """
 
     t: np.ndarray
@@ -140,6 +144,7 @@ class Result:
     z_des: np.ndarray | None = None
     rot: np.ndarray | None = None
     rot_des: np.ndarray | None = None
+    phase: np.ndarray | None = None
 
     @property
     def spatial(self) -> bool:
@@ -154,12 +159,17 @@ class Result:
             ``t, q1..qn, qd1..qn, qd_hat1..qn, tau1..qn, lam, lam_hat, lam_des, ...``, the
             columns of the output-files reference.
         """
+        extra = ("phase",) if self.phase is not None else ()  # appended: readers keep working
         if self.spatial:
             m = 1 if np.ndim(self.lam) == 1 else np.shape(self.lam)[1]
-            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m)
-        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1])
+            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m) + extra
+        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1]) + extra
 
     def csv_table(self) -> np.ndarray:
+        table = self._csv_table()
+        return table if self.phase is None else np.column_stack([table, self.phase])
+
+    def _csv_table(self) -> np.ndarray:
         if self.spatial:
             return np.column_stack([self.t, self.q, self.qd, self.qd_hat, self.tau, self.lam,
                                     self.lam_hat, self.lam_des, self.x, self.y, self.z,
@@ -212,7 +222,7 @@ class Result:
             fh.write(toml_text.encode())
         with open_for_writing(directory / "result.npz") as fh:
             np.savez(fh, **{name: getattr(self, name) for name in ARRAYS + SPATIAL_ARRAYS
-                            if getattr(self, name) is not None})
+                            + OPTIONAL_ARRAYS if getattr(self, name) is not None})
         if not self.complete:
             with open_for_writing(directory / PARTIAL) as fh:
                 fh.write(f"PARTIAL RUN: {self.status}\n".encode())
@@ -275,19 +285,20 @@ def load_arrays(path) -> dict:
         with np.load(path, allow_pickle=False) as arrays:
             names = set(arrays.files)
             missing = [n for n in ARRAYS if n not in names]
-            unknown = sorted(names - set(ARRAYS) - set(SPATIAL_ARRAYS))
+            unknown = sorted(names - set(ARRAYS) - set(SPATIAL_ARRAYS) - set(OPTIONAL_ARRAYS))
             if missing or unknown:
                 refuse(f"missing {missing[0]!r}" if missing else f"unknown array {unknown[0]!r}")
             spatial = [n for n in SPATIAL_ARRAYS if n in names]
             if spatial and len(spatial) != len(SPATIAL_ARRAYS):
                 refuse("a spatial run needs all of " + ", ".join(SPATIAL_ARRAYS))
-            data = {name: arrays[name] for name in (*ARRAYS, *spatial)}
+            data = {name: arrays[name] for name in (*ARRAYS, *spatial,
+                                                    *(n for n in OPTIONAL_ARRAYS if n in names))}
     except ConfigError:
         raise
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         refuse(f"cannot be read ({exc.__class__.__name__})")
     for name, value in data.items():
-        kind = "iub" if name == "saturated" else "f"
+        kind = "iub" if name in ("saturated", "phase") else "f"
         if value.dtype.kind not in kind:
             refuse(f"{name} has dtype {value.dtype}, expected "
                    + ("integers" if name == "saturated" else "floating-point numbers"))
@@ -308,7 +319,7 @@ def load_arrays(path) -> dict:
                 "lam": (samples, *m_tail), "lam_hat": (samples, *m_tail),
                 "lam_des": (samples, *m_tail), "phi": (samples, *m_tail),
                 "p_hat": (samples, data["p_hat"].shape[-1] if data["p_hat"].ndim == 2 else -1),
-                "saturated": (samples,), "streamed": (len(SPEC_WINDOWS) + 1, N_STATS),
+                "saturated": (samples,), "phase": (samples,), "streamed": (len(SPEC_WINDOWS) + 1, N_STATS),
                 **{name: (samples,) for name in ("x", "y", "phi_tool", "x_des", "y_des",
                                                   "phi_tool_des", "z", "z_des")},
                 "rot": (samples, 3), "rot_des": (samples, 3)}

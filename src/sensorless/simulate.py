@@ -63,6 +63,9 @@ class Prepared:
     p_schedule: np.ndarray
     change_step: int
     p_believed: np.ndarray  # the observer's and controller's starting model
+    # the controller's model of the surface where the plant's (`surface`) differs from it
+    # (surface.offset_error / tilt_error_deg); None: the same
+    model_surface: object = None
 
 
 def plant_drive_settings(plant, n) -> dict:
@@ -307,6 +310,7 @@ def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
     n_steps = int(round(scenario.duration / scenario.control_period)) + 1
     surface = _reuse(shared, ("surface", scenario.surface), scenario.surface.build)
     _check_dimensions(scenario, robot, surface)
+    real_surface = _real_surface(scenario)
     _check_constraints(scenario, surface)
     path_key = (scenario.robot, n_steps, scenario.control_period, scenario.surface, traj,
                 scenario.force, scenario.task)
@@ -350,11 +354,28 @@ def prepare_with_arguments(scenario: Scenario, *, shared: dict | None = None,
     if scenario.plant.engine == "builtin":  # the RK4 plant's resolution (MuJoCo: its own)
         _reuse(shared, ("plant checks", path_key, scenario.plant), lambda: _check_contact_resolution(
             scenario, robot, surface, path, p_before, lam_max) or True)
-    prep = Prepared(scenario, robot, surface, t, references, p_schedule, change_step,
-                    p_believed)
+    prep = Prepared(scenario, robot, surface if real_surface is None else real_surface, t,
+                    references, p_schedule, change_step, p_believed,
+                    None if real_surface is None else surface)
     # builds (and so validates) the observer and controller
     built = loop_arguments(prep, keep=keep, with_state=with_state, zeroed=zeroed)
     return (prep, *built) if with_state else (prep, built)
+
+
+def _real_surface(scenario):
+    """The plant's surface where the scenario says it differs from the model
+    (`real_surface()` of the surface kind), else None. Only a controller that keeps its own
+    model of the surface (OWN_SURFACE_MODEL) may run on it: the loop hands its surface to
+    the observer and the controller, which would read the real one's geometry."""
+    real = getattr(scenario.surface, "real_surface", lambda: None)()
+    if real is not None and not getattr(scenario.controller, "OWN_SURFACE_MODEL", False):
+        field = ("surface.offset_error" if getattr(scenario.surface, "offset_error", 0.0)
+                 else "surface.tilt_error_deg")
+        raise IncompatibleError(field, getattr(scenario.surface, field.split(".")[1]),
+                                f"controller '{scenario.controller.kind}' uses the loop's "
+                                "surface as its model; allowed with 'phased-hybrid', which "
+                                "keeps its own (or 0)")
+    return real
 
 
 def _parameter_schedule(robot, change) -> np.ndarray:
@@ -441,7 +462,12 @@ def _observer_model_schedule(prep: Prepared) -> np.ndarray:
 def initial_configuration(prep: Prepared) -> np.ndarray:
     """q(0): on the desired pose (spec §5), at rest and in contact. On the compliant surface
     "in contact" means pressed in by the static deflection lam_des(0) / k_e along the
-    normal, so that the run starts at the desired force rather than unloaded."""
+    normal, so that the run starts at the desired force rather than unloaded. A controller
+    with its own start (`initial_configuration(prep)`, e.g. phased-hybrid above the
+    surface) gives q(0) itself."""
+    start = getattr(prep.scenario.controller, "initial_configuration", None)
+    if start is not None:
+        return start(prep)
     q0 = prep.references.q_des[0].copy()
     contact = prep.scenario.plant.contact
     if contact.model != "compliant":
@@ -488,8 +514,10 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
     observer = sc.observer.bundle(robot, sc.control_period, q0, prep.p_believed, m)
     model = ObserverModel(ADAPTIVE if sc.observer.model == "adaptive" else FOLLOW_SCHEDULE,
                           _observer_model_schedule(prep), np.zeros(n_p))
-    controller = sc.controller.build(robot, prep.p_believed.copy(),
-                                     **({"constraints": m} if m > 1 else {}))
+    build_for = getattr(sc.controller, "build_for", None)  # a kind built from prep itself
+    controller = (build_for(prep) if build_for is not None else
+                  sc.controller.build(robot, prep.p_believed.copy(),
+                                      **({"constraints": m} if m > 1 else {})))
     logs = _new_logs(prep, keep, zeroed)
     # half-open windows; one reaching the end of the run includes its last sample
     end = prep.t[-1]
@@ -575,7 +603,9 @@ def simulate(scenario: Scenario, *, check: bool = False) -> Result:
         return simulate_mujoco(prepare(scenario))[0]
     prep, args = _run_arguments(scenario)
     n_done, status, joint = closed_loop(args)
-    return _pack(prep, args.logs, args.stats, n_done, status, joint, pose_logged=True)
+    result = _pack(prep, args.logs, args.stats, n_done, status, joint, pose_logged=True)
+    annotate = getattr(scenario.controller, "annotate", None)  # a kind's own logs (phases)
+    return result if annotate is None else annotate(result, args.controller)
 
 
 # The last few scenarios simulate() ran: their Prepared and the loop's state as the builders

@@ -189,11 +189,21 @@ class SurfaceConfig(KindConfig):
 @register("surface", "inclined-line")
 @dataclass(frozen=True)
 class InclinedLineConfig(SurfaceConfig):
-    """The paper's inclined line, eq. (45): inclination in degrees, offset sigma in m."""
+    """The paper's inclined line, eq. (45): inclination in degrees, offset sigma in m.
+
+    offset_error (m) and tilt_error_deg (degrees): where the real surface (the plant's)
+    lies with respect to this one, the model: tilted by tilt_error_deg about the model's
+    point at arc length error_pivot (m), then moved offset_error along the model's normal
+    (positive: towards the robot). Both 0: the plant's surface is the model's. Only a
+    controller that keeps its own surface model (phased-hybrid) runs with them.
+    """
 
     kind: str = "inclined-line"
     angle_deg: float = 68.0
     offset: float = 0.35
+    offset_error: float = 0.0
+    tilt_error_deg: float = 0.0
+    error_pivot: float = 0.0
 
     def __post_init__(self):
         super().__post_init__()
@@ -204,9 +214,30 @@ class InclinedLineConfig(SurfaceConfig):
                               "allowed: 0 < angle < 180 degrees")
         validate.number(self, "offset", minimum=-100.0, maximum=100.0,
                         allowed="allowed: from -100 to 100 m")
+        validate.number(self, "offset_error", minimum=-0.1, maximum=0.1,
+                        allowed="allowed: from -0.1 to 0.1 m")
+        validate.number(self, "tilt_error_deg", minimum=-10.0, maximum=10.0,
+                        allowed="allowed: from -10 to 10 degrees")
+        validate.number(self, "error_pivot", minimum=-100.0, maximum=100.0,
+                        allowed="allowed: from -100 to 100 m")
 
     def build(self) -> "InclinedLine":
         return InclinedLine(self.angle_deg, self.offset)
+
+    def real_surface(self):
+        """The plant's surface (an InclinedLine) if it differs from the model, else None."""
+        if self.offset_error == 0.0 and self.tilt_error_deg == 0.0:
+            return None
+        model = self.build()
+        px, py = model.point(self.error_pivot)
+        normal = model.J_phi_x
+        px, py = px + self.offset_error * normal[0], py + self.offset_error * normal[1]
+        angle = self.angle_deg + self.tilt_error_deg
+        if not 0.0 < angle < 180.0:
+            raise ConfigError("surface.tilt_error_deg", self.tilt_error_deg,
+                              f"the real surface's inclination {angle:g} deg leaves (0, 180)")
+        # the line through (px, py) at the real inclination meets y = 0 at its sigma
+        return InclinedLine(angle, float(px - py / math.tan(math.radians(angle))))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,353 @@
+"""The paper's controller running a task of phases: approach, touch, press, slide, leave.
+
+`phased-hybrid` is the adaptive hybrid law of eqs. (28)-(32) (`adaptive_hybrid`) inside the
+phase machine of `sensorless.phases`: in free space (approach, touch, the retreat of leave,
+done) the same law with the force loop off, i.e. Q = I and no force terms:
+
+    e = q - q_des,  qd_r = qd_des - L e,  s = edot + L e,  qdd_r = qdd_des - L edot
+    tau = -K_d s + Y(q, qd_hat, qd_r, qdd_r) p_hat,   p_hat' = -Gamma^-1 Y^T s   (32)
+
+(full joint-space position control with the same adaptation); in contact (press, slide and
+the force ramp of leave) eqs. (28)-(32) on the controller's own model of the surface, which
+touch detection corrects. The references are made on-line, inside the compiled kernel, from
+the phase's path on the model surface by inverse kinematics (Newton from the last
+instant's q_des), since the switch times are known only when the events happen.
+
+The controller does not use the loop's references nor the loop's surface: the loop's
+surface is the plant's (the real one, which may differ from the model by
+`surface.offset_error` / `surface.tilt_error_deg`), and lam_hat is recovered here from the
+observer's z_hat with the model surface (eq. 25), so that nothing of the real surface's
+geometry reaches the controller. Planar arms with n = 3 (a square task Jacobian) only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .. import phases as ph
+from .. import validate
+from ..errors import ConfigError, IncompatibleError
+from ..kinds import implement, inline_into_callers, register
+from ..borrow import matrix
+from ..robots import interface as rb
+from ..surfaces import LineSurface
+from . import control
+from .adaptive_hybrid import AdaptiveHybridGains, adaptive_hybrid_control, work_size as hybrid_work
+
+PhasedHybrid = namedtuple("PhasedHybrid", "params state work model settings slide phase trace "
+                                          "p_obs scratch")
+
+
+def scratch_size(n: int, n_params: int, task_dim: int, pose_size: int) -> int:
+    """Floats of the phase machine's own scratch (IK, free-space law, force recovery)."""
+    return (2 * task_dim * n + pose_size + 3 * 3 + 4 * n + 3 * n + n * n_params + n_params
+            + pose_size + rb.work_size(n, task_dim, pose_size) + 16)
+
+
+@register("controller", "phased-hybrid")
+@dataclass(frozen=True)
+class PhasedHybridConfig(AdaptiveHybridGains):
+    """The adaptive hybrid controller (eqs. 28-32) running approach, touch, press, slide and
+    leave (`sensorless.phases`). Gains as `adaptive-hybrid`. Lengths m, speeds m/s,
+    forces N, times s. The slide is the scenario's [trajectory] from the touch point and
+    its [force] profile on the slide's clock."""
+
+    LABEL = "adaptive hybrid position/force with phases (approach, touch, press, slide, leave)"
+    CONSTRAINTS = 1
+    OWN_SURFACE_MODEL = True  # it may run on a plant whose surface differs from the model
+
+    kind: str = "phased-hybrid"
+    start_height: float = 0.03
+    approach_speed: float = 0.02
+    approach_depth: float = 0.02
+    touch_threshold: float = 2.0
+    touch_samples: int = 3
+    press_time: float = 0.3
+    leave_time: float = 0.02
+    retreat_height: float = 0.03
+    retreat_speed: float = 0.05
+    ramp_time: float = 0.05
+    correct_surface: bool = True
+    fit_span: float = 0.005
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name, low, high in (("start_height", 1e-4, 1.0), ("approach_speed", 1e-4, 1.0),
+                                ("approach_depth", 0.0, 1.0), ("touch_threshold", 0.0, 1e4),
+                                ("press_time", 1e-3, 100.0), ("leave_time", 1e-3, 100.0),
+                                ("retreat_height", 1e-4, 1.0), ("retreat_speed", 1e-4, 1.0),
+                                ("ramp_time", 1e-3, 10.0), ("fit_span", 1e-4, 1.0)):
+            validate.number(self, name, minimum=low, maximum=high,
+                            allowed=f"allowed: from {low:g} to {high:g}")
+        if self.touch_threshold <= 0.0:
+            raise ConfigError("controller.touch_threshold", self.touch_threshold,
+                              "allowed: a positive force, N")
+        validate.integer(self, "touch_samples", minimum=1, maximum=1000,
+                         allowed="allowed: an integer from 1 to 1000")
+        if not isinstance(self.correct_surface, bool):
+            raise ConfigError("controller.correct_surface", self.correct_surface,
+                              "allowed: true or false")
+
+    def build(self, robot, p_hat0, constraints=1):
+        raise IncompatibleError("controller.kind", self.kind,
+                                "phased-hybrid is built from a prepared scenario (simulate)")
+
+    def initial_configuration(self, prep) -> np.ndarray:
+        """q(0): at rest `start_height` above the model surface, over the slide's start."""
+        robot, model = prep.robot, _model_surface(prep)
+        if getattr(robot, "spatial", False) or robot.n != 3:
+            raise IncompatibleError("controller.kind", self.kind,
+                                    "allowed on planar 3-joint arms (a square task Jacobian)")
+        traj = prep.scenario.trajectory
+        s0 = float(traj.arc_length(np.array([0.0]))[0][0])
+        px, py = model.point(s0)
+        n = model.J_phi_x
+        return robot.ik(float(px) + self.start_height * n[0], float(py) + self.start_height * n[1],
+                        math.radians(traj.phi_tool_deg), elbow=traj.elbow)
+
+    def build_for(self, prep) -> PhasedHybrid:
+        """The bundle for a prepared scenario (its robot, model surface, trajectory, force)."""
+        from .adaptive_hybrid import build as build_hybrid
+        from ..simulate import _observer_model_schedule
+
+        sc, robot = prep.scenario, prep.robot
+        model = _model_surface(prep)
+        hybrid = build_hybrid(self, robot, prep.p_believed.copy(), 1)
+        n, n_p = robot.n, len(robot.p_nominal)
+        td, ps = rb.task_sizes(robot)
+        T = sc.control_period
+        traj = sc.trajectory
+        duration = getattr(traj, "duration", None)
+        steps = int(round((duration if duration else sc.duration) / T)) + 1
+        tau = np.arange(steps) * T
+        s, sd, sdd = traj.arc_length(tau)
+        slide = np.column_stack([s - s[0], sd, sdd, sc.force.values(tau)])
+        settings = np.zeros(ph.N_SETTINGS)
+        settings[ph.S_START_HEIGHT] = self.start_height
+        settings[ph.S_SPEED] = self.approach_speed
+        settings[ph.S_DEPTH] = self.approach_depth
+        settings[ph.S_THRESHOLD] = self.touch_threshold
+        settings[ph.S_SAMPLES] = self.touch_samples
+        settings[ph.S_PRESS_TIME] = self.press_time
+        settings[ph.S_LEAVE_TIME] = self.leave_time
+        settings[ph.S_RETREAT_HEIGHT] = self.retreat_height
+        settings[ph.S_RETREAT_SPEED] = self.retreat_speed
+        settings[ph.S_RAMP_TIME] = self.ramp_time
+        settings[ph.S_CORRECT] = 1.0 if self.correct_surface else 0.0
+        settings[ph.S_S0] = s[0]
+        settings[ph.S_PHI_TOOL] = math.radians(traj.phi_tool_deg)
+        settings[ph.S_ORIGIN:ph.S_ORIGIN + 2] = model.point(0.0)
+        settings[ph.S_TANGENT:ph.S_TANGENT + 2] = model.tangent
+        settings[ph.S_FIT_SPAN] = self.fit_span
+        phase = np.zeros(ph.phase_size(n))
+        phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
+        phase[ph.P_SWITCH + ph.APPROACH] = 0.0
+        phase[ph.P_D] = self.start_height
+        phase[ph.P_QW:ph.P_QW + n] = self.initial_configuration(prep)
+        phase[ph.P_S] = s[0]
+        p_obs = _observer_model_schedule(prep)[0].copy()
+        return PhasedHybrid(hybrid.params, hybrid.state, hybrid.work,
+                            model.bundle().params.copy(), settings, slide, phase,
+                            np.zeros((len(prep.t), ph.trace_width(n))), p_obs,
+                            np.zeros(scratch_size(n, n_p, td, ps)))
+
+    def annotate(self, result, bundle):
+        """The Result with the phase column and the on-line references from the trace."""
+        import dataclasses
+
+        codes, lam_des, height, q_des = ph.annotate(bundle.trace, len(result.t))
+        return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=q_des)
+
+
+def _model_surface(prep):
+    return prep.model_surface if getattr(prep, "model_surface", None) is not None else prep.surface
+
+
+def _n_work(c):
+    return hybrid_work(c.n, c.n_params, c.task_dim, c.pose_size, 1)
+
+
+@implement(control, PhasedHybrid, work={
+    "work": _n_work,
+    "scratch": lambda c: scratch_size(c.n, c.n_params, c.task_dim, c.pose_size)})
+def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
+             qdd_des, lam_des, control_period, tau):
+    inline_into_callers()
+    phased_control(controller, robot, kin, y, qd_hat, z_hat, control_period, tau)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def free_space_control(params, state, robot, kin, y, qd_hat, q_des, qd_des, qdd_des, T,
+                       qd_r, s, qdd_r, Y, grad, tau):
+    """tau of eq. (31) with the force loop off (Q = I, no force terms), then p_hat by
+    eq. (32); dF is left as it is."""
+    n = y.shape[0]
+    n_p = grad.shape[0]
+    G = 2 * n + 2
+    for j in range(n):
+        L = params[n + j]
+        e = y[j] - q_des[j]
+        edot = qd_hat[j] - qd_des[j]
+        qd_r[j] = qd_des[j] - L * e
+        s[j] = edot + L * e
+        qdd_r[j] = qdd_des[j] - L * edot
+    K_off = G + n_p
+    for i in range(n):
+        acc = params[i] * s[i]
+        for j in range(n):
+            acc += params[K_off + i * n + j] * s[j]
+        tau[i] = -acc
+    rb.regressor_products(robot, kin, y, qd_hat, qd_r, qdd_r, state, s, Y, tau, grad)
+    for c in range(n_p):
+        state[c] -= T * params[G + c] * grad[c]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
+    """One instant of the phase machine (`sensorless.phases`): events, references, torque."""
+    settings, phase, model, slide = (controller.settings, controller.phase, controller.model,
+                                     controller.slide)
+    params, state, work, trace = controller.params, controller.state, controller.work, controller.trace
+    n = y.shape[0]
+    n_p = state.shape[0] - 1
+    td = rb.task_dim(robot, y)
+    ps = rb.pose_size(robot, y)
+    w = controller.scratch
+    o = 0
+    J = matrix(w[o:], td, n); o += td * n
+    Jd = matrix(w[o:], td, n); o += td * n
+    pose = w[o:o + ps]; o += ps
+    x = w[o:o + 3]; o += 3
+    xd = w[o:o + 3]; o += 3
+    xdd = w[o:o + 3]; o += 3
+    dq = w[o:o + n]; o += n
+    qr = w[o:o + n]; o += n
+    qdr = w[o:o + n]; o += n
+    qddr = w[o:o + n]; o += n
+    a = w[o:o + n]; o += n
+    b = w[o:o + n]; o += n
+    c = w[o:o + n]; o += n
+    Y = matrix(w[o:], n, n_p); o += n * n_p
+    grad = w[o:o + n_p]; o += n_p
+    x_meas = w[o:o + ps]; o += ps
+    rwork = w[o:]
+    surface = LineSurface(model)
+    k = int(phase[ph.P_K])
+    # the measured tool pose and the contact force from the estimates, on the model surface
+    rb.tool_pose(robot, kin, y, x_meas)
+    lam_hat = rb.force_from_disturbance(robot, surface, kin, y, controller.p_obs, z_hat, rwork)
+    code = int(phase[ph.P_CODE])
+    # 1. events
+    if code == ph.APPROACH or code == ph.TOUCH:
+        if lam_hat > settings[ph.S_THRESHOLD]:
+            phase[ph.P_ABOVE] += 1.0
+            if code == ph.APPROACH:
+                ph.begin(phase, ph.TOUCH, k)
+                code = ph.TOUCH
+        elif code == ph.TOUCH:
+            phase[ph.P_ABOVE] = 0.0
+            phase[ph.P_CODE] = ph.APPROACH  # rejected: the approach goes on as it was
+            code = ph.APPROACH
+        if code == ph.TOUCH and phase[ph.P_ABOVE] >= settings[ph.S_SAMPLES]:
+            if settings[ph.S_CORRECT] > 0.0:
+                ph.correct_offset(model, x_meas)
+            phase[ph.P_FRAME] = x_meas[0]
+            phase[ph.P_FRAME + 1] = x_meas[1]
+            phase[ph.P_LAM0] = lam_hat
+            state[n_p] = 0.0  # dF starts from zero
+            ph.begin(phase, ph.PRESS, k)
+            code = ph.PRESS
+    elif code == ph.PRESS:
+        if (k - phase[ph.P_START]) * T >= settings[ph.S_PRESS_TIME]:
+            phase[ph.P_FRAME + 2] = model[0]
+            phase[ph.P_FRAME + 3] = model[1]
+            ph.begin(phase, ph.SLIDE, k)
+            code = ph.SLIDE
+    elif code == ph.SLIDE:
+        if k - phase[ph.P_START] >= slide.shape[0] - 1:
+            phase[ph.P_LAM0] = slide[slide.shape[0] - 1, 3]
+            phase[ph.P_STAGE] = 0.0
+            ph.begin(phase, ph.LEAVE, k)
+            code = ph.LEAVE
+    if code == ph.LEAVE and phase[ph.P_STAGE] == 0.0 and \
+            (k - phase[ph.P_START]) * T >= settings[ph.S_LEAVE_TIME]:
+        phase[ph.P_STAGE] = 1.0  # the force is down: force loop off, retreat from here
+        phase[ph.P_D0] = ph.model_height(model, x_meas)
+        phase[ph.P_T0] = k
+    # 2. the reference of this instant: arc length, height and force
+    s_ref = phase[ph.P_S]
+    sd = 0.0
+    sdd = 0.0
+    d = 0.0
+    dd = 0.0
+    ddd = 0.0
+    lam_des = 0.0
+    force_loop = False
+    if code == ph.APPROACH or code == ph.TOUCH:
+        travel, v, acc = ph.ramped_travel(k * T, settings[ph.S_SPEED], settings[ph.S_RAMP_TIME])
+        d = settings[ph.S_START_HEIGHT] - travel
+        dd = -v
+        ddd = -acc
+        if d < -settings[ph.S_DEPTH]:  # no surface found: hold at the deepest point
+            d = -settings[ph.S_DEPTH]
+            dd = 0.0
+            ddd = 0.0
+        phase[ph.P_D] = d
+    elif code == ph.PRESS:
+        S, _, _ = ph.smoothstep((k - phase[ph.P_START]) * T / settings[ph.S_PRESS_TIME])
+        lam0 = phase[ph.P_LAM0]
+        lam_des = lam0 + (slide[0, 3] - lam0) * S
+        force_loop = True
+    elif code == ph.SLIDE:
+        row = int(k - phase[ph.P_START])
+        s_ref = settings[ph.S_S0] + slide[row, 0]
+        sd = slide[row, 1]
+        sdd = slide[row, 2]
+        lam_des = slide[row, 3]
+        force_loop = True
+        if settings[ph.S_CORRECT] > 0.0:
+            ph.line_fit(phase[ph.P_FIT:ph.P_FIT + 6], phase[ph.P_FRAME:ph.P_FRAME + 4], model,
+                        x_meas, settings[ph.S_FIT_SPAN])
+    elif code == ph.LEAVE and phase[ph.P_STAGE] == 0.0:
+        S, _, _ = ph.smoothstep((k - phase[ph.P_START]) * T / settings[ph.S_LEAVE_TIME])
+        lam_des = phase[ph.P_LAM0] * (1.0 - S)
+        force_loop = True
+    else:  # the retreat of leave, then done: position control
+        travel, v, acc = ph.ramped_travel((k - phase[ph.P_T0]) * T, settings[ph.S_RETREAT_SPEED],
+                                          settings[ph.S_RAMP_TIME])
+        d = phase[ph.P_D0] + travel
+        dd = v
+        ddd = acc
+        top = phase[ph.P_D0] + settings[ph.S_RETREAT_HEIGHT]
+        if d >= top:
+            d = top
+            dd = 0.0
+            ddd = 0.0
+            if code == ph.LEAVE:
+                ph.begin(phase, ph.DONE, k)
+                code = ph.DONE
+    phase[ph.P_S] = s_ref
+    ph.task_reference(settings, model, s_ref, sd, sdd, d, dd, ddd, x, xd, xdd)
+    ph.joint_reference(robot, phase[ph.P_QW:ph.P_QW + n], x, xd, xdd, J, Jd, pose, dq, qr,
+                       qdr, qddr)
+    # 3. the torque
+    if force_loop:
+        adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat, lam_hat,
+                                qr, qdr, qddr, lam_des, T, tau)
+    else:
+        free_space_control(params, state, robot, kin, y, qd_hat, qr, qdr, qddr, T, a, b, c,
+                           Y, grad, tau)
+    if k < trace.shape[0]:
+        row_out = trace[k]
+        row_out[ph.T_LAM_DES] = lam_des
+        row_out[ph.T_HEIGHT] = d if not force_loop else 0.0
+        row_out[ph.T_S] = s_ref
+        row_out[ph.T_CODE] = code
+        for j in range(n):
+            row_out[ph.T_Q + j] = qr[j]
+    phase[ph.P_K] = k + 1.0

@@ -61,6 +61,11 @@ P_T0 = 8  # the instant the current leave stage began
 P_FIT = 9  # 6 floats: count, sum u, sum v, sum uu, sum uv, max |u| (the line fit)
 P_FRAME = 15  # 4 floats: the touch point (x, y) and the model normal at the slide's start
 P_S = 19  # the reference arc length of the current instant, m
+P_BASE = 26  # the baseline of lam_hat in free motion (its low-pass), N
+P_H1 = 27  # the measured height above the model surface one and two instants ago, m
+P_H2 = 28
+P_SIGNAL = 29  # the last detection signals: lam_hat - baseline (N), normal acceleration
+P_ACCEL = 30
 P_SWITCH = 20  # 6 floats: the instant each phase (by code) last began, -1: never
 P_QW = 32  # n floats: the last q_des (the IK's warm start)
 
@@ -86,14 +91,19 @@ S_PHI_TOOL = 12
 S_ORIGIN = 13  # 2: the nominal surface's point at s = 0
 S_TANGENT = 15  # 2: its unit tangent
 S_FIT_SPAN = 17
-N_SETTINGS = 18
+S_BASELINE_TIME = 18
+S_ACCEL_THRESHOLD = 19
+S_DETECT_AFTER = 20
+N_SETTINGS = 21
 
 # columns of the per-step trace
-T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, then q_des (n)
+T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, the two detection signals, then q_des (n)
 T_HEIGHT = 1
 T_S = 2
 T_CODE = 3
-T_Q = 4
+T_SIGNAL = 4  # lam_hat - its baseline, N (approach and touch; 0 elsewhere)
+T_ACCEL = 5  # the measured normal acceleration, m/s^2 (approach and touch; 0 elsewhere)
+T_Q = 6
 
 
 def trace_width(n: int) -> int:
@@ -181,6 +191,38 @@ def joint_reference(robot, q_warm, x, xd, xdd, J, Jd, pose, dq, q_des, qd_des, q
             acc -= Jd[i, j] * qd_des[j]
         dq[i] = acc
     solve3(J, dq, qdd_des)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def touch_signal(phase, settings, lam_hat, height, k, T, free):
+    """Whether this sample is a contact sample, from the estimates: lam_hat above its
+    free-motion baseline by the threshold, or (if its threshold is > 0) the normal
+    acceleration of the measured tool point, the second difference of its height above
+    the model surface, above its threshold (the tool decelerated by a contact).
+
+    The baseline (a first-order low-pass of lam_hat, time constant S_BASELINE_TIME)
+    follows lam_hat while `free` (approach) and is frozen during touch, so that the
+    detector sees the change lam_hat makes at the contact, not the bias that model error
+    and joint friction give it in free motion (about 10 N under paper-realistic).
+    Detection is armed S_DETECT_AFTER s after the start (the observer's transient and the
+    approach's speed ramp are over)."""
+    if k == 0:
+        phase[P_BASE] = lam_hat
+        phase[P_H1] = height
+        phase[P_H2] = height
+    accel = (height - 2.0 * phase[P_H1] + phase[P_H2]) / (T * T)
+    phase[P_H2] = phase[P_H1]
+    phase[P_H1] = height
+    signal = lam_hat - phase[P_BASE]
+    if free:
+        phase[P_BASE] += min(1.0, T / settings[S_BASELINE_TIME]) * (lam_hat - phase[P_BASE])
+    phase[P_SIGNAL] = signal
+    phase[P_ACCEL] = accel
+    if k * T < settings[S_DETECT_AFTER]:
+        return False
+    if signal > settings[S_THRESHOLD]:
+        return True
+    return settings[S_ACCEL_THRESHOLD] > 0.0 and accel > settings[S_ACCEL_THRESHOLD]
 
 
 @njit(cache=True, error_model="numpy", inline="always")

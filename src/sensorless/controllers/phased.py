@@ -67,6 +67,9 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     approach_depth: float = 0.02
     touch_threshold: float = 2.0
     touch_samples: int = 3
+    baseline_time: float = 0.05
+    accel_threshold: float = 0.0
+    detect_after: float = 0.25
     press_time: float = 0.3
     leave_time: float = 0.02
     retreat_height: float = 0.03
@@ -81,7 +84,9 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                                 ("approach_depth", 0.0, 1.0), ("touch_threshold", 0.0, 1e4),
                                 ("press_time", 1e-3, 100.0), ("leave_time", 1e-3, 100.0),
                                 ("retreat_height", 1e-4, 1.0), ("retreat_speed", 1e-4, 1.0),
-                                ("ramp_time", 1e-3, 10.0), ("fit_span", 1e-4, 1.0)):
+                                ("ramp_time", 1e-3, 10.0), ("fit_span", 1e-4, 1.0),
+                                ("baseline_time", 1e-3, 10.0), ("accel_threshold", 0.0, 1e4),
+                                ("detect_after", 0.0, 100.0)):
             validate.number(self, name, minimum=low, maximum=high,
                             allowed=f"allowed: from {low:g} to {high:g}")
         if self.touch_threshold <= 0.0:
@@ -144,6 +149,9 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         settings[ph.S_ORIGIN:ph.S_ORIGIN + 2] = model.point(0.0)
         settings[ph.S_TANGENT:ph.S_TANGENT + 2] = model.tangent
         settings[ph.S_FIT_SPAN] = self.fit_span
+        settings[ph.S_BASELINE_TIME] = self.baseline_time
+        settings[ph.S_ACCEL_THRESHOLD] = self.accel_threshold
+        settings[ph.S_DETECT_AFTER] = self.detect_after
         phase = np.zeros(ph.phase_size(n))
         phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
         phase[ph.P_SWITCH + ph.APPROACH] = 0.0
@@ -244,7 +252,8 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     code = int(phase[ph.P_CODE])
     # 1. events
     if code == ph.APPROACH or code == ph.TOUCH:
-        if lam_hat > settings[ph.S_THRESHOLD]:
+        if ph.touch_signal(phase, settings, lam_hat, ph.model_height(model, x_meas), k, T,
+                           code == ph.APPROACH):
             phase[ph.P_ABOVE] += 1.0
             if code == ph.APPROACH:
                 ph.begin(phase, ph.TOUCH, k)
@@ -348,6 +357,9 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         row_out[ph.T_HEIGHT] = d if not force_loop else 0.0
         row_out[ph.T_S] = s_ref
         row_out[ph.T_CODE] = code
+        detecting = code == ph.APPROACH or code == ph.TOUCH
+        row_out[ph.T_SIGNAL] = phase[ph.P_SIGNAL] if detecting else 0.0
+        row_out[ph.T_ACCEL] = phase[ph.P_ACCEL] if detecting else 0.0
         for j in range(n):
             row_out[ph.T_Q + j] = qr[j]
     phase[ph.P_K] = k + 1.0

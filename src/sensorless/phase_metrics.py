@@ -54,7 +54,9 @@ def phase_figures(result, settle: float = 0.5) -> dict:
     """The targets' figures of one run (None where the run never got there).
 
     first_contact_s: the first sample with lam > 0 (truth); touch_s: the first sample of
-    the touch phase that led to press; confirmed_s: press's first sample; detection_ms:
+    the touch phase that led to press (the first contact sample the detector flagged);
+    confirmed_s: the sample that confirmed it (touch_s + touch_samples - 1 samples: the
+    machine confirms on the touch_samples-th contact sample in a row); detection_ms:
     confirmed - first contact; false_touch: a touch phase began before the first contact;
     peak_force: max lam from the first contact to the end of press (N); lift_off_samples:
     samples with lam == 0 from confirmation to the start of leave; force_error_settled:
@@ -62,7 +64,7 @@ def phase_figures(result, settle: float = 0.5) -> dict:
     min_slide_force: min lam over the slide (N); leave_ms: from leave's start to the first
     sample from which lam stays 0 and phi > 0 (the tool off the real surface); leave_shift_mm:
     the largest tangential displacement of the tool point over the leave from where it was
-    at leave's start (along the surface's tangent), mm.
+    at leave's start (along the real surface's tangent), mm.
     """
     T = float(result.t[1] - result.t[0])
     codes = np.asarray(result.phase)
@@ -70,14 +72,13 @@ def phase_figures(result, settle: float = 0.5) -> dict:
     phi = np.asarray(result.phi)
     steps = switch_steps(codes)
     contact = _first(lam > 0.0)
-    confirmed = steps.get("press")
-    touch = None
-    if confirmed is not None:
-        touches = np.flatnonzero((codes[:confirmed] == TOUCH))
-        touch = int(touches[-1]) if touches.size else confirmed
-        # the start of the last touch phase before press
+    pressed = steps.get("press")
+    touch = confirmed = None
+    if pressed is not None:
+        touch = pressed  # the start of the touch phase just before press
         while touch > 0 and codes[touch - 1] == TOUCH:
             touch -= 1
+        confirmed = touch + int(result.scenario.controller.touch_samples) - 1
     first_touch = steps.get("touch")
     figures = {
         "first_contact_s": None if contact is None else contact * T,

@@ -7,13 +7,21 @@ the observer's estimates. It never reads the plant's truth. The phases, in order
     approach  free motion along the model surface's normal, from `start_height` above it,
               at `approach_speed` (smoothly reached over `ramp_time`); the paper's law
               with the force loop off (full joint-space position control, same adaptation).
-    touch     begins at the first sample with lam_hat > `touch_threshold` and ends after
-              `touch_samples` consecutive such samples (confirmed: on to press) or at the
-              first sample below it (rejected: back to approach). The approach reference
-              keeps moving during touch, so a rejected touch leaves no trace.
-    press     the paper's hybrid law (eqs. 28-32) on the model surface corrected at the
-              touch point; lam_des ramps from lam_hat at confirmation to the slide's first
-              desired force over `press_time` (a quintic ramp), the tool held tangentially.
+    touch     begins at the first contact sample (`touch_signal`: lam_hat above its
+              free-motion baseline by `touch_threshold`, or the measured normal
+              acceleration above `accel_threshold`); the approach reference stops there
+              and is held (position control). Confirmed after `touch_samples` contact
+              samples in a row (the model surface is corrected through the measured touch
+              point), rejected at the first sample without (the approach resumes from the
+              held point, its speed ramped up again). A confirmed touch holds for
+              `settle_time` from its start, so that lam_hat (the observer's lag, about
+              3 / omega0) has caught up with the contact force before the force loop
+              takes over from it: the hybrid law switched on earlier, with lam_hat still
+              near 0, lets the impact bounce the tool off (measured: 141 samples of
+              lift-off on a465-approach-line).
+    press     the paper's hybrid law (eqs. 28-32) on the corrected model surface; lam_des
+              ramps from lam_hat at press's start to the slide's first desired force over
+              `press_time` (a quintic ramp), the tool held tangentially.
     slide     the scenario's trajectory along the (corrected) model surface, started at the
               touch point, with the scenario's force profile on the slide's own clock.
     leave     lam_des ramps to 0 over `leave_time` (hybrid law), then the force loop is
@@ -67,7 +75,10 @@ P_H2 = 28
 P_SIGNAL = 29  # the last detection signals: lam_hat - baseline (N), normal acceleration
 P_ACCEL = 30
 P_SWITCH = 20  # 6 floats: the instant each phase (by code) last began, -1: never
-P_QW = 32  # n floats: the last q_des (the IK's warm start)
+P_DA = 31  # the height the current approach segment started from, m
+P_TA = 32  # the instant it started
+P_CONFIRMED = 33  # touch: 1 once confirmed
+P_QW = 40  # n floats: the last q_des (the IK's warm start)
 
 
 def phase_size(n: int) -> int:
@@ -94,7 +105,9 @@ S_FIT_SPAN = 17
 S_BASELINE_TIME = 18
 S_ACCEL_THRESHOLD = 19
 S_DETECT_AFTER = 20
-N_SETTINGS = 21
+S_SETTLE_TIME = 21
+S_BLEND_TIME = 22
+N_SETTINGS = 23
 
 # columns of the per-step trace
 T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, the two detection signals, then q_des (n)

@@ -46,7 +46,7 @@ PhasedHybrid = namedtuple("PhasedHybrid", "params state work model settings slid
 def scratch_size(n: int, n_params: int, task_dim: int, pose_size: int) -> int:
     """Floats of the phase machine's own scratch (IK, free-space law, force recovery)."""
     return (2 * task_dim * n + pose_size + 3 * 3 + 4 * n + 3 * n + n * n_params + n_params
-            + pose_size + rb.work_size(n, task_dim, pose_size) + 16)
+            + pose_size + n_params + 1 + n + rb.work_size(n, task_dim, pose_size) + 16)
 
 
 @register("controller", "phased-hybrid")
@@ -65,11 +65,13 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     start_height: float = 0.03
     approach_speed: float = 0.02
     approach_depth: float = 0.02
-    touch_threshold: float = 2.0
+    touch_threshold: float = 1.0
     touch_samples: int = 3
     baseline_time: float = 0.05
     accel_threshold: float = 0.0
     detect_after: float = 0.25
+    settle_time: float = 0.1
+    blend_time: float = 0.02
     press_time: float = 0.3
     leave_time: float = 0.02
     retreat_height: float = 0.03
@@ -86,7 +88,8 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                                 ("retreat_height", 1e-4, 1.0), ("retreat_speed", 1e-4, 1.0),
                                 ("ramp_time", 1e-3, 10.0), ("fit_span", 1e-4, 1.0),
                                 ("baseline_time", 1e-3, 10.0), ("accel_threshold", 0.0, 1e4),
-                                ("detect_after", 0.0, 100.0)):
+                                ("detect_after", 0.0, 100.0), ("settle_time", 0.0, 10.0),
+                                ("blend_time", 1e-3, 10.0)):
             validate.number(self, name, minimum=low, maximum=high,
                             allowed=f"allowed: from {low:g} to {high:g}")
         if self.touch_threshold <= 0.0:
@@ -122,6 +125,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
 
         sc, robot = prep.scenario, prep.robot
         model = _model_surface(prep)
+        self._check_accel_threshold(sc, robot)
         hybrid = build_hybrid(self, robot, prep.p_believed.copy(), 1)
         n, n_p = robot.n, len(robot.p_nominal)
         td, ps = rb.task_sizes(robot)
@@ -152,10 +156,13 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         settings[ph.S_BASELINE_TIME] = self.baseline_time
         settings[ph.S_ACCEL_THRESHOLD] = self.accel_threshold
         settings[ph.S_DETECT_AFTER] = self.detect_after
+        settings[ph.S_SETTLE_TIME] = self.settle_time
+        settings[ph.S_BLEND_TIME] = self.blend_time
         phase = np.zeros(ph.phase_size(n))
         phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
         phase[ph.P_SWITCH + ph.APPROACH] = 0.0
         phase[ph.P_D] = self.start_height
+        phase[ph.P_DA] = self.start_height
         phase[ph.P_QW:ph.P_QW + n] = self.initial_configuration(prep)
         phase[ph.P_S] = s[0]
         p_obs = _observer_model_schedule(prep)[0].copy()
@@ -163,6 +170,27 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                             model.bundle().params.copy(), settings, slide, phase,
                             np.zeros((len(prep.t), ph.trace_width(n))), p_obs,
                             np.zeros(scratch_size(n, n_p, td, ps)))
+
+    def _check_accel_threshold(self, sc, robot):
+        """Refuse an acceleration threshold below what the encoders' resolution alone
+        gives the second difference of the tool height: 4 (lever x angle step) / T^2, with
+        the lever the arm's reach and the step one count or three noise deviations (a
+        quantised or noisy encoder would fire the detector in free motion)."""
+        if self.accel_threshold == 0.0:
+            return
+        n = robot.n
+        counts = np.broadcast_to(np.asarray(sc.sensing.counts_per_rev, float), (n,))
+        noise = np.radians(np.broadcast_to(np.asarray(sc.sensing.noise_std_deg, float), (n,)))
+        step = np.max(np.maximum(np.where(counts > 0, 2 * math.pi / np.where(counts > 0, counts, 1),
+                                          0.0), 3.0 * noise))
+        reach = float(np.sum(getattr(robot, "link_lengths", getattr(robot, "lengths", [1.0]))))
+        floor = 4.0 * reach * step / sc.control_period ** 2
+        if floor > 0.0 and self.accel_threshold < 2.0 * floor:
+            raise ConfigError("controller.accel_threshold", self.accel_threshold,
+                              f"below twice the encoders' noise floor of the normal acceleration "
+                              f"({floor:.3g} m/s^2: one count or 3 noise deviations over the "
+                              f"{reach:.2f} m reach, over T^2); allowed: 0 (off) or at least "
+                              f"{2 * floor:.3g}")
 
     def annotate(self, result, bundle):
         """The Result with the phase column and the on-line references from the trace."""
@@ -243,6 +271,8 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     Y = matrix(w[o:], n, n_p); o += n * n_p
     grad = w[o:o + n_p]; o += n_p
     x_meas = w[o:o + ps]; o += ps
+    saved = w[o:o + n_p + 1]; o += n_p + 1
+    tau_force = w[o:o + n]; o += n
     rwork = w[o:]
     surface = LineSurface(model)
     k = int(phase[ph.P_K])
@@ -252,21 +282,32 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     code = int(phase[ph.P_CODE])
     # 1. events
     if code == ph.APPROACH or code == ph.TOUCH:
-        if ph.touch_signal(phase, settings, lam_hat, ph.model_height(model, x_meas), k, T,
-                           code == ph.APPROACH):
-            phase[ph.P_ABOVE] += 1.0
-            if code == ph.APPROACH:
-                ph.begin(phase, ph.TOUCH, k)
-                code = ph.TOUCH
-        elif code == ph.TOUCH:
-            phase[ph.P_ABOVE] = 0.0
-            phase[ph.P_CODE] = ph.APPROACH  # rejected: the approach goes on as it was
-            code = ph.APPROACH
-        if code == ph.TOUCH and phase[ph.P_ABOVE] >= settings[ph.S_SAMPLES]:
-            if settings[ph.S_CORRECT] > 0.0:
+        contact = ph.touch_signal(phase, settings, lam_hat, ph.model_height(model, x_meas), k,
+                                  T, code == ph.APPROACH)
+        if code == ph.APPROACH and contact:  # stop the approach reference where it is
+            phase[ph.P_ABOVE] = 1.0
+            phase[ph.P_CONFIRMED] = 0.0
+            ph.begin(phase, ph.TOUCH, k)
+            code = ph.TOUCH
+        elif code == ph.TOUCH and phase[ph.P_CONFIRMED] == 0.0:
+            if contact:
+                phase[ph.P_ABOVE] += 1.0
+            else:  # rejected: approach again from the held point
+                phase[ph.P_ABOVE] = 0.0
+                phase[ph.P_DA] = phase[ph.P_D]
+                phase[ph.P_TA] = k
+                phase[ph.P_CODE] = ph.APPROACH
+                code = ph.APPROACH
+        if code == ph.TOUCH and phase[ph.P_CONFIRMED] == 0.0 and \
+                phase[ph.P_ABOVE] >= settings[ph.S_SAMPLES]:
+            phase[ph.P_CONFIRMED] = 1.0
+            if settings[ph.S_CORRECT] > 0.0:  # the surface is where the tool touched it
+                phase[ph.P_D] -= ph.model_height(model, x_meas)  # the held point, re-expressed
                 ph.correct_offset(model, x_meas)
             phase[ph.P_FRAME] = x_meas[0]
             phase[ph.P_FRAME + 1] = x_meas[1]
+        if code == ph.TOUCH and phase[ph.P_CONFIRMED] > 0.0 and \
+                (k - phase[ph.P_START]) * T >= settings[ph.S_SETTLE_TIME]:
             phase[ph.P_LAM0] = lam_hat
             state[n_p] = 0.0  # dF starts from zero
             ph.begin(phase, ph.PRESS, k)
@@ -297,9 +338,10 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     ddd = 0.0
     lam_des = 0.0
     force_loop = False
-    if code == ph.APPROACH or code == ph.TOUCH:
-        travel, v, acc = ph.ramped_travel(k * T, settings[ph.S_SPEED], settings[ph.S_RAMP_TIME])
-        d = settings[ph.S_START_HEIGHT] - travel
+    if code == ph.APPROACH:
+        travel, v, acc = ph.ramped_travel((k - phase[ph.P_TA]) * T, settings[ph.S_SPEED],
+                                          settings[ph.S_RAMP_TIME])
+        d = phase[ph.P_DA] - travel
         dd = -v
         ddd = -acc
         if d < -settings[ph.S_DEPTH]:  # no surface found: hold at the deepest point
@@ -307,6 +349,8 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
             dd = 0.0
             ddd = 0.0
         phase[ph.P_D] = d
+    elif code == ph.TOUCH:
+        d = phase[ph.P_D]  # held where the touch began
     elif code == ph.PRESS:
         S, _, _ = ph.smoothstep((k - phase[ph.P_START]) * T / settings[ph.S_PRESS_TIME])
         lam0 = phase[ph.P_LAM0]
@@ -327,19 +371,17 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         lam_des = phase[ph.P_LAM0] * (1.0 - S)
         force_loop = True
     else:  # the retreat of leave, then done: position control
-        travel, v, acc = ph.ramped_travel((k - phase[ph.P_T0]) * T, settings[ph.S_RETREAT_SPEED],
-                                          settings[ph.S_RAMP_TIME])
-        d = phase[ph.P_D0] + travel
-        dd = v
-        ddd = acc
-        top = phase[ph.P_D0] + settings[ph.S_RETREAT_HEIGHT]
-        if d >= top:
-            d = top
-            dd = 0.0
-            ddd = 0.0
-            if code == ph.LEAVE:
-                ph.begin(phase, ph.DONE, k)
-                code = ph.DONE
+        # a quintic rise by the retreat height whose peak speed is the retreat speed
+        # (1.875 height / time): it starts and ends at rest, so that done begins smoothly
+        height = settings[ph.S_RETREAT_HEIGHT]
+        duration = 1.875 * height / settings[ph.S_RETREAT_SPEED]
+        S, dS, ddS = ph.smoothstep((k - phase[ph.P_T0]) * T / duration)
+        d = phase[ph.P_D0] + height * S
+        dd = height * dS / duration
+        ddd = height * ddS / (duration * duration)
+        if code == ph.LEAVE and (k - phase[ph.P_T0]) * T >= duration:
+            ph.begin(phase, ph.DONE, k)
+            code = ph.DONE
     phase[ph.P_S] = s_ref
     ph.task_reference(settings, model, s_ref, sd, sdd, d, dd, ddd, x, xd, xdd)
     ph.joint_reference(robot, phase[ph.P_QW:ph.P_QW + n], x, xd, xdd, J, Jd, pose, dq, qr,
@@ -349,8 +391,24 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat, lam_hat,
                                 qr, qdr, qddr, lam_des, T, tau)
     else:
+        blend = 1.0
+        if code == ph.LEAVE or code == ph.DONE:  # the force loop fades out after leave's ramp
+            blend, _, _ = ph.smoothstep((k - phase[ph.P_T0]) * T / settings[ph.S_BLEND_TIME])
+        if blend < 1.0:
+            # the hybrid law's torque at lam_des = 0 with its state frozen (p_hat and dF
+            # restored: only the free-space law adapts), faded out over blend_time, so that
+            # its force integral's torque mu J_phi^T dF does not drop in one step
+            for i in range(n_p + 1):
+                saved[i] = state[i]
+            adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
+                                    lam_hat, qr, qdr, qddr, 0.0, T, tau_force)
+            for i in range(n_p + 1):
+                state[i] = saved[i]
         free_space_control(params, state, robot, kin, y, qd_hat, qr, qdr, qddr, T, a, b, c,
                            Y, grad, tau)
+        if blend < 1.0:
+            for i in range(n):
+                tau[i] = blend * tau[i] + (1.0 - blend) * tau_force[i]
     if k < trace.shape[0]:
         row_out = trace[k]
         row_out[ph.T_LAM_DES] = lam_des

@@ -9,16 +9,18 @@ the observer's estimates. It never reads the plant's truth. The phases, in order
               with the force loop off (full joint-space position control, same adaptation).
     touch     begins at the first contact sample (`touch_signal`: lam_hat above its
               free-motion baseline by `touch_threshold`, or the measured normal
-              acceleration above `accel_threshold`); the approach reference stops there
-              and is held (position control). Confirmed after `touch_samples` contact
-              samples in a row (the model surface is corrected through the measured touch
-              point), rejected at the first sample without (the approach resumes from the
-              held point, its speed ramped up again). A confirmed touch holds for
-              `settle_time` from its start, so that lam_hat (the observer's lag, about
-              3 / omega0) has caught up with the contact force before the force loop
-              takes over from it: the hybrid law switched on earlier, with lam_hat still
-              near 0, lets the impact bounce the tool off (measured: 141 samples of
-              lift-off on a465-approach-line).
+              acceleration above `accel_threshold`), still in position control. Confirmed
+              after `touch_samples` contact samples in a row (the model surface is then
+              corrected through the measured touch point), rejected at the first sample
+              without (back to approach). A confirmed touch lasts `settle_time` from its
+              start, so that lam_hat (the observer's lag, about 3 / omega0) has caught up
+              with the contact force before the force loop takes over from it. With
+              `touch_push` (default) the approach reference keeps moving during touch:
+              the position loop presses on with a force that grows with its error, which
+              holds the tool on the surface through the impact. Measured on
+              a465-approach-line: the hybrid law switched on at confirmation, with lam_hat
+              still near 0, let the impact bounce the tool off for 141 samples; holding
+              the reference at the touch point instead, 46 samples; pushing on, none.
     press     the paper's hybrid law (eqs. 28-32) on the corrected model surface; lam_des
               ramps from lam_hat at press's start to the slide's first desired force over
               `press_time` (a quintic ramp), the tool held tangentially.
@@ -107,7 +109,8 @@ S_ACCEL_THRESHOLD = 19
 S_DETECT_AFTER = 20
 S_SETTLE_TIME = 21
 S_BLEND_TIME = 22
-N_SETTINGS = 23
+S_TOUCH_PUSH = 23
+N_SETTINGS = 24
 
 # columns of the per-step trace
 T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, the two detection signals, then q_des (n)

@@ -72,6 +72,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     detect_after: float = 0.25
     settle_time: float = 0.1
     blend_time: float = 0.02
+    touch_push: bool = True
     press_time: float = 0.3
     leave_time: float = 0.02
     retreat_height: float = 0.03
@@ -97,9 +98,10 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                               "allowed: a positive force, N")
         validate.integer(self, "touch_samples", minimum=1, maximum=1000,
                          allowed="allowed: an integer from 1 to 1000")
-        if not isinstance(self.correct_surface, bool):
-            raise ConfigError("controller.correct_surface", self.correct_surface,
-                              "allowed: true or false")
+        for name in ("correct_surface", "touch_push"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"controller.{name}", getattr(self, name),
+                                  "allowed: true or false")
 
     def build(self, robot, p_hat0, constraints=1):
         raise IncompatibleError("controller.kind", self.kind,
@@ -158,6 +160,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         settings[ph.S_DETECT_AFTER] = self.detect_after
         settings[ph.S_SETTLE_TIME] = self.settle_time
         settings[ph.S_BLEND_TIME] = self.blend_time
+        settings[ph.S_TOUCH_PUSH] = 1.0 if self.touch_push else 0.0
         phase = np.zeros(ph.phase_size(n))
         phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
         phase[ph.P_SWITCH + ph.APPROACH] = 0.0
@@ -338,7 +341,7 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     ddd = 0.0
     lam_des = 0.0
     force_loop = False
-    if code == ph.APPROACH:
+    if code == ph.APPROACH or (code == ph.TOUCH and settings[ph.S_TOUCH_PUSH] > 0.0):
         travel, v, acc = ph.ramped_travel((k - phase[ph.P_TA]) * T, settings[ph.S_SPEED],
                                           settings[ph.S_RAMP_TIME])
         d = phase[ph.P_DA] - travel

@@ -110,7 +110,8 @@ S_DETECT_AFTER = 20
 S_SETTLE_TIME = 21
 S_BLEND_TIME = 22
 S_TOUCH_PUSH = 23
-N_SETTINGS = 24
+S_SUBTRACT = 24
+N_SETTINGS = 25
 
 # columns of the per-step trace
 T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, the two detection signals, then q_des (n)

@@ -73,6 +73,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     settle_time: float = 0.1
     blend_time: float = 0.02
     touch_push: bool = True
+    subtract_bias: bool = True
     press_time: float = 0.3
     leave_time: float = 0.02
     retreat_height: float = 0.03
@@ -98,7 +99,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                               "allowed: a positive force, N")
         validate.integer(self, "touch_samples", minimum=1, maximum=1000,
                          allowed="allowed: an integer from 1 to 1000")
-        for name in ("correct_surface", "touch_push"):
+        for name in ("correct_surface", "touch_push", "subtract_bias"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"controller.{name}", getattr(self, name),
                                   "allowed: true or false")
@@ -161,6 +162,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         settings[ph.S_SETTLE_TIME] = self.settle_time
         settings[ph.S_BLEND_TIME] = self.blend_time
         settings[ph.S_TOUCH_PUSH] = 1.0 if self.touch_push else 0.0
+        settings[ph.S_SUBTRACT] = 1.0 if self.subtract_bias else 0.0
         phase = np.zeros(ph.phase_size(n))
         phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
         phase[ph.P_SWITCH + ph.APPROACH] = 0.0
@@ -283,6 +285,10 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     rb.tool_pose(robot, kin, y, x_meas)
     lam_hat = rb.force_from_disturbance(robot, surface, kin, y, controller.p_obs, z_hat, rwork)
     code = int(phase[ph.P_CODE])
+    # in contact the force loop uses lam_hat less its free-motion bias (the baseline,
+    # frozen since the touch began): model error and joint friction bias lam_hat, and
+    # a force loop on the raw estimate presses by that bias less than it is asked to
+    lam_contact = lam_hat - (phase[ph.P_BASE] if settings[ph.S_SUBTRACT] > 0.0 else 0.0)
     # 1. events
     if code == ph.APPROACH or code == ph.TOUCH:
         contact = ph.touch_signal(phase, settings, lam_hat, ph.model_height(model, x_meas), k,
@@ -305,13 +311,16 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
                 phase[ph.P_ABOVE] >= settings[ph.S_SAMPLES]:
             phase[ph.P_CONFIRMED] = 1.0
             if settings[ph.S_CORRECT] > 0.0:  # the surface is where the tool touched it
-                phase[ph.P_D] -= ph.model_height(model, x_meas)  # the held point, re-expressed
+                # the approach reference re-expressed on the corrected model (unmoved)
+                height = ph.model_height(model, x_meas)
+                phase[ph.P_D] -= height
+                phase[ph.P_DA] -= height
                 ph.correct_offset(model, x_meas)
             phase[ph.P_FRAME] = x_meas[0]
             phase[ph.P_FRAME + 1] = x_meas[1]
         if code == ph.TOUCH and phase[ph.P_CONFIRMED] > 0.0 and \
                 (k - phase[ph.P_START]) * T >= settings[ph.S_SETTLE_TIME]:
-            phase[ph.P_LAM0] = lam_hat
+            phase[ph.P_LAM0] = lam_contact
             state[n_p] = 0.0  # dF starts from zero
             ph.begin(phase, ph.PRESS, k)
             code = ph.PRESS
@@ -391,8 +400,8 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
                        qdr, qddr)
     # 3. the torque
     if force_loop:
-        adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat, lam_hat,
-                                qr, qdr, qddr, lam_des, T, tau)
+        adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
+                                lam_contact, qr, qdr, qddr, lam_des, T, tau)
     else:
         blend = 1.0
         if code == ph.LEAVE or code == ph.DONE:  # the force loop fades out after leave's ramp
@@ -404,7 +413,7 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
             for i in range(n_p + 1):
                 saved[i] = state[i]
             adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
-                                    lam_hat, qr, qdr, qddr, 0.0, T, tau_force)
+                                    lam_contact, qr, qdr, qddr, 0.0, T, tau_force)
             for i in range(n_p + 1):
                 state[i] = saved[i]
         free_space_control(params, state, robot, kin, y, qd_hat, qr, qdr, qddr, T, a, b, c,

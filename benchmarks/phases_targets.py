@@ -1,0 +1,96 @@
+"""The targets of a task of phases on a465-approach-line (docs/tasks.md): touch detection
+over approach speeds 1-5 cm/s and surface stiffness 1e4-1e6 N/m, ideal and paper-realistic
+sensing, then the full task at 2 cm/s on 1e5 N/m with and without a 5 mm / 2 deg surface
+error and on a plant with unmodelled drives.
+
+    PYTHONPATH=src python benchmarks/phases_targets.py [--out benchmarks/phases_targets.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses as dc
+import json
+
+import numpy as np
+
+from sensorless import scenarios
+from sensorless.phase_metrics import phase_figures, torque_steps
+from sensorless.simulate import simulate
+
+
+def realistic(sc):
+    """sc with paper-realistic's sensing, actuation, model error, joint friction and
+    nominal observer model; the acceleration detector off (the encoders are too coarse)."""
+    pr = scenarios.load("paper-realistic")
+    return dc.replace(sc, sensing=pr.sensing, actuation=pr.actuation, model_error=pr.model_error,
+                      observer=dc.replace(sc.observer, model="nominal"),
+                      controller=dc.replace(sc.controller, accel_threshold=0.0),
+                      plant=dc.replace(sc.plant, joint_coulomb=pr.plant.joint_coulomb,
+                                       joint_friction_speed=pr.plant.joint_friction_speed))
+
+
+def contact(sc, stiffness, speed, height=0.02, extra=0.3):
+    """sc on a surface of `stiffness` (damping ratio about 0.35 on ~5 kg, as
+    paper-realistic's), approached from `height` at `speed`, run until `extra` s after the
+    nominal contact."""
+    damping = 0.7 * float(np.sqrt(5.0 * stiffness))
+    substeps = 4 if stiffness <= 1e5 else 8
+    return dc.replace(sc, duration=round(height / speed + sc.controller.ramp_time + extra, 3),
+                      controller=dc.replace(sc.controller, start_height=height,
+                                            approach_speed=speed),
+                      plant=dc.replace(sc.plant, substeps=substeps, contact=dc.replace(
+                          sc.plant.contact, stiffness=stiffness, damping=damping)))
+
+
+def surface_error(sc, offset=0.005, tilt=2.0):
+    return dc.replace(sc, surface=dc.replace(sc.surface, offset_error=offset,
+                                             tilt_error_deg=tilt, error_pivot=0.35))
+
+
+def unmodelled_drives(sc):
+    """Armature and damping in the plant that the model lacks (the orders of the A465's
+    rotor inertias through its 100:1 drives and of their viscous losses)."""
+    return dc.replace(sc, plant=dc.replace(sc.plant, unmodelled=dc.replace(
+        sc.plant.unmodelled, armature=[0.05, 0.05, 0.01], damping=[0.5, 0.5, 0.1])))
+
+
+def figures(sc):
+    r = simulate(sc)
+    f = phase_figures(r)
+    f.update(torque_steps(r), complete=r.complete)
+    return f
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", default=None)
+    parser.add_argument("--quick", action="store_true", help="only the full tasks")
+    args = parser.parse_args()
+    base = scenarios.load("a465-approach-line")
+    out = {"detection": {}, "task": {}}
+    if not args.quick:
+        for sensing, sc in (("ideal", base), ("paper-realistic", realistic(base))):
+            for stiffness in (1e4, 1e5, 1e6):
+                for speed in (0.01, 0.02, 0.05):
+                    f = figures(contact(sc, stiffness, speed))
+                    out["detection"][f"{sensing} k={stiffness:g} v={speed:g}"] = f
+                    print(sensing, f"k={stiffness:g} v={speed:g}", "detection",
+                          f["detection_ms"], "ms; false touch", f["false_touch"], flush=True)
+    for name, sc in (("ideal", base), ("surface error 5 mm / 2 deg", surface_error(base)),
+                     ("surface error -5 mm / -2 deg", surface_error(base, -0.005, -2.0)),
+                     ("unmodelled drives", unmodelled_drives(base)),
+                     ("unmodelled drives + surface error", unmodelled_drives(surface_error(base))),
+                     ("paper-realistic", realistic(base)),
+                     ("paper-realistic + surface error", realistic(surface_error(base)))):
+        f = figures(sc)
+        out["task"][name] = f
+        print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in f.items()},
+              flush=True)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(out, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -108,8 +108,9 @@ def test_free_motion_has_no_contact_before_touch(task):
 def test_surface_error_found_and_followed(offset, tilt):
     """With the real surface 5 mm / 2 deg off the model: the same bounds, the normal force
     >= 0.5 lam_d throughout the slide (target), and the controller's corrected model within
-    0.1 deg and 0.2 mm of the real surface at the end (the line fit of the measured tool
-    points over 0.3 m; the tool sits lam / k = 0.2 mm inside the surface while pressing)."""
+    0.1 deg and 0.25 mm of the real surface at the end (the line fit of the measured tool
+    points over 0.3 m: the tool sits lam_d / k = 0.2 mm inside the surface while it
+    slides, and the fit follows it; 0.05 mm for the fit itself)."""
     sc = surface_error(BASE, offset, tilt)
     prep, args = prepare_with_arguments(sc, keep=True)
     n_done, status, _ = closed_loop(args)
@@ -127,7 +128,7 @@ def test_surface_error_found_and_followed(offset, tilt):
     angle = math.degrees(math.atan2(model[1], model[0]) - math.atan2(real[1], real[0]))
     assert abs(angle) <= 0.1
     point = np.array([r.x[-1], r.y[-1]])  # the two lines' offsets at the final tool point
-    assert abs((model[:2] @ point + model[2]) - (real[:2] @ point + real[2])) <= 2e-4
+    assert abs((model[:2] @ point + model[2]) - (real[:2] @ point + real[2])) <= 2.5e-4
 
 
 def test_without_correction_the_leave_jumps():

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -201,9 +201,12 @@ class InclinedLineConfig(SurfaceConfig):
     kind: str = "inclined-line"
     angle_deg: float = 68.0
     offset: float = 0.35
-    offset_error: float = 0.0
-    tilt_error_deg: float = 0.0
-    error_pivot: float = 0.0
+    offset_error: float = field(default=0.0, metadata={
+        "unit": "m", "range": "-0.1 to 0.1 (the plant's surface along the model's normal)"})
+    tilt_error_deg: float = field(default=0.0, metadata={
+        "unit": "degrees", "range": "-10 to 10 (the plant's surface tilted from the model)"})
+    error_pivot: float = field(default=0.0, metadata={
+        "unit": "m", "range": "-100 to 100 (arc length of the tilt's pivot)"})
 
     def __post_init__(self):
         super().__post_init__()

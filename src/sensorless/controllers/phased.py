@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
@@ -62,25 +62,25 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     OWN_SURFACE_MODEL = True  # it may run on a plant whose surface differs from the model
 
     kind: str = "phased-hybrid"
-    start_height: float = 0.03
-    approach_speed: float = 0.02
-    approach_depth: float = 0.02
-    touch_threshold: float = 1.0
-    touch_samples: int = 3
-    baseline_time: float = 0.05
-    accel_threshold: float = 0.0
-    detect_after: float = 0.25
-    settle_time: float = 0.1
-    blend_time: float = 0.02
-    touch_push: bool = True
-    subtract_bias: bool = True
-    press_time: float = 0.3
-    leave_time: float = 0.02
-    retreat_height: float = 0.03
-    retreat_speed: float = 0.05
-    ramp_time: float = 0.05
-    correct_surface: bool = True
-    fit_span: float = 0.005
+    start_height: float = field(default=0.03, metadata={"unit": "m", "range": "1e-4 to 1 (above the model surface, along its normal)"})
+    approach_speed: float = field(default=0.02, metadata={"unit": "m/s", "range": "1e-4 to 1"})
+    approach_depth: float = field(default=0.02, metadata={"unit": "m", "range": "0 to 1 (how far past the model surface the approach goes)"})
+    touch_threshold: float = field(default=1.0, metadata={"unit": "N", "range": "> 0, at most 1e4 (lam_hat above its free-motion baseline)"})
+    touch_samples: int = field(default=3, metadata={"unit": "samples", "range": "1 to 1000 (contact samples in a row that confirm a touch)"})
+    baseline_time: float = field(default=0.05, metadata={"unit": "s", "range": "1e-3 to 10 (time constant of lam_hat's free-motion baseline)"})
+    accel_threshold: float = field(default=0.0, metadata={"unit": "m/s^2", "range": "0 (off) or >= twice the encoders' noise floor, at most 1e4"})
+    detect_after: float = field(default=0.25, metadata={"unit": "s", "range": "0 to 100 (detection armed after it)"})
+    settle_time: float = field(default=0.1, metadata={"unit": "s", "range": "0 to 10 (touch to press)"})
+    blend_time: float = field(default=0.02, metadata={"unit": "s", "range": "1e-3 to 10 (the force loop's fade-out in leave)"})
+    touch_push: bool = field(default=True, metadata={"unit": "—", "range": "true or false (the approach reference moves on during touch)"})
+    subtract_bias: bool = field(default=True, metadata={"unit": "—", "range": "true or false (lam_hat less its baseline in contact)"})
+    press_time: float = field(default=0.3, metadata={"unit": "s", "range": "1e-3 to 100"})
+    leave_time: float = field(default=0.02, metadata={"unit": "s", "range": "1e-3 to 100 (force ramp down)"})
+    retreat_height: float = field(default=0.03, metadata={"unit": "m", "range": "1e-4 to 1"})
+    retreat_speed: float = field(default=0.05, metadata={"unit": "m/s", "range": "1e-4 to 1 (peak speed of the retreat)"})
+    ramp_time: float = field(default=0.05, metadata={"unit": "s", "range": "1e-3 to 10 (the approach's speed ramp)"})
+    correct_surface: bool = field(default=True, metadata={"unit": "—", "range": "true or false (the model corrected from the touch and the slide)"})
+    fit_span: float = field(default=0.005, metadata={"unit": "m", "range": "1e-4 to 1 (tangential span before the line fit corrects the model)"})
 
     def __post_init__(self):
         super().__post_init__()

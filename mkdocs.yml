@@ -85,6 +85,7 @@ nav:
       - Notation: notation.md
       - Planar n-link arms: planar-scenarios.md
       - Arms in 3-D: spatial.md
+      - Tasks in phases (approach, touch, press, slide, leave): tasks.md
       - Real sensors and contact: explanations/realistic.md
       - MuJoCo as the plant: explanations/mujoco.md
       - Online identification: identification.md

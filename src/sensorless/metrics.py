@@ -172,7 +172,22 @@ def summary(result) -> dict:
         "in_contact_throughout": bool(np.all(result.lam > 0)) if len(result.t) else None,
         "min_lam_N": float(np.min(result.lam)) if len(result.t) else None,
         "windows": window_table(result),
+        **_phase_summary(result),
     }
+
+
+def _phase_summary(result) -> dict:
+    """A task of phases (result.phase): its switch times and targets' figures
+    (`phase_metrics.phase_figures`); nothing for other runs."""
+    if getattr(result, "phase", None) is None or not len(result.t):
+        return {}
+    from .phase_metrics import phase_figures
+    from .phases import switch_times
+
+    step = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 0.0
+    return {"phases": [{"phase": name, "start_s": start}
+                       for name, start in switch_times(result.phase, step)],
+            "phase_figures": phase_figures(result)}
 
 
 def per_constraint_maxima(result, windows=SPEC_WINDOWS) -> list:

@@ -597,7 +597,11 @@ def write_paper_figures(results: dict, out_dir, formats=("png",)) -> list[Path]:
 
 
 def run_figures(result) -> dict:
-    """A single run's figures: fig2 and fig3, and fig4 if its plant's parameters change."""
+    """A single run's figures: fig2 and fig3, and fig4 if its plant's parameters change;
+    a task of phases its force and height with the phases shaded (`plots_phases`)."""
+    if getattr(result, "phase", None) is not None:  # a task of phases: its own figures
+        from .plots_phases import phase_run_figures
+        return phase_run_figures(result)
     if getattr(result, "spatial", False):  # a spatial robot's run (issue 12)
         from .plots_spatial import spatial_figures
         return spatial_figures(result)

@@ -63,3 +63,15 @@ def figure_phases(result, zoom=None):
     bottom.set_xlabel("t, s")
     top.set_title(result.scenario.name, fontsize=9)
     return fig
+
+
+def phase_run_figures(result) -> dict:
+    """{"phases": the whole run, "phases-touch": the touch and press zoomed in} (the
+    paper's fig2 / fig3 compare with a path planned in advance, which a task of phases
+    does not follow: its references are made on-line)."""
+    figures = {"phases": figure_phases(result)}
+    touch = np.flatnonzero(np.asarray(result.phase) == NAMES.index("touch"))
+    if touch.size:
+        t0 = float(result.t[touch[0]])
+        figures["phases-touch"] = figure_phases(result, zoom=(t0 - 0.05, t0 + 0.6))
+    return figures

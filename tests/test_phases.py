@@ -202,3 +202,19 @@ def test_phase_column_saved(task, tmp_path):
     assert np.array_equal(back.phase, task.phase)
     header = (tmp_path / "run" / "timeseries.csv").read_text().splitlines()[0].split(",")
     assert header[-1] == "phase"
+
+
+def test_run_figures_and_summary(task):
+    """A phased run draws its own figures (force with the phases shaded, the touch
+    zoomed in) and its summary lists the phases' start times in order and the figures."""
+    from sensorless.metrics import summary
+    from sensorless.plots import run_figures
+
+    figures = run_figures(task)
+    assert sorted(figures) == ["phases", "phases-touch"]
+    spans = [p for p in figures["phases"].axes[0].patches]
+    assert len(spans) >= len(NAMES)  # one shaded span per phase at least
+    s = summary(task)
+    starts = [p["start_s"] for p in s["phases"]]
+    assert [p["phase"] for p in s["phases"]] == list(NAMES) and starts == sorted(starts)
+    assert s["phase_figures"]["detection_ms"] == phase_figures(task)["detection_ms"]

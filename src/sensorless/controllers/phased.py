@@ -127,6 +127,11 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         from ..simulate import _observer_model_schedule
 
         sc, robot = prep.scenario, prep.robot
+        if sc.plant.engine != "builtin":  # MuJoCo runs the controller through realtime
+            raise IncompatibleError("plant.engine", sc.plant.engine,
+                                    "phased-hybrid runs on the builtin plant only (allowed: "
+                                    "'builtin'); the MuJoCo plant drives a per-step "
+                                    "controller built without the prepared scenario")
         model = _model_surface(prep)
         self._check_accel_threshold(sc, robot)
         hybrid = build_hybrid(self, robot, prep.p_believed.copy(), 1)

@@ -87,6 +87,7 @@ nav:
       - Planar n-link arms: planar-scenarios.md
       - Arms in 3-D: spatial.md
       - Compliant contact in 3-D: contact.md
+      - Tasks in phases (approach, touch, press, slide, leave): tasks.md
       - Real sensors and contact: explanations/realistic.md
       - MuJoCo as the plant: explanations/mujoco.md
       - The safety supervisor and faults: explanations/supervisor.md

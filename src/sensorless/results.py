@@ -60,6 +60,7 @@ ARRAYS = ("t", "q", "qd", "qd_hat", "tau", "lam", "lam_hat", "lam_des", "p_hat",
           "x", "y", "phi_tool", "x_des", "y_des", "phi_tool_des", "q_des", "tau_applied",
           "saturated", "streamed")
 SPATIAL_ARRAYS = ("z", "z_des", "rot", "rot_des")  # spatial runs only (None otherwise)
+OPTIONAL_ARRAYS = ("phase",)  # runs of a task of phases only (None otherwise)
 
 
 @dataclass(frozen=True)
@@ -115,6 +116,9 @@ class Result:
         Whether the safety supervisor ran (`[supervisor]` enabled).
     fault : supervisor.Fault or None
         The supervisor's trip (reason, time s, value, joint), None if it did not trip.
+    phase : ndarray, shape (K,), or None
+        A task of phases (controller phased-hybrid): the phase code of every sample
+        (`sensorless.phases.NAMES`: 0 approach, 1 touch, 2 press, 3 slide, 4 leave, 5 done).
     """
 
     t: np.ndarray
@@ -147,6 +151,7 @@ class Result:
     rot_des: np.ndarray | None = None
     supervised: bool = False
     fault: object = None
+    phase: np.ndarray | None = None
 
     @property
     def fault_code(self) -> np.ndarray | None:
@@ -173,15 +178,22 @@ class Result:
             ``t, q1..qn, qd1..qn, qd_hat1..qn, tau1..qn, lam, lam_hat, lam_des, ...``, the
             columns of the output-files reference.
         """
-        fault = ("fault",) if self.supervised else ()  # the supervisor's, last
+        # appended, so that readers keep working: the phase (a task of phases), then the
+        # supervisor's fault code
+        extra = (("phase",) if self.phase is not None else ()) + (
+            ("fault",) if self.supervised else ())
         if self.spatial:
             m = 1 if np.ndim(self.lam) == 1 else np.shape(self.lam)[1]
-            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m) + fault
-        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1]) + fault
+            return spatial_csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1], m) + extra
+        return csv_columns(np.shape(self.q)[1], np.shape(self.p_hat)[1]) + extra
 
     def csv_table(self) -> np.ndarray:
-        table = self._csv_table()
-        return table if not self.supervised else np.column_stack([table, self.fault_code])
+        columns = [self._csv_table()]
+        if self.phase is not None:
+            columns.append(self.phase)
+        if self.supervised:
+            columns.append(self.fault_code)
+        return columns[0] if len(columns) == 1 else np.column_stack(columns)
 
     def _csv_table(self) -> np.ndarray:
         if self.spatial:
@@ -236,7 +248,7 @@ class Result:
             fh.write(toml_text.encode())
         with open_for_writing(directory / "result.npz") as fh:
             np.savez(fh, **{name: getattr(self, name) for name in ARRAYS + SPATIAL_ARRAYS
-                            if getattr(self, name) is not None})
+                            + OPTIONAL_ARRAYS if getattr(self, name) is not None})
         if not self.complete:
             with open_for_writing(directory / PARTIAL) as fh:
                 fh.write(f"PARTIAL RUN: {self.status}\n".encode())
@@ -307,19 +319,20 @@ def load_arrays(path) -> dict:
         with np.load(path, allow_pickle=False) as arrays:
             names = set(arrays.files)
             missing = [n for n in ARRAYS if n not in names]
-            unknown = sorted(names - set(ARRAYS) - set(SPATIAL_ARRAYS))
+            unknown = sorted(names - set(ARRAYS) - set(SPATIAL_ARRAYS) - set(OPTIONAL_ARRAYS))
             if missing or unknown:
                 refuse(f"missing {missing[0]!r}" if missing else f"unknown array {unknown[0]!r}")
             spatial = [n for n in SPATIAL_ARRAYS if n in names]
             if spatial and len(spatial) != len(SPATIAL_ARRAYS):
                 refuse("a spatial run needs all of " + ", ".join(SPATIAL_ARRAYS))
-            data = {name: arrays[name] for name in (*ARRAYS, *spatial)}
+            data = {name: arrays[name] for name in (*ARRAYS, *spatial,
+                                                    *(n for n in OPTIONAL_ARRAYS if n in names))}
     except ConfigError:
         raise
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         refuse(f"cannot be read ({exc.__class__.__name__})")
     for name, value in data.items():
-        kind = "iub" if name == "saturated" else "f"
+        kind = "iub" if name in ("saturated", "phase") else "f"
         if value.dtype.kind not in kind:
             refuse(f"{name} has dtype {value.dtype}, expected "
                    + ("integers" if name == "saturated" else "floating-point numbers"))
@@ -340,7 +353,7 @@ def load_arrays(path) -> dict:
                 "lam": (samples, *m_tail), "lam_hat": (samples, *m_tail),
                 "lam_des": (samples, *m_tail), "phi": (samples, *m_tail),
                 "p_hat": (samples, data["p_hat"].shape[-1] if data["p_hat"].ndim == 2 else -1),
-                "saturated": (samples,), "streamed": (len(SPEC_WINDOWS) + 1, N_STATS),
+                "saturated": (samples,), "phase": (samples,), "streamed": (len(SPEC_WINDOWS) + 1, N_STATS),
                 **{name: (samples,) for name in ("x", "y", "phi_tool", "x_des", "y_des",
                                                   "phi_tool_des", "z", "z_des")},
                 "rot": (samples, 3), "rot_des": (samples, 3)}

@@ -70,10 +70,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="override a setting, e.g. --set controller.eta=0.05 (repeatable)")
     _output_flags(run)
     run.add_argument("--check", dest="check", action=argparse.BooleanOptionalAction,
-                     default=False,
+                     default=True,
                      help="run the stability check first and refuse a loop it finds unstable "
-                          "(exit 3, nothing written; see 'sensorless check'); off by default "
-                          "while the check still gives false alarms on some runs")
+                          "(exit 3, nothing written; see 'sensorless check'); on by default, "
+                          "--no-check runs the loop anyway")
     run.add_argument("--no-plots", dest="plots", action="store_false",
                      help="skip the figures (default: fig2.png, fig3.png, fig4.png with a "
                           "parameter change)")

@@ -435,7 +435,7 @@ def run_one(base, combination: Combination, simulate) -> Row:
     try:
         scenario = scenario_for(base, combination)
         settings = (_settings(scenario.observer), _settings(scenario.controller))
-        result = simulate(scenario)  # a diverging combination is a row
+        result = simulate(scenario, check=False)  # a diverging combination is a row
     except ConfigError as exc:
         return Row(combination, "not run", str(exc), None, None, time.perf_counter() - start,
                    {}, empty, empty, empty, *settings)

@@ -531,7 +531,7 @@ def divergence_message(status, joint, t, q, qd, lam) -> str:
             f"q = {np.round(q, 4).tolist()} rad, qd = {np.round(qd, 4).tolist()} rad/s")
 
 
-def simulate(scenario: Scenario, *, check: bool = False) -> Result:
+def simulate(scenario: Scenario, *, check: bool = True) -> Result:
     """Run one scenario in the compiled closed loop and return its Result.
 
     The loop samples the joint angles, runs the observer (eqs. 15-17, 21, 25 for the GPI
@@ -548,8 +548,6 @@ def simulate(scenario: Scenario, *, check: bool = False) -> Result:
         First run the stability check (`stability.check`: the loop linearised along the
         reference path) and refuse a loop it finds unstable (default True); False runs
         it anyway. The verdict is kept for the scenario, so repeated runs check once.
-        Off by default: the check still finds growing modes in some loops that run to
-        completion (e.g. variants of the paper's scenarios), so it is opt-in for now.
 
     Returns
     -------

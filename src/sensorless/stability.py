@@ -42,9 +42,20 @@ import numpy as np
 
 from .errors import SensorlessError
 
-SETTLE_TIME = 1.0  # s: the GPI's error decays in 0.15 s, the force integral and the groove's
-# two contacts take longer (settled 0.15 s, panda-groove showed a spurious +8 1/s mode)
-POINTS = 5  # instants along the reference path
+SETTLE_TIME = 0.3  # s: held at the pose after reaching it along the path: the arrival's
+# velocity and the GPI's error decay (0.15 s at omega0 = 50); longer, a loop that grows at
+# the pose (a few 1/s) has left it by the end of settling and is linearised far from rest
+POINTS = 9  # instants along the reference path (more where a growing mode needs them)
+MAX_POINTS = 25  # at most this many instants after refinement
+MIN_SPACING = 0.2  # s: growing stretches of a moving path are refined down to this spacing
+AMPLIFICATION = 10.0  # the largest growth of an error over the moving part of the path
+# that is not a divergence: exp(integral of the positive growth rates along it)
+CONFIRM_SIZE = 1e-4  # rad: the perturbation along a growing mode that the nonlinear loop
+# is run from to confirm the mode (10x the 1e-5 rad errors of a settled loop's q)
+CONFIRM_GROWTH = 10.0  # the confirmed mode's deviation grows at least this much
+DIVERGED_GROWTH = 1e4  # an error's growth from a start-up's 1e-4 rad to a divergence's 1 rad
+CONFIRM_TIME = 2.0  # s: the longest confirmation run (a mode at GROWTH_TOL... grows
+# by ln(10) in 23 s; one growing slower than ln(10) / 2 s is confirmed by its linear rate)
 GROWTH_TOL = 0.1  # 1/s: modes growing slower (e-fold in > 10 s) count as not unstable
 # (the identification of paper-realistic-identified has a +0.098 1/s mode at rest: its run completes)
 NEUTRAL_TOL = 1e-3  # 1/s: modes this close to abs(mu) = 1 are reported as neutral
@@ -96,6 +107,16 @@ class PointResult:
     neutral: int  # conserved modes (parameter directions eq. 32 does not move) + |mu| ~ 1
     size: int  # state dimension
     settled: bool  # the settling run stayed finite
+    # a growing mode (rate > GROWTH_TOL) that the nonlinear loop, started on it, also grows
+    # (`_confirm`); False for a mode the loop's nonlinearity bounds (a boundary layer's
+    # chattering, a limit cycle) and for a decaying one
+    confirmed: bool = False
+    at_rest: bool = False  # the reference holds still from this instant to the run's end
+
+    @property
+    def rate(self) -> float:
+        """The growth rate the verdict uses: the growing mode's if confirmed, else <= 0."""
+        return self.growing.rate if self.confirmed else min(self.growing.rate, 0.0)
 
 
 @dataclass(frozen=True)
@@ -112,22 +133,48 @@ class Report:
 
     @property
     def worst(self) -> PointResult:
-        return max(self.points, key=lambda p: p.growing.rate)
+        return max(self.points, key=lambda p: (p.rate, p.growing.rate))
+
+    @property
+    def growth(self) -> float:
+        """ln of the amplification of an error over the moving part of the path: the
+        integral of the positive confirmed growth rates, linear between the instants
+        (trapezoids), up to the instant the reference comes to rest."""
+        total = 0.0
+        for a, b in zip(self.points, self.points[1:]):
+            if a.at_rest:
+                break
+            total += 0.5 * (max(a.rate, 0.0) + max(b.rate, 0.0)) * (b.t - a.t)
+        return total
+
+    @property
+    def verdict(self) -> str:
+        """'' if not found unstable, else why: a point whose settling diverged, a confirmed
+        growing mode where the reference rests (it grows for as long as the run holds
+        still), or an amplification above AMPLIFICATION along the moving path."""
+        for p in self.points:
+            if p.at_rest and p.rate > GROWTH_TOL:
+                return f"at rest from t = {p.t:.3f} s" + (
+                    "" if p.settled else ", diverged while settling")
+        if self.growth > math.log(AMPLIFICATION):
+            return (f"an error grows {math.exp(min(self.growth, 700.0)):.3g}x along the path "
+                    f"(more than {AMPLIFICATION:g}x)")
+        return ""
 
     @property
     def stable(self) -> bool:
         """Not found unstable (True too for a loop that was `not_checked`)."""
-        return all(p.settled and p.growing.rate <= GROWTH_TOL for p in self.points)
+        return not self.verdict
 
     def refusal(self) -> str:
         w = self.worst
         m = w.growing
         joints = ", ".join(str(j + 1) for j in m.joints) or "none"
-        return (f"stability check: the loop of '{self.scenario}' is unstable at t = {w.t:.3f} s: "
+        return (f"stability check: the loop of '{self.scenario}' is unstable ({self.verdict}): "
                 f"a mode growing at {m.rate:+.3g} 1/s ({m.frequency:.3g} Hz) in joints {joints} "
-                f"({m.where}; spectral radius {w.spectral_radius:.6f} per {self.control_period:g} s"
-                f" period); `sensorless check` shows the modes, --no-check (check=False) runs "
-                f"anyway")
+                f"at t = {w.t:.3f} s ({m.where}; spectral radius {w.spectral_radius:.6f} per "
+                f"{self.control_period:g} s period); `sensorless check` shows the modes, "
+                f"--no-check (check=False) runs anyway")
 
     def table(self) -> str:
         if not self.checked:
@@ -136,19 +183,28 @@ class Report:
                 f"{'fastest mode':<44}  {'neutral':>7}")
         lines = [head]
         for p in self.points:
+            note = ""
+            if not p.settled:
+                note = "  (diverged while settling)"
+            elif p.growing.rate > GROWTH_TOL:
+                note = "  (grows in the loop)" if p.confirmed else "  (bounded in the loop)"
+            if p.at_rest:
+                note += "  (at rest)"
             lines.append(f"{p.t:7.3f}  {p.spectral_radius:9.6f}  {p.growing.describe():<44}  "
-                         f"{p.fastest.describe():<44}  {p.neutral:7d}"
-                         + ("" if p.settled else "  (diverged while settling)"))
-        verdict = ("stable" if self.stable else "UNSTABLE") + (
-            f": largest growth rate {self.worst.growing.rate:+.3g} 1/s "
-            f"(unstable above {GROWTH_TOL:g} 1/s); {len(self.points)} points, "
-            f"{self.points[0].size} states, {self.seconds:.2f} s")
+                         f"{p.fastest.describe():<44}  {p.neutral:7d}" + note)
+        verdict = ("stable" if self.stable else f"UNSTABLE ({self.verdict})") + (
+            f": largest confirmed growth rate {self.worst.rate:+.3g} 1/s "
+            f"(unstable above {GROWTH_TOL:g} 1/s at rest), error amplification along the path "
+            f"{math.exp(min(self.growth, 700.0)):.3g}x (unstable above {AMPLIFICATION:g}x); "
+            f"{len(self.points)} points, {self.points[0].size} states, {self.seconds:.2f} s")
         return "\n".join(lines + [verdict])
 
     def as_dict(self) -> dict:
         return {"scenario": self.scenario, "control_period": self.control_period,
-                "stable": self.stable, "checked": self.checked,
-                "not_checked": self.not_checked, "growth_tolerance": GROWTH_TOL, "seconds": self.seconds,
+                "stable": self.stable, "checked": self.checked, "verdict": self.verdict,
+                "not_checked": self.not_checked, "growth_tolerance": GROWTH_TOL,
+                "amplification": math.exp(min(self.growth, 700.0)) if self.points else 1.0,
+                "amplification_tolerance": AMPLIFICATION, "seconds": self.seconds,
                 "points": [dataclasses.asdict(p) for p in self.points]}
 
 
@@ -225,6 +281,7 @@ class _PeriodMap:
     def __call__(self, x, args=None):
         self.put(x)
         n_done, status, _ = self._run(self.args if args is None else args)
+        self.n_done = int(n_done)
         return self.get(), status
 
 
@@ -290,21 +347,57 @@ def _mode(mu, vector, labels, n, T) -> Mode:
     return Mode(rate, frequency, float(abs(mu)), joints, where)
 
 
-def linearise(prep, k, settle_time=SETTLE_TIME):
-    """(A, period map, settled) of the loop of `prep` at sample k of its reference path."""
+def _marched(refs, k, n_hold):
+    """The run's own reference up to sample k, then held at sample k for n_hold samples
+    (zero velocity and acceleration), with the run's arrays' types: the loop reaches the
+    pose as the run does (its start-up, its adaptation and force integral on the way) and
+    then rests there."""
+    held = _frozen_references(refs, k, n_hold)
+
+    def joined(a, b):
+        out = np.ascontiguousarray(np.concatenate([a[:k], b]))
+        out.flags.writeable = a.flags.writeable
+        return out
+
+    dt = refs.t[1] - refs.t[0] if len(refs.t) > 1 else 1.0
+    return dataclasses.replace(refs, t=refs.t[0] + np.arange(k + n_hold) * dt,
+                               q_des=joined(refs.q_des, held.q_des),
+                               qd_des=joined(refs.qd_des, held.qd_des),
+                               qdd_des=joined(refs.qdd_des, held.qdd_des),
+                               x_des=joined(refs.x_des, held.x_des),
+                               lam_des=joined(refs.lam_des, held.lam_des))
+
+
+def _held_args(prep, k, n_steps):
+    """The loop's arguments along the run's reference to sample k and then held there for
+    n_steps periods (`_marched`), with ideal sensing, the parameter change only if the run
+    has made it by sample k, and no stop at the run's speed and force bounds (they are
+    limits a run is stopped at, not dynamics)."""
     from .simulate import loop_arguments
 
+    refs = _marched(prep.references, k, n_steps)
+    args = loop_arguments(dataclasses.replace(prep, references=refs), keep=False)
+    return args._replace(sensing=_ideal_sensing(args.sensing),
+                         plant=args.plant._replace(change_step=args.plant.change_step
+                                                   if k >= prep.change_step
+                                                   else args.plant.change_step + 10 ** 9,
+                                                   max_joint_speed=math.inf, max_force=math.inf))
+
+
+def _held_steps(args, prep, k, n_steps):
+    """`args` with the (unramped) reference held at sample k for n_steps periods."""
+    held = _frozen_references(prep.references, k, n_steps)
+    return args._replace(references=type(args.references)(
+        held.q_des, held.qd_des, held.qdd_des, held.lam_des, held.x_des))
+
+
+def linearise(prep, k, settle_time=SETTLE_TIME):
+    """(A, period map, settled, x_eq, one-period arguments) of the loop of `prep` at sample
+    k of its reference path: A = dx_{k+1}/dx_k at the state x_eq the loop settles to."""
     sc = prep.scenario
     T = sc.control_period
     settle = max(1, int(round(settle_time / T)))
-    held = dataclasses.replace(prep, references=_frozen_references(prep.references, k, settle))
-    args = loop_arguments(held, keep=False)
-    # the run's bounds on speed and force (plant.max_joint_speed, max_force) are limits a
-    # run is stopped at, not dynamics: lifted here, so that settling is not cut short
-    args = args._replace(sensing=_ideal_sensing(args.sensing),
-                         plant=args.plant._replace(change_step=0 if k >= prep.change_step
-                                                   else args.plant.change_step + 10 ** 9,
-                                                   max_joint_speed=math.inf, max_force=math.inf))
+    args = _held_args(prep, k, settle)
     period = _PeriodMap(args)
     if period.size > MAX_STATES:
         raise _TooLarge(period.size)
@@ -312,11 +405,10 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
     _, status = period(x0)  # settle at rest on the pose
     x_eq = period.get()
     settled = status == 0 and bool(np.all(np.isfinite(x_eq)))
+    period.settle_time = max(period.n_done - k, 1) * T  # how long it stayed finite at rest
     if not settled:
         x_eq = x0
-    single = _frozen_references(prep.references, k, 1)
-    one = args._replace(references=type(args.references)(
-        single.q_des, single.qd_des, single.qdd_des, single.lam_des, single.x_des))
+    one = _held_steps(args, prep, k, 1)
     N = period.size
     A = np.empty((N, N))
     steps = STEP * (1.0 + np.abs(x_eq))
@@ -327,21 +419,55 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
         x[i] = x_eq[i] - steps[i]
         minus, _ = period(x, one)
         A[:, i] = (plus - minus) / (2.0 * steps[i])
-    return A, period, settled
+    return A, period, settled, x_eq, one
+
+
+def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> bool:
+    """Whether the nonlinear loop grows the mode the linearisation found: the loop run at
+    rest from x_eq perturbed along the mode's real part (CONFIRM_SIZE in the state's
+    relative scale), against the loop run from x_eq itself (x_eq need not be exactly at
+    rest: a boundary layer's chattering), for the time the mode needs to grow by
+    CONFIRM_GROWTH (at most CONFIRM_TIME). Confirmed if the deviation grows by at least
+    half the predicted ln-growth, or the perturbed loop stops (non-finite)."""
+    T = prep.scenario.control_period
+    horizon = min(CONFIRM_TIME, max(20 * T, math.log(CONFIRM_GROWTH) / rate))
+    n_total = max(2, int(round(horizon / T)))
+    chunk = max(1, n_total // 200)  # compare every `chunk` periods (one call each)
+    n_chunks = max(2, n_total // chunk)
+    step_args = _held_steps(period.args, prep, k, chunk)
+    scale = 1.0 + np.abs(x_eq)
+    v = np.real(vector)
+    size = np.max(np.abs(v) / scale)
+    if not size > 0 or not np.isfinite(size):
+        return True
+    xp = x_eq + CONFIRM_SIZE * v / size
+    xr = x_eq.copy()
+    deviation = np.empty(n_chunks)
+    for c in range(n_chunks):
+        xr, _ = period(xr, step_args)
+        xp, status = period(xp, step_args)
+        deviation[c] = np.max(np.abs(xp - xr) / scale)
+        if status != 0 or not np.isfinite(deviation[c]):
+            return True  # the perturbed loop stopped (non-finite): it grows
+    window = max(1, int(round(max(0.1 * n_chunks, min(n_chunks / 2, 1.0 / max(frequency, 1e-9) / (chunk * T))))))
+    grown = np.max(deviation[-window:]) / CONFIRM_SIZE
+    predicted = rate * n_chunks * chunk * T
+    return bool(grown > 1.0 and math.log(grown) >= 0.5 * predicted)
 
 
 class _TooLarge(Exception):
     """The loop's state is larger than MAX_STATES (its size is the argument)."""
 
 
-def _analyse(A, period, n, T, t, settled, n_params) -> PointResult:
+def _analyse(A, period, n, T, t, settled, n_params):
+    """(PointResult, the growing mode's eigenvector over the whole state, its eigenvalue)."""
     labels = period.labels
     # the controller's p_hat: its first n_params entries (every controller keeps it there)
     start = int(np.flatnonzero(labels == "controller")[0]) if np.any(labels == "controller") else 0
     rows = np.arange(start, start + n_params) if np.any(labels == "controller") else np.arange(0)
     if not np.all(np.isfinite(A)):
         bad = Mode(math.inf, 0.0, math.inf, (), "non-finite linearisation")
-        return PointResult(t, math.inf, bad, bad, 0, period.size, False)
+        return PointResult(t, math.inf, bad, bad, 0, period.size, False), None, None
     basis, conserved = _conserved(A, rows)
     reduced, back = _restricted(A, rows, basis)
     mus, vectors = np.linalg.eig(reduced)
@@ -353,35 +479,88 @@ def _analyse(A, period, n, T, t, settled, n_params) -> PointResult:
     # torque applied, have mu = 0 exactly)
     moving = live[np.abs(mus[live]) > DEAD_BEAT] if np.any(np.abs(mus[live]) > DEAD_BEAT) else live
     fast = moving[np.argmin(rates[moving])]
+    growing_vector = back(vectors[:, [grow]])[:, 0]
     return PointResult(
         t=float(t), spectral_radius=float(np.max(np.abs(mus[live]))),
-        growing=_mode(mus[grow], back(vectors[:, [grow]])[:, 0], labels, n, T),
+        growing=_mode(mus[grow], growing_vector, labels, n, T),
         fastest=_mode(mus[fast], back(vectors[:, [fast]])[:, 0], labels, n, T),
-        neutral=int(conserved + np.sum(neutral)), size=period.size, settled=settled)
+        neutral=int(conserved + np.sum(neutral)), size=period.size,
+        settled=settled), growing_vector, mus[grow]
+
+
+def rest_start(references) -> int:
+    """The first sample from which the reference holds still to the end (the pose, the
+    force and the tool's target no longer change; the last sample if it never rests)."""
+    def changes(a):
+        a = a.reshape(len(a), -1)
+        return np.flatnonzero(np.any(np.abs(a - a[-1]) > 1e-12 * (1.0 + np.abs(a[-1])), axis=1))
+
+    last = -1
+    for a in (references.q_des, references.qd_des, references.lam_des, references.x_des):
+        c = changes(np.asarray(a))
+        if len(c):
+            last = max(last, int(c[-1]))
+    return last + 1
+
+
+def _point(prep, k, rest) -> PointResult:
+    """The check at sample k: linearised (`linearise`), analysed, its growing mode
+    confirmed in the nonlinear loop (`_confirm`), at rest if k >= rest."""
+    T = prep.scenario.control_period
+    A, period, settled, x_eq, _ = linearise(prep, int(k))
+    result, vector, _ = _analyse(A, period, prep.robot.n, T, prep.t[k], settled,
+                                 len(prep.robot.p_nominal))
+    confirmed = False
+    if settled and result.growing.rate > GROWTH_TOL and vector is not None:
+        confirmed = _confirm(period, x_eq, vector, result.growing.rate,
+                             result.growing.frequency, prep, int(k))
+    elif not settled:
+        # the loop held at this pose diverged while settling: it grows at least as fast as
+        # an error of the start-up's size (1e-4 rad) growing to a divergence's (1 rad) in
+        # the time it stayed finite (the linearisation at the unsettled state is no bound)
+        rate = max(result.growing.rate if math.isfinite(result.growing.rate) else 0.0,
+                   math.log(DIVERGED_GROWTH) / max(period.settle_time, T))
+        result = dataclasses.replace(result, growing=dataclasses.replace(
+            result.growing, rate=rate, where=result.growing.where + "; diverged while settling"))
+        confirmed = True
+    at_rest = bool(k >= rest and rest < len(prep.t) - 1)
+    return dataclasses.replace(result, confirmed=confirmed, at_rest=at_rest)
 
 
 def check_prepared(prep, points=POINTS) -> Report:
     """The check of a prepared scenario (`simulate.prepare`) at `points` instants spread
-    over its reference path (the first at t = 0)."""
+    over its reference path up to where it comes to rest (the first at t = 0, the last the
+    resting pose), refined (up to MAX_POINTS, down to MIN_SPACING) around the instants
+    whose confirmed growing modes make the path's error amplification (`Report.growth`)."""
     start = time.perf_counter()
     T = prep.scenario.control_period
-    n_steps = len(prep.t)
-    task = prep.scenario.task
-    moving = getattr(task, "duration", None) if task is not None else None
-    end = n_steps - 1 if moving is None else min(n_steps - 1, int(round(moving / T)))
-    ks = np.unique(np.linspace(0, end, max(1, points)).round().astype(int))
-    results = []
-    for k in ks:
-        try:
-            A, period, settled = linearise(prep, int(k))
-        except _TooLarge as exc:
-            why = (f"the loop's state holds {exc.args[0]} numbers, more than the {MAX_STATES} "
-                   "the check linearises (online identification on an arm in 3-D); the run "
-                   "is not checked")
-            return Report(prep.scenario.name, T, (), time.perf_counter() - start, why)
-        results.append(_analyse(A, period, prep.robot.n, T, prep.t[k], settled,
-                                len(prep.robot.p_nominal)))
-    return Report(prep.scenario.name, T, tuple(results), time.perf_counter() - start)
+    rest = rest_start(prep.references)
+    last = min(rest, len(prep.t) - 1)
+    ks = np.unique(np.linspace(0, last, max(1, points)).round().astype(int))
+    found = {}
+    try:
+        for k in ks:
+            found[int(k)] = _point(prep, int(k), rest)
+        while len(found) < MAX_POINTS:
+            report = Report(prep.scenario.name, T, tuple(found[k] for k in sorted(found)), 0.0)
+            if report.growth <= 0.5 * math.log(AMPLIFICATION) or \
+                    report.verdict.startswith("at rest"):
+                break  # the verdict no finer sampling can change
+            order = sorted(found)
+            wide = [(a, b) for a, b in zip(order, order[1:])
+                    if (found[a].rate > 0 or found[b].rate > 0) and not found[a].at_rest
+                    and (b - a) * T > MIN_SPACING and (a + b) // 2 not in found]
+            if not wide:
+                break
+            for a, b in wide[:MAX_POINTS - len(found)]:
+                found[(a + b) // 2] = _point(prep, (a + b) // 2, rest)
+    except _TooLarge as exc:
+        why = (f"the loop's state holds {exc.args[0]} numbers, more than the {MAX_STATES} "
+               "the check linearises (online identification on an arm in 3-D); the run "
+               "is not checked")
+        return Report(prep.scenario.name, T, (), time.perf_counter() - start, why)
+    return Report(prep.scenario.name, T, tuple(found[k] for k in sorted(found)),
+                  time.perf_counter() - start)
 
 
 # The verdicts of the last few scenarios checked (a frozen, hashable Scenario): simulate()

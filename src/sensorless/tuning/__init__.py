@@ -239,7 +239,7 @@ def switching(method, point, scenario_name="paper-fig2-3", duration=None) -> dic
     from .. import compare
     from ..simulate import simulate
 
-    result = simulate(scenario(method, point, scenario_name, "ideal", duration))
+    result = simulate(scenario(method, point, scenario_name, "ideal", duration), check=False)
     if not result.complete:
         return {"complete": False, "status": result.status}
     phi = result.scenario.controller.boundary_layer

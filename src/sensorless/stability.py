@@ -446,7 +446,8 @@ def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> bool:
     for c in range(n_chunks):
         xr, _ = period(xr, step_args)
         xp, status = period(xp, step_args)
-        deviation[c] = np.max(np.abs(xp - xr) / scale)
+        with np.errstate(invalid="ignore", over="ignore"):
+            deviation[c] = np.max(np.abs(xp - xr) / scale)
         if status != 0 or not np.isfinite(deviation[c]):
             return True  # the perturbed loop stopped (non-finite): it grows
     window = max(1, int(round(max(0.1 * n_chunks, min(n_chunks / 2, 1.0 / max(frequency, 1e-9) / (chunk * T))))))
@@ -491,9 +492,10 @@ def _analyse(A, period, n, T, t, settled, n_params):
 def rest_start(references) -> int:
     """The first sample from which the reference holds still to the end (the pose, the
     force and the tool's target no longer change; the last sample if it never rests)."""
-    def changes(a):
+    def changes(a):  # 1e-9 relative: the references' round-off (their derivatives by
+        # differences hold ~4e-12 rad/s where the pose is still) is no motion
         a = a.reshape(len(a), -1)
-        return np.flatnonzero(np.any(np.abs(a - a[-1]) > 1e-12 * (1.0 + np.abs(a[-1])), axis=1))
+        return np.flatnonzero(np.any(np.abs(a - a[-1]) > 1e-9 * (1.0 + np.abs(a[-1])), axis=1))
 
     last = -1
     for a in (references.q_des, references.qd_des, references.lam_des, references.x_des):
@@ -515,11 +517,13 @@ def _point(prep, k, rest) -> PointResult:
         confirmed = _confirm(period, x_eq, vector, result.growing.rate,
                              result.growing.frequency, prep, int(k))
     elif not settled:
-        # the loop held at this pose diverged while settling: it grows at least as fast as
-        # an error of the start-up's size (1e-4 rad) growing to a divergence's (1 rad) in
-        # the time it stayed finite (the linearisation at the unsettled state is no bound)
-        rate = max(result.growing.rate if math.isfinite(result.growing.rate) else 0.0,
-                   math.log(DIVERGED_GROWTH) / max(period.settle_time, T))
+        # the loop diverged on its way to this pose or while held there: its rate is the
+        # linearisation's at the state it started from if that grows, else that of an error
+        # of the start-up's size (1e-4 rad) growing to a divergence's (1 rad) in the time
+        # it stayed finite at the pose
+        linear = result.growing.rate
+        rate = linear if math.isfinite(linear) and linear > GROWTH_TOL else \
+            math.log(DIVERGED_GROWTH) / max(period.settle_time, T)
         result = dataclasses.replace(result, growing=dataclasses.replace(
             result.growing, rate=rate, where=result.growing.where + "; diverged while settling"))
         confirmed = True

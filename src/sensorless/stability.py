@@ -48,12 +48,20 @@ SETTLE_TIME = 0.3  # s: held at the pose after reaching it along the path: the a
 POINTS = 9  # instants along the reference path (more where a growing mode needs them)
 MAX_POINTS = 25  # at most this many instants after refinement
 MIN_SPACING = 0.2  # s: growing stretches of a moving path are refined down to this spacing
-AMPLIFICATION = 10.0  # the largest growth of an error over the moving part of the path
-# that is not a divergence: exp(integral of the positive growth rates along it)
+AMPLIFICATION = 1e4  # the largest growth of an error over the moving part of the path
+# that is not a divergence, exp(integral of the positive growth rates along it): an error
+# of a start-up's size (1e-4 rad) grown to a divergence's (1 rad); a loop that passes a
+# stretch of poses where it grows by less returns to its path (paper-fig2-3 with K_d x 3
+# grows ~100x over 1.4 s about t = 2.5 s, a 6 Hz observer mode, and completes at 3e-5 rad)
 CONFIRM_SIZE = 1e-4  # rad: the perturbation along a growing mode that the nonlinear loop
 # is run from to confirm the mode (10x the 1e-5 rad errors of a settled loop's q)
-CONFIRM_GROWTH = 10.0  # the confirmed mode's deviation grows at least this much
-DIVERGED_GROWTH = 1e4  # an error's growth from a start-up's 1e-4 rad to a divergence's 1 rad
+CONFIRM_GROWTH = 1e4  # the confirmed mode's deviation grows this much: to the state's own
+# scale (1 rad, 1 rad/s, ...), far beyond a limit cycle's (a sliding-mode law chatters with
+# qd swings of K_s T / H ~ 1e-2 rad/s at rest, and its boundary layer is 5e-3 rad/s wide)
+CONFIRM_SHARE = 2.0 / 3.0  # of the predicted ln-growth: the real part of a complex mode
+# starts on both of its pair's phases, and the first periods hold the other modes' decay
+MAX_CONFIRM = 4  # growing modes tried per instant, fastest first
+DIVERGED_GROWTH = AMPLIFICATION  # from a start-up's 1e-4 rad to a divergence's 1 rad
 CONFIRM_TIME = 2.0  # s: the longest confirmation run (a mode at GROWTH_TOL... grows
 # by ln(10) in 23 s; one growing slower than ln(10) / 2 s is confirmed by its linear rate)
 GROWTH_TOL = 0.1  # 1/s: modes growing slower (e-fold in > 10 s) count as not unstable
@@ -427,10 +435,11 @@ def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> bool:
     rest from x_eq perturbed along the mode's real part (CONFIRM_SIZE in the state's
     relative scale), against the loop run from x_eq itself (x_eq need not be exactly at
     rest: a boundary layer's chattering), for the time the mode needs to grow by
-    CONFIRM_GROWTH (at most CONFIRM_TIME). Confirmed if the deviation grows by at least
-    half the predicted ln-growth, or the perturbed loop stops (non-finite)."""
+    CONFIRM_GROWTH 1.5 times over (at most CONFIRM_TIME). Confirmed if the deviation grows by
+    CONFIRM_GROWTH or by CONFIRM_SHARE of the predicted ln-growth, whichever is less, or
+    the perturbed loop stops (non-finite)."""
     T = prep.scenario.control_period
-    horizon = min(CONFIRM_TIME, max(20 * T, math.log(CONFIRM_GROWTH) / rate))
+    horizon = min(CONFIRM_TIME, max(20 * T, 1.5 * math.log(CONFIRM_GROWTH) / rate))
     n_total = max(2, int(round(horizon / T)))
     chunk = max(1, n_total // 200)  # compare every `chunk` periods (one call each)
     n_chunks = max(2, n_total // chunk)
@@ -453,7 +462,8 @@ def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> bool:
     window = max(1, int(round(max(0.1 * n_chunks, min(n_chunks / 2, 1.0 / max(frequency, 1e-9) / (chunk * T))))))
     grown = np.max(deviation[-window:]) / CONFIRM_SIZE
     predicted = rate * n_chunks * chunk * T
-    return bool(grown > 1.0 and math.log(grown) >= 0.5 * predicted)
+    return bool(grown > 1.0 and math.log(grown) >= min(math.log(CONFIRM_GROWTH),
+                                                       CONFIRM_SHARE * predicted))
 
 
 class _TooLarge(Exception):
@@ -461,14 +471,14 @@ class _TooLarge(Exception):
 
 
 def _analyse(A, period, n, T, t, settled, n_params):
-    """(PointResult, the growing mode's eigenvector over the whole state, its eigenvalue)."""
+    """(PointResult, [(Mode, eigenvector over the whole state)] of the growing modes)."""
     labels = period.labels
     # the controller's p_hat: its first n_params entries (every controller keeps it there)
     start = int(np.flatnonzero(labels == "controller")[0]) if np.any(labels == "controller") else 0
     rows = np.arange(start, start + n_params) if np.any(labels == "controller") else np.arange(0)
     if not np.all(np.isfinite(A)):
         bad = Mode(math.inf, 0.0, math.inf, (), "non-finite linearisation")
-        return PointResult(t, math.inf, bad, bad, 0, period.size, False), None, None
+        return PointResult(t, math.inf, bad, bad, 0, period.size, False), []
     basis, conserved = _conserved(A, rows)
     reduced, back = _restricted(A, rows, basis)
     mus, vectors = np.linalg.eig(reduced)
@@ -480,13 +490,21 @@ def _analyse(A, period, n, T, t, settled, n_params):
     # torque applied, have mu = 0 exactly)
     moving = live[np.abs(mus[live]) > DEAD_BEAT] if np.any(np.abs(mus[live]) > DEAD_BEAT) else live
     fast = moving[np.argmin(rates[moving])]
-    growing_vector = back(vectors[:, [grow]])[:, 0]
+    # the growing modes, fastest first, one of each complex pair, for `_confirm`
+    candidates = []
+    for j in live[np.argsort(-rates[live])]:
+        if rates[j] <= GROWTH_TOL or len(candidates) >= MAX_CONFIRM:
+            break
+        if mus[j].imag < 0:
+            continue
+        vector = back(vectors[:, [j]])[:, 0]
+        candidates.append((_mode(mus[j], vector, labels, n, T), vector))
     return PointResult(
         t=float(t), spectral_radius=float(np.max(np.abs(mus[live]))),
-        growing=_mode(mus[grow], growing_vector, labels, n, T),
+        growing=_mode(mus[grow], back(vectors[:, [grow]])[:, 0], labels, n, T),
         fastest=_mode(mus[fast], back(vectors[:, [fast]])[:, 0], labels, n, T),
         neutral=int(conserved + np.sum(neutral)), size=period.size,
-        settled=settled), growing_vector, mus[grow]
+        settled=settled), candidates
 
 
 def rest_start(references) -> int:
@@ -510,13 +528,17 @@ def _point(prep, k, rest) -> PointResult:
     confirmed in the nonlinear loop (`_confirm`), at rest if k >= rest."""
     T = prep.scenario.control_period
     A, period, settled, x_eq, _ = linearise(prep, int(k))
-    result, vector, _ = _analyse(A, period, prep.robot.n, T, prep.t[k], settled,
-                                 len(prep.robot.p_nominal))
+    result, candidates = _analyse(A, period, prep.robot.n, T, prep.t[k], settled,
+                                  len(prep.robot.p_nominal))
     confirmed = False
-    if settled and result.growing.rate > GROWTH_TOL and vector is not None:
-        confirmed = _confirm(period, x_eq, vector, result.growing.rate,
-                             result.growing.frequency, prep, int(k))
-    elif not settled:
+    if settled:
+        # the fastest growing mode the nonlinear loop grows too; one it bounds (a
+        # boundary layer's slope, saturated within a fraction of the layer) is passed over
+        for mode, vector in candidates:
+            if _confirm(period, x_eq, vector, mode.rate, mode.frequency, prep, int(k)):
+                result, confirmed = dataclasses.replace(result, growing=mode), True
+                break
+    else:
         # the loop diverged on its way to this pose or while held there: its rate is the
         # linearisation's at the state it started from if that grows, else that of an error
         # of the start-up's size (1e-4 rad) growing to a divergence's (1 rad) in the time

@@ -467,7 +467,18 @@ def load_model(config: UrdfRobotConfig, full=None):
             raise ConfigError(f"robot.locked.{name}", value,
                               f"joint type {jm.shortname()} cannot be locked here")
         lock_ids.append(j)
-    model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    try:
+        model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+    except ValueError as exc:  # Pinocchio looks a locked joint's frame up by name
+        for j in lock_ids:
+            name = full.names[j]
+            if len(_frames_named(full, name)) > 1:
+                raise ConfigError(f"robot.locked.{name}", locked.get(name, 0.0),
+                                  f"Pinocchio cannot lock this joint: its name is shared by "
+                                  f"{_frame_list(full, name)}; rename one of them in the "
+                                  f"file") from None
+        raise ConfigError("robot.locked", dict(locked), f"Pinocchio refused to lock the "
+                          f"joints: {exc}") from None
     # a serial chain, in the order given
     names = [model.names[j] for j in range(1, model.njoints)]
     for j in range(1, model.njoints):
@@ -483,11 +494,42 @@ def load_model(config: UrdfRobotConfig, full=None):
         frames = [f.name for f in model.frames if f.name != "universe"]
         raise ConfigError("robot.tool_frame", config.tool_frame,
                           f"not a frame of the URDF; allowed: {', '.join(frames)}")
-    tool = model.getFrameId(config.tool_frame)
+    tool = _tool_frame_id(model, config.tool_frame)
     if model.frames[tool].parentJoint == 0:
         raise ConfigError("robot.tool_frame", config.tool_frame,
                           "is fixed to the base (no actuated joint moves it)")
     return model, tool, tuple(names)
+
+
+def _frames_named(model, name) -> list:
+    return [i for i, f in enumerate(model.frames) if f.name == name]
+
+
+def _frame_list(model, name) -> str:
+    return " and ".join(f"the {str(model.frames[i].type).rsplit('.', 1)[-1]} frame on joint "
+                        f"'{model.names[model.frames[i].parentJoint]}'"
+                        for i in _frames_named(model, name))
+
+
+def _tool_frame_id(model, name) -> int:
+    """The id of the tool frame `name`. Several frames of one name (a link and the fixed
+    joint it hangs from, as URDF exporters write them) are one frame if they sit on the same
+    joint at the same placement (then the link's); otherwise the name is refused in one
+    line that lists them (Pinocchio's lookup by name raises a ValueError)."""
+    ids = _frames_named(model, name)
+    if len(ids) == 1:
+        return ids[0]
+    first = model.frames[ids[0]]
+    same = all(model.frames[i].parentJoint == first.parentJoint and np.allclose(
+        model.frames[i].placement.homogeneous, first.placement.homogeneous, atol=1e-12)
+        for i in ids)
+    if same:
+        bodies = [i for i in ids if str(model.frames[i].type).endswith("BODY")]
+        return (bodies or ids)[0]
+    raise ConfigError("robot.tool_frame", name,
+                      f"ambiguous: {len(ids)} frames of the file have this name "
+                      f"({_frame_list(model, name)}) at different places; name a frame "
+                      f"whose name is unique")
 
 
 def chain_constants(pin, model, tool, tool_offset) -> np.ndarray:

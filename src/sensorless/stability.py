@@ -55,15 +55,13 @@ AMPLIFICATION = 1e4  # the largest growth of an error over the moving part of th
 # grows ~100x over 1.4 s about t = 2.5 s, a 6 Hz observer mode, and completes at 3e-5 rad)
 CONFIRM_SIZE = 1e-4  # rad: the perturbation along a growing mode that the nonlinear loop
 # is run from to confirm the mode (10x the 1e-5 rad errors of a settled loop's q)
-CONFIRM_GROWTH = 1e4  # the confirmed mode's deviation grows this much: to the state's own
-# scale (1 rad, 1 rad/s, ...), far beyond a limit cycle's (a sliding-mode law chatters with
-# qd swings of K_s T / H ~ 1e-2 rad/s at rest, and its boundary layer is 5e-3 rad/s wide)
-CONFIRM_SHARE = 2.0 / 3.0  # of the predicted ln-growth: the real part of a complex mode
-# starts on both of its pair's phases, and the first periods hold the other modes' decay
+CONFIRM_GROWTH = 1e4  # the confirmation runs for 1.5x the time the linear mode takes to
+# grow this much (to the state's own scale): long enough for a limit cycle to saturate (a
+# sliding-mode law chatters with qd swings of K_s T / H ~ 1e-2 rad/s at rest)
 MAX_CONFIRM = 4  # growing modes tried per instant, fastest first
 DIVERGED_GROWTH = AMPLIFICATION  # from a start-up's 1e-4 rad to a divergence's 1 rad
-CONFIRM_TIME = 2.0  # s: the longest confirmation run (a mode at GROWTH_TOL... grows
-# by ln(10) in 23 s; one growing slower than ln(10) / 2 s is confirmed by its linear rate)
+CONFIRM_TIME = 2.0  # s: the longest confirmation run (a mode's nonlinear rate is fitted
+# over its second half: 1 s for the slow modes)
 GROWTH_TOL = 0.1  # 1/s: modes growing slower (e-fold in > 10 s) count as not unstable
 # (the identification of paper-realistic-identified has a +0.098 1/s mode at rest: its run completes)
 NEUTRAL_TOL = 1e-3  # 1/s: modes this close to abs(mu) = 1 are reported as neutral
@@ -120,11 +118,14 @@ class PointResult:
     # chattering, a limit cycle) and for a decaying one
     confirmed: bool = False
     at_rest: bool = False  # the reference holds still from this instant to the run's end
+    # the confirmed mode's rate in the loop: the slower of the linear and the nonlinear
+    # loop's (`_confirm`); nan where no growing mode was confirmed
+    loop_rate: float = math.nan
 
     @property
     def rate(self) -> float:
-        """The growth rate the verdict uses: the growing mode's if confirmed, else <= 0."""
-        return self.growing.rate if self.confirmed else min(self.growing.rate, 0.0)
+        """The growth rate the verdict uses: the loop's if a mode was confirmed, else <= 0."""
+        return self.loop_rate if self.confirmed else min(self.growing.rate, 0.0)
 
 
 @dataclass(frozen=True)
@@ -195,7 +196,8 @@ class Report:
             if not p.settled:
                 note = "  (diverged while settling)"
             elif p.growing.rate > GROWTH_TOL:
-                note = "  (grows in the loop)" if p.confirmed else "  (bounded in the loop)"
+                note = (f"  (grows in the loop at {p.loop_rate:+.3g} 1/s)" if p.confirmed
+                        else "  (bounded in the loop)")
             if p.at_rest:
                 note += "  (at rest)"
             lines.append(f"{p.t:7.3f}  {p.spectral_radius:9.6f}  {p.growing.describe():<44}  "
@@ -430,25 +432,28 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
     return A, period, settled, x_eq, one
 
 
-def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> bool:
-    """Whether the nonlinear loop grows the mode the linearisation found: the loop run at
-    rest from x_eq perturbed along the mode's real part (CONFIRM_SIZE in the state's
-    relative scale), against the loop run from x_eq itself (x_eq need not be exactly at
-    rest: a boundary layer's chattering), for the time the mode needs to grow by
-    CONFIRM_GROWTH 1.5 times over (at most CONFIRM_TIME). Confirmed if the deviation grows by
-    CONFIRM_GROWTH or by CONFIRM_SHARE of the predicted ln-growth, whichever is less, or
-    the perturbed loop stops (non-finite)."""
+def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> float:
+    """The growth rate (1/s) at which the nonlinear loop grows the mode the linearisation
+    found: the loop run at rest from x_eq perturbed along the mode's real part
+    (CONFIRM_SIZE in the state's relative scale 1 + abs(x)), against the loop run from x_eq
+    itself (x_eq need not be exactly at rest: a boundary layer's chattering), for 1.5 times
+    the time the linear mode needs to grow by CONFIRM_GROWTH (at most CONFIRM_TIME). The
+    rate is the least-squares slope of ln of the deviation's envelope (its running maximum
+    over one period of the mode) over the run's second half, after the other modes' decay:
+    about 0 for a mode the loop's nonlinearity bounds (a limit cycle), the nonlinear
+    loop's own rate for one it grows (slower than the linear rate where a saturation
+    opens part of the loop), inf if the perturbed loop stops (non-finite)."""
     T = prep.scenario.control_period
-    horizon = min(CONFIRM_TIME, max(20 * T, 1.5 * math.log(CONFIRM_GROWTH) / rate))
-    n_total = max(2, int(round(horizon / T)))
+    horizon = min(CONFIRM_TIME, max(40 * T, 1.5 * math.log(CONFIRM_GROWTH) / rate))
+    n_total = max(4, int(round(horizon / T)))
     chunk = max(1, n_total // 200)  # compare every `chunk` periods (one call each)
-    n_chunks = max(2, n_total // chunk)
+    n_chunks = max(4, n_total // chunk)
     step_args = _held_steps(period.args, prep, k, chunk)
     scale = 1.0 + np.abs(x_eq)
     v = np.real(vector)
     size = np.max(np.abs(v) / scale)
     if not size > 0 or not np.isfinite(size):
-        return True
+        return math.inf
     xp = x_eq + CONFIRM_SIZE * v / size
     xr = x_eq.copy()
     deviation = np.empty(n_chunks)
@@ -458,12 +463,12 @@ def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> bool:
         with np.errstate(invalid="ignore", over="ignore"):
             deviation[c] = np.max(np.abs(xp - xr) / scale)
         if status != 0 or not np.isfinite(deviation[c]):
-            return True  # the perturbed loop stopped (non-finite): it grows
-    window = max(1, int(round(max(0.1 * n_chunks, min(n_chunks / 2, 1.0 / max(frequency, 1e-9) / (chunk * T))))))
-    grown = np.max(deviation[-window:]) / CONFIRM_SIZE
-    predicted = rate * n_chunks * chunk * T
-    return bool(grown > 1.0 and math.log(grown) >= min(math.log(CONFIRM_GROWTH),
-                                                       CONFIRM_SHARE * predicted))
+            return math.inf  # the perturbed loop stopped (non-finite): it grows
+    span = max(1, int(round(1.0 / max(frequency, 1.0 / horizon) / (chunk * T))))
+    envelope = np.array([deviation[max(0, c - span + 1):c + 1].max() for c in range(n_chunks)])
+    half = np.arange(n_chunks // 2, n_chunks)
+    t = (half + 1) * chunk * T
+    return float(np.polyfit(t, np.log(np.maximum(envelope[half], 1e-300)), 1)[0])
 
 
 class _TooLarge(Exception):
@@ -530,13 +535,16 @@ def _point(prep, k, rest) -> PointResult:
     A, period, settled, x_eq, _ = linearise(prep, int(k))
     result, candidates = _analyse(A, period, prep.robot.n, T, prep.t[k], settled,
                                   len(prep.robot.p_nominal))
-    confirmed = False
+    confirmed, loop_rate = False, math.nan
     if settled:
-        # the fastest growing mode the nonlinear loop grows too; one it bounds (a
-        # boundary layer's slope, saturated within a fraction of the layer) is passed over
+        # the fastest growing mode the nonlinear loop grows too, at the slower of its
+        # linear and its nonlinear rate; one the loop bounds (a boundary layer's steep
+        # slope saturated within the chattering) is passed over
         for mode, vector in candidates:
-            if _confirm(period, x_eq, vector, mode.rate, mode.frequency, prep, int(k)):
+            measured = _confirm(period, x_eq, vector, mode.rate, mode.frequency, prep, int(k))
+            if measured > GROWTH_TOL:
                 result, confirmed = dataclasses.replace(result, growing=mode), True
+                loop_rate = min(mode.rate, measured)
                 break
     else:
         # the loop diverged on its way to this pose or while held there: its rate is the
@@ -548,9 +556,9 @@ def _point(prep, k, rest) -> PointResult:
             math.log(DIVERGED_GROWTH) / max(period.settle_time, T)
         result = dataclasses.replace(result, growing=dataclasses.replace(
             result.growing, rate=rate, where=result.growing.where + "; diverged while settling"))
-        confirmed = True
+        confirmed, loop_rate = True, rate
     at_rest = bool(k >= rest and rest < len(prep.t) - 1)
-    return dataclasses.replace(result, confirmed=confirmed, at_rest=at_rest)
+    return dataclasses.replace(result, confirmed=confirmed, at_rest=at_rest, loop_rate=loop_rate)
 
 
 def check_prepared(prep, points=POINTS) -> Report:

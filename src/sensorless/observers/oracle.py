@@ -3,8 +3,10 @@
 It stands for a perfect velocity and force sensor, as a reference for the others: at t_k
 it reports the plant's true joint velocity, the true contact force under the torque
 applied until t_k (what a force sensor would read), and the lumped disturbance
-z1 = H^-1 J_phi^T lam (eq. 10) an ideal GPI observer's z1_hat would be. The loop hands it
-the truth through `observers.read_truth`, a no-op for every other observer.
+z1 = H^-1 J_phi^T lam (eq. 10) an ideal GPI observer's z1_hat would be, H the plant's own
+inertia: with the drive armature a the model lacks (`plant.unmodelled.armature`) that is
+H(q) + diag(a), as in the plant's equation of motion. The loop hands it the truth through
+`observers.read_truth`, a no-op for every other observer.
 
 State layout: state[0:n] = qd, state[n:2n] = z1, state[2n:2n + m] = lam (m constraints),
 written by read_truth.
@@ -15,10 +17,14 @@ from __future__ import annotations
 from collections import namedtuple
 
 import numpy as np
+from numba import njit
 
 from dataclasses import dataclass
 
+from .. import plantlayout
+from ..borrow import matrix
 from ..kinds import implement, register, work_of
+from ..linalg import cholesky_in_place, cholesky_solve
 from ..per_constraint import component, count
 from ..surfaces import gather
 from ..robots import interface as rb
@@ -58,7 +64,8 @@ def build(config, robot, control_period, q0, constraints=1) -> OracleObserver:
 
 @implement(read_truth, OracleObserver,
            work=lambda c: c.n + max(work_of(rb.contact_acceleration, c, c.robot, c.surface),
-                                    work_of(rb.lumped_disturbance, c, c.robot, c.surface)))
+                                    work_of(rb.lumped_disturbance, c, c.robot, c.surface),
+                                    c.n * c.n + c.n))
 def _read_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     n = q.shape[0]
     state = observer.state
@@ -69,8 +76,36 @@ def _read_truth(observer, robot, surface, q, qd, tau_applied, p, plant_params):
     lam = rb.contact_acceleration(robot, surface, kin, q, qd, tau_applied, p, plant_params,
                                   observer.work[n:], qdd)
     rb.lumped_disturbance(robot, surface, kin, q, p, lam, observer.work[n:], state[n:2 * n])
+    _with_armature(robot, kin, q, p, plant_params, observer.work[n:], state[n:2 * n])
     for r in range(count(lam)):
         state[2 * n + r] = component(lam, r)
+
+
+@njit(cache=True, error_model="numpy")
+def _with_armature(robot, kin, q, p, plant_params, work, z):
+    """z = H^-1 b (the model's links' H) into (H + diag(a))^-1 b, a the plant's unmodelled
+    armature: b = H z, then the solve with the armature on H's diagonal. Nothing is done
+    without armature (the same numbers as before, bit for bit)."""
+    n = z.shape[0]
+    oa = plantlayout.armature(n)
+    some = False
+    for j in range(n):
+        if plant_params[oa + j] != 0.0:
+            some = True
+    if not some:
+        return
+    H = matrix(work, n, n)
+    b = work[n * n:n * n + n]
+    rb.inertia(robot, kin, q, p, H)
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += H[i, j] * z[j]
+        b[i] = acc
+    for j in range(n):
+        H[j, j] += plant_params[oa + j]
+    cholesky_in_place(H)
+    cholesky_solve(H, b, z)
 
 
 @implement(estimate, OracleObserver)

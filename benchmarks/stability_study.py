@@ -128,6 +128,7 @@ def main(argv=None):
         "check_seconds_median": float(np.median([r["check_seconds"] for r in judged])) if judged else None,
         "load_average": os.getloadavg()[0], "seed": args.seed, "duration_s": DURATION,
         "growth_tolerance": stability.GROWTH_TOL,
+        "amplification_tolerance": stability.AMPLIFICATION,
     }
     Path(args.out).write_text(json.dumps({"summary": summary, "members": rows}, indent=1) + "\n")
     print(json.dumps(summary, indent=1))

@@ -2,7 +2,7 @@
 
     python benchmarks/stability_check.py [--repeats 5] [--out benchmarks/stability_check.json]
 
-`stability.check_prepared` of panda-table-circle-drives (the Panda, 127 loop states, 5
+`stability.check_prepared` of panda-table-circle-drives (the Panda, 127 loop states, 9
 points; its scenario prepared once, the compiled loop warm) and, interleaved with it in the
 same minutes, the baseline: one 5 s run of the same scenario's compiled loop
 (`simulate(check=False)`, its preparation cached). Medians of wall and CPU time; the

@@ -96,3 +96,39 @@ def test_the_verdict_agrees_with_the_simulation(paper, K_d3, armature, damping):
             paper.plant.unmodelled, armature=armature, damping=damping)))
     report = stability.check(sc)
     assert report.stable == simulate(sc, check=False).complete
+
+
+# The A465 of paper-fig2-3 with K_d x 6 and a stiffer force gain (a point of the tuning
+# search): a 6 Hz observer mode grows at the poses the tool passes at t = 2.0-2.8 s.
+TRANSIENT = dict(K_d=(120.5, 60.25, 12.05), L=(9.338,) * 3, eta=0.1926, mu=6.306)
+
+
+def test_a_mode_the_path_passes_through_is_not_a_divergence():
+    """The loop held at the poses of t ~ 2.3 s grows (linearised +2 1/s at 6 Hz; confirmed
+    in the nonlinear loop held there, measured +0.64 1/s); the path passes them in under
+    1 s, so the errors' amplification stays far below the 1e4 of a divergence (measured
+    1.6x) and the check passes the loop, which the check at rest alone refused; the 10 s
+    run completes with its joint error at rest not growing (the study's criterion:
+    9-10 s not above 1.35x of 6-7 s)."""
+    paper = scenarios.load("paper-fig2-3")
+    sc = dataclasses.replace(paper, controller=dataclasses.replace(paper.controller, **TRANSIENT))
+    report = stability.check(sc)
+    grows = [p for p in report.points if p.confirmed]
+    assert grows and all(1.7 < p.t < 3.0 and 0.1 < p.rate < 20.0 for p in grows)
+    assert not any(p.at_rest for p in grows)
+    assert 1.0 < np.exp(report.growth) < stability.AMPLIFICATION
+    assert report.stable
+    run = simulate(sc)  # checked (the verdict above, kept), then run
+    assert run.complete
+    error = np.max(np.abs(run.q - run.q_des), axis=1)
+    assert error[run.t >= 9.0].max() <= 1.35 * error[(run.t >= 6.0) & (run.t < 7.0)].max()
+
+
+def test_rest_is_where_the_reference_stops():
+    # paper-fig2-3's pose stops at 5 s and its force at 6 s (eq. 47's step to 60 N):
+    # the last instant is the rest, judged by its rate; a circle's end is rest too,
+    # although its differentiated velocity keeps ~4e-12 rad/s of round-off
+    prep = prepare(scenarios.load("paper-fig2-3"))
+    assert stability.rest_start(prep.references) * 1e-3 == pytest.approx(6.001, abs=1e-3)
+    report = stability.check(dataclasses.replace(scenarios.load("paper-fig2-3"), duration=8.0))
+    assert report.points[-1].at_rest and not any(p.at_rest for p in report.points[:-1])

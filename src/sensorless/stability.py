@@ -10,20 +10,26 @@ compiled loop itself (`loop.closed_loop` run for one period from a state written
 arrays: the kernels of the run, no second derivation, no extra compilation) and
 differentiates it by central differences at `points` instants of the reference path.
 
-At each instant t_k the loop is first settled, for SETTLE_TIME (1 s) with the reference held
-at its pose q_des(t_k) (zero velocity, the force lam_des(t_k)), from the state the run's
-builders give at that pose: the linearisation is at the loop's equilibrium at rest on the
-path's pose. A = dx_{k+1}/dx_k there; its eigenvalues mu give each mode's growth rate
-ln abs(mu) / T (1/s) and frequency arg(mu) / (2 pi T) (Hz). The modes in which the
-parameter estimates are conserved (eq. 32 moves p_hat only along Gamma^-1 Y^T, rank <= n:
-the others stay exactly, eigenvalue 1) are split off exactly (`_conserved`) and counted
-as `neutral`. The loop is declared unstable where a mode grows faster than GROWTH_TOL.
+At each instant t_k the loop is run along the run's own reference up to t_k (the start-up,
+adaptation and force integral as the run makes them) and then held at the pose q_des(t_k)
+(zero velocity, the force lam_des(t_k)) for SETTLE_TIME, and linearised there:
+A = dx_{k+1}/dx_k; its eigenvalues mu give each mode's growth rate ln abs(mu) / T (1/s)
+and frequency arg(mu) / (2 pi T) (Hz). The modes in which the parameter estimates are
+conserved (eq. 32 moves p_hat only along Gamma^-1 Y^T, rank <= n: the others stay exactly,
+eigenvalue 1) are split off exactly (`_conserved`) and counted as `neutral`. A mode growing
+faster than GROWTH_TOL is confirmed in the nonlinear loop held at the pose (`_confirm`):
+it counts at the slower of its linear rate and the loop's, and not where the loop bounds
+it. The loop is unstable (`Report.verdict`) where a confirmed mode grows faster than
+GROWTH_TOL at the pose the reference rests at, or where the errors' amplification along
+the moving path (the integral of the positive rates over the instants, `Report.growth`)
+exceeds AMPLIFICATION; instants around growing modes are refined (MIN_SPACING,
+MAX_POINTS).
 
 What the linearisation leaves out: sensing (the check samples the exact q: quantisation
 and noise have no derivative, the delay of `sensing.delay_periods` is not modelled),
-drive saturation and quantisation (their slopes at rest), the plant in MuJoCo (the check
-linearises the builtin plant with the same physical settings), and how the loop behaves
-far from rest (large errors, adaptation that drifts over seconds). A loop whose state
+drive quantisation, the plant in MuJoCo (the check linearises the builtin plant with the
+same physical settings), and how fast the path moves against the modes (the rates are
+frozen-instant rates, integrated). A loop whose state
 holds more than MAX_STATES numbers (online identification on an arm in 3-D) is not
 linearised: its Report says so (`checked` False, `not_checked` the reason), `simulate()`
 runs it with a one-line warning, and `sensorless check` prints the reason (exit 0).
@@ -166,7 +172,7 @@ class Report:
                 return f"at rest from t = {p.t:.3f} s" + (
                     "" if p.settled else ", diverged while settling")
         if self.growth > math.log(AMPLIFICATION):
-            return (f"an error grows {math.exp(min(self.growth, 700.0)):.3g}x along the path "
+            return (f"an error grows {_times(self.growth)} along the path "
                     f"(more than {AMPLIFICATION:g}x)")
         return ""
 
@@ -205,7 +211,7 @@ class Report:
         verdict = ("stable" if self.stable else f"UNSTABLE ({self.verdict})") + (
             f": largest confirmed growth rate {self.worst.rate:+.3g} 1/s "
             f"(unstable above {GROWTH_TOL:g} 1/s at rest), error amplification along the path "
-            f"{math.exp(min(self.growth, 700.0)):.3g}x (unstable above {AMPLIFICATION:g}x); "
+            f"{_times(self.growth)} (unstable above {AMPLIFICATION:g}x); "
             f"{len(self.points)} points, {self.points[0].size} states, {self.seconds:.2f} s")
         return "\n".join(lines + [verdict])
 
@@ -216,6 +222,11 @@ class Report:
                 "amplification": math.exp(min(self.growth, 700.0)) if self.points else 1.0,
                 "amplification_tolerance": AMPLIFICATION, "seconds": self.seconds,
                 "points": [dataclasses.asdict(p) for p in self.points]}
+
+
+def _times(growth) -> str:
+    """An amplification exp(growth) as text ('e^G x' beyond what a float prints well)."""
+    return f"{math.exp(growth):.3g}x" if growth < 50.0 else f"e^{growth:.3g}x"
 
 
 def _state_arrays(args):

@@ -310,7 +310,9 @@ def test_the_installed_command_exits_2_without_traceback(tmp_path):
 ], ids=["force-bound", "speed-bound", "viscous-friction-blow-up"])
 def test_divergence_exits_3_with_partial_marked_results(capsys, tmp_path, overrides, says):
     out = tmp_path / "out"
-    argv = ["run", "paper-fig2-3", "--out", str(out)]
+    # --no-check: the stability check refuses the blow-up before it runs (exit 3, nothing
+    # written; tests/test_stability.py); here the run's own divergence report is tested
+    argv = ["run", "paper-fig2-3", "--out", str(out), "--no-check"]
     for item in overrides:
         argv += ["--set", item]
     code = main(argv)

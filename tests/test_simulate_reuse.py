@@ -133,14 +133,14 @@ def test_a_diverging_run_in_a_reused_unzeroed_log_block_is_the_fresh_run(monkeyp
     # K_d T / H ~ 1e6 * 1e-3 / 0.02: violently unstable, stopped by plant.max_joint_speed
     diverging = dataclasses.replace(base, controller=dataclasses.replace(
         base.controller, K_d=(1e6, 1e6, 1e6)))
-    first = sim.simulate(diverging)  # prepared: zeroed logs
+    first = sim.simulate(diverging, check=False)  # prepared: zeroed logs (run anyway)
     assert not first.complete and "qd" in first.status
     where, kept = first.q.__array_interface__["data"][0], _arrays(first)
     del first
     filled = sim.simulate(base)  # prepared too; complete: it writes every row of the block
     assert filled.complete and filled.q.__array_interface__["data"][0] == where
     del filled
-    again = sim.simulate(diverging)  # reused state, reused block holding the complete run
+    again = sim.simulate(diverging, check=False)  # reused state, reused block holding the complete run
     assert again.q.__array_interface__["data"][0] == where
     for name in ARRAYS:
         assert kept[name].tobytes() == getattr(again, name).tobytes(), name

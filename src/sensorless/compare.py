@@ -767,7 +767,7 @@ def _blocks(t, y):
     count = len(t) // size
     if count == 0:
         return t, y, y, y
-    shaped = y[:count * size].reshape(count, size)
+    shaped = y[:count * size].reshape((count, size) + np.shape(y)[1:])  # m columns kept
     centres = t[:count * size].reshape(count, size).mean(axis=1)
     return centres, np.nanmin(shaped, axis=1), np.nanmean(shaped, axis=1), np.nanmax(shaped, axis=1)
 
@@ -780,8 +780,10 @@ def _draw_band(panel, t, y, look, shade=True):
     if shade:
         for part, ax in (("startup", panel.startup), ("main", panel.main)):
             keep = _part(centres, part)
-            ax.fill_between(centres[keep], low[keep], high[keep], color=look.color, alpha=0.12,
-                            lw=0, zorder=1.5)
+            for c in range(1 if np.ndim(low) == 1 else np.shape(low)[1]):  # one band per constraint
+                lo, hi = (low, high) if np.ndim(low) == 1 else (low[:, c], high[:, c])
+                ax.fill_between(centres[keep], lo[keep], hi[keep], color=look.color,
+                                alpha=0.12, lw=0, zorder=1.5)
 
 
 def _robust_limits(extents):

@@ -15,6 +15,8 @@ def test_blocks_of_two_constraints_are_the_blocks_of_each():
     for c in range(2):
         one = _blocks(t, y[:, c])
         np.testing.assert_array_equal(one[0], centres)
-        for a, b in zip(one[1:], (low[:, c], mean[:, c], high[:, c])):
-            np.testing.assert_array_equal(a, b)  # the same numbers, column by column
+        np.testing.assert_array_equal(one[1], low[:, c])  # min and max: exactly
+        np.testing.assert_array_equal(one[3], high[:, c])
+        # the mean to round-off: numpy sums a strided column in another order
+        np.testing.assert_allclose(one[2], mean[:, c], rtol=1e-13, atol=1e-15)
     assert np.all(low <= mean) and np.all(mean <= high)

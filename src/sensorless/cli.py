@@ -80,14 +80,17 @@ def _parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="check the closed loop's stability before running it",
                          description="Linearise the closed loop as it runs (plant, observer, "
                                      "controller, sampling, zero-order hold, RK4) at points of "
-                                     "the reference path and print each point's spectral "
-                                     "radius and its slowest and fastest modes. Exit status 0 "
-                                     "stable, 3 unstable.")
+                                     "the reference path, reached along it, confirm growing "
+                                     "modes in the loop and print each point's spectral "
+                                     "radius and its growing and fastest modes, then the "
+                                     "verdict (docs/spatial.md). Exit status 0 stable, 3 "
+                                     "unstable. `run` makes the same check first.")
     chk.add_argument("scenario", help=SCENARIO_HELP)
     chk.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a setting, e.g. --set plant.substeps=2 (repeatable)")
     chk.add_argument("--points", type=int, default=None, metavar="N",
-                     help="instants along the reference path (default: 5, the first at t = 0)")
+                     help="instants along the reference path before refinement (default: 9, "
+                          "the first at t = 0, the last where the reference comes to rest)")
     _output_flags(chk)
     rep = sub.add_parser("reproduce", help="reproduce the paper's Figs. 2-4 with their data",
                          description="Run the paper's scenarios and write fig2-4.png, "

@@ -64,6 +64,8 @@ CONFIRM_SIZE = 1e-4  # rad: the perturbation along a growing mode that the nonli
 CONFIRM_GROWTH = 1e4  # the confirmation runs for 1.5x the time the linear mode takes to
 # grow this much (to the state's own scale): long enough for a limit cycle to saturate (a
 # sliding-mode law chatters with qd swings of K_s T / H ~ 1e-2 rad/s at rest)
+CONFIRM_MIN_TIME = 0.5  # s: the shortest confirmation run (its fitted half spans 125 periods of
+# a 500 Hz chattering)
 MAX_CONFIRM = 4  # growing modes tried per instant, fastest first
 DIVERGED_GROWTH = AMPLIFICATION  # from a start-up's 1e-4 rad to a divergence's 1 rad
 CONFIRM_TIME = 2.0  # s: the longest confirmation run (a mode's nonlinear rate is fitted
@@ -443,19 +445,23 @@ def linearise(prep, k, settle_time=SETTLE_TIME):
     return A, period, settled, x_eq, one
 
 
-def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> float:
+def _confirm(period, x_eq, vector, rate, frequency, prep, k, at_rest=False) -> float:
     """The growth rate (1/s) at which the nonlinear loop grows the mode the linearisation
     found: the loop run at rest from x_eq perturbed along the mode's real part
     (CONFIRM_SIZE in the state's relative scale 1 + abs(x)), against the loop run from x_eq
     itself (x_eq need not be exactly at rest: a boundary layer's chattering), for 1.5 times
-    the time the linear mode needs to grow by CONFIRM_GROWTH (at most CONFIRM_TIME). The
+    the time the linear mode needs to grow by CONFIRM_GROWTH (at least CONFIRM_MIN_TIME, at
+    most CONFIRM_TIME; CONFIRM_TIME at rest). The
     rate is the least-squares slope of ln of the deviation's envelope (its running maximum
     over one period of the mode) over the run's second half, after the other modes' decay:
     about 0 for a mode the loop's nonlinearity bounds (a limit cycle), the nonlinear
     loop's own rate for one it grows (slower than the linear rate where a saturation
     opens part of the loop), inf if the perturbed loop stops (non-finite)."""
     T = prep.scenario.control_period
-    horizon = min(CONFIRM_TIME, max(40 * T, 1.5 * math.log(CONFIRM_GROWTH) / rate))
+    # at rest the full CONFIRM_TIME: a mode there grows for as long as the run holds still,
+    # and a saturation can slow it to a few 1/s that show only after the first 0.5 s
+    horizon = CONFIRM_TIME if at_rest else min(
+        CONFIRM_TIME, max(CONFIRM_MIN_TIME, 1.5 * math.log(CONFIRM_GROWTH) / rate))
     n_total = max(4, int(round(horizon / T)))
     chunk = max(1, n_total // 200)  # compare every `chunk` periods (one call each)
     n_chunks = max(4, n_total // chunk)
@@ -479,7 +485,12 @@ def _confirm(period, x_eq, vector, rate, frequency, prep, k) -> float:
     envelope = np.array([deviation[max(0, c - span + 1):c + 1].max() for c in range(n_chunks)])
     half = np.arange(n_chunks // 2, n_chunks)
     t = (half + 1) * chunk * T
-    return float(np.polyfit(t, np.log(np.maximum(envelope[half], 1e-300)), 1)[0])
+    slope = float(np.polyfit(t, np.log(np.maximum(envelope[half], 1e-300)), 1)[0])
+    # a mode whose horizon its linear rate set must grow at least e-fold over the fitted
+    # half (a saturated limit cycle's envelope wanders by tens of % over it)
+    if horizon < CONFIRM_TIME and slope * 0.5 * horizon < 1.0:
+        return 0.0
+    return slope
 
 
 class _TooLarge(Exception):
@@ -552,7 +563,8 @@ def _point(prep, k, rest) -> PointResult:
         # linear and its nonlinear rate; one the loop bounds (a boundary layer's steep
         # slope saturated within the chattering) is passed over
         for mode, vector in candidates:
-            measured = _confirm(period, x_eq, vector, mode.rate, mode.frequency, prep, int(k))
+            measured = _confirm(period, x_eq, vector, mode.rate, mode.frequency, prep, int(k),
+                                at_rest=bool(k >= rest and rest < len(prep.t) - 1))
             if measured > GROWTH_TOL:
                 result, confirmed = dataclasses.replace(result, growing=mode), True
                 loop_rate = min(mode.rate, measured)

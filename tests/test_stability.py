@@ -104,7 +104,7 @@ TRANSIENT = dict(K_d=(120.5, 60.25, 12.05), L=(9.338,) * 3, eta=0.1926, mu=6.306
 
 
 def test_a_mode_the_path_passes_through_is_not_a_divergence():
-    """The loop held at the poses of t ~ 2.3 s grows (linearised +2 1/s at 6 Hz; confirmed
+    """The loop held at the poses of t ~ 2.3 s grows (linearised +1.8 1/s at 6 Hz; confirmed
     in the nonlinear loop held there, measured +0.64 1/s); the path passes them in under
     1 s, so the errors' amplification stays far below the 1e4 of a divergence (measured
     1.6x) and the check passes the loop, which the check at rest alone refused; the 10 s

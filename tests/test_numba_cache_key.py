@@ -186,7 +186,9 @@ def test_every_compiled_function_reads_globals_from_kernel_sources_only():
                 if file not in keyed:
                     wrong.append(f"{function.__qualname__} reads {attr} from {module}")
                     break
-                table = bindings.setdefault(file, _top_level_bindings(file))
+                if file not in bindings:  # parsed once per file (not per name looked up)
+                    bindings[file] = _top_level_bindings(file)
+                table = bindings[file]
                 how, source = table.get(attr, ("assigned", None))
                 if how == "assigned":
                     break

@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -116,11 +117,14 @@ def _whole_suite(config) -> bool:
 
 def pytest_sessionstart(session):
     """Compile every loop of `tests/warm.py` into the on-disk cache, its groups (one robot
-    each) in parallel over the cores pytest-xdist is given (or this host's), before xdist
-    starts its workers (its own sessionstart runs last): the workers then load each loop
-    from the cache instead of compiling it, each of them, on first use. Only in the
-    controlling process, for the whole suite, with numba's JIT on, not for --collect-only;
-    SENSORLESS_WARM=0 skips."""
+    each) as many at a time as pytest-xdist has workers (or this host has cores), while the
+    tests run: a signature is compiled by one process at a time across processes
+    (`sensorless._numba_cache`), so a worker that needs a loop the warm-up is compiling
+    waits for it and loads it from the cache, and one that needs a loop the warm-up has not
+    reached compiles it for the warm-up to load; meanwhile the other cores run tests
+    instead of waiting for the whole warm-up (which, run before the tests, left a core idle
+    as its last groups finished). Only in the controlling process, for the whole suite,
+    with numba's JIT on, not for --collect-only; SENSORLESS_WARM=0 skips."""
     config = session.config
     if (hasattr(config, "workerinput") or os.environ.get("SENSORLESS_WARM") == "0"
             or os.environ.get("NUMBA_DISABLE_JIT") == "1" or config.option.collectonly
@@ -132,39 +136,79 @@ def pytest_sessionstart(session):
         import warm
     finally:
         sys.path.remove(str(here))
+    from numba.core import dispatcher
+
     groups = sorted(warm.items().items(), key=lambda kv: -len(kv[1]))
     workers = getattr(config.option, "numprocesses", None) or os.cpu_count() or 1
-    slots = max(1, min(len(groups), int(workers)))
-    write = config.get_terminal_writer().line
-    start = time.perf_counter()
-    logs = Path(tempfile.mkdtemp(prefix="sensorless-warm-"))
-    pending, running, failed = [name for name, _ in groups], [], []
-    try:
-        while pending or running:
-            while pending and len(running) < slots:
-                name = pending.pop(0)
-                log = logs / f"{len(running) + len(pending)}.log"
-                with open(log, "w") as out:
-                    running.append((name, log, subprocess.Popen(
-                        [sys.executable, str(here / "warm.py"), name], stdout=out,
-                        stderr=subprocess.STDOUT)))
-            time.sleep(0.2)
-            for entry in [r for r in running if r[2].poll() is not None]:
-                running.remove(entry)
-                if entry[2].returncode:
-                    failed.append(entry)
-    finally:  # interrupted (Ctrl-C): no compiler left running
-        for _, _, proc in running:
-            proc.kill()
-            proc.wait()
-    compiled = [line.strip() for log in sorted(logs.iterdir())
-                for line in log.read_text().splitlines() if " s  " in line]
-    write(f"warm-up: {len(compiled)} closed loops in {time.perf_counter() - start:.0f} s "
-          f"over {slots} processes (tests/warm.py); slowest: "
-          + "; ".join(sorted(compiled, key=lambda l: -float(l.split()[0]))[:3]))
-    for name, log, proc in failed:
-        tail = log.read_text().strip().splitlines()[-1:] or [""]
-        write(f"warm-up of {name} failed (exit {proc.returncode}): {tail[0]}; "
-              "its tests compile their loops on first use")
-    if not failed:
-        shutil.rmtree(logs, ignore_errors=True)
+    warmup = _WarmUp([name for name, _ in groups], max(1, min(len(groups), int(workers))),
+                     here / "warm.py")
+    config._sensorless_warmup = warmup
+    if getattr(dispatcher.Dispatcher.compile, "once_across_processes", False):
+        warmup.thread.start()  # alongside the tests
+    else:  # no cross-process compile lock (not POSIX): before the tests, as they would race
+        warmup.run()
+
+
+def pytest_sessionfinish(session):
+    warmup = getattr(session.config, "_sensorless_warmup", None)
+    if warmup is None:
+        return
+    if warmup.thread.is_alive():
+        warmup.stop.set()
+        warmup.thread.join()
+    write = session.config.get_terminal_writer().line
+    write("")
+    for line in warmup.summary():
+        write(line)
+
+
+class _WarmUp:
+    """The warm-up's processes (`tests/warm.py GROUP`), `slots` at a time."""
+
+    def __init__(self, pending, slots, script):
+        self.pending, self.slots, self.script = pending, slots, script
+        self.failed = []
+        self.logs = Path(tempfile.mkdtemp(prefix="sensorless-warm-"))
+        self.stop = threading.Event()  # the tests ended first (or were interrupted)
+        self.thread = threading.Thread(target=self.run, daemon=True)
+        self.start = time.perf_counter()
+        self.seconds = None
+
+    def run(self):
+        running = []
+        try:
+            while (self.pending or running) and not self.stop.is_set():
+                while self.pending and len(running) < self.slots:
+                    name = self.pending.pop(0)
+                    log = self.logs / f"{len(running) + len(self.pending)}.log"
+                    with open(log, "w") as out:
+                        running.append((name, log, subprocess.Popen(
+                            [sys.executable, str(self.script), name], stdout=out,
+                            stderr=subprocess.STDOUT)))
+                time.sleep(0.2)
+                for entry in [r for r in running if r[2].poll() is not None]:
+                    running.remove(entry)
+                    if entry[2].returncode:
+                        self.failed.append(entry)
+            if not (self.pending or running):
+                self.seconds = time.perf_counter() - self.start
+        finally:  # the tests ended or were interrupted (Ctrl-C): no compiler left running
+            for _, _, proc in running:
+                proc.kill()
+                proc.wait()
+
+    def summary(self):
+        compiled = [line.strip() for log in sorted(self.logs.iterdir())
+                    for line in log.read_text().splitlines() if " s  " in line]
+        when = (f"in {self.seconds:.0f} s" if self.seconds is not None
+                else "before the tests ended, which stopped the rest")
+        lines = [f"warm-up: {len(compiled)} closed loops {when} over {self.slots} processes "
+                 "alongside the tests (tests/warm.py); slowest: "
+                 + "; ".join(sorted(compiled, key=lambda l: -float(l.split()[0]))[:3])]
+        for name, log, proc in self.failed:
+            tail = log.read_text().strip().splitlines()[-1:] or [""]
+            lines.append(f"warm-up of {name} failed (exit {proc.returncode}): {tail[0]}; "
+                         "its tests compiled their loops on first use")
+        if not self.failed:
+            shutil.rmtree(self.logs, ignore_errors=True)
+        return lines

@@ -232,7 +232,10 @@ LOADS = ("import os\n"
          "print(probe.kern.f(1), probe.kern.f(1.0), len(probe.kern.f.stats.cache_hits))")
 
 
-def _race(tmp_path, lock):
+def _race(tmp_path, lock, script=RACE, roles=(("int", "float"), ("float", "int"))):
+    """Run `script` in two processes at once on a fresh cache (with the package's cache
+    configuration, or numba's own as the control): (what a third process then loads,
+    each racer's stdout)."""
     root = tmp_path / ("locked" if lock else "unlocked")
     probe = root / "probe"
     probe.mkdir(parents=True)
@@ -246,18 +249,56 @@ def _race(tmp_path, lock):
     env.update(PROBE_FOLDER=folder.stdout.strip(), PROBE_BARRIER=str(root))
     if not lock:
         env["PROBE_NO_LOCK"] = "1"
-    procs = [subprocess.Popen([sys.executable, "-c", RACE, me, other], env=env,
-                              stderr=subprocess.PIPE, text=True)
-             for me, other in (("int", "float"), ("float", "int"))]
+    procs = [subprocess.Popen([sys.executable, "-c", script, me, other], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for me, other in roles]
+    said = []
     for proc in procs:
-        assert proc.wait(timeout=300) == 0, proc.stderr.read()
+        stdout, stderr = proc.communicate(timeout=300)
+        assert proc.returncode == 0, stderr
+        said.append(stdout.strip())
     out = subprocess.run([sys.executable, "-c", LOADS], env={**env, "PROBE_NO_LOCK": "1"},
                          capture_output=True, text=True, check=True, timeout=300).stdout.split()
-    return out
+    return out, said
 
 
 @pytest.mark.slow  # six Python processes
 def test_concurrent_saves_keep_every_signature(tmp_path):
-    assert _race(tmp_path, lock=True) == ["2", "2.0", "2"]  # both loaded from the cache
+    assert _race(tmp_path, lock=True)[0] == ["2", "2.0", "2"]  # both loaded from the cache
     # control: without the lock one save overwrites the other's index entry (and data file)
-    assert _race(tmp_path, lock=False)[2] != "2"
+    assert _race(tmp_path, lock=False)[0][2] != "2"
+
+
+# Two processes asking for one new signature at once (xdist workers needing the same loop,
+# the warm-up and a worker): the compile is made 2 s long, so that the second asks while
+# the first compiles.
+ONCE = textwrap.dedent("""
+    import os, sys, time
+    from numba.core import compiler
+    compile_extra = compiler.compile_extra
+    def slow_compile(*args, **kwargs):
+        time.sleep(2.0)
+        return compile_extra(*args, **kwargs)
+    compiler.compile_extra = slow_compile
+    import probe
+    if os.environ.get("PROBE_NO_LOCK"):  # control: numba's own behaviour, the same folder
+        from numba.core import config
+        config.CACHE_DIR = os.environ["PROBE_FOLDER"]
+    import probe.kern
+    me, other = sys.argv[1], sys.argv[2]
+    open(os.path.join(os.environ["PROBE_BARRIER"], me), "w").close()
+    while not os.path.exists(os.path.join(os.environ["PROBE_BARRIER"], other)):
+        time.sleep(0.01)
+    probe.kern.f(1.0)
+    print("loaded" if probe.kern.f.stats.cache_hits else "compiled")
+""")
+
+
+@pytest.mark.slow  # six Python processes
+def test_a_signature_two_processes_need_at_once_is_compiled_once(tmp_path):
+    roles = (("a", "b"), ("b", "a"))
+    loads, said = _race(tmp_path, lock=True, script=ONCE, roles=roles)
+    assert sorted(said) == ["compiled", "loaded"]  # the second waited and loaded it
+    assert loads == ["2", "2.0", "1"]  # the third process finds the float signature only
+    # control: numba alone compiles it in both
+    assert _race(tmp_path, lock=False, script=ONCE, roles=roles)[1] == ["compiled", "compiled"]

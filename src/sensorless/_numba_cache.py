@@ -143,10 +143,65 @@ def _serialise_saves() -> None:
     caching.IndexDataCacheFile.save = save
 
 
+def _compile_once_across_processes() -> None:
+    """Make a cached function's signature compiled by one process at a time: before
+    numba compiles (or loads) a signature of a `cache=True` function, the process takes an
+    exclusive flock on a file named after the function and the signature, next to numba's
+    index. A second process that needs the same signature meanwhile (another xdist
+    worker, the test suite's warm-up, a sweep worker) waits for the first to save it and
+    then loads it from the cache instead of compiling it again: the same result, once.
+    Locks are taken in the order compilation nests (a function before the callees it
+    compiles, and numba's in-process compiler lock before either), so two processes
+    never wait on each other in a cycle; a killed process's locks are released by the
+    kernel. A function without an on-disk cache, or a signature this process already
+    holds, is compiled as numba does."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: numba's own behaviour
+        return
+    from numba.core import dispatcher, sigutils
+    from numba.core.compiler_lock import global_compiler_lock
+
+    original = dispatcher.Dispatcher.compile
+    if getattr(original, "once_across_processes", False):
+        return
+    held = set()  # lock files this process holds (a recursive compile takes none again)
+
+    def compile(self, sig):
+        cache_file = getattr(getattr(self, "_cache", None), "_cache_file", None)
+        path = getattr(cache_file, "_cache_path", None)
+        if path is None:  # no on-disk cache (NullCache)
+            return original(self, sig)
+        with global_compiler_lock:
+            args, _ = sigutils.normalize_signature(sig)
+            if self.overloads.get(tuple(args)) is not None:
+                return original(self, sig)
+            digest = hashlib.sha256(f"{self.py_func.__qualname__} {args}".encode()).hexdigest()[:16]
+            name = os.path.join(path, f"{cache_file._index_name}.{digest}.lock")
+            if name in held:
+                return original(self, sig)
+            try:
+                os.makedirs(path, mode=0o700, exist_ok=True)  # as numba's save would
+                lock = os.open(name, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o600)
+            except OSError:  # a read-only cache: compile without the lock
+                return original(self, sig)
+            held.add(name)
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                return original(self, sig)  # loads what another process saved meanwhile
+            finally:
+                held.discard(name)
+                os.close(lock)  # releases the lock
+
+    compile.once_across_processes = True
+    dispatcher.Dispatcher.compile = compile
+
+
 def configure() -> Path | None:
     from numba.core import config
 
     _serialise_saves()
+    _compile_once_across_processes()
 
     key = source_hash()
     user = os.environ.get("NUMBA_CACHE_DIR")

@@ -136,14 +136,14 @@ def pytest_sessionstart(session):
         import warm
     finally:
         sys.path.remove(str(here))
-    from numba.core import dispatcher
+    from sensorless import _numba_cache
 
     groups = sorted(warm.items().items(), key=lambda kv: -len(kv[1]))
     workers = getattr(config.option, "numprocesses", None) or os.cpu_count() or 1
     warmup = _WarmUp([name for name, _ in groups], max(1, min(len(groups), int(workers))),
                      here / "warm.py")
     config._sensorless_warmup = warmup
-    if getattr(dispatcher.Dispatcher.compile, "once_across_processes", False):
+    if _numba_cache.COMPILES_ONCE_ACROSS_PROCESSES:
         warmup.thread.start()  # alongside the tests
     else:  # no cross-process compile lock (not POSIX): before the tests, as they would race
         warmup.run()

@@ -143,6 +143,9 @@ def _serialise_saves() -> None:
     caching.IndexDataCacheFile.save = save
 
 
+COMPILES_ONCE_ACROSS_PROCESSES = False  # set by `_compile_once_across_processes`
+
+
 def _compile_once_across_processes() -> None:
     """Make a cached function's signature compiled by one process at a time: before
     numba compiles (or loads) a signature of a `cache=True` function, the process takes an
@@ -195,6 +198,8 @@ def _compile_once_across_processes() -> None:
 
     compile.once_across_processes = True
     dispatcher.Dispatcher.compile = compile
+    global COMPILES_ONCE_ACROSS_PROCESSES
+    COMPILES_ONCE_ACROSS_PROCESSES = True
 
 
 def configure() -> Path | None:

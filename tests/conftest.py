@@ -175,12 +175,13 @@ class _WarmUp:
         self.seconds = None
 
     def run(self):
-        running = []
+        running, started = [], 0
         try:
             while (self.pending or running) and not self.stop.is_set():
                 while self.pending and len(running) < self.slots:
                     name = self.pending.pop(0)
-                    log = self.logs / f"{len(running) + len(self.pending)}.log"
+                    started += 1
+                    log = self.logs / f"{started}.log"  # one per group
                     with open(log, "w") as out:
                         running.append((name, log, subprocess.Popen(
                             [sys.executable, str(self.script), name], stdout=out,
@@ -201,7 +202,7 @@ class _WarmUp:
         compiled = [line.strip() for log in sorted(self.logs.iterdir())
                     for line in log.read_text().splitlines() if " s  " in line]
         when = (f"in {self.seconds:.0f} s" if self.seconds is not None
-                else "before the tests ended, which stopped the rest")
+                else "(the rest stopped when the tests ended)")
         lines = [f"warm-up: {len(compiled)} closed loops {when} over {self.slots} processes "
                  "alongside the tests (tests/warm.py); slowest: "
                  + "; ".join(sorted(compiled, key=lambda l: -float(l.split()[0]))[:3])]

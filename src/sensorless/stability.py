@@ -30,7 +30,8 @@ and noise have no derivative, the delay of `sensing.delay_periods` is not modell
 drive quantisation, the plant in MuJoCo (the check linearises the builtin plant with the
 same physical settings), and how fast the path moves against the modes (the rates are
 frozen-instant rates, integrated). A loop whose state
-holds more than MAX_STATES numbers (online identification on an arm in 3-D) is not
+holds more than MAX_STATES numbers (online identification on an arm in 3-D; a task of
+phases, whose controller state holds its per-step trace) is not
 linearised: its Report says so (`checked` False, `not_checked` the reason), `simulate()`
 runs it with a one-line warning, and `sensorless check` prints the reason (exit 0).
 """
@@ -613,8 +614,9 @@ def check_prepared(prep, points=POINTS) -> Report:
                 found[(a + b) // 2] = _point(prep, (a + b) // 2, rest)
     except _TooLarge as exc:
         why = (f"the loop's state holds {exc.args[0]} numbers, more than the {MAX_STATES} "
-               "the check linearises (online identification on an arm in 3-D); the run "
-               "is not checked")
+               "the check linearises (online identification on an arm in 3-D, or a task "
+               "of phases, whose controller keeps its per-step trace); the run is not "
+               "checked")
         return Report(prep.scenario.name, T, (), time.perf_counter() - start, why)
     return Report(prep.scenario.name, T, tuple(found[k] for k in sorted(found)),
                   time.perf_counter() - start)

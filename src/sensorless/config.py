@@ -30,6 +30,7 @@ from .sensing import SensingConfig
 from .surfaces import SurfaceConfig
 from . import surfaces_spatial  # noqa: F401  (registers the 3-D surface kinds)
 from . import surfaces_groove  # noqa: F401  (registers the groove, m = 2, and its task)
+from . import tasks_wipe  # noqa: F401  (registers the plane-wipe task)
 
 CONTACT_MODELS = ("rigid", "compliant")
 MAX_NAME_CHARS = 100

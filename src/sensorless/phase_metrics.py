@@ -108,10 +108,17 @@ def phase_figures(result, settle: float = 0.5) -> dict:
         stays = np.flatnonzero(~off)
         first_off = (int(stays[-1]) + 1) if stays.size else 0
         figures["leave_ms"] = (first_off * T * 1e3) if first_off < len(off) else None
-        tangent = _tangent(result.scenario)
-        p = np.column_stack([result.x, result.y])[leave:]
-        along = (p - p[0]) @ tangent
-        figures["leave_shift_mm"] = float(np.max(np.abs(along)) * 1e3)
+        if getattr(result, "spatial", False):  # on a plane: the shift within the plane
+            normal = np.asarray(result.scenario.surface.normal, float)
+            normal = normal / np.linalg.norm(normal)
+            p = np.column_stack([result.x, result.y, result.z])[leave:]
+            shift = (p - p[0]) - np.outer((p - p[0]) @ normal, normal)
+            figures["leave_shift_mm"] = float(np.max(np.linalg.norm(shift, axis=1)) * 1e3)
+        else:
+            tangent = _tangent(result.scenario)
+            p = np.column_stack([result.x, result.y])[leave:]
+            along = (p - p[0]) @ tangent
+            figures["leave_shift_mm"] = float(np.max(np.abs(along)) * 1e3)
     return figures
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -268,14 +268,28 @@ class PlaneConfig(SurfaceConfig):
     kind: str = "plane"
     point: tuple = (0.0, 0.0, 0.0)
     normal: tuple = (0.0, 0.0, 1.0)
+    offset_error: float = field(default=0.0, metadata={
+        "unit": "m", "range": "-0.1 to 0.1 (the plant's plane along the model's normal)"})
 
     def __post_init__(self):
         super().__post_init__()
         _point(self, "point")
         _direction(self, "normal")
+        validate.number(self, "offset_error", minimum=-0.1, maximum=0.1,
+                        allowed="allowed: from -0.1 to 0.1 m")
 
     def build(self) -> Plane:
         return Plane(tuple(map(float, self.point)), tuple(map(float, self.normal)))
+
+    def real_surface(self):
+        """The plant's plane (this one moved `offset_error` along its normal, positive
+        towards the tool's side) if it differs from the model, else None. Only a
+        controller that keeps its own surface model (phased-hybrid) runs with it."""
+        if self.offset_error == 0.0:
+            return None
+        n = _unit("surface.normal", self.normal)
+        point = np.asarray(self.point, float) + self.offset_error * n
+        return Plane(tuple(map(float, point)), tuple(map(float, self.normal)))
 
 
 @register("surface", "sphere")

@@ -202,7 +202,10 @@ class TaskConfig(KindConfig):
 
     def poses(self, surface, t):
         """(p_des (K, 3), R_des (K, 3, 3)) at the instants t."""
-        p = self.points(surface, quintic(t, self.duration))
+        return self.oriented(surface, self.points(surface, quintic(t, self.duration)))
+
+    def oriented(self, surface, p):
+        """(p, R_des (K, 3, 3)): the tool rotation along the points p (K, 3)."""
         n0 = surface.gradient(p[0])
         R0 = facing(n0)
         if self.yaw_deg != 0.0:  # about the tool's own z axis (its third column)

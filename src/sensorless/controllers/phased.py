@@ -111,9 +111,12 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     def initial_configuration(self, prep) -> np.ndarray:
         """q(0): at rest `start_height` above the model surface, over the slide's start."""
         robot, model = prep.robot, _model_surface(prep)
-        if getattr(robot, "spatial", False) or robot.n != 3:
+        if getattr(robot, "spatial", False):  # an arm in 3-D on a plane
+            from .phased_spatial import initial_configuration
+            return initial_configuration(self, prep)
+        if robot.n != 3:
             raise IncompatibleError("controller.kind", self.kind,
-                                    "allowed on planar 3-joint arms (a square task Jacobian)")
+                                    "allowed on planar 3-joint arms (a square task Jacobian) and arms in 3-D")
         traj = prep.scenario.trajectory
         s0 = float(traj.arc_length(np.array([0.0]))[0][0])
         px, py = model.point(s0)
@@ -132,6 +135,9 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                                     "phased-hybrid runs on the builtin plant only (allowed: "
                                     "'builtin'); the MuJoCo plant drives a per-step "
                                     "controller built without the prepared scenario")
+        if getattr(robot, "spatial", False):
+            from .phased_spatial import build_spatial
+            return build_spatial(self, prep)
         model = _model_surface(prep)
         self._check_accel_threshold(sc, robot)
         hybrid = build_hybrid(self, robot, prep.p_believed.copy(), 1)

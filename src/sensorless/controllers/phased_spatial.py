@@ -1,0 +1,385 @@
+"""`phased-hybrid` on arms in 3-D (URDF): approach, touch, press, slide, leave on a plane.
+
+The phase machine of `sensorless.phases` and the laws of `phased` (free space: the paper's
+law with the force loop off; in contact: eqs. 28-32 on the controller's own model plane),
+with the references made on-line for a spatial arm: the tool point
+
+    p_des = F_m + d n + u(t),    R_des held (the task's start rotation)
+
+with n the model plane's unit normal, F_m the foot of the approach line (the task's first
+point) on the model plane, d the reference height of approach, touch and the retreat
+(0 in contact), u(t) the task's tangential displacement from its first point on the
+slide's clock (0 before the slide, its last value after). q_des is the task's
+posture-optimal inverse kinematics (`tasks_spatial._ik_iterate`: the pose's damped least
+squares in the joint-range metric plus the posture's null-space step) from the last
+instant's q_des, about 2-3 Newton steps per instant; qd_des and qdd_des its backward
+differences (the switch times are known only when they happen, so the central
+differences of the precomputed paths are not available). At confirmation the model plane
+is moved along its normal through the measured touch point (FK(y)), which corrects an
+offset error `surface.offset_error`; the plane's normal is kept (no tilt fit on planes).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from .. import phases as ph
+from ..borrow import matrix
+from ..errors import ConfigError
+from ..kinds import implement, inline_into_callers
+from ..robots import interface as rb
+from ..surfaces_spatial import PlaneSurface
+from ..tasks_spatial import _ik_iterate, _weighted_gram, differentiate, solve_spatial_path
+from ..linalg import cholesky_in_place, cholesky_solve
+from . import control
+from .adaptive_hybrid import adaptive_hybrid_control, work_size as hybrid_work
+from .phased import free_space_control
+
+PhasedSpatial = namedtuple("PhasedSpatial", "params state work model settings slide phase "
+                                            "trace p_obs scratch rot ik")
+
+# the spatial part of the settings array, after the planar one's
+S_FOOT = ph.N_SETTINGS  # 3: the approach line's foot on the nominal plane
+S_DAMPING2 = S_FOOT + 3  # the IK's damping squared
+S_ITERATIONS = S_FOOT + 4  # the IK's Newton steps per instant, at most
+N_SETTINGS = S_FOOT + 5
+# the spatial part of the phase array, after q_des (P_QW, n)
+IK_ITERATIONS = 50
+F_LAM = 9  # the slide's columns: displacement (3), its velocity (3), acceleration (3), lam_des
+
+
+def phase_size(n: int) -> int:
+    """P_QW: q_des (n), then n spare floats, then the count of IK failures."""
+    return ph.P_QW + 2 * n + 1
+
+
+def scratch_size(n: int, n_params: int, task_dim: int, pose_size: int) -> int:
+    return (pose_size + task_dim * n + 36 + 12 + n + 3 + 3 * n + 3 * n + n * n_params
+            + n_params + n_params + 1 + n + 18 + rb.work_size(n, task_dim, pose_size) + 16)
+
+
+def build_spatial(config, prep):
+    """The bundle of `phased-hybrid` for an arm in 3-D on a plane (PhasedHybridConfig's
+    settings; the slide is the scenario's [task] on its own clock, the force its [force])."""
+    from .adaptive_hybrid import build as build_hybrid
+    from ..simulate import _observer_model_schedule
+
+    sc, robot = prep.scenario, prep.robot
+    model = _model_plane(prep)
+    hybrid = build_hybrid(config, robot, prep.p_believed.copy(), 1)
+    n, n_p = robot.n, len(robot.p_nominal)
+    td, ps = rb.task_sizes(robot)
+    T = sc.control_period
+    task = sc.task
+    steps = int(round(task.duration / T)) + 1
+    tau = np.arange(steps) * T
+    p, R = task.poses(model, tau)
+    v, acc = differentiate(p, T)
+    slide = np.column_stack([p - p[0], v, acc, sc.force.values(tau)])
+    settings = np.zeros(N_SETTINGS)
+    _planar_settings(config, settings)
+    settings[S_FOOT:S_FOOT + 3] = p[0]
+    settings[S_DAMPING2] = 1e-6
+    settings[S_ITERATIONS] = IK_ITERATIONS
+    q_centre, weight = _posture(robot)
+    phase = np.zeros(phase_size(n))
+    phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
+    phase[ph.P_SWITCH + ph.APPROACH] = 0.0
+    phase[ph.P_D] = config.start_height
+    phase[ph.P_DA] = config.start_height
+    phase[ph.P_QW:ph.P_QW + n] = initial_configuration(config, prep)
+    p_obs = _observer_model_schedule(prep)[0].copy()
+    return PhasedSpatial(hybrid.params, hybrid.state, hybrid.work,
+                         model.kernel_params().copy(), settings, slide, phase,
+                         np.zeros((len(prep.t), ph.trace_width(n))), p_obs,
+                         np.zeros(scratch_size(n, n_p, td, ps)),
+                         np.ascontiguousarray(R[0].reshape(9)),
+                         np.concatenate([q_centre, 1.0 / weight]))
+
+
+def _planar_settings(config, settings):
+    settings[ph.S_START_HEIGHT] = config.start_height
+    settings[ph.S_SPEED] = config.approach_speed
+    settings[ph.S_DEPTH] = config.approach_depth
+    settings[ph.S_THRESHOLD] = config.touch_threshold
+    settings[ph.S_SAMPLES] = config.touch_samples
+    settings[ph.S_PRESS_TIME] = config.press_time
+    settings[ph.S_LEAVE_TIME] = config.leave_time
+    settings[ph.S_RETREAT_HEIGHT] = config.retreat_height
+    settings[ph.S_RETREAT_SPEED] = config.retreat_speed
+    settings[ph.S_RAMP_TIME] = config.ramp_time
+    settings[ph.S_CORRECT] = 1.0 if config.correct_surface else 0.0
+    settings[ph.S_BASELINE_TIME] = config.baseline_time
+    settings[ph.S_ACCEL_THRESHOLD] = config.accel_threshold
+    settings[ph.S_DETECT_AFTER] = config.detect_after
+    settings[ph.S_SETTLE_TIME] = config.settle_time
+    settings[ph.S_BLEND_TIME] = config.blend_time
+    settings[ph.S_TOUCH_PUSH] = 1.0 if config.touch_push else 0.0
+    settings[ph.S_SUBTRACT] = 1.0 if config.subtract_bias else 0.0
+
+
+def _model_plane(prep):
+    from ..surfaces_spatial import Plane
+
+    model = prep.model_surface if getattr(prep, "model_surface", None) is not None else prep.surface
+    if not isinstance(model, Plane):
+        raise ConfigError("surface.kind", prep.scenario.surface.kind,
+                          "phased-hybrid on an arm in 3-D runs on a plane only (allowed: 'plane')")
+    return model
+
+
+def _posture(robot):
+    """(q_centre, weight) of the posture-optimal IK, as `tasks_spatial.spatial_references`."""
+    limited = np.isfinite(robot.q_min) & np.isfinite(robot.q_max)
+    low = np.where(limited, robot.q_min, -math.pi)
+    high = np.where(limited, robot.q_max, math.pi)
+    return 0.5 * (low + high), 1.0 / (high - low) ** 2
+
+
+def initial_configuration(config, prep) -> np.ndarray:
+    """q(0): at rest `start_height` above the model plane along its normal, over the task's
+    first point, in the task's rotation; the posture-optimal IK from the task's q_des(0)."""
+    model = _model_plane(prep)
+    task = prep.scenario.task
+    p, R = task.poses(model, np.zeros(1))
+    normal = np.asarray(model.kernel_params()[:3])
+    start = (p[0] + config.start_height * normal)[None, :].copy()
+    q_centre, weight = _posture(prep.robot)
+    q0 = np.empty((1, prep.robot.n))
+    status, _ = solve_spatial_path(prep.robot.bundle(), start,
+                                   np.ascontiguousarray(R[0].reshape(1, 9)),
+                                   prep.references.q_des[0].copy(), q_centre, weight, 1e-6, q0,
+                                   np.empty(1))
+    if status != 0:
+        raise ConfigError("controller.start_height", config.start_height,
+                          "the start pose above the plane is out of the arm's reach (no "
+                          "inverse kinematics solution converged)")
+    return q0[0]
+
+
+def _n_work(c):
+    return hybrid_work(c.n, c.n_params, c.task_dim, c.pose_size, 1)
+
+
+@implement(control, PhasedSpatial, work={
+    "work": _n_work,
+    "scratch": lambda c: scratch_size(c.n, c.n_params, c.task_dim, c.pose_size)})
+def _control(controller, robot, surface, kin, y, qd_hat, lam_hat, z_hat, q_des, qd_des,
+             qdd_des, lam_des, control_period, tau):
+    inline_into_callers()
+    phased_spatial_control(controller, robot, kin, y, qd_hat, z_hat, control_period, tau)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _plane_height(model, x):
+    return model[0] * x[0] + model[1] * x[1] + model[2] * x[2] + model[3]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def phased_spatial_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
+    """One instant of the phase machine on a plane: events, references, torque."""
+    settings, phase, model, slide = (controller.settings, controller.phase, controller.model,
+                                     controller.slide)
+    params, state, work, trace = controller.params, controller.state, controller.work, controller.trace
+    n = y.shape[0]
+    n_p = state.shape[0] - 1
+    td = rb.task_dim(robot, y)
+    ps = rb.pose_size(robot, y)
+    w = controller.scratch
+    o = 0
+    x_meas = w[o:o + ps]; o += ps
+    J = matrix(w[o:], td, n); o += td * n
+    G = matrix(w[o:], 6, 6); o += 36
+    x_ik = w[o:o + 12]; o += 12
+    null = w[o:o + n]; o += n
+    p_des = w[o:o + 3]; o += 3
+    qr = w[o:o + n]; o += n
+    qdr = w[o:o + n]; o += n
+    qddr = w[o:o + n]; o += n
+    a = w[o:o + n]; o += n
+    b = w[o:o + n]; o += n
+    c = w[o:o + n]; o += n
+    Y = matrix(w[o:], n, n_p); o += n * n_p
+    grad = w[o:o + n_p]; o += n_p
+    e = w[o:o + 6]; o += 6
+    yv = w[o:o + 6]; o += 6
+    saved = w[o:o + n_p + 1]; o += n_p + 1
+    tau_force = w[o:o + n]; o += n
+    xd = w[o:o + 6]; o += 6
+    xdd = w[o:o + 6]; o += 6
+    jdqd = w[o:o + 6]; o += 6
+    rwork = w[o:]
+    surface = PlaneSurface(model)
+    k = int(phase[ph.P_K])
+    rb.tool_pose(robot, kin, y, x_meas)
+    lam_hat = rb.force_from_disturbance(robot, surface, kin, y, controller.p_obs, z_hat, rwork)
+    code = int(phase[ph.P_CODE])
+    lam_contact = lam_hat - (phase[ph.P_BASE] if settings[ph.S_SUBTRACT] > 0.0 else 0.0)
+    last = slide.shape[0] - 1
+    # 1. events (as the planar machine, `phased.phased_control`)
+    if code == ph.APPROACH or code == ph.TOUCH:
+        contact = ph.touch_signal(phase, settings, lam_hat, _plane_height(model, x_meas), k, T,
+                                  code == ph.APPROACH)
+        if code == ph.APPROACH and contact:
+            phase[ph.P_ABOVE] = 1.0
+            phase[ph.P_CONFIRMED] = 0.0
+            ph.begin(phase, ph.TOUCH, k)
+            code = ph.TOUCH
+        elif code == ph.TOUCH and phase[ph.P_CONFIRMED] == 0.0:
+            if contact:
+                phase[ph.P_ABOVE] += 1.0
+            else:
+                phase[ph.P_ABOVE] = 0.0
+                phase[ph.P_DA] = phase[ph.P_D]
+                phase[ph.P_TA] = k
+                phase[ph.P_CODE] = ph.APPROACH
+                code = ph.APPROACH
+        if code == ph.TOUCH and phase[ph.P_CONFIRMED] == 0.0 and \
+                phase[ph.P_ABOVE] >= settings[ph.S_SAMPLES]:
+            phase[ph.P_CONFIRMED] = 1.0
+            if settings[ph.S_CORRECT] > 0.0:  # the plane is where the tool touched it
+                height = _plane_height(model, x_meas)
+                phase[ph.P_D] -= height  # the approach reference unmoved
+                phase[ph.P_DA] -= height
+                model[3] = -(model[0] * x_meas[0] + model[1] * x_meas[1] + model[2] * x_meas[2])
+        if code == ph.TOUCH and phase[ph.P_CONFIRMED] > 0.0 and \
+                (k - phase[ph.P_START]) * T >= settings[ph.S_SETTLE_TIME]:
+            phase[ph.P_LAM0] = lam_contact
+            state[n_p] = 0.0
+            ph.begin(phase, ph.PRESS, k)
+            code = ph.PRESS
+    elif code == ph.PRESS:
+        if (k - phase[ph.P_START]) * T >= settings[ph.S_PRESS_TIME]:
+            ph.begin(phase, ph.SLIDE, k)
+            code = ph.SLIDE
+    elif code == ph.SLIDE:
+        if k - phase[ph.P_START] >= last:
+            phase[ph.P_LAM0] = slide[last, F_LAM]
+            phase[ph.P_STAGE] = 0.0
+            ph.begin(phase, ph.LEAVE, k)
+            code = ph.LEAVE
+    if code == ph.LEAVE and phase[ph.P_STAGE] == 0.0 and \
+            (k - phase[ph.P_START]) * T >= settings[ph.S_LEAVE_TIME]:
+        phase[ph.P_STAGE] = 1.0
+        phase[ph.P_D0] = _plane_height(model, x_meas)
+        phase[ph.P_T0] = k
+    # 2. the reference: height d and its rates, slide row, force
+    row = 0 if phase[ph.P_SWITCH + ph.SLIDE] < 0.0 else last
+    moving = False  # the slide's rates apply (its row advances)
+    d = 0.0
+    dd = 0.0
+    ddd = 0.0
+    lam_des = 0.0
+    force_loop = False
+    if code == ph.APPROACH or (code == ph.TOUCH and settings[ph.S_TOUCH_PUSH] > 0.0):
+        travel, v, acc = ph.ramped_travel((k - phase[ph.P_TA]) * T, settings[ph.S_SPEED],
+                                          settings[ph.S_RAMP_TIME])
+        d = phase[ph.P_DA] - travel
+        dd = -v
+        ddd = -acc
+        if d < -settings[ph.S_DEPTH]:  # no surface found: hold at the deepest point
+            d = -settings[ph.S_DEPTH]
+            dd = 0.0
+            ddd = 0.0
+        phase[ph.P_D] = d
+    elif code == ph.TOUCH:
+        d = phase[ph.P_D]
+    elif code == ph.PRESS:
+        S, _, _ = ph.smoothstep((k - phase[ph.P_START]) * T / settings[ph.S_PRESS_TIME])
+        lam0 = phase[ph.P_LAM0]
+        lam_des = lam0 + (slide[0, F_LAM] - lam0) * S
+        force_loop = True
+    elif code == ph.SLIDE:
+        row = int(k - phase[ph.P_START])
+        moving = True
+        lam_des = slide[row, F_LAM]
+        force_loop = True
+    elif code == ph.LEAVE and phase[ph.P_STAGE] == 0.0:
+        S, _, _ = ph.smoothstep((k - phase[ph.P_START]) * T / settings[ph.S_LEAVE_TIME])
+        lam_des = phase[ph.P_LAM0] * (1.0 - S)
+        force_loop = True
+    else:  # the retreat (a quintic rise, as the planar machine), then done
+        height = settings[ph.S_RETREAT_HEIGHT]
+        duration = 1.875 * height / settings[ph.S_RETREAT_SPEED]
+        S, dS, ddS = ph.smoothstep((k - phase[ph.P_T0]) * T / duration)
+        d = phase[ph.P_D0] + height * S
+        dd = height * dS / duration
+        ddd = height * ddS / (duration * duration)
+        if code == ph.LEAVE and (k - phase[ph.P_T0]) * T >= duration:
+            ph.begin(phase, ph.DONE, k)
+            code = ph.DONE
+    foot = _plane_height(model, settings[S_FOOT:S_FOOT + 3])
+    for i in range(3):
+        p_des[i] = settings[S_FOOT + i] + (d - foot) * model[i] + slide[row, i]
+        xd[i] = dd * model[i] + (slide[row, 3 + i] if moving else 0.0)
+        xdd[i] = ddd * model[i] + (slide[row, 6 + i] if moving else 0.0)
+        xd[3 + i] = 0.0  # the rotation held
+        xdd[3 + i] = 0.0
+    q_warm = phase[ph.P_QW:ph.P_QW + n]
+    winv = controller.ik[n:2 * n]
+    ok, _ = _ik_iterate(robot, p_des, controller.rot, q_warm, controller.ik[0:n], winv,
+                        settings[S_DAMPING2], int(settings[S_ITERATIONS]), x_ik, J, G, e, yv,
+                        null)
+    if not ok:
+        phase[ph.P_QW + 2 * n] += 1.0
+    # qd_des = J# xd, qdd_des = J# (xdd - Jdot qd_des), J# = W^-1 J^T (J W^-1 J^T)^-1 the
+    # IK's metric's pseudo-inverse (the posture's own rate, second order in the step, left
+    # out): analytic rates, so that a jump of the position reference (the press's start,
+    # the retreat's) makes no velocity spike
+    kin_des = rb.at(robot, q_warm)
+    rb.jacobian(robot, kin_des, q_warm, J)
+    _weighted_gram(J, winv, n, settings[S_DAMPING2], G)
+    cholesky_in_place(G)
+    cholesky_solve(G, xd, yv)
+    for j in range(n):
+        acc = 0.0
+        for i in range(6):
+            acc += J[i, j] * yv[i]
+        qdr[j] = winv[j] * acc
+        qr[j] = q_warm[j]
+    rb.jacobian_dot_qd(robot, kin_des, q_warm, qdr, jdqd)
+    for i in range(6):
+        e[i] = xdd[i] - jdqd[i]
+    cholesky_solve(G, e, yv)
+    for j in range(n):
+        acc = 0.0
+        for i in range(6):
+            acc += J[i, j] * yv[i]
+        qddr[j] = winv[j] * acc
+    rb.at(robot, y)  # the shared kinematics back at the measured angles
+    # 3. the torque (as the planar machine)
+    if force_loop:
+        adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
+                                lam_contact, qr, qdr, qddr, lam_des, T, tau)
+    else:
+        blend = 1.0
+        if code == ph.LEAVE or code == ph.DONE:
+            blend, _, _ = ph.smoothstep((k - phase[ph.P_T0]) * T / settings[ph.S_BLEND_TIME])
+        if blend < 1.0:
+            for i in range(n_p + 1):
+                saved[i] = state[i]
+            adaptive_hybrid_control(params, state, work, robot, surface, kin, y, qd_hat,
+                                    lam_contact, qr, qdr, qddr, 0.0, T, tau_force)
+            for i in range(n_p + 1):
+                state[i] = saved[i]
+        free_space_control(params, state, robot, kin, y, qd_hat, qr, qdr, qddr, T, a, b, c,
+                           Y, grad, tau)
+        if blend < 1.0:
+            for i in range(n):
+                tau[i] = blend * tau[i] + (1.0 - blend) * tau_force[i]
+    if k < trace.shape[0]:
+        row_out = trace[k]
+        row_out[ph.T_LAM_DES] = lam_des
+        row_out[ph.T_HEIGHT] = d if not force_loop else 0.0
+        row_out[ph.T_S] = row
+        row_out[ph.T_CODE] = code
+        detecting = code == ph.APPROACH or code == ph.TOUCH
+        row_out[ph.T_SIGNAL] = phase[ph.P_SIGNAL] if detecting else 0.0
+        row_out[ph.T_ACCEL] = phase[ph.P_ACCEL] if detecting else 0.0
+        for j in range(n):
+            row_out[ph.T_Q + j] = qr[j]
+    phase[ph.P_K] = k + 1.0

@@ -1,9 +1,12 @@
 """The targets of a task of phases on a465-approach-line (docs/tasks.md): touch detection
 over approach speeds 1-5 cm/s and surface stiffness 1e4-1e6 N/m, ideal and paper-realistic
 sensing, then the full task at 2 cm/s on 1e5 N/m with and without a 5 mm / 2 deg surface
-error and on a plant with unmodelled drives.
+error and on a plant with unmodelled drives; then panda-approach-wipe (the arm in 3-D on
+its table) ideal, with the table 5 mm off its nominal height (both ways) and on a plant
+with unmodelled drives (--panda: that part only).
 
     PYTHONPATH=src python benchmarks/phases_targets.py [--out benchmarks/phases_targets.json]
+    PYTHONPATH=src python benchmarks/phases_targets.py --panda
 """
 
 from __future__ import annotations
@@ -55,6 +58,34 @@ def unmodelled_drives(sc):
         sc.plant.unmodelled, armature=[0.05, 0.05, 0.01], damping=[0.5, 0.5, 0.1])))
 
 
+def panda_drives(sc):
+    """The Panda's unmodelled drives, as panda-table-circle-drives: armature 0.1 kg m^2
+    and viscous damping 1 N m s/rad per joint, in the plant only."""
+    return dc.replace(sc, plant=dc.replace(sc.plant, unmodelled=dc.replace(
+        sc.plant.unmodelled, armature=0.1, damping=1.0)))
+
+
+def plane_offset(sc, offset):
+    return dc.replace(sc, surface=dc.replace(sc.surface, offset_error=offset))
+
+
+def panda_tasks():
+    """{name: figures} of panda-approach-wipe, ideal, with the table off by +-5 mm and on
+    the plant with unmodelled drives."""
+    base = scenarios.load("panda-approach-wipe")
+    out = {}
+    for name, sc in (("ideal", base), ("table 5 mm higher", plane_offset(base, 0.005)),
+                     ("table 5 mm lower", plane_offset(base, -0.005)),
+                     ("unmodelled drives", panda_drives(base)),
+                     ("unmodelled drives + table 5 mm lower",
+                      panda_drives(plane_offset(base, -0.005)))):
+        f = figures(sc)
+        out[name] = f
+        print("panda-approach-wipe", name,
+              {k: (round(v, 3) if isinstance(v, float) else v) for k, v in f.items()}, flush=True)
+    return out
+
+
 def figures(sc):
     r = simulate(sc)
     f = phase_figures(r)
@@ -66,7 +97,14 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default=None)
     parser.add_argument("--quick", action="store_true", help="only the full tasks")
+    parser.add_argument("--panda", action="store_true", help="only panda-approach-wipe")
     args = parser.parse_args()
+    if args.panda:
+        out = {"panda-approach-wipe": panda_tasks()}
+        if args.out:
+            with open(args.out, "w") as fh:
+                json.dump(out, fh, indent=1)
+        return
     base = scenarios.load("a465-approach-line")
     out = {"detection": {}, "task": {}}
     if not args.quick:
@@ -87,6 +125,7 @@ def main():
         out["task"][name] = f
         print(name, {k: (round(v, 3) if isinstance(v, float) else v) for k, v in f.items()},
               flush=True)
+    out["panda-approach-wipe"] = panda_tasks()
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(out, fh, indent=1)

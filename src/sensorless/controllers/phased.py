@@ -17,7 +17,8 @@ The controller does not use the loop's references nor the loop's surface: the lo
 surface is the plant's (the real one, which may differ from the model by
 `surface.offset_error` / `surface.tilt_error_deg`), and lam_hat is recovered here from the
 observer's z_hat with the model surface (eq. 25), so that nothing of the real surface's
-geometry reaches the controller. Planar arms with n = 3 (a square task Jacobian) only.
+geometry reaches the controller. Planar arms with n = 3 (a square task Jacobian) here;
+arms in 3-D on a plane in `phased_spatial`.
 """
 
 from __future__ import annotations
@@ -212,6 +213,10 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         """The Result with the phase column and the on-line references from the trace."""
         import dataclasses
 
+        from .phased_spatial import PhasedSpatial, annotate as annotate_spatial
+
+        if isinstance(bundle, PhasedSpatial):
+            return annotate_spatial(result, bundle)
         codes, lam_des, height, q_des = ph.annotate(bundle.trace, len(result.t))
         return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=q_des)
 

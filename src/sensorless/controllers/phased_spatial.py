@@ -95,10 +95,24 @@ def build_spatial(config, prep):
     p_obs = _observer_model_schedule(prep)[0].copy()
     return PhasedSpatial(hybrid.params, hybrid.state, hybrid.work,
                          model.kernel_params().copy(), settings, slide, phase,
-                         np.zeros((len(prep.t), ph.trace_width(n))), p_obs,
+                         np.zeros((len(prep.t), ph.trace_width(n) + 3)), p_obs,
                          np.zeros(scratch_size(n, n_p, td, ps)),
                          np.ascontiguousarray(R[0].reshape(9)),
                          np.concatenate([q_centre, 1.0 / weight]))
+
+
+def annotate(result, bundle):
+    """The Result with the phase column and the on-line references from the trace: q_des,
+    lam_des and the tool point's reference (x_des, y_des, z_des; the rotation is the task's
+    held one, as the loop's own)."""
+    import dataclasses
+
+    n = np.shape(result.q)[1]
+    codes, lam_des, _, columns = ph.annotate(bundle.trace, len(result.t))
+    p_des = columns[:, n:n + 3]
+    return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=columns[:, :n],
+                               x_des=p_des[:, 0].copy(), y_des=p_des[:, 1].copy(),
+                               z_des=p_des[:, 2].copy())
 
 
 def _planar_settings(config, settings):
@@ -382,4 +396,6 @@ def phased_spatial_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         row_out[ph.T_ACCEL] = phase[ph.P_ACCEL] if detecting else 0.0
         for j in range(n):
             row_out[ph.T_Q + j] = qr[j]
+        for i in range(3):  # after q_des: the on-line tool point's reference
+            row_out[ph.T_Q + n + i] = p_des[i]
     phase[ph.P_K] = k + 1.0

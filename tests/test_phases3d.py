@@ -81,6 +81,13 @@ def test_orientation_held_and_wipe_length(ideal):
     assert np.max(np.abs(R[:, 2, 2] + 1.0)) <= 1e-4
     y = np.asarray(ideal.y)[slide]
     assert abs((y.max() - y.min()) - 0.10) <= 1e-3
+    # the Result's tool-point reference is the on-line one: 3 cm above the table at the
+    # start (the IK's converged pose, to 1e-9 m), and the tool within 1 mm of it over the
+    # slide (the tracking error; the loop's precomputed path would be off by the wipe)
+    assert abs(float(ideal.z_des[0]) - (0.2 + BASE.controller.start_height)) <= 1e-9
+    tip = np.sqrt((np.asarray(ideal.x) - ideal.x_des) ** 2 + (np.asarray(ideal.y) - ideal.y_des) ** 2
+                  + (np.asarray(ideal.z) - ideal.z_des) ** 2)
+    assert np.max(tip[slide]) <= 1e-3
 
 
 @pytest.mark.slow

@@ -147,3 +147,10 @@ def test_refusals():
             "panda-table-circle").controller))
     with pytest.raises(ConfigError, match="surface.offset_error"):
         dc.replace(BASE.surface, offset_error=0.2)
+    # on an arm in 3-D the phases run on a plane only: a sphere is refused in one line,
+    # before any loop is compiled
+    sphere = scenarios.load("ur5-sphere-arc")
+    sphere = dc.replace(sphere, controller=BASE.controller,
+                        plant=dc.replace(sphere.plant, contact=BASE.plant.contact))
+    with pytest.raises(ConfigError, match="surface.kind.*allowed: 'plane'"):
+        simulate(sphere)

@@ -1,5 +1,6 @@
 """The figures of docs/tasks.md: a465-approach-line, ideal and with a 5 mm / 2 deg surface
-error, the whole run and the touch zoomed in.
+error, and panda-approach-wipe, ideal and with the table 5 mm lower; the whole run and the
+touch zoomed in.
 
     PYTHONPATH=src python docs/tasks_figures.py
 """
@@ -19,7 +20,10 @@ OUT = Path(__file__).parent / "img"
 base = scenarios.load("a465-approach-line")
 error = dc.replace(base, surface=dc.replace(base.surface, offset_error=0.005,
                                             tilt_error_deg=2.0, error_pivot=0.35))
-for name, sc in (("a465-approach-line", base), ("a465-approach-line-surface-error", error)):
+panda = scenarios.load("panda-approach-wipe")
+lower = dc.replace(panda, surface=dc.replace(panda.surface, offset_error=-0.005))
+for name, sc in (("a465-approach-line", base), ("a465-approach-line-surface-error", error),
+                 ("panda-approach-wipe", panda), ("panda-approach-wipe-table-lower", lower)):
     r = simulate(sc)
     fig = figure_phases(r)
     fig.savefig(OUT / f"tasks-{name}.png", dpi=120)

@@ -17,7 +17,8 @@ The controller does not use the loop's references nor the loop's surface: the lo
 surface is the plant's (the real one, which may differ from the model by
 `surface.offset_error` / `surface.tilt_error_deg`), and lam_hat is recovered here from the
 observer's z_hat with the model surface (eq. 25), so that nothing of the real surface's
-geometry reaches the controller. Planar arms with n = 3 (a square task Jacobian) only.
+geometry reaches the controller. Planar arms with n = 3 (a square task Jacobian) here;
+arms in 3-D on a plane in `phased_spatial`.
 """
 
 from __future__ import annotations
@@ -111,9 +112,12 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     def initial_configuration(self, prep) -> np.ndarray:
         """q(0): at rest `start_height` above the model surface, over the slide's start."""
         robot, model = prep.robot, _model_surface(prep)
-        if getattr(robot, "spatial", False) or robot.n != 3:
+        if getattr(robot, "spatial", False):  # an arm in 3-D on a plane
+            from .phased_spatial import initial_configuration
+            return initial_configuration(self, prep)
+        if robot.n != 3:
             raise IncompatibleError("controller.kind", self.kind,
-                                    "allowed on planar 3-joint arms (a square task Jacobian)")
+                                    "allowed on planar 3-joint arms (a square task Jacobian) and arms in 3-D")
         traj = prep.scenario.trajectory
         s0 = float(traj.arc_length(np.array([0.0]))[0][0])
         px, py = model.point(s0)
@@ -132,6 +136,9 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                                     "phased-hybrid runs on the builtin plant only (allowed: "
                                     "'builtin'); the MuJoCo plant drives a per-step "
                                     "controller built without the prepared scenario")
+        if getattr(robot, "spatial", False):
+            from .phased_spatial import build_spatial
+            return build_spatial(self, prep)
         model = _model_surface(prep)
         self._check_accel_threshold(sc, robot)
         hybrid = build_hybrid(self, robot, prep.p_believed.copy(), 1)
@@ -206,6 +213,10 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         """The Result with the phase column and the on-line references from the trace."""
         import dataclasses
 
+        from .phased_spatial import PhasedSpatial, annotate as annotate_spatial
+
+        if isinstance(bundle, PhasedSpatial):
+            return annotate_spatial(result, bundle)
         codes, lam_des, height, q_des = ph.annotate(bundle.trace, len(result.t))
         return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=q_des)
 

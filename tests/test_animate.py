@@ -129,7 +129,7 @@ def test_plot_command_redraws_a_compare_folder(saved_run, tmp_path):
 
     result, _ = saved_run
     rows = [compare.run_one(result.scenario, compare.Combination(e, compare.PAPER_CONTROLLER),
-                            lambda s: result) for e in ("gpi-k2", "momentum")]
+                            lambda s, **_: result) for e in ("gpi-k2", "momentum")]
     compare.write_outputs(rows, result.scenario, tmp_path)
     figures = plots.folder_figures(tmp_path)
     assert sorted(figures) == ["force_estimation", "force_tracking"]

@@ -319,7 +319,7 @@ def test_adaptive_observer_model_needs_an_adaptive_controller():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", list(controllers.REGISTRY))
+@pytest.mark.parametrize("kind", controllers.task_free())
 def test_each_controller_holds_the_paper_scenario_in_contact(kind):
     """paper-fig2-3 with GPI k = 2 at the controller's default gains: the whole run completes,
     the tool presses throughout, and force and motion are tracked."""

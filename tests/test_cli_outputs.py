@@ -121,7 +121,7 @@ def test_version_and_help(capsys):
     text = capsys.readouterr().out
     from sensorless import compare, controllers
 
-    for name in [*compare.estimators(), *controllers.REGISTRY]:
+    for name in [*compare.estimators(), *controllers.task_free()]:
         assert name in text
 
 

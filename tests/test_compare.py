@@ -41,7 +41,7 @@ def test_default_matrix_is_every_estimator_and_every_controller_once():
     assert sorted(with_paper) == sorted(default_estimators)
     # every controller kind, at equal gains and tuned
     assert sorted(with_gpi) == sorted(compare.controller_rows())
-    assert set(controllers.REGISTRY) <= set(with_gpi)
+    assert set(controllers.task_free()) <= set(with_gpi)
     assert {c + "@tuned" for c in ("pd-pi", "sliding-mode", "adaptive-hybrid")} <= set(with_gpi)
     assert {"momentum@tuned", "high-gain@tuned", "gpi-k2@tuned"} <= set(with_paper)
     assert len(combos) == len(set(combos)) == len(default_estimators) + len(with_gpi) - 1

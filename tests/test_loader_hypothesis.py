@@ -249,12 +249,18 @@ def test_prepare_only_raises_config_error_on_well_typed_scenarios(changes, name)
         loads_or_config_error(prepare, scenario)
 
 
+# fields whose default is a word ("never", "auto") standing for a number not given
+NUMBER_OR_WORD = {"plant.parameter_change.time", "faults.surface_vanishes", "faults.push_time",
+                  "faults.glitch_time", "faults.freeze_time", "supervisor.contact_loss",
+                  "supervisor.frozen_angle"}
+
+
 @pytest.mark.parametrize("key", sorted(LEAVES))
 def test_every_leaf_rejects_a_wrong_type_by_its_dotted_name(key):
     """Deterministic companion: each field, given a value of the wrong kind, is named."""
     default = LEAVES[key]
     wrong = {"str": 1.5, "float": "x", "int": "x", "list": "x"}
-    if key == "plant.parameter_change.time":  # "never" or a number of seconds
+    if key in NUMBER_OR_WORD:  # a number, or a word for "off"/"automatic": "x" is wrong
         default = 0.0
     kind = ("str" if isinstance(default, str) else "list" if isinstance(default, list)
             else "int" if isinstance(default, int) else "float")

@@ -287,7 +287,7 @@ def test_compare_outputs_of_the_groove_draw_and_name_each_constraint(runs, tmp_p
 
     result, _ = runs["panda-groove"]
     rows = [compare.run_one(result.scenario, compare.Combination(e, compare.PAPER_CONTROLLER),
-                            lambda s: result) for e in ("gpi-k2", "momentum")]
+                            lambda s, **_: result) for e in ("gpi-k2", "momentum")]
     compare.write_outputs(rows, result.scenario, tmp_path)
     text = (tmp_path / "comparison.md").read_text()
     assert "orientation error deg" in text and "abs(ϕ error)" not in text

@@ -71,7 +71,7 @@ TWO_LINK = "planar-2link-line"
 @pytest.mark.parametrize("robot", ["crs-a465", TWO_LINK])
 @pytest.mark.parametrize("observer, controller", [
     *[(kind, controllers.PAPER) for kind in observers.REGISTRY],
-    *[("gpi", kind) for kind in controllers.REGISTRY if kind != controllers.PAPER],
+    *[("gpi", kind) for kind in controllers.task_free() if kind != controllers.PAPER],
 ])
 def test_every_registered_kind_runs_through_the_loop(robot, observer, controller):
     """Conformance: every observer with the paper's controller and every controller with

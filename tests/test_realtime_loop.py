@@ -111,12 +111,15 @@ def test_non_finite_estimate_raises_divergence_and_restores(run):
 
 LIMITED = dataclasses.replace(SHORT, actuation=ActuationConfig(torque_limit=(15.0, 10.0, 0.5),
                                                                torque_step=(0.01, 0.01, 0.001)))
+# The limits bind from the first step (joint 3's 0.5 N m), and the loop diverges at 0.435 s
+# (non-finite at 3 s); the stability check refuses it, rightly. Its first 0.3 s, which
+# complete, are what these tests compare, so they run unchecked.
 
 
 def test_scenario_torque_limits_apply_to_the_returned_torque():
     """The returned torque is simulate's tau_applied (the drive model: limits and
     quantisation) bit for bit; tau_commanded is simulate's tau, which exceeds the limits."""
-    result = simulate(LIMITED)
+    result = simulate(LIMITED, check=False)
     ctrl = RealtimeController(LIMITED)
     limit = np.array(LIMITED.actuation.torque_limit)
     saturated = 0
@@ -130,7 +133,7 @@ def test_scenario_torque_limits_apply_to_the_returned_torque():
 
 
 def test_refuse_mode_raises_instead_of_clipping():
-    result = simulate(LIMITED)
+    result = simulate(LIMITED, check=False)
     ctrl = RealtimeController(LIMITED, saturation="refuse")
     over = np.flatnonzero(np.any(np.abs(result.tau) > np.array(LIMITED.actuation.torque_limit),
                                  axis=1))[0]

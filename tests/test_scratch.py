@@ -23,9 +23,12 @@ from sensorless.simulate import loop_arguments, prepare
 TWO_LINK = "planar-2link-line"
 GUARD = 64  # floats after the declared scratch, filled with a sentinel
 SENTINEL = 1.2345e300
+OWN_TASK_SCENARIO = {"phased-hybrid": "a465-approach-line"}  # kinds that plan their own task
 
 
 def _scenario(robot, observer, controller):
+    if controllers.REGISTRY[controller].OWN_TASK:  # its own task: the A465's scenario for it
+        return dataclasses.replace(scenarios.load(OWN_TASK_SCENARIO[controller]), duration=0.05)
     sc = scenarios.load(TWO_LINK if robot == TWO_LINK else "paper-fig2-3")
     per_joint = {}
     if controller == "sliding-mode" and robot == TWO_LINK:
@@ -54,7 +57,7 @@ def _declared(args, n_params):
 @pytest.mark.parametrize("robot", ["crs-a465", TWO_LINK])
 @pytest.mark.parametrize("observer, controller", [
     *[(kind, controllers.PAPER) for kind in observers.REGISTRY],
-    *[("gpi", kind) for kind in controllers.REGISTRY if kind != controllers.PAPER],
+    *[("gpi", kind) for kind in controllers.task_free() if kind != controllers.PAPER],
 ])
 def test_declared_scratch_is_what_the_kernels_use(robot, observer, controller):
     """With every scratch array cut to exactly its declared size, inside a larger buffer
@@ -83,6 +86,15 @@ def test_declared_scratch_is_what_the_kernels_use(robot, observer, controller):
     assert np.array_equal(args.logs.q, reference.logs.q)
     assert np.array_equal(args.logs.lam_hat, reference.logs.lam_hat)
     assert np.array_equal(args.logs.tau, reference.logs.tau)
+
+
+@pytest.mark.parametrize("controller", [kind for kind, cls in controllers.REGISTRY.items()
+                                        if cls.OWN_TASK])
+def test_declared_scratch_of_a_kind_with_its_own_task(controller):
+    """As above, for a controller that plans its own task, on the A465 scenario written for
+    it (its first 0.05 s: the approach in free space)."""
+    assert controller in OWN_TASK_SCENARIO  # a new such kind names its scenario here
+    test_declared_scratch_is_what_the_kernels_use("crs-a465", "gpi", controller)
 
 
 def test_a_builder_that_allocates_less_than_its_kernels_declare_is_refused(monkeypatch):

@@ -111,7 +111,7 @@ def _register_kinds():
             if name not in ESTIMATORS:
                 add_estimator(name, {**ESTIMATORS[base].settings, "model": "identified"},
                               f"{ESTIMATORS[base].label} + identification")
-    for kind in controllers.REGISTRY:
+    for kind in controllers.task_free():  # a kind with its own task runs only its scenarios
         if kind not in CONTROLLERS:
             add_controller(kind, {"kind": kind})
 
@@ -428,7 +428,8 @@ def _settings(config) -> dict:
 
 
 def run_one(base, combination: Combination, simulate) -> Row:
-    """Run one combination; a ConfigError (e.g. an incompatible pair) becomes a 'not run' row."""
+    """Run one combination; a ConfigError (e.g. an incompatible pair) becomes a 'not run' row.
+    simulate is called as simulate(scenario, check=False): a diverging combination is a row."""
     empty = np.zeros(0)
     start = time.perf_counter()
     settings = ({}, {})

@@ -34,6 +34,10 @@ class ControllerConfig(KindConfig):
     LABEL = "controller"
     ADAPTS = False
     CONSTRAINTS = 1  # the most constraints (m) its kernel is written for (own class only)
+    # True: the kind plans its own task (a start off the surface, phases) and runs only on
+    # scenarios written for it; the comparison's rows and the conformance runs on the
+    # paper's task (`task_free`) leave it out
+    OWN_TASK = False
 
     kind: str = "adaptive-hybrid"
 
@@ -61,6 +65,13 @@ from . import adaptive_hybrid  # noqa: E402  (imported above; named here for its
 PAPER = "adaptive-hybrid"  # the paper's controller (eqs. 28-32)
 REGISTRY = CONFIGS["controller"]  # name -> config class (its LABEL, ADAPTS, build)
 
+
+def task_free() -> list:
+    """The registered controller kinds that run any scenario's task (not OWN_TASK): those the
+    comparison and the conformance tests run on the paper's task."""
+    return [kind for kind, cls in REGISTRY.items() if not cls.OWN_TASK]
+
 AdaptiveHybridGains = adaptive_hybrid.AdaptiveHybridGains
 
-__all__ = ["PAPER", "REGISTRY", "ControllerConfig", "AdaptiveHybridGains", "control"]
+__all__ = ["PAPER", "REGISTRY", "ControllerConfig", "AdaptiveHybridGains", "control",
+           "task_free"]

@@ -61,6 +61,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     LABEL = "adaptive hybrid position/force with phases (approach, touch, press, slide, leave)"
     CONSTRAINTS = 1
     OWN_SURFACE_MODEL = True  # it may run on a plant whose surface differs from the model
+    OWN_TASK = True  # it starts off the surface: only scenarios written for it
 
     kind: str = "phased-hybrid"
     start_height: float = field(default=0.03, metadata={"unit": "m", "range": "1e-4 to 1 (above the model surface, along its normal)"})

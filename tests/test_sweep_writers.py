@@ -112,13 +112,18 @@ def test_repeated_hashes_are_each_stored_and_resumed(tmp_path, reference):
 
 
 def _run_until(command, out, chunks, sig):
-    """Start the CLI and send `sig` once `chunks` chunks are stored (bounded wait)."""
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """Start the CLI and send `sig` once `chunks` chunks are stored (bounded wait).
+
+    The sweep runs at the lowest priority (nice 19) and the store is polled every 2 ms:
+    its members take milliseconds, and on a busy host (the suite's other worker) a poller
+    at equal priority was descheduled long enough for the sweep to finish first."""
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: os.nice(19))
     deadline = time.monotonic() + 600
     try:
         while (len(list((out / "results").glob("chunk-*.parquet"))) < chunks
                and proc.poll() is None and time.monotonic() < deadline):
-            time.sleep(0.01)
+            time.sleep(0.002)
         proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
@@ -136,7 +141,7 @@ def test_kill_9_and_ctrl_c_resume_to_the_uninterrupted_rows(tmp_path, reference)
     code, _, _ = _run_until(command, out, 3, signal.SIGKILL)
     assert code == -signal.SIGKILL, "the sweep ended before it was killed"
     after_kill = len(pd.read_parquet(out / "results"))
-    code, _, stderr = _run_until(command, out, after_kill // 2 + 3, signal.SIGINT)
+    code, _, stderr = _run_until(command, out, after_kill // 2 + 1, signal.SIGINT)
     assert code == 130, stderr  # Ctrl-C: the finished chunks are kept
     assert stderr.startswith("sensorless: sweep interrupted") and stderr.count("\n") == 1
     stored = len(pd.read_parquet(out / "results"))

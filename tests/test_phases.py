@@ -104,6 +104,16 @@ def test_free_motion_has_no_contact_before_touch(task):
     assert np.all(task.lam[steps["done"]:] == 0.0)
 
 
+def test_the_result_references_are_the_ones_the_loop_tracked(task):
+    """x_des, y_des, phi_tool_des are the forward kinematics of the on-line q_des, so the
+    window table measures the tool against what the loop tracked: within 3 mm throughout
+    (measured 2.0 mm, at the touch's impact; the scenario's slide path, which the loop does
+    not follow in free space, was 230 mm away)."""
+    tip = np.hypot(task.x - task.x_des, task.y - task.y_des)
+    assert np.max(tip) < 3e-3
+    assert np.max(np.abs(task.phi_tool - task.phi_tool_des)) < np.radians(0.5)  # 0.19 deg
+
+
 @pytest.mark.parametrize("offset, tilt", [(0.005, 2.0), (-0.005, -2.0)])
 def test_surface_error_found_and_followed(offset, tilt):
     """With the real surface 5 mm / 2 deg off the model: the same bounds, the normal force
@@ -116,7 +126,7 @@ def test_surface_error_found_and_followed(offset, tilt):
     n_done, status, _ = closed_loop(args)
     from sensorless.simulate import _pack
     r = sc.controller.annotate(_pack(prep, args.logs, args.stats, n_done, status, -1, True),
-                               args.controller)
+                               args.controller, prep.robot)
     f = phase_figures(r)
     assert f["detection_ms"] <= 10.0 and not f["false_touch"]
     assert f["peak_force"] <= 1.5 * LAM_D

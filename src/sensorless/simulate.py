@@ -674,7 +674,7 @@ def simulate(scenario: Scenario, *, check: bool = True) -> Result:
     result = _pack(prep, args.logs, args.stats, n_done, status, joint, pose_logged=True,
                    supervisor=args.supervisor)
     annotate = getattr(scenario.controller, "annotate", None)  # a kind's own logs (phases)
-    return result if annotate is None else annotate(result, args.controller)
+    return result if annotate is None else annotate(result, args.controller, prep.robot)
 
 
 # The last few scenarios simulate() ran: their Prepared and the loop's state as the builders

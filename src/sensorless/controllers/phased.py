@@ -210,8 +210,11 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                               f"{reach:.2f} m reach, over T^2); allowed: 0 (off) or at least "
                               f"{2 * floor:.3g}")
 
-    def annotate(self, result, bundle):
-        """The Result with the phase column and the on-line references from the trace."""
+    def annotate(self, result, bundle, robot):
+        """The Result with the phase column and the on-line references from the trace:
+        q_des, lam_des and the tool pose's reference (x_des, y_des, phi_tool_des: the
+        robot's forward kinematics of q_des), so that the window table and the figures
+        measure the errors against what the loop tracked, not the scenario's slide path."""
         import dataclasses
 
         from .phased_spatial import PhasedSpatial, annotate as annotate_spatial
@@ -219,7 +222,10 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         if isinstance(bundle, PhasedSpatial):
             return annotate_spatial(result, bundle)
         codes, lam_des, height, q_des = ph.annotate(bundle.trace, len(result.t))
-        return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=q_des)
+        pose = np.array([robot.fk(q) for q in q_des]).reshape(-1, 3)
+        return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=q_des,
+                                   x_des=pose[:, 0].copy(), y_des=pose[:, 1].copy(),
+                                   phi_tool_des=pose[:, 2].copy())
 
 
 def _model_surface(prep):

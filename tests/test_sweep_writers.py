@@ -135,13 +135,22 @@ def _run_until(command, out, chunks, sig):
 
 def test_kill_9_and_ctrl_c_resume_to_the_uninterrupted_rows(tmp_path, reference):
     path, expected = reference
-    out = tmp_path / "out"
-    command = [sys.executable, "-m", "sensorless", "sweep", str(path), "--out", str(out),
-               "--chunk", "2", "--no-plot", "--quiet"]
-    code, _, _ = _run_until(command, out, 3, signal.SIGKILL)
-    assert code == -signal.SIGKILL, "the sweep ended before it was killed"
-    after_kill = len(pd.read_parquet(out / "results"))
-    code, _, stderr = _run_until(command, out, after_kill // 2 + 1, signal.SIGINT)
+    # The interrupts race the sweep's chunks (milliseconds each): an attempt in which the
+    # sweep finished before its signal could land (exit 0) says nothing and is retried in a
+    # fresh folder; any other outcome is judged (seen in full-suite runs on a quiet host)
+    code, stderr = 0, "every attempt finished before its signal"
+    for attempt in range(5):
+        out = tmp_path / f"out{attempt}"
+        command = [sys.executable, "-m", "sensorless", "sweep", str(path), "--out", str(out),
+                   "--chunk", "2", "--no-plot", "--quiet"]
+        code, _, _ = _run_until(command, out, 3, signal.SIGKILL)
+        if code == 0:
+            continue
+        assert code == -signal.SIGKILL, "the sweep ended before it was killed"
+        after_kill = len(pd.read_parquet(out / "results"))
+        code, _, stderr = _run_until(command, out, after_kill // 2 + 1, signal.SIGINT)
+        if code != 0:
+            break
     assert code == 130, stderr  # Ctrl-C: the finished chunks are kept
     assert stderr.startswith("sensorless: sweep interrupted") and stderr.count("\n") == 1
     stored = len(pd.read_parquet(out / "results"))

@@ -90,6 +90,22 @@ def test_scenario_reference_gives_every_setting_a_unit_and_a_range():
                           "or to the field's metadata"
 
 
+def test_scenario_reference_names_each_sections_other_kinds():
+    """Every `SECTION.kind` row says which kinds the section has besides its own table, as
+    the registry lists them; a section nested in another ([supervisor.action]) included."""
+    from sensorless.kinds import CONFIGS
+    text = docgen.markdown()
+    for section, kinds in CONFIGS.items():
+        rows = re.findall(rf"^\| `{re.escape(section)}\.kind` \|.*\| (.*?) \|$", text, flags=re.M)
+        for row in rows:
+            own = re.match(r'`"([^"]+)"`', row).group(1)
+            others = [k for k in kinds if k != own]
+            if others:
+                assert all(f"`{k}`" in row for k in others), f"{section}.kind: {row}"
+            else:
+                assert "(the only kind)" in row, f"{section}.kind: {row}"
+
+
 def test_readme_links_stay_inside_the_repository():
     links = re.findall(r"\]\(([^)]+)\)", README)
     local = [link for link in links if not link.startswith(("http://", "https://", "#"))]

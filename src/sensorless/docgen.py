@@ -246,7 +246,9 @@ def _facts(f, section):
     unit = unit or fallback[0] or "?"
     allowed = allowed or fallback[1] or "?"
     kinds = registries()
-    key = section.split(".")[0] if section else f.name
+    # A kind section nested in a section ([supervisor.action]) is registered under its
+    # full path; a top-level one under its first name.
+    key = (section if section in CONFIGS else section.split(".")[0]) if section else f.name
     if not section and f.name in kinds:
         allowed = ", ".join(f"`{k}`" for k in kinds[key])
         unit = "—"

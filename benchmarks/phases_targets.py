@@ -5,6 +5,11 @@ error and on a plant with unmodelled drives; then panda-approach-wipe (the arm i
 its table) ideal, with the table 5 mm off its nominal height (both ways) and on a plant
 with unmodelled drives (--panda: that part only).
 
+Two reference figures beside the targets: what the paper's controller without phases
+achieves on paper-realistic itself (the force window statistic of the phased task, from
+0.5 s on: the sensing's own bound), and the detection bound of the encoders (`bound`:
+the matched-filter signal-to-noise ratio that the first 10 ms of a contact can give).
+
     PYTHONPATH=src python benchmarks/phases_targets.py [--out benchmarks/phases_targets.json]
     PYTHONPATH=src python benchmarks/phases_targets.py --panda
 """
@@ -86,6 +91,56 @@ def panda_tasks():
     return out
 
 
+def paper_realistic_force_error(settle=0.5):
+    """max |lam - lam_d| of paper-realistic (the paper's controller, no phases: the tool
+    starts on the surface at lam_d) from `settle` s on, the window of the phased target."""
+    r = simulate(scenarios.load("paper-realistic"))
+    after = np.asarray(r.t) >= settle
+    return float(np.max(np.abs(np.asarray(r.lam)[after] - np.asarray(r.lam_des)[after])))
+
+
+def _run_with_trace(sc):
+    """(lam, the controller's per-step trace) of a phased run."""
+    from sensorless.loop import closed_loop
+    from sensorless.simulate import prepare_with_arguments, _pack
+
+    prep, args = prepare_with_arguments(sc, keep=True)
+    n_done, status, _ = closed_loop(args)
+    r = _pack(prep, args.logs, args.stats, n_done, status, -1, True)
+    return np.asarray(r.lam), args.controller.trace[:n_done].copy()
+
+
+def detection_bound(base, within_ms=10, samples=3):
+    """{grid point: signal-to-noise ratio} of the best detector the encoders allow: a
+    matched filter that knows the contact's onset and the shape of its deviation.
+
+    The deviation is the measured height's departure from free motion in the ideal run
+    (its last 20 free samples extrapolated linearly), over the plant samples that a
+    confirmation `within_ms` after the first contact can have seen (one period of delay,
+    `samples` - 1 for the confirmation); the noise is paper-realistic's white height noise
+    in free motion (the first difference of the residual over sqrt 2). A test whose false
+    alarms stay below one in a run needs about 5 (its threshold is sqrt 30 = 5.5)."""
+    from sensorless import phases as ph
+
+    lam, trace = _run_with_trace(contact(realistic(base), 1e5, 0.02))
+    first = int(np.flatnonzero(lam > 0.0)[0])
+    free = trace[300:first, ph.T_MEASURED] - trace[300:first, ph.T_HEIGHT]
+    sigma = float(np.std(np.diff(free)) / np.sqrt(2.0))
+    seen = within_ms - (samples - 1) - 1  # the last plant sample a flag in time has seen
+    out = {"noise_m": sigma}
+    for stiffness in (1e4, 1e5, 1e6):
+        for speed in (0.01, 0.02, 0.05):
+            lam, trace = _run_with_trace(contact(base, stiffness, speed))
+            c = int(np.flatnonzero(lam > 0.0)[0])
+            r = trace[:, ph.T_MEASURED] - trace[:, ph.T_HEIGHT]
+            j = np.arange(-20, 0)
+            a, b = np.polyfit(j, r[c + j], 1)
+            m = np.arange(0, seen + 1)
+            dev = r[c + m] - (a * m + b)
+            out[f"k={stiffness:g} v={speed:g}"] = float(np.sqrt(np.sum(dev ** 2)) / sigma)
+    return out
+
+
 def figures(sc):
     r = simulate(sc)
     f = phase_figures(r)
@@ -107,7 +162,13 @@ def main():
         return
     base = scenarios.load("a465-approach-line")
     out = {"detection": {}, "task": {}}
+    out["paper-realistic without phases: max |lam - lam_d| from 0.5 s"] = \
+        paper_realistic_force_error()
+    print("paper-realistic without phases", out[
+        "paper-realistic without phases: max |lam - lam_d| from 0.5 s"], flush=True)
     if not args.quick:
+        out["detection bound (SNR within 10 ms)"] = detection_bound(base)
+        print("detection bound", out["detection bound (SNR within 10 ms)"], flush=True)
         for sensing, sc in (("ideal", base), ("paper-realistic", realistic(base))):
             for stiffness in (1e4, 1e5, 1e6):
                 for speed in (0.01, 0.02, 0.05):

@@ -17,6 +17,7 @@ from sensorless import scenarios
 from sensorless.errors import ConfigError, IncompatibleError
 from sensorless.loop import closed_loop
 from sensorless.phase_metrics import phase_figures, switch_steps, torque_steps
+from sensorless import phases as ph
 from sensorless.phases import NAMES, switch_times
 from sensorless.results import Result
 from sensorless.simulate import prepare_with_arguments, simulate
@@ -180,22 +181,110 @@ def test_no_false_touch_under_realistic_sensing():
 
 @pytest.mark.slow
 def test_realistic_task():
-    """The whole task under paper-realistic conditions (lam_hat detector only, 1 N above
-    its baseline): no false touch; the detection takes longer than the 10 ms target
-    (15 ms measured: lam_hat's lag through the observer's poles; see docs/tasks.md),
-    bounded here at 30 ms; peak force (28.97 N measured) and lift-off bounds hold."""
+    """The whole task under paper-realistic conditions (the accelerometer-like test off):
+    no false touch; touch confirmed <= 10 ms after the first contact (target; measured
+    8 ms, by the height test); peak force and lift-off bounds hold; leave off the surface
+    <= 50 ms (28 ms measured) and <= 1 mm along it (target; 0.54 mm measured with the
+    tangential hold). The settled force error is the sensing's: 13.0 N measured, below the
+    16.4 N the paper's controller itself leaves on paper-realistic
+    (test_paper_realistic_bounds_the_force_error); bounded at 14 N as a regression guard."""
     f = phase_figures(simulate(realistic(BASE)))
     assert not f["false_touch"]
-    assert f["detection_ms"] <= 30.0
+    assert f["detection_ms"] <= 10.0
     assert f["peak_force"] <= 1.5 * LAM_D
     assert f["lift_off_samples"] == 0
     assert f["leave_ms"] <= 50.0
+    assert f["leave_shift_mm"] <= 1.0
+    assert f["force_error_settled"] <= 14.0
+
+
+@pytest.mark.slow
+def test_realistic_leave_needs_the_hold():
+    """Without the tangential hold the leave under paper-realistic shifts the tool along
+    the surface by more than 1 mm (2.06 mm measured: the joints' Coulomb friction, 1-2 N m,
+    over the position loop's stiffness K_d L of 200-400 N m/rad is a deadband of
+    5-7.5 mrad per joint): the hold is what meets the bound."""
+    sc = realistic(BASE)
+    f = phase_figures(simulate(dc.replace(sc, controller=dc.replace(sc.controller,
+                                                                    hold_gain=0.0))))
+    assert f["leave_shift_mm"] > 1.0
+
+
+@pytest.mark.slow
+def test_paper_realistic_bounds_the_force_error():
+    """The 1 N force target under paper-realistic sensing is bounded by the sensing: the
+    paper's own controller, without phases, started on the surface at lam_d, leaves
+    max |lam - lam_d| = 16.4 N from 0.5 s on (the phased task's window statistic) on
+    paper-realistic itself; bounded below at 10 N (so that the claim fails if the
+    sensing ever allows 1 N there)."""
+    r = simulate(scenarios.load("paper-realistic"))
+    after = r.t >= 0.5
+    assert np.max(np.abs(r.lam[after] - r.lam_des[after])) > 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stiffness, speed, bound", [
+    (1e5, 0.02, 10.0),  # the target, at the scenario's speed and stiffness (9 ms measured)
+    (1e6, 0.05, 10.0),  # the stiff fast corner (6 ms measured)
+    (1e4, 0.05, 10.0 + 4.0),  # soft: 13 ms measured, the encoders' bound (docs/tasks.md)
+    (1e4, 0.01, 10.0 + 6.0)])  # soft and slow: 15 ms measured; within 10 ms the best
+# detector the encoders allow has a signal-to-noise ratio of about 2 (docs/tasks.md)
+def test_touch_under_realistic_sensing(stiffness, speed, bound):
+    """paper-realistic's encoders: no false touch, and the touch confirmed within the
+    bound after the first contact sample (the lam_hat test alone took 15, 12, 17 and
+    34 ms at these four points)."""
+    f = phase_figures(simulate(contact(realistic(BASE), stiffness, speed)))
+    assert not f["false_touch"]
+    assert f["detection_ms"] is not None and f["detection_ms"] <= bound
+
+
+def _glr_state(sigma_floor=1e-7):
+    settings = np.zeros(ph.N_SETTINGS)
+    settings[ph.S_GLR_THRESHOLD] = 30.0
+    settings[ph.S_GLR_FLOOR] = sigma_floor
+    settings[ph.S_GLR_U:] = ph.glr_templates().ravel()
+    return np.zeros(ph.phase_size(3)), settings
+
+
+def test_glr_templates_ignore_drift_and_measure_onsets():
+    """Each template is blind to the free-motion trend (a + b t: zero output to 1e-12 of
+    a unit response) and returns the amplitude of a quadratic deviation with its onset
+    exactly (the least-squares estimate: 1 to 1e-12)."""
+    U = ph.glr_templates()
+    j = np.arange(ph.GLR_HISTORY, dtype=float) - (ph.GLR_HISTORY - 1)
+    assert np.max(np.abs(U @ np.ones_like(j))) < 1e-12
+    assert np.max(np.abs(U @ j)) < 1e-12 * ph.GLR_HISTORY
+    for i in range(ph.GLR_ONSETS):
+        m = j + i + 1
+        assert U[i] @ np.where(m > 0, m * m, 0.0) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_glr_signal_on_synthetic_heights():
+    """The height test on white noise of 4 um (paper-realistic's height noise) over a
+    drifting and slowly curving free-motion error: no flag in 20 s at the threshold of 30;
+    a force step seen as a quadratic deviation of 1 um per ms^2 (a 10 N step on about 5 kg,
+    the 1e5 N/m, 2 cm/s contact) is flagged within 8 samples of its onset, and 0.15 um per
+    ms^2 (1e4 N/m at 1 cm/s) not within 8: its 10 ms is below what the noise allows."""
+    rng = np.random.default_rng(3)
+    T, sigma = 1e-3, 4e-6
+    for amplitude, expect in ((1e-6, True), (0.15e-6, False)):
+        phase, settings = _glr_state()
+        free = 20000
+        t = np.arange(free + 8) * T
+        heights = (1e-3 + 2e-4 * t + 5e-5 * np.sin(2 * np.pi * 0.5 * t)
+                   + sigma * rng.standard_normal(t.size))
+        heights[free:] += amplitude * np.arange(1, 9) ** 2
+        flags = [ph.glr_signal(phase, settings, heights[k], k, T, k < free, k >= 250, 30.0)
+                 for k in range(t.size)]
+        assert not any(flags[:free])
+        assert any(flags[free:]) == expect
 
 
 def test_refusals():
     """Refused with one line naming the field: a surface error with a controller that
     uses the loop's surface as its model, an acceleration threshold under coarse
-    encoders' noise floor, the MuJoCo plant (not supported yet), a zero threshold."""
+    encoders' noise floor, the MuJoCo plant (not supported yet), a zero threshold, a
+    height-test threshold that free motion alone passes."""
     with pytest.raises(IncompatibleError, match="surface.offset_error"):
         simulate(dc.replace(surface_error(BASE), controller=scenarios.load(
             "paper-fig2-3").controller))
@@ -206,6 +295,8 @@ def test_refusals():
         simulate(dc.replace(BASE, plant=dc.replace(BASE.plant, engine="mujoco")))
     with pytest.raises(ConfigError, match="controller.touch_threshold"):
         dc.replace(BASE.controller, touch_threshold=0.0)
+    with pytest.raises(ConfigError, match="controller.glr_threshold"):
+        dc.replace(BASE.controller, glr_threshold=5.0)
 
 
 def test_phase_column_saved(task, tmp_path):

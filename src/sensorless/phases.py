@@ -9,7 +9,10 @@ the observer's estimates. It never reads the plant's truth. The phases, in order
               with the force loop off (full joint-space position control, same adaptation).
     touch     begins at the first contact sample (`touch_signal`: lam_hat above its
               free-motion baseline by `touch_threshold`, or the measured normal
-              acceleration above `accel_threshold`), still in position control. Confirmed
+              acceleration above `accel_threshold`; `glr_signal`: the height test, a
+              generalized likelihood ratio for the quadratic deviation a contact gives
+              the measured tool height, against the free-motion noise measured on line),
+              still in position control. Confirmed
               after `touch_samples` contact samples in a row (the model surface is then
               corrected through the measured touch point), rejected at the first sample
               without (back to approach). A confirmed touch lasts `settle_time` from its
@@ -28,7 +31,11 @@ the observer's estimates. It never reads the plant's truth. The phases, in order
               touch point, with the scenario's force profile on the slide's own clock.
     leave     lam_des ramps to 0 over `leave_time` (hybrid law), then the force loop is
               switched off and the tool retreats along the normal by `retreat_height` at
-              `retreat_speed`, from the height it measured at the switch (bumpless).
+              `retreat_speed`, from the height it measured at the switch (bumpless). From
+              leave's start the reference arc length integrates the measured tool point's
+              drift along the model line (`hold_gain`), so that the tool leaves from
+              where it was: the position loop alone would leave the joints' Coulomb
+              friction over its stiffness as a shift along the surface.
     done      position control holding the retreated pose.
 
 Surface correction (`correct_surface`): at confirmation the model surface is moved along
@@ -80,7 +87,19 @@ P_SWITCH = 20  # 6 floats: the instant each phase (by code) last began, -1: neve
 P_DA = 31  # the height the current approach segment started from, m
 P_TA = 32  # the instant it started
 P_CONFIRMED = 33  # touch: 1 once confirmed
-P_QW = 40  # n floats: the last q_des (the IK's warm start)
+P_GLR_COUNT = 34  # the height test: free-motion samples its noise levels have seen
+P_GLR_STAT = 35  # its last statistic (the largest normalised template output)
+P_HOLD_S = 36  # leave: the measured tool point's arc length at leave's start, m (held)
+P_HOLD_C = 37  # leave: the correction of the reference arc length that holds it there, m
+P_S_LEAVE = 38  # leave: the reference arc length at leave's start, m
+# the height test (`glr_signal`): a window of GLR_HISTORY samples, onsets in its last
+# GLR_ONSETS samples, a trend of order GLR_ORDER (a + b t) projected out
+GLR_HISTORY = 52
+GLR_ONSETS = 12
+GLR_ORDER = 1
+P_GLR_RING = 40  # GLR_HISTORY floats: the last residuals (measured - reference height), m
+P_GLR_VAR = P_GLR_RING + GLR_HISTORY  # GLR_ONSETS floats: each template's free-motion variance
+P_QW = P_GLR_VAR + GLR_ONSETS  # n floats: the last q_des (the IK's warm start)
 
 
 def phase_size(n: int) -> int:
@@ -111,16 +130,23 @@ S_SETTLE_TIME = 21
 S_BLEND_TIME = 22
 S_TOUCH_PUSH = 23
 S_SUBTRACT = 24
-N_SETTINGS = 25
+S_GLR_THRESHOLD = 25  # the height test's threshold on its normalised statistic; 0: off
+S_GLR_FLOOR = 26  # the floor of its templates' noise deviation, m
+S_HOLD_GAIN = 27  # leave: the gain of the tangential hold on the measured position, 1/s
+S_GLR_U = 28  # GLR_ONSETS x GLR_HISTORY: the templates, trend projected out, unit gain
+N_SETTINGS = S_GLR_U + GLR_ONSETS * GLR_HISTORY
 
 # columns of the per-step trace
-T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, the two detection signals, then q_des (n)
+T_LAM_DES = 0  # then T_HEIGHT, T_S, T_CODE, the two detection signals, the measured
+# height, the height test's statistic, then q_des (n)
 T_HEIGHT = 1
 T_S = 2
 T_CODE = 3
 T_SIGNAL = 4  # lam_hat - its baseline, N (approach and touch; 0 elsewhere)
 T_ACCEL = 5  # the measured normal acceleration, m/s^2 (approach and touch; 0 elsewhere)
-T_Q = 6
+T_MEASURED = 6  # the measured tool point's height above the model surface, m (every phase)
+T_GLR = 7  # the height test's statistic (approach and touch; 0 elsewhere)
+T_Q = 8
 
 
 def trace_width(n: int) -> int:
@@ -182,6 +208,18 @@ def task_reference(settings, model, s, sd, sdd, d, dd, ddd, x, xd, xdd):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def arc_length_of(settings, model, x):
+    """The arc length s whose reference point on the model line (`task_reference` at d = 0)
+    has the tool point x's position along that line."""
+    n_x, n_y = model[0], model[1]
+    t_x, t_y = settings[S_TANGENT], settings[S_TANGENT + 1]
+    along = n_x * t_x + n_y * t_y
+    u_x, u_y = t_x - along * n_x, t_y - along * n_y
+    return (u_x * (x[0] - settings[S_ORIGIN]) + u_y * (x[1] - settings[S_ORIGIN + 1])) / \
+        (u_x * t_x + u_y * t_y)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def joint_reference(robot, q_warm, x, xd, xdd, J, Jd, pose, dq, q_des, qd_des, qdd_des):
     """q_des by two Newton steps of the inverse kinematics from q_warm (the last instant's,
     20 um away at 2 cm/s: quadratic convergence leaves nothing), then qd_des = J^-1 xd and
@@ -240,6 +278,72 @@ def touch_signal(phase, settings, lam_hat, height, k, T, free):
     if signal > settings[S_THRESHOLD]:
         return True
     return settings[S_ACCEL_THRESHOLD] > 0.0 and accel > settings[S_ACCEL_THRESHOLD]
+
+
+def glr_templates(history: int = GLR_HISTORY, onsets: int = GLR_ONSETS,
+                  order: int = GLR_ORDER) -> np.ndarray:
+    """(onsets, history) matched filters of the height test, oldest sample first.
+
+    Row i is the template of a contact that began i + 1 samples before the newest one:
+    (t - t0)^2 for t > t0, else 0 (a force step decelerates the tool by F t^2 / 2m, its
+    normal position deviating quadratically from free motion), with its least-squares
+    part along a polynomial trend of `order` in t projected out (the free-motion tracking
+    error drifts slowly; that drift is not a contact), scaled so that row . template = 1.
+    A row's dot product with the residuals is the least-squares amplitude of that
+    deviation given an unknown trend; its square over its variance is the generalized
+    likelihood ratio of a contact at that onset (Gaussian noise)."""
+    j = np.arange(history, dtype=float) - (history - 1)  # 0 at the newest sample
+    basis = np.vander(j / history, order + 1)
+    project = np.eye(history) - basis @ np.linalg.pinv(basis)
+    rows = np.zeros((onsets, history))
+    for i in range(onsets):
+        m = j + (i + 1)
+        template = np.where(m > 0.0, m * m, 0.0)
+        u = project @ template
+        rows[i] = u / (template @ u)
+    return rows
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def glr_signal(phase, settings, residual, k, T, learn, test, threshold):
+    """Whether the measured tool height shows a contact: a generalized-likelihood-ratio
+    test for a quadratic deviation (a force step) that began in the last GLR_ONSETS
+    samples, against a linear drift of the free-motion tracking error.
+
+    residual: the measured height above the model surface less the reference height (m);
+    learn: free motion (approach), when each template's output variance is measured on
+    line (a running mean of its square, time constant 0.1 s, from the first sample on:
+    the noise level of these encoders, this arm and this controller); test: the
+    approach reference moves at its constant speed (a reference that accelerates is
+    tracked with an error the linear drift does not model). The statistic is the largest
+    one-sided (the tool above where free motion would put it) output squared over its
+    variance, floored at S_GLR_FLOOR^2; it is stored in P_GLR_STAT and compared with
+    `threshold`."""
+    H = GLR_HISTORY
+    ring = phase[P_GLR_RING:P_GLR_RING + H]
+    var = phase[P_GLR_VAR:P_GLR_VAR + GLR_ONSETS]
+    slot = k % H
+    ring[slot] = residual
+    phase[P_GLR_STAT] = 0.0
+    if k < H - 1:
+        return False
+    count = phase[P_GLR_COUNT]
+    floor2 = settings[S_GLR_FLOOR] * settings[S_GLR_FLOOR]
+    stat = 0.0
+    gain = max(1.0 / (count + 1.0), min(1.0, T / 0.1))
+    for i in range(GLR_ONSETS):
+        row = S_GLR_U + i * H
+        z = 0.0
+        for j in range(H):  # row j is the sample H - 1 - j before the newest
+            z += settings[row + j] * ring[(slot + 1 + j) % H]
+        if test and count > 0.0 and z > 0.0:
+            stat = max(stat, z * z / max(var[i], floor2))
+        if learn:
+            var[i] += gain * (z * z - var[i])
+    if learn:
+        phase[P_GLR_COUNT] = count + 1.0
+    phase[P_GLR_STAT] = stat
+    return stat > threshold
 
 
 @njit(cache=True, error_model="numpy", inline="always")

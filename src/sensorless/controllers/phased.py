@@ -71,6 +71,8 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     touch_samples: int = field(default=3, metadata={"unit": "samples", "range": "1 to 1000 (contact samples in a row that confirm a touch)"})
     baseline_time: float = field(default=0.05, metadata={"unit": "s", "range": "1e-3 to 10 (time constant of lam_hat's free-motion baseline)"})
     accel_threshold: float = field(default=0.0, metadata={"unit": "m/s^2", "range": "0 (off) or >= twice the encoders' noise floor, at most 1e4"})
+    glr_threshold: float = field(default=30.0, metadata={"unit": "—", "range": "0 (off) or 10 to 1e4 (the height test's likelihood ratio, in units of its free-motion variance)"})
+    glr_floor: float = field(default=1e-7, metadata={"unit": "m", "range": "1e-9 to 1e-3 (the floor of the height test's noise deviation)"})
     detect_after: float = field(default=0.25, metadata={"unit": "s", "range": "0 to 100 (detection armed after it)"})
     settle_time: float = field(default=0.1, metadata={"unit": "s", "range": "0 to 10 (touch to press)"})
     blend_time: float = field(default=0.02, metadata={"unit": "s", "range": "1e-3 to 10 (the force loop's fade-out in leave)"})
@@ -80,6 +82,7 @@ class PhasedHybridConfig(AdaptiveHybridGains):
     leave_time: float = field(default=0.02, metadata={"unit": "s", "range": "1e-3 to 100 (force ramp down)"})
     retreat_height: float = field(default=0.03, metadata={"unit": "m", "range": "1e-4 to 1"})
     retreat_speed: float = field(default=0.05, metadata={"unit": "m/s", "range": "1e-4 to 1 (peak speed of the retreat)"})
+    hold_gain: float = field(default=30.0, metadata={"unit": "1/s", "range": "0 (off) to 100 (leave: the tangential reference corrected so that the measured tool point stays where leave began)"})
     ramp_time: float = field(default=0.05, metadata={"unit": "s", "range": "1e-3 to 10 (the approach's speed ramp)"})
     correct_surface: bool = field(default=True, metadata={"unit": "—", "range": "true or false (the model corrected from the touch and the slide)"})
     fit_span: float = field(default=0.005, metadata={"unit": "m", "range": "1e-4 to 1 (tangential span before the line fit corrects the model)"})
@@ -93,12 +96,17 @@ class PhasedHybridConfig(AdaptiveHybridGains):
                                 ("ramp_time", 1e-3, 10.0), ("fit_span", 1e-4, 1.0),
                                 ("baseline_time", 1e-3, 10.0), ("accel_threshold", 0.0, 1e4),
                                 ("detect_after", 0.0, 100.0), ("settle_time", 0.0, 10.0),
-                                ("blend_time", 1e-3, 10.0)):
+                                ("blend_time", 1e-3, 10.0), ("glr_threshold", 0.0, 1e4),
+                                ("glr_floor", 1e-9, 1e-3), ("hold_gain", 0.0, 100.0)):
             validate.number(self, name, minimum=low, maximum=high,
                             allowed=f"allowed: from {low:g} to {high:g}")
         if self.touch_threshold <= 0.0:
             raise ConfigError("controller.touch_threshold", self.touch_threshold,
                               "allowed: a positive force, N")
+        if 0.0 < self.glr_threshold < 10.0:
+            raise ConfigError("controller.glr_threshold", self.glr_threshold,
+                              "allowed: 0 (off) or from 10 to 1e4 (below 10, about 3 noise "
+                              "deviations, free motion alone passes it)")
         validate.integer(self, "touch_samples", minimum=1, maximum=1000,
                          allowed="allowed: an integer from 1 to 1000")
         for name in ("correct_surface", "touch_push", "subtract_bias"):
@@ -176,6 +184,10 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         settings[ph.S_BLEND_TIME] = self.blend_time
         settings[ph.S_TOUCH_PUSH] = 1.0 if self.touch_push else 0.0
         settings[ph.S_SUBTRACT] = 1.0 if self.subtract_bias else 0.0
+        settings[ph.S_GLR_THRESHOLD] = self.glr_threshold
+        settings[ph.S_GLR_FLOOR] = self.glr_floor
+        settings[ph.S_HOLD_GAIN] = self.hold_gain
+        settings[ph.S_GLR_U:ph.N_SETTINGS] = ph.glr_templates().ravel()
         phase = np.zeros(ph.phase_size(n))
         phase[ph.P_SWITCH:ph.P_SWITCH + len(ph.NAMES)] = -1.0
         phase[ph.P_SWITCH + ph.APPROACH] = 0.0
@@ -314,8 +326,21 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     lam_contact = lam_hat - (phase[ph.P_BASE] if settings[ph.S_SUBTRACT] > 0.0 else 0.0)
     # 1. events
     if code == ph.APPROACH or code == ph.TOUCH:
-        contact = ph.touch_signal(phase, settings, lam_hat, ph.model_height(model, x_meas), k,
-                                  T, code == ph.APPROACH)
+        height = ph.model_height(model, x_meas)
+        contact = ph.touch_signal(phase, settings, lam_hat, height, k, T, code == ph.APPROACH)
+        if settings[ph.S_GLR_THRESHOLD] > 0.0:
+            # the height test, while the approach reference moves at its constant speed
+            # (past its ramp, short of the depth limit) and in its last instant's reference
+            steady = (k - phase[ph.P_TA]) * T >= settings[ph.S_RAMP_TIME] and \
+                phase[ph.P_D] > -settings[ph.S_DEPTH]
+            armed = k * T >= settings[ph.S_DETECT_AFTER]
+            learn = steady and code == ph.APPROACH and k * T >= 0.5 * settings[ph.S_DETECT_AFTER]
+            # hysteresis: a touch begun holds while the statistic stays above half the
+            # threshold (near the threshold its noise would reject a real contact)
+            threshold = settings[ph.S_GLR_THRESHOLD] * (1.0 if code == ph.APPROACH else 0.5)
+            if ph.glr_signal(phase, settings, height - phase[ph.P_D], k, T, learn,
+                             steady and armed, threshold):
+                contact = True
         if code == ph.APPROACH and contact:  # stop the approach reference where it is
             phase[ph.P_ABOVE] = 1.0
             phase[ph.P_CONFIRMED] = 0.0
@@ -324,10 +349,11 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         elif code == ph.TOUCH and phase[ph.P_CONFIRMED] == 0.0:
             if contact:
                 phase[ph.P_ABOVE] += 1.0
-            else:  # rejected: approach again from the held point
+            else:  # rejected: approach again (from the held point, or on as it went)
                 phase[ph.P_ABOVE] = 0.0
-                phase[ph.P_DA] = phase[ph.P_D]
-                phase[ph.P_TA] = k
+                if settings[ph.S_TOUCH_PUSH] == 0.0:
+                    phase[ph.P_DA] = phase[ph.P_D]
+                    phase[ph.P_TA] = k
                 phase[ph.P_CODE] = ph.APPROACH
                 code = ph.APPROACH
         if code == ph.TOUCH and phase[ph.P_CONFIRMED] == 0.0 and \
@@ -357,6 +383,9 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         if k - phase[ph.P_START] >= slide.shape[0] - 1:
             phase[ph.P_LAM0] = slide[slide.shape[0] - 1, 3]
             phase[ph.P_STAGE] = 0.0
+            phase[ph.P_HOLD_S] = ph.arc_length_of(settings, model, x_meas)
+            phase[ph.P_HOLD_C] = 0.0
+            phase[ph.P_S_LEAVE] = phase[ph.P_S]
             ph.begin(phase, ph.LEAVE, k)
             code = ph.LEAVE
     if code == ph.LEAVE and phase[ph.P_STAGE] == 0.0 and \
@@ -373,6 +402,15 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
     ddd = 0.0
     lam_des = 0.0
     force_loop = False
+    if (code == ph.LEAVE or code == ph.DONE) and settings[ph.S_HOLD_GAIN] > 0.0:
+        # the tangential hold: the reference arc length integrates the measured tool
+        # point's drift from where leave began, so that the position loop's error along
+        # the surface (the joints' Coulomb friction over the loop's stiffness K_d L, or
+        # the release of the contact force) is wound out instead of left as a shift
+        drift = ph.arc_length_of(settings, model, x_meas) - phase[ph.P_HOLD_S]
+        phase[ph.P_HOLD_C] -= T * settings[ph.S_HOLD_GAIN] * drift
+        s_ref = phase[ph.P_S_LEAVE] + phase[ph.P_HOLD_C]
+        sd = -settings[ph.S_HOLD_GAIN] * drift
     if code == ph.APPROACH or (code == ph.TOUCH and settings[ph.S_TOUCH_PUSH] > 0.0):
         travel, v, acc = ph.ramped_travel((k - phase[ph.P_TA]) * T, settings[ph.S_SPEED],
                                           settings[ph.S_RAMP_TIME])
@@ -453,6 +491,8 @@ def phased_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
         detecting = code == ph.APPROACH or code == ph.TOUCH
         row_out[ph.T_SIGNAL] = phase[ph.P_SIGNAL] if detecting else 0.0
         row_out[ph.T_ACCEL] = phase[ph.P_ACCEL] if detecting else 0.0
+        row_out[ph.T_MEASURED] = ph.model_height(model, x_meas)
+        row_out[ph.T_GLR] = phase[ph.P_GLR_STAT] if detecting else 0.0
         for j in range(n):
             row_out[ph.T_Q + j] = qr[j]
     phase[ph.P_K] = k + 1.0

@@ -31,3 +31,50 @@ for name, sc in (("a465-approach-line", base), ("a465-approach-line-surface-erro
     fig = figure_phases(r, zoom=(touch - 0.05, touch + 0.6))
     fig.savefig(OUT / f"tasks-{name}-touch.png", dpi=120)
     print("wrote", name)
+
+
+def height_test_figure():
+    """The touch under paper-realistic sensing (1e5 N/m at 2 cm/s): the measured height's
+    residual, the height test's statistic against its threshold, and lam_hat less its
+    baseline, from the controller's own trace; the first contact (truth) marked."""
+    import sys
+
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from sensorless import phases as ph
+
+    sys.path.insert(0, str(Path(__file__).parent.parent / "benchmarks"))
+    from phases_targets import _run_with_trace, realistic
+
+    sc = realistic(base)
+    lam, trace = _run_with_trace(sc)
+    t = np.arange(len(lam)) * sc.control_period
+    first = int(np.flatnonzero(lam > 0.0)[0])
+    span = slice(first - 60, first + 25)
+    ms = (t[span] - t[first]) * 1e3
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
+    residual = trace[span, ph.T_MEASURED] - trace[span, ph.T_HEIGHT]
+    axes[0].plot(ms, (residual - residual[0]) * 1e6, lw=1)
+    axes[0].set_ylabel("height residual, um")
+    axes[1].semilogy(ms, np.maximum(trace[span, ph.T_GLR], 1e-2), lw=1, label="statistic")
+    axes[1].axhline(sc.controller.glr_threshold, color="k", ls="--", lw=0.8, label="threshold")
+    axes[1].set_ylabel("height test")
+    axes[1].legend(loc="upper left")
+    axes[2].plot(ms, trace[span, ph.T_SIGNAL], lw=1)
+    axes[2].axhline(sc.controller.touch_threshold, color="k", ls="--", lw=0.8)
+    axes[2].set_ylabel("lam_hat - baseline, N")
+    axes[2].set_xlabel("ms after the first contact sample")
+    codes = trace[span, ph.T_CODE]
+    for ax in axes:
+        ax.axvline(0.0, color="r", lw=0.8)
+        touch = ms[np.flatnonzero(codes == ph.TOUCH)]
+        if touch.size:
+            ax.axvspan(touch[0], ms[-1], color="0.9", zorder=0)
+    fig.suptitle("a465-approach-line under paper-realistic sensing: the touch")
+    fig.tight_layout()
+    fig.savefig(OUT / "tasks-height-test-realistic.png", dpi=120)
+    print("wrote the height test")
+
+
+height_test_figure()

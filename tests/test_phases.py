@@ -156,7 +156,8 @@ def test_unmodelled_drives():
     """A plant with armature and damping the model lacks (and the surface error): the
     same bounds but the settled force error, 1.07 N measured against the 1 N target (the
     observer's model lacks the drives, so lam_hat carries their torque while the slide
-    accelerates): bounded at 1.5 N here, the miss stated in docs/tasks.md."""
+    accelerates; the force integral's gain mu from 5 to 20 leaves it at 1.24-1.25 N
+    without the surface error): bounded at 1.5 N here, the miss stated in docs/tasks.md."""
     f = phase_figures(simulate(unmodelled_drives(surface_error(BASE))))
     assert f["detection_ms"] <= 10.0 and not f["false_touch"]
     assert f["peak_force"] <= 1.5 * LAM_D
@@ -226,9 +227,10 @@ def test_paper_realistic_bounds_the_force_error():
 @pytest.mark.parametrize("stiffness, speed, bound", [
     (1e5, 0.02, 10.0),  # the target, at the scenario's speed and stiffness (9 ms measured)
     (1e6, 0.05, 10.0),  # the stiff fast corner (6 ms measured)
-    (1e4, 0.05, 10.0 + 4.0),  # soft: 13 ms measured, the encoders' bound (docs/tasks.md)
+    (1e4, 0.05, 10.0 + 4.0),  # soft: 13 ms measured; a known-onset matched filter would
+    # have an SNR of 11 within 10 ms, the test must also learn the onset and the trend
     (1e4, 0.01, 10.0 + 6.0)])  # soft and slow: 15 ms measured; within 10 ms the best
-# detector the encoders allow has a signal-to-noise ratio of about 2 (docs/tasks.md)
+# detector the encoders allow has a signal-to-noise ratio of 2.2 (docs/tasks.md)
 def test_touch_under_realistic_sensing(stiffness, speed, bound):
     """paper-realistic's encoders: no false touch, and the touch confirmed within the
     bound after the first contact sample (the lam_hat test alone took 15, 12, 17 and

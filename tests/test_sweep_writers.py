@@ -111,55 +111,41 @@ def test_repeated_hashes_are_each_stored_and_resumed(tmp_path, reference):
     assert len(pd.read_parquet(out / "results")) == 40  # no member stored twice
 
 
-def _run_until(command, out, chunks, sig):
-    """Start the CLI and send `sig` once `chunks` chunks are stored (bounded wait).
+SIGNALLED = Path(__file__).with_name("sweep_signal.py")
 
-    The sweep runs at the lowest priority (nice 19) and the store is polled every 2 ms:
-    its members take milliseconds, and on a busy host (the suite's other worker) a poller
-    at equal priority was descheduled long enough for the sweep to finish first."""
-    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: os.nice(19))
-    deadline = time.monotonic() + 600
-    try:
-        while (len(list((out / "results").glob("chunk-*.parquet"))) < chunks
-               and proc.poll() is None and time.monotonic() < deadline):
-            time.sleep(0.002)
-        proc.send_signal(sig)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    return proc.returncode, stdout, stderr
+
+def _signalled(sig, chunks, path, out):
+    """`sensorless sweep` of `path` into `out` (chunks of 2) that sends itself `sig` once it
+    has stored `chunks` chunks, while the next one is in flight: (exit status, stderr).
+    From inside, so that the signal lands at the same point of the sweep on any host (an
+    outside poller raced chunks of milliseconds: in full-suite runs the sweep sometimes
+    ended before the poller's signal)."""
+    done = subprocess.run([sys.executable, str(SIGNALLED), sig, str(chunks), str(path),
+                           "--out", str(out), "--chunk", "2", "--no-plot", "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    return done.returncode, done.stderr
 
 
 def test_kill_9_and_ctrl_c_resume_to_the_uninterrupted_rows(tmp_path, reference):
     path, expected = reference
-    # The interrupts race the sweep's chunks (milliseconds each): an attempt in which the
-    # sweep finished before its signal could land (exit 0) says nothing and is retried in a
-    # fresh folder; any other outcome is judged (seen in full-suite runs on a quiet host)
-    code, stderr = 0, "every attempt finished before its signal"
-    for attempt in range(5):
-        out = tmp_path / f"out{attempt}"
-        command = [sys.executable, "-m", "sensorless", "sweep", str(path), "--out", str(out),
-                   "--chunk", "2", "--no-plot", "--quiet"]
-        code, _, _ = _run_until(command, out, 3, signal.SIGKILL)
-        if code == 0:
-            continue
-        assert code == -signal.SIGKILL, "the sweep ended before it was killed"
-        after_kill = len(pd.read_parquet(out / "results"))
-        code, _, stderr = _run_until(command, out, after_kill // 2 + 1, signal.SIGINT)
-        if code != 0:
-            break
-    assert code == 130, stderr  # Ctrl-C: the finished chunks are kept
+    out = tmp_path / "out"
+    # kill -9 with 3 chunks stored and the 4th computed but not written: exactly 6 rows
+    code, stderr = _signalled("KILL", 3, path, out)
+    assert code == -signal.SIGKILL, stderr
+    assert len(pd.read_parquet(out / "results")) == 6
+    # resumed, then Ctrl-C with 1 more chunk stored and the next in flight: the finished
+    # chunks are kept, the one in flight is not, and one line says how to continue
+    code, stderr = _signalled("INT", 1, path, out)
+    assert code == 130, stderr
     assert stderr.startswith("sensorless: sweep interrupted") and stderr.count("\n") == 1
-    stored = len(pd.read_parquet(out / "results"))
-    assert after_kill < stored < 40
+    assert len(pd.read_parquet(out / "results")) == 8
+    # the installed command resumes the rest; the summary adds up: 32 run + 8 stored, all ok
+    command = [sys.executable, "-m", "sensorless", "sweep", str(path), "--out", str(out),
+               "--chunk", "2", "--no-plot", "--quiet"]
     done = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0 and done.stderr == "", done.stderr
-    # the summary adds up: 40 members = run now + stored before, all ok
-    assert (f"40 members, {40 - stored} run" in done.stdout
-            and f"{stored} already stored; 40 ok, 0 diverged" in done.stdout), done.stdout
+    assert ("40 members, 32 run" in done.stdout
+            and "8 already stored; 40 ok, 0 diverged" in done.stdout), done.stdout
     study = load_study(path, validate=False)
     assert rows(read(out, study)).equals(expected)
     assert len(pd.read_parquet(out / "results")) == 40

@@ -94,6 +94,9 @@ def plant_parameters(robot, p_schedule, drives):
                           "the plant's joint friction cannot change during a run")
     p_plant = p_schedule.copy()
     p_plant[:, cut] = 0.0
+    # read-only like the schedule it replaces (prepare's cached arrays are): the array's
+    # flag is part of numba's type, so a writable copy compiled the whole loop again
+    p_plant.flags.writeable = p_schedule.flags.writeable
     return p_plant, dict(drives, joint_coulomb=drives["joint_coulomb"] + p_schedule[0, cut])
 
 
@@ -462,8 +465,10 @@ def _reuse(shared, key, compute):
         else:
             shared[key] = value
         return value
-    except TypeError:  # an unhashable field (a list from hand-made config): no reuse
-        return compute()
+    except TypeError:  # an unhashable field (a list from hand-made config): no reuse,
+        # but read-only all the same: the flag is part of the loop's numba type, and a
+        # writable array compiled the whole loop a second time
+        return _read_only(compute())
 
 
 def _observer_model_schedule(prep: Prepared) -> np.ndarray:

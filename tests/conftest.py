@@ -213,3 +213,97 @@ class _WarmUp:
         if not self.failed:
             shutil.rmtree(self.logs, ignore_errors=True)
         return lines
+
+
+# ---- where the suite's CPU goes: per test, CPU seconds and numba compilation ----------
+
+def _cpu_seconds() -> float:
+    """User + system CPU of this process and of the children it has waited for (a
+    test's subprocesses), s."""
+    import resource
+
+    me, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + children.ru_utime + children.ru_stime
+
+
+class _CompileClock:
+    """CPU seconds this process spends in numba compilation (outermost compiles only;
+    waiting for another process's compile of the same signature is not CPU)."""
+
+    def __init__(self):
+        self.depth, self.start, self.total = 0, 0.0, 0.0
+
+    def on_start(self, event):
+        if self.depth == 0:
+            self.start = time.process_time()
+        self.depth += 1
+
+    def on_end(self, event):
+        self.depth -= 1
+        if self.depth == 0:
+            self.total += time.process_time() - self.start
+
+
+_compile_clock = _CompileClock()
+try:
+    from numba.core import event as _numba_event
+
+    class _Listener(_numba_event.Listener):
+        def on_start(self, event):
+            _compile_clock.on_start(event)
+
+        def on_end(self, event):
+            _compile_clock.on_end(event)
+
+    _numba_event.register("numba:compile", _Listener())
+except (ImportError, AttributeError):  # an older numba without the event API: CPU only
+    pass
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    item._sensorless_cpu = (_cpu_seconds(), _compile_clock.total)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    start = getattr(item, "_sensorless_cpu", None)
+    if call.when == "teardown" and start is not None:  # setup + call + teardown, in the
+        # worker: sent to the controlling process with the report
+        report.user_properties.append(("cpu_s", _cpu_seconds() - start[0]))
+        report.user_properties.append(("compile_s", _compile_clock.total - start[1]))
+
+
+_CPU: dict = {}  # in the controlling process: {test id: (CPU s, compile s)}
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "teardown":
+        found = dict(report.user_properties)
+        if "cpu_s" in found:
+            _CPU[report.nodeid] = (found["cpu_s"], found["compile_s"])
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The 20 tests that cost the most CPU (what a quiet host's wall time is made of, where
+    --durations also counts waiting: for a core, or for another process compiling the same
+    loop); SENSORLESS_CPU_LOG=FILE writes every test's figures there (tab-separated)."""
+    if not _CPU:
+        return
+    rows = sorted(_CPU.items(), key=lambda kv: -kv[1][0])
+    total, compiled = sum(c for c, _ in _CPU.values()), sum(k for _, k in _CPU.values())
+    write = terminalreporter.write_line
+    write("")
+    write(f"CPU of the tests: {total:.0f} s over {len(_CPU)} tests, {compiled:.0f} s of it in "
+          "numba compilation (the warm-up's processes not included); the 20 costliest "
+          "(CPU s / compile s; setup of a shared fixture counts to its first test):")
+    for nodeid, (cpu, comp) in rows[:20]:
+        write(f"{cpu:8.1f} {comp:8.1f}  {nodeid}")
+    log = os.environ.get("SENSORLESS_CPU_LOG")
+    if log:
+        with open(log, "w") as out:
+            out.write("cpu_s\tcompile_s\ttest\n")
+            for nodeid, (cpu, comp) in rows:
+                out.write(f"{cpu:.3f}\t{comp:.3f}\t{nodeid}\n")

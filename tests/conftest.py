@@ -138,10 +138,16 @@ def pytest_sessionstart(session):
         sys.path.remove(str(here))
     from sensorless import _numba_cache
 
-    groups = sorted(warm.items().items(), key=lambda kv: -len(kv[1]))
+    items = warm.items()
+    done = _warm_marker(warm, items)
+    if done is not None and done[0].is_file() and done[0].read_text() == done[1]:
+        config._sensorless_warm_skipped = done[0]  # this cache holds every loop already
+        return
+    groups = sorted(items.items(), key=lambda kv: -len(kv[1]))
     workers = getattr(config.option, "numprocesses", None) or os.cpu_count() or 1
     warmup = _WarmUp([name for name, _ in groups], max(1, min(len(groups), int(workers))),
                      here / "warm.py")
+    warmup.marker = done
     config._sensorless_warmup = warmup
     if _numba_cache.COMPILES_ONCE_ACROSS_PROCESSES:
         warmup.thread.start()  # alongside the tests
@@ -149,7 +155,37 @@ def pytest_sessionstart(session):
         warmup.run()
 
 
+def _warm_marker(warm, items):
+    """(file, text) that says a completed warm-up filled this cache folder with every loop
+    of `items`: the folder is named after the kernel sources and numba's and Python's
+    versions (`sensorless._numba_cache`), and the text is a hash of what is warmed (each
+    resolved scenario, each compare row) and of tests/warm.py. None without an on-disk
+    cache. A later run with the same text skips the warm-up (its processes would only
+    import the package, build every scenario and load each loop: tens of seconds of CPU
+    in the development tier); a loop missing all the same is compiled on first use."""
+    import hashlib
+
+    from numba.core import config as numba_config
+    from sensorless import scenarios
+
+    folder = getattr(numba_config, "CACHE_DIR", "")
+    if not folder or not os.path.isdir(folder):
+        return None
+    digest = hashlib.sha256(Path(warm.__file__).read_bytes())
+    for group, what in sorted(items.items()):
+        for item in what:
+            digest.update(repr((group, item)).encode())
+            if item[0] == "scenario":
+                digest.update(repr(scenarios.load(item[1])).encode())
+    return Path(folder) / "tests-warm.done", digest.hexdigest() + "\n"
+
+
 def pytest_sessionfinish(session):
+    skipped = getattr(session.config, "_sensorless_warm_skipped", None)
+    if skipped is not None:
+        session.config.get_terminal_writer().line(
+            f"\nwarm-up: skipped, a completed warm-up filled this cache ({skipped}; delete "
+            "it to warm again)")
     warmup = getattr(session.config, "_sensorless_warmup", None)
     if warmup is None:
         return
@@ -173,6 +209,7 @@ class _WarmUp:
         self.thread = threading.Thread(target=self.run, daemon=True)
         self.start = time.perf_counter()
         self.seconds = None
+        self.marker = None  # (file, text) written once every group has completed
 
     def run(self):
         running, started = [], 0
@@ -193,6 +230,8 @@ class _WarmUp:
                         self.failed.append(entry)
             if not (self.pending or running):
                 self.seconds = time.perf_counter() - self.start
+                if not self.failed and self.marker is not None:  # every loop is cached
+                    self.marker[0].write_text(self.marker[1])
         finally:  # the tests ended or were interrupted (Ctrl-C): no compiler left running
             for _, _, proc in running:
                 proc.kill()

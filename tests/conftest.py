@@ -166,12 +166,17 @@ def _warm_marker(warm, items):
     import hashlib
 
     from numba.core import config as numba_config
-    from sensorless import scenarios
+    from sensorless import _numba_cache, scenarios
 
     folder = getattr(numba_config, "CACHE_DIR", "")
     if not folder or not os.path.isdir(folder):
         return None
     digest = hashlib.sha256(Path(warm.__file__).read_bytes())
+    # numba also checks each cached function against its file's modification time and
+    # size: a reinstall (new times, same bytes) keeps the folder but not its loops
+    for path in _numba_cache.kernel_sources():
+        info = path.stat()
+        digest.update(f"{path} {info.st_mtime_ns} {info.st_size}".encode())
     for group, what in sorted(items.items()):
         for item in what:
             digest.update(repr((group, item)).encode())

@@ -39,7 +39,8 @@ class Run:
         params = pl.plant_params(robot.n, **self.options)
         work = np.zeros(pl.work_size(robot.n, *task_sizes(robot)))
         bundle, sb = robot.bundle(), surface.bundle()
-        p = robot.p_nominal
+        p = robot.p_nominal.view()
+        p.flags.writeable = False  # as the loop passes it: its cached plant kernels load
         step = pl.rk4_step if events else pl.rk4_only_step
         q, qd = np.array(q0, float), np.array(qd0, float)
         qn, qdn = np.zeros(robot.n), np.zeros(robot.n)

@@ -439,7 +439,11 @@ class ConstrainedPlant:
         return plant_params(self.robot.n, baumgarte=self.baumgarte, **dict(self.options))
 
     def _args(self, q, qd, tau, p):
-        p = self.robot.p_nominal if p is None else np.asarray(p, float)
+        p = np.asarray(self.robot.p_nominal if p is None else p, float).view()
+        # read-only, as the closed loop passes its parameter schedule: the flag is part of
+        # numba's type, so these calls load the plant kernels a run compiled (and cached)
+        # instead of compiling the same kernels again for a writable p
+        p.flags.writeable = False
         return (self.robot.bundle(), self.surface.bundle(), np.asarray(q, float),
                 np.asarray(qd, float), np.asarray(tau, float), p, self.params())
 

@@ -6,9 +6,8 @@ while a chunk is in flight, after a given number of chunks were stored.
 The command is the installed one (`sensorless.cli.main`, exit status as `python -m
 sensorless`); only `run_chunk` is wrapped: once CHUNKS chunks of this process are stored,
 the next chunk is computed and then the process sends itself SIGNAL (SIGKILL or SIGINT)
-before that chunk is written. An outside poller raced the sweep's chunks (milliseconds
-each) and could arrive after the sweep had ended; from inside, the signal lands at the
-same point of the sweep on any host.
+before that chunk is written, so that the signal lands at the same point of the sweep on
+any host (an outside poller raced chunks of milliseconds).
 """
 
 from __future__ import annotations
@@ -22,6 +21,12 @@ from sensorless.sweep import run
 
 if __name__ == "__main__":
     sig, after, args = getattr(signal, "SIG" + sys.argv[1]), int(sys.argv[2]), sys.argv[3:]
+    # Ctrl-C as a terminal delivers it to a foreground command: Python raises
+    # KeyboardInterrupt only if SIGINT was not ignored when it started, and a test suite
+    # started in the background by a shell without job control (`pytest ... &` in a
+    # script) passes SIGINT ignored to every child; the sweep then ran to the end
+    # (exit 0), which is what made this test fail in full-suite runs, never alone
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     original, calls = run.run_chunk, [0]
 
     def run_chunk(scenarios, threads=None):

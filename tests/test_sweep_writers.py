@@ -117,9 +117,9 @@ SIGNALLED = Path(__file__).with_name("sweep_signal.py")
 def _signalled(sig, chunks, path, out):
     """`sensorless sweep` of `path` into `out` (chunks of 2) that sends itself `sig` once it
     has stored `chunks` chunks, while the next one is in flight: (exit status, stderr).
-    From inside, so that the signal lands at the same point of the sweep on any host (an
-    outside poller raced chunks of milliseconds: in full-suite runs the sweep sometimes
-    ended before the poller's signal)."""
+    From inside, so that the signal lands at the same point of the sweep on any host, and
+    with SIGINT's default handling, as a terminal's foreground command has it (a suite
+    started in the background inherits SIGINT ignored: the sweep ran to the end, exit 0)."""
     done = subprocess.run([sys.executable, str(SIGNALLED), sig, str(chunks), str(path),
                            "--out", str(out), "--chunk", "2", "--no-plot", "--quiet"],
                           capture_output=True, text=True, timeout=600)

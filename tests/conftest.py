@@ -138,10 +138,16 @@ def pytest_sessionstart(session):
         sys.path.remove(str(here))
     from sensorless import _numba_cache
 
-    groups = sorted(warm.items().items(), key=lambda kv: -len(kv[1]))
+    items = warm.items()
+    done = _warm_marker(warm, items)
+    if done is not None and done[0].is_file() and done[0].read_text() == done[1]:
+        config._sensorless_warm_skipped = done[0]  # this cache holds every loop already
+        return
+    groups = sorted(items.items(), key=lambda kv: -len(kv[1]))
     workers = getattr(config.option, "numprocesses", None) or os.cpu_count() or 1
     warmup = _WarmUp([name for name, _ in groups], max(1, min(len(groups), int(workers))),
                      here / "warm.py")
+    warmup.marker = done
     config._sensorless_warmup = warmup
     if _numba_cache.COMPILES_ONCE_ACROSS_PROCESSES:
         warmup.thread.start()  # alongside the tests
@@ -149,7 +155,42 @@ def pytest_sessionstart(session):
         warmup.run()
 
 
+def _warm_marker(warm, items):
+    """(file, text) that says a completed warm-up filled this cache folder with every loop
+    of `items`: the folder is named after the kernel sources and numba's and Python's
+    versions (`sensorless._numba_cache`), and the text is a hash of what is warmed (each
+    resolved scenario, each compare row) and of tests/warm.py. None without an on-disk
+    cache. A later run with the same text skips the warm-up (its processes would only
+    import the package, build every scenario and load each loop: tens of seconds of CPU
+    in the development tier); a loop missing all the same is compiled on first use."""
+    import hashlib
+
+    from numba.core import config as numba_config
+    from sensorless import _numba_cache, scenarios
+
+    folder = getattr(numba_config, "CACHE_DIR", "")
+    if not folder or not os.path.isdir(folder):
+        return None
+    digest = hashlib.sha256(Path(warm.__file__).read_bytes())
+    # numba also checks each cached function against its file's modification time and
+    # size: a reinstall (new times, same bytes) keeps the folder but not its loops
+    for path in _numba_cache.kernel_sources():
+        info = path.stat()
+        digest.update(f"{path} {info.st_mtime_ns} {info.st_size}".encode())
+    for group, what in sorted(items.items()):
+        for item in what:
+            digest.update(repr((group, item)).encode())
+            if item[0] == "scenario":
+                digest.update(repr(scenarios.load(item[1])).encode())
+    return Path(folder) / "tests-warm.done", digest.hexdigest() + "\n"
+
+
 def pytest_sessionfinish(session):
+    skipped = getattr(session.config, "_sensorless_warm_skipped", None)
+    if skipped is not None:
+        session.config.get_terminal_writer().line(
+            f"\nwarm-up: skipped, a completed warm-up filled this cache ({skipped}; delete "
+            "it to warm again)")
     warmup = getattr(session.config, "_sensorless_warmup", None)
     if warmup is None:
         return
@@ -173,6 +214,7 @@ class _WarmUp:
         self.thread = threading.Thread(target=self.run, daemon=True)
         self.start = time.perf_counter()
         self.seconds = None
+        self.marker = None  # (file, text) written once every group has completed
 
     def run(self):
         running, started = [], 0
@@ -193,6 +235,8 @@ class _WarmUp:
                         self.failed.append(entry)
             if not (self.pending or running):
                 self.seconds = time.perf_counter() - self.start
+                if not self.failed and self.marker is not None:  # every loop is cached
+                    self.marker[0].write_text(self.marker[1])
         finally:  # the tests ended or were interrupted (Ctrl-C): no compiler left running
             for _, _, proc in running:
                 proc.kill()
@@ -213,3 +257,97 @@ class _WarmUp:
         if not self.failed:
             shutil.rmtree(self.logs, ignore_errors=True)
         return lines
+
+
+# ---- where the suite's CPU goes: per test, CPU seconds and numba compilation ----------
+
+def _cpu_seconds() -> float:
+    """User + system CPU of this process and of the children it has waited for (a
+    test's subprocesses), s."""
+    import resource
+
+    me, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + children.ru_utime + children.ru_stime
+
+
+class _CompileClock:
+    """CPU seconds this process spends in numba compilation (outermost compiles only;
+    waiting for another process's compile of the same signature is not CPU)."""
+
+    def __init__(self):
+        self.depth, self.start, self.total = 0, 0.0, 0.0
+
+    def on_start(self, event):
+        if self.depth == 0:
+            self.start = time.process_time()
+        self.depth += 1
+
+    def on_end(self, event):
+        self.depth -= 1
+        if self.depth == 0:
+            self.total += time.process_time() - self.start
+
+
+_compile_clock = _CompileClock()
+try:
+    from numba.core import event as _numba_event
+
+    class _Listener(_numba_event.Listener):
+        def on_start(self, event):
+            _compile_clock.on_start(event)
+
+        def on_end(self, event):
+            _compile_clock.on_end(event)
+
+    _numba_event.register("numba:compile", _Listener())
+except (ImportError, AttributeError):  # an older numba without the event API: CPU only
+    pass
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    item._sensorless_cpu = (_cpu_seconds(), _compile_clock.total)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    start = getattr(item, "_sensorless_cpu", None)
+    if call.when == "teardown" and start is not None:  # setup + call + teardown, in the
+        # worker: sent to the controlling process with the report
+        report.user_properties.append(("cpu_s", _cpu_seconds() - start[0]))
+        report.user_properties.append(("compile_s", _compile_clock.total - start[1]))
+
+
+_CPU: dict = {}  # in the controlling process: {test id: (CPU s, compile s)}
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "teardown":
+        found = dict(report.user_properties)
+        if "cpu_s" in found:
+            _CPU[report.nodeid] = (found["cpu_s"], found["compile_s"])
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The 20 tests that cost the most CPU (what a quiet host's wall time is made of, where
+    --durations also counts waiting: for a core, or for another process compiling the same
+    loop); SENSORLESS_CPU_LOG=FILE writes every test's figures there (tab-separated)."""
+    if not _CPU:
+        return
+    rows = sorted(_CPU.items(), key=lambda kv: -kv[1][0])
+    total, compiled = sum(c for c, _ in _CPU.values()), sum(k for _, k in _CPU.values())
+    write = terminalreporter.write_line
+    write("")
+    write(f"CPU of the tests: {total:.0f} s over {len(_CPU)} tests, {compiled:.0f} s of it in "
+          "numba compilation (the warm-up's processes not included); the 20 costliest "
+          "(CPU s / compile s; setup of a shared fixture counts to its first test):")
+    for nodeid, (cpu, comp) in rows[:20]:
+        write(f"{cpu:8.1f} {comp:8.1f}  {nodeid}")
+    log = os.environ.get("SENSORLESS_CPU_LOG")
+    if log:
+        with open(log, "w") as out:
+            out.write("cpu_s\tcompile_s\ttest\n")
+            for nodeid, (cpu, comp) in rows:
+                out.write(f"{cpu:.3f}\t{comp:.3f}\t{nodeid}\n")

@@ -107,7 +107,10 @@ LEAF_FACTS = {
     "robot.g0": ("m/s^2", ">= 0 (along -y)"),
     "robot.urdf": ("—", "a path to a .urdf file or 'example-robot-data/NAME'"),
     "robot.tool_frame": ("—", "a frame of the URDF"),
-    "robot.tool_offset": ("m", "three numbers: the tool point in tool_frame"),
+    "robot.tool_offset": ("m", "three numbers: the tool point in the (turned) tool frame"),
+    "robot.tool_rotation_deg": ("deg", "three numbers in [-360, 360]: the tool frame turned "
+                                       "by R_x R_y R_z about its own axes; its z is the "
+                                       "approach axis"),
     "robot.joints": ("—", "the actuated joints in chain order (revolute or prismatic; unset: "
                           "every movable joint not locked)"),
     "robot.locked": ("rad or m", "a table { joint_name = value }; joints in neither list "

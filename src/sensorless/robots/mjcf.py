@@ -6,6 +6,7 @@ joints with its drives.
     mjcf = "path/to/arm.xml"
     tool_frame = "tip"                    # a body, joint or site of the file
     tool_offset = [0.0, 0.0, 0.0]         # the tool point in that frame, m
+    tool_rotation_deg = [0.0, 0.0, 0.0]   # the tool frame turned (robots.urdf), deg
     joints = ["j1", "j2", "j3"]           # actuated, in chain order (default: all)
     locked = { gripper = 0.0 }            # the others, m / rad
     armature = 0.1                        # optional: override the file's, as for urdf
@@ -55,6 +56,7 @@ class MjcfRobotConfig:
     damping: float | tuple | None = None
     coulomb: float | tuple | None = None
     coulomb_speed: float = COULOMB_SPEED
+    tool_rotation_deg: tuple = (0.0, 0.0, 0.0)
 
     friction = None  # the urdf kind's older name of `damping`: not a setting here
 
@@ -66,9 +68,10 @@ class MjcfRobotConfig:
                                   tool_offset=self.tool_offset, joints=self.joints,
                                   locked=self.locked, armature=self.armature,
                                   damping=self.damping, coulomb=self.coulomb,
-                                  coulomb_speed=self.coulomb_speed)
+                                  coulomb_speed=self.coulomb_speed,
+                                  tool_rotation_deg=self.tool_rotation_deg)
         for name in ("tool_offset", "joints", "locked", "armature", "damping", "coulomb",
-                     "coulomb_speed"):
+                     "coulomb_speed", "tool_rotation_deg"):
             object.__setattr__(self, name, getattr(checked, name))
 
     def build(self) -> "MjcfArm":

@@ -5,6 +5,7 @@
     urdf = "example-robot-data/panda"     # or a path to a .urdf file
     tool_frame = "panda_hand_tcp"         # a frame of the URDF (link or joint name)
     tool_offset = [0.0, 0.0, 0.0]         # the tool point in that frame, m
+    tool_rotation_deg = [0.0, 0.0, 0.0]   # the tool frame turned about its x, y', z'' (deg)
     joints = ["panda_joint1", ..., "panda_joint7"]   # actuated, in chain order
     locked = { panda_finger_joint1 = 0.0, panda_finger_joint2 = 0.0 }  # the others, m / rad
     friction = [...]                      # viscous, per actuated joint, N m s/rad (N s/m)
@@ -15,7 +16,12 @@ in the compiled loop. "example-robot-data/NAME" names a robot of the `example-ro
 package (same extra): panda, ur3, ur5, ur10, or a path below its robots/ directory.
 Joints not listed in `joints` nor `locked` are locked at 0 (clipped into their limits).
 `joints` defaults to every movable joint not in `locked`, in the URDF's order; `friction`
-to the URDF's <dynamics damping>. `armature`, `damping` (= `friction`), `coulomb` and
+to the URDF's <dynamics damping>. `tool_rotation_deg` = (r_x, r_y, r_z) turns the tool
+frame by R_tool = R_x(r_x) R_y(r_y) R_z(r_z) (about its own x, then the new y, then the new
+z) before the tool point is placed in it: the tool frame is then the named frame's
+placement times R_tool, its z axis the tool's approach axis (`orientation = "held"` points
+it into the surface), and `tool_offset` is in the turned frame (for an arm whose flange
+frame approaches along x, [0, 90, 0] makes x the approach axis). `armature`, `damping` (= `friction`), `coulomb` and
 `coulomb_speed`: the drives ("drives" below). A continuous joint has no limits.
 
 Conventions (SPATIAL_INTERFACE.md, `robots.urdf_kernels` for the algorithms): world axes
@@ -153,6 +159,7 @@ class UrdfRobotConfig:
     joints: tuple | None = None
     locked: tuple = ()
     friction: tuple | None = None
+    tool_rotation_deg: tuple = (0.0, 0.0, 0.0)
     # the drives (robots.urdf: "Drives"): None = as the file says
     armature: float | tuple | None = None
     damping: float | tuple | None = None
@@ -170,6 +177,7 @@ class UrdfRobotConfig:
         if isinstance(off, (str, bytes)) or not hasattr(off, "__len__") or len(off) != 3:
             raise ConfigError("robot.tool_offset", off, "allowed: 3 numbers (m)")
         set_("tool_offset", tuple(_float(f"robot.tool_offset[{i}]", v) for i, v in enumerate(off)))
+        set_("tool_rotation_deg", check_tool_rotation(self.tool_rotation_deg))
         if self.joints is not None:
             set_("joints", _names("robot.joints", self.joints))
         locked = self.locked
@@ -758,6 +766,8 @@ class UrdfArm(RobotModel):
     def __init__(self, config: UrdfRobotConfig, full=None):
         pin = _pinocchio()
         model, tool, names = load_model(config, full)
+        tool = rotated_tool_frame(pin, model, tool, getattr(config, "tool_rotation_deg",
+                                                            (0.0, 0.0, 0.0)))
         self.config = config
         self.pin_model = model
         self.tool_frame_id = tool
@@ -960,6 +970,45 @@ def _per_joint_value(field, value, allowed):
         if v < 0:
             raise ConfigError(field, value, allowed)
     return out
+
+
+def check_tool_rotation(value) -> tuple:
+    """robot.tool_rotation_deg as 3 floats in [-360, 360] deg, or a ConfigError naming it."""
+    field = "robot.tool_rotation_deg"
+    allowed = "allowed: 3 numbers (deg, each in [-360, 360]): turns about the tool frame's x, y', z''"
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
+        raise ConfigError(field, value, allowed)
+    out = tuple(_float(f"{field}[{i}]", v, "a finite number of degrees") for i, v in enumerate(value))
+    for i, v in enumerate(out):
+        if not -360.0 <= v <= 360.0:
+            raise ConfigError(f"{field}[{i}]", v, allowed)
+    return out
+
+
+def tool_rotation(degrees) -> np.ndarray:
+    """R_tool = R_x(r_x) R_y(r_y) R_z(r_z) of robot.tool_rotation_deg (turns about the frame's
+    own axes, in that order)."""
+    out = np.eye(3)
+    for axis, angle in enumerate(degrees):
+        c, s = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        i, j = (axis + 1) % 3, (axis + 2) % 3
+        turn = np.eye(3)
+        turn[i, i], turn[i, j], turn[j, i], turn[j, j] = c, -s, s, c
+        out = out @ turn
+    return out
+
+
+def rotated_tool_frame(pin, model, tool, degrees) -> int:
+    """The id of the tool frame turned by robot.tool_rotation_deg: a frame added to `model`
+    on the tool frame's joint at its placement times R_tool (so that Pinocchio's frame
+    placement, the oracle, is the tool frame the kernels use); `tool` itself if no turn."""
+    if not any(degrees):
+        return tool
+    frame = model.frames[tool]
+    placement = frame.placement * pin.SE3(tool_rotation(degrees), np.zeros(3))
+    name = f"{frame.name}+tool_rotation"
+    return model.addFrame(pin.Frame(name, frame.parentJoint, tool, placement,
+                                    pin.FrameType.OP_FRAME))
 
 
 def check_drive_settings(config):

@@ -65,3 +65,25 @@ def test_a_new_arm_from_four_sections(ur5):
     w = metrics.window_metrics(ur5, *CIRCLE)
     assert w["max_abs_force_tracking_N"] <= 0.5
     assert w["max_tip_position_error_mm"] <= 0.5
+
+
+# the per-arm circles of four sections (robot, surface, task, force; UR5 above, the xArm7
+# in test_xarm7_circle.py): each within the issue's targets on the designed gains
+PER_ARM = ("panda-table-circle", "ur3-table-circle", "ur10-table-circle",
+           "kinova-table-circle", "z1-table-circle")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PER_ARM)
+def test_every_per_arm_circle_meets_the_targets(name):
+    """Targets: completes, in contact throughout, <= 0.5 N and <= 0.5 mm over 0.5-4.5 s
+    (measured in docs/spatial.md's table: at most 0.10 N and 0.20 mm; the bounds are the
+    targets themselves). The file gives no gains (checked: only the four sections)."""
+    sc = scenarios.load(name)
+    assert sc.observer.omega0 is None and sc.controller.K_d is None  # designed, not given
+    run = simulate(scenarios.load(name, ["duration=5.0"]))  # panda-table-circle runs 10 s
+    assert run.complete
+    w = metrics.window_metrics(run, *CIRCLE)
+    assert w["max_abs_force_tracking_N"] <= 0.5
+    assert w["max_tip_position_error_mm"] <= 0.5
+    assert np.min(run.lam) > 0.0

@@ -92,3 +92,23 @@ def test_the_paper_arm_keeps_the_papers_gains():
     c, o = prep.scenario.controller, prep.scenario.observer
     assert c.K_d == (20.0, 10.0, 2.0) and c.L == (20.0, 20.0, 20.0)
     assert c.Gamma_inv == (0.5,) * 8 + (5.0,) * 4 + (1.0,) * 3 and o.omega0 == 50.0
+
+
+def test_the_observer_is_slower_where_the_encoders_are_noisy(panda):
+    """omega0 T = 0.1 with exact joint angles, 0.05 where [sensing] adds noise or
+    quantisation (a faster observer passes more of it into lam_hat); a delay alone adds
+    neither. Both rates keep the forward-Euler observer inside the unit circle."""
+    from sensorless.observers.gpi import discrete_spectral_radius, gains_from_poles
+    from sensorless.sensing import SensingConfig
+    robot, T = panda.robot, panda.scenario.control_period
+    assert gains.default_omega0(robot, T) * T == pytest.approx(gains.OBSERVER_RATE)
+    for noisy in (SensingConfig(noise_std_deg=(0.01,) * 7), SensingConfig(counts_per_rev=(4096,) * 7)):
+        assert gains.default_omega0(robot, T, noisy) * T == pytest.approx(gains.NOISY_OBSERVER_RATE)
+    assert gains.default_omega0(robot, T, SensingConfig(delay_periods=2)) * T == pytest.approx(
+        gains.OBSERVER_RATE)
+    noisy = dataclasses.replace(_without_gains(panda.scenario),
+                                sensing=SensingConfig(noise_std_deg=(0.01,) * 7))
+    assert prepare(noisy).scenario.observer.omega0 * T == pytest.approx(gains.NOISY_OBSERVER_RATE)
+    for rate in (gains.OBSERVER_RATE, gains.NOISY_OBSERVER_RATE):
+        # order 2: four poles at -rate / T; stable below 1 (measured 0.900 and 0.950)
+        assert discrete_spectral_radius(gains_from_poles([-rate / T] * 4), T) < 1.0

@@ -164,7 +164,7 @@ LEAF_FACTS = {
     "torque_step": ("N m per joint", ">= 0 (0 = off)"),
     "relative": ("—", "0 <= relative < 1"),
     "order": ("—", "integer 1 to 4 (GPI)"),
-    "omega0": ("rad/s", "> 0; forward Euler needs omega0 T below about 0.1; omitted: 0.05 / T (docs/spatial.md)"),
+    "omega0": ("rad/s", "> 0; forward Euler needs omega0 T below about 0.1; omitted: 0.1 / T, 0.05 / T with noisy or quantised encoders (docs/spatial.md)"),
     "poles": ("1/s", "order + 2 values with negative real part, discrete spectral radius < 1"),
     "gains": ("—", "order + 2 values lam_0 .. lam_(k+1), Hurwitz"),
     "cutoff": ("rad/s", "> 0"),

@@ -6,7 +6,9 @@ fills in what is missing when the scenario is prepared, so that the prepared sce
 a saved run's scenario.toml) states every gain the loop ran with. The rule
 (docs/spatial.md, "Gains designed from the model and the period"):
 
-    omega0   = OBSERVER_RATE / T          GPI poles, all at -omega0 (50 rad/s at 1 kHz)
+    omega0   = OBSERVER_RATE / T          GPI poles, all at -omega0 (100 rad/s at 1 kHz), or
+               NOISY_OBSERVER_RATE / T    (50 rad/s) where the scenario's encoders are noisy
+                                          or quantised ([sensing])
     K_d      = (DAMPING_RATE / T) H(q_0)  the s-dynamics H s' = -K_d s decay at the same
                                           rate kappa = DAMPING_RATE / T in every direction
                                           of H (50 1/s at 1 kHz), a matrix
@@ -21,9 +23,15 @@ a saved run's scenario.toml) states every gain the loop ran with. The rule
 
 q_0 is the reference's first pose and H the controller's model (its believed parameters).
 The rates are fractions of the forward-Euler bound 2 / T of a first-order loop: omega0 T =
-kappa T = 0.05 (1/40 of it), L T = 0.02: the controller's s-dynamics are no faster than the
-observer that feeds them their velocity, and the adaptation (rate kappa / 12.5) is slower
-than both. Measured on the Panda's circle with drive armature 0.1 kg m^2 and damping
+0.1 (1/20 of it; the GPI's forward-Euler error dynamics have spectral radius 0.90 there),
+kappa T = 0.05 (1/40), L T = 0.02: the controller's s-dynamics are slower than the observer
+that feeds them their velocity, and the adaptation (rate kappa / 12.5) is slower than both.
+omega0 T = 0.1 rather than 0.05: the observer starts from lam_hat = 0 under a pressing arm,
+and on a light wrist (the xArm7's) that start-up transient, which the observer's rate
+bounds, still held 1.06 N at 0.5 s with 0.05 (0.063 N with 0.1; every per-arm circle
+5-16x better, docs/spatial.md). With noisy or quantised encoders a faster observer passes
+more of their noise into lam_hat (the Panda's and the UR5's force estimate 5-6x noisier
+at 0.1 than at 0.05 with the paper-realistic encoders), so the rule keeps 0.05 there. Measured on the Panda's circle with drive armature 0.1 kg m^2 and damping
 1 N m s/rad the model lacks (docs/spatial.md): kappa T = 0.025 tracked the force to 0.55 N
 with the adaptation at 0.08 kappa and to 2.7 N at 0.25 kappa; 0.05 with 0.08 to 0.43 N. The paper's arm (the A465) keeps the paper's
 own gains (spec §8) where a scenario leaves them out.
@@ -41,7 +49,8 @@ import numpy as np
 
 from .errors import ConfigError
 
-OBSERVER_RATE = 0.05  # omega0 T
+OBSERVER_RATE = 0.1  # omega0 T with exact joint angles
+NOISY_OBSERVER_RATE = 0.05  # omega0 T where [sensing] adds noise or quantisation
 DAMPING_RATE = 0.05  # kappa T, kappa the rate of the s-dynamics in every direction of H
 POSITION_RATE = 0.02  # L T
 ADAPTATION_SHARE = 0.08  # sqrt of the adaptation's largest rate^2, as a share of kappa
@@ -68,9 +77,23 @@ def is_paper_arm(robot) -> bool:
     return isinstance(robot, CRSA465)
 
 
-def default_omega0(robot, control_period) -> float:
-    """The GPI's designed omega0: the paper's 50 rad/s on the A465, else OBSERVER_RATE / T."""
-    return 50.0 if is_paper_arm(robot) else OBSERVER_RATE / float(control_period)
+def exact_samples(sensing) -> bool:
+    """Whether the encoders of `sensing` (a SensingConfig, None = ideal) deliver the joint
+    angles without noise or quantisation (a delay alone adds neither)."""
+    if sensing is None:
+        return True
+    return not (np.any(np.asarray(sensing.noise_std_deg, float) > 0)
+                or np.any(np.asarray(sensing.counts_per_rev, float) > 0))
+
+
+def default_omega0(robot, control_period, sensing=None) -> float:
+    """The GPI's designed omega0: the paper's 50 rad/s on the A465, else OBSERVER_RATE / T
+    with exact samples and NOISY_OBSERVER_RATE / T with noisy or quantised ones
+    (`sensing`: the scenario's SensingConfig; None = exact)."""
+    if is_paper_arm(robot):
+        return 50.0
+    rate = OBSERVER_RATE if exact_samples(sensing) else NOISY_OBSERVER_RATE
+    return rate / float(control_period)
 
 
 def path_samples(references, count=PATH_SAMPLES, until=None):
@@ -155,7 +178,8 @@ def resolve(scenario, robot, references, p_model, designed=None):
         made = design(robot, references, p_model, scenario.control_period,
                       motion_time(scenario))
     if isinstance(obs, GPIConfig) and obs.omega0 is None:
-        obs = dataclasses.replace(obs, omega0=default_omega0(robot, scenario.control_period))
+        obs = dataclasses.replace(obs, omega0=default_omega0(robot, scenario.control_period,
+                                                             getattr(scenario, "sensing", None)))
     if isinstance(ctrl, AdaptiveHybridGains):
         defaults = ({"K_d": PAPER_K_D, "L": PAPER_L, "Gamma_inv": PAPER_GAMMA_INV} if paper else
                     {"K_d": tuple(map(tuple, made.K_d.tolist())), "L": tuple(made.L.tolist()),

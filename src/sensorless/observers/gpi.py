@@ -156,8 +156,9 @@ _cached_design_params = lru_cache(maxsize=256)(_design_params)
 class GPIConfig(DisturbanceObserverConfig):
     """The GPI observer (spec §7): order k (1-4), poles all at -omega0 (rad/s) unless
     `poles` (k + 2 of them) or explicit `gains` (lam_0 .. lam_{k+1}) are given. omega0
-    left out (None) is designed from the control period (`sensorless.gains`: 0.05 / T,
-    50 rad/s at 1 kHz; the A465's is the paper's 50 rad/s)."""
+    left out (None) is designed from the control period (`sensorless.gains`: 0.1 / T,
+    100 rad/s at 1 kHz; 0.05 / T with noisy or quantised encoders; the A465's is the
+    paper's 50 rad/s)."""
 
     LABEL = "GPI observer (eqs. 15-17, 25)"
     DISTURBANCE_TORQUE = True  # H_m z_hat is the lumped disturbance torque (eq. 10)

@@ -124,3 +124,79 @@ def test_a_loop_too_large_to_linearise_is_reported_not_checked(ur5):
     assert report.table().startswith("not checked: ")
     with pytest.warns(stability.StabilityNotChecked, match="not checked"):
         stability.require_stable(sc)  # the verdict above, kept for the scenario
+
+
+# --- (I-15): the correction's hidden part, weighted by what the data explain -------------
+
+def _weigh(R_data, h_theta, sigma_e2=0.25):
+    """_weigh_hidden on a 3-joint, 2-parameter toy: Phi rows (3 x 2), J_phi = (1, 0, 0), the
+    prior R0 = 1 per parameter, R = R0 + R_data; theta chosen so that u = Phi theta."""
+    from sensorless.linalg import cholesky_in_place
+    nth = 2
+    params = np.zeros(identified.P_HEAD + nth)
+    params[identified.P_SE2] = sigma_e2
+    params[identified.P_HEAD:] = 1.0
+    rows0 = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5]])
+    rowsH = np.zeros_like(rows0)
+    J_phi = np.array([1.0, 0.0, 0.0])
+    L = np.eye(nth) + R_data
+    assert cholesky_in_place(L)
+    u = rows0 @ h_theta
+    out = u.copy()
+    identified._weigh_hidden(params, rows0, rowsH, J_phi, L, np.zeros(nth), out, nth)
+    return u, out
+
+
+def test_a_hidden_part_the_data_do_not_inform_is_dropped():
+    """No data (R = R0): the hidden part (u's component along J_phi) is the prior's alone and
+    is removed; the visible part (Q u) is kept exactly."""
+    u, out = _weigh(np.zeros((2, 2)), np.array([0.8, -0.3]))
+    assert out[0] == 0.0 and np.array_equal(out[1:], u[1:])
+
+
+def test_a_hidden_part_the_data_determine_is_kept():
+    """Information 1e8 times the prior's on every parameter: the share explained is 1 - 1e-8
+    and the hidden part (0.8 N m) is 1.6e4 posterior standard deviations: kept to 1e-7."""
+    u, out = _weigh(1e8 * np.eye(2), np.array([0.8, -0.3]))
+    assert out[0] == pytest.approx(u[0], rel=1e-7) and np.array_equal(out[1:], u[1:])
+
+
+def test_a_hidden_part_within_its_posterior_spread_is_dropped():
+    """Well informed (share 1 - 1e-4) but smaller than its own standard error
+    (sigma_e^2 a^T R^-1 a = 0.25e-4 > h^2 = 1e-6): positive-part James-Stein drops it."""
+    u, out = _weigh(1e4 * np.eye(2), np.array([1e-3, 0.0]))
+    assert out[0] == 0.0
+
+
+def test_hidden_weighting_follows_the_arm_and_the_constraints():
+    """'auto': on for an arm in 3-D with one constraint, off for planar arms (the paper's
+    identified runs unchanged) and for m = 2; true on m = 2 is refused in one line."""
+    from sensorless.identification import IdentificationConfig
+    urdf = type("Arm", (), {"spatial": True})()
+    planar = type("Arm", (), {"spatial": False})()
+    auto = IdentificationConfig()
+    assert auto.weights_hidden(urdf) and not auto.weights_hidden(planar)
+    assert not auto.weights_hidden(urdf, 2)
+    assert not IdentificationConfig(hidden_weighting=False).weights_hidden(urdf)
+    with pytest.raises(ConfigError, match="^observer.identification.hidden_weighting") as info:
+        IdentificationConfig(hidden_weighting=True).weights_hidden(urdf, 2)
+    assert "\n" not in str(info.value)
+    with pytest.raises(ConfigError, match="^observer.identification.hidden_weighting"):
+        IdentificationConfig(hidden_weighting="sometimes")
+
+
+@pytest.mark.slow
+def test_identification_on_the_panda_with_unmodelled_drives_beats_the_plain_observer():
+    """panda-table-circle as shipped, armature 0.1 kg m^2 and damping 1 N m s/rad per joint
+    in the plant only, identification on. Targets: <= 0.3 N and tool <= 1 mm over
+    0.5-4.5 s, in contact throughout. Without (I-15) the links' gravity parameters took up
+    part of the drives' torque and their hidden part at the circle's poses biased lam_hat
+    (0.40 N at rest; 0.56 N max); the plain observer gives 0.43 N."""
+    from sensorless import metrics
+    run = simulate(scenarios.load("panda-table-circle", [
+        "duration=5.0", "plant.unmodelled.armature=0.1", "plant.unmodelled.damping=1",
+        "observer.model=identified"]))
+    assert run.complete and np.min(run.lam) > 0.0
+    w = metrics.window_metrics(run, 0.5, 4.5)
+    assert w["max_abs_force_tracking_N"] <= 0.3
+    assert w["max_tip_position_error_mm"] <= 1.0

@@ -87,6 +87,10 @@ class IdentificationConfig:
     damping: object = field(default="auto", metadata={"unit": "—", "range": "true, false or `auto`"})
     prior_armature: float = field(default=0.3, metadata={"unit": "kg m^2", "range": "> 0"})
     prior_damping: float = field(default=3.0, metadata={"unit": "N m s/rad", "range": "> 0"})
+    # (I-15): the correction's hidden part (along J_phi^T at the current pose, which Q
+    # removes from that pose's data) applied in the share of its variance the data explain;
+    # "auto": on arms in 3-D with one constraint, off on planar arms (the paper's runs)
+    hidden_weighting: object = field(default="auto", metadata={"unit": "—", "range": "true, false or `auto`"})
 
     def __post_init__(self):
         validate.positive(self, "filter_rate", allowed="allowed: a positive number of 1/s")
@@ -103,7 +107,7 @@ class IdentificationConfig:
         validate.positive(self, "surface_speed", allowed="allowed: a positive number of m/s")
         validate.positive(self, "prior_surface")
         validate.string(self, "disturbance_data", choices=DISTURBANCE_DATA)
-        for name in ("armature", "damping"):
+        for name in ("armature", "damping", "hidden_weighting"):
             value = getattr(self, name)
             if not (isinstance(value, (bool, np.bool_)) or value == "auto"):
                 raise ConfigError(validate.path(self, name), value,
@@ -116,6 +120,18 @@ class IdentificationConfig:
         included = bool(getattr(robot, "drives_in_model", False))
         return tuple(bool(value) if value != "auto" else not included
                      for value in (self.armature, self.damping))
+
+    def weights_hidden(self, robot, constraints=1) -> bool:
+        """Whether the correction's hidden part is weighted by its data share (I-15) on
+        `robot` with `constraints` rows ("auto": on an arm in 3-D with one constraint;
+        the weighting is written for m = 1, refused above it)."""
+        if self.hidden_weighting == "auto":
+            return bool(getattr(robot, "spatial", False)) and constraints == 1
+        if self.hidden_weighting and constraints != 1:
+            raise ConfigError("observer.identification.hidden_weighting", True,
+                              f"allowed: false or 'auto' on a surface of {constraints} "
+                              "constraints (the weighting is written for one)")
+        return bool(self.hidden_weighting)
 
     def forgetting(self, control_period) -> float:
         """rho of (I-6); ConfigError if the horizon is not longer than one update."""

@@ -47,7 +47,8 @@ n_d = n with the drive columns armature / damping else 0, n_theta = n_p + n + n_
 n_d; theta = (Delta_p, f_c, [mu], [armature], [damping])):
 params = (T, a, rho, M, v_c, start step, coulomb 0/1, n_p, friction gate, n_s, v_ts,
           tangential gate, sigma_e^2, static weighting 0/1, M T / T_e,
-          lag-corrected 0/1, armature 0/1, damping 0/1), then R0 (n_theta)
+          lag-corrected 0/1, armature 0/1, damping 0/1, hidden weighting 0/1), then R0
+          (n_theta)
 ident  = (k, started, correction d, v_t, |lam_hat|, |J_t|^2, c_prev recorded), theta (n_theta),
          theta applied (n_theta), b (n_theta), qd_f (n), w_f (n), c_prev (n),
          R (n_theta^2), Phi_f (n n_theta)
@@ -78,8 +79,8 @@ from . import advance, disturbance_lag, estimate, injected_disturbance
 IdentifiedObserver = namedtuple("IdentifiedObserver", "inner state params ident work recovery")
 
 (P_T, P_A, P_RHO, P_M, P_VC, P_START, P_COULOMB, P_NP, P_GATE, P_NS, P_VT, P_TGATE,
- P_SE2, P_STATIC, P_DW, P_LAG, P_ARM, P_DAMP) = range(18)
-P_HEAD = 18
+ P_SE2, P_STATIC, P_DW, P_LAG, P_ARM, P_DAMP, P_HIDDEN) = range(19)
+P_HEAD = 19
 I_K, I_STARTED, I_DLAM, I_VT, I_LAM, I_JT2, I_PRIMED = range(7)
 I_HEAD = 7
 
@@ -145,7 +146,8 @@ def wrap(config, inner, robot, control_period, p_model, force_recovery="eq25", *
                               1.0 if config.static_weighting else 0.0,
                               config.update_weight(control_period),
                               1.0 if lag_corrected else 0.0, 1.0 if armature else 0.0,
-                              1.0 if damping else 0.0], R0])
+                              1.0 if damping else 0.0,
+                              1.0 if config.weights_hidden(robot, m) else 0.0], R0])
     ident = np.zeros(ident_size(n, n_p, n_x, m))
     nth = n_p + n + n_x
     R = _ident_layout(n, nth)[6]
@@ -542,7 +544,8 @@ def _learn(observer, robot, surface, kin, y, p_model):
     for r in range(nth):
         for s_i in range(r + 1):
             L[r, s_i] = R[r, s_i]
-    if cholesky_in_place(L):
+    factored = cholesky_in_place(L)
+    if factored:
         cholesky_solve(L, b, th)
     # (I-7): d = the recovery of Phi(y, qd_hat, qdd_f) theta, held until the next update
     for i in range(n):
@@ -550,6 +553,8 @@ def _learn(observer, robot, surface, kin, y, p_model):
         for c in range(nth):
             acc += (rows0[i, c] + rowsH[i, c]) * th[c]
         qw[i] = acc
+    if params[P_HIDDEN] > 0.0 and factored and m == 1:
+        _weigh_hidden(params, rows0, rowsH, J_phi, L, col, qw, nth)
     d = _recover_torque(observer, robot, surface, kin, y, p_model, H, qw, col[0:n])
     _put(ident, _correction_offset(n, nth, m), d)
     step = params[P_M] * params[P_T] * params[P_A]
@@ -562,6 +567,54 @@ def _learn(observer, robot, surface, kin, y, p_model):
     for i in range(n):
         for c in range(nth):
             Pf[i, c] += step * (QP[i, c] - Pf[i, c])
+
+
+@njit(cache=True, error_model="numpy")
+def _weigh_hidden(params, rows0, rowsH, J_phi, L, a, u, nth):
+    """(I-15): the correction torque u = Phi theta with its hidden part, the component
+    along J_phi^T that Q removes from this pose's data (the one that biases lam_hat), kept
+    in the share of its variance the data explain: u <- u - (1 - s) h J_phi / |J_phi|,
+    h = a . theta, a = Phi^T J_phi / |J_phi|, s = (1 - a^T R^-1 a / a^T R0^-1 a) (0: the
+    prior alone; 1: determined by the data) times max(0, 1 - sigma_e^2 a^T R^-1 a / h^2)
+    (h against its posterior variance: positive-part James-Stein). L = chol(R); a: nth
+    scratch (overwritten)."""
+    n = J_phi.shape[0]
+    R0 = params[P_HEAD:P_HEAD + nth]
+    norm = 0.0
+    for i in range(n):
+        norm += J_phi[i] * J_phi[i]
+    norm = math.sqrt(norm)
+    if not norm > 0.0:
+        return
+    h = 0.0
+    for i in range(n):
+        h += J_phi[i] * u[i]
+    h /= norm
+    prior = 0.0
+    for c in range(nth):
+        acc = 0.0
+        for i in range(n):
+            acc += (rows0[i, c] + rowsH[i, c]) * J_phi[i]
+        a[c] = acc / norm
+        prior += a[c] * a[c] / R0[c]
+    if not prior > 0.0:
+        return
+    posterior = 0.0  # |L^-1 a|^2 = a^T R^-1 a, forward substitution in place
+    for i in range(nth):
+        acc = a[i]
+        for k in range(i):
+            acc -= L[i, k] * a[k]
+        a[i] = acc / L[i, i]
+        posterior += a[i] * a[i]
+    share = 1.0 - min(posterior / prior, 1.0)
+    # and only where it stands out of its own posterior spread sigma_e^2 a^T R^-1 a
+    # (positive-part James-Stein): a hidden part smaller than its standard error is dropped
+    if h != 0.0:
+        share *= max(0.0, 1.0 - params[P_SE2] * posterior / (h * h))
+    else:
+        share = 0.0
+    for i in range(n):
+        u[i] -= (1.0 - share) * h * J_phi[i] / norm
 
 
 @implement(advance, IdentifiedObserver)

@@ -24,8 +24,9 @@ def drives():
 
 def test_panda_with_unmodelled_drives_tracks_the_force(drives):
     """Targets: completes, in contact throughout, max abs(lam - lam_des) <= 0.8 N and tool
-    error <= 1 mm over 0.5-4.5 s (measured 0.43 N, 0.43 mm; with the shipped per-joint
-    gains the same plant diverges at 2.5 s, below)."""
+    error <= 1 mm over 0.5-4.5 s (measured 0.43 N, 0.43 mm at the designed omega0 = 100
+    rad/s, 0.44 / 0.44 at 50; with the shipped per-joint gains the same plant diverges at
+    2.5 s, below)."""
     assert drives.complete
     w = metrics.window_metrics(drives, *CIRCLE)
     assert w["max_abs_force_tracking_N"] <= 0.8
@@ -77,8 +78,8 @@ PER_ARM = ("panda-table-circle", "ur3-table-circle", "ur10-table-circle",
 @pytest.mark.parametrize("name", PER_ARM)
 def test_every_per_arm_circle_meets_the_targets(name):
     """Targets: completes, in contact throughout, <= 0.5 N and <= 0.5 mm over 0.5-4.5 s
-    (measured in docs/spatial.md's table: at most 0.10 N and 0.20 mm; the bounds are the
-    targets themselves). The file gives no gains (checked: only the four sections)."""
+    (measured, docs/spatial.md's table: 0.0085-0.019 N and 0.016-0.044 mm; the bounds are
+    the targets themselves). The file gives no gains (checked: designed, not given)."""
     sc = scenarios.load(name)
     assert sc.observer.omega0 is None and sc.controller.K_d is None  # designed, not given
     run = simulate(scenarios.load(name, ["duration=5.0"]))  # panda-table-circle runs 10 s

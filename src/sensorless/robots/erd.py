@@ -25,7 +25,7 @@ ARMS = (
         "Kinova Jaco2 j2s6s200 (3 continuous joints)"),
     Arm("xarm7", "xarm_description/urdf/xarm7.urdf", "link_eef", {}, "UFactory xArm7"),
     Arm("z1", "z1_description/urdf/z1.urdf", "link06", {"jointGripper": 0.0},
-        "Unitree Z1"),
+        "Unitree Z1 (its flange approaches along x: tool_rotation_deg = [0, 90, 0])"),
     Arm("so101", "so_arm_description/urdf/so101.urdf", "gripper_frame_link", {"gripper": 0.0},
         "SO-ARM101 (5 joints)"),
 )

@@ -49,7 +49,9 @@ class IdentificationConfig:
     `prior_coulomb`; `friction_gate` (a joint slower than this does not update its Coulomb
     column); the measured options `surface_friction` (I-11) and `static_weighting` (I-12);
     the fit's data `disturbance_data` (I-2b) or (I-2a); per-joint drive columns (I-14)
-    `armature` and `damping` (priors `prior_armature`, `prior_damping`)."""
+    `armature` and `damping` (priors `prior_armature`, `prior_damping`); `hidden_weighting`,
+    the correction's component along J_phi^T applied as far as the data determine it
+    (I-15)."""
 
     SECTION = "observer.identification"
 

@@ -41,13 +41,16 @@ def ur5():
 
 
 def test_identification_removes_the_model_error_bias_on_a_spatial_arm(ur5):
-    """Measured at rest (4.5-6 s), mean abs(lam_hat - lam): 2.90 N plain, 0.045 N
-    identified; during the arc's second half (2.5-4.5 s) 2.59 -> 0.036 N."""
+    """Measured at rest (4.5-6 s), mean abs(lam_hat - lam): 2.90 N plain, below 5 % of it
+    identified; during the arc's second half (2.5-4.5 s) 2.59 -> 0.25 N."""
     plain = mean_abs_estimation(ur5["nominal"], *REST)
     ident = mean_abs_estimation(ur5["identified"], *REST)
     assert plain > 2.0  # the error the identification is for
     assert ident < 0.05 * plain  # measured 1.5 %
-    assert mean_abs_estimation(ur5["identified"], 2.5, 4.5) < 0.1  # measured 0.036 N
+    # during the arc's second half: measured 0.247 N (plain 2.59 N); 0.036 N before (I-15)
+    # and the 100 rad/s observer: (I-15) applies the hidden part only as far as the data
+    # have determined it, so mid-path it lags the fit; 0.3 N keeps a 8x gain on the plain
+    assert mean_abs_estimation(ur5["identified"], 2.5, 4.5) < 0.3
 
 
 def test_the_plain_bias_is_the_gravity_error_read_as_force(ur5):

@@ -46,7 +46,7 @@ def test_identification_removes_the_model_error_bias_on_a_spatial_arm(ur5):
     plain = mean_abs_estimation(ur5["nominal"], *REST)
     ident = mean_abs_estimation(ur5["identified"], *REST)
     assert plain > 2.0  # the error the identification is for
-    assert ident < 0.05 * plain  # measured 1.5 %
+    assert ident < 0.05 * plain  # measured 4.1 % (0.118 N; 0.9 % with hidden_weighting off)
     # during the arc's second half: measured 0.247 N (plain 2.59 N); 0.036 N before (I-15)
     # and the 100 rad/s observer: (I-15) applies the hidden part only as far as the data
     # have determined it, so mid-path it lags the fit; 0.3 N keeps a 8x gain on the plain

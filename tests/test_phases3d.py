@@ -49,7 +49,10 @@ def check_bounds(r):
     assert f["force_error_settled"] <= 1.0  # |lam - lam_d| <= 1 N from 0.5 s after touch
     assert f["min_slide_force"] >= 0.5 * LAM_D
     assert f["leave_ms"] is not None and f["leave_ms"] <= 50.0
-    assert f["leave_shift_mm"] <= 1.0
+    assert f["leave_jump_mm"] <= 1.0  # the tangential jump while leaving the surface
+    # over the whole 3 cm retreat the tool drifts along the surface by the retreat's
+    # tracking error (1.2 mm at most with unmodelled drives, 1.5 mm on the sphere 5 mm off)
+    assert f["leave_shift_mm"] <= 2.0
     return f
 
 
@@ -65,6 +68,37 @@ def test_task_bounds(ideal):
     # speed ramp over ramp_time: its distance lags by ramp_time / 2), within 2 samples
     expected = 0.03 / SPEED + BASE.controller.ramp_time / 2
     assert abs(f["first_contact_s"] - expected) <= 2e-3
+
+
+@pytest.mark.slow
+def test_retreat_back_to_the_start_height(ideal):
+    """leave retreats to the start height: the tool ends 3 cm above the table (where it
+    started), within 0.1 mm (the position loop's error at rest), and off it 24 ms after
+    leave's start although the retreat takes 0.65 s (its speed ramp is 50 ms)."""
+    z = np.asarray(ideal.z)
+    assert abs(z[-1] - z[0]) <= 1e-4
+    assert abs(z[-1] - (0.2 + BASE.controller.retreat_height)) <= 1e-4
+    steps = switch_steps(ideal.phase)
+    assert (steps["done"] - steps["leave"]) * 1e-3 >= 0.6  # 20 ms ramp + 0.65 s retreat
+
+
+def test_retreat_profile():
+    """retreat_travel covers the height in height / speed + ramp, its speed the derivative
+    of its distance (to 1e-7 m/s, the finite difference's error over 0.1 ms) and never above
+    the set speed; its first 4 ms rise as far as the 5 mm quintic it replaces did (0.2 to
+    0.5 um), so that the tool leaves as soon."""
+    from sensorless.controllers.phased_spatial import retreat_travel
+
+    f = retreat_travel.py_func
+    h, v, ramp = 0.03, 0.05, 0.05
+    dt = 1e-4
+    t = np.arange(0.0, 0.8, dt)
+    d = np.array([f(x, h, v, ramp) for x in t])
+    assert d[0, 3] == pytest.approx(h / v + ramp, rel=1e-15)
+    assert d[-1, 0] == h and d[-1, 1] == 0.0
+    assert np.max(np.abs(np.gradient(d[:, 0], dt)[1:-1] - d[1:-1, 1])) <= 1e-6
+    assert np.max(d[:, 1]) <= v * (1 + 1e-12)
+    assert 2e-7 <= f(4e-3, h, v, ramp)[0] <= 5e-7
 
 
 @pytest.mark.slow
@@ -147,10 +181,124 @@ def test_refusals():
             "panda-table-circle").controller))
     with pytest.raises(ConfigError, match="surface.offset_error"):
         dc.replace(BASE.surface, offset_error=0.2)
-    # on an arm in 3-D the phases run on a plane only: a sphere is refused in one line,
-    # before any loop is compiled
-    sphere = scenarios.load("ur5-sphere-arc")
-    sphere = dc.replace(sphere, controller=BASE.controller,
-                        plant=dc.replace(sphere.plant, contact=BASE.plant.contact))
-    with pytest.raises(ConfigError, match="surface.kind.*allowed: 'plane'"):
-        simulate(sphere)
+    with pytest.raises(ConfigError, match="surface.tilt_axis"):
+        dc.replace(BASE.surface, tilt_error_deg=2.0, tilt_axis=(0.0, 0.0, 2.0))
+    with pytest.raises(ConfigError, match="surface.tilt_error_deg"):
+        dc.replace(BASE.surface, tilt_error_deg=12.0)
+    sphere = scenarios.load("ur5-approach-sphere").surface
+    with pytest.raises(ConfigError, match="surface.offset_direction"):
+        dc.replace(sphere, offset_direction=(0.0, 0.0, 0.0))
+    # on an arm in 3-D the phases run on one surface: a groove (two constraints) is
+    # refused in one line, before any loop is compiled
+    groove = scenarios.load("panda-groove")
+    groove = dc.replace(groove, controller=BASE.controller,
+                        plant=dc.replace(groove.plant, contact=BASE.plant.contact))
+    with pytest.raises(ConfigError, match="controller.kind.*m = 2 constraints"):
+        simulate(groove, check=False)
+
+
+def test_tilted_plane():
+    """surface.tilt_error_deg turns the plant's plane about tilt_axis (projected into the
+    plane) through its point: the normal turns by the angle (to 1e-12 rad), about that axis
+    (the axis stays in both planes), and the point stays on it."""
+    config = dc.replace(BASE.surface, tilt_error_deg=2.0, tilt_axis=(1.0, 0.0, 0.3))
+    real = config.real_surface()
+    n0, n1 = np.array([0.0, 0.0, 1.0]), np.asarray(real.normal)
+    assert abs(np.arccos(n0 @ n1) - np.radians(2.0)) <= 1e-12
+    assert abs(n1 @ np.array([1.0, 0.0, 0.0])) <= 1e-15
+    assert abs(real.phi(config.point)) <= 1e-15
+    assert real.phi((0.45, 0.05, 0.2)) == pytest.approx(-0.05 * np.sin(np.radians(2.0)), rel=1e-9)
+
+
+def test_plane_fit_spans():
+    """The path's plane fit (`plane_fit`): points along a line on a plane tilted 2 deg about
+    both tangents (a wipe along one line) give the slope along the line to 3e-3 of it (the
+    ridge of span^2 / 12 = 2.1e-6 m^2 against the line's variance, 8.3e-4 m^2 for 10 cm,
+    shrinks it by 0.25 %)
+    and keep the model's slope across it (the path spans nothing there): the fitted normal
+    is the real one turned back about t1 only."""
+    from sensorless.controllers.phased_spatial import FIT_SIZE, plane_fit, plane_frame
+
+    fit = np.zeros(FIT_SIZE)
+    model = np.array([0.0, 0.0, 1.0, -0.2])  # z = 0.2
+    start = np.array([0.45, -0.05, 0.2])
+    plane_frame.py_func(fit, model, start)
+    t1, t2 = fit[16:19], fit[19:22]
+    slope1, slope2 = np.tan(np.radians(2.0)), np.tan(np.radians(2.0))
+    direction = np.array([0.0, 1.0, 0.0])  # the wipe's line
+    s1, s2 = direction @ t1, direction @ t2
+    for u in np.linspace(0.0, 0.1, 2001):
+        x = start + u * direction
+        x = x + (slope1 * u * s1 + slope2 * u * s2) * np.array([0.0, 0.0, 1.0])
+        plane_fit.py_func(fit, model, x, 0.005)
+    m = model[:3]
+    slope_along = -(m @ direction) / m[2]  # dz / du along the line
+    assert slope_along == pytest.approx(slope1 * s1 + slope2 * s2, rel=3e-3)
+    across = np.cross([0.0, 0.0, 1.0], direction)
+    assert abs(m @ across) <= 1e-12  # the untouched direction keeps the model's slope (0)
+    # through the path's start within 1e-5 m: the shrunk slope's offset at the mean point
+    # (0.25 % of the 1.75 mm rise there, 4.4 um)
+    assert abs(model[:3] @ start + model[3]) <= 1e-5
+
+
+# --- a curved surface: ur5-approach-sphere --------------------------------------------
+
+SPHERE = scenarios.load("ur5-approach-sphere")
+
+
+@pytest.fixture(scope="module")
+def sphere_run():
+    return simulate(SPHERE)
+
+
+@pytest.mark.slow
+def test_sphere_task_bounds(sphere_run):
+    """The UR5 finds a sphere 5 mm off its nominal place (its centre moved along (1, 1, 0)),
+    presses 10 N and slides 26 cm along an arc over it: the same bounds as on the table,
+    10 N throughout (the same lam_d)."""
+    assert SPHERE.force.base == LAM_D
+    check_bounds(sphere_run)
+
+
+@pytest.mark.slow
+def test_sphere_found_where_it_is(sphere_run):
+    """The first contact comes where the real sphere is: later than on the nominal sphere
+    by the real sphere's height below the nominal touch point over the approach speed
+    (2.1 mm at 2 cm/s: 0.106 s), within 2 samples; the tool slides on the real sphere
+    (its height above it within 0.5 mm of the static deflection -lam_d / k = -0.1 mm
+    through the slide: the sphere's error is 4.7 mm along the arc)."""
+    nominal = simulate(dc.replace(SPHERE, surface=dc.replace(SPHERE.surface, offset_error=0.0)))
+    real = SPHERE.surface.real_surface()
+    p0 = np.asarray(SPHERE.task.start, float)
+    p0 = SPHERE.surface.build().project(p0)
+    shift = (phase_figures(sphere_run)["first_contact_s"]
+             - phase_figures(nominal)["first_contact_s"])
+    assert abs(shift - real.phi(p0) / SPHERE.controller.approach_speed) <= 2e-3
+    steps = switch_steps(sphere_run.phase)
+    phi = np.asarray(sphere_run.phi)[steps["slide"]:steps["leave"]]
+    deflection = -LAM_D / SPHERE.plant.contact.stiffness
+    assert np.max(np.abs(phi - deflection)) <= 5e-4
+
+
+@pytest.mark.slow
+def test_sphere_with_unmodelled_drives():
+    check_bounds(simulate(drives(SPHERE)))
+
+
+# --- a tilted table: the model plane corrected from the touch and the wipe's path ---------
+
+def tilt(sc, degrees, axis=(1.0, 0.0, 0.0)):
+    return dc.replace(sc, surface=dc.replace(sc.surface, tilt_error_deg=degrees, tilt_axis=axis))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("degrees, axis, error", [(2.0, (1.0, 0.0, 0.0), 0.005),
+                                                  (-2.0, (1.0, 0.0, 0.0), -0.005),
+                                                  (2.0, (1.0, 1.0, 0.0), 0.005)])
+def test_tilted_table(degrees, axis, error):
+    """The table tilted 2 deg (about x: its height changes by 3.5 mm along the 10 cm wipe;
+    about (1, 1, 0): along and across it) and 5 mm off: the same bounds, the tool pressing
+    >= 0.5 lam_d throughout the slide, also with unmodelled drives."""
+    sc = offset(tilt(BASE, degrees, axis), error)
+    check_bounds(simulate(sc))
+    check_bounds(simulate(drives(sc)))

@@ -23,14 +23,18 @@ force of the contact frame is lam with our sign. A tool inside a sphere is not a
 geom pair (MuJoCo has no hollow primitive, and its meshes collide as convex hulls): it is
 a spatial tendon from the sphere's centre to the tool point, limited to length <= R - the
 same soft constraint (solref/solimp as limit settings) on the same row n^T J_v, exact,
-but without friction. A tool inside a cylinder has no exact MuJoCo model and is refused. Contact is MuJoCo's soft contact (solref/solimp of `MujocoConfig`),
+but without friction. A tool inside a cylinder has no exact MuJoCo model and is refused. Contact is MuJoCo's soft contact (solref/solimp of `MujocoConfig`; with
+plant.contact.model = "compliant", on planar and URDF arms alike, set from its stiffness and
+damping by `compliant_soft`),
 frictionless (condim 1) unless plant.contact.friction_coefficient > 0 (condim 3, pyramidal
 cone). Each control period: the drives' torque is applied (qfrc_applied) and held over
 `substeps` MuJoCo steps; the drives' unmodelled armature, damping and Coulomb friction
 (`plant.unmodelled`) are the MJCF joints' armature, damping and frictionloss; lam logged at t_k is MuJoCo's normal contact force at t_k under
 that torque (after mj_forward), 0 when the tool is not touching. Before t = 0 the contact
 is settled at lam_d(0) (`MujocoPlant.press`), so the run starts in contact at the desired
-force, micrometres deep, like the compliant builtin plant. MuJoCo's contact state is
+force, micrometres deep, like the compliant builtin plant; a controller with its own start
+(`phased-hybrid`, in the air above the surface) starts at rest where it says, and its
+phase trace annotates the Result as on the builtin plant. MuJoCo's contact state is
 truth: it goes to the logs (and `contact_log`), never to the observer or the controller.
 
 This module is imported only when a scenario asks for engine "mujoco".
@@ -116,12 +120,13 @@ def _joint_damping(model_damping, drives, j):
 
 
 def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.5e-4,
-         drives=None) -> str:
+         drives=None, soft=None) -> str:
     """The MJCF text of the arm (and, if `surface` (n_x, n_y, c) is given, the surface).
 
     settings: a config.MujocoConfig (solref, solimp, tool radius, integrator); drives:
     (armature, damping, coulomb) per joint that the plant has beyond the model
-    (`config.UnmodelledConfig.per_joint`), or None.
+    (`config.UnmodelledConfig.per_joint`), or None; soft: the contact's (solref, solimp)
+    instead of the settings' (the compliant contact's, `compliant_soft`).
     Link frames: x along the link; the inertia about x and y (which no z-joint moves)
     equals the one about z, so that MuJoCo's inertia checks hold.
     """
@@ -142,7 +147,7 @@ def mjcf(links: LinkData, surface=None, settings=None, friction=0.0, timestep=2.
         px, py = -(c + radius) * n_x, -(c + radius) * n_y
         lines.append(f'    <geom name="surface" type="plane" size="0 0 1" pos="{_f(px)} {_f(py)} 0" '
                      f'zaxis="{_f(n_x)} {_f(n_y)} 0" {{contact}}/>')
-    contact = _contact(settings, friction)
+    contact = _contact(settings, friction, soft)
     indent = "    "
     pos = (links.base[0], links.base[1])
     for i in range(n):
@@ -372,10 +377,6 @@ def check(scenario, robot):
                           "allowed: (d0, d_width, width, midpoint, power), 0 < d0, d_width < 1, width > 0")
     if not (math.isfinite(settings.tool_radius) and settings.tool_radius > 0):
         raise ConfigError("plant.mujoco.tool_radius", settings.tool_radius, "allowed: a positive length in m")
-    if plant.contact.model != "rigid" and not getattr(robot, "spatial", False):
-        raise ConfigError("plant.contact.model", plant.contact.model,
-                          "with plant.engine = 'mujoco' a planar arm's contact is MuJoCo's soft "
-                          "contact: leave 'rigid' and set plant.mujoco.solref / solimp")
     if plant.contact.model == "compliant":
         from .config import MujocoConfig
 
@@ -516,8 +517,13 @@ def model_xml(prep, control_period):
     if hasattr(robot, "drive_values"):  # the model's declared armature / Coulomb friction
         _, armature, coulomb = robot.drive_values()
         drives = (drives[0] + armature, drives[1], drives[2] + coulomb)
-    return mjcf(link_data(robot), prep.surface.kernel_params(), settings, friction, timestep,
-                drives)
+    links, line = link_data(robot), prep.surface.kernel_params()
+    contact = prep.scenario.plant.contact
+    if contact.model == "compliant":  # MuJoCo's solref/solimp from k and b (compliant_soft)
+        invweight = _contact_invweight(mjcf(links, line, settings, friction, timestep, drives))
+        return mjcf(links, line, settings, friction, timestep, drives,
+                    soft=compliant_soft(contact, invweight))
+    return mjcf(links, line, settings, friction, timestep, drives)
 
 
 def simulate_mujoco(prep):
@@ -539,7 +545,8 @@ def simulate_mujoco(prep):
     plant = MujocoPlant(model_xml(prep, ctrl.control_period), scenario.plant.mujoco.substeps, q0)
     # in contact at lam_d(0) (spec §5): the static torque N(q0, 0) - J_phi^T lam_d(0); a
     # start off the surface (plant.contact.start_gap) starts at rest where it is
-    if scenario.plant.contact.start_gap == 0.0:
+    own_start = getattr(scenario.controller, "initial_configuration", None) is not None
+    if scenario.plant.contact.start_gap == 0.0 and not own_start:  # (phases: in the air)
         plant.press(robot.N(q0, np.zeros_like(q0))
                     - surface.J_phi(robot, q0) * max(float(references[3][0]), 0.0))
     if getattr(robot, "spatial", False):
@@ -601,6 +608,9 @@ def simulate_mujoco(prep):
                    supervisor=ctrl.supervisor_bundle)
     if message is not None:
         result = _with_status(result, message)
+    annotate = getattr(scenario.controller, "annotate", None)  # a kind's own logs (phases)
+    if annotate is not None:
+        result = annotate(result, ctrl._kinds.controller, robot)  # its trace, as simulate's
     return result, touching[:len(result.t)]
 
 

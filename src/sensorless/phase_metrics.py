@@ -64,7 +64,8 @@ def phase_figures(result, settle: float = 0.5) -> dict:
     min_slide_force: min lam over the slide (N); leave_ms: from leave's start to the first
     sample from which lam stays 0 and phi > 0 (the tool off the real surface); leave_shift_mm:
     the largest tangential displacement of the tool point over the leave from where it was
-    at leave's start (along the real surface's tangent), mm.
+    at leave's start (along the real surface's tangent), mm, retreat included;
+    leave_jump_mm: the same up to the sample leave_ms names (the tool leaving the surface).
     """
     T = float(result.t[1] - result.t[0])
     codes = np.asarray(result.phase)
@@ -108,18 +109,28 @@ def phase_figures(result, settle: float = 0.5) -> dict:
         stays = np.flatnonzero(~off)
         first_off = (int(stays[-1]) + 1) if stays.size else 0
         figures["leave_ms"] = (first_off * T * 1e3) if first_off < len(off) else None
-        if getattr(result, "spatial", False):  # on a plane: the shift within the plane
-            normal = np.asarray(result.scenario.surface.normal, float)
-            normal = normal / np.linalg.norm(normal)
+        if getattr(result, "spatial", False):  # the shift normal to the real surface's normal
             p = np.column_stack([result.x, result.y, result.z])[leave:]
-            shift = (p - p[0]) - np.outer((p - p[0]) @ normal, normal)
-            figures["leave_shift_mm"] = float(np.max(np.linalg.norm(shift, axis=1)) * 1e3)
+            normal = _spatial_normal(result.scenario, p[0])
+            shift = np.linalg.norm((p - p[0]) - np.outer((p - p[0]) @ normal, normal), axis=1)
         else:
             tangent = _tangent(result.scenario)
             p = np.column_stack([result.x, result.y])[leave:]
-            along = (p - p[0]) @ tangent
-            figures["leave_shift_mm"] = float(np.max(np.abs(along)) * 1e3)
+            shift = np.abs((p - p[0]) @ tangent)
+        figures["leave_shift_mm"] = float(np.max(shift) * 1e3)
+        if first_off < len(off):  # up to the sample the tool is off for good
+            figures["leave_jump_mm"] = float(np.max(shift[:first_off + 1]) * 1e3)
     return figures
+
+
+def _spatial_normal(scenario, point) -> np.ndarray:
+    """The unit normal of the real (the plant's) 3-D surface at the point nearest `point`."""
+    config = scenario.surface
+    if getattr(config, "kind", "") == "plane":  # the plane's own normal, as given
+        normal = np.asarray(config.normal, float)
+        return normal / np.linalg.norm(normal)
+    real = getattr(config, "real_surface", lambda: None)() or config.build()
+    return real.gradient(point)
 
 
 def _tangent(scenario) -> np.ndarray:

@@ -270,6 +270,10 @@ class PlaneConfig(SurfaceConfig):
     normal: tuple = (0.0, 0.0, 1.0)
     offset_error: float = field(default=0.0, metadata={
         "unit": "m", "range": "-0.1 to 0.1 (the plant's plane along the model's normal)"})
+    tilt_error_deg: float = field(default=0.0, metadata={
+        "unit": "deg", "range": "-10 to 10 (the plant's plane turned about tilt_axis through point)"})
+    tilt_axis: tuple = field(default=(1.0, 0.0, 0.0), metadata={
+        "unit": "—", "range": "three numbers, not along the normal (projected into the plane)"})
 
     def __post_init__(self):
         super().__post_init__()
@@ -277,19 +281,38 @@ class PlaneConfig(SurfaceConfig):
         _direction(self, "normal")
         validate.number(self, "offset_error", minimum=-0.1, maximum=0.1,
                         allowed="allowed: from -0.1 to 0.1 m")
+        validate.number(self, "tilt_error_deg", minimum=-10.0, maximum=10.0,
+                        allowed="allowed: from -10 to 10 deg")
+        self._tilt_axis()
+
+    def _tilt_axis(self):
+        """The unit tilt axis: tilt_axis projected into the plane (refused along the normal)."""
+        _point(self, "tilt_axis", 1e6, "three finite numbers (a direction)")
+        n = _unit("surface.normal", self.normal)
+        a = np.asarray(self.tilt_axis, float)
+        a = a - (a @ n) * n
+        if not np.linalg.norm(a) > 1e-9 * max(1.0, float(np.linalg.norm(self.tilt_axis))):
+            raise ConfigError("surface.tilt_axis", list(self.tilt_axis),
+                              "allowed: a direction not along the plane's normal")
+        return a / np.linalg.norm(a)
 
     def build(self) -> Plane:
         return Plane(tuple(map(float, self.point)), tuple(map(float, self.normal)))
 
     def real_surface(self):
-        """The plant's plane (this one moved `offset_error` along its normal, positive
-        towards the tool's side) if it differs from the model, else None. Only a
-        controller that keeps its own surface model (phased-hybrid) runs with it."""
-        if self.offset_error == 0.0:
+        """The plant's plane if it differs from the model, else None: this one turned by
+        `tilt_error_deg` about `tilt_axis` (projected into the plane; right-handed) through
+        `point`, then moved `offset_error` along its normal (positive towards the tool's
+        side). Only a controller that keeps its own surface model (phased-hybrid) runs
+        with it."""
+        if self.offset_error == 0.0 and self.tilt_error_deg == 0.0:
             return None
         n = _unit("surface.normal", self.normal)
+        if self.tilt_error_deg != 0.0:  # Rodrigues: n turned about the unit axis a, a . n = 0
+            a, angle = self._tilt_axis(), math.radians(self.tilt_error_deg)
+            n = n * math.cos(angle) + np.cross(a, n) * math.sin(angle)
         point = np.asarray(self.point, float) + self.offset_error * n
-        return Plane(tuple(map(float, point)), tuple(map(float, self.normal)))
+        return Plane(tuple(map(float, point)), tuple(map(float, n)))
 
 
 @register("surface", "sphere")
@@ -301,6 +324,10 @@ class SphereConfig(SurfaceConfig):
     centre: tuple = (0.5, 0.0, 0.0)
     radius: float = 0.2
     side: str = "outside"
+    offset_error: float = field(default=0.0, metadata={
+        "unit": "m", "range": "-0.1 to 0.1 (the plant's sphere's centre along offset_direction)"})
+    offset_direction: tuple = field(default=(0.0, 0.0, 1.0), metadata={
+        "unit": "—", "range": "three numbers, not all zero (a direction; normalised)"})
 
     def __post_init__(self):
         super().__post_init__()
@@ -308,9 +335,22 @@ class SphereConfig(SurfaceConfig):
         validate.number(self, "radius", minimum=0.0, maximum=100.0, strict=True,
                         allowed="allowed: from 0 (exclusive) to 100 m")
         _side(self)
+        validate.number(self, "offset_error", minimum=-0.1, maximum=0.1,
+                        allowed="allowed: from -0.1 to 0.1 m")
+        _direction(self, "offset_direction")
 
     def build(self) -> Sphere:
         return Sphere(tuple(map(float, self.centre)), float(self.radius), self.side)
+
+    def real_surface(self):
+        """The plant's sphere (this one with its centre moved `offset_error` along
+        `offset_direction`) if it differs from the model, else None. Only a controller
+        that keeps its own surface model (phased-hybrid) runs with it."""
+        if self.offset_error == 0.0:
+            return None
+        centre = (np.asarray(self.centre, float)
+                  + self.offset_error * _unit("surface.offset_direction", self.offset_direction))
+        return Sphere(tuple(map(float, centre)), float(self.radius), self.side)
 
 
 @register("surface", "cylinder")

@@ -132,11 +132,6 @@ class PhasedHybridConfig(AdaptiveHybridGains):
         from ..simulate import _observer_model_schedule
 
         sc, robot = prep.scenario, prep.robot
-        if sc.plant.engine != "builtin":  # MuJoCo runs the controller through realtime
-            raise IncompatibleError("plant.engine", sc.plant.engine,
-                                    "phased-hybrid runs on the builtin plant only (allowed: "
-                                    "'builtin'); the MuJoCo plant drives a per-step "
-                                    "controller built without the prepared scenario")
         if getattr(robot, "spatial", False):
             from .phased_spatial import build_spatial
             return build_spatial(self, prep)

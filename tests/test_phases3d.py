@@ -188,6 +188,10 @@ def test_refusals():
     sphere = scenarios.load("ur5-approach-sphere").surface
     with pytest.raises(ConfigError, match="surface.offset_direction"):
         dc.replace(sphere, offset_direction=(0.0, 0.0, 0.0))
+    # the phases hold the tool's start rotation: a turning one is refused, not dropped
+    with pytest.raises(ConfigError, match="task.orientation.*allowed: 'held'"):
+        simulate(dc.replace(SPHERE, task=dc.replace(SPHERE.task, orientation="normal")),
+                 check=False)
     # on an arm in 3-D the phases run on one surface: a groove (two constraints) is
     # refused in one line, before any loop is compiled
     groove = scenarios.load("panda-groove")

@@ -126,7 +126,7 @@ def phase_figures(result, settle: float = 0.5) -> dict:
 def _spatial_normal(scenario, point) -> np.ndarray:
     """The unit normal of the real (the plant's) 3-D surface at the point nearest `point`."""
     config = scenario.surface
-    if getattr(config, "kind", "") == "plane":  # the plane's own normal, as given
+    if getattr(config, "kind", "") == "plane" and not getattr(config, "tilt_error_deg", 0.0):
         normal = np.asarray(config.normal, float)
         return normal / np.linalg.norm(normal)
     real = getattr(config, "real_surface", lambda: None)() or config.build()

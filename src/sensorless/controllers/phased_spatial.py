@@ -1,22 +1,33 @@
-"""`phased-hybrid` on arms in 3-D (URDF): approach, touch, press, slide, leave on a plane.
+"""`phased-hybrid` on arms in 3-D (URDF): approach, touch, press, slide, leave on a plane,
+a sphere or a cylinder.
 
 The phase machine of `sensorless.phases` and the laws of `phased` (free space: the paper's
-law with the force loop off; in contact: eqs. 28-32 on the controller's own model plane),
-with the references made on-line for a spatial arm: the tool point
+law with the force loop off; in contact: eqs. 28-32 on the controller's own model
+surface), with the references made on-line for a spatial arm. The tool point: on a plane
 
-    p_des = F_m + d n + u(t),    R_des held (the task's start rotation)
+    p_des = q - (h(q) - d) n,    q = F + u(t),    R_des held (the task's start rotation)
 
-with n the model plane's unit normal, F_m the foot of the approach line (the task's first
-point) on the model plane, d the reference height of approach, touch and the retreat
-(0 in contact), u(t) the task's tangential displacement from its first point on the
-slide's clock (0 before the slide, its last value after). q_des is the task's
-posture-optimal inverse kinematics (`tasks_spatial._ik_iterate`: the pose's damped least
-squares in the joint-range metric plus the posture's null-space step) from the last
-instant's q_des, about 2-3 Newton steps per instant; qd_des and qdd_des its backward
-differences (the switch times are known only when they happen, so the central
-differences of the precomputed paths are not available). At confirmation the model plane
-is moved along its normal through the measured touch point (FK(y)), which corrects an
-offset error `surface.offset_error`; the plane's normal is kept (no tilt fit on planes).
+(the nominal point projected onto the model plane, h its height above it, n its unit
+normal), on a sphere or cylinder
+
+    p_des = F + u(t) + (c - c_nominal) + d r(t)
+
+(the nominal point moved with the model's centre or axis point c, r(t) the nominal
+surface's unit normal at the task's point, its rates precomputed with the task), with F
+the task's first point (the foot of the approach line), d the reference height of
+approach, touch and the retreat (0 in contact), u(t) the task's displacement from its
+first point on the slide's clock (0 before the slide, its last value after). q_des is the
+task's posture-optimal inverse kinematics (`tasks_spatial._ik_iterate`: the pose's damped
+least squares in the joint-range metric plus the posture's null-space step) from the last
+instant's q_des, about 2-3 Newton steps per instant; qd_des and qdd_des its analytic
+rates through the IK metric's pseudo-inverse. The retreat rises at `retreat_speed` after a
+`ramp_time` speed ramp (`retreat_travel`).
+
+The model surface is corrected at confirmation by its height at the measured touch point
+FK(y) along its normal there (a plane's offset, a sphere's or cylinder's centre: exact,
+phi(FK(y)) = 0 after), which corrects `surface.offset_error`; while sliding on a plane,
+by the least-squares plane through the measured tool points (`plane_fit`: the path's
+tilt, `surface.tilt_error_deg`, in the directions the path spans).
 """
 
 from __future__ import annotations
@@ -75,7 +86,7 @@ def scratch_size(n: int, n_params: int, task_dim: int, pose_size: int) -> int:
 
 
 def build_spatial(config, prep):
-    """The bundle of `phased-hybrid` for an arm in 3-D on a plane (PhasedHybridConfig's
+    """The bundle of `phased-hybrid` for an arm in 3-D on one surface (PhasedHybridConfig's
     settings; the slide is the scenario's [task] on its own clock, the force its [force])."""
     from .adaptive_hybrid import build as build_hybrid
     from ..simulate import _observer_model_schedule
@@ -176,10 +187,13 @@ def _posture(robot):
 
 
 def initial_configuration(config, prep) -> np.ndarray:
-    """q(0): at rest `start_height` above the model plane along its normal, over the task's
+    """q(0): at rest `start_height` above the model surface along its normal, over the task's
     first point, in the task's rotation; the posture-optimal IK from the task's q_des(0)."""
     model = _model_surface(prep)
     task = prep.scenario.task
+    if getattr(task, "orientation", "held") != "held":  # the kernel holds R_des (rot)
+        raise ConfigError("task.orientation", task.orientation,
+                          "phased-hybrid holds the tool's start rotation (allowed: 'held')")
     p, R = task.poses(model, np.zeros(1))
     start = (p[0] + config.start_height * model.gradient(p[0]))[None, :].copy()
     q_centre, weight = _posture(prep.robot)
@@ -304,7 +318,7 @@ def retreat_travel(tau, height, speed, ramp):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def phased_spatial_control(controller, robot, kin, y, qd_hat, z_hat, T, tau):
-    """One instant of the phase machine on a plane: events, references, torque."""
+    """One instant of the phase machine on the model surface: events, references, torque."""
     settings, phase, model, slide = (controller.settings, controller.phase,
                                      controller.surface.params,
                                      controller.slide)

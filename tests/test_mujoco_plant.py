@@ -53,7 +53,6 @@ def test_stiff_frictionless_mujoco_run_equals_our_rigid_plant(both):
 
 
 @pytest.mark.parametrize("override, field", [
-    ("plant.contact.model=compliant", "plant.contact.model"),
     ("plant.joint_coulomb=[1,0,0]", "plant.joint_coulomb"),
     ("plant.parameter_change.time=3", "plant.parameter_change.time"),
     ("plant.mujoco.integrator=leapfrog", "plant.mujoco.integrator"),
@@ -64,6 +63,18 @@ def test_what_mujoco_does_not_model_is_refused(override, field):
     with pytest.raises(ConfigError) as info:
         simulate(scenario)
     assert info.value.field == field
+
+
+def test_compliant_contact_takes_no_solref_of_its_own():
+    """A planar arm in MuJoCo takes the compliant contact (its solref/solimp set from the
+    stiffness and damping, `compliant_soft`), so a solref given with it is refused, not
+    silently replaced."""
+    scenario = scenarios.load("paper-fig2-3", ["plant.engine=mujoco", "duration=0.01",
+                                               "plant.contact.model=compliant",
+                                               "plant.mujoco.solref=[0.004,1]"])
+    with pytest.raises(ConfigError) as info:
+        simulate(scenario)
+    assert info.value.field == "plant.mujoco.solref"
 
 
 def test_unknown_engine_and_batch_are_refused():

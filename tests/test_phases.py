@@ -195,15 +195,14 @@ def test_realistic_task():
 def test_refusals():
     """Refused with one line naming the field: a surface error with a controller that
     uses the loop's surface as its model, an acceleration threshold under coarse
-    encoders' noise floor, the MuJoCo plant (not supported yet), a zero threshold."""
+    encoders' noise floor, a zero threshold (the MuJoCo plant runs the phases:
+    test_mujoco_phases.py)."""
     with pytest.raises(IncompatibleError, match="surface.offset_error"):
         simulate(dc.replace(surface_error(BASE), controller=scenarios.load(
             "paper-fig2-3").controller))
     with pytest.raises(ConfigError, match="controller.accel_threshold"):
         simulate(dc.replace(realistic(BASE), controller=dc.replace(
             BASE.controller, accel_threshold=0.05)))
-    with pytest.raises(IncompatibleError, match="plant.engine"):
-        simulate(dc.replace(BASE, plant=dc.replace(BASE.plant, engine="mujoco")))
     with pytest.raises(ConfigError, match="controller.touch_threshold"):
         dc.replace(BASE.controller, touch_threshold=0.0)
 

@@ -48,9 +48,14 @@ def test_supervisor_off_or_quiet_is_bit_identical():
     ("push", FAULT_TIME, None),
     # the glitched sample is the fault itself
     ("glitch", FAULT_TIME, "innovation"),
+    # the encoders repeat the 3 s sample: the first one that should have changed is 1 ms
+    # later; with no feedback left the brakes hold the arm (`brakes`)
+    ("freeze", FAULT_TIME + 1e-3, "frozen encoder"),
 ])
 def test_fault_trips_bounds_force_and_rests(fault, observable, reason):
-    r = simulate(_members()[fault])
+    # the stability check linearises the loop with its faults: frozen encoders leave the
+    # observer without its measurement, a mode it rightly finds growing
+    r = simulate(_members()[fault], check=fault != "freeze")
     assert r.complete, r.status
     assert r.fault is not None, "no trip"
     if reason is not None:
@@ -94,7 +99,7 @@ def test_bad_settings_are_refused():
         simulate(sc)
 
 
-@pytest.mark.parametrize("fault", ["vanish", "glitch"])
+@pytest.mark.parametrize("fault", ["vanish", "glitch", "freeze"])
 def test_fault_on_mujoco(fault):
     pytest.importorskip("mujoco")
     sc = apply_overrides(_members()[fault], ['plant.engine="mujoco"', 'plant.contact.model="rigid"'])
@@ -127,3 +132,52 @@ def test_realtime_controller_reports_the_fault():
             ctrl.miss(k * sc.control_period)
     assert ctrl.fault is not None and ctrl.fault.reason in ("innovation", "implausible sample")
     assert abs(ctrl.fault.time - r.fault.time) < 1e-9
+
+
+def test_brake_action_stops_the_arm_on_both_plants():
+    """The safe action `brake` (stop category 0: torque 0, brakes engaged) on the vanishing
+    surface: the commanded torque is 0 from the trip on and the arm stops (the brakes hold
+    gravity: their default torque is the supervisor's torque limits, 3 x the task's)."""
+    plants = [[]]
+    try:
+        import mujoco  # noqa: F401
+        plants.append(['plant.engine="mujoco"', 'plant.contact.model="rigid"'])
+    except ImportError:
+        pass
+    for extra in plants:
+        sc = apply_overrides(_members()["vanish"], ['supervisor.action.kind="brake"', *extra])
+        r = simulate(sc)
+        assert r.fault is not None and r.fault.reason == "contact loss", (extra, r.fault)
+        tripped = r.t >= r.fault.time
+        assert np.all(r.tau[tripped] == 0.0)
+        after = r.t >= r.fault.time + REST_TIME
+        assert np.max(np.abs(r.qd[after])) <= REST_SPEED, extra
+        assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+
+
+def test_brake_step_is_coulomb_and_holds():
+    """The builtin plant's brake impulse: a joint the brake can stop within the step sticks
+    (keeps its angle, speed 0); a faster one loses exactly B h / H_jj per step, so a free
+    joint sliding at v stops after v H_jj / B s, the Coulomb deceleration."""
+    from sensorless.brakes import BRAKE_SLOT, Brakes
+    from sensorless.brakes import _brake_step as brake_step  # the kernel, run as Python
+    from sensorless.supervisor import Supervisor
+
+    state = np.zeros(BRAKE_SLOT + 1)
+    state[BRAKE_SLOT] = 1.0  # commanded at k = 0
+    sup = Supervisor(np.zeros(1), state, np.zeros(1), None)
+    brakes = Brakes(np.array([2.0]), np.array([0.5]), np.array([0.0]))
+    h = 1e-3
+    q, q_next, qd_next = np.array([0.3]), np.array([0.3001]), np.array([0.9 * 2.0 * h / 0.5])
+    brake_step(brakes, sup, 0, h, q, q_next, qd_next)
+    assert qd_next[0] == 0.0 and q_next[0] == q[0]
+    v, steps = 1.0, 0
+    while v > 0.0:
+        q_next, qd_next = np.array([0.0]), np.array([v])
+        brake_step(brakes, sup, 1, h, q, q_next, qd_next)
+        v, steps = qd_next[0], steps + 1
+    assert abs(steps * h - 1.0 * 0.5 / 2.0) <= h  # v H / B = 0.25 s, to one step
+    state[BRAKE_SLOT] = 0.0  # not commanded: nothing
+    q_next, qd_next = np.array([0.0]), np.array([1.0])
+    brake_step(brakes, sup, 5, h, q, q_next, qd_next)
+    assert qd_next[0] == 1.0

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import validate
 from .actuation import ActuationConfig
+from .brakes import BrakesConfig
 from .controllers import ControllerConfig
 from .errors import ConfigError, scalar_or_per_joint
 from .forces import ForceConfig
@@ -180,7 +181,7 @@ class PlantConfig:
     """The plant (spec §6): RK4 substeps per control period, Baumgarte rate (1/s), the
     contact model, joint Coulomb friction the controller does not model (N m per joint,
     smoothed over joint_friction_speed rad/s), the drive effects the model lacks
-    (`unmodelled`), and the bounds beyond which a run is
+    (`unmodelled`), the holding brakes (`brakes`), and the bounds beyond which a run is
     declared diverged."""
 
     SECTION = "plant"
@@ -198,6 +199,8 @@ class PlantConfig:
     engine: str = "builtin"
     mujoco: MujocoConfig = field(default_factory=MujocoConfig)
     unmodelled: UnmodelledConfig = field(default_factory=UnmodelledConfig)
+    # the holding brakes, engaged only on the safety supervisor's command (`brakes`)
+    brakes: BrakesConfig = field(default_factory=BrakesConfig)
 
     def __post_init__(self):
         validate.integer(self, "substeps", minimum=1, maximum=10000,
@@ -212,7 +215,8 @@ class PlantConfig:
                               allowed="allowed: finite numbers >= 0 (N m), one per joint")
         validate.string(self, "engine", choices=ENGINES)
         for name, cls in (("parameter_change", ParameterChange), ("contact", ContactConfig),
-                          ("mujoco", MujocoConfig), ("unmodelled", UnmodelledConfig)):
+                          ("mujoco", MujocoConfig), ("unmodelled", UnmodelledConfig),
+                          ("brakes", BrakesConfig)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"plant.{name}", getattr(self, name), "expected a table of settings")
 

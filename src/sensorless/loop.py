@@ -20,6 +20,7 @@ from .actuation import actuate
 from .borrow import borrowed
 from .controllers import control
 from .errors import ConfigError
+from .brakes import brake_step
 from .faults import corrupt_sample, plant_fault
 from .kinds import NO_NRT, WorkContext, work_of
 from .observers import advance, estimate, read_truth
@@ -45,12 +46,12 @@ Estimates = namedtuple("Estimates", "qd_hat z_hat tau")
 # the loop's own per-step arrays: the sample, the estimates and torque, the torque applied
 # (zero before t_0), the true tool pose, the plant's next state
 Scratch = namedtuple("Scratch", "y qd_hat z_hat tau tau_applied x q_next qd_next")
-# supervisor, faults: their bundles (`supervisor`, `faults`), None when off (nothing of
-# them is compiled in then)
+# supervisor, faults, brakes: their bundles (`supervisor`, `faults`, `brakes`), None when
+# off (nothing of them is compiled in then)
 LoopArguments = namedtuple("LoopArguments", "robot surface plant sensing observer "
                                             "observer_model controller references logs stats "
-                                            "scratch supervisor faults",
-                           defaults=(None, None))
+                                            "scratch supervisor faults brakes",
+                           defaults=(None, None, None))
 
 # Status codes of a run; the Python side turns them into messages (simulate.DIVERGENCE).
 OK = 0
@@ -499,7 +500,7 @@ def _closed_loop(args):
     plant_params, plant_work, actuation = plant.params, plant.work, plant.actuation
     sensing_params, sensing_buffer = sensing.params, sensing.buffer
     n_steps = reference_steps(refs)
-    supervisor, faults = args.supervisor, args.faults
+    supervisor, faults, brakes = args.supervisor, args.faults, args.brakes
 
     for k in range(n_steps):
         t = k * T
@@ -558,6 +559,8 @@ def _closed_loop(args):
                                     qd_next)
             if sub == 0:
                 lam = lam_sub
+            # the holding brakes, once the supervisor commands them (`brakes`; none: nothing)
+            brake_step(brakes, supervisor, k, h, q, q_next, qd_next)
             for j in range(n):
                 q[j] = q_next[j]
                 qd[j] = qd_next[j]

@@ -426,6 +426,9 @@ def _check_spatial_surface(scenario):
                           f"allowed: below the surface's radius {surface.radius:g} m")
 
 
+BRAKE_IMPEDANCE = 0.9999  # solimp (d0, d_width) of an engaged brake's dry friction
+
+
 class MujocoPlant:
     """The arm on the surface in MuJoCo, stepped one control period at a time."""
 
@@ -462,6 +465,16 @@ class MujocoPlant:
             self.model.geom_conaffinity[self.surface] = 0
         if self.tendon >= 0:
             self.model.tendon_limited[self.tendon] = 0
+
+    def engage_brakes(self, torque):
+        """The holding brakes (`brakes`) hold: each joint's dry friction (frictionloss)
+        raised by its brake torque, N m."""
+        n = len(torque)
+        self.model.dof_frictionloss[:n] += np.asarray(torque, float)
+        # MuJoCo's dry friction is a soft constraint: a held joint creeps at a speed set by
+        # its impedance (solimp d = 0.9 by default: up to 10 % of the load passes as
+        # slip); a brake is rigid: d near 1
+        self.model.dof_solimp[:n, 0:2] = BRAKE_IMPEDANCE
 
     @property
     def q(self):
@@ -560,6 +573,7 @@ def simulate_mujoco(prep):
     status, joint, n_done, message = loop.OK, -1, len(q_des), None
     sample_fault, push, vanish = _faults(args.faults, robot, surface)
     supervised = ctrl.supervised
+    brakes = _brakes(prep, args.brakes)
     for k in range(len(q_des)):
         q, qd = plant.q.copy(), plant.qd.copy()
         measure(sensing_params, sensing_buffer, k, q, y)
@@ -577,6 +591,9 @@ def simulate_mujoco(prep):
         log_p_hat[k] = ctrl.p_hat  # the p_hat tau_k was computed with, as simulate logs it
         if vanish(k):
             plant.remove_surface()
+        if brakes is not None and brakes(k, ctrl):
+            plant.engage_brakes(args.brakes.torque)
+            brakes = None
         lam, touching[k] = plant.period(tau_applied + push(k, q) if push else tau_applied)
         x = pose(q)
         phi = phi_of(x)
@@ -613,6 +630,21 @@ def _faults(faults, robot, surface):
         return (lambda k, y: None), None, (lambda k: False)
     sample, push = python_faults(faults, robot, surface)
     return sample, push, (lambda k: vanished(faults, k))
+
+
+def _brakes(prep, bundle):
+    """engage(k, ctrl): whether the brakes start holding at instant k (commanded by the
+    controller's supervisor at least the engage delay ago); None without brakes."""
+    if bundle is None:
+        return None
+    from .supervisor import S_BRAKE
+    delay = float(bundle.delay[0])
+
+    def engage(k, ctrl):
+        commanded = ctrl.supervisor_bundle.state[S_BRAKE] - 1.0
+        return commanded >= 0.0 and k >= commanded + delay
+
+    return engage
 
 
 def _with_status(result, message):

@@ -1016,6 +1016,16 @@ class RealtimeController:
         return fault_of(self.supervisor_bundle.state, self._n) if self.supervised else None
 
     @property
+    def brakes(self) -> bool:
+        """Whether the safety supervisor commands the arm's holding brakes (`brakes`: after
+        a trip with the safe action `brake`, or on a frozen encoder; the returned torque is
+        then 0): an adapter forwards this to the robot's brake output each period."""
+        if not self.supervised:
+            return False
+        from .supervisor import S_BRAKE
+        return bool(self.supervisor_bundle.state[S_BRAKE] > 0.0)
+
+    @property
     def tau_commanded(self) -> np.ndarray:
         """The controller's torque before the drive model at the last step (read-only)."""
         return self._tau_cmd
@@ -1094,8 +1104,9 @@ class RealtimeController:
                 from .supervisor import trip  # the last good sample from the next instant on
                 last = self._segment_view(S_Y)  # value: the jump, or the sample itself
                 value = float(q[j]) - (float(last[j]) if status == _JUMP else 0.0)
+                from .supervisor import P_BRAKE
                 trip(supervisor.state, "implausible sample", k * self.control_period, value,
-                     j + 1, last.copy())
+                     j + 1, last.copy(), k if supervisor.params[P_BRAKE] != 0.0 else None)
             if status == _NON_FINITE:
                 raise ImplausibleSample("q_measured", values,
                                         f"allowed: finite joint angles in rad (q{j + 1} is not)")

@@ -15,7 +15,9 @@ Kinds (gains per joint, N m/rad and N m s/rad; by default from the robot's model
 - "retract": move the tool away from the surface along its normal by `distance` m at
   `speed` m/s, then hold: q_ref(t) = q_hold + s(t) J_phi^T / |J_phi|^2 (J_phi at q_hold,
   the first-order joint motion that raises phi by s), s(t) = min(speed t, distance),
-  tau = g(y) + K_p (q_ref - y) + K_d (qd_ref - qd_hat).
+  tau = g(y) + K_p (q_ref - y) + K_d (qd_ref - qd_hat);
+- "brake": stop category 0 (IEC 60204-1): tau = 0 and the arm's holding brakes engaged
+  (`brakes`; the supervisor commands them, the plant applies them).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ DAMPING_RATIO = 1.0
 HoldAction = namedtuple("HoldAction", "stiffness damping")
 FloatAction = namedtuple("FloatAction", "damping")
 RetractAction = namedtuple("RetractAction", "stiffness damping motion direction")
+BrakeAction = namedtuple("BrakeAction", "unused")
 
 
 def default_gains(robot, q0, p) -> tuple:
@@ -131,6 +134,18 @@ class RetractConfig(SafeActionConfig):
                              np.array([self.distance, self.speed]), np.zeros(n))
 
 
+@register("supervisor.action", "brake")
+@dataclass(frozen=True)
+class BrakeConfig(SafeActionConfig):
+    """Stop category 0: the drives' torque removed and the holding brakes engaged
+    (`[plant.brakes]`)."""
+
+    kind: str = "brake"
+
+    def build(self, robot, q0, p, n):
+        return BrakeAction(np.zeros(1))
+
+
 # --- kernels ----------------------------------------------------------------------------
 
 
@@ -200,4 +215,10 @@ def _retract(action, robot, kin, y, qd_hat, p, q_hold, elapsed, work, tau):
                   + K_d[j] * (v * direction[j] - qd_hat[j]))
 
 
-KINDS = ("hold", "float", "retract")
+@implement(safe_torque, BrakeAction)
+def _brake(action, robot, kin, y, qd_hat, p, q_hold, elapsed, work, tau):
+    for j in range(y.shape[0]):
+        tau[j] = 0.0
+
+
+KINDS = ("hold", "float", "retract", "brake")

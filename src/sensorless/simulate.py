@@ -584,7 +584,7 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
     # the per-run arrays the loop reads and writes at every step, in one block (`Gathered`)
     state = Gathered((plant, sensing, observer, model, controller, stats,
                       new_scratch(n, task_sizes(robot)[1]),
-                      *safety_bundles(prep, q0, prep.p_believed)))
+                      *safety_bundles(prep, q0, prep.p_believed, p_plant[0])))
     args = _assembled(prep, state.groups, logs)
     check_scratch(args, n_p, {"observer": sc.observer.kind, "controller": sc.controller.kind,
                               "robot": getattr(sc.robot, "KIND", sc.robot)},
@@ -594,13 +594,13 @@ def loop_arguments(prep: Prepared, keep=True, windows=SPEC_WINDOWS, *,
     return args
 
 
-def safety_bundles(prep: Prepared, q0, p_model) -> tuple:
-    """(supervisor, faults): their bundles for prep, each None when off (`supervisor`,
-    `faults`)."""
-    from . import faults, supervisor
+def safety_bundles(prep: Prepared, q0, p_model, p_plant) -> tuple:
+    """(supervisor, faults, brakes): their bundles for prep, each None when off
+    (`supervisor`, `faults`, `brakes`; p_plant: the plant's parameters at t = 0)."""
+    from . import brakes, faults, supervisor
 
     return (supervisor.build(prep.scenario.supervisor, prep, q0, p_model),
-            faults.build(prep.scenario.faults, prep))
+            faults.build(prep.scenario.faults, prep), brakes.build(prep, q0, p_plant))
 
 
 def provenance() -> dict:
@@ -718,13 +718,13 @@ def _new_logs(prep, keep, zeroed=True) -> Logs:
 def _assembled(prep, groups, logs) -> LoopArguments:
     """The loop's arguments from the gathered groups (plant, sensing, observer, observer
     model, controller, stats, scratch), the logs, and prep's bundles and references."""
-    plant, sensing, observer, model, controller, stats, scratch, supervisor, faults = groups
+    plant, sensing, observer, model, controller, stats, scratch, supervisor, faults, brakes = groups
     refs = prep.references
     return LoopArguments(prep.robot.bundle(), prep.surface.bundle(), plant, sensing, observer,
                          model, controller,
                          References(refs.q_des, refs.qd_des, refs.qdd_des, refs.lam_des,
                                     refs.x_des),
-                         logs, stats, scratch, supervisor, faults)
+                         logs, stats, scratch, supervisor, faults, brakes)
 
 
 def _pack(prep, logs, stats, n_done, status, joint, pose_logged=False,

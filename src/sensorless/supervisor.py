@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import validate
+from .brakes import BRAKE_SLOT
 from .errors import ConfigError, IncompatibleError
 from .kinds import generic_on, implement
 from .robots import interface as rb
@@ -74,14 +75,17 @@ REASONS = ("", "non-finite", "force", "force error", "torque", "torque rate", "j
 (NONE, NON_FINITE, FORCE, FORCE_ERROR, TORQUE, TORQUE_RATE, JOINT_SPEED, TRACKING,
  RESIDUAL, CONTACT_LOSS, INNOVATION, FROZEN, IMPLAUSIBLE) = range(len(REASONS))
 
-# params: the limits, then the torque limits (n)
+# params: the limits, whether the safe action engages the brakes (1) or not (0), then the
+# torque limits (n)
 (P_FORCE, P_FORCE_ERROR, P_TORQUE_RATE, P_SPEED, P_TRACKING, P_RESIDUAL, P_CONTACT_LOSS,
- P_INNOVATION, P_FROZEN, P_WINDOW) = range(10)
-P_TORQUE = 10
-# state: the record of the trip, the history the checks need, then per-joint arrays
+ P_INNOVATION, P_FROZEN, P_WINDOW, P_BRAKE) = range(11)
+P_TORQUE = 11
+# state: the record of the trip, the history the checks need, the brake command (1 + its
+# instant; 0: none, read by `brakes.apply_brakes`), then per-joint arrays
 (S_TRIPPED, S_REASON, S_TIME, S_VALUE, S_JOINT, S_SEEN, S_PHI1, S_PHI2, S_ACC_SUM,
  S_RING) = range(10)
-S_HEAD = 10  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
+S_BRAKE = BRAKE_SLOT
+S_HEAD = 11  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
 
 Supervisor = namedtuple("Supervisor", "params state work action")
 # No supervisor where a bundle must hold arrays only (the per-step API's `native.Record`):
@@ -240,7 +244,8 @@ def build(config, prep, q0, p_model):
     params = np.concatenate([[config.force_limit, config.force_error, config.torque_rate,
                               config.joint_speed, config.tracking_error,
                               config.constraint_residual, contact_loss, config.innovation,
-                              frozen, config.window],
+                              frozen, config.window,
+                              1.0 if config.action.kind == "brake" else 0.0],
                              torque_limits(config, robot, prep.references, surface,
                                            sc.actuation.limits(n, getattr(
                                                robot, "torque_limits", lambda: None)()))])
@@ -273,12 +278,15 @@ def fault_of(state, n) -> Fault | None:
                  int(state[S_JOINT]))
 
 
-def trip(state, reason, t, value, joint, q_hold):
+def trip(state, reason, t, value, joint, q_hold, brake_at=None):
     """Record a trip from Python (the per-step API's refused samples); the compiled
-    kernel sees it at the next instant and runs the safe action from q_hold."""
+    kernel sees it at the next instant and runs the safe action from q_hold. brake_at:
+    the instant k from which the brakes are commanded (a safe action `brake`), or None."""
     if state[S_TRIPPED] != 0.0:
         return
     n = len(q_hold)
+    if brake_at is not None:
+        state[S_BRAKE] = brake_at + 1.0
     state[S_TRIPPED], state[S_REASON], state[S_TIME] = 1.0, REASONS.index(reason), t
     state[S_VALUE], state[S_JOINT] = value, joint
     state[S_HEAD + 3 * n:S_HEAD + 4 * n] = q_hold
@@ -371,8 +379,8 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
             for j in range(n):  # the pose to hold: the sample, or the one predicted
                 q_hold[j] = (y_prev[j] + T * qd_prev[j] if reason == INNOVATION
                              else y[j])
-                if reason == FROZEN:  # kept there: the last torque before the trip
-                    motion[j] = tau_prev[j]
+            if reason == FROZEN or P[P_BRAKE] != 0.0:  # stop category 0: brakes from now
+                S[S_BRAKE] = k + 1.0
     if S[S_TRIPPED] == 2.0:  # the safe action starts
         start_action(sup.action, robot, surface, rb.at(robot, q_hold), q_hold, W)
         S[S_TRIPPED] = 1.0
@@ -385,8 +393,8 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
         qd_prev[j] = qd_hat[j]
     if S[S_TRIPPED] != 0.0:
         if S[S_REASON] == FROZEN:  # the samples are stale: no feedback from them; the
-            for j in range(n):     # torque of the last instant before the trip is held
-                tau[j] = motion[j]  # (it held the tool pressed on the surface)
+            for j in range(n):     # drives' torque is removed, the brakes hold the arm
+                tau[j] = 0.0
         else:
             safe_torque(sup.action, robot, kin, y, qd_hat, p, q_hold, t - S[S_TIME], W,
                         tau)

@@ -103,9 +103,21 @@ def test_rejects_non_finite_angles_and_keeps_its_state(started, value):
     with pytest.raises(ConfigError) as info:
         ctrl.step(0.001, bad)
     _one_line(info, "q_measured")
-    # nothing moved: the same call with a good sample still works and matches a fresh run
-    fresh = RealtimeController(SHORT)
+    # the default live controller's supervisor trips on the refused sample (its safe
+    # action runs from the next instant on)
+    assert ctrl.fault is not None and ctrl.fault.reason == "implausible sample"
+    # unsupervised, nothing moved: the same call with a good sample still works and
+    # matches a fresh run
+    from sensorless.supervisor import SupervisorConfig
+
+    bare = dataclasses.replace(SHORT, supervisor=SupervisorConfig(enabled=False))
+    ctrl = RealtimeController(bare)
+    ctrl.step(0.0, q0)
+    with pytest.raises(ConfigError):
+        ctrl.step(0.001, bad)
+    fresh = RealtimeController(bare)
     fresh.step(0.0, q0)
+    assert ctrl.fault is None
     assert np.array_equal(ctrl.step(0.001, q0), fresh.step(0.001, q0))
 
 

@@ -181,3 +181,46 @@ def test_brake_step_is_coulomb_and_holds():
     q_next, qd_next = np.array([0.0]), np.array([1.0])
     brake_step(brakes, sup, 5, h, q, q_next, qd_next)
     assert qd_next[0] == 1.0
+
+
+def test_mujoco_push_into_the_surface_is_taken_by_the_surface():
+    """A 50 N push into MuJoCo's stiff contact for 0.1 s: the surface takes it (the true
+    force rises by the push, 36 -> 87 N), while the observer's lam_hat, which estimates the
+    net normal force on the arm (contact minus push), stays at lam_d; the only trace in the
+    samples is a normal-acceleration blip of 0.23 m/s^2, below the contact-loss limit
+    (0.5 m/s^2). Nothing to trip on, and nothing dangerous: the force stays under the limit,
+    the arm on its path, and the force returns to lam_d after the push."""
+    pytest.importorskip("mujoco")
+    sc = apply_overrides(_members()["push"], ['plant.engine="mujoco"',
+                                              'plant.contact.model="rigid"'])
+    r = simulate(sc)
+    from sensorless.simulate import prepare
+
+    refs = prepare(sc).references
+    assert r.complete and r.fault is None
+    during = (r.t >= FAULT_TIME) & (r.t < FAULT_TIME + sc.faults.push_duration)
+    assert np.max(r.lam[during]) - np.max(refs.lam_des[during]) > 0.8 * sc.faults.push_force
+    assert np.max(r.lam) <= ISO_15066_HAND_TRANSIENT
+    assert np.max(np.abs(r.lam_hat[during] - refs.lam_des[during])) < 1.0  # N: unobserved
+    assert np.max(np.abs(r.q - refs.q_des)[r.t >= FAULT_TIME]) < 1e-3  # rad: on its path
+    settled = r.t >= FAULT_TIME + sc.faults.push_duration + 0.05
+    assert np.max(np.abs(r.lam[settled] - refs.lam_des[settled])) < 5.0  # N: back to lam_d
+
+
+def test_mujoco_push_along_the_surface_trips_on_torque():
+    """A 50 N push along the surface on MuJoCo: the tracking error is the first trace
+    (2e-5 rad before, 1e-3 rad at 5 ms), but no more than a +-10 % model error's own
+    (3.4e-3 rad), so the default limits see it once the torque passes its limit, at 18 ms
+    (the issue's 5 ms is missed here; on our softer compliant contact the normal
+    acceleration trips at 4 ms). The force stays under the limit and the arm stops."""
+    pytest.importorskip("mujoco")
+    sc = apply_overrides(_members()["push"], ['plant.engine="mujoco"',
+                                              'plant.contact.model="rigid"',
+                                              "faults.push_direction=[-0.3746, -0.9272]"])
+    r = simulate(sc)
+    assert r.fault is not None and r.fault.reason == "torque"
+    assert FAULT_TIME <= r.fault.time <= FAULT_TIME + 0.020  # measured 18 ms
+    assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+    assert np.all(np.isfinite(r.tau_applied))
+    after = r.t >= r.fault.time + REST_TIME
+    assert np.max(np.abs(r.qd[after])) <= REST_SPEED

@@ -83,7 +83,7 @@ def build(prep, q0, p_plant):
     """The brakes' bundle for a prepared scenario starting at q0 with the plant's parameters
     p_plant (None when the supervisor is off: nothing can command them)."""
     sc = prep.scenario
-    if not sc.supervisor.enabled:
+    if sc.supervisor.enabled is not True:
         return None
     robot = prep.robot
     inertia = np.diag(np.asarray(robot.H(np.asarray(q0, float), np.asarray(p_plant, float)),

@@ -43,7 +43,8 @@ LEAF_FACTS = {
     "torque_limit": ("N m per joint", "\"robot\" (the file's effort / actuator limits), "
                                       "\"none\", or numbers >= 0 (0 = unlimited)"),
     # the safety supervisor (module supervisor) and its safe action (module safe_actions)
-    "supervisor.enabled": ("—", "true or false (default: off)"),
+    "supervisor.enabled": ("—", "\"live\" (default: on in a RealtimeController, off in "
+                                "simulate and sweeps), true or false"),
     "supervisor.force_limit": ("N", "> 0 or \"inf\" (off); |lam_hat|; at least the force profile"),
     "supervisor.force_error": ("N", "> 0 or \"inf\"; |lam_hat - lam_des| while pressing"),
     "supervisor.torque_limit": ("N m per joint", "\"robot\" (the robot's own, else 3 x the "

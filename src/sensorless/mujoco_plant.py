@@ -548,7 +548,13 @@ def simulate_mujoco(prep):
     sensing, references, logs, stats = args.sensing, args.references, args.logs, args.stats
     q0 = args.plant.q
     robot, surface = prep.robot, prep.surface
-    ctrl = RealtimeController(scenario)
+    import dataclasses
+
+    from .supervisor import live_config
+    # a simulation: the supervisor as simulate() runs it ("live" is off), not as a live
+    # controller would
+    ctrl = RealtimeController(dataclasses.replace(
+        scenario, supervisor=live_config(scenario.supervisor, False)))
     plant = MujocoPlant(model_xml(prep, ctrl.control_period), scenario.plant.mujoco.substeps, q0)
     # in contact at lam_d(0) (spec §5): the static torque N(q0, 0) - J_phi^T lam_d(0); a
     # start off the surface (plant.contact.start_gap) starts at rest where it is

@@ -516,6 +516,10 @@ class RealtimeController:
                                                     "or None")
         if duration is not None and references == "precomputed":
             scenario = dataclasses.replace(scenario, duration=float(duration))
+        # a live controller runs the safety supervisor unless the scenario switches it off
+        from .supervisor import live_config
+        scenario = dataclasses.replace(scenario, supervisor=live_config(scenario.supervisor,
+                                                                       True))
         prep = prepare(scenario)
         if getattr(prep.surface, "constraints", 1) != 1:
             raise IncompatibleError("surface.kind", scenario.surface.kind,

@@ -27,7 +27,10 @@ off with `inf`):
 11. "contact loss": the contact-loss indicator (`contact_loss`: RMS over `window` samples
     of the second difference of phi(FK(y)), the measured normal acceleration) exceeds
     contact_loss (m/s^2), where lam_des > 0.
-The per-step API also trips on a sample it refuses ("implausible sample").
+On a surface of m = 2 constraints (the groove) checks 1, 4, 5 and 10 apply to each
+constraint r (lam_hat_r, lam_des_r, phi_r) with the same limits, the first one exceeded
+being the reason, and the contact-loss indicator sums the constraints' squared normal
+accelerations. The per-step API also trips on a sample it refuses ("implausible sample").
 
 On the first exceeded check the supervisor trips for the rest of the run: it records the
 fault (reason, time, value, joint), holds the pose y_k (for "innovation", the pose it
@@ -59,6 +62,7 @@ from . import validate
 from .brakes import BRAKE_SLOT
 from .errors import ConfigError, IncompatibleError
 from .kinds import generic_on, implement
+from .per_constraint import component, count
 from .robots import interface as rb
 from .safe_actions import SafeActionConfig, safe_torque, start_action
 from .surfaces import constraint_value
@@ -85,7 +89,8 @@ P_TORQUE = 11
 (S_TRIPPED, S_REASON, S_TIME, S_VALUE, S_JOINT, S_SEEN, S_PHI1, S_PHI2, S_ACC_SUM,
  S_RING) = range(10)
 S_BRAKE = BRAKE_SLOT
-S_HEAD = 11  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
+S_PHI1_2, S_PHI2_2 = 11, 12  # phi's history of a second constraint (a groove, m = 2)
+S_HEAD = 13  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
 
 Supervisor = namedtuple("Supervisor", "params state work action")
 # No supervisor where a bundle must hold arrays only (the per-step API's `native.Record`):
@@ -123,8 +128,9 @@ def _limit(obj, name, unit):
 
 @dataclass(frozen=True)
 class SupervisorConfig:
-    """The safety supervisor (module `supervisor`). enabled: false (default) runs without
-    it. Limits ("inf" switches a check off): force_limit (N, |lam_hat|; default the ISO/TS
+    """The safety supervisor (module `supervisor`). enabled: "live" (default) runs it in a
+    live controller (`RealtimeController`) and not in `simulate()` or sweeps; true runs it
+    everywhere, false nowhere (`live_config`). Limits ("inf" switches a check off): force_limit (N, |lam_hat|; default the ISO/TS
     15066 transient value for the hand, 280 N), force_error (N, |lam_hat - lam_des|),
     torque_limit ("robot": the robot's own or three times the task's; or N m per joint),
     torque_rate (N m/s), joint_speed (rad/s, |qd_hat|), tracking_error (rad, |y - q_des|),
@@ -135,7 +141,7 @@ class SupervisorConfig:
 
     SECTION = "supervisor"
 
-    enabled: bool = False
+    enabled: bool | str = "live"
     force_limit: float | str = ISO_15066_HAND_TRANSIENT
     force_error: float | str = 40.0
     torque_limit: tuple | str = "robot"
@@ -150,8 +156,10 @@ class SupervisorConfig:
     action: SafeActionConfig = field(default_factory=SafeActionConfig)
 
     def __post_init__(self):
-        if not isinstance(self.enabled, bool):
-            raise ConfigError("supervisor.enabled", self.enabled, "allowed: true or false")
+        if not (isinstance(self.enabled, bool) or self.enabled == "live"):
+            raise ConfigError("supervisor.enabled", self.enabled,
+                              "allowed: true, false or \"live\" (on in a RealtimeController "
+                              "only)")
         for name, unit in (("force_limit", "N"), ("force_error", "N"), ("torque_rate", "N m/s"),
                            ("joint_speed", "rad/s"), ("tracking_error", "rad"),
                            ("constraint_residual", "m"), ("innovation", "rad")):
@@ -171,6 +179,16 @@ class SupervisorConfig:
             raise ConfigError("supervisor.action", self.action, "expected a table of settings")
 
 
+def live_config(config, live: bool) -> SupervisorConfig:
+    """config with `enabled` resolved to true or false for a live controller (live=True,
+    `RealtimeController`) or a simulation (`simulate`, sweeps): "live" is on only in the
+    first."""
+    if isinstance(config.enabled, bool):
+        return config
+    import dataclasses
+    return dataclasses.replace(config, enabled=bool(live))
+
+
 def task_torque_limits(robot, references, surface) -> np.ndarray:
     """TORQUE_MARGIN x max over the reference path of |H qdd_des + N(q_des, qd_des) -
     J_phi^T lam_des|, per joint (the model's torque for the task), N m."""
@@ -180,7 +198,8 @@ def task_torque_limits(robot, references, surface) -> np.ndarray:
     worst = np.zeros(robot.n)
     for k in range(0, len(q), stride):
         tau = robot.H(q[k]) @ qdd[k] + robot.N(q[k], qd[k])
-        tau = tau - surface.J_phi(robot, q[k]) * float(np.ravel(lam[k])[0])
+        J_phi = np.atleast_2d(np.asarray(surface.J_phi(robot, q[k]), float))
+        tau = tau - J_phi.T @ np.resize(np.ravel(lam[k]), J_phi.shape[0])
         worst = np.maximum(worst, np.abs(tau))
     return TORQUE_MARGIN * np.maximum(worst, 1e-3)
 
@@ -216,20 +235,21 @@ def _indicator_floor(sensing, robot, surface, q0, control_period) -> tuple:
     count = np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
     sigma = np.radians(nonnegative_per_joint("sensing.noise_std_deg", sensing.noise_std_deg, n,
                                              "0 = off"))
-    J_phi = np.abs(np.asarray(surface.J_phi(robot, q0), float).ravel()[:n])
+    # per constraint (rows of J_phi); the indicator sums the constraints' accelerations
+    J_phi = np.abs(np.atleast_2d(np.asarray(surface.J_phi(robot, q0), float))[:, :n])
     var_phi = float(np.sum((J_phi * count) ** 2 / 12.0 + (J_phi * sigma) ** 2))
     return math.sqrt(6.0 * var_phi) / control_period**2, float(np.max(count))
 
 
 def build(config, prep, q0, p_model):
     """The supervisor's bundle for a prepared scenario (None when it is off)."""
-    if not config.enabled:
+    if config.enabled is not True:  # false, or "live" outside a live controller
         return None
     robot, surface, sc = prep.robot, prep.surface, prep.scenario
-    if getattr(surface, "constraints", 1) != 1:
+    if getattr(surface, "constraints", 1) > 2:
         raise IncompatibleError("supervisor.enabled", True,
-                                f"surface '{sc.surface.kind}' has m > 1 constraints; the "
-                                "supervisor watches one")
+                                f"surface '{sc.surface.kind}' has more than 2 constraints; "
+                                "the supervisor watches up to 2")
     n = robot.n
     lam_max = float(np.max(prep.references.lam_des))
     if lam_max > config.force_limit:
@@ -325,19 +345,31 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
     x = W[td * n:td * n + ps]
     rb.tool_pose(robot, kin, y, x)
     phi = constraint_value(surface, x)
+    m = count(phi)
     seen = int(S[S_SEEN])
-    # the indicator's trailing window of squared normal accelerations (from k = 2 on)
+    # the indicator's trailing window of squared normal accelerations (from k = 2 on),
+    # summed over the constraints
     if seen >= 2:
-        a = (phi - 2.0 * S[S_PHI1] + S[S_PHI2]) / (T * T)
+        a2 = 0.0
+        for r in range(m):
+            a = (component(phi, r) - 2.0 * S[S_PHI1 if r == 0 else S_PHI1_2]
+                 + S[S_PHI2 if r == 0 else S_PHI2_2]) / (T * T)
+            a2 += a * a
         slot = seen % window
-        S[S_ACC_SUM] += a * a - ring[slot]
-        ring[slot] = a * a
+        S[S_ACC_SUM] += a2 - ring[slot]
+        ring[slot] = a2
     rms = math.sqrt(max(S[S_ACC_SUM], 0.0) / min(max(seen - 1, 1), window))
     reason, value, joint = 0, 0.0, 0
     if S[S_TRIPPED] == 0.0:
-        pressing = lam_des > 0.0
-        if not math.isfinite(lam_hat):
-            reason, value = NON_FINITE, lam_hat
+        # per constraint: lam_hat, phi (floats for m = 1, tuples for m > 1) and lam_des (a
+        # float, or one per constraint)
+        m_des = count(lam_des)
+        pressing = False
+        for r in range(m_des):
+            pressing = pressing or component(lam_des, r) > 0.0
+        for r in range(m):
+            if reason == 0 and not math.isfinite(component(lam_hat, r)):
+                reason, value = NON_FINITE, component(lam_hat, r)
         for j in range(n):
             if reason == 0 and not (math.isfinite(tau[j]) and math.isfinite(qd_hat[j])):
                 reason, value, joint = NON_FINITE, tau[j], j + 1
@@ -353,10 +385,13 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
                 motion[j] = 0.0
             if reason == 0 and abs(motion[j]) > P[P_FROZEN]:
                 reason, value, joint = FROZEN, motion[j], j + 1
-        if reason == 0 and abs(lam_hat) > P[P_FORCE]:
-            reason, value = FORCE, lam_hat
-        if reason == 0 and pressing and abs(lam_hat - lam_des) > P[P_FORCE_ERROR]:
-            reason, value = FORCE_ERROR, lam_hat - lam_des
+        for r in range(m):
+            if reason == 0 and abs(component(lam_hat, r)) > P[P_FORCE]:
+                reason, value = FORCE, component(lam_hat, r)
+        for r in range(m):
+            l_d = component(lam_des, r if m_des > 1 else 0)
+            if reason == 0 and l_d > 0.0 and abs(component(lam_hat, r) - l_d) > P[P_FORCE_ERROR]:
+                reason, value = FORCE_ERROR, component(lam_hat, r) - l_d
         for j in range(n):
             if reason == 0 and abs(tau[j]) > P[P_TORQUE + j]:
                 reason, value, joint = TORQUE, tau[j], j + 1
@@ -369,8 +404,10 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
         for j in range(n):
             if reason == 0 and abs(y[j] - q_des[j]) > P[P_TRACKING]:
                 reason, value, joint = TRACKING, y[j] - q_des[j], j + 1
-        if reason == 0 and pressing and abs(phi) > P[P_RESIDUAL]:
-            reason, value = RESIDUAL, phi
+        for r in range(m):
+            l_d = component(lam_des, r if m_des > 1 else 0)
+            if reason == 0 and l_d > 0.0 and abs(component(phi, r)) > P[P_RESIDUAL]:
+                reason, value = RESIDUAL, component(phi, r)
         if reason == 0 and pressing and seen >= 2 and rms > P[P_CONTACT_LOSS]:
             reason, value = CONTACT_LOSS, rms
         if reason != 0:
@@ -385,8 +422,13 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
         start_action(sup.action, robot, surface, rb.at(robot, q_hold), q_hold, W)
         S[S_TRIPPED] = 1.0
         kin = rb.at(robot, y)  # at y again, for the safe action and the caller's kernels
-    S[S_PHI2] = S[S_PHI1]
-    S[S_PHI1] = phi
+    for r in range(m):
+        if r == 0:
+            S[S_PHI2] = S[S_PHI1]
+            S[S_PHI1] = component(phi, r)
+        else:
+            S[S_PHI2_2] = S[S_PHI1_2]
+            S[S_PHI1_2] = component(phi, r)
     S[S_SEEN] = seen + 1
     for j in range(n):
         y_prev[j] = y[j]

@@ -52,7 +52,7 @@ from .plantlayout import (BAUMGARTE, COMPLIANT, CONTACT, DAMPING, FRICTION_COEFF
                           add_unmodelled_drives, contact_modes, friction_speed)
 from .robots import interface as rb
 from .surfaces import (SurfaceConfig, constraint_rows, constraint_value, gather,
-                       n_constraints)
+                       n_constraints, normal)
 from .surfaces_spatial import _direction, _point, _unit
 
 GrooveSurface = namedtuple("GrooveSurface", "params")  # (n1 (3), c1, n2 (3), c2)
@@ -75,6 +75,16 @@ def _groove_value(surface, x):
     p = surface.params
     return (p[0] * x[0] + p[1] * x[1] + p[2] * x[2] + p[3],
             p[4] * x[0] + p[5] * x[1] + p[6] * x[2] + p[7])
+
+
+@implement(normal, GrooveSurface)
+def _groove_normal(surface, x):
+    """The unit bisector of the two normals (as `Groove.gradient`): the direction out of
+    the groove, for what needs one direction (a push on the tool, a retract)."""
+    p = surface.params
+    s_x, s_y, s_z = p[0] + p[4], p[1] + p[5], p[2] + p[6]
+    norm = math.sqrt(s_x * s_x + s_y * s_y + s_z * s_z)
+    return s_x / norm, s_y / norm, s_z / norm
 
 
 @implement(constraint_rows, GrooveSurface)

@@ -10,6 +10,9 @@ against baselines measured in the same run (the host is shared).
     online references whose target moves (a new target every 0.25 s over 0.2 s, so that
     the IK runs from a moving extrapolation); the Panda likewise. Plus an empty Python
     method call and ``tau.copy()`` (the cost of a copy instead of the read-only view).
+    Each live controller runs its safety supervisor (the default); the fixed-reference
+    step is also measured without it (`supervisor.enabled = false`), alternated with it:
+    `supervisor_ratio_*` is its cost.
 (b) build: RealtimeController of the paper's arm, online, for 10 s and for 24 h
     (86.4e6 periods): wall time and the memory it holds (tracemalloc) in this process
     (the scenario's path cached), and in a fresh process each (`cold_build`: the whole
@@ -100,20 +103,31 @@ def bench_latency(calls, skip):
     for label, name, spatial in arms:
         # the precomputed path long enough for the calls (it ends at rest and is held)
         sc = scenarios.load(name, [f"duration={max(10.0, calls / 2 * 1e-3)}"])
+        # the live controller's default runs the safety supervisor; "bare" is without it
+        bare_sc = scenarios.load(name, [f"duration={max(10.0, calls / 2 * 1e-3)}",
+                                        "supervisor.enabled=false"])
         fixed = RealtimeController(sc)
+        bare = RealtimeController(bare_sc)
         streamed = RealtimeController(sc, references="online")
         n = min(calls, 2 * (fixed.n_steps - 1))
-        # alternate the two in halves so that a change of the host's load hits both
+        # alternate them in halves so that a change of the host's load hits all
         a1 = latency(sc, fixed, n // 2)
+        c1 = latency(bare_sc, bare, n // 2)
         b1 = latency(sc, streamed, n // 2, mover(streamed, spatial))
-        fixed.reset(), streamed.reset()
+        trips = {"fixed": str(fixed.fault), "online": str(streamed.fault)}
+        fixed.reset(), streamed.reset(), bare.reset()
         a2 = latency(sc, fixed, n // 2)
+        c2 = latency(bare_sc, bare, n // 2)
         b2 = latency(sc, streamed, n // 2, mover(streamed, spatial))
         pick = lambda a, b: {k: min(a[k], b[k]) for k in a}  # noqa: E731  (the quieter half)
-        a, b = pick(a1, a2), pick(b1, b2)
+        a, b, c = pick(a1, a2), pick(b1, b2), pick(c1, c2)
         out[label] = {"fixed_reference": a, "online_targets": b,
                       "ratio_median": b["median_us"] / a["median_us"],
-                      "ratio_p99": b["p99_us"] / a["p99_us"]}
+                      "ratio_p99": b["p99_us"] / a["p99_us"],
+                      "fixed_reference_unsupervised": c,
+                      "supervisor_ratio_median": a["median_us"] / c["median_us"],
+                      "supervisor_ratio_p99": a["p99_us"] / c["p99_us"],
+                      "supervisor_faults_first_half": trips}
     tau = np.zeros(7)
 
     class Empty:
@@ -175,7 +189,11 @@ def rss():
 sc = scenarios.load("paper-fig2-3")
 before = rss()
 start = time.perf_counter()
-RealtimeController(sc, **eval(sys.argv[1]))
+if sys.argv[1] == "numba":  # numba's first load from its cache in a process, alone
+    from sensorless import plantlayout
+    plantlayout.friction_speed(3)
+else:
+    RealtimeController(sc, **eval(sys.argv[1]))
 print(time.perf_counter() - start, rss() - before)
 """
 
@@ -188,7 +206,10 @@ def bench_cold_build():
 
     cases = {"online_10s": "dict(references='online', duration=10.0)",
              "online_24h": "dict(references='online', duration=86400.0)",
-             "precomputed_10s": "dict()"}
+             "precomputed_10s": "dict()",
+             # the floor every fresh process pays at its first compiled call: numba's
+             # registries and the modules they import (scipy.linalg for BLAS among them)
+             "numba_first_cached_call": "numba"}
     best = {}
     for _ in range(3):
         for label, kwargs in cases.items():
@@ -199,6 +220,8 @@ def bench_cold_build():
                 best[label] = {"seconds": seconds, "rss_added_bytes": grown}
     best["24h_minus_10s_rss_bytes"] = (best["online_24h"]["rss_added_bytes"]
                                        - best["online_10s"]["rss_added_bytes"])
+    best["online_24h_minus_numba_floor_seconds"] = (
+        best["online_24h"]["seconds"] - best["numba_first_cached_call"]["seconds"])
     return best
 
 

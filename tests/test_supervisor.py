@@ -224,3 +224,25 @@ def test_mujoco_push_along_the_surface_trips_on_torque():
     assert np.all(np.isfinite(r.tau_applied))
     after = r.t >= r.fault.time + REST_TIME
     assert np.max(np.abs(r.qd[after])) <= REST_SPEED
+
+
+def test_groove_is_supervised_per_constraint():
+    """The groove (m = 2): supervised, panda-groove runs bit for bit as without the
+    supervisor (no false trip on either constraint), and an encoder glitch (joint 2, 0.05
+    rad at 1 s) trips it at once (innovation), after which the arm comes to rest with both
+    forces bounded and every torque finite."""
+    base = scenarios.load("panda-groove")
+    on = simulate(dataclasses.replace(base, supervisor=SupervisorConfig(enabled=True)))
+    off = simulate(base)
+    assert on.fault is None and on.supervised
+    for name in ("q", "tau", "lam", "lam_hat"):
+        assert np.array_equal(getattr(on, name), getattr(off, name)), name
+    glitch = scenarios.load("panda-groove", ["supervisor.enabled=true", "faults.glitch_time=1.0",
+                                             "faults.glitch_joint=2"])
+    r = simulate(glitch, check=False)  # the check would linearise the glitch too
+    assert r.fault is not None and r.fault.reason == "innovation"
+    assert 1.0 - 1e-9 <= r.fault.time <= 1.0 + TRIP_WITHIN
+    assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+    assert np.all(np.isfinite(r.tau_applied))
+    after = r.t >= r.fault.time + REST_TIME
+    assert after.any() and np.max(np.abs(r.qd[after])) <= REST_SPEED

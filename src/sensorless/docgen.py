@@ -42,6 +42,10 @@ LEAF_FACTS = {
     "task.yaw_deg": ("deg", "-360 to 360: the tool's turn about the surface normal"),
     "torque_limit": ("N m per joint", "\"robot\" (the file's effort / actuator limits), "
                                       "\"none\", or numbers >= 0 (0 = unlimited)"),
+    # the holding brakes (module brakes), engaged on the supervisor's command
+    "plant.brakes.torque": ("N m per joint", "\"auto\" (the supervisor's torque limits) or "
+                                             "numbers >= 0"),
+    "plant.brakes.engage_delay": ("s", "0 to 10: from the command to the brakes holding"),
     # the safety supervisor (module supervisor) and its safe action (module safe_actions)
     "supervisor.enabled": ("—", "\"live\" (default: on in a RealtimeController, off in "
                                 "simulate and sweeps), true or false"),

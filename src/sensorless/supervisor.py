@@ -137,7 +137,7 @@ class SupervisorConfig:
     constraint_residual (m, |phi(FK(y))|), contact_loss (m/s^2 RMS over `window` samples;
     "auto": 0.5 m/s^2, or 10 times the encoders' noise floor of the indicator where that is
     larger), innovation (rad), frozen_angle (rad; "auto": 5e-4 rad or 30 encoder counts).
-    The safe action is `[supervisor.action]` (kinds hold, float, retract)."""
+    The safe action is `[supervisor.action]` (kinds hold, float, retract, brake)."""
 
     SECTION = "supervisor"
 

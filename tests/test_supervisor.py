@@ -246,3 +246,37 @@ def test_groove_is_supervised_per_constraint():
     assert np.all(np.isfinite(r.tau_applied))
     after = r.t >= r.fault.time + REST_TIME
     assert after.any() and np.max(np.abs(r.qd[after])) <= REST_SPEED
+
+
+def test_live_controller_commands_the_brakes_of_a_stepped_plant():
+    """A RealtimeController (supervised by default) against our plant stepped from Python,
+    the encoders frozen at 3 s: it trips for the frozen encoder, returns 0 torque and
+    commands the brakes (`ctrl.brakes`); the adapter engages them and the arm comes to rest
+    with the force bounded."""
+    from sensorless.realtime import RealtimeController
+    from sensorless.stepped_plant import ScenarioPlant
+
+    sc = dataclasses.replace(_members()["freeze"], supervisor=SupervisorConfig(),
+                             faults=dataclasses.replace(_members()["freeze"].faults,
+                                                        freeze_time="never"))
+    ctrl, plant = RealtimeController(sc), ScenarioPlant(sc)
+    assert ctrl.supervised and not ctrl.brakes
+    T, held, engaged = ctrl.control_period, None, False
+    speeds, forces = [], []
+    for k in range(int(round((FAULT_TIME + 1.5) / T))):
+        y = plant.q
+        if k * T >= FAULT_TIME - 1e-9:
+            held = y if held is None else held  # the encoders repeat this sample
+            y = held
+        tau = ctrl.step(k * T, y)
+        if ctrl.brakes and not engaged:
+            assert np.all(tau == 0.0)
+            plant.engage_brakes()
+            engaged = True
+        forces.append(plant.period(tau))
+        speeds.append(np.max(np.abs(plant.qd)))
+    assert ctrl.fault is not None and ctrl.fault.reason == "frozen encoder"
+    assert ctrl.fault.time <= FAULT_TIME + 1e-3 + TRIP_WITHIN
+    t = np.arange(len(speeds)) * T
+    assert np.max(np.array(speeds)[t >= ctrl.fault.time + REST_TIME]) <= REST_SPEED
+    assert np.max(forces) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT

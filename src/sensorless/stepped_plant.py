@@ -14,18 +14,23 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .brakes import brake_step
 from .robots import interface as rb
 
 
 @njit(cache=True)
-def _periods(robot, surface, q, qd, tau, p, params, h, substeps, work, q_next, qd_next):
-    """`substeps` plant steps of h s with tau held (the loop's step 5); lam at the start."""
+def _periods(robot, surface, q, qd, tau, p, params, h, substeps, work, q_next, qd_next,
+             brakes, command):
+    """`substeps` plant steps of h s with tau held (the loop's step 5); lam at the start.
+    brakes, command: the engaged brakes (`brakes.Brakes`) and a bundle whose state commands
+    them, or None."""
     lam0 = 0.0
     for sub in range(substeps):
         lam = rb.plant_step(robot, surface, rb.at(robot, q), q, qd, tau, p, params, h, work,
                             q_next, qd_next)
         if sub == 0:
             lam0 = lam
+        brake_step(brakes, command, 0, h, q, q_next, qd_next)
         for j in range(q.shape[0]):
             q[j] = q_next[j]
             qd[j] = qd_next[j]
@@ -68,6 +73,25 @@ class ScenarioPlant:
         self._substeps = int(plant.substeps)
         self._work = plant.work
         self._next = (np.zeros_like(self._q), np.zeros_like(self._q))
+        self._brakes = (None, None)  # no brakes engaged (`engage_brakes`)
+
+    def engage_brakes(self):
+        """The arm's holding brakes (`[plant.brakes]`, module `brakes`) hold from the next
+        period on: an adapter calls this once the controller commands them
+        (`RealtimeController.brakes`)."""
+        from .brakes import BRAKE_SLOT, Brakes, brake_torques
+        from .supervisor import Off
+
+        torque = brake_torques(self.prep.scenario.plant.brakes, self.prep)
+        if self._mujoco:
+            self._mujoco.engage_brakes(torque)
+            return
+        robot = self.prep.robot
+        inertia = (np.diag(robot.H(self._q, self._p)).copy()
+                   + np.asarray(self.prep.scenario.plant.unmodelled.per_joint(robot.n)[0]))
+        command = np.zeros(BRAKE_SLOT + 1)
+        command[BRAKE_SLOT] = 1.0  # commanded from instant 0 of `_periods`' own clock
+        self._brakes = (Brakes(torque, inertia, np.zeros(1)), Off(command))
 
     @property
     def q(self) -> np.ndarray:
@@ -96,4 +120,5 @@ class ScenarioPlant:
         if self._mujoco:
             return float(self._mujoco.period(tau)[0])
         return float(_periods(self._robot, self._surface, self._q, self._qd, tau, self._p,
-                              self._params, self._h, self._substeps, self._work, *self._next))
+                              self._params, self._h, self._substeps, self._work, *self._next,
+                              *self._brakes))

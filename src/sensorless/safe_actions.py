@@ -6,8 +6,8 @@ A safe action kind is a config class registered in section "supervisor.action", 
 controller has: the sample y, the observer's velocity estimate qd_hat and the observer's
 model parameters p (for the gravity torque g(y, p)); never the plant's truth.
 
-Kinds (gains per joint, N m/rad and N m s/rad; by default from the robot's model, see
-`default_gains`):
+Kinds (gains K_p, K_d: n x n matrices, N m/rad and N m s/rad; by default from the robot's
+model, see `default_gains`; a gain given per joint is the diagonal matrix of it):
 
 - "hold": freeze the references at the pose held when the supervisor tripped and damp,
   tau = g(y) + K_p (q_hold - y) - K_d qd_hat;
@@ -34,9 +34,12 @@ from .robots import interface as rb
 from .surfaces import constraint_jacobian
 
 # Default closed-loop bandwidth of the safe action's joint servo (rad/s) and its damping
-# ratio: K_p = H_jj w^2, K_d = 2 zeta H_jj w on the model's joint inertia at the start pose,
-# slow enough for the observer's velocity estimate (poles at 50 rad/s in the paper) and
-# fast enough to bring the arm to rest well within a second (settling ~ 4 / (zeta w) s).
+# ratio: K_p = w^2 H, K_d = 2 zeta w H on the model's inertia matrix H at the start pose
+# (every mode of the arm gets bandwidth w: gains from the diagonal H_jj alone give a mode
+# of two nearly parallel joints - the Panda's 1 and 3 at q2 = 0 - a tiny inertia and a
+# damping that the 1 kHz sampling makes unstable), slow enough for the observer's velocity
+# estimate (poles at 50 rad/s in the paper) and fast enough to bring the arm to rest well
+# within a second (settling ~ 4 / (zeta w) s).
 BANDWIDTH = 20.0
 DAMPING_RATIO = 1.0
 
@@ -47,16 +50,17 @@ BrakeAction = namedtuple("BrakeAction", "unused")
 
 
 def default_gains(robot, q0, p) -> tuple:
-    """(K_p, K_d), per joint, of the safe servo from the model's joint inertia H_jj(q0, p)."""
-    inertia = np.diag(robot.H(np.asarray(q0, float), np.asarray(p, float))).copy()
+    """(K_p, K_d), n x n, of the safe servo from the model's inertia matrix H(q0, p)."""
+    inertia = np.array(robot.H(np.asarray(q0, float), np.asarray(p, float)), float)
     return inertia * BANDWIDTH**2, 2.0 * DAMPING_RATIO * BANDWIDTH * inertia
 
 
 def _gains(field, value, n, default):
+    """The n x n gain matrix: the default, or the diagonal one of the value per joint."""
     if value is None:
-        return np.asarray(default, float).copy()
+        return np.ascontiguousarray(default, float).copy()
     from .errors import scalar_or_per_joint
-    return scalar_or_per_joint(field, value, n, "per joint")
+    return np.diag(scalar_or_per_joint(field, value, n, "per joint"))
 
 
 @dataclass(frozen=True)
@@ -170,7 +174,10 @@ def _hold(action, robot, kin, y, qd_hat, p, q_hold, elapsed, work, tau):
     rb.gravity(robot, kin, y, p, work)
     K_p, K_d = action.stiffness, action.damping
     for j in range(n):
-        tau[j] = work[j] + K_p[j] * (q_hold[j] - y[j]) - K_d[j] * qd_hat[j]
+        acc = work[j]
+        for i in range(n):
+            acc += K_p[j, i] * (q_hold[i] - y[i]) - K_d[j, i] * qd_hat[i]
+        tau[j] = acc
 
 
 @implement(safe_torque, FloatAction)
@@ -179,7 +186,10 @@ def _float(action, robot, kin, y, qd_hat, p, q_hold, elapsed, work, tau):
     rb.gravity(robot, kin, y, p, work)
     K_d = action.damping
     for j in range(n):
-        tau[j] = work[j] - K_d[j] * qd_hat[j]
+        acc = work[j]
+        for i in range(n):
+            acc -= K_d[j, i] * qd_hat[i]
+        tau[j] = acc
 
 
 @implement(start_action, RetractAction)
@@ -210,9 +220,11 @@ def _retract(action, robot, kin, y, qd_hat, p, q_hold, elapsed, work, tau):
     v = speed if speed * elapsed < distance else 0.0
     K_p, K_d, direction = action.stiffness, action.damping, action.direction
     for j in range(n):
-        q_ref = q_hold[j] + s * direction[j]
-        tau[j] = (work[j] + K_p[j] * (q_ref - y[j])
-                  + K_d[j] * (v * direction[j] - qd_hat[j]))
+        acc = work[j]
+        for i in range(n):
+            acc += (K_p[j, i] * (q_hold[i] + s * direction[i] - y[i])
+                    + K_d[j, i] * (v * direction[i] - qd_hat[i]))
+        tau[j] = acc
 
 
 @implement(safe_torque, BrakeAction)

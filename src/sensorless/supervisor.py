@@ -30,7 +30,9 @@ off with `inf`):
 On a surface of m = 2 constraints (the groove) checks 1, 4, 5 and 10 apply to each
 constraint r (lam_hat_r, lam_des_r, phi_r) with the same limits, the first one exceeded
 being the reason, and the contact-loss indicator sums the constraints' squared normal
-accelerations. The per-step API also trips on a sample it refuses ("implausible sample").
+accelerations. The per-step API also trips on a sample it refuses ("implausible sample"). For a controller
+that plans its own task (`OWN_TASK`: phases, starting off the surface) checks 5 and 9-11,
+which compare with the scenario's references, are off.
 
 On the first exceeded check the supervisor trips for the rest of the run: it records the
 fault (reason, time, value, joint), holds the pose y_k (for "innovation", the pose it
@@ -261,9 +263,17 @@ def build(config, prep, q0, p_model):
                     else float(config.contact_loss))
     frozen = (max(5e-4, 30.0 * count) if config.frozen_angle == "auto"
               else float(config.frozen_angle))
-    params = np.concatenate([[config.force_limit, config.force_error, config.torque_rate,
-                              config.joint_speed, config.tracking_error,
-                              config.constraint_residual, contact_loss, config.innovation,
+    # a controller that plans its own task (phases: it starts off the surface and decides
+    # when it touches) is not following the scenario's references, which these checks
+    # compare with: they are off for it (the absolute limits stay)
+    own = getattr(sc.controller, "OWN_TASK", False)
+    tracking, force_error, residual = ((math.inf, math.inf, math.inf) if own else
+                                       (config.tracking_error, config.force_error,
+                                        config.constraint_residual))
+    contact_loss = math.inf if own else contact_loss
+    params = np.concatenate([[config.force_limit, force_error, config.torque_rate,
+                              config.joint_speed, tracking,
+                              residual, contact_loss, config.innovation,
                               frozen, config.window,
                               1.0 if config.action.kind == "brake" else 0.0],
                              torque_limits(config, robot, prep.references, surface,

@@ -280,3 +280,24 @@ def test_live_controller_commands_the_brakes_of_a_stepped_plant():
     t = np.arange(len(speeds)) * T
     assert np.max(np.array(speeds)[t >= ctrl.fault.time + REST_TIME]) <= REST_SPEED
     assert np.max(forces) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+
+
+@pytest.mark.parametrize("engine", ["builtin", "mujoco"])
+def test_vanishing_table_under_the_panda(engine):
+    """The Panda (7 joints, 3-D) on panda-table-circle, the table gone at 1 s (our compliant
+    table, or MuJoCo's): observable at once (the pressing force is gone: the measured normal
+    acceleration jumps), it trips within 5 ms, never commands a non-finite torque, bounds
+    the force and brings the arm to rest within 1 s."""
+    if engine == "mujoco":
+        pytest.importorskip("mujoco")
+    plant = ['plant.contact.model="compliant"'] if engine == "builtin" else \
+        ['plant.engine="mujoco"']
+    sc = scenarios.load("panda-table-circle", ["duration=3.0", "supervisor.enabled=true",
+                                               "faults.surface_vanishes=1.0", *plant])
+    r = simulate(sc, check=False)  # the check would linearise the lost contact too
+    assert r.complete, r.status
+    assert r.fault is not None and 1.0 - 1e-9 <= r.fault.time <= 1.0 + TRIP_WITHIN, r.fault
+    assert np.all(np.isfinite(r.tau_applied)) and np.all(np.isfinite(r.tau))
+    assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
+    after = r.t >= r.fault.time + REST_TIME
+    assert after.any() and np.max(np.abs(r.qd[after])) <= REST_SPEED

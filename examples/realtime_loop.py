@@ -59,7 +59,10 @@ def main(argv=None):
     parser.add_argument("--no-pacing", action="store_true", help="run as fast as possible")
     args = parser.parse_args(argv)
 
-    scenario = sensorless.scenarios.load("paper-fig2-3", [f"duration={args.duration}"])
+    # the glitched read below is refused and the loop carries on: without the live default's
+    # safety supervisor, which would trip on it and hold the arm (its safe action)
+    scenario = sensorless.scenarios.load("paper-fig2-3", [f"duration={args.duration}",
+                                                          "supervisor.enabled=false"])
     ctrl = sensorless.RealtimeController(scenario, budget=200e-6)  # 0.2 ms of the 1 ms period
     ctrl.warm_up()
     T = ctrl.control_period

@@ -20,10 +20,14 @@ from sensorless.errors import DivergenceError
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from sensorless.supervisor import SupervisorConfig
 from sensorless.realtime import Q_MARGIN, BudgetOverrun, ImplausibleSample, RealtimeController
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT = Scenario(duration=0.3)
+# the per-step API's own semantics (refusals that change nothing, saturation, timing),
+# without the live controller's default supervisor, which a refused sample or a saturated
+# torque trips (tests/test_realtime.py, tests/test_supervisor.py)
+SHORT = Scenario(duration=0.3, supervisor=SupervisorConfig(enabled=False))
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,12 @@ off with `inf`):
 11. "contact loss": the contact-loss indicator (`contact_loss`: RMS over `window` samples
     of the second difference of phi(FK(y)), the measured normal acceleration) exceeds
     contact_loss (m/s^2), where lam_des > 0.
-The per-step API also trips on a sample it refuses ("implausible sample").
+On a surface of m = 2 constraints (the groove) checks 1, 4, 5 and 10 apply to each
+constraint r (lam_hat_r, lam_des_r, phi_r) with the same limits, the first one exceeded
+being the reason, and the contact-loss indicator sums the constraints' squared normal
+accelerations. The per-step API also trips on a sample it refuses ("implausible sample"). For a controller
+that plans its own task (`OWN_TASK`: phases, starting off the surface) checks 5 and 9-11,
+which compare with the scenario's references, are off.
 
 On the first exceeded check the supervisor trips for the rest of the run: it records the
 fault (reason, time, value, joint), holds the pose y_k (for "innovation", the pose it
@@ -56,8 +61,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import validate
+from .brakes import BRAKE_SLOT
 from .errors import ConfigError, IncompatibleError
 from .kinds import generic_on, implement
+from .per_constraint import component, count
 from .robots import interface as rb
 from .safe_actions import SafeActionConfig, safe_torque, start_action
 from .surfaces import constraint_value
@@ -74,14 +81,18 @@ REASONS = ("", "non-finite", "force", "force error", "torque", "torque rate", "j
 (NONE, NON_FINITE, FORCE, FORCE_ERROR, TORQUE, TORQUE_RATE, JOINT_SPEED, TRACKING,
  RESIDUAL, CONTACT_LOSS, INNOVATION, FROZEN, IMPLAUSIBLE) = range(len(REASONS))
 
-# params: the limits, then the torque limits (n)
+# params: the limits, whether the safe action engages the brakes (1) or not (0), then the
+# torque limits (n)
 (P_FORCE, P_FORCE_ERROR, P_TORQUE_RATE, P_SPEED, P_TRACKING, P_RESIDUAL, P_CONTACT_LOSS,
- P_INNOVATION, P_FROZEN, P_WINDOW) = range(10)
-P_TORQUE = 10
-# state: the record of the trip, the history the checks need, then per-joint arrays
+ P_INNOVATION, P_FROZEN, P_WINDOW, P_BRAKE) = range(11)
+P_TORQUE = 11
+# state: the record of the trip, the history the checks need, the brake command (1 + its
+# instant; 0: none, read by `brakes.apply_brakes`), then per-joint arrays
 (S_TRIPPED, S_REASON, S_TIME, S_VALUE, S_JOINT, S_SEEN, S_PHI1, S_PHI2, S_ACC_SUM,
  S_RING) = range(10)
-S_HEAD = 10  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
+S_BRAKE = BRAKE_SLOT
+S_PHI1_2, S_PHI2_2 = 11, 12  # phi's history of a second constraint (a groove, m = 2)
+S_HEAD = 13  # then y_prev, qd_hat_prev, tau_prev, q_hold, frozen motion (n each), ring
 
 Supervisor = namedtuple("Supervisor", "params state work action")
 # No supervisor where a bundle must hold arrays only (the per-step API's `native.Record`):
@@ -119,19 +130,20 @@ def _limit(obj, name, unit):
 
 @dataclass(frozen=True)
 class SupervisorConfig:
-    """The safety supervisor (module `supervisor`). enabled: false (default) runs without
-    it. Limits ("inf" switches a check off): force_limit (N, |lam_hat|; default the ISO/TS
+    """The safety supervisor (module `supervisor`). enabled: "live" (default) runs it in a
+    live controller (`RealtimeController`) and not in `simulate()` or sweeps; true runs it
+    everywhere, false nowhere (`live_config`). Limits ("inf" switches a check off): force_limit (N, |lam_hat|; default the ISO/TS
     15066 transient value for the hand, 280 N), force_error (N, |lam_hat - lam_des|),
     torque_limit ("robot": the robot's own or three times the task's; or N m per joint),
     torque_rate (N m/s), joint_speed (rad/s, |qd_hat|), tracking_error (rad, |y - q_des|),
     constraint_residual (m, |phi(FK(y))|), contact_loss (m/s^2 RMS over `window` samples;
     "auto": 0.5 m/s^2, or 10 times the encoders' noise floor of the indicator where that is
     larger), innovation (rad), frozen_angle (rad; "auto": 5e-4 rad or 30 encoder counts).
-    The safe action is `[supervisor.action]` (kinds hold, float, retract)."""
+    The safe action is `[supervisor.action]` (kinds hold, float, retract, brake)."""
 
     SECTION = "supervisor"
 
-    enabled: bool = False
+    enabled: bool | str = "live"
     force_limit: float | str = ISO_15066_HAND_TRANSIENT
     force_error: float | str = 40.0
     torque_limit: tuple | str = "robot"
@@ -146,8 +158,10 @@ class SupervisorConfig:
     action: SafeActionConfig = field(default_factory=SafeActionConfig)
 
     def __post_init__(self):
-        if not isinstance(self.enabled, bool):
-            raise ConfigError("supervisor.enabled", self.enabled, "allowed: true or false")
+        if not (isinstance(self.enabled, bool) or self.enabled == "live"):
+            raise ConfigError("supervisor.enabled", self.enabled,
+                              "allowed: true, false or \"live\" (on in a RealtimeController "
+                              "only)")
         for name, unit in (("force_limit", "N"), ("force_error", "N"), ("torque_rate", "N m/s"),
                            ("joint_speed", "rad/s"), ("tracking_error", "rad"),
                            ("constraint_residual", "m"), ("innovation", "rad")):
@@ -167,6 +181,16 @@ class SupervisorConfig:
             raise ConfigError("supervisor.action", self.action, "expected a table of settings")
 
 
+def live_config(config, live: bool) -> SupervisorConfig:
+    """config with `enabled` resolved to true or false for a live controller (live=True,
+    `RealtimeController`) or a simulation (`simulate`, sweeps): "live" is on only in the
+    first."""
+    if isinstance(config.enabled, bool):
+        return config
+    import dataclasses
+    return dataclasses.replace(config, enabled=bool(live))
+
+
 def task_torque_limits(robot, references, surface) -> np.ndarray:
     """TORQUE_MARGIN x max over the reference path of |H qdd_des + N(q_des, qd_des) -
     J_phi^T lam_des|, per joint (the model's torque for the task), N m."""
@@ -176,7 +200,8 @@ def task_torque_limits(robot, references, surface) -> np.ndarray:
     worst = np.zeros(robot.n)
     for k in range(0, len(q), stride):
         tau = robot.H(q[k]) @ qdd[k] + robot.N(q[k], qd[k])
-        tau = tau - surface.J_phi(robot, q[k]) * float(np.ravel(lam[k])[0])
+        J_phi = np.atleast_2d(np.asarray(surface.J_phi(robot, q[k]), float))
+        tau = tau - J_phi.T @ np.resize(np.ravel(lam[k]), J_phi.shape[0])
         worst = np.maximum(worst, np.abs(tau))
     return TORQUE_MARGIN * np.maximum(worst, 1e-3)
 
@@ -212,20 +237,21 @@ def _indicator_floor(sensing, robot, surface, q0, control_period) -> tuple:
     count = np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
     sigma = np.radians(nonnegative_per_joint("sensing.noise_std_deg", sensing.noise_std_deg, n,
                                              "0 = off"))
-    J_phi = np.abs(np.asarray(surface.J_phi(robot, q0), float).ravel()[:n])
+    # per constraint (rows of J_phi); the indicator sums the constraints' accelerations
+    J_phi = np.abs(np.atleast_2d(np.asarray(surface.J_phi(robot, q0), float))[:, :n])
     var_phi = float(np.sum((J_phi * count) ** 2 / 12.0 + (J_phi * sigma) ** 2))
     return math.sqrt(6.0 * var_phi) / control_period**2, float(np.max(count))
 
 
 def build(config, prep, q0, p_model):
     """The supervisor's bundle for a prepared scenario (None when it is off)."""
-    if not config.enabled:
+    if config.enabled is not True:  # false, or "live" outside a live controller
         return None
     robot, surface, sc = prep.robot, prep.surface, prep.scenario
-    if getattr(surface, "constraints", 1) != 1:
+    if getattr(surface, "constraints", 1) > 2:
         raise IncompatibleError("supervisor.enabled", True,
-                                f"surface '{sc.surface.kind}' has m > 1 constraints; the "
-                                "supervisor watches one")
+                                f"surface '{sc.surface.kind}' has more than 2 constraints; "
+                                "the supervisor watches up to 2")
     n = robot.n
     lam_max = float(np.max(prep.references.lam_des))
     if lam_max > config.force_limit:
@@ -237,10 +263,19 @@ def build(config, prep, q0, p_model):
                     else float(config.contact_loss))
     frozen = (max(5e-4, 30.0 * count) if config.frozen_angle == "auto"
               else float(config.frozen_angle))
-    params = np.concatenate([[config.force_limit, config.force_error, config.torque_rate,
-                              config.joint_speed, config.tracking_error,
-                              config.constraint_residual, contact_loss, config.innovation,
-                              frozen, config.window],
+    # a controller that plans its own task (phases: it starts off the surface and decides
+    # when it touches) is not following the scenario's references, which these checks
+    # compare with: they are off for it (the absolute limits stay)
+    own = getattr(sc.controller, "OWN_TASK", False)
+    tracking, force_error, residual = ((math.inf, math.inf, math.inf) if own else
+                                       (config.tracking_error, config.force_error,
+                                        config.constraint_residual))
+    contact_loss = math.inf if own else contact_loss
+    params = np.concatenate([[config.force_limit, force_error, config.torque_rate,
+                              config.joint_speed, tracking,
+                              residual, contact_loss, config.innovation,
+                              frozen, config.window,
+                              1.0 if config.action.kind == "brake" else 0.0],
                              torque_limits(config, robot, prep.references, surface,
                                            sc.actuation.limits(n, getattr(
                                                robot, "torque_limits", lambda: None)()))])
@@ -273,12 +308,15 @@ def fault_of(state, n) -> Fault | None:
                  int(state[S_JOINT]))
 
 
-def trip(state, reason, t, value, joint, q_hold):
+def trip(state, reason, t, value, joint, q_hold, brake_at=None):
     """Record a trip from Python (the per-step API's refused samples); the compiled
-    kernel sees it at the next instant and runs the safe action from q_hold."""
+    kernel sees it at the next instant and runs the safe action from q_hold. brake_at:
+    the instant k from which the brakes are commanded (a safe action `brake`), or None."""
     if state[S_TRIPPED] != 0.0:
         return
     n = len(q_hold)
+    if brake_at is not None:
+        state[S_BRAKE] = brake_at + 1.0
     state[S_TRIPPED], state[S_REASON], state[S_TIME] = 1.0, REASONS.index(reason), t
     state[S_VALUE], state[S_JOINT] = value, joint
     state[S_HEAD + 3 * n:S_HEAD + 4 * n] = q_hold
@@ -317,19 +355,31 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
     x = W[td * n:td * n + ps]
     rb.tool_pose(robot, kin, y, x)
     phi = constraint_value(surface, x)
+    m = count(phi)
     seen = int(S[S_SEEN])
-    # the indicator's trailing window of squared normal accelerations (from k = 2 on)
+    # the indicator's trailing window of squared normal accelerations (from k = 2 on),
+    # summed over the constraints
     if seen >= 2:
-        a = (phi - 2.0 * S[S_PHI1] + S[S_PHI2]) / (T * T)
+        a2 = 0.0
+        for r in range(m):
+            a = (component(phi, r) - 2.0 * S[S_PHI1 if r == 0 else S_PHI1_2]
+                 + S[S_PHI2 if r == 0 else S_PHI2_2]) / (T * T)
+            a2 += a * a
         slot = seen % window
-        S[S_ACC_SUM] += a * a - ring[slot]
-        ring[slot] = a * a
+        S[S_ACC_SUM] += a2 - ring[slot]
+        ring[slot] = a2
     rms = math.sqrt(max(S[S_ACC_SUM], 0.0) / min(max(seen - 1, 1), window))
     reason, value, joint = 0, 0.0, 0
     if S[S_TRIPPED] == 0.0:
-        pressing = lam_des > 0.0
-        if not math.isfinite(lam_hat):
-            reason, value = NON_FINITE, lam_hat
+        # per constraint: lam_hat, phi (floats for m = 1, tuples for m > 1) and lam_des (a
+        # float, or one per constraint)
+        m_des = count(lam_des)
+        pressing = False
+        for r in range(m_des):
+            pressing = pressing or component(lam_des, r) > 0.0
+        for r in range(m):
+            if reason == 0 and not math.isfinite(component(lam_hat, r)):
+                reason, value = NON_FINITE, component(lam_hat, r)
         for j in range(n):
             if reason == 0 and not (math.isfinite(tau[j]) and math.isfinite(qd_hat[j])):
                 reason, value, joint = NON_FINITE, tau[j], j + 1
@@ -345,10 +395,13 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
                 motion[j] = 0.0
             if reason == 0 and abs(motion[j]) > P[P_FROZEN]:
                 reason, value, joint = FROZEN, motion[j], j + 1
-        if reason == 0 and abs(lam_hat) > P[P_FORCE]:
-            reason, value = FORCE, lam_hat
-        if reason == 0 and pressing and abs(lam_hat - lam_des) > P[P_FORCE_ERROR]:
-            reason, value = FORCE_ERROR, lam_hat - lam_des
+        for r in range(m):
+            if reason == 0 and abs(component(lam_hat, r)) > P[P_FORCE]:
+                reason, value = FORCE, component(lam_hat, r)
+        for r in range(m):
+            l_d = component(lam_des, r if m_des > 1 else 0)
+            if reason == 0 and l_d > 0.0 and abs(component(lam_hat, r) - l_d) > P[P_FORCE_ERROR]:
+                reason, value = FORCE_ERROR, component(lam_hat, r) - l_d
         for j in range(n):
             if reason == 0 and abs(tau[j]) > P[P_TORQUE + j]:
                 reason, value, joint = TORQUE, tau[j], j + 1
@@ -361,8 +414,10 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
         for j in range(n):
             if reason == 0 and abs(y[j] - q_des[j]) > P[P_TRACKING]:
                 reason, value, joint = TRACKING, y[j] - q_des[j], j + 1
-        if reason == 0 and pressing and abs(phi) > P[P_RESIDUAL]:
-            reason, value = RESIDUAL, phi
+        for r in range(m):
+            l_d = component(lam_des, r if m_des > 1 else 0)
+            if reason == 0 and l_d > 0.0 and abs(component(phi, r)) > P[P_RESIDUAL]:
+                reason, value = RESIDUAL, component(phi, r)
         if reason == 0 and pressing and seen >= 2 and rms > P[P_CONTACT_LOSS]:
             reason, value = CONTACT_LOSS, rms
         if reason != 0:
@@ -371,22 +426,27 @@ def _supervise(sup, robot, surface, y, qd_hat, lam_hat, tau, q_des, lam_des, p, 
             for j in range(n):  # the pose to hold: the sample, or the one predicted
                 q_hold[j] = (y_prev[j] + T * qd_prev[j] if reason == INNOVATION
                              else y[j])
-                if reason == FROZEN:  # kept there: the last torque before the trip
-                    motion[j] = tau_prev[j]
+            if reason == FROZEN or P[P_BRAKE] != 0.0:  # stop category 0: brakes from now
+                S[S_BRAKE] = k + 1.0
     if S[S_TRIPPED] == 2.0:  # the safe action starts
         start_action(sup.action, robot, surface, rb.at(robot, q_hold), q_hold, W)
         S[S_TRIPPED] = 1.0
         kin = rb.at(robot, y)  # at y again, for the safe action and the caller's kernels
-    S[S_PHI2] = S[S_PHI1]
-    S[S_PHI1] = phi
+    for r in range(m):
+        if r == 0:
+            S[S_PHI2] = S[S_PHI1]
+            S[S_PHI1] = component(phi, r)
+        else:
+            S[S_PHI2_2] = S[S_PHI1_2]
+            S[S_PHI1_2] = component(phi, r)
     S[S_SEEN] = seen + 1
     for j in range(n):
         y_prev[j] = y[j]
         qd_prev[j] = qd_hat[j]
     if S[S_TRIPPED] != 0.0:
         if S[S_REASON] == FROZEN:  # the samples are stale: no feedback from them; the
-            for j in range(n):     # torque of the last instant before the trip is held
-                tau[j] = motion[j]  # (it held the tool pressed on the surface)
+            for j in range(n):     # drives' torque is removed, the brakes hold the arm
+                tau[j] = 0.0
         else:
             safe_torque(sup.action, robot, kin, y, qd_hat, p, q_hold, t - S[S_TIME], W,
                         tau)

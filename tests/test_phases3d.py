@@ -199,6 +199,12 @@ def test_refusals():
                         plant=dc.replace(groove.plant, contact=BASE.plant.contact))
     with pytest.raises(ConfigError, match="controller.kind.*m = 2 constraints"):
         simulate(groove, check=False)
+    # the planar phase machine's height test and leave hold are not run in 3-D: a value
+    # other than their default is refused, not silently dropped
+    for name, value in (("glr_threshold", 50.0), ("glr_floor", 1e-6), ("hold_gain", 10.0)):
+        with pytest.raises(IncompatibleError, match=f"controller.{name}.*planar arms only"):
+            simulate(dc.replace(BASE, controller=dc.replace(BASE.controller, **{name: value})),
+                     check=False)
 
 
 def test_tilted_plane():

@@ -32,6 +32,7 @@ tilt, `surface.tilt_error_deg`, in the directions the path spans).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import namedtuple
 
@@ -40,7 +41,7 @@ from numba import njit
 
 from .. import phases as ph
 from ..borrow import matrix
-from ..errors import ConfigError
+from ..errors import ConfigError, IncompatibleError
 from ..kinds import implement, inline_into_callers
 from ..robots import interface as rb
 from ..surfaces import constraint_value, normal as surface_normal
@@ -92,6 +93,7 @@ def build_spatial(config, prep):
     from ..simulate import _observer_model_schedule
 
     sc, robot = prep.scenario, prep.robot
+    _refuse_planar_only(config)
     model = _model_surface(prep)
     hybrid = build_hybrid(config, robot, prep.p_believed.copy(), 1)
     n, n_p = robot.n, len(robot.p_nominal)
@@ -143,6 +145,21 @@ def annotate(result, bundle):
     return dataclasses.replace(result, phase=codes, lam_des=lam_des, q_des=columns[:, :n],
                                x_des=p_des[:, 0].copy(), y_des=p_des[:, 1].copy(),
                                z_des=p_des[:, 2].copy())
+
+
+# Settings of the planar phase machine that the one in 3-D does not run: the height test
+# (touch is found from lam_hat and, if set, the normal acceleration) and leave's tangential
+# hold. Their defaults are accepted (they describe the planar arms); another value is refused.
+PLANAR_ONLY = ("glr_threshold", "glr_floor", "hold_gain")
+
+
+def _refuse_planar_only(config):
+    defaults = {f.name: f.default for f in dataclasses.fields(config)}
+    for name in PLANAR_ONLY:
+        if getattr(config, name) != defaults[name]:
+            raise IncompatibleError(f"controller.{name}", getattr(config, name),
+                                    "allowed on planar arms only (on an arm in 3-D, touch is "
+                                    "found from lam_hat; leave it unset)")
 
 
 def _planar_settings(config, settings):

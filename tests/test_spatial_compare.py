@@ -27,8 +27,10 @@ def test_panda_compare_has_the_ideal_sensor_and_no_adaptation_rows(tmp_path):
         gpi, oracle = rows["gpi-k2", controller], rows["oracle", controller]
         for figure in ("rms_force_tracking_N", "max_abs_force_tracking_N"):
             key = f"after_startup.{figure}"
-            # ideal sensors (the true velocity and contact force at the sample) track the
-            # force better than GPI k = 2 from the joint angles alone: docs/spatial.md
-            # measures 2-4x in RMS and 8-12x in max over 10 s (0.011 / 0.118 N against
-            # 0.003 / 0.010 N adapting); asserted here is only the order, not the factor
-            assert float(oracle[key]) < float(gpi[key]), (controller, key)
+            # With the designed observer (omega0 T = 0.1) GPI k = 2 from the joint angles
+            # tracks the force as well as the ideal sensors, whose force is one sample late
+            # (2 s at this commit: 0.0032 / 0.0085 N against 0.0055 / 0.0094 N, RMS / max,
+            # docs/spatial.md); at omega0 T = 0.05 it was 2-4x worse in RMS. Asserted: within
+            # 1.5x of the ideal sensors and below 0.02 N (0.1 % of the 20 N pressed).
+            assert float(gpi[key]) <= 1.5 * float(oracle[key]), (controller, key)
+            assert float(gpi[key]) < 0.02 and float(oracle[key]) < 0.02, (controller, key)

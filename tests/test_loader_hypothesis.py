@@ -252,7 +252,7 @@ def test_prepare_only_raises_config_error_on_well_typed_scenarios(changes, name)
 # fields whose default is a word ("never", "auto") standing for a number not given
 NUMBER_OR_WORD = {"plant.parameter_change.time", "faults.surface_vanishes", "faults.push_time",
                   "faults.glitch_time", "faults.freeze_time", "supervisor.contact_loss",
-                  "supervisor.frozen_angle"}
+                  "supervisor.frozen_angle", "plant.brakes.torque"}
 
 
 @pytest.mark.parametrize("key", sorted(LEAVES))

@@ -301,3 +301,19 @@ def test_vanishing_table_under_the_panda(engine):
     assert np.max(r.lam) <= FORCE_MARGIN * ISO_15066_HAND_TRANSIENT
     after = r.t >= r.fault.time + REST_TIME
     assert after.any() and np.max(np.abs(r.qd[after])) <= REST_SPEED
+
+
+def test_brake_torque_setting():
+    """plant.brakes.torque: "auto", one number for every joint or one per joint; a negative
+    one or a list of the wrong length is refused in one line naming the field."""
+    from types import SimpleNamespace
+    from sensorless.brakes import BrakesConfig, brake_torques
+    prep = SimpleNamespace(robot=SimpleNamespace(n=3))
+    assert brake_torques(BrakesConfig(torque=40.0), prep).tolist() == [40.0, 40.0, 40.0]
+    assert brake_torques(BrakesConfig(torque=[10, 20, 30]), prep).tolist() == [10.0, 20.0, 30.0]
+    with pytest.raises(ConfigError, match=r"plant\.brakes\.torque.*a number >= 0"):
+        BrakesConfig(torque=-1.0)
+    with pytest.raises(ConfigError, match=r"plant\.brakes\.torque.*expected 3 numbers"):
+        brake_torques(BrakesConfig(torque=[10, 20]), prep)
+    with pytest.raises(ConfigError, match=r"plant\.brakes\.torque"):
+        BrakesConfig(torque="on")

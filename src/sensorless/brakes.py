@@ -46,11 +46,11 @@ Brakes = namedtuple("Brakes", "torque inertia delay")
 class BrakesConfig:
     """The arm's holding brakes (module `brakes`), engaged only on the supervisor's
     command: torque ("auto": the robot's torque limits, as the supervisor's; or N m, one
-    per joint) and engage_delay (s from the command to the brake holding)."""
+    for every joint or one per joint) and engage_delay (s from the command to the brake holding)."""
 
     SECTION = "plant.brakes"
 
-    torque: tuple | str = "auto"
+    torque: float | tuple | str = "auto"
     engage_delay: float = 0.0
 
     def __post_init__(self):
@@ -59,9 +59,9 @@ class BrakesConfig:
                 raise ConfigError("plant.brakes.torque", self.torque,
                                   "allowed: \"auto\" or numbers >= 0 (N m), one per joint")
         else:
-            validate.numbers_list(self, "torque", minimum=0.0,
-                                  allowed="allowed: \"auto\" or numbers >= 0 (N m), one per "
-                                          "joint")
+            validate.number_or_numbers(self, "torque", minimum=0.0,
+                                       allowed="allowed: \"auto\", a number >= 0 (N m) for "
+                                               "every joint, or one per joint")
         validate.number(self, "engage_delay", minimum=0.0, maximum=10.0,
                         allowed="allowed: from 0 to 10 s")
 
@@ -71,6 +71,8 @@ def brake_torques(config, prep) -> np.ndarray:
     robot = prep.robot
     if config.torque != "auto":
         torque = np.asarray(config.torque, float)
+        if torque.ndim == 0:  # one number: the same brake on every joint
+            return np.full(robot.n, float(torque))
         if torque.shape != (robot.n,):
             raise ConfigError("plant.brakes.torque", list(config.torque),
                               f"expected {robot.n} numbers, one per joint")

@@ -19,8 +19,8 @@ import dataclasses as dc
 import json
 
 from sensorless import scenarios
-from sensorless.phase_metrics import phase_figures, torque_steps
-from sensorless.simulate import simulate
+
+from phases_targets import figures  # the same figures of one run as the A465's benchmark
 
 
 def drives(sc):
@@ -41,13 +41,6 @@ def uncorrected(sc):
 
 def mujoco(sc):
     return dc.replace(sc, plant=dc.replace(sc.plant, engine="mujoco"))
-
-
-def figures(sc):
-    r = simulate(sc)
-    f = phase_figures(r)
-    f.update(torque_steps(r), complete=r.complete)
-    return f
 
 
 def cylinder():
